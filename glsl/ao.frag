@@ -1,0 +1,99 @@
+#version 460
+// Volumetric ambient occlusion from the repacked slicemap (Cox and Kautz; volumetric AO after
+// Szirmay-Kalos et al. 2010): the empty fraction of the tangent sphere of radius R whose
+// centre sits R (plus a half-voxel offset, see below) above the shaded point along its normal.
+//
+// Dense sampling: every slicemap column (u, v) whose centre lies within R of the sphere's
+// centre contributes its chord through the sphere, [c.w - h, c.w + h] with h^2 = R^2 - d^2.
+// Voxels are boxes along w and points in (u, v): a filled voxel k contributes its overlap with
+// the chord. The estimate is continuous in the sphere's centre (a column enters with a chord of
+// zero length, a voxel with zero overlap), so AO does not jump as the centre crosses voxels.
+// Each column costs one or two R8 loads at R = 4 voxels (52 or 104 loads per pixel).
+//
+// The offset: voxel k is filled when its centre is inside a solid, so filled boxes may stick
+// out of the true surface by up to half a voxel along w. Lifting the sphere by half a voxel
+// along the normal keeps them out of it (an open plane of any orientation gives exactly 1) and
+// leaves room for depth-reconstruction error; surfaces the sphere should touch are unchanged
+// when they are perpendicular to the shaded surface (the wall profile).
+
+layout(set = 0, binding = 0) uniform sampler2D depth_image;
+layout(set = 0, binding = 1) uniform sampler2D normal_image;
+layout(set = 0, binding = 2) uniform usampler2DArray slicemap;
+
+layout(push_constant) uniform Push {
+    mat4 voxel_from_ndc; // (ndc.x, ndc.y, depth, 1) -> homogeneous (u, v, w) voxel coordinates
+    float radius;        // R in voxels
+    float offset;        // extra lift of the sphere's centre along the normal, voxels
+    int depth_axis;      // world axis of w: 0 = x, 1 = y, 2 = z
+    int pad;
+} pc;
+
+layout(location = 0) out float out_ao;
+
+vec3 world_to_grid(vec3 d) {
+    return pc.depth_axis == 0 ? d.yzx : (pc.depth_axis == 1 ? d.zxy : d);
+}
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    float depth = texelFetch(depth_image, px, 0).r;
+    // Reversed Z clears to 0: this pixel sees no geometry and does no AO work.
+    if (depth <= 0.0) {
+        out_ao = 1.0;
+        return;
+    }
+    vec2 ndc = (vec2(px) + 0.5) / vec2(textureSize(depth_image, 0)) * 2.0 - 1.0;
+    vec4 h = pc.voxel_from_ndc * vec4(ndc, depth, 1.0);
+    vec3 p = h.xyz / h.w;
+    vec3 n = world_to_grid(normalize(texelFetch(normal_image, px, 0).xyz));
+    float R = pc.radius;
+    vec3 c = p + (R + pc.offset) * n;
+
+    ivec3 size = textureSize(slicemap, 0);
+    int slices = size.z * 8;
+    float occupied = 0.0;
+    float total = 0.0;
+    int i0 = int(floor(c.x - R)), i1 = int(floor(c.x + R));
+    int j0 = int(floor(c.y - R)), j1 = int(floor(c.y + R));
+    for (int i = i0; i <= i1; ++i) {
+        float du = float(i) + 0.5 - c.x;
+        for (int j = j0; j <= j1; ++j) {
+            float dv = float(j) + 0.5 - c.y;
+            float d2 = du * du + dv * dv;
+            if (d2 >= R * R) {
+                continue;
+            }
+            float half_chord = sqrt(R * R - d2);
+            total += 2.0 * half_chord;
+            // Outside the grid is empty space.
+            if (i < 0 || j < 0 || i >= size.x || j >= size.y) {
+                continue;
+            }
+            float w0 = c.z - half_chord, w1 = c.z + half_chord;
+            int k0 = int(floor(w0)), k1 = int(floor(w1));
+            int a = max(k0, 0), b = min(k1, slices - 1);
+            if (a > b) {
+                continue;
+            }
+            uint first_byte = 0u, last_byte = 0u;
+            int count = 0;
+            for (int layer = a >> 3; layer <= (b >> 3); ++layer) {
+                uint byte = texelFetch(slicemap, ivec3(i, j, layer), 0).r;
+                int lo = max(a - layer * 8, 0), hi = min(b - layer * 8, 7);
+                uint mask = ((2u << uint(hi)) - 1u) & ~((1u << uint(lo)) - 1u);
+                count += bitCount(byte & mask);
+                if (layer == (a >> 3)) first_byte = byte;
+                last_byte = byte;
+            }
+            occupied += float(count);
+            // The end voxels count only their overlap with the chord.
+            if (k0 == a && ((first_byte >> uint(a & 7)) & 1u) != 0u) {
+                occupied -= w0 - float(k0);
+            }
+            if (k1 == b && ((last_byte >> uint(b & 7)) & 1u) != 0u) {
+                occupied -= float(k1 + 1) - w1;
+            }
+        }
+    }
+    out_ao = total > 0.0 ? clamp(1.0 - occupied / total, 0.0, 1.0) : 1.0;
+}

@@ -1,0 +1,60 @@
+//! A right-handed look-at camera with a reversed-Z, infinite-far perspective projection.
+//!
+//! Vulkan conventions: clip-space y points down the image (row 0 is the top), depth is in
+//! [0, 1], and with reversed Z a depth of 1 is the near plane and 0 is infinitely far (the
+//! cleared value, meaning "no geometry").
+
+use crate::error::{Error, Result};
+use glam::{DMat4, DVec3, DVec4};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    pub eye: DVec3,
+    pub target: DVec3,
+    pub up: DVec3,
+    pub fovy_degrees: f64,
+}
+
+impl Camera {
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: &str| Err(Error::InvalidArgument(m.into()));
+        if !(self.eye.is_finite() && self.target.is_finite() && self.up.is_finite()) {
+            return bad("camera eye, target and up must be finite");
+        }
+        let dir = self.target - self.eye;
+        if dir.length() <= 0.0 {
+            return bad("camera eye and target are the same point");
+        }
+        if dir.normalize().cross(self.up.normalize_or_zero()).length() < 1e-9 {
+            return bad("camera up is zero or parallel to the view direction");
+        }
+        if !(self.fovy_degrees > 0.0 && self.fovy_degrees < 180.0) {
+            return bad("fovy must be strictly between 0 and 180 degrees");
+        }
+        Ok(())
+    }
+
+    /// Right-handed look-at: the camera looks down its -z axis, +y up.
+    pub fn view(&self) -> DMat4 {
+        let f = (self.target - self.eye).normalize();
+        let s = f.cross(self.up).normalize();
+        let u = s.cross(f);
+        DMat4::from_cols(
+            DVec4::new(s.x, u.x, -f.x, 0.0),
+            DVec4::new(s.y, u.y, -f.y, 0.0),
+            DVec4::new(s.z, u.z, -f.z, 0.0),
+            DVec4::new(-s.dot(self.eye), -u.dot(self.eye), f.dot(self.eye), 1.0),
+        )
+    }
+
+    /// Reversed-Z perspective with an infinite far plane: depth = near / view distance.
+    pub fn projection(&self, aspect: f64, near: f64) -> DMat4 {
+        let f = 1.0 / (self.fovy_degrees.to_radians() * 0.5).tan();
+        DMat4::from_cols(
+            DVec4::new(f / aspect, 0.0, 0.0, 0.0),
+            DVec4::new(0.0, -f, 0.0, 0.0),
+            DVec4::new(0.0, 0.0, 0.0, -1.0),
+            DVec4::new(0.0, 0.0, near, 0.0),
+        )
+    }
+}

@@ -1,0 +1,227 @@
+//! `SliceGrid`: the voxel grid fitted to a scene, and the mapping between world space and the
+//! slicemap's (u, v, w) voxel coordinates.
+//!
+//! The depth axis `w` is the world axis that needs the fewest slices; `u` and `v` follow it
+//! cyclically (w = z: u = x, v = y; w = x: u = y, v = z; w = y: u = z, v = x), so (u, v, w) is
+//! right-handed. Voxel (i, j, k) covers [i, i+1) x [j, j+1) x [k, k+1) in those coordinates; its
+//! centre is (i + 0.5, j + 0.5, k + 0.5).
+
+use crate::error::{Error, Result};
+use crate::scene::Aabb;
+use glam::{DMat4, DVec3, DVec4};
+
+/// Slices per RGBA32UI attachment.
+pub const SLICES_PER_ATTACHMENT: u32 = 128;
+/// Colour attachments the voxelizer may use (the slicemap technique's limit: 1024 slices).
+pub const MAX_ATTACHMENTS: u32 = 8;
+pub const MAX_SLICES: u32 = SLICES_PER_ATTACHMENT * MAX_ATTACHMENTS;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SliceGrid {
+    /// World position of the grid's corner (voxel coordinates 0, 0, 0). Kept in f64; the GPU
+    /// only sees positions relative to it.
+    pub origin: DVec3,
+    /// Edge of one cubic voxel, world units.
+    pub voxel: f64,
+    /// Voxels along world x, y, z.
+    pub dims: [u32; 3],
+    /// World axis (0 = x, 1 = y, 2 = z) of the slicemap's depth.
+    pub depth_axis: usize,
+}
+
+/// Device limits the grid must respect.
+#[derive(Debug, Clone, Copy)]
+pub struct GridLimits {
+    /// Largest raster (u or v) extent: min(maxImageDimension2D, maxFramebufferWidth/Height).
+    pub max_raster: u32,
+}
+
+impl Default for GridLimits {
+    fn default() -> Self {
+        Self { max_raster: 16384 }
+    }
+}
+
+impl SliceGrid {
+    /// Fits a grid of voxel size `radius / voxels_per_radius` to `bounds` padded by `radius`,
+    /// so that tangent spheres near the border see empty space.
+    pub fn fit(
+        bounds: &Aabb,
+        radius: f64,
+        voxels_per_radius: f64,
+        limits: GridLimits,
+    ) -> Result<Self> {
+        if !(radius.is_finite() && radius > 0.0) {
+            return Err(Error::InvalidArgument(format!(
+                "radius must be a positive number, got {radius}"
+            )));
+        }
+        if !(voxels_per_radius.is_finite() && (1.0..=64.0).contains(&voxels_per_radius)) {
+            return Err(Error::InvalidArgument(format!(
+                "voxels per radius must be between 1 and 64, got {voxels_per_radius}"
+            )));
+        }
+        if !bounds.is_valid() {
+            return Err(Error::Scene(
+                "the scene has no finite, non-empty bounding box".into(),
+            ));
+        }
+        let voxel = radius / voxels_per_radius;
+        let extent = bounds.max - bounds.min;
+        let mut dims = [0u32; 3];
+        for a in 0..3 {
+            let n = ((extent[a] + 2.0 * radius) / voxel).ceil();
+            // Anything beyond u32 is over every limit anyway; saturate to keep the error path.
+            dims[a] = if n.is_finite() {
+                n.clamp(1.0, u32::MAX as f64) as u32
+            } else {
+                u32::MAX
+            };
+        }
+        // Prefer z, then y, then x on ties: any fixed order keeps the choice deterministic.
+        let depth_axis = [2usize, 1, 0]
+            .into_iter()
+            .min_by_key(|&a| dims[a])
+            .unwrap_or(2);
+        if dims[depth_axis] > MAX_SLICES {
+            // dims = ceil(e K / R + 2K) <= MAX_SLICES  <=>  R >= e K / (MAX_SLICES - 2K).
+            let e = extent.min_element();
+            let k = voxels_per_radius;
+            let r_min = e * k / (MAX_SLICES as f64 - 2.0 * k);
+            return Err(Error::Grid(format!(
+                "radius {radius} needs {} slices along every axis, more than {MAX_SLICES}; the smallest radius that fits is {}",
+                dims[depth_axis],
+                round_up_3(r_min)
+            )));
+        }
+        let grid = Self {
+            origin: DVec3::ZERO,
+            voxel,
+            dims,
+            depth_axis,
+        };
+        let (w, h) = grid.raster();
+        if w.max(h) > limits.max_raster {
+            let e = extent[grid.axes()[if w >= h { 0 } else { 1 }]];
+            let k = voxels_per_radius;
+            let r_min = e * k / (limits.max_raster as f64 - 2.0 * k);
+            return Err(Error::Grid(format!(
+                "radius {radius} needs a {w}x{h} voxel raster, more than the device's {}; the smallest radius that fits is {}",
+                limits.max_raster,
+                round_up_3(r_min)
+            )));
+        }
+        // Centre the grid on the box, so that the padding is the same on both sides.
+        let size = DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64) * voxel;
+        let origin = (bounds.min + bounds.max) * 0.5 - size * 0.5;
+        Ok(Self { origin, ..grid })
+    }
+
+    /// World axes of (u, v, w).
+    pub fn axes(&self) -> [usize; 3] {
+        let w = self.depth_axis;
+        [(w + 1) % 3, (w + 2) % 3, w]
+    }
+
+    /// Raster size (u, v) of the voxelizer.
+    pub fn raster(&self) -> (u32, u32) {
+        let [u, v, _] = self.axes();
+        (self.dims[u], self.dims[v])
+    }
+
+    pub fn slices(&self) -> u32 {
+        self.dims[self.depth_axis]
+    }
+
+    /// RGBA32UI attachments needed: only as many as the slices.
+    pub fn attachments(&self) -> u32 {
+        self.slices().div_ceil(SLICES_PER_ATTACHMENT)
+    }
+
+    /// R8 layers of the repacked slicemap: one byte holds 8 consecutive slices.
+    pub fn byte_layers(&self) -> u32 {
+        self.slices().div_ceil(8)
+    }
+
+    pub fn depth_axis_name(&self) -> &'static str {
+        ["x", "y", "z"][self.depth_axis]
+    }
+
+    /// Maps world positions, given relative to `local_origin`, to (u, v, w) voxel coordinates.
+    /// Built in f64 so that far-from-origin scenes keep their precision once cast to f32.
+    pub fn voxel_from_local(&self, local_origin: DVec3) -> DMat4 {
+        self.voxel_from_world() * DMat4::from_translation(local_origin)
+    }
+
+    /// Maps world positions to (u, v, w) voxel coordinates (in f64).
+    pub fn voxel_from_world(&self) -> DMat4 {
+        let [u, v, w] = self.axes();
+        let row = |a: usize| {
+            let mut r = DVec4::ZERO;
+            r[a] = 1.0 / self.voxel;
+            r[3] = -self.origin[a] / self.voxel;
+            r
+        };
+        DMat4::from_cols_array_2d(&[
+            row(u).into(),
+            row(v).into(),
+            row(w).into(),
+            [0.0, 0.0, 0.0, 1.0],
+        ])
+        .transpose()
+    }
+
+    /// World direction to (u, v, w) direction (a permutation).
+    pub fn permute(&self, d: DVec3) -> DVec3 {
+        let [u, v, w] = self.axes();
+        DVec3::new(d[u], d[v], d[w])
+    }
+}
+
+fn round_up_3(x: f64) -> f64 {
+    if !(x.is_finite() && x > 0.0) {
+        return x;
+    }
+    let scale = 10f64.powf(x.log10().floor() - 2.0);
+    (x / scale).ceil() * scale
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bounds(min: [f64; 3], max: [f64; 3]) -> Aabb {
+        Aabb {
+            min: DVec3::from(min),
+            max: DVec3::from(max),
+        }
+    }
+
+    #[test]
+    fn flat_scene_takes_its_thin_axis_as_depth_and_one_attachment() {
+        let g = SliceGrid::fit(
+            &bounds([-10.0, 0.0, -10.0], [10.0, 1.0, 10.0]),
+            0.5,
+            4.0,
+            GridLimits::default(),
+        )
+        .unwrap();
+        assert_eq!(g.depth_axis, 1);
+        assert_eq!(g.attachments(), 1);
+        assert_eq!(g.dims[1], 16); // (1 + 2*0.5) / 0.125
+        let p = g.voxel_from_world().transform_point3(g.origin);
+        assert!(p.length() < 1e-12);
+    }
+
+    #[test]
+    fn too_fine_everywhere_names_a_radius_that_fits() {
+        let b = bounds([0.0; 3], [100.0; 3]);
+        let err = SliceGrid::fit(&b, 0.1, 4.0, GridLimits::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("smallest radius that fits is"), "{err}");
+        let r: f64 = err.rsplit(' ').next().unwrap().parse().unwrap();
+        assert!(SliceGrid::fit(&b, r, 4.0, GridLimits::default()).is_ok());
+        assert!(SliceGrid::fit(&b, r * 0.98, 4.0, GridLimits::default()).is_err());
+    }
+}

@@ -1,0 +1,445 @@
+//! The scene on the CPU: closed solids as triangle meshes in f64, loaded from OBJ or built in.
+
+use crate::error::{Error, Result};
+use glam::DVec3;
+use std::path::Path;
+
+/// An axis-aligned box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aabb {
+    pub min: DVec3,
+    pub max: DVec3,
+}
+
+impl Aabb {
+    pub const EMPTY: Aabb = Aabb {
+        min: DVec3::INFINITY,
+        max: DVec3::NEG_INFINITY,
+    };
+
+    pub fn from_points<'a>(points: impl IntoIterator<Item = &'a DVec3>) -> Self {
+        points.into_iter().fold(Self::EMPTY, |b, p| Aabb {
+            min: b.min.min(*p),
+            max: b.max.max(*p),
+        })
+    }
+
+    pub fn union(&self, o: &Aabb) -> Aabb {
+        Aabb {
+            min: self.min.min(o.min),
+            max: self.max.max(o.max),
+        }
+    }
+
+    pub fn is_valid(&self) -> bool {
+        self.min.is_finite() && self.max.is_finite() && self.min.cmple(self.max).all()
+    }
+
+    /// True when the boxes share a region of positive volume.
+    pub fn overlaps(&self, o: &Aabb) -> bool {
+        self.min.cmplt(o.max).all() && o.min.cmplt(self.max).all()
+    }
+
+    pub fn centre(&self) -> DVec3 {
+        (self.min + self.max) * 0.5
+    }
+
+    pub fn diagonal(&self) -> f64 {
+        (self.max - self.min).length()
+    }
+}
+
+/// One closed solid (or, for later issues, a surface), as an indexed triangle mesh.
+#[derive(Debug, Clone)]
+pub struct Object {
+    pub name: String,
+    pub positions: Vec<DVec3>,
+    /// One normal per position, when the file has them.
+    pub normals: Option<Vec<DVec3>>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl Object {
+    pub fn bounds(&self) -> Aabb {
+        Aabb::from_points(&self.positions)
+    }
+
+    pub fn triangle(&self, t: usize) -> [DVec3; 3] {
+        self.triangles[t].map(|i| self.positions[i as usize])
+    }
+
+    fn translated(mut self, d: DVec3) -> Self {
+        self.positions.iter_mut().for_each(|p| *p += d);
+        self
+    }
+}
+
+/// Camera and radius a scene suggests when the command line gives none.
+#[derive(Debug, Clone, Copy)]
+pub struct SceneDefaults {
+    pub eye: DVec3,
+    pub target: DVec3,
+    pub up: DVec3,
+    pub fovy_degrees: f64,
+    pub radius: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub objects: Vec<Object>,
+    pub defaults: SceneDefaults,
+}
+
+/// Names accepted by `builtin:NAME`.
+pub const BUILTIN_SCENES: &[&str] = &["default", "plane", "wall"];
+
+impl Scene {
+    /// Builds a scene from objects, checks it, and derives defaults from its box.
+    pub fn new(objects: Vec<Object>) -> Result<Self> {
+        let objects: Vec<Object> = objects
+            .into_iter()
+            .filter(|o| !o.triangles.is_empty())
+            .collect();
+        if objects.is_empty() {
+            return Err(Error::Scene("the scene has no triangles".into()));
+        }
+        for o in &objects {
+            if let Some(p) = o.positions.iter().find(|p| !p.is_finite()) {
+                return Err(Error::Scene(format!(
+                    "object '{}' has a non-finite vertex position {p}",
+                    o.name
+                )));
+            }
+            let n = o.positions.len() as u32;
+            if let Some(t) = o.triangles.iter().find(|t| t.iter().any(|&i| i >= n)) {
+                return Err(Error::Scene(format!(
+                    "object '{}' has a face index out of range: {t:?} with {n} vertices",
+                    o.name
+                )));
+            }
+        }
+        let b = objects
+            .iter()
+            .map(Object::bounds)
+            .fold(Aabb::EMPTY, |a, b| a.union(&b));
+        let d = b.diagonal().max(f64::MIN_POSITIVE);
+        let defaults = SceneDefaults {
+            eye: b.centre() + DVec3::new(0.55, 0.45, 0.7) * d,
+            target: b.centre(),
+            up: DVec3::Y,
+            fovy_degrees: 45.0,
+            radius: d / 20.0,
+        };
+        Ok(Self { objects, defaults })
+    }
+
+    pub fn bounds(&self) -> Aabb {
+        self.objects
+            .iter()
+            .map(Object::bounds)
+            .fold(Aabb::EMPTY, |a, b| a.union(&b))
+    }
+
+    /// `builtin:NAME` or a path to an OBJ file.
+    pub fn from_arg(arg: &str) -> Result<Self> {
+        match arg.strip_prefix("builtin:") {
+            Some(name) => Self::builtin(name),
+            None => Self::load_obj(Path::new(arg)),
+        }
+    }
+
+    /// Loads an OBJ file: each `o` (or `g`) is one object. Faces are triangulated; normals
+    /// (`vn`) are kept when present.
+    pub fn load_obj(path: &Path) -> Result<Self> {
+        let io = |message: String| Error::Io {
+            path: path.display().to_string(),
+            message,
+        };
+        if !path.is_file() {
+            return Err(io("no such file".into()));
+        }
+        let options = tobj::LoadOptions {
+            single_index: true,
+            triangulate: true,
+            ignore_points: true,
+            ignore_lines: true,
+        };
+        let (models, _) = tobj::load_obj(path, &options)
+            .map_err(|e| io(format!("not a readable OBJ file ({e})")))?;
+        if models.is_empty() {
+            return Err(io("no faces found: not an OBJ file, or an empty one".into()));
+        }
+        let objects = models
+            .into_iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let mesh = m.mesh;
+                let v3 = |a: &[f64]| {
+                    a.chunks_exact(3)
+                        .map(|c| DVec3::new(c[0], c[1], c[2]))
+                        .collect::<Vec<_>>()
+                };
+                let positions = v3(&mesh.positions);
+                let normals = (!mesh.normals.is_empty()
+                    && mesh.normals.len() == mesh.positions.len())
+                .then(|| v3(&mesh.normals));
+                let triangles = mesh
+                    .indices
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .collect();
+                let name = if m.name.is_empty() || m.name == "unnamed_object" {
+                    format!("object {i}")
+                } else {
+                    m.name
+                };
+                Object {
+                    name,
+                    positions,
+                    normals,
+                    triangles,
+                }
+            })
+            .collect();
+        Self::new(objects)
+    }
+
+    pub fn builtin(name: &str) -> Result<Self> {
+        let unknown = || {
+            Error::Scene(format!(
+                "unknown built-in scene '{name}' (known: {})",
+                BUILTIN_SCENES.join(", ")
+            ))
+        };
+        let floor = || {
+            cuboid(
+                "floor",
+                DVec3::new(-4.0, -0.5, -4.0),
+                DVec3::new(4.0, 0.0, 4.0),
+            )
+        };
+        let (objects, defaults) = match name {
+            "default" => (
+                vec![
+                    floor(),
+                    // Sunk 0.1 into the floor: an interpenetration the union must fill.
+                    uv_sphere("sphere", DVec3::new(-1.6, 0.9, 0.2), 1.0, 32, 16),
+                    // Resting face to face on the floor.
+                    cuboid(
+                        "box",
+                        DVec3::new(0.4, 0.0, -1.6),
+                        DVec3::new(1.9, 1.5, -0.1),
+                    ),
+                    torus("torus", DVec3::new(0.6, 0.3, 1.8), 0.9, 0.3, 48, 16),
+                    // A pillar sunk through the floor, and a block pushed into the box.
+                    cylinder("pillar", DVec3::new(2.6, -0.4, 1.4), 0.35, 2.8, 32),
+                    cuboid(
+                        "wedge block",
+                        DVec3::new(1.5, 0.0, -0.6),
+                        DVec3::new(2.6, 0.8, 0.6),
+                    ),
+                ],
+                SceneDefaults {
+                    eye: DVec3::new(5.0, 4.5, 6.5),
+                    target: DVec3::new(0.3, 0.4, 0.2),
+                    up: DVec3::Y,
+                    fovy_degrees: 45.0,
+                    radius: 0.5,
+                },
+            ),
+            "plane" => (
+                vec![floor()],
+                SceneDefaults {
+                    eye: DVec3::new(0.0, 6.0, 0.01),
+                    target: DVec3::ZERO,
+                    up: DVec3::Y,
+                    fovy_degrees: 50.0,
+                    radius: 0.5,
+                },
+            ),
+            "wall" => (
+                vec![
+                    floor(),
+                    cuboid(
+                        "wall",
+                        DVec3::new(0.0, 0.0, -4.0),
+                        DVec3::new(1.0, 2.0, 4.0),
+                    ),
+                ],
+                SceneDefaults {
+                    eye: DVec3::new(-1.0, 5.0, 0.0),
+                    target: DVec3::new(-1.0, 0.0, 0.0),
+                    up: DVec3::NEG_Z,
+                    fovy_degrees: 40.0,
+                    radius: 0.5,
+                },
+            ),
+            _ => return Err(unknown()),
+        };
+        let mut scene = Self::new(objects)?;
+        scene.defaults = defaults;
+        Ok(scene)
+    }
+
+    /// Assigns each object an overlap layer: objects in one layer have pairwise disjoint boxes,
+    /// so XOR-ing them together gives their union. Greedy colouring of the box-overlap graph in
+    /// object order; a scene with no overlaps is one layer.
+    pub fn overlap_layers(&self) -> Vec<u32> {
+        let boxes: Vec<Aabb> = self.objects.iter().map(Object::bounds).collect();
+        let mut layer = vec![0u32; boxes.len()];
+        for i in 0..boxes.len() {
+            let taken: Vec<u32> = (0..i)
+                .filter(|&j| boxes[i].overlaps(&boxes[j]))
+                .map(|j| layer[j])
+                .collect();
+            layer[i] = (0..).find(|l| !taken.contains(l)).unwrap_or(0);
+        }
+        layer
+    }
+
+    /// The same scene moved by `offset` and scaled by `scale` about the origin (radius too).
+    pub fn transformed(&self, offset: DVec3, scale: f64) -> Self {
+        let objects = self
+            .objects
+            .iter()
+            .map(|o| {
+                let mut o = o.clone();
+                o.positions
+                    .iter_mut()
+                    .for_each(|p| *p = *p * scale + offset);
+                o
+            })
+            .collect();
+        let d = self.defaults;
+        Self {
+            objects,
+            defaults: SceneDefaults {
+                eye: d.eye * scale + offset,
+                target: d.target * scale + offset,
+                radius: d.radius * scale,
+                ..d
+            },
+        }
+    }
+}
+
+/// A closed box, outward-facing counter-clockwise triangles.
+pub fn cuboid(name: &str, min: DVec3, max: DVec3) -> Object {
+    let c = |i: u32| {
+        DVec3::new(
+            if i & 1 != 0 { max.x } else { min.x },
+            if i & 2 != 0 { max.y } else { min.y },
+            if i & 4 != 0 { max.z } else { min.z },
+        )
+    };
+    let positions = (0..8).map(c).collect();
+    #[rustfmt::skip]
+    let quads = [[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [0, 2, 3, 1], [4, 5, 7, 6]];
+    let triangles = quads
+        .iter()
+        .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+        .collect();
+    Object {
+        name: name.into(),
+        positions,
+        normals: None,
+        triangles,
+    }
+}
+
+/// A closed UV sphere.
+pub fn uv_sphere(name: &str, centre: DVec3, r: f64, segments: u32, rings: u32) -> Object {
+    let mut positions = vec![DVec3::new(0.0, -r, 0.0), DVec3::new(0.0, r, 0.0)];
+    for ring in 1..rings {
+        let phi = std::f64::consts::PI * ring as f64 / rings as f64;
+        for s in 0..segments {
+            let th = std::f64::consts::TAU * s as f64 / segments as f64;
+            positions.push(DVec3::new(phi.sin() * th.cos(), -phi.cos(), phi.sin() * th.sin()) * r);
+        }
+    }
+    let idx = |ring: u32, s: u32| 2 + (ring - 1) * segments + s % segments;
+    let mut triangles = Vec::new();
+    for s in 0..segments {
+        triangles.push([0, idx(1, s), idx(1, s + 1)]);
+        triangles.push([1, idx(rings - 1, s + 1), idx(rings - 1, s)]);
+        for ring in 1..rings - 1 {
+            let (a, b, c, d) = (
+                idx(ring, s),
+                idx(ring, s + 1),
+                idx(ring + 1, s + 1),
+                idx(ring + 1, s),
+            );
+            triangles.push([a, d, c]);
+            triangles.push([a, c, b]);
+        }
+    }
+    Object {
+        name: name.into(),
+        positions,
+        normals: None,
+        triangles,
+    }
+    .translated(centre)
+}
+
+/// A closed torus around the y axis.
+pub fn torus(
+    name: &str,
+    centre: DVec3,
+    major: f64,
+    minor: f64,
+    segments: u32,
+    sides: u32,
+) -> Object {
+    let mut positions = Vec::new();
+    for s in 0..segments {
+        let th = std::f64::consts::TAU * s as f64 / segments as f64;
+        for k in 0..sides {
+            let ph = std::f64::consts::TAU * k as f64 / sides as f64;
+            let rr = major + minor * ph.cos();
+            positions.push(DVec3::new(rr * th.cos(), minor * ph.sin(), rr * th.sin()));
+        }
+    }
+    let idx = |s: u32, k: u32| (s % segments) * sides + k % sides;
+    let mut triangles = Vec::new();
+    for s in 0..segments {
+        for k in 0..sides {
+            let (a, b, c, d) = (idx(s, k), idx(s + 1, k), idx(s + 1, k + 1), idx(s, k + 1));
+            triangles.push([a, c, b]);
+            triangles.push([a, d, c]);
+        }
+    }
+    Object {
+        name: name.into(),
+        positions,
+        normals: None,
+        triangles,
+    }
+    .translated(centre)
+}
+
+/// A closed cylinder standing on `base` along +y.
+pub fn cylinder(name: &str, base: DVec3, r: f64, height: f64, segments: u32) -> Object {
+    let mut positions = vec![DVec3::ZERO, DVec3::new(0.0, height, 0.0)];
+    for s in 0..segments {
+        let th = std::f64::consts::TAU * s as f64 / segments as f64;
+        positions.push(DVec3::new(r * th.cos(), 0.0, r * th.sin()));
+        positions.push(DVec3::new(r * th.cos(), height, r * th.sin()));
+    }
+    let lo = |s: u32| 2 + 2 * (s % segments);
+    let hi = |s: u32| 3 + 2 * (s % segments);
+    let mut triangles = Vec::new();
+    for s in 0..segments {
+        triangles.push([0, lo(s), lo(s + 1)]);
+        triangles.push([1, hi(s + 1), hi(s)]);
+        triangles.push([lo(s), hi(s), hi(s + 1)]);
+        triangles.push([lo(s), hi(s + 1), lo(s + 1)]);
+    }
+    Object {
+        name: name.into(),
+        positions,
+        normals: None,
+        triangles,
+    }
+    .translated(base)
+}

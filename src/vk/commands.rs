@@ -1,0 +1,79 @@
+//! A command pool, one command buffer and a fence, for hosts that submit one frame and wait
+//! (the CLI and the tests). Engines record into their own command buffers instead.
+
+use super::Context;
+use crate::error::{Result, VkContext};
+use ash::vk;
+use std::sync::Arc;
+
+pub struct OneShot {
+    ctx: Arc<Context>,
+    pool: vk::CommandPool,
+    pub cmd: vk::CommandBuffer,
+    fence: vk::Fence,
+}
+
+impl OneShot {
+    pub fn new(ctx: &Arc<Context>, name: &str) -> Result<Self> {
+        let d = &ctx.device;
+        // No RESET_COMMAND_BUFFER flag: the whole pool is reset before each use.
+        let info = vk::CommandPoolCreateInfo::default().queue_family_index(ctx.queue_family);
+        let pool = unsafe { d.create_command_pool(&info, None) }.vk("vkCreateCommandPool")?;
+        let mut this = Self {
+            ctx: ctx.clone(),
+            pool,
+            cmd: vk::CommandBuffer::null(),
+            fence: vk::Fence::null(),
+        };
+        ctx.name(pool, &format!("{name} pool"));
+        let alloc = vk::CommandBufferAllocateInfo::default()
+            .command_pool(pool)
+            .level(vk::CommandBufferLevel::PRIMARY)
+            .command_buffer_count(1);
+        this.cmd = unsafe { d.allocate_command_buffers(&alloc) }.vk("vkAllocateCommandBuffers")?[0];
+        ctx.name(this.cmd, name);
+        this.fence =
+            unsafe { d.create_fence(&vk::FenceCreateInfo::default(), None) }.vk("vkCreateFence")?;
+        ctx.name(this.fence, &format!("{name} fence"));
+        Ok(this)
+    }
+
+    /// Records with `record`, submits, and waits for completion.
+    pub fn run(&self, record: impl FnOnce(vk::CommandBuffer) -> Result<()>) -> Result<()> {
+        let d = &self.ctx.device;
+        unsafe {
+            d.reset_command_pool(self.pool, vk::CommandPoolResetFlags::empty())
+                .vk("vkResetCommandPool")?;
+            d.begin_command_buffer(
+                self.cmd,
+                &vk::CommandBufferBeginInfo::default()
+                    .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+            )
+            .vk("vkBeginCommandBuffer")?;
+        }
+        record(self.cmd)?;
+        unsafe {
+            d.end_command_buffer(self.cmd).vk("vkEndCommandBuffer")?;
+            let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(self.cmd)];
+            let submit = [vk::SubmitInfo2::default().command_buffer_infos(&cmds)];
+            d.queue_submit2(self.ctx.queue, &submit, self.fence)
+                .vk("vkQueueSubmit2")?;
+            d.wait_for_fences(&[self.fence], true, u64::MAX)
+                .vk("vkWaitForFences")?;
+            d.reset_fences(&[self.fence]).vk("vkResetFences")?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for OneShot {
+    fn drop(&mut self) {
+        let d = &self.ctx.device;
+        unsafe {
+            // A command buffer still executing must not be freed.
+            let _ = d.device_wait_idle();
+            d.destroy_fence(self.fence, None);
+            d.destroy_command_pool(self.pool, None);
+        }
+    }
+}

@@ -1,0 +1,331 @@
+//! Instance, physical device, device, queue and the gpu-allocator, created together and
+//! destroyed together in `Drop`.
+
+use super::validation::{messenger_create_info, ValidationLog};
+use crate::error::{Error, Result, VkContext};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
+use std::ffi::{c_char, CStr};
+use std::mem::ManuallyDrop;
+use std::sync::{Arc, Mutex};
+
+/// How to create a standalone context.
+#[derive(Debug, Clone, Default)]
+pub struct ContextDesc {
+    /// Enable VK_LAYER_KHRONOS_validation with synchronization validation and best practices,
+    /// and count its messages (see [`Context::validation`]).
+    pub validate: bool,
+}
+
+/// The Vulkan objects every pass needs. Passes and resources hold an `Arc<Context>`, so the
+/// device outlives everything created from it.
+pub struct Context {
+    pub entry: ash::Entry,
+    pub instance: ash::Instance,
+    pub physical_device: vk::PhysicalDevice,
+    pub device: ash::Device,
+    pub queue: vk::Queue,
+    pub queue_family: u32,
+    pub properties: vk::PhysicalDeviceProperties,
+    allocator: ManuallyDrop<Mutex<Allocator>>,
+    debug_instance: Option<ash::ext::debug_utils::Instance>,
+    pub(crate) debug_device: Option<ash::ext::debug_utils::Device>,
+    messenger: vk::DebugUtilsMessengerEXT,
+    validation: Option<Arc<ValidationLog>>,
+}
+
+const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
+
+impl Context {
+    pub fn new(desc: &ContextDesc) -> Result<Arc<Self>> {
+        // SAFETY: loading the system Vulkan loader; nothing else in the process unloads it.
+        let entry = unsafe { ash::Entry::load() }.map_err(|e| Error::Loader(e.to_string()))?;
+
+        let available_ext = unsafe { entry.enumerate_instance_extension_properties(None) }
+            .vk("vkEnumerateInstanceExtensionProperties")?;
+        let has_ext = |name: &CStr| {
+            available_ext
+                .iter()
+                .any(|e| e.extension_name_as_c_str() == Ok(name))
+        };
+        let available_layers = unsafe { entry.enumerate_instance_layer_properties() }
+            .vk("vkEnumerateInstanceLayerProperties")?;
+        let has_layer = available_layers
+            .iter()
+            .any(|l| l.layer_name_as_c_str() == Ok(VALIDATION_LAYER));
+        if desc.validate && !has_layer {
+            return Err(Error::Unsupported(
+                "VK_LAYER_KHRONOS_validation is not installed (Debian: vulkan-validationlayers)"
+                    .into(),
+            ));
+        }
+
+        // Debug utils names objects and labels passes even without validation, when the loader
+        // offers it; captures then read like the code.
+        let debug_utils = has_ext(ash::ext::debug_utils::NAME) || desc.validate;
+        let mut extensions: Vec<*const c_char> = Vec::new();
+        if debug_utils {
+            extensions.push(ash::ext::debug_utils::NAME.as_ptr());
+        }
+        if desc.validate {
+            extensions.push(ash::ext::validation_features::NAME.as_ptr());
+        }
+        let layers: Vec<*const c_char> = if desc.validate {
+            vec![VALIDATION_LAYER.as_ptr()]
+        } else {
+            vec![]
+        };
+
+        let app = vk::ApplicationInfo::default()
+            .application_name(c"slicemap-ao")
+            .engine_name(c"slicemap-ao")
+            .api_version(vk::API_VERSION_1_3);
+        let enables = [
+            vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION,
+            vk::ValidationFeatureEnableEXT::BEST_PRACTICES,
+        ];
+        let mut features =
+            vk::ValidationFeaturesEXT::default().enabled_validation_features(&enables);
+        let validation = desc.validate.then(|| Arc::new(ValidationLog::default()));
+        let log_ptr = validation.as_ref().map_or(std::ptr::null(), Arc::as_ptr);
+        // Chained into instance creation too, so that vkCreateInstance/vkDestroyInstance
+        // messages are counted.
+        let mut messenger_info = messenger_create_info(log_ptr);
+        let mut info = vk::InstanceCreateInfo::default()
+            .application_info(&app)
+            .enabled_extension_names(&extensions)
+            .enabled_layer_names(&layers);
+        if desc.validate {
+            info = info.push_next(&mut features).push_next(&mut messenger_info);
+        }
+        let instance = unsafe { entry.create_instance(&info, None) }.vk("vkCreateInstance")?;
+        // From here on, a failure must destroy what exists: `partial` does it.
+        let mut partial = Partial {
+            instance: Some(instance.clone()),
+            messenger: None,
+            device: None,
+        };
+
+        let debug_instance =
+            debug_utils.then(|| ash::ext::debug_utils::Instance::new(&entry, &instance));
+        let messenger = match (&debug_instance, desc.validate) {
+            (Some(d), true) => {
+                let m = unsafe {
+                    d.create_debug_utils_messenger(&messenger_create_info(log_ptr), None)
+                }
+                .vk("vkCreateDebugUtilsMessengerEXT")?;
+                partial.messenger = Some((d.clone(), m));
+                m
+            }
+            _ => vk::DebugUtilsMessengerEXT::null(),
+        };
+
+        let (physical_device, queue_family) = pick_physical_device(&instance)?;
+        let properties = unsafe { instance.get_physical_device_properties(physical_device) };
+        check_features(&instance, physical_device)?;
+
+        let priorities = [1.0f32];
+        let queue_info = [vk::DeviceQueueCreateInfo::default()
+            .queue_family_index(queue_family)
+            .queue_priorities(&priorities)];
+        let features10 = vk::PhysicalDeviceFeatures::default()
+            .logic_op(true)
+            .shader_storage_image_extended_formats(true);
+        let mut features12 = vk::PhysicalDeviceVulkan12Features::default().host_query_reset(true);
+        let mut features13 = vk::PhysicalDeviceVulkan13Features::default()
+            .dynamic_rendering(true)
+            .synchronization2(true)
+            .maintenance4(true);
+        let device_info = vk::DeviceCreateInfo::default()
+            .queue_create_infos(&queue_info)
+            .enabled_features(&features10)
+            .push_next(&mut features12)
+            .push_next(&mut features13);
+        let device = unsafe { instance.create_device(physical_device, &device_info, None) }
+            .vk("vkCreateDevice")?;
+        partial.device = Some(device.clone());
+        let queue = unsafe { device.get_device_queue(queue_family, 0) };
+
+        let allocator = Allocator::new(&AllocatorCreateDesc {
+            instance: instance.clone(),
+            device: device.clone(),
+            physical_device,
+            debug_settings: Default::default(),
+            buffer_device_address: false,
+            allocation_sizes: Default::default(),
+        })
+        .map_err(|e| Error::Memory(e.to_string()))?;
+        let debug_device =
+            debug_utils.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
+        partial.disarm();
+
+        let ctx = Arc::new(Self {
+            entry,
+            instance,
+            physical_device,
+            device,
+            queue,
+            queue_family,
+            properties,
+            allocator: ManuallyDrop::new(Mutex::new(allocator)),
+            debug_instance,
+            debug_device,
+            messenger,
+            validation,
+        });
+        Ok(ctx)
+    }
+
+    /// What the validation layer reported so far; `None` when validation is off. The log
+    /// outlives the context, so that messages from its destruction (leaks) can be read after.
+    pub fn validation(&self) -> Option<Arc<ValidationLog>> {
+        self.validation.clone()
+    }
+
+    pub fn limits(&self) -> &vk::PhysicalDeviceLimits {
+        &self.properties.limits
+    }
+
+    pub(crate) fn allocator(&self) -> std::sync::MutexGuard<'_, Allocator> {
+        // Poisoning only follows a panic elsewhere; the allocator's state is still consistent.
+        self.allocator.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The device's name, for reports.
+    pub fn device_name(&self) -> String {
+        self.properties
+            .device_name_as_c_str()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Context {
+    fn drop(&mut self) {
+        unsafe {
+            let _ = self.device.device_wait_idle();
+            // The allocator frees its memory blocks through the device, so it goes first.
+            ManuallyDrop::drop(&mut self.allocator);
+            self.device.destroy_device(None);
+            if let Some(d) = &self.debug_instance {
+                if self.messenger != vk::DebugUtilsMessengerEXT::null() {
+                    d.destroy_debug_utils_messenger(self.messenger, None);
+                }
+            }
+            self.instance.destroy_instance(None);
+        }
+    }
+}
+
+/// Destroys what a failed `Context::new` created so far.
+struct Partial {
+    instance: Option<ash::Instance>,
+    messenger: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    device: Option<ash::Device>,
+}
+
+impl Partial {
+    /// Creation succeeded: the context owns everything now.
+    fn disarm(&mut self) {
+        // Field by field: assigning `*self` would run this type's Drop on the old value.
+        self.instance = None;
+        self.messenger = None;
+        self.device = None;
+    }
+}
+
+impl Drop for Partial {
+    fn drop(&mut self) {
+        unsafe {
+            if let Some(d) = self.device.take() {
+                d.destroy_device(None);
+            }
+            if let Some((d, m)) = self.messenger.take() {
+                d.destroy_debug_utils_messenger(m, None);
+            }
+            if let Some(i) = self.instance.take() {
+                i.destroy_instance(None);
+            }
+        }
+    }
+}
+
+/// Prefers a discrete GPU, then an integrated one, then anything (lavapipe); the queue family
+/// must do graphics and compute and write timestamps.
+fn pick_physical_device(instance: &ash::Instance) -> Result<(vk::PhysicalDevice, u32)> {
+    let devices =
+        unsafe { instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
+    let rank = |t: vk::PhysicalDeviceType| match t {
+        vk::PhysicalDeviceType::DISCRETE_GPU => 0,
+        vk::PhysicalDeviceType::INTEGRATED_GPU => 1,
+        vk::PhysicalDeviceType::VIRTUAL_GPU => 2,
+        _ => 3,
+    };
+    let mut best: Option<(u32, vk::PhysicalDevice, u32)> = None;
+    for pd in devices {
+        let props = unsafe { instance.get_physical_device_properties(pd) };
+        if props.api_version < vk::API_VERSION_1_3 {
+            continue;
+        }
+        let families = unsafe { instance.get_physical_device_queue_family_properties(pd) };
+        let family = families.iter().position(|f| {
+            f.queue_flags
+                .contains(vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE)
+                && f.timestamp_valid_bits > 0
+        });
+        if let Some(family) = family {
+            let r = rank(props.device_type);
+            if best.is_none_or(|(br, _, _)| r < br) {
+                best = Some((r, pd, family as u32));
+            }
+        }
+    }
+    best.map(|(_, pd, f)| (pd, f)).ok_or_else(|| {
+        Error::Unsupported(
+            "no Vulkan 1.3 device with a graphics+compute queue that writes timestamps (Debian: mesa-vulkan-drivers)"
+                .into(),
+        )
+    })
+}
+
+fn check_features(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Result<()> {
+    let mut f12 = vk::PhysicalDeviceVulkan12Features::default();
+    let mut f13 = vk::PhysicalDeviceVulkan13Features::default();
+    let mut f2 = vk::PhysicalDeviceFeatures2::default()
+        .push_next(&mut f12)
+        .push_next(&mut f13);
+    unsafe { instance.get_physical_device_features2(pd, &mut f2) };
+    let f10 = f2.features;
+    let props = unsafe { instance.get_physical_device_properties(pd) };
+    let mut missing = Vec::new();
+    let mut need = |ok: bool, name: &str| {
+        if !ok {
+            missing.push(name.to_owned());
+        }
+    };
+    need(f10.logic_op == vk::TRUE, "logicOp");
+    need(
+        f10.shader_storage_image_extended_formats == vk::TRUE,
+        "shaderStorageImageExtendedFormats",
+    );
+    need(f12.host_query_reset == vk::TRUE, "hostQueryReset");
+    need(f13.dynamic_rendering == vk::TRUE, "dynamicRendering");
+    need(f13.synchronization2 == vk::TRUE, "synchronization2");
+    need(f13.maintenance4 == vk::TRUE, "maintenance4");
+    need(
+        props.limits.max_color_attachments >= 8,
+        "8 colour attachments",
+    );
+    need(
+        props.limits.max_fragment_output_attachments >= 8,
+        "8 fragment outputs",
+    );
+    if missing.is_empty() {
+        Ok(())
+    } else {
+        Err(Error::Unsupported(format!(
+            "missing {}",
+            missing.join(", ")
+        )))
+    }
+}

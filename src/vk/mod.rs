@@ -1,0 +1,14 @@
+//! Vulkan plumbing shared by every pass: context, memory, barriers, timestamps, debug names,
+//! validation. Nothing here knows about slicemaps.
+
+pub mod barrier;
+pub mod commands;
+mod context;
+mod debug;
+pub mod pipeline;
+pub mod resources;
+pub mod timestamps;
+pub mod validation;
+
+pub use context::{Context, ContextDesc};
+pub use debug::Label;

@@ -1,0 +1,242 @@
+//! Images and buffers that own their memory and views and free them on drop.
+
+use super::Context;
+use crate::error::{Error, Result, VkContext};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::MemoryLocation;
+use std::sync::Arc;
+
+fn allocate(
+    ctx: &Context,
+    name: &str,
+    requirements: vk::MemoryRequirements,
+    location: MemoryLocation,
+    linear: bool,
+) -> Result<Allocation> {
+    ctx.allocator()
+        .allocate(&AllocationCreateDesc {
+            name,
+            requirements,
+            location,
+            linear,
+            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+        })
+        .map_err(|e| Error::Memory(format!("{name}: {e}")))
+}
+
+/// A 2D image (or 2D array) with one view of the whole image and, for arrays used as
+/// attachments, one view per layer.
+pub struct Image {
+    ctx: Arc<Context>,
+    pub image: vk::Image,
+    pub format: vk::Format,
+    pub extent: vk::Extent2D,
+    pub layers: u32,
+    pub aspect: vk::ImageAspectFlags,
+    /// The whole image: `TYPE_2D_ARRAY` when created with `array`, else `TYPE_2D`.
+    pub view: vk::ImageView,
+    /// One `TYPE_2D` view per layer, when `layer_views` was asked for.
+    pub layer_views: Vec<vk::ImageView>,
+    allocation: Option<Allocation>,
+}
+
+pub struct ImageDesc<'a> {
+    pub name: &'a str,
+    pub format: vk::Format,
+    pub extent: vk::Extent2D,
+    pub layers: u32,
+    pub usage: vk::ImageUsageFlags,
+    /// View the image as a 2D array even with one layer (shaders declare `*2DArray`).
+    pub array: bool,
+    pub layer_views: bool,
+}
+
+impl Image {
+    pub fn new(ctx: &Arc<Context>, desc: &ImageDesc) -> Result<Self> {
+        let aspect = match desc.format {
+            vk::Format::D32_SFLOAT | vk::Format::D16_UNORM => vk::ImageAspectFlags::DEPTH,
+            _ => vk::ImageAspectFlags::COLOR,
+        };
+        let info = vk::ImageCreateInfo::default()
+            .image_type(vk::ImageType::TYPE_2D)
+            .format(desc.format)
+            .extent(vk::Extent3D {
+                width: desc.extent.width,
+                height: desc.extent.height,
+                depth: 1,
+            })
+            .mip_levels(1)
+            .array_layers(desc.layers)
+            .samples(vk::SampleCountFlags::TYPE_1)
+            .tiling(vk::ImageTiling::OPTIMAL)
+            .usage(desc.usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE)
+            .initial_layout(vk::ImageLayout::UNDEFINED);
+        let d = &ctx.device;
+        let image = unsafe { d.create_image(&info, None) }.vk("vkCreateImage")?;
+        // From here the struct owns what exists, so an early return frees it in Drop.
+        let mut this = Self {
+            ctx: ctx.clone(),
+            image,
+            format: desc.format,
+            extent: desc.extent,
+            layers: desc.layers,
+            aspect,
+            view: vk::ImageView::null(),
+            layer_views: Vec::new(),
+            allocation: None,
+        };
+        ctx.name(image, desc.name);
+        let req = unsafe { d.get_image_memory_requirements(image) };
+        let allocation = allocate(ctx, desc.name, req, MemoryLocation::GpuOnly, false)?;
+        unsafe { d.bind_image_memory(image, allocation.memory(), allocation.offset()) }
+            .vk("vkBindImageMemory")?;
+        this.allocation = Some(allocation);
+
+        let view_type = if desc.array {
+            vk::ImageViewType::TYPE_2D_ARRAY
+        } else {
+            vk::ImageViewType::TYPE_2D
+        };
+        this.view = this.create_view(view_type, 0, desc.layers)?;
+        ctx.name(this.view, &format!("{} view", desc.name));
+        if desc.layer_views {
+            for layer in 0..desc.layers {
+                let v = this.create_view(vk::ImageViewType::TYPE_2D, layer, 1)?;
+                ctx.name(v, &format!("{} layer {layer}", desc.name));
+                this.layer_views.push(v);
+            }
+        }
+        Ok(this)
+    }
+
+    fn create_view(
+        &self,
+        view_type: vk::ImageViewType,
+        base_layer: u32,
+        layers: u32,
+    ) -> Result<vk::ImageView> {
+        let info = vk::ImageViewCreateInfo::default()
+            .image(self.image)
+            .view_type(view_type)
+            .format(self.format)
+            .subresource_range(self.range_of(base_layer, layers));
+        unsafe { self.ctx.device.create_image_view(&info, None) }.vk("vkCreateImageView")
+    }
+
+    /// Every layer of the only mip level.
+    pub fn range(&self) -> vk::ImageSubresourceRange {
+        self.range_of(0, self.layers)
+    }
+
+    fn range_of(&self, base_layer: u32, layers: u32) -> vk::ImageSubresourceRange {
+        vk::ImageSubresourceRange::default()
+            .aspect_mask(self.aspect)
+            .base_mip_level(0)
+            .level_count(1)
+            .base_array_layer(base_layer)
+            .layer_count(layers)
+    }
+}
+
+impl Drop for Image {
+    fn drop(&mut self) {
+        let d = &self.ctx.device;
+        unsafe {
+            for v in self.layer_views.drain(..) {
+                d.destroy_image_view(v, None);
+            }
+            if self.view != vk::ImageView::null() {
+                d.destroy_image_view(self.view, None);
+            }
+            d.destroy_image(self.image, None);
+        }
+        if let Some(a) = self.allocation.take() {
+            // A free can only fail for an allocation this allocator does not own.
+            let _ = self.ctx.allocator().free(a);
+        }
+    }
+}
+
+/// A buffer with its memory; host-visible ones are persistently mapped.
+pub struct Buffer {
+    ctx: Arc<Context>,
+    pub buffer: vk::Buffer,
+    pub size: vk::DeviceSize,
+    allocation: Option<Allocation>,
+}
+
+impl Buffer {
+    pub fn new(
+        ctx: &Arc<Context>,
+        name: &str,
+        size: vk::DeviceSize,
+        usage: vk::BufferUsageFlags,
+        location: MemoryLocation,
+    ) -> Result<Self> {
+        let info = vk::BufferCreateInfo::default()
+            .size(size.max(1))
+            .usage(usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE);
+        let d = &ctx.device;
+        let buffer = unsafe { d.create_buffer(&info, None) }.vk("vkCreateBuffer")?;
+        let mut this = Self {
+            ctx: ctx.clone(),
+            buffer,
+            size,
+            allocation: None,
+        };
+        ctx.name(buffer, name);
+        let req = unsafe { d.get_buffer_memory_requirements(buffer) };
+        let allocation = allocate(ctx, name, req, location, true)?;
+        unsafe { d.bind_buffer_memory(buffer, allocation.memory(), allocation.offset()) }
+            .vk("vkBindBufferMemory")?;
+        this.allocation = Some(allocation);
+        Ok(this)
+    }
+
+    /// A host-visible buffer filled with `data`.
+    pub fn with_data(
+        ctx: &Arc<Context>,
+        name: &str,
+        data: &[u8],
+        usage: vk::BufferUsageFlags,
+    ) -> Result<Self> {
+        let mut b = Self::new(
+            ctx,
+            name,
+            data.len() as u64,
+            usage,
+            MemoryLocation::CpuToGpu,
+        )?;
+        b.mapped_mut()?[..data.len()].copy_from_slice(data);
+        Ok(b)
+    }
+
+    pub fn mapped(&self) -> Result<&[u8]> {
+        self.allocation
+            .as_ref()
+            .and_then(|a| a.mapped_slice())
+            .map(|s| &s[..self.size as usize])
+            .ok_or_else(|| Error::Memory("buffer is not host-visible".into()))
+    }
+
+    pub fn mapped_mut(&mut self) -> Result<&mut [u8]> {
+        let size = self.size as usize;
+        self.allocation
+            .as_mut()
+            .and_then(|a| a.mapped_slice_mut())
+            .map(|s| &mut s[..size])
+            .ok_or_else(|| Error::Memory("buffer is not host-visible".into()))
+    }
+}
+
+impl Drop for Buffer {
+    fn drop(&mut self) {
+        unsafe { self.ctx.device.destroy_buffer(self.buffer, None) };
+        if let Some(a) = self.allocation.take() {
+            let _ = self.ctx.allocator().free(a);
+        }
+    }
+}
