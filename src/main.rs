@@ -139,7 +139,7 @@ fn main() {
 
 /// Returns the exit code: 0, or 3 when validation reported anything.
 fn render(args: &RenderArgs) -> Result<i32> {
-    let scene = Scene::from_arg(&args.scene).with_context(|| format!("--scene {}", args.scene))?;
+    let scene = Scene::from_arg(&args.scene)?;
     let d = scene.defaults;
     let camera = Camera {
         eye: args.eye.unwrap_or(d.eye),

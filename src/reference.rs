@@ -23,11 +23,22 @@ impl CpuSlicemap {
 }
 
 /// How close (in pixels) a column centre may come to a triangle edge before the rasterizer's
-/// fixed-point snapping (8 subpixel bits on llvmpipe) could decide coverage either way.
-const EDGE_EPSILON_PX: f64 = 0.01;
+/// fixed-point snapping (8 subpixel bits on llvmpipe: vertices move by up to 1/512 pixel)
+/// could decide coverage either way.
+const EDGE_EPSILON_PX: f64 = 0.004;
 /// How close (in voxels) a surface may come to a slice centre before f32 interpolation could
-/// round either way; steep triangles add their slope times the edge epsilon.
+/// round either way.
 const DEPTH_EPSILON_VOXELS: f64 = 2e-3;
+
+/// A triangle crossing a column: its depth, whether it counts (the CPU's own coverage
+/// decision, with a watertight fill rule), and the depth range around it within which the GPU
+/// may decide a slice either way.
+#[derive(Clone, Copy)]
+struct Crossing {
+    depth: f64,
+    counts: bool,
+    slack: f64,
+}
 
 /// The solid voxelization of `scene` on `grid`: voxel k of column (i, j) is filled when its
 /// centre lies inside any object, by the parity of that object's crossings at or before it.
@@ -43,8 +54,7 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
         filled: vec![false; n],
         ambiguous: vec![false; n],
     };
-    // Crossings per column for one object: (depth, ambiguous).
-    let mut columns: Vec<Vec<(f64, bool, f64)>> = vec![Vec::new(); (w * h) as usize];
+    let mut columns: Vec<Vec<Crossing>> = vec![Vec::new(); (w * h) as usize];
     for object in &scene.objects {
         columns.iter_mut().for_each(Vec::clear);
         let local_origin = object.bounds().centre();
@@ -64,22 +74,18 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
                 if col.is_empty() {
                     continue;
                 }
-                col.sort_by(|x, y| x.0.total_cmp(&y.0));
+                col.sort_by(|x, y| x.depth.total_cmp(&y.depth));
                 let mut next = 0;
                 let mut inside = false;
                 for k in 0..slices {
                     let centre = k as f64 + 0.5;
-                    while next < col.len() && col[next].0 <= centre {
-                        inside = !inside;
+                    while next < col.len() && col[next].depth <= centre {
+                        inside ^= col[next].counts;
                         next += 1;
                     }
                     let idx = out.index(i, j, k);
                     out.filled[idx] |= inside;
-                    // Near a crossing, or after an edge-ambiguous one (its parity flip may
-                    // or may not have happened on the GPU).
-                    if col.iter().any(|&(d, edge_ambiguous, slack)| {
-                        (d - centre).abs() < slack || (edge_ambiguous && d <= centre + slack)
-                    }) {
+                    if col.iter().any(|x| (x.depth - centre).abs() < x.slack) {
                         out.ambiguous[idx] = true;
                     }
                 }
@@ -89,56 +95,72 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
     out
 }
 
-fn add_crossings(
-    columns: &mut [Vec<(f64, bool, f64)>],
-    w: u32,
-    h: u32,
-    a: DVec3,
-    b: DVec3,
-    c: DVec3,
-) {
-    let (a2, b2, c2) = (a.truncate(), b.truncate(), c.truncate());
-    let area = cross2(b2 - a2, c2 - a2);
+fn add_crossings(columns: &mut [Vec<Crossing>], w: u32, h: u32, a: DVec3, b: DVec3, c: DVec3) {
+    let v = [a.truncate(), b.truncate(), c.truncate()];
+    let area = cross2(v[1] - v[0], v[2] - v[0]);
     if area.abs() < 1e-12 {
         return; // Edge-on: the rasterizer produces no fragments.
     }
-    let lo = a2.min(b2).min(c2);
-    let hi = a2.max(b2).max(c2);
+    let lo = v[0].min(v[1]).min(v[2]);
+    let hi = v[0].max(v[1]).max(v[2]);
     let i0 = ((lo.x - 0.5 - EDGE_EPSILON_PX).ceil().max(0.0)) as i64;
     let i1 = ((hi.x - 0.5 + EDGE_EPSILON_PX).floor().min(w as f64 - 1.0)) as i64;
     let j0 = ((lo.y - 0.5 - EDGE_EPSILON_PX).ceil().max(0.0)) as i64;
     let j1 = ((hi.y - 0.5 + EDGE_EPSILON_PX).floor().min(h as f64 - 1.0)) as i64;
-    // Depth slope per pixel, for the interpolation slack.
+    // Depth slope per pixel: how far the crossing's depth can move when coverage near an edge
+    // goes to the neighbouring triangle.
     let grad = DVec2::new(
-        ((b.z - a.z) * (c2.y - a2.y) - (c.z - a.z) * (b2.y - a2.y)) / area,
-        ((c.z - a.z) * (b2.x - a2.x) - (b.z - a.z) * (c2.x - a2.x)) / area,
+        ((b.z - a.z) * (v[2].y - v[0].y) - (c.z - a.z) * (v[1].y - v[0].y)) / area,
+        ((c.z - a.z) * (v[1].x - v[0].x) - (b.z - a.z) * (v[2].x - v[0].x)) / area,
     );
-    let slack = DEPTH_EPSILON_VOXELS + grad.length() * EDGE_EPSILON_PX;
     for j in j0..=j1 {
         for i in i0..=i1 {
             let p = DVec2::new(i as f64 + 0.5, j as f64 + 0.5);
-            let e = [edge(a2, b2, p), edge(b2, c2, p), edge(c2, a2, p)];
-            let near_edge = e.iter().any(|d| d.abs() < EDGE_EPSILON_PX);
-            let inside = e.iter().all(|&d| d * area.signum() >= 0.0);
-            if !inside && !near_edge {
+            let mut covered = true;
+            let mut near_edge = false;
+            for k in 0..3 {
+                let (e, len, owns_ties) = oriented_edge(v[k], v[(k + 1) % 3], p, area > 0.0);
+                covered &= e > 0.0 || (e == 0.0 && owns_ties);
+                near_edge |= e.abs() < EDGE_EPSILON_PX * len;
+            }
+            if !covered && !near_edge {
                 continue;
             }
-            let wa = cross2(b2 - p, c2 - p) / area;
-            let wb = cross2(c2 - p, a2 - p) / area;
+            let wa = cross2(v[1] - p, v[2] - p) / area;
+            let wb = cross2(v[2] - p, v[0] - p) / area;
             let depth = wa * a.z + wb * b.z + (1.0 - wa - wb) * c.z;
-            if inside || near_edge {
-                // A near-edge column counts as covered but ambiguous: parity after it is unsure.
-                columns[(j as u32 * w + i as u32) as usize].push((depth, near_edge, slack));
-            }
+            let slack = DEPTH_EPSILON_VOXELS
+                + if near_edge {
+                    2.0 * EDGE_EPSILON_PX * grad.length()
+                } else {
+                    0.0
+                };
+            columns[(j as u32 * w + i as u32) as usize].push(Crossing {
+                depth,
+                counts: covered,
+                slack,
+            });
         }
     }
 }
 
-fn cross2(a: DVec2, b: DVec2) -> f64 {
-    a.x * b.y - a.y * b.x
+/// The edge function of edge (a, b) at p, positive inside a triangle of the given orientation,
+/// with the edge's length and whether this triangle owns points exactly on the edge.
+///
+/// Watertight: the value is computed from the edge's endpoints in a canonical order, so the two
+/// triangles sharing an edge get exactly opposite values, and exactly one of them owns ties.
+fn oriented_edge(a: DVec2, b: DVec2, p: DVec2, ccw: bool) -> (f64, f64, bool) {
+    let swapped = (b.x, b.y) < (a.x, a.y);
+    let (s, t) = if swapped { (b, a) } else { (a, b) };
+    let e = cross2(t - s, p - s);
+    // The canonical value is positive inside a counter-clockwise triangle whose edge runs in
+    // canonical order; the other cases flip it.
+    let negate = swapped == ccw;
+    let e = if negate { -e } else { e };
+    // Of two triangles on opposite sides of an edge, exactly one negates: it owns the ties.
+    (e, (t - s).length(), negate)
 }
 
-/// Signed distance of `p` from the line through `a` and `b`.
-fn edge(a: DVec2, b: DVec2, p: DVec2) -> f64 {
-    cross2(b - a, p - a) / (b - a).length()
+fn cross2(a: DVec2, b: DVec2) -> f64 {
+    a.x * b.y - a.y * b.x
 }

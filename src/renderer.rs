@@ -389,10 +389,8 @@ impl SlicemapAo {
             return Ok(None);
         };
         let mut t = PassTimings::default();
-        for i in 0..4 {
-            t.millis[i] = ms[i];
-            t.ticks[i] = ticks[i];
-        }
+        t.millis.copy_from_slice(&ms);
+        t.ticks.copy_from_slice(&ticks);
         Ok(Some(t))
     }
 
@@ -412,7 +410,7 @@ impl SlicemapAo {
             .chunks_exact(2)
             .map(|c| u16::from_ne_bytes([c[0], c[1]]) as f32 / 65535.0)
             .collect();
-        let timings = self.timings()?.ok_or_else(|| Error::Vulkan {
+        let timings = self.timings()?.ok_or(Error::Vulkan {
             call: "vkGetQueryPoolResults",
             result: vk::Result::NOT_READY,
         })?;

@@ -201,7 +201,10 @@ impl Scene {
                 }
             })
             .collect();
-        Self::new(objects)
+        Self::new(objects).map_err(|e| match e {
+            Error::Scene(m) => io(m),
+            e => e,
+        })
     }
 
     pub fn builtin(name: &str) -> Result<Self> {

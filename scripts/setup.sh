@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Installs what slicemap-ao builds and tests against on Debian 12: lavapipe (Mesa's CPU Vulkan
+# driver), the Vulkan loader, the Khronos validation layer and the system shaderc (static
+# archives of glslang and SPIRV-Tools, linked through .cargo/config.toml).
+set -euo pipefail
+packages=(mesa-vulkan-drivers libvulkan1 libvulkan-dev vulkan-validationlayers libshaderc-dev glslang-dev spirv-tools)
+missing=()
+for p in "${packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+    sudo=""
+    [ "$(id -u)" -ne 0 ] && sudo="sudo"
+    $sudo apt-get update -q
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi

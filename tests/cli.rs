@@ -1,0 +1,114 @@
+//! The command-line contract: output, JSON shape, and bad input.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("slicemap-ao-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_slicemap-ao"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn json_has_the_documented_shape_and_a_16_bit_png_is_written() {
+    let out = tmp("json.png");
+    let o = run(&[
+        "render",
+        "--size",
+        "48x32",
+        "--frames",
+        "1",
+        "--validate",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
+    for pass in ["voxelize", "repack", "gbuffer", "ao"] {
+        assert!(v["passes"][pass].as_f64().unwrap() > 0.0, "pass {pass}");
+    }
+    let dims: Vec<u64> = v["grid"]["dims"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d.as_u64().unwrap())
+        .collect();
+    assert_eq!(dims.len(), 3);
+    assert_eq!(v["grid"]["depth_axis"], "y");
+    assert_eq!(v["grid"]["attachments"], 1);
+    assert!(v["grid"]["voxel"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["validation"]["errors"], 0);
+    assert_eq!(v["validation"]["warnings"], 0);
+    let img = image::open(&out).unwrap();
+    assert_eq!(img.color(), image::ColorType::L16);
+    assert_eq!((img.width(), img.height()), (48, 32));
+    let px = img.to_luma16();
+    assert_eq!(
+        px.get_pixel(0, 0)[0],
+        65535,
+        "the top-left corner sees no geometry"
+    );
+    assert!(
+        px.pixels().any(|p| p[0] < 60000),
+        "some occlusion somewhere"
+    );
+}
+
+#[test]
+fn bad_input_fails_with_one_line_and_writes_nothing() {
+    let obj_nan = tmp("nan.obj");
+    std::fs::write(&obj_nan, "o a\nv 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let obj_range = tmp("range.obj");
+    std::fs::write(&obj_range, "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n").unwrap();
+    let not_obj = tmp("garbage.obj");
+    std::fs::write(&not_obj, [0u8, 159, 146, 150, 1, 2, 3]).unwrap();
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["--scene", "/nonexistent/scene.obj"],
+        vec!["--scene", obj_nan.to_str().unwrap()],
+        vec!["--scene", obj_range.to_str().unwrap()],
+        vec!["--scene", not_obj.to_str().unwrap()],
+        vec!["--scene", "builtin:nope"],
+        vec!["--size", "0x10"],
+        vec!["--size", "100000x100000"],
+        vec!["--size", "banana"],
+        vec!["--radius", "0"],
+        vec!["--radius", "-1"],
+        vec!["--radius", "nan"],
+        vec!["--radius", "0.0001"],
+        vec!["--eye", "1,nan,2"],
+        vec!["--eye", "1,2"],
+        vec!["--fovy", "180"],
+        vec!["--voxels-per-radius", "0"],
+        vec!["--eye", "0.3,0.4,0.2"], // eye on the target
+        vec!["--out", "/nonexistent-dir/ao.png"],
+    ];
+    for case in cases {
+        let out = tmp("bad.png");
+        let _ = std::fs::remove_file(&out);
+        let mut args = vec!["render", "--size", "16x16", "--frames", "1"];
+        args.extend(&case);
+        if !case.contains(&"--out") {
+            args.extend(["--out", out.to_str().unwrap()]);
+        }
+        let o = run(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{case:?} succeeded");
+        assert!(o.status.code().is_some(), "{case:?} died of a signal");
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{case:?}: not one line:\n{err}"
+        );
+        assert!(!err.contains("panicked"), "{case:?} panicked: {err}");
+        assert!(!out.exists(), "{case:?} wrote an output file");
+    }
+}

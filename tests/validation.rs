@@ -1,0 +1,123 @@
+//! Synchronization validation is on and sees hazards; timestamps are sane; the tool is clean
+//! when the layer is injected from outside.
+
+mod common;
+
+use common::{validated, validated_log};
+use slicemap_ao::renderer::SkipBarrier;
+use slicemap_ao::{Camera, Scene, Settings, SlicemapAo};
+
+fn default_scene() -> (Scene, Camera, Settings) {
+    let s = Scene::builtin("default").unwrap();
+    let d = s.defaults;
+    let camera = Camera {
+        eye: d.eye,
+        target: d.target,
+        up: d.up,
+        fovy_degrees: d.fovy_degrees,
+    };
+    let settings = Settings {
+        radius: d.radius,
+        voxels_per_radius: 4.0,
+        width: 64,
+        height: 48,
+    };
+    (s, camera, settings)
+}
+
+#[test]
+fn removing_the_repack_to_ao_barrier_is_a_hazard() {
+    let (scene, camera, settings) = default_scene();
+    let (_, log) = validated_log(|ctx| {
+        let mut r = SlicemapAo::new(ctx, &scene, settings).unwrap();
+        r.skip_barrier = Some(SkipBarrier::RepackToAo);
+        r.render(&camera).unwrap();
+    });
+    let messages = log.messages();
+    assert!(
+        messages
+            .iter()
+            .any(|m| m.id_name.contains("SYNC-HAZARD-READ-AFTER-WRITE")
+                || m.id_name.contains("SYNC-HAZARD-READ_AFTER_WRITE")),
+        "expected a read-after-write hazard, got: {:?}",
+        messages.iter().map(|m| &m.id_name).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn several_frames_are_clean_and_timestamps_ordered() {
+    let (scene, camera, settings) = default_scene();
+    validated(|ctx| {
+        let r = SlicemapAo::new(ctx, &scene, settings).unwrap();
+        for frame in 0..3 {
+            let (ao, t) = r.render(&camera).unwrap();
+            assert!(ao.iter().all(|a| (0.0..=1.0).contains(a)));
+            assert!(
+                ao.iter().any(|a| *a < 0.9),
+                "the default scene has occlusion somewhere"
+            );
+            for (i, (begin, end)) in t.ticks.iter().enumerate() {
+                assert!(
+                    end > begin,
+                    "frame {frame}, pass {i}: end {end} not after begin {begin}"
+                );
+                assert!(t.millis[i] > 0.0 && t.millis[i].is_finite());
+                if i > 0 {
+                    let (pb, pe) = t.ticks[i - 1];
+                    assert!(
+                        *begin >= pb && *end >= pe,
+                        "frame {frame}: pass {i} out of order"
+                    );
+                }
+            }
+        }
+    });
+}
+
+#[test]
+fn cli_is_clean_with_the_layer_injected_from_outside() {
+    let dir = std::env::temp_dir().join(format!("slicemap-ao-layer-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("validation.log");
+    let _ = std::fs::remove_file(&log);
+    std::fs::write(
+        dir.join("vk_layer_settings.txt"),
+        format!(
+            "khronos_validation.debug_action = VK_DBG_LAYER_ACTION_LOG_MSG\n\
+             khronos_validation.log_filename = {}\n\
+             khronos_validation.report_flags = error,warn\n\
+             khronos_validation.enables = VK_VALIDATION_FEATURE_ENABLE_SYNCHRONIZATION_VALIDATION_EXT,VK_VALIDATION_FEATURE_ENABLE_BEST_PRACTICES_EXT\n",
+            log.display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("ao.png");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_slicemap-ao"))
+        .args(["render", "--size", "64x64", "--frames", "2", "--out"])
+        .arg(&out)
+        .env("VK_INSTANCE_LAYERS", "VK_LAYER_KHRONOS_validation")
+        .env("VK_LAYER_SETTINGS_PATH", &dir)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert!(out.is_file());
+    // The layer creates its log when it loads: its presence proves the injection took effect.
+    let text =
+        std::fs::read_to_string(&log).expect("the injected layer wrote no log: it did not load");
+    let allowed = slicemap_ao::vk::validation::ALLOW_LIST;
+    let bad: Vec<&str> = text
+        .lines()
+        .filter(|l| {
+            l.contains("Validation Error")
+                || l.contains("Validation Warning")
+                || l.contains("Validation Performance Warning")
+        })
+        .filter(|l| !allowed.iter().any(|(id, _)| l.contains(id)))
+        .collect();
+    assert!(
+        bad.is_empty(),
+        "injected validation reported:\n{}",
+        bad.join("\n")
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
