@@ -45,6 +45,20 @@ impl Default for GridLimits {
 impl SliceGrid {
     /// Fits a grid of voxel size `radius / voxels_per_radius` to `bounds` padded by `radius`,
     /// so that tangent spheres near the border see empty space.
+    ///
+    /// ```
+    /// use glam::DVec3;
+    /// use slicemap_ao::grid::{GridLimits, SliceGrid};
+    /// use slicemap_ao::scene::Aabb;
+    ///
+    /// // A flat room: 20 x 3 x 20 units, R = 0.5 at 4 voxels per radius.
+    /// let room = Aabb { min: DVec3::new(-10.0, 0.0, -10.0), max: DVec3::new(10.0, 3.0, 10.0) };
+    /// let grid = SliceGrid::fit(&room, 0.5, 4.0, GridLimits::default()).unwrap();
+    /// assert_eq!(grid.depth_axis_name(), "y"); // the axis with the fewest slices
+    /// assert_eq!(grid.slices(), 32);            // (3 + 2 * 0.5) / 0.125
+    /// assert_eq!(grid.attachments(), 1);        // 32 slices fit one RGBA32UI attachment
+    /// assert_eq!(grid.byte_layers(), 4);
+    /// ```
     pub fn fit(
         bounds: &Aabb,
         radius: f64,
