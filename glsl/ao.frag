@@ -21,31 +21,42 @@ layout(set = 0, binding = 1) uniform sampler2D normal_image;
 layout(set = 0, binding = 2) uniform usampler2DArray slicemap;
 
 layout(push_constant) uniform Push {
-    mat4 voxel_from_ndc; // (ndc.x, ndc.y, depth, 1) -> homogeneous (u, v, w) voxel coordinates
-    float radius;        // R in voxels
-    float offset;        // extra lift of the sphere's centre along the normal, voxels
-    int depth_axis;      // world axis of w: 0 = x, 1 = y, 2 = z
-    int pad;
+    mat4 voxel_from_ndc;   // (ndc.x, ndc.y, depth, 1) -> homogeneous (u, v, w) voxel coordinates
+    mat3 grid_from_normal; // the normal image's space (world or view) -> (u, v, w) directions
+    float radius;          // R in voxels
+    float offset;          // extra lift of the sphere's centre along the normal, voxels
+    uint encoding;         // normal encoding: 0 xyz signed, 1 xyz unorm (n * 0.5 + 0.5), 2 octahedral
+    float far_depth;       // the depth of "no geometry": 0 with reversed Z, 1 without
 } pc;
 
 layout(location = 0) out float out_ao;
 
-vec3 world_to_grid(vec3 d) {
-    return pc.depth_axis == 0 ? d.yzx : (pc.depth_axis == 1 ? d.zxy : d);
+vec3 decode_normal(vec4 t) {
+    if (pc.encoding == 1u) {
+        return t.xyz * 2.0 - 1.0;
+    }
+    if (pc.encoding == 2u) {
+        // Octahedral (Cigolle et al. 2014), signed.
+        vec3 n = vec3(t.xy, 1.0 - abs(t.x) - abs(t.y));
+        float f = max(-n.z, 0.0);
+        n.xy += vec2(n.x >= 0.0 ? -f : f, n.y >= 0.0 ? -f : f);
+        return n;
+    }
+    return t.xyz;
 }
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     float depth = texelFetch(depth_image, px, 0).r;
-    // Reversed Z clears to 0: this pixel sees no geometry and does no AO work.
-    if (depth <= 0.0) {
+    // The cleared depth: this pixel sees no geometry and does no AO work.
+    if (depth == pc.far_depth) {
         out_ao = 1.0;
         return;
     }
     vec2 ndc = (vec2(px) + 0.5) / vec2(textureSize(depth_image, 0)) * 2.0 - 1.0;
     vec4 h = pc.voxel_from_ndc * vec4(ndc, depth, 1.0);
     vec3 p = h.xyz / h.w;
-    vec3 n = world_to_grid(normalize(texelFetch(normal_image, px, 0).xyz));
+    vec3 n = normalize(pc.grid_from_normal * decode_normal(texelFetch(normal_image, px, 0)));
     float R = pc.radius;
     vec3 c = p + (R + pc.offset) * n;
 

@@ -1,83 +1,122 @@
-//! `AoPass`: volumetric AO per pixel from the G-buffer and the repacked slicemap (see
-//! `glsl/ao.frag` for the estimator). Output: `ao`, R16_UNORM, 1 = unoccluded.
+//! `AoPass`: volumetric AO per pixel from a depth and a normal image and the repacked slicemap
+//! (see `glsl/ao.frag` for the estimator). Output: R8_UNORM or R16_UNORM, 1 = unoccluded.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
 use crate::vk::pipeline::{set_viewport, DescriptorSet, GraphicsDesc, Pipeline};
-use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
-use glam::DMat4;
+use glam::{DMat3, DMat4};
+use std::cell::Cell;
 use std::sync::Arc;
 
-pub const AO_FORMAT: vk::Format = vk::Format::R16_UNORM;
+/// Output formats the AO pass writes.
+pub const AO_FORMATS: [vk::Format; 2] = [vk::Format::R8_UNORM, vk::Format::R16_UNORM];
 
 /// Lift of the tangent sphere's centre beyond R, in voxels: half a voxel keeps the filled
 /// voxels of the shaded surface itself out of the sphere; 1/256 more absorbs depth
 /// reconstruction error.
 pub const SURFACE_OFFSET_VOXELS: f32 = 0.5 + 1.0 / 256.0;
 
+/// How the normal image stores a normal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NormalEncoding {
+    /// xyz hold the unit normal in [-1, 1] (float or SNORM formats, e.g. RGBA16F).
+    #[default]
+    Xyz,
+    /// xyz hold n * 0.5 + 0.5 (UNORM formats, e.g. RGBA8 or A2B10G10R10).
+    XyzUnorm,
+    /// xy hold the octahedral encoding of the normal in [-1, 1] (e.g. RG16_SNORM or RG16F).
+    Octahedral,
+}
+
+/// Which space the normal image's normals are in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NormalSpace {
+    #[default]
+    World,
+    /// The camera's view space (the `view` matrix of [`AoInputs`]).
+    View,
+}
+
+/// One frame's inputs, all the host's.
+#[derive(Debug, Clone, Copy)]
+pub struct AoInputs {
+    /// A view of the depth aspect of the host's depth image (D16, D24S8, D32, D32S8: any
+    /// format the device can sample), in `depth_layout`.
+    pub depth: vk::ImageView,
+    /// DEPTH_READ_ONLY_OPTIMAL, DEPTH_STENCIL_READ_ONLY_OPTIMAL, SHADER_READ_ONLY_OPTIMAL or
+    /// GENERAL.
+    pub depth_layout: vk::ImageLayout,
+    pub normal: vk::ImageView,
+    /// SHADER_READ_ONLY_OPTIMAL or GENERAL.
+    pub normal_layout: vk::ImageLayout,
+    pub normal_encoding: NormalEncoding,
+    pub normal_space: NormalSpace,
+    /// World to view, in f64 (engines keep camera matrices relative to a nearby origin; give the
+    /// true world transform here: the module composes it with the grid in f64).
+    pub view: DMat4,
+    /// View to clip: any invertible projection, reversed Z and infinite far planes included.
+    pub projection: DMat4,
+    /// True when the depth buffer is cleared to 0 and nearer is larger (reversed Z).
+    pub reversed_z: bool,
+}
+
 #[repr(C)]
 #[derive(Clone, Copy)]
 struct Push {
     voxel_from_ndc: [f32; 16],
+    grid_from_normal: [[f32; 4]; 3],
     radius: f32,
     offset: f32,
-    depth_axis: i32,
-    pad: i32,
+    encoding: u32,
+    far_depth: f32,
+}
+
+/// Descriptor set of one frame slot, and the views it was last written with (a set is only
+/// rewritten when the host hands in other views).
+struct SlotSet {
+    set: DescriptorSet,
+    written: Cell<Option<[vk::ImageView; 3]>>,
 }
 
 pub struct AoPass {
     ctx: Arc<Context>,
     pub extent: vk::Extent2D,
-    pub ao: Image,
+    pub format: vk::Format,
+    /// R in voxels.
+    voxels_per_radius: f32,
     pipeline: Pipeline,
-    set: DescriptorSet,
+    sets: Vec<SlotSet>,
 }
 
 impl AoPass {
     pub fn new(
         ctx: &Arc<Context>,
         extent: vk::Extent2D,
-        depth: &Image,
-        normal: &Image,
-        slicemap: &Image,
+        format: vk::Format,
+        slots: usize,
+        voxels_per_radius: f32,
     ) -> Result<Self> {
-        let ao = Image::new(
-            ctx,
-            &ImageDesc {
-                name: "ambient occlusion",
-                format: AO_FORMAT,
-                extent,
-                layers: 1,
-                usage: vk::ImageUsageFlags::COLOR_ATTACHMENT
-                    | vk::ImageUsageFlags::TRANSFER_SRC
-                    | vk::ImageUsageFlags::SAMPLED,
-                array: false,
-                layer_views: false,
-            },
-        )?;
-        let set = DescriptorSet::new(
-            ctx,
-            "ao",
-            vk::ShaderStageFlags::FRAGMENT,
-            &[vk::DescriptorType::COMBINED_IMAGE_SAMPLER; 3],
-        )?;
-        let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
-        set.write_image(
-            0,
-            sampled,
-            depth.view,
-            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-        );
-        set.write_image(
-            1,
-            sampled,
-            normal.view,
-            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-        );
-        set.write_image(2, sampled, slicemap.view, vk::ImageLayout::GENERAL);
+        if !AO_FORMATS.contains(&format) {
+            return Err(Error::InvalidArgument(format!(
+                "AO output format {format:?} is not one of {AO_FORMATS:?}"
+            )));
+        }
+        let mut sets = Vec::new();
+        for slot in 0..slots.max(1) {
+            let set = DescriptorSet::new(
+                ctx,
+                &format!("ao slot {slot}"),
+                vk::ShaderStageFlags::FRAGMENT,
+                &[vk::DescriptorType::COMBINED_IMAGE_SAMPLER; 3],
+            )?;
+            sets.push(SlotSet {
+                set,
+                written: Cell::new(None),
+            });
+        }
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsDesc {
@@ -86,35 +125,90 @@ impl AoPass {
                 fragment: shaders::AO_FRAG,
                 vertex_stride: 0,
                 attributes: &[],
-                color_formats: &[AO_FORMAT],
+                color_formats: &[format],
                 depth_format: None,
                 logic_op: None,
-                set_layouts: &[set.layout],
+                set_layouts: &[sets[0].set.layout],
                 push_constant_size: std::mem::size_of::<Push>() as u32,
+                dynamic_vertex_stride: false,
             },
         )?;
         Ok(Self {
             ctx: ctx.clone(),
             extent,
-            ao,
+            format,
+            voxels_per_radius,
             pipeline,
-            set,
+            sets,
         })
     }
 
-    /// Expects depth and normal sampled in SHADER_READ_ONLY_OPTIMAL, the slicemap sampled in
-    /// GENERAL, and `ao` writable as a colour attachment (the caller's barriers).
-    /// `world_from_ndc` is the inverse of the camera's clip-from-world matrix.
+    /// Records the AO of one frame into `target` (a view of an image of this pass's format and
+    /// extent).
+    ///
+    /// Expects the depth and normal images in the layouts `inputs` gives, their writes made
+    /// visible to fragment-shader reads; the slicemap (`bytes`) sampled in GENERAL; `target`
+    /// writable as a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The slot's previous frame
+    /// must have completed (its descriptor set may be rewritten).
     pub fn record(
         &self,
         cmd: vk::CommandBuffer,
+        slot: usize,
         grid: &SliceGrid,
-        world_from_ndc: DMat4,
-        voxels_per_radius: f32,
-    ) {
+        inputs: &AoInputs,
+        bytes: vk::ImageView,
+        target: vk::ImageView,
+    ) -> Result<()> {
+        let slot_set = self
+            .sets
+            .get(slot)
+            .ok_or_else(|| Error::InvalidArgument(format!("frame slot {slot} out of range")))?;
+        let views = [inputs.depth, inputs.normal, bytes];
+        if slot_set.written.get() != Some(views) {
+            let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
+            slot_set
+                .set
+                .write_image(0, sampled, inputs.depth, inputs.depth_layout);
+            slot_set
+                .set
+                .write_image(1, sampled, inputs.normal, inputs.normal_layout);
+            slot_set
+                .set
+                .write_image(2, sampled, bytes, vk::ImageLayout::GENERAL);
+            slot_set.written.set(Some(views));
+        }
+        let clip_from_world = inputs.projection * inputs.view;
+        let world_from_ndc = clip_from_world.inverse();
+        if !world_from_ndc.is_finite() {
+            return Err(Error::InvalidArgument(
+                "the view-projection matrix is not invertible".into(),
+            ));
+        }
+        let permutation = DMat3::from_mat4(grid.voxel_from_world()) * grid.voxel;
+        let grid_from_normal = match inputs.normal_space {
+            NormalSpace::World => permutation,
+            NormalSpace::View => permutation * DMat3::from_mat4(inputs.view).inverse(),
+        };
+        let g = grid_from_normal.as_mat3();
+        let col = |c: glam::Vec3| [c.x, c.y, c.z, 0.0];
+        let push = Push {
+            voxel_from_ndc: (grid.voxel_from_world() * world_from_ndc)
+                .as_mat4()
+                .to_cols_array(),
+            grid_from_normal: [col(g.x_axis), col(g.y_axis), col(g.z_axis)],
+            radius: self.voxels_per_radius,
+            offset: SURFACE_OFFSET_VOXELS,
+            encoding: match inputs.normal_encoding {
+                NormalEncoding::Xyz => 0,
+                NormalEncoding::XyzUnorm => 1,
+                NormalEncoding::Octahedral => 2,
+            },
+            far_depth: if inputs.reversed_z { 0.0 } else { 1.0 },
+        };
+
         let d = &self.ctx.device;
         let color = [vk::RenderingAttachmentInfo::default()
-            .image_view(self.ao.view)
+            .image_view(target)
             .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
             .load_op(vk::AttachmentLoadOp::DONT_CARE)
             .store_op(vk::AttachmentStoreOp::STORE)];
@@ -127,23 +221,12 @@ impl AoPass {
             .color_attachments(&color);
         unsafe { d.cmd_begin_rendering(cmd, &info) };
         set_viewport(d, cmd, self.extent);
-        self.pipeline.bind(cmd, &[self.set.set]);
-        let m = (grid.voxel_from_world() * world_from_ndc)
-            .as_mat4()
-            .to_cols_array();
-        self.pipeline.push(
-            cmd,
-            &Push {
-                voxel_from_ndc: m,
-                radius: voxels_per_radius,
-                offset: SURFACE_OFFSET_VOXELS,
-                depth_axis: grid.depth_axis as i32,
-                pad: 0,
-            },
-        );
+        self.pipeline.bind(cmd, &[slot_set.set.set]);
+        self.pipeline.push(cmd, &push);
         unsafe {
             d.cmd_draw(cmd, 3, 1, 0, 0);
             d.cmd_end_rendering(cmd);
         }
+        Ok(())
     }
 }

@@ -71,6 +71,7 @@ impl GBufferPass {
                 logic_op: None,
                 set_layouts: &[],
                 push_constant_size: std::mem::size_of::<Push>() as u32,
+                dynamic_vertex_stride: false,
             },
         )?;
         Ok(Self {

@@ -21,24 +21,20 @@ pub struct GpuObject {
     /// World position the object's vertices are relative to (its box centre), in f64: the f32
     /// vertex data stays precise however far the scene is from the world origin.
     pub local_origin: DVec3,
-    /// Overlap layer (see `Scene::overlap_layers`).
-    pub layer: u32,
 }
 
 pub struct SceneGeometry {
     pub vertices: Buffer,
     pub objects: Vec<GpuObject>,
-    pub layers: u32,
 }
 
 impl SceneGeometry {
     /// Uploads the scene, unindexed: three vertices per triangle. Normals are the file's when
     /// it has usable ones, else the face normal.
     pub fn new(ctx: &Arc<Context>, scene: &Scene) -> Result<Self> {
-        let layers = scene.overlap_layers();
         let mut data: Vec<f32> = Vec::new();
         let mut objects = Vec::new();
-        for (o, layer) in scene.objects.iter().zip(&layers) {
+        for o in &scene.objects {
             let local_origin = o.bounds().centre();
             let first_vertex = (data.len() / 6) as u32;
             for (t, tri) in o.triangles.iter().enumerate() {
@@ -63,7 +59,6 @@ impl SceneGeometry {
                 first_vertex,
                 vertex_count,
                 local_origin,
-                layer: *layer,
             });
         }
         let bytes: Vec<u8> = data.iter().flat_map(|f| f.to_ne_bytes()).collect();
@@ -73,12 +68,7 @@ impl SceneGeometry {
             &bytes,
             vk::BufferUsageFlags::VERTEX_BUFFER,
         )?;
-        let layers = layers.iter().max().map_or(1, |m| m + 1);
-        Ok(Self {
-            vertices,
-            objects,
-            layers,
-        })
+        Ok(Self { vertices, objects })
     }
 
     pub fn bind(&self, device: &ash::Device, cmd: vk::CommandBuffer) {

@@ -13,6 +13,7 @@ pub mod error;
 pub mod gbuffer;
 pub mod geometry;
 pub mod grid;
+pub mod module;
 pub mod reference;
 pub mod renderer;
 pub mod repack;
@@ -27,5 +28,6 @@ mod shaders {
 pub use camera::Camera;
 pub use error::{Error, Result};
 pub use grid::SliceGrid;
+pub use module::{AoModule, ModuleDesc, Motion, ObjectDesc, ObjectId};
 pub use renderer::{Pass, PassTimings, Settings, SlicemapAo};
 pub use scene::Scene;

@@ -166,7 +166,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
     let log = ctx.validation();
     let device = ctx.device_name();
     let (ao, timings, grid) = {
-        let renderer = SlicemapAo::new(&ctx, &scene, settings)?;
+        let mut renderer = SlicemapAo::new(&ctx, &scene, settings)?;
         for _ in 0..WARM_UP_FRAMES {
             renderer.render(&camera)?;
         }

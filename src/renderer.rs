@@ -1,29 +1,29 @@
-//! `SlicemapAo`: the three passes wired together for one scene, grid and image size, with the
-//! barriers between them and a timestamp pair around each pass.
+//! `SlicemapAo`: a standalone host of [`AoModule`] for one scene, camera and image size: it
+//! owns the scene's vertex buffer, a G-buffer pass and a one-shot submission. The CLI and the
+//! tests use it; engines use [`AoModule`] directly.
 //!
-//! Per frame, in order (each arrow a barrier recorded by `record`):
-//! voxelize (slabs) -> repack (slabs -> bytes) -> gbuffer (depth, normal) -> ao (depth, normal,
-//! bytes -> ao image).
+//! Per frame, in order: voxelize, repack (the module), G-buffer (this host), AO (the module).
 
-use crate::ao::AoPass;
+use crate::ao::{AoInputs, NormalEncoding, NormalSpace, AO_FORMATS};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::gbuffer::GBufferPass;
-use crate::geometry::SceneGeometry;
-use crate::grid::{GridLimits, SliceGrid};
-use crate::repack::RepackPass;
-use crate::scene::Scene;
+use crate::geometry::{SceneGeometry, VERTEX_STRIDE};
+use crate::grid::SliceGrid;
+use crate::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectDesc};
+use crate::scene::{Aabb, Scene};
 use crate::vk::barrier::{self, Access};
 use crate::vk::commands::OneShot;
-use crate::vk::resources::{Buffer, Image};
+use crate::vk::resources::Buffer;
 use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
-use crate::voxelize::VoxelizePass;
+use crate::voxelize::MeshRef;
 use ash::vk;
 use glam::DMat4;
 use gpu_allocator::MemoryLocation;
-use std::cell::Cell;
 use std::sync::Arc;
+
+pub use crate::module::SkipBarrier;
 
 /// What a renderer is built for.
 #[derive(Debug, Clone, Copy)]
@@ -36,7 +36,7 @@ pub struct Settings {
     pub height: u32,
 }
 
-/// The passes, in recording order; the index of each pass's timestamp pair.
+/// The passes, in recording order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pass {
     Voxelize = 0,
@@ -56,14 +56,6 @@ impl Pass {
             Pass::Ao => "ao",
         }
     }
-}
-
-/// A barrier that a test may leave out on purpose, to prove that synchronization validation
-/// sees the hazard. Not for production use.
-#[doc(hidden)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SkipBarrier {
-    RepackToAo,
 }
 
 /// GPU milliseconds per pass, from timestamp queries.
@@ -119,34 +111,18 @@ impl SlicemapBits {
     }
 }
 
-/// Last access of each image, so that the next frame's barriers wait on the right work.
-#[derive(Default)]
-struct Tracked {
-    slabs: Cell<Option<Access>>,
-    bytes: Cell<Option<Access>>,
-    depth: Cell<Option<Access>>,
-    normal: Cell<Option<Access>>,
-    ao: Cell<Option<Access>>,
-}
-
-fn last(c: &Cell<Option<Access>>) -> Access {
-    c.get().unwrap_or(Access::Nothing)
-}
-
 pub struct SlicemapAo {
-    // Field order is drop order: everything below holds an Arc of the context.
-    ao: AoPass,
+    module: AoModule,
     gbuffer: GBufferPass,
-    repack: RepackPass,
-    voxelize: VoxelizePass,
     geometry: SceneGeometry,
-    timestamps: TimestampPool,
+    gbuffer_timestamps: TimestampPool,
     readback: Buffer,
     submit: OneShot,
-    tracked: Tracked,
+    depth_access: Access,
+    normal_access: Access,
     pub grid: SliceGrid,
     pub settings: Settings,
-    scene_bounds: crate::scene::Aabb,
+    scene_bounds: Aabb,
     #[doc(hidden)]
     pub skip_barrier: Option<SkipBarrier>,
     ctx: Arc<Context>,
@@ -154,40 +130,47 @@ pub struct SlicemapAo {
 
 impl SlicemapAo {
     pub fn new(ctx: &Arc<Context>, scene: &Scene, settings: Settings) -> Result<Self> {
-        let limits = ctx.limits();
-        let max_raster = limits
-            .max_image_dimension2_d
-            .min(limits.max_framebuffer_width)
-            .min(limits.max_framebuffer_height);
-        if settings.width == 0
-            || settings.height == 0
-            || settings.width > max_raster
-            || settings.height > max_raster
-        {
-            return Err(Error::InvalidArgument(format!(
-                "image size {}x{} must be between 1x1 and {max_raster}x{max_raster} on this device",
-                settings.width, settings.height
-            )));
-        }
-        let grid = SliceGrid::fit(
-            &scene.bounds(),
-            settings.radius,
-            settings.voxels_per_radius,
-            GridLimits { max_raster },
-        )?;
-        let layers = scene.overlap_layers().iter().max().map_or(1, |m| m + 1);
-        check_memory(ctx, &grid, layers, &settings)?;
-
+        let module_desc = ModuleDesc {
+            bounds: scene.bounds(),
+            radius: settings.radius,
+            voxels_per_radius: settings.voxels_per_radius,
+            width: settings.width,
+            height: settings.height,
+            output_format: AO_FORMATS[1],
+            frames_in_flight: 1,
+        };
+        let mut module = AoModule::new(ctx, &module_desc)?;
         let geometry = SceneGeometry::new(ctx, scene)?;
-        let voxelize = VoxelizePass::new(ctx, &grid, geometry.layers)?;
-        let repack = RepackPass::new(ctx, &grid, &voxelize.slabs)?;
+        for (object, gpu) in scene.objects.iter().zip(&geometry.objects) {
+            let b = object.bounds();
+            module.add_object(ObjectDesc {
+                name: gpu.name.clone(),
+                mesh: MeshRef {
+                    vertex_buffer: geometry.vertices.buffer,
+                    vertex_offset: 0,
+                    vertex_stride: VERTEX_STRIDE,
+                    position_format: vk::Format::R32G32B32_SFLOAT,
+                    indices: None,
+                    first: gpu.first_vertex,
+                    count: gpu.vertex_count,
+                    base_vertex: 0,
+                },
+                world_from_object: DMat4::from_translation(gpu.local_origin),
+                bounds: Aabb {
+                    min: b.min - gpu.local_origin,
+                    max: b.max - gpu.local_origin,
+                },
+                // Voxelized every frame: `render` measures the whole per-frame cost.
+                motion: Motion::Dynamic,
+            })?;
+        }
         let extent = vk::Extent2D {
             width: settings.width,
             height: settings.height,
         };
         let gbuffer = GBufferPass::new(ctx, extent)?;
-        let ao = AoPass::new(ctx, extent, &gbuffer.depth, &gbuffer.normal, &repack.bytes)?;
-        let timestamps = TimestampPool::new(ctx, "pass timestamps", Pass::ALL.len() as u32)?;
+        let gbuffer_timestamps = TimestampPool::new(ctx, "gbuffer timestamps", 1)?;
+        let grid = *module.grid();
         let (w, h) = grid.raster();
         let readback_size = (settings.width as u64 * settings.height as u64 * 2)
             .max(w as u64 * h as u64 * grid.byte_layers() as u64);
@@ -200,15 +183,14 @@ impl SlicemapAo {
         )?;
         let submit = OneShot::new(ctx, "slicemap-ao frame")?;
         Ok(Self {
-            ao,
+            module,
             gbuffer,
-            repack,
-            voxelize,
             geometry,
-            timestamps,
+            gbuffer_timestamps,
             readback,
             submit,
-            tracked: Tracked::default(),
+            depth_access: Access::Nothing,
+            normal_access: Access::Nothing,
             grid,
             settings,
             scene_bounds: scene.bounds(),
@@ -221,238 +203,157 @@ impl SlicemapAo {
         &self.ctx
     }
 
-    /// The AO image (R16_UNORM), left as a colour attachment written by the AO pass.
-    pub fn ao_image(&self) -> &Image {
-        &self.ao.ao
+    pub fn module(&self) -> &AoModule {
+        &self.module
     }
 
-    /// The camera's clip-from-world matrix for this renderer's image and scene, in f64.
-    pub fn clip_from_world(&self, camera: &Camera) -> DMat4 {
+    /// The camera's reversed-Z projection for this renderer's image and scene, in f64.
+    pub fn projection(&self, camera: &Camera) -> DMat4 {
         let aspect = self.settings.width as f64 / self.settings.height as f64;
         let b = self.scene_bounds;
         let outside = (camera.eye - camera.eye.clamp(b.min, b.max)).length();
         // Reversed Z keeps precision at any near distance; stay in front of the scene.
         let near = (0.5 * outside).max(b.diagonal() * 1e-4);
-        camera.projection(aspect, near) * camera.view()
+        camera.projection(aspect, near)
+    }
+
+    /// The camera's clip-from-world matrix for this renderer's image and scene, in f64.
+    pub fn clip_from_world(&self, camera: &Camera) -> DMat4 {
+        self.projection(camera) * camera.view()
     }
 
     /// Records every pass of one frame into `cmd`, with the barriers between them and the
     /// timestamps around each. Submits nothing.
-    pub fn record(&self, cmd: vk::CommandBuffer, camera: &Camera) -> Result<()> {
+    pub fn record(&mut self, cmd: vk::CommandBuffer, camera: &Camera) -> Result<()> {
         camera.validate()?;
         let d = &self.ctx.device;
-        let t = &self.timestamps;
-        let tr = &self.tracked;
-        let clip_from_world = self.clip_from_world(camera);
-        t.reset(cmd);
-
-        {
-            let _label = self.ctx.label(cmd, "voxelize");
-            t.begin(cmd, Pass::Voxelize as u32);
-            let slabs = self.voxelize.record(cmd, &self.geometry, last(&tr.slabs));
-            t.end(cmd, Pass::Voxelize as u32);
-            tr.slabs.set(Some(slabs));
-        }
-
-        {
-            let _label = self.ctx.label(cmd, "repack");
-            let (slabs, bytes) = (&self.voxelize.slabs, &self.repack.bytes);
-            barrier::record(
-                d,
-                cmd,
-                &[
-                    // Voxel writes (raster or merge) complete before repack reads the slabs.
-                    barrier::image(
-                        slabs.image,
-                        slabs.range(),
-                        last(&tr.slabs),
-                        Access::ComputeStorageRead,
-                        false,
-                    ),
-                    // Repack overwrites the bytes only after the last frame's readers are done.
-                    barrier::image(
-                        bytes.image,
-                        bytes.range(),
-                        last(&tr.bytes),
-                        Access::ComputeStorageWrite,
-                        true,
-                    ),
-                ],
-                &[],
-            );
-            t.begin(cmd, Pass::Repack as u32);
-            self.repack.record(cmd);
-            t.end(cmd, Pass::Repack as u32);
-            tr.slabs.set(Some(Access::ComputeStorageRead));
-            tr.bytes.set(Some(Access::ComputeStorageWrite));
-        }
+        self.module.skip_barrier = self.skip_barrier;
+        self.module.begin_frame(cmd, 0)?;
+        self.module.record_voxelize(cmd, 0)?;
+        self.module.record_repack(cmd, 0)?;
 
         {
             let _label = self.ctx.label(cmd, "gbuffer");
             let (depth, normal) = (&self.gbuffer.depth, &self.gbuffer.normal);
+            self.gbuffer_timestamps.reset(cmd);
             barrier::record(
                 d,
                 cmd,
                 &[
-                    // Depth and normals are rewritten after last frame's AO pass has read them.
+                    // Depth and normals are rewritten after the last frame's AO pass read them.
                     barrier::image(
                         depth.image,
                         depth.range(),
-                        last(&tr.depth),
+                        self.depth_access,
                         Access::DepthAttachmentWrite,
                         true,
                     ),
                     barrier::image(
                         normal.image,
                         normal.range(),
-                        last(&tr.normal),
+                        self.normal_access,
                         Access::ColorAttachmentWrite,
                         true,
                     ),
                 ],
                 &[],
             );
-            t.begin(cmd, Pass::GBuffer as u32);
-            self.gbuffer
-                .record(cmd, &self.geometry, clip_from_world, camera.eye);
-            t.end(cmd, Pass::GBuffer as u32);
+            self.gbuffer_timestamps.begin(cmd, 0);
+            self.gbuffer.record(
+                cmd,
+                &self.geometry,
+                self.clip_from_world(camera),
+                camera.eye,
+            );
+            self.gbuffer_timestamps.end(cmd, 0);
+            barrier::record(
+                d,
+                cmd,
+                &[
+                    // The G-buffer's depth and normal writes complete before AO samples them.
+                    barrier::image(
+                        depth.image,
+                        depth.range(),
+                        Access::DepthAttachmentWrite,
+                        Access::FragmentSampledRead,
+                        false,
+                    ),
+                    barrier::image(
+                        normal.image,
+                        normal.range(),
+                        Access::ColorAttachmentWrite,
+                        Access::FragmentSampledRead,
+                        false,
+                    ),
+                ],
+                &[],
+            );
+            self.depth_access = Access::FragmentSampledRead;
+            self.normal_access = Access::FragmentSampledRead;
         }
 
-        {
-            let _label = self.ctx.label(cmd, "ao");
-            let (depth, normal, bytes, ao) = (
-                &self.gbuffer.depth,
-                &self.gbuffer.normal,
-                &self.repack.bytes,
-                &self.ao.ao,
-            );
-            let mut images = vec![
-                // The G-buffer's depth and normal writes complete before AO samples them.
-                barrier::image(
-                    depth.image,
-                    depth.range(),
-                    Access::DepthAttachmentWrite,
-                    Access::FragmentSampledRead,
-                    false,
-                ),
-                barrier::image(
-                    normal.image,
-                    normal.range(),
-                    Access::ColorAttachmentWrite,
-                    Access::FragmentSampledRead,
-                    false,
-                ),
-                // The AO image is overwritten after its last reader (last frame's readback).
-                barrier::image(
-                    ao.image,
-                    ao.range(),
-                    last(&tr.ao),
-                    Access::ColorAttachmentWrite,
-                    true,
-                ),
-            ];
-            if self.skip_barrier != Some(SkipBarrier::RepackToAo) {
-                // Repack's byte writes complete before AO fetches them (same layout, GENERAL).
-                images.push(barrier::image(
-                    bytes.image,
-                    bytes.range(),
-                    Access::ComputeStorageWrite,
-                    Access::FragmentSampledReadGeneral,
-                    false,
-                ));
-            }
-            barrier::record(d, cmd, &images, &[]);
-            t.begin(cmd, Pass::Ao as u32);
-            let world_from_ndc = clip_from_world.inverse();
-            self.ao.record(
-                cmd,
-                &self.grid,
-                world_from_ndc,
-                self.settings.voxels_per_radius as f32,
-            );
-            t.end(cmd, Pass::Ao as u32);
-            tr.depth.set(Some(Access::FragmentSampledRead));
-            tr.normal.set(Some(Access::FragmentSampledRead));
-            tr.bytes.set(Some(Access::FragmentSampledReadGeneral));
-            tr.ao.set(Some(Access::ColorAttachmentWrite));
-        }
-        Ok(())
+        let inputs = AoInputs {
+            depth: self.gbuffer.depth.view,
+            depth_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+            normal: self.gbuffer.normal.view,
+            normal_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+            normal_encoding: NormalEncoding::Xyz,
+            normal_space: NormalSpace::World,
+            view: camera.view(),
+            projection: self.projection(camera),
+            reversed_z: true,
+        };
+        self.module.record_ao(cmd, 0, &inputs, None)
     }
 
-    /// Timings of the last frame whose queries are complete; `None` while the GPU is still on
-    /// it. Never waits.
-    pub fn timings(&self) -> Result<Option<PassTimings>> {
-        let Some(ticks) = self.timestamps.ticks()? else {
-            return Ok(None);
-        };
-        let Some(ms) = self.timestamps.millis()? else {
-            return Ok(None);
+    /// Timings of the last frame, once it has completed.
+    pub fn timings(&self) -> Result<PassTimings> {
+        let m = self.module.timings(0)?;
+        let g = self.gbuffer_timestamps.ticks()?;
+        let missing = || Error::Vulkan {
+            call: "vkGetQueryPoolResults",
+            result: vk::Result::NOT_READY,
         };
         let mut t = PassTimings::default();
-        t.millis.copy_from_slice(&ms);
-        t.ticks.copy_from_slice(&ticks);
-        Ok(Some(t))
+        for (pass, module_pass) in [
+            (Pass::Voxelize, ModulePass::Voxelize),
+            (Pass::Repack, ModulePass::Repack),
+            (Pass::Ao, ModulePass::Ao),
+        ] {
+            t.ticks[pass as usize] = m.ticks[module_pass as usize].ok_or_else(missing)?;
+            t.millis[pass as usize] = m.millis[module_pass as usize].ok_or_else(missing)?;
+        }
+        let gt = g[0].ok_or_else(missing)?;
+        t.ticks[Pass::GBuffer as usize] = gt;
+        t.millis[Pass::GBuffer as usize] = self.gbuffer_timestamps.millis(gt);
+        Ok(t)
     }
 
     /// Renders one frame, waits, and returns AO per pixel (row 0 at the top, 1 = unoccluded)
     /// with the frame's pass timings.
-    pub fn render(&self, camera: &Camera) -> Result<(Vec<f32>, PassTimings)> {
-        let ao = &self.ao.ao;
-        self.submit.run(|cmd| {
-            self.record(cmd, camera)?;
-            self.copy_to_readback(cmd, ao, Access::ColorAttachmentWrite);
-            self.tracked.ao.set(Some(Access::TransferRead));
-            Ok(())
-        })?;
+    pub fn render(&mut self, camera: &Camera) -> Result<(Vec<f32>, PassTimings)> {
+        let cmd = self.submit.begin()?;
+        self.record(cmd, camera)?;
+        self.module.record_ao_readback(cmd, 0, &self.readback)?;
+        self.submit.submit_and_wait()?;
         let data = self.readback.mapped()?;
         let n = (self.settings.width * self.settings.height) as usize;
         let values = data[..n * 2]
             .chunks_exact(2)
             .map(|c| u16::from_ne_bytes([c[0], c[1]]) as f32 / 65535.0)
             .collect();
-        let timings = self.timings()?.ok_or(Error::Vulkan {
-            call: "vkGetQueryPoolResults",
-            result: vk::Result::NOT_READY,
-        })?;
-        Ok((values, timings))
+        Ok((values, self.timings()?))
     }
 
     /// Voxelizes and repacks only, waits, and reads the R8 slicemap back (tests compare it with
     /// the CPU voxelizer).
-    pub fn voxelize_and_read(&self) -> Result<SlicemapBits> {
-        let bytes = &self.repack.bytes;
-        let tr = &self.tracked;
-        self.submit.run(|cmd| {
-            let d = &self.ctx.device;
-            let slabs = self.voxelize.record(cmd, &self.geometry, last(&tr.slabs));
-            barrier::record(
-                d,
-                cmd,
-                &[
-                    // As in `record`: voxel writes before repack reads, old readers before overwrite.
-                    barrier::image(
-                        self.voxelize.slabs.image,
-                        self.voxelize.slabs.range(),
-                        slabs,
-                        Access::ComputeStorageRead,
-                        false,
-                    ),
-                    barrier::image(
-                        bytes.image,
-                        bytes.range(),
-                        last(&tr.bytes),
-                        Access::ComputeStorageWrite,
-                        true,
-                    ),
-                ],
-                &[],
-            );
-            self.repack.record(cmd);
-            self.copy_to_readback(cmd, bytes, Access::ComputeStorageWrite);
-            tr.slabs.set(Some(Access::ComputeStorageRead));
-            tr.bytes.set(Some(Access::TransferRead));
-            Ok(())
-        })?;
+    pub fn voxelize_and_read(&mut self) -> Result<SlicemapBits> {
+        let cmd = self.submit.begin()?;
+        self.module.begin_frame(cmd, 0)?;
+        self.module.record_voxelize(cmd, 0)?;
+        self.module.record_repack(cmd, 0)?;
+        self.module.record_slicemap_readback(cmd, &self.readback)?;
+        self.submit.submit_and_wait()?;
         let (w, h) = self.grid.raster();
         let n = (w * h * self.grid.byte_layers()) as usize;
         Ok(SlicemapBits {
@@ -462,87 +363,4 @@ impl SlicemapAo {
             bytes: self.readback.mapped()?[..n].to_vec(),
         })
     }
-
-    /// Copies every layer of `image` (whose last access was `prev`) into the readback buffer,
-    /// tightly packed, layer after layer.
-    fn copy_to_readback(&self, cmd: vk::CommandBuffer, image: &Image, prev: Access) {
-        let d = &self.ctx.device;
-        // The image's last writes complete before the copy reads it.
-        barrier::record(
-            d,
-            cmd,
-            &[barrier::image(
-                image.image,
-                image.range(),
-                prev,
-                Access::TransferRead,
-                false,
-            )],
-            &[],
-        );
-        let region = vk::BufferImageCopy::default()
-            .image_subresource(vk::ImageSubresourceLayers {
-                aspect_mask: image.aspect,
-                mip_level: 0,
-                base_array_layer: 0,
-                layer_count: image.layers,
-            })
-            .image_extent(vk::Extent3D {
-                width: image.extent.width,
-                height: image.extent.height,
-                depth: 1,
-            });
-        unsafe {
-            d.cmd_copy_image_to_buffer(
-                cmd,
-                image.image,
-                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-                self.readback.buffer,
-                &[region],
-            )
-        };
-        // The copy's writes are visible to the host once the fence signals.
-        barrier::record(
-            d,
-            cmd,
-            &[],
-            &[barrier::buffer(
-                self.readback.buffer,
-                Access::TransferWrite,
-                Access::HostRead,
-            )],
-        );
-    }
-}
-
-/// Fails early, with a clear message, when the grid's images would not fit the device.
-fn check_memory(ctx: &Context, grid: &SliceGrid, layers: u32, s: &Settings) -> Result<()> {
-    let (w, h) = grid.raster();
-    let texels = w as u64 * h as u64;
-    let slab_copies = if layers > 1 { 2 } else { 1 };
-    let need = texels * grid.attachments() as u64 * 16 * slab_copies
-        + texels * grid.byte_layers() as u64
-        + s.width as u64 * s.height as u64 * (4 + 8 + 2 + 2);
-    let props = unsafe {
-        ctx.instance
-            .get_physical_device_memory_properties(ctx.physical_device)
-    };
-    let heap = props
-        .memory_heaps_as_slice()
-        .iter()
-        .filter(|h| h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL))
-        .map(|h| h.size)
-        .max()
-        .unwrap_or(0);
-    if need > heap / 10 * 8 {
-        return Err(Error::Grid(format!(
-            "the grid ({}x{}x{} voxels) and images need {} MiB, more than 80% of the device's {} MiB heap; use a larger --radius or smaller --size",
-            grid.dims[0],
-            grid.dims[1],
-            grid.dims[2],
-            need >> 20,
-            heap >> 20
-        )));
-    }
-    Ok(())
 }

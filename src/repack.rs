@@ -1,9 +1,11 @@
 //! `RepackPass`: 128-bit slab texels into an R8_UINT 2D array, so that an AO lookup fetches
-//! one byte (8 consecutive slices) instead of 16.
+//! one byte (8 consecutive slices) instead of 16. The bytes are the union (OR) of a frame's
+//! slabs and the cached slabs of static objects.
 //!
-//! Output: `bytes`, `grid.byte_layers()` layers of the (u, v) raster; layer b holds slices
-//! 8b .. 8b + 7, slice 8b + i in bit i. Left in layout GENERAL (written by compute, sampled by
-//! the AO pass) so that the barrier between them is a pure memory dependency.
+//! Output: a bytes image from [`RepackPass::create_bytes`], `grid.byte_layers()` layers of the
+//! (u, v) raster; layer b holds slices 8b .. 8b + 7, slice 8b + i in bit i. Written and read in
+//! layout GENERAL (written by compute, sampled by the AO pass) so that the barrier between them
+//! is a pure memory dependency.
 
 use crate::error::Result;
 use crate::grid::SliceGrid;
@@ -16,21 +18,72 @@ use std::sync::Arc;
 
 pub const BYTE_FORMAT: vk::Format = vk::Format::R8_UINT;
 
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct Push {
+    byte_layers: i32,
+    sources: u32,
+}
+
+/// Which slab images hold anything this frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RepackSources {
+    pub frame: bool,
+    pub statics: bool,
+}
+
 pub struct RepackPass {
     ctx: Arc<Context>,
     grid: SliceGrid,
-    pub bytes: Image,
     pipeline: Pipeline,
-    set: DescriptorSet,
+    /// One set per (frame slabs, bytes) pair, each also reading the static slabs.
+    sets: Vec<DescriptorSet>,
 }
 
 impl RepackPass {
-    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid, slabs: &Image) -> Result<Self> {
+    /// `pairs`: the (frame slabs, bytes) of each frame slot, in slot order.
+    pub fn new(
+        ctx: &Arc<Context>,
+        grid: &SliceGrid,
+        static_slabs: &Image,
+        pairs: &[(&Image, &Image)],
+    ) -> Result<Self> {
+        let mut sets = Vec::new();
+        let storage = vk::DescriptorType::STORAGE_IMAGE;
+        for (slot, (slabs, bytes)) in pairs.iter().enumerate() {
+            let set = DescriptorSet::new(
+                ctx,
+                &format!("repack slot {slot}"),
+                vk::ShaderStageFlags::COMPUTE,
+                &[storage; 3],
+            )?;
+            set.write_image(0, storage, slabs.view, vk::ImageLayout::GENERAL);
+            set.write_image(1, storage, bytes.view, vk::ImageLayout::GENERAL);
+            set.write_image(2, storage, static_slabs.view, vk::ImageLayout::GENERAL);
+            sets.push(set);
+        }
+        let layout = sets.first().map(|s| s.layout).unwrap_or_default();
+        let pipeline = Pipeline::compute(
+            ctx,
+            "repack",
+            shaders::REPACK_COMP,
+            &[layout],
+            std::mem::size_of::<Push>() as u32,
+        )?;
+        Ok(Self {
+            ctx: ctx.clone(),
+            grid: *grid,
+            pipeline,
+            sets,
+        })
+    }
+
+    pub fn create_bytes(ctx: &Arc<Context>, grid: &SliceGrid, name: &str) -> Result<Image> {
         let (w, h) = grid.raster();
-        let bytes = Image::new(
+        Image::new(
             ctx,
             &ImageDesc {
-                name: "slicemap bytes",
+                name,
                 format: BYTE_FORMAT,
                 extent: vk::Extent2D {
                     width: w,
@@ -43,41 +96,20 @@ impl RepackPass {
                 array: true,
                 layer_views: false,
             },
-        )?;
-        let set = DescriptorSet::new(
-            ctx,
-            "repack",
-            vk::ShaderStageFlags::COMPUTE,
-            &[vk::DescriptorType::STORAGE_IMAGE; 2],
-        )?;
-        set.write_image(
-            0,
-            vk::DescriptorType::STORAGE_IMAGE,
-            slabs.view,
-            vk::ImageLayout::GENERAL,
-        );
-        set.write_image(
-            1,
-            vk::DescriptorType::STORAGE_IMAGE,
-            bytes.view,
-            vk::ImageLayout::GENERAL,
-        );
-        let pipeline = Pipeline::compute(ctx, "repack", shaders::REPACK_COMP, &[set.layout], 4)?;
-        Ok(Self {
-            ctx: ctx.clone(),
-            grid: *grid,
-            bytes,
-            pipeline,
-            set,
-        })
+        )
     }
 
-    /// Expects the slabs readable by compute in GENERAL and `bytes` writable by compute in
-    /// GENERAL (the caller's barriers); leaves `bytes` with pending compute writes.
-    pub fn record(&self, cmd: vk::CommandBuffer) {
+    /// Expects the slot's slabs and the static slabs readable by compute in GENERAL, and the
+    /// slot's bytes writable by compute in GENERAL (the caller's barriers); leaves the bytes
+    /// with pending compute writes.
+    pub fn record(&self, cmd: vk::CommandBuffer, slot: usize, sources: RepackSources) {
         let (w, h) = self.grid.raster();
-        self.pipeline.bind(cmd, &[self.set.set]);
-        self.pipeline.push(cmd, &(self.grid.byte_layers() as i32));
+        self.pipeline.bind(cmd, &[self.sets[slot].set]);
+        let push = Push {
+            byte_layers: self.grid.byte_layers() as i32,
+            sources: sources.frame as u32 | (sources.statics as u32) << 1,
+        };
+        self.pipeline.push(cmd, &push);
         unsafe {
             self.ctx
                 .device

@@ -47,6 +47,22 @@ impl Aabb {
     pub fn diagonal(&self) -> f64 {
         (self.max - self.min).length()
     }
+
+    /// The box around this box's corners under `m` (an affine transform).
+    pub fn transformed(&self, m: &glam::DMat4) -> Aabb {
+        let corners = (0..8).map(|i| {
+            let pick = |bit: u32, a: f64, b: f64| if i & bit != 0 { b } else { a };
+            m.transform_point3(DVec3::new(
+                pick(1, self.min.x, self.max.x),
+                pick(2, self.min.y, self.max.y),
+                pick(4, self.min.z, self.max.z),
+            ))
+        });
+        corners.fold(Aabb::EMPTY, |b, p| Aabb {
+            min: b.min.min(p),
+            max: b.max.max(p),
+        })
+    }
 }
 
 /// One closed solid (or, for later issues, a surface), as an indexed triangle mesh.
@@ -284,20 +300,9 @@ impl Scene {
         Ok(scene)
     }
 
-    /// Assigns each object an overlap layer: objects in one layer have pairwise disjoint boxes,
-    /// so XOR-ing them together gives their union. Greedy colouring of the box-overlap graph in
-    /// object order; a scene with no overlaps is one layer.
+    /// Each object's overlap layer (see [`overlap_layers`]).
     pub fn overlap_layers(&self) -> Vec<u32> {
-        let boxes: Vec<Aabb> = self.objects.iter().map(Object::bounds).collect();
-        let mut layer = vec![0u32; boxes.len()];
-        for i in 0..boxes.len() {
-            let taken: Vec<u32> = (0..i)
-                .filter(|&j| boxes[i].overlaps(&boxes[j]))
-                .map(|j| layer[j])
-                .collect();
-            layer[i] = (0..).find(|l| !taken.contains(l)).unwrap_or(0);
-        }
-        layer
+        overlap_layers(&self.objects.iter().map(Object::bounds).collect::<Vec<_>>())
     }
 
     /// The same scene moved by `offset` and scaled by `scale` about the origin (radius too).
@@ -324,6 +329,21 @@ impl Scene {
             },
         }
     }
+}
+
+/// Assigns each box an overlap layer: boxes in one layer are pairwise disjoint, so XOR-ing
+/// their solids together gives their union. Greedy colouring of the overlap graph in order; no
+/// overlaps at all is one layer.
+pub fn overlap_layers(boxes: &[Aabb]) -> Vec<u32> {
+    let mut layer = vec![0u32; boxes.len()];
+    for i in 0..boxes.len() {
+        let taken: Vec<u32> = (0..i)
+            .filter(|&j| boxes[i].overlaps(&boxes[j]))
+            .map(|j| layer[j])
+            .collect();
+        layer[i] = (0..).find(|l| !taken.contains(l)).unwrap_or(0);
+    }
+    layer
 }
 
 /// A closed box, outward-facing counter-clockwise triangles.

@@ -1,12 +1,15 @@
 //! `VoxelizePass`: the solid slicemap, one geometry pass per overlap layer (Eisemann and
 //! Décoret's XOR raster, with an OR merge that turns interpenetrating solids into their union).
 //!
-//! Output: `slabs`, a 2D-array RGBA32UI image of `grid.attachments()` layers, the size of the
-//! grid's (u, v) raster. Slice s is bit s % 32 of channel (s % 128) / 32 of layer s / 128; it is
-//! set when the centre of voxel (i, j, s) lies inside a solid.
+//! Target: a slab image from [`VoxelizePass::create_slabs`], a 2D-array RGBA32UI image of
+//! `grid.attachments()` layers, the size of the grid's (u, v) raster. Slice s is bit s % 32 of
+//! channel (s % 128) / 32 of layer s / 128; it is set when the centre of voxel (i, j, s) lies
+//! inside a solid.
+//!
+//! Meshes are read from the caller's vertex (and index) buffers in place: positions in one of
+//! [`POSITION_FORMATS`] at any stride and offset, 16- or 32-bit indices, triangle lists.
 
-use crate::error::Result;
-use crate::geometry::{SceneGeometry, VERTEX_STRIDE};
+use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
@@ -14,9 +17,54 @@ use crate::vk::pipeline::{set_viewport, DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
+use glam::DMat4;
 use std::sync::Arc;
 
 pub const SLAB_FORMAT: vk::Format = vk::Format::R32G32B32A32_UINT;
+
+/// Vertex position formats the voxelizer reads (the fourth component, if any, is ignored).
+pub const POSITION_FORMATS: [vk::Format; 3] = [
+    vk::Format::R32G32B32_SFLOAT,
+    vk::Format::R32G32B32A32_SFLOAT,
+    vk::Format::R16G16B16A16_SFLOAT,
+];
+
+/// Where a mesh's triangles are: the caller's buffers, read in place.
+///
+/// The buffers need VERTEX_BUFFER (and INDEX_BUFFER) usage, and their contents must be
+/// available to vertex attribute and index reads when the voxelization executes (the host's
+/// upload barrier).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeshRef {
+    pub vertex_buffer: vk::Buffer,
+    pub vertex_offset: vk::DeviceSize,
+    pub vertex_stride: u32,
+    pub position_format: vk::Format,
+    pub indices: Option<IndexRef>,
+    /// First index when indexed, else first vertex.
+    pub first: u32,
+    /// Index count when indexed, else vertex count (a triangle list: a multiple of 3).
+    pub count: u32,
+    /// Added to each index (indexed draws only).
+    pub base_vertex: i32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IndexRef {
+    pub buffer: vk::Buffer,
+    pub offset: vk::DeviceSize,
+    pub index_type: vk::IndexType,
+}
+
+/// One object to voxelize.
+#[derive(Debug, Clone, Copy)]
+pub struct VoxelDraw {
+    pub mesh: MeshRef,
+    /// Object space to (u, v, w) voxel coordinates, composed in f64.
+    pub voxel_from_object: DMat4,
+    /// Overlap layer: objects of one layer have pairwise disjoint boxes.
+    pub layer: u32,
+}
 
 #[repr(C)]
 #[derive(Clone, Copy)]
@@ -25,128 +73,189 @@ struct Push {
     raster: [f32; 2],
 }
 
-/// The second and later overlap layers: XOR-filled into `scratch`, then OR-ed into the slabs.
+/// The second and later overlap layers: XOR-filled into `scratch`, then OR-ed into the target.
+/// Created the first time a frame has more than one layer.
 struct MergeStage {
     scratch: Image,
     pipeline: Pipeline,
-    set: DescriptorSet,
+    /// One descriptor set per target slab image (static slabs, per-frame slabs).
+    sets: Vec<(vk::Image, DescriptorSet)>,
+}
+
+impl MergeStage {
+    fn set_for(&self, target: &Image) -> Option<&DescriptorSet> {
+        self.sets
+            .iter()
+            .find(|(i, _)| *i == target.image)
+            .map(|(_, s)| s)
+    }
 }
 
 pub struct VoxelizePass {
     ctx: Arc<Context>,
     grid: SliceGrid,
-    pub slabs: Image,
-    pipeline: Pipeline,
+    /// One pipeline per position format, created when first needed.
+    pipelines: Vec<(vk::Format, Pipeline)>,
     merge: Option<MergeStage>,
 }
 
 impl VoxelizePass {
-    /// `layers` is the scene's overlap-layer count; with one layer no scratch image, merge
-    /// pipeline or extra pass exists.
-    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid, layers: u32) -> Result<Self> {
-        let (w, h) = grid.raster();
-        let n = grid.attachments();
-        let slab_desc = |name| ImageDesc {
-            name,
-            format: SLAB_FORMAT,
-            extent: vk::Extent2D {
-                width: w,
-                height: h,
-            },
-            layers: n,
-            usage: vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::STORAGE,
-            array: true,
-            layer_views: true,
+    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid) -> Result<Self> {
+        let mut this = Self {
+            ctx: ctx.clone(),
+            grid: *grid,
+            pipelines: Vec::new(),
+            merge: None,
         };
-        let slabs = Image::new(ctx, &slab_desc("slicemap slabs"))?;
-        let formats = vec![SLAB_FORMAT; n as usize];
-        let pipeline = Pipeline::graphics(
+        this.pipeline_for(vk::Format::R32G32B32_SFLOAT)?;
+        Ok(this)
+    }
+
+    /// A slab image for this grid (the voxelizer's target and the repack's source).
+    pub fn create_slabs(ctx: &Arc<Context>, grid: &SliceGrid, name: &str) -> Result<Image> {
+        let (w, h) = grid.raster();
+        Image::new(
             ctx,
+            &ImageDesc {
+                name,
+                format: SLAB_FORMAT,
+                extent: vk::Extent2D {
+                    width: w,
+                    height: h,
+                },
+                layers: grid.attachments(),
+                usage: vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::STORAGE,
+                array: true,
+                layer_views: true,
+            },
+        )
+    }
+
+    /// Creates, outside any recording that depends on it, what `draws` will need: pipelines for
+    /// their position formats, and the merge stage with a set for `target` when there are
+    /// several overlap layers.
+    pub fn prepare(&mut self, draws: &[VoxelDraw], target: &Image) -> Result<()> {
+        for d in draws {
+            self.pipeline_for(d.mesh.position_format)?;
+        }
+        if draws.iter().any(|d| d.layer > 0)
+            && self
+                .merge
+                .as_ref()
+                .is_none_or(|m| m.set_for(target).is_none())
+        {
+            let set = DescriptorSet::new(
+                &self.ctx,
+                "voxelize merge",
+                vk::ShaderStageFlags::COMPUTE,
+                &[vk::DescriptorType::STORAGE_IMAGE; 2],
+            )?;
+            if self.merge.is_none() {
+                let scratch =
+                    Self::create_slabs(&self.ctx, &self.grid, "slicemap overlap scratch")?;
+                // Every target's set has an identical layout, so one pipeline serves them all.
+                let pipeline = Pipeline::compute(
+                    &self.ctx,
+                    "voxelize merge",
+                    shaders::VOXELIZE_MERGE_COMP,
+                    &[set.layout],
+                    0,
+                )?;
+                self.merge = Some(MergeStage {
+                    scratch,
+                    pipeline,
+                    sets: Vec::new(),
+                });
+            }
+            let merge = self.merge.as_mut().expect("created above");
+            let storage = vk::DescriptorType::STORAGE_IMAGE;
+            set.write_image(0, storage, target.view, vk::ImageLayout::GENERAL);
+            set.write_image(1, storage, merge.scratch.view, vk::ImageLayout::GENERAL);
+            merge.sets.push((target.image, set));
+        }
+        Ok(())
+    }
+
+    fn pipeline_for(&mut self, format: vk::Format) -> Result<&Pipeline> {
+        if !POSITION_FORMATS.contains(&format) {
+            return Err(Error::InvalidArgument(format!(
+                "vertex position format {format:?} is not one of {POSITION_FORMATS:?}"
+            )));
+        }
+        if let Some(i) = self.pipelines.iter().position(|(f, _)| *f == format) {
+            return Ok(&self.pipelines[i].1);
+        }
+        let n = self.grid.attachments();
+        let formats = vec![SLAB_FORMAT; n as usize];
+        let attribute = vk::VertexInputAttributeDescription {
+            location: 0,
+            binding: 0,
+            format,
+            offset: 0,
+        };
+        let pipeline = Pipeline::graphics(
+            &self.ctx,
             &GraphicsDesc {
                 name: "voxelize",
                 vertex: shaders::VOXELIZE_VERT,
                 fragment: shaders::VOXELIZE_FRAG[(n - 1) as usize],
-                vertex_stride: VERTEX_STRIDE,
-                attributes: &[SceneGeometry::position_attribute()],
+                // Set per draw: the host's meshes have any stride.
+                vertex_stride: 16,
+                attributes: &[attribute],
                 color_formats: &formats,
                 depth_format: None,
                 logic_op: Some(vk::LogicOp::XOR),
                 set_layouts: &[],
                 push_constant_size: std::mem::size_of::<Push>() as u32,
+                dynamic_vertex_stride: true,
             },
         )?;
-        let merge = if layers > 1 {
-            let scratch = Image::new(ctx, &slab_desc("slicemap overlap scratch"))?;
-            let set = DescriptorSet::new(
-                ctx,
-                "voxelize merge",
-                vk::ShaderStageFlags::COMPUTE,
-                &[vk::DescriptorType::STORAGE_IMAGE; 2],
-            )?;
-            set.write_image(
-                0,
-                vk::DescriptorType::STORAGE_IMAGE,
-                slabs.view,
-                vk::ImageLayout::GENERAL,
-            );
-            set.write_image(
-                1,
-                vk::DescriptorType::STORAGE_IMAGE,
-                scratch.view,
-                vk::ImageLayout::GENERAL,
-            );
-            let pipeline = Pipeline::compute(
-                ctx,
-                "voxelize merge",
-                shaders::VOXELIZE_MERGE_COMP,
-                &[set.layout],
-                0,
-            )?;
-            Some(MergeStage {
-                scratch,
-                pipeline,
-                set,
-            })
-        } else {
-            None
-        };
-        Ok(Self {
-            ctx: ctx.clone(),
-            grid: *grid,
-            slabs,
-            pipeline,
-            merge,
-        })
+        self.pipelines.push((format, pipeline));
+        Ok(&self.pipelines.last().expect("pushed").1)
     }
 
-    /// Records the voxelization of every object of `geometry`.
+    /// Records the voxelization of `draws` into `target` (after [`Self::prepare`] with the
+    /// same draws and target).
     ///
-    /// On entry, `prev` is the last access to `slabs` that must finish before they are
-    /// overwritten (last frame's repack read, or `Access::Nothing`); the old contents are
-    /// discarded. Returns the access the slabs were left in (layout and pending writes), for
-    /// the next pass's barrier.
-    pub fn record(&self, cmd: vk::CommandBuffer, geometry: &SceneGeometry, prev: Access) -> Access {
+    /// On entry, `prev` is the last access to `target` that must finish before it is
+    /// overwritten (a previous frame's repack read, or `Access::Nothing`); its old contents are
+    /// discarded, and with no draws it is only cleared. Returns the access the target was left
+    /// in (layout and pending writes), for the next pass's barrier.
+    pub fn record(
+        &self,
+        cmd: vk::CommandBuffer,
+        draws: &[VoxelDraw],
+        target: &Image,
+        prev: Access,
+    ) -> Result<Access> {
         let d = &self.ctx.device;
         // Orders this frame's slab writes after the previous reader; discards old contents.
         barrier::record(
             d,
             cmd,
             &[barrier::image(
-                self.slabs.image,
-                self.slabs.range(),
+                target.image,
+                target.range(),
                 prev,
                 Access::ColorAttachmentWrite,
                 true,
             )],
             &[],
         );
-        self.rasterize(cmd, geometry, &self.slabs, 0);
-
-        let Some(merge) = &self.merge else {
-            return Access::ColorAttachmentWrite;
-        };
-        let mut slabs_access = Access::ColorAttachmentWrite;
-        for layer in 1..geometry.layers {
+        self.rasterize(cmd, draws, target, 0)?;
+        let layers = draws.iter().map(|d| d.layer + 1).max().unwrap_or(1);
+        if layers == 1 {
+            return Ok(Access::ColorAttachmentWrite);
+        }
+        let merge = self
+            .merge
+            .as_ref()
+            .ok_or_else(|| Error::InvalidArgument("VoxelizePass::prepare was not called".into()))?;
+        let set = merge.set_for(target).ok_or_else(|| {
+            Error::InvalidArgument("VoxelizePass::prepare was not called for this target".into())
+        })?;
+        let mut target_access = Access::ColorAttachmentWrite;
+        for layer in 1..layers {
             let scratch = &merge.scratch;
             // The scratch is overwritten: wait for the previous merge's reads of it.
             barrier::record(
@@ -161,7 +270,7 @@ impl VoxelizePass {
                 )],
                 &[],
             );
-            self.rasterize(cmd, geometry, scratch, layer);
+            self.rasterize(cmd, draws, scratch, layer)?;
             barrier::record(
                 d,
                 cmd,
@@ -176,9 +285,9 @@ impl VoxelizePass {
                     ),
                     // Earlier layers (raster or merge writes) are complete before the OR.
                     barrier::image(
-                        self.slabs.image,
-                        self.slabs.range(),
-                        slabs_access,
+                        target.image,
+                        target.range(),
+                        target_access,
                         Access::ComputeStorageReadWrite,
                         false,
                     ),
@@ -186,22 +295,22 @@ impl VoxelizePass {
                 &[],
             );
             let _label = self.ctx.label(cmd, &format!("merge overlap layer {layer}"));
-            merge.pipeline.bind(cmd, &[merge.set.set]);
+            merge.pipeline.bind(cmd, &[set.set]);
             let (w, h) = self.grid.raster();
             unsafe { d.cmd_dispatch(cmd, w.div_ceil(8), h.div_ceil(8), self.grid.attachments()) };
-            slabs_access = Access::ComputeStorageReadWrite;
+            target_access = Access::ComputeStorageReadWrite;
         }
-        slabs_access
+        Ok(target_access)
     }
 
-    /// XOR-rasterizes the objects of one overlap layer into `target`, cleared first.
+    /// XOR-rasterizes the draws of one overlap layer into `target`, cleared first.
     fn rasterize(
         &self,
         cmd: vk::CommandBuffer,
-        geometry: &SceneGeometry,
+        draws: &[VoxelDraw],
         target: &Image,
         layer: u32,
-    ) {
+    ) -> Result<()> {
         let d = &self.ctx.device;
         let _label = self
             .ctx
@@ -234,23 +343,45 @@ impl VoxelizePass {
             .color_attachments(&attachments);
         unsafe { d.cmd_begin_rendering(cmd, &info) };
         set_viewport(d, cmd, extent);
-        self.pipeline.bind(cmd, &[]);
-        geometry.bind(d, cmd);
-        for o in geometry.objects.iter().filter(|o| o.layer == layer) {
-            let m = self
-                .grid
-                .voxel_from_local(o.local_origin)
-                .as_mat4()
-                .to_cols_array();
-            self.pipeline.push(
-                cmd,
-                &Push {
-                    voxel_from_local: m,
-                    raster: [w as f32, h as f32],
-                },
-            );
-            unsafe { d.cmd_draw(cmd, o.vertex_count, 1, o.first_vertex, 0) };
+        let mut bound: Option<vk::Format> = None;
+        for draw in draws.iter().filter(|o| o.layer == layer) {
+            let m = &draw.mesh;
+            let pipeline = &self
+                .pipelines
+                .iter()
+                .find(|(f, _)| *f == m.position_format)
+                .ok_or_else(|| {
+                    Error::InvalidArgument("VoxelizePass::prepare was not called".into())
+                })?
+                .1;
+            if bound != Some(m.position_format) {
+                pipeline.bind(cmd, &[]);
+                bound = Some(m.position_format);
+            }
+            let push = Push {
+                voxel_from_local: draw.voxel_from_object.as_mat4().to_cols_array(),
+                raster: [w as f32, h as f32],
+            };
+            pipeline.push(cmd, &push);
+            unsafe {
+                d.cmd_bind_vertex_buffers2(
+                    cmd,
+                    0,
+                    &[m.vertex_buffer],
+                    &[m.vertex_offset],
+                    None,
+                    Some(&[m.vertex_stride as vk::DeviceSize]),
+                );
+                match m.indices {
+                    Some(ix) => {
+                        d.cmd_bind_index_buffer(cmd, ix.buffer, ix.offset, ix.index_type);
+                        d.cmd_draw_indexed(cmd, m.count, 1, m.first, m.base_vertex, 0);
+                    }
+                    None => d.cmd_draw(cmd, m.count, 1, m.first, 0),
+                }
+            }
         }
         unsafe { d.cmd_end_rendering(cmd) };
+        Ok(())
     }
 }

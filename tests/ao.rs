@@ -31,7 +31,7 @@ fn render(
             width: size,
             height: size,
         };
-        let r = SlicemapAo::new(ctx, scene, settings).expect("renderer");
+        let mut r = SlicemapAo::new(ctx, scene, settings).expect("renderer");
         let camera = camera_of(scene);
         let (ao, _) = r.render(&camera).expect("render");
         let inv = r.clip_from_world(&camera).inverse();

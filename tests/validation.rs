@@ -48,7 +48,7 @@ fn removing_the_repack_to_ao_barrier_is_a_hazard() {
 fn several_frames_are_clean_and_timestamps_ordered() {
     let (scene, camera, settings) = default_scene();
     validated(|ctx| {
-        let r = SlicemapAo::new(ctx, &scene, settings).unwrap();
+        let mut r = SlicemapAo::new(ctx, &scene, settings).unwrap();
         for frame in 0..3 {
             let (ao, t) = r.render(&camera).unwrap();
             assert!(ao.iter().all(|a| (0.0..=1.0).contains(a)));

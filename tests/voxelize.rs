@@ -25,7 +25,7 @@ fn compare(scene: &Scene, radius: f64) -> Comparison {
             width: 8,
             height: 8,
         };
-        let r = SlicemapAo::new(ctx, scene, settings).expect("renderer");
+        let mut r = SlicemapAo::new(ctx, scene, settings).expect("renderer");
         let gpu = r.voxelize_and_read().expect("voxelize");
         let cpu = reference::voxelize(scene, &r.grid);
         let (mut filled, mut ambiguous, mut mismatches) = (0, 0, 0);

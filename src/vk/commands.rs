@@ -38,20 +38,23 @@ impl OneShot {
         Ok(this)
     }
 
-    /// Records with `record`, submits, and waits for completion.
-    pub fn run(&self, record: impl FnOnce(vk::CommandBuffer) -> Result<()>) -> Result<()> {
+    /// Resets the pool and begins the command buffer.
+    pub fn begin(&self) -> Result<vk::CommandBuffer> {
         let d = &self.ctx.device;
         unsafe {
             d.reset_command_pool(self.pool, vk::CommandPoolResetFlags::empty())
                 .vk("vkResetCommandPool")?;
-            d.begin_command_buffer(
-                self.cmd,
-                &vk::CommandBufferBeginInfo::default()
-                    .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
-            )
-            .vk("vkBeginCommandBuffer")?;
+            let info = vk::CommandBufferBeginInfo::default()
+                .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+            d.begin_command_buffer(self.cmd, &info)
+                .vk("vkBeginCommandBuffer")?;
         }
-        record(self.cmd)?;
+        Ok(self.cmd)
+    }
+
+    /// Ends the command buffer begun by [`Self::begin`], submits it and waits for completion.
+    pub fn submit_and_wait(&self) -> Result<()> {
+        let d = &self.ctx.device;
         unsafe {
             d.end_command_buffer(self.cmd).vk("vkEndCommandBuffer")?;
             let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(self.cmd)];

@@ -1,5 +1,6 @@
-//! Instance, physical device, device, queue and the gpu-allocator, created together and
-//! destroyed together in `Drop`.
+//! Instance, physical device, device, queue and the gpu-allocator: either created here and
+//! destroyed together in `Drop` (standalone use), or borrowed from a host engine
+//! ([`Context::from_host`]), which keeps ownership of them.
 
 use super::validation::{messenger_create_info, ValidationLog};
 use crate::error::{Error, Result, VkContext};
@@ -27,7 +28,9 @@ pub struct Context {
     pub queue: vk::Queue,
     pub queue_family: u32,
     pub properties: vk::PhysicalDeviceProperties,
-    allocator: ManuallyDrop<Mutex<Allocator>>,
+    allocator: ManuallyDrop<Arc<Mutex<Allocator>>>,
+    /// False for a host's device: the host destroys its instance and device.
+    owns_device: bool,
     debug_instance: Option<ash::ext::debug_utils::Instance>,
     pub(crate) debug_device: Option<ash::ext::debug_utils::Device>,
     messenger: vk::DebugUtilsMessengerEXT,
@@ -167,7 +170,8 @@ impl Context {
             queue,
             queue_family,
             properties,
-            allocator: ManuallyDrop::new(Mutex::new(allocator)),
+            allocator: ManuallyDrop::new(Arc::new(Mutex::new(allocator))),
+            owns_device: true,
             debug_instance,
             debug_device,
             messenger,
@@ -202,6 +206,11 @@ impl Context {
 
 impl Drop for Context {
     fn drop(&mut self) {
+        if !self.owns_device {
+            // The host's device and allocator stay alive; only our reference goes.
+            unsafe { ManuallyDrop::drop(&mut self.allocator) };
+            return;
+        }
         unsafe {
             let _ = self.device.device_wait_idle();
             // The allocator frees its memory blocks through the device, so it goes first.
@@ -214,6 +223,88 @@ impl Drop for Context {
             }
             self.instance.destroy_instance(None);
         }
+    }
+}
+
+/// A host engine's Vulkan objects, borrowed by [`Context::from_host`].
+///
+/// The device must be Vulkan 1.3 with these features enabled: `logicOp`,
+/// `shaderStorageImageExtendedFormats` (1.0), `hostQueryReset` (1.2), `dynamicRendering`,
+/// `synchronization2` and `maintenance4` (1.3); and a queue of `queue_family` must support
+/// graphics, compute and timestamps. [`REQUIRED_FEATURES`] lists them by name.
+pub struct HostDevice {
+    pub entry: ash::Entry,
+    pub instance: ash::Instance,
+    pub physical_device: vk::PhysicalDevice,
+    pub device: ash::Device,
+    pub queue_family: u32,
+    /// The host's allocator, shared: the module allocates its images from it.
+    pub allocator: Arc<Mutex<Allocator>>,
+    /// Whether the host enabled VK_EXT_debug_utils on its instance (the module then names its
+    /// objects and labels its passes).
+    pub debug_utils: bool,
+}
+
+/// Device features the module needs, by their Vulkan names.
+pub const REQUIRED_FEATURES: &[&str] = &[
+    "logicOp",
+    "shaderStorageImageExtendedFormats",
+    "hostQueryReset",
+    "dynamicRendering",
+    "synchronization2",
+    "maintenance4",
+];
+
+impl Context {
+    /// Wraps a host engine's instance, device and allocator. Nothing is created but the debug
+    /// utils function table; dropping the context destroys nothing of the host's.
+    pub fn from_host(host: HostDevice) -> Result<Arc<Self>> {
+        let props = unsafe {
+            host.instance
+                .get_physical_device_properties(host.physical_device)
+        };
+        if props.api_version < vk::API_VERSION_1_3 {
+            return Err(Error::Unsupported(
+                "the host's device is not Vulkan 1.3".into(),
+            ));
+        }
+        check_features(&host.instance, host.physical_device)?;
+        let families = unsafe {
+            host.instance
+                .get_physical_device_queue_family_properties(host.physical_device)
+        };
+        let family = families.get(host.queue_family as usize).ok_or_else(|| {
+            Error::InvalidArgument(format!("no queue family {}", host.queue_family))
+        })?;
+        if !family
+            .queue_flags
+            .contains(vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE)
+            || family.timestamp_valid_bits == 0
+        {
+            return Err(Error::Unsupported(format!(
+                "queue family {} must do graphics, compute and timestamps",
+                host.queue_family
+            )));
+        }
+        let queue = unsafe { host.device.get_device_queue(host.queue_family, 0) };
+        let debug_device = host
+            .debug_utils
+            .then(|| ash::ext::debug_utils::Device::new(&host.instance, &host.device));
+        Ok(Arc::new(Self {
+            entry: host.entry,
+            instance: host.instance,
+            physical_device: host.physical_device,
+            device: host.device,
+            queue,
+            queue_family: host.queue_family,
+            properties: props,
+            allocator: ManuallyDrop::new(host.allocator),
+            owns_device: false,
+            debug_instance: None,
+            debug_device,
+            messenger: vk::DebugUtilsMessengerEXT::null(),
+            validation: None,
+        }))
     }
 }
 

@@ -10,5 +10,5 @@ pub mod resources;
 pub mod timestamps;
 pub mod validation;
 
-pub use context::{Context, ContextDesc};
+pub use context::{Context, ContextDesc, HostDevice, REQUIRED_FEATURES};
 pub use debug::Label;

@@ -42,6 +42,9 @@ pub struct GraphicsDesc<'a> {
     pub logic_op: Option<vk::LogicOp>,
     pub set_layouts: &'a [vk::DescriptorSetLayout],
     pub push_constant_size: u32,
+    /// The vertex stride is set at bind time (`vkCmdBindVertexBuffers2`), for host meshes of
+    /// any layout.
+    pub dynamic_vertex_stride: bool,
 }
 
 impl Pipeline {
@@ -177,7 +180,10 @@ impl Pipeline {
             .logic_op_enable(desc.logic_op.is_some())
             .logic_op(desc.logic_op.unwrap_or(vk::LogicOp::COPY))
             .attachments(&blend_attachments);
-        let dynamic_states = [vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
+        let mut dynamic_states = vec![vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
+        if desc.dynamic_vertex_stride {
+            dynamic_states.push(vk::DynamicState::VERTEX_INPUT_BINDING_STRIDE);
+        }
         let dynamic = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
         let mut rendering = vk::PipelineRenderingCreateInfo::default()
             .color_attachment_formats(desc.color_formats)

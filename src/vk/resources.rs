@@ -1,5 +1,6 @@
 //! Images and buffers that own their memory and views and free them on drop.
 
+use super::barrier::{self, Access};
 use super::Context;
 use crate::error::{Error, Result, VkContext};
 use ash::vk;
@@ -137,6 +138,66 @@ impl Image {
             .level_count(1)
             .base_array_layer(base_layer)
             .layer_count(layers)
+    }
+}
+
+impl Image {
+    /// Records a copy of every layer into `buffer` (tightly packed, layer after layer), with
+    /// the barriers around it; `prev` is the image's last access. Returns the image's new last
+    /// access. The buffer's contents are visible to the host once the submission completes.
+    pub fn record_copy_to_buffer(
+        &self,
+        cmd: vk::CommandBuffer,
+        prev: Access,
+        buffer: &Buffer,
+    ) -> Access {
+        let d = &self.ctx.device;
+        // The image's last writes complete before the copy reads it.
+        barrier::record(
+            d,
+            cmd,
+            &[barrier::image(
+                self.image,
+                self.range(),
+                prev,
+                Access::TransferRead,
+                false,
+            )],
+            &[],
+        );
+        let region = vk::BufferImageCopy::default()
+            .image_subresource(vk::ImageSubresourceLayers {
+                aspect_mask: self.aspect,
+                mip_level: 0,
+                base_array_layer: 0,
+                layer_count: self.layers,
+            })
+            .image_extent(vk::Extent3D {
+                width: self.extent.width,
+                height: self.extent.height,
+                depth: 1,
+            });
+        unsafe {
+            d.cmd_copy_image_to_buffer(
+                cmd,
+                self.image,
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                buffer.buffer,
+                &[region],
+            )
+        };
+        // The copy's writes are made available to host reads.
+        barrier::record(
+            d,
+            cmd,
+            &[],
+            &[barrier::buffer(
+                buffer.buffer,
+                Access::TransferWrite,
+                Access::HostRead,
+            )],
+        );
+        Access::TransferRead
     }
 }
 

@@ -77,8 +77,9 @@ impl TimestampPool {
         };
     }
 
-    /// Raw ticks (begin, end) per pass, or `None` while any is not yet available. Never waits.
-    pub fn ticks(&self) -> Result<Option<Vec<(u64, u64)>>> {
+    /// Raw ticks (begin, end) per pass; `None` for a pass whose queries are not available (not
+    /// recorded since the last reset, or still executing). Never waits.
+    pub fn ticks(&self) -> Result<Vec<Option<(u64, u64)>>> {
         let mut data = vec![[0u64; 2]; (self.passes * 2) as usize];
         let r = unsafe {
             self.ctx.device.get_query_pool_results(
@@ -92,22 +93,16 @@ impl TimestampPool {
             Ok(()) | Err(vk::Result::NOT_READY) => {}
             Err(e) => return Err(e).vk("vkGetQueryPoolResults"),
         }
-        if data.iter().any(|d| d[1] == 0) {
-            return Ok(None);
-        }
         let m = self.valid_mask;
-        Ok(Some(
-            data.chunks(2).map(|c| (c[0][0] & m, c[1][0] & m)).collect(),
-        ))
+        Ok(data
+            .chunks(2)
+            .map(|c| (c[0][1] != 0 && c[1][1] != 0).then_some((c[0][0] & m, c[1][0] & m)))
+            .collect())
     }
 
-    /// Milliseconds per pass, or `None` while not available.
-    pub fn millis(&self) -> Result<Option<Vec<f64>>> {
-        Ok(self.ticks()?.map(|t| {
-            t.iter()
-                .map(|(b, e)| e.wrapping_sub(*b) as f64 * self.period_ns * 1e-6)
-                .collect()
-        }))
+    /// Converts ticks to milliseconds.
+    pub fn millis(&self, (begin, end): (u64, u64)) -> f64 {
+        end.wrapping_sub(begin) as f64 * self.period_ns * 1e-6
     }
 }
 
