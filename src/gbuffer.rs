@@ -19,6 +19,8 @@ pub const NORMAL_FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
 struct Push {
     clip_from_local: [f32; 16],
     eye_local: [f32; 4],
+    /// Rotation part of world-from-object, for normals (columns, std430 mat3).
+    world_from_local: [[f32; 4]; 3],
 }
 
 pub struct GBufferPass {
@@ -84,11 +86,14 @@ impl GBufferPass {
     }
 
     /// Expects depth and normal writable as attachments (the caller's barriers); clears both.
-    /// `clip_from_world` is in f64: each object's matrix is composed before the cast to f32.
+    /// `world_from_object` holds one rigid transform per object of `geometry`, applied to its
+    /// local vertices (`SceneGeometry::rest_transforms` puts each object where the scene has it).
+    /// Matrices are in f64: each object's is composed before the cast to f32.
     pub fn record(
         &self,
         cmd: vk::CommandBuffer,
         geometry: &SceneGeometry,
+        world_from_object: &[DMat4],
         clip_from_world: DMat4,
         eye: DVec3,
     ) {
@@ -125,16 +130,19 @@ impl GBufferPass {
         set_viewport(d, cmd, self.extent);
         self.pipeline.bind(cmd, &[]);
         geometry.bind(d, cmd);
-        for o in &geometry.objects {
-            let m = (clip_from_world * DMat4::from_translation(o.local_origin))
+        for (o, world_from_local) in geometry.objects.iter().zip(world_from_object) {
+            let m = (clip_from_world * *world_from_local)
                 .as_mat4()
                 .to_cols_array();
-            let e = eye - o.local_origin;
+            let e = world_from_local.inverse().transform_point3(eye);
+            let r = glam::DMat3::from_mat4(*world_from_local).as_mat3();
+            let col = |c: glam::Vec3| [c.x, c.y, c.z, 0.0];
             self.pipeline.push(
                 cmd,
                 &Push {
                     clip_from_local: m,
                     eye_local: [e.x as f32, e.y as f32, e.z as f32, 1.0],
+                    world_from_local: [col(r.x_axis), col(r.y_axis), col(r.z_axis)],
                 },
             );
             unsafe { d.cmd_draw(cmd, o.vertex_count, 1, o.first_vertex, 0) };

@@ -71,6 +71,14 @@ impl SceneGeometry {
         Ok(Self { vertices, objects })
     }
 
+    /// Each object's transform that puts it where the scene has it (its local origin).
+    pub fn rest_transforms(&self) -> Vec<glam::DMat4> {
+        self.objects
+            .iter()
+            .map(|o| glam::DMat4::from_translation(o.local_origin))
+            .collect()
+    }
+
     pub fn bind(&self, device: &ash::Device, cmd: vk::CommandBuffer) {
         unsafe { device.cmd_bind_vertex_buffers(cmd, 0, &[self.vertices.buffer], &[0]) };
     }

@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::gbuffer::GBufferPass;
 use crate::geometry::{SceneGeometry, VERTEX_STRIDE};
 use crate::grid::SliceGrid;
-use crate::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectDesc};
+use crate::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectDesc, ObjectId};
 use crate::scene::{Aabb, Scene};
 use crate::vk::barrier::{self, Access};
 use crate::vk::commands::OneShot;
@@ -19,7 +19,7 @@ use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
 use crate::voxelize::MeshRef;
 use ash::vk;
-use glam::DMat4;
+use glam::{DMat4, DVec3};
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
@@ -120,6 +120,9 @@ pub struct SlicemapAo {
     submit: OneShot,
     depth_access: Access,
     normal_access: Access,
+    /// Module id and current world-from-object transform of each scene object.
+    objects: Vec<(ObjectId, DMat4)>,
+    depth_readback: Option<Buffer>,
     pub grid: SliceGrid,
     pub settings: Settings,
     scene_bounds: Aabb,
@@ -129,7 +132,20 @@ pub struct SlicemapAo {
 }
 
 impl SlicemapAo {
+    /// Every object is voxelized every frame, so that `render` measures the whole per-frame
+    /// cost; see [`Self::with_motion`].
     pub fn new(ctx: &Arc<Context>, scene: &Scene, settings: Settings) -> Result<Self> {
+        Self::with_motion(ctx, scene, settings, |_| Motion::Dynamic)
+    }
+
+    /// Like [`Self::new`], with each object's motion class: static objects are voxelized once
+    /// and cached until one of them moves.
+    pub fn with_motion(
+        ctx: &Arc<Context>,
+        scene: &Scene,
+        settings: Settings,
+        motion: impl Fn(usize) -> Motion,
+    ) -> Result<Self> {
         let module_desc = ModuleDesc {
             bounds: scene.bounds(),
             radius: settings.radius,
@@ -141,9 +157,11 @@ impl SlicemapAo {
         };
         let mut module = AoModule::new(ctx, &module_desc)?;
         let geometry = SceneGeometry::new(ctx, scene)?;
-        for (object, gpu) in scene.objects.iter().zip(&geometry.objects) {
+        let mut objects = Vec::new();
+        for (i, (object, gpu)) in scene.objects.iter().zip(&geometry.objects).enumerate() {
             let b = object.bounds();
-            module.add_object(ObjectDesc {
+            let world_from_object = DMat4::from_translation(gpu.local_origin);
+            let id = module.add_object(ObjectDesc {
                 name: gpu.name.clone(),
                 mesh: MeshRef {
                     vertex_buffer: geometry.vertices.buffer,
@@ -155,14 +173,14 @@ impl SlicemapAo {
                     count: gpu.vertex_count,
                     base_vertex: 0,
                 },
-                world_from_object: DMat4::from_translation(gpu.local_origin),
+                world_from_object,
                 bounds: Aabb {
                     min: b.min - gpu.local_origin,
                     max: b.max - gpu.local_origin,
                 },
-                // Voxelized every frame: `render` measures the whole per-frame cost.
-                motion: Motion::Dynamic,
+                motion: motion(i),
             })?;
+            objects.push((id, world_from_object));
         }
         let extent = vk::Extent2D {
             width: settings.width,
@@ -191,6 +209,8 @@ impl SlicemapAo {
             submit,
             depth_access: Access::Nothing,
             normal_access: Access::Nothing,
+            objects,
+            depth_readback: None,
             grid,
             settings,
             scene_bounds: scene.bounds(),
@@ -205,6 +225,19 @@ impl SlicemapAo {
 
     pub fn module(&self) -> &AoModule {
         &self.module
+    }
+
+    /// Moves object `index` of the scene by `offset` from where the scene has it (the G-buffer
+    /// and the voxelizer both follow).
+    pub fn move_object(&mut self, index: usize, offset: DVec3) -> Result<()> {
+        let gpu = self
+            .geometry
+            .objects
+            .get(index)
+            .ok_or_else(|| Error::InvalidArgument(format!("no object {index}")))?;
+        let m = DMat4::from_translation(gpu.local_origin + offset);
+        self.objects[index].1 = m;
+        self.module.set_transform(self.objects[index].0, m)
     }
 
     /// The camera's reversed-Z projection for this renderer's image and scene, in f64.
@@ -259,9 +292,11 @@ impl SlicemapAo {
                 &[],
             );
             self.gbuffer_timestamps.begin(cmd, 0);
+            let transforms: Vec<DMat4> = self.objects.iter().map(|o| o.1).collect();
             self.gbuffer.record(
                 cmd,
                 &self.geometry,
+                &transforms,
                 self.clip_from_world(camera),
                 camera.eye,
             );
@@ -336,13 +371,51 @@ impl SlicemapAo {
         self.record(cmd, camera)?;
         self.module.record_ao_readback(cmd, 0, &self.readback)?;
         self.submit.submit_and_wait()?;
+        Ok((self.read_ao()?, self.timings()?))
+    }
+
+    /// Like [`Self::render`], and also returns the frame's depth per pixel (reversed Z: 0 where
+    /// no geometry is seen), to tell which pixels' surfaces moved between frames.
+    pub fn render_with_depth(
+        &mut self,
+        camera: &Camera,
+    ) -> Result<(Vec<f32>, Vec<f32>, PassTimings)> {
+        if self.depth_readback.is_none() {
+            let size = self.settings.width as u64 * self.settings.height as u64 * 4;
+            let b = Buffer::new(
+                &self.ctx,
+                "depth readback",
+                size,
+                vk::BufferUsageFlags::TRANSFER_DST,
+                MemoryLocation::GpuToCpu,
+            )?;
+            self.depth_readback = Some(b);
+        }
+        let cmd = self.submit.begin()?;
+        self.record(cmd, camera)?;
+        self.module.record_ao_readback(cmd, 0, &self.readback)?;
+        let depth_buffer = self.depth_readback.as_ref().expect("created above");
+        self.depth_access =
+            self.gbuffer
+                .depth
+                .record_copy_to_buffer(cmd, self.depth_access, depth_buffer);
+        self.submit.submit_and_wait()?;
+        let depth = depth_buffer
+            .mapped()?
+            .chunks_exact(4)
+            .map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let (ao, timings) = (self.read_ao()?, self.timings()?);
+        Ok((ao, depth, timings))
+    }
+
+    fn read_ao(&self) -> Result<Vec<f32>> {
         let data = self.readback.mapped()?;
         let n = (self.settings.width * self.settings.height) as usize;
-        let values = data[..n * 2]
+        Ok(data[..n * 2]
             .chunks_exact(2)
             .map(|c| u16::from_ne_bytes([c[0], c[1]]) as f32 / 65535.0)
-            .collect();
-        Ok((values, self.timings()?))
+            .collect())
     }
 
     /// Voxelizes and repacks only, waits, and reads the R8 slicemap back (tests compare it with
