@@ -50,7 +50,7 @@ impl GBufferPass {
         let depth = image(
             "gbuffer depth",
             DEPTH_FORMAT,
-            vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT,
+            vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
         )?;
         let normal = image(
             "gbuffer normal",

@@ -7,6 +7,7 @@
 //! sphere's empty fraction per pixel, over a [`gbuffer::GBufferPass`]). [`SlicemapAo`] wires
 //! them together with their barriers and timestamps.
 
+pub mod animation;
 pub mod ao;
 pub mod camera;
 pub mod error;
@@ -14,6 +15,7 @@ pub mod gbuffer;
 pub mod geometry;
 pub mod grid;
 pub mod module;
+pub mod png;
 pub mod reference;
 pub mod renderer;
 pub mod repack;

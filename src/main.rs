@@ -1,14 +1,16 @@
 //! The `slicemap-ao` command line: one host of the library among others.
 
-use anyhow::{anyhow, bail, Context as _, Result};
+use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use glam::DVec3;
-use slicemap_ao::vk::validation::ValidationCounts;
+use slicemap_ao::animation::{self, AnimationDesc};
+use slicemap_ao::vk::validation::ValidationLog;
 use slicemap_ao::vk::{Context, ContextDesc};
-use slicemap_ao::{Camera, Pass, PassTimings, Scene, Settings, SlicemapAo};
-
-const WARM_UP_FRAMES: u32 = 2;
+use slicemap_ao::{Camera, Pass, PassTimings, Scene, Settings, SliceGrid, SlicemapAo};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+const WARM_UP_FRAMES: u32 = animation::WARM_UP_FRAMES;
 
 #[derive(Parser)]
 #[command(
@@ -25,11 +27,15 @@ struct Cli {
 enum Command {
     /// Render the AO of a scene to a 16-bit grayscale PNG (65535 = unoccluded).
     Render(RenderArgs),
+    /// Move one object of a scene along a circle, frame after frame: per-frame pass timings,
+    /// flicker, and the saving of caching the static objects.
+    Animate(AnimateArgs),
 }
 
+/// What every subcommand renders: the scene, the camera, the image and the grid.
 #[derive(clap::Args)]
-struct RenderArgs {
-    /// An OBJ file (each `o` a closed solid) or builtin:NAME (default, plane, wall).
+struct SceneArgs {
+    /// An OBJ file (each `o` a closed solid) or builtin:NAME (default, plane, wall, many).
     #[arg(long, default_value = "builtin:default")]
     scene: String,
     /// Camera position, X,Y,Z (default: the scene's).
@@ -53,20 +59,44 @@ struct RenderArgs {
     /// Voxels per radius K: the voxel edge is R / K.
     #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     voxels_per_radius: f64,
-    /// Output PNG.
-    #[arg(long, default_value = "ao.png")]
-    out: PathBuf,
     /// Run under VK_LAYER_KHRONOS_validation with synchronization validation; any message
-    /// fails the run.
+    /// fails the run (exit code 3).
     #[arg(long)]
     validate: bool,
     /// Print one JSON object on stdout instead of the text summary.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    #[command(flatten)]
+    common: SceneArgs,
+    /// Output PNG.
+    #[arg(long, default_value = "ao.png")]
+    out: PathBuf,
     /// Timed frames after two warm-up frames (lavapipe compiles pipelines on first use);
     /// per-pass timings are the median over them.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
     frames: u32,
+}
+
+#[derive(clap::Args)]
+struct AnimateArgs {
+    #[command(flatten)]
+    common: SceneArgs,
+    /// Timed frames (after two warm-up frames); the object makes one turn over them.
+    #[arg(long, default_value_t = 120, value_parser = clap::value_parser!(u32).range(2..=100000))]
+    frames: u32,
+    /// Index of the object that moves (default: the last one of the scene).
+    #[arg(long)]
+    moving: Option<usize>,
+    /// Radius of its circular path, world units (default: a tenth of the scene's diagonal).
+    #[arg(long, allow_hyphen_values = true)]
+    path_radius: Option<f64>,
+    /// Frames of the comparison run with every object voxelized every frame.
+    #[arg(long, default_value_t = 10)]
+    uncached_frames: u32,
 }
 
 fn parse_vec3(s: &str) -> Result<DVec3, String> {
@@ -88,14 +118,9 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s
         .split_once(['x', 'X'])
         .ok_or_else(|| format!("expected WxH, got '{s}'"))?;
-    let w: u32 = w
-        .trim()
-        .parse()
-        .map_err(|_| format!("expected WxH with positive integers, got '{s}'"))?;
-    let h: u32 = h
-        .trim()
-        .parse()
-        .map_err(|_| format!("expected WxH with positive integers, got '{s}'"))?;
+    let bad = || format!("expected WxH with positive integers, got '{s}'");
+    let w: u32 = w.trim().parse().map_err(|_| bad())?;
+    let h: u32 = h.trim().parse().map_err(|_| bad())?;
     if w == 0 || h == 0 {
         return Err(format!("image size must be at least 1x1, got '{s}'"));
     }
@@ -125,45 +150,127 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let code = match cli.command {
-        Command::Render(args) => match render(&args) {
-            Ok(code) => code,
-            Err(e) => {
-                eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
-                1
-            }
-        },
+    let result = match cli.command {
+        Command::Render(args) => render(&args),
+        Command::Animate(args) => animate(&args),
+    };
+    let code = match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
+            1
+        }
     };
     std::process::exit(code);
 }
 
-/// Returns the exit code: 0, or 3 when validation reported anything.
-fn render(args: &RenderArgs) -> Result<i32> {
-    let scene = Scene::from_arg(&args.scene)?;
-    let d = scene.defaults;
-    let camera = Camera {
-        eye: args.eye.unwrap_or(d.eye),
-        target: args.target.unwrap_or(d.target),
-        up: args.up.unwrap_or(d.up),
-        fovy_degrees: args.fovy.unwrap_or(d.fovy_degrees),
-    };
-    camera.validate()?;
-    let radius = args.radius.unwrap_or(d.radius);
-    if !(radius.is_finite() && radius > 0.0) {
-        bail!("--radius must be a positive number, got {radius}");
+impl SceneArgs {
+    /// The scene, camera and settings the arguments describe, checked before any GPU work.
+    fn resolve(&self) -> Result<(Scene, Camera, Settings)> {
+        let scene = Scene::from_arg(&self.scene)?;
+        let d = scene.defaults;
+        let camera = Camera {
+            eye: self.eye.unwrap_or(d.eye),
+            target: self.target.unwrap_or(d.target),
+            up: self.up.unwrap_or(d.up),
+            fovy_degrees: self.fovy.unwrap_or(d.fovy_degrees),
+        };
+        camera.validate()?;
+        let radius = self.radius.unwrap_or(d.radius);
+        if !(radius.is_finite() && radius > 0.0) {
+            bail!("--radius must be a positive number, got {radius}");
+        }
+        let settings = Settings {
+            radius,
+            voxels_per_radius: self.voxels_per_radius,
+            width: self.size.0,
+            height: self.size.1,
+        };
+        Ok((scene, camera, settings))
     }
-    check_output_path(&args.out)?;
-    let settings = Settings {
-        radius,
-        voxels_per_radius: args.voxels_per_radius,
-        width: args.size.0,
-        height: args.size.1,
-    };
 
-    let ctx = Context::new(&ContextDesc {
-        validate: args.validate,
-    })?;
-    let log = ctx.validation();
+    fn context(&self) -> Result<(Arc<Context>, Option<Arc<ValidationLog>>)> {
+        let ctx = Context::new(&ContextDesc {
+            validate: self.validate,
+        })?;
+        let log = ctx.validation();
+        Ok((ctx, log))
+    }
+
+    fn summary(&self, device: &str, grid: &SliceGrid) -> String {
+        format!(
+            "{} on {device}: {}x{} pixels, grid {}x{}x{} voxels of {:.4} (depth {}, {} attachment{})",
+            self.scene,
+            self.size.0,
+            self.size.1,
+            grid.dims[0],
+            grid.dims[1],
+            grid.dims[2],
+            grid.voxel,
+            grid.depth_axis_name(),
+            grid.attachments(),
+            if grid.attachments() == 1 { "" } else { "s" }
+        )
+    }
+}
+
+fn passes_json(t: &PassTimings) -> serde_json::Value {
+    Pass::ALL
+        .iter()
+        .map(|p| (p.name().to_string(), t.get(*p).into()))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
+fn grid_json(grid: &SliceGrid) -> serde_json::Value {
+    serde_json::json!({
+        "dims": grid.dims,
+        "voxel": grid.voxel,
+        "depth_axis": grid.depth_axis_name(),
+        "attachments": grid.attachments(),
+    })
+}
+
+/// Prints what validation reported (after every Vulkan object is gone: leaks are reported at
+/// device destruction) and returns the exit code: 0, or 3 when it reported anything.
+fn finish_validation(
+    log: Option<&ValidationLog>,
+    json: bool,
+    text: bool,
+) -> (serde_json::Value, i32) {
+    let counts = log.map(|l| l.counts()).unwrap_or_default();
+    if let Some(log) = log {
+        let messages = log.messages();
+        const SHOWN: usize = 8;
+        for m in messages.iter().take(SHOWN) {
+            eprintln!("validation: [{}] {}", m.id_name, m.text);
+        }
+        if messages.len() > SHOWN {
+            eprintln!("validation: ... and {} more", messages.len() - SHOWN);
+        }
+        if text && !json {
+            println!(
+                "validation: {} errors, {} warnings",
+                counts.errors, counts.warnings
+            );
+        }
+    }
+    let code = if counts.errors + counts.warnings > 0 {
+        3
+    } else {
+        0
+    };
+    (
+        serde_json::json!({ "errors": counts.errors, "warnings": counts.warnings }),
+        code,
+    )
+}
+
+fn render(args: &RenderArgs) -> Result<i32> {
+    let c = &args.common;
+    let (scene, camera, settings) = c.resolve()?;
+    check_output_path(&args.out)?;
+    let (ctx, log) = c.context()?;
     let device = ctx.device_name();
     let (ao, timings, grid) = {
         let mut renderer = SlicemapAo::new(&ctx, &scene, settings)?;
@@ -178,70 +285,97 @@ fn render(args: &RenderArgs) -> Result<i32> {
         let ao = frames.pop().map(|f| f.0).unwrap_or_default();
         (ao, timings, renderer.grid)
     };
-    // Everything is destroyed before the counts are read: leaks are reported at device
-    // destruction.
     drop(ctx);
-    let counts = log.as_ref().map(|l| l.counts()).unwrap_or_default();
-    write_png(&args.out, settings.width, settings.height, &ao)?;
-
-    if args.json {
-        let passes: serde_json::Map<String, serde_json::Value> = Pass::ALL
-            .iter()
-            .map(|p| (p.name().to_string(), timings.get(*p).into()))
-            .collect();
-        let json = serde_json::json!({
-            "passes": passes,
-            "grid": {
-                "dims": grid.dims,
-                "voxel": grid.voxel,
-                "depth_axis": grid.depth_axis_name(),
-                "attachments": grid.attachments(),
-            },
-            "validation": { "errors": counts.errors, "warnings": counts.warnings },
-        });
-        println!("{json}");
-    } else {
-        println!(
-            "{} on {device}: {}x{} pixels, grid {}x{}x{} voxels of {:.4} (depth {}, {} attachment{})",
-            args.scene,
-            settings.width,
-            settings.height,
-            grid.dims[0],
-            grid.dims[1],
-            grid.dims[2],
-            grid.voxel,
-            grid.depth_axis_name(),
-            grid.attachments(),
-            if grid.attachments() == 1 { "" } else { "s" }
-        );
+    slicemap_ao::png::write_ao(&args.out, settings.width, settings.height, &ao)?;
+    if !c.json {
+        println!("{}", c.summary(&device, &grid));
         for p in Pass::ALL {
             println!("  {:<9} {:8.3} ms", p.name(), timings.get(p));
         }
         println!("  {:<9} {:8.3} ms", "total", timings.total());
-        if args.validate {
-            println!(
-                "validation: {} errors, {} warnings",
-                counts.errors, counts.warnings
-            );
-        }
+    }
+    let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate);
+    if c.json {
+        println!(
+            "{}",
+            serde_json::json!({ "passes": passes_json(&timings), "grid": grid_json(&grid), "validation": validation })
+        );
+    } else {
         println!("wrote {}", args.out.display());
     }
-    Ok(report_validation(log.as_deref(), counts))
+    Ok(code)
 }
 
-fn report_validation(
-    log: Option<&slicemap_ao::vk::validation::ValidationLog>,
-    counts: ValidationCounts,
-) -> i32 {
-    let Some(log) = log else { return 0 };
-    for m in log.messages() {
-        eprintln!("validation: [{}] {}", m.id_name, m.text);
+fn animate(args: &AnimateArgs) -> Result<i32> {
+    let c = &args.common;
+    let (scene, camera, settings) = c.resolve()?;
+    let moving = args.moving.unwrap_or(scene.objects.len() - 1);
+    let path_radius = args.path_radius.unwrap_or(scene.bounds().diagonal() * 0.1);
+    if !(path_radius.is_finite() && path_radius >= 0.0) {
+        bail!("--path-radius must be a non-negative number, got {path_radius}");
     }
-    if counts.errors + counts.warnings > 0 {
-        3
-    } else {
-        0
+    let desc = AnimationDesc {
+        frames: args.frames,
+        moving,
+        path_radius,
+        uncached_frames: args.uncached_frames,
+    };
+    let (ctx, log) = c.context()?;
+    let device = ctx.device_name();
+    let report = animation::run(&ctx, &scene, &camera, settings, &desc)?;
+    let grid = report.grid;
+    drop(ctx);
+    let median = report.median();
+    let saving = report
+        .voxelize_uncached
+        .map(|u| 1.0 - report.voxelize_cached / u);
+    if !c.json {
+        println!("{}", c.summary(&device, &grid));
+        println!(
+            "object {moving} ('{}') moves on a circle of radius {path_radius:.3}; {} frames",
+            scene.objects[moving].name, args.frames
+        );
+        for p in Pass::ALL {
+            println!("  {:<9} {:8.3} ms (median)", p.name(), median.get(p));
+        }
+        println!(
+            "  flicker   {:.5} mean |dAO| per frame over pixels whose surface did not move",
+            report.mean_flicker()
+        );
+        if let (Some(u), Some(s)) = (report.voxelize_uncached, saving) {
+            println!(
+                "  voxelize  {:.3} ms with static objects cached, {u:.3} ms with all {} objects every frame: {:.0}% saved",
+                report.voxelize_cached,
+                scene.objects.len(),
+                100.0 * s
+            );
+        }
+        println!(
+            "  memory    {} KiB resident after warm-up, {} KiB at the end",
+            report.rss_start_kib, report.rss_end_kib
+        );
     }
+    let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate);
+    if c.json {
+        let per_frame: Vec<serde_json::Value> = report.frames.iter().map(passes_json).collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "frames": per_frame,
+                "median": passes_json(&median),
+                "flicker": { "mean": report.mean_flicker(), "per_frame": report.flicker },
+                "static_cache": {
+                    "voxelize_ms": report.voxelize_cached,
+                    "voxelize_ms_all_dynamic": report.voxelize_uncached,
+                    "saving": saving,
+                },
+                "memory": { "rss_start_kib": report.rss_start_kib, "rss_end_kib": report.rss_end_kib },
+                "grid": grid_json(&grid),
+                "validation": validation,
+            })
+        );
+    }
+    Ok(code)
 }
 
 /// Fails before any rendering when the output cannot be written where asked.
@@ -267,27 +401,6 @@ fn check_output_path(out: &Path) -> Result<()> {
     }
     if out.is_dir() {
         bail!("--out {}: is a directory", out.display());
-    }
-    Ok(())
-}
-
-/// Writes a 16-bit grayscale PNG through a temporary file renamed into place, so that no
-/// half-written file is ever at `out`.
-fn write_png(out: &Path, width: u32, height: u32, ao: &[f32]) -> Result<()> {
-    let pixels: Vec<u16> = ao
-        .iter()
-        .map(|a| (a.clamp(0.0, 1.0) * 65535.0).round() as u16)
-        .collect();
-    let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(width, height, pixels)
-        .ok_or_else(|| anyhow!("internal: image size mismatch"))?;
-    let tmp = out.with_extension(format!("png.tmp{}", std::process::id()));
-    let result = img
-        .save_with_format(&tmp, image::ImageFormat::Png)
-        .map_err(anyhow::Error::from)
-        .and_then(|_| std::fs::rename(&tmp, out).map_err(anyhow::Error::from));
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e).with_context(|| format!("writing {}", out.display()));
     }
     Ok(())
 }

@@ -107,7 +107,7 @@ pub struct Scene {
 }
 
 /// Names accepted by `builtin:NAME`.
-pub const BUILTIN_SCENES: &[&str] = &["default", "plane", "wall"];
+pub const BUILTIN_SCENES: &[&str] = &["default", "plane", "wall", "many"];
 
 impl Scene {
     /// Builds a scene from objects, checks it, and derives defaults from its box.
@@ -293,6 +293,45 @@ impl Scene {
                     radius: 0.5,
                 },
             ),
+            // Many static objects and one that moves (the last): the static-caching benchmark
+            // of `slicemap-ao animate`.
+            "many" => {
+                let mut objects = vec![cuboid(
+                    "floor",
+                    DVec3::new(-6.0, -0.5, -6.0),
+                    DVec3::new(6.0, 0.0, 6.0),
+                )];
+                for i in 0..7 {
+                    for j in 0..7 {
+                        let c = DVec3::new(-4.5 + 1.5 * i as f64, 0.0, -4.5 + 1.5 * j as f64);
+                        let name = format!("block {i},{j}");
+                        objects.push(if (i + j) % 2 == 0 {
+                            cuboid(
+                                &name,
+                                c + DVec3::new(-0.35, 0.0, -0.35),
+                                c + DVec3::new(0.35, 0.9, 0.35),
+                            )
+                        } else {
+                            uv_sphere(&name, c + DVec3::new(0.0, 0.4, 0.0), 0.4, 16, 8)
+                        });
+                    }
+                }
+                objects.push(uv_sphere(
+                    "mover",
+                    DVec3::new(0.75, 0.45, 0.75),
+                    0.45,
+                    24,
+                    12,
+                ));
+                let defaults = SceneDefaults {
+                    eye: DVec3::new(7.0, 7.5, 9.0),
+                    target: DVec3::new(0.0, 0.0, 0.0),
+                    up: DVec3::Y,
+                    fovy_degrees: 45.0,
+                    radius: 0.5,
+                };
+                (objects, defaults)
+            }
             _ => return Err(unknown()),
         };
         let mut scene = Self::new(objects)?;

@@ -1,0 +1,155 @@
+//! Animated runs: one object moves along a path while the rest stay, frame after frame, with
+//! per-frame timings, the flicker figure, and the saving that caching static objects brings.
+
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::grid::SliceGrid;
+use crate::module::Motion;
+use crate::renderer::{Pass, PassTimings, Settings, SlicemapAo};
+use crate::scene::Scene;
+use crate::vk::Context;
+use glam::DVec3;
+use std::sync::Arc;
+
+/// Warm-up frames before any timing (lavapipe compiles pipelines on first use).
+pub const WARM_UP_FRAMES: u32 = 2;
+
+#[derive(Debug, Clone, Copy)]
+pub struct AnimationDesc {
+    pub frames: u32,
+    /// Index of the scene object that moves (the others are static).
+    pub moving: usize,
+    /// Radius of the horizontal circle it moves along, world units: one turn over the run.
+    pub path_radius: f64,
+    /// Frames of the comparison run where every object is voxelized every frame (0: none).
+    pub uncached_frames: u32,
+}
+
+#[derive(Debug, Clone)]
+pub struct AnimationReport {
+    pub grid: SliceGrid,
+    pub frames: Vec<PassTimings>,
+    /// Mean absolute frame-to-frame AO change over pixels whose visible surface did not move,
+    /// per consecutive pair of frames.
+    pub flicker: Vec<f64>,
+    /// Median voxelize milliseconds with static objects cached, and with every object
+    /// voxelized every frame.
+    pub voxelize_cached: f64,
+    pub voxelize_uncached: Option<f64>,
+    /// Resident set size after the warm-up and at the end, KiB (Linux; 0 elsewhere).
+    pub rss_start_kib: u64,
+    pub rss_end_kib: u64,
+}
+
+impl AnimationReport {
+    pub fn mean_flicker(&self) -> f64 {
+        if self.flicker.is_empty() {
+            0.0
+        } else {
+            self.flicker.iter().sum::<f64>() / self.flicker.len() as f64
+        }
+    }
+
+    pub fn median(&self) -> PassTimings {
+        PassTimings::median(&self.frames)
+    }
+}
+
+/// The moving object's offset from where the scene has it, at `frame` of `frames`.
+pub fn path_offset(desc: &AnimationDesc, frame: u32) -> DVec3 {
+    let a = std::f64::consts::TAU * frame as f64 / desc.frames.max(1) as f64;
+    DVec3::new(a.cos() - 1.0, 0.0, a.sin()) * desc.path_radius
+}
+
+/// Mean absolute AO change between two frames over the pixels whose depth is the same in both
+/// (and that see geometry): those whose visible surface did not move. `None` if there are none.
+pub fn flicker(prev_ao: &[f32], prev_depth: &[f32], ao: &[f32], depth: &[f32]) -> Option<f64> {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for i in 0..ao.len().min(prev_ao.len()) {
+        if depth[i] > 0.0 && depth[i] == prev_depth[i] {
+            sum += (ao[i] - prev_ao[i]).abs() as f64;
+            n += 1;
+        }
+    }
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// Runs the animation: `desc.frames` timed frames with static objects cached, then
+/// `desc.uncached_frames` with every object dynamic, for the comparison.
+pub fn run(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    camera: &Camera,
+    settings: Settings,
+    desc: &AnimationDesc,
+) -> Result<AnimationReport> {
+    if desc.moving >= scene.objects.len() {
+        return Err(Error::InvalidArgument(format!(
+            "moving object {} out of range: the scene has {} objects",
+            desc.moving,
+            scene.objects.len()
+        )));
+    }
+    let motion = |i: usize| {
+        if i == desc.moving {
+            Motion::Dynamic
+        } else {
+            Motion::Static
+        }
+    };
+    let mut r = SlicemapAo::with_motion(ctx, scene, settings, motion)?;
+    for f in 0..WARM_UP_FRAMES {
+        r.move_object(desc.moving, path_offset(desc, f))?;
+        r.render(camera)?;
+    }
+    let mut report = AnimationReport {
+        grid: r.grid,
+        frames: Vec::new(),
+        flicker: Vec::new(),
+        voxelize_cached: 0.0,
+        voxelize_uncached: None,
+        rss_start_kib: rss_kib(),
+        rss_end_kib: 0,
+    };
+    let mut prev: Option<(Vec<f32>, Vec<f32>)> = None;
+    for f in 0..desc.frames {
+        r.move_object(desc.moving, path_offset(desc, f))?;
+        let (ao, depth, timings) = r.render_with_depth(camera)?;
+        if let Some((pa, pd)) = &prev {
+            if let Some(x) = flicker(pa, pd, &ao, &depth) {
+                report.flicker.push(x);
+            }
+        }
+        report.frames.push(timings);
+        prev = Some((ao, depth));
+    }
+    report.rss_end_kib = rss_kib();
+    report.voxelize_cached = report.median().get(Pass::Voxelize);
+    drop(r);
+
+    if desc.uncached_frames > 0 {
+        let mut r = SlicemapAo::new(ctx, scene, settings)?;
+        let mut frames = Vec::new();
+        for f in 0..WARM_UP_FRAMES + desc.uncached_frames {
+            r.move_object(desc.moving, path_offset(desc, f))?;
+            let (_, t) = r.render(camera)?;
+            if f >= WARM_UP_FRAMES {
+                frames.push(t);
+            }
+        }
+        report.voxelize_uncached = Some(PassTimings::median(&frames).get(Pass::Voxelize));
+    }
+    Ok(report)
+}
+
+/// This process's resident set size in KiB, from /proc/self/statm (0 where there is none).
+pub fn rss_kib() -> u64 {
+    std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|s| {
+            s.split_whitespace()
+                .nth(1)
+                .and_then(|p| p.parse::<u64>().ok())
+        })
+        .map_or(0, |pages| pages * 4)
+}
