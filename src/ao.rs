@@ -74,12 +74,9 @@ struct Push {
     far_depth: f32,
 }
 
-/// Descriptor set of one frame slot, and the views it was last written with (a set is only
-/// rewritten when the host hands in other views).
-struct SlotSet {
-    set: DescriptorSet,
-    written: Cell<Option<[vk::ImageView; 3]>>,
-}
+/// The views and layouts a slot's descriptor set was last written with: a set is rewritten
+/// only when the host hands in others.
+type Written = Cell<Option<([vk::ImageView; 3], [vk::ImageLayout; 2])>>;
 
 pub struct AoPass {
     ctx: Arc<Context>,
@@ -88,7 +85,9 @@ pub struct AoPass {
     /// R in voxels.
     voxels_per_radius: f32,
     pipeline: Pipeline,
-    sets: Vec<SlotSet>,
+    /// One set per frame slot.
+    sets: DescriptorSet,
+    written: Vec<Written>,
 }
 
 impl AoPass {
@@ -104,19 +103,15 @@ impl AoPass {
                 "AO output format {format:?} is not one of {AO_FORMATS:?}"
             )));
         }
-        let mut sets = Vec::new();
-        for slot in 0..slots.max(1) {
-            let set = DescriptorSet::new(
-                ctx,
-                &format!("ao slot {slot}"),
-                vk::ShaderStageFlags::FRAGMENT,
-                &[vk::DescriptorType::COMBINED_IMAGE_SAMPLER; 3],
-            )?;
-            sets.push(SlotSet {
-                set,
-                written: Cell::new(None),
-            });
-        }
+        let slots = slots.max(1);
+        let sets = DescriptorSet::with_count(
+            ctx,
+            "ao slot",
+            vk::ShaderStageFlags::FRAGMENT,
+            &[vk::DescriptorType::COMBINED_IMAGE_SAMPLER; 3],
+            slots as u32,
+        )?;
+        let written = (0..slots).map(|_| Cell::new(None)).collect();
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsDesc {
@@ -128,7 +123,7 @@ impl AoPass {
                 color_formats: &[format],
                 depth_format: None,
                 logic_op: None,
-                set_layouts: &[sets[0].set.layout],
+                set_layouts: &[sets.layout],
                 push_constant_size: std::mem::size_of::<Push>() as u32,
                 dynamic_vertex_stride: false,
             },
@@ -140,6 +135,7 @@ impl AoPass {
             voxels_per_radius,
             pipeline,
             sets,
+            written,
         })
     }
 
@@ -159,23 +155,21 @@ impl AoPass {
         bytes: vk::ImageView,
         target: vk::ImageView,
     ) -> Result<()> {
-        let slot_set = self
-            .sets
+        let written = self
+            .written
             .get(slot)
             .ok_or_else(|| Error::InvalidArgument(format!("frame slot {slot} out of range")))?;
-        let views = [inputs.depth, inputs.normal, bytes];
-        if slot_set.written.get() != Some(views) {
+        let key = (
+            [inputs.depth, inputs.normal, bytes],
+            [inputs.depth_layout, inputs.normal_layout],
+        );
+        if written.get() != Some(key) {
             let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
-            slot_set
-                .set
-                .write_image(0, sampled, inputs.depth, inputs.depth_layout);
-            slot_set
-                .set
-                .write_image(1, sampled, inputs.normal, inputs.normal_layout);
-            slot_set
-                .set
-                .write_image(2, sampled, bytes, vk::ImageLayout::GENERAL);
-            slot_set.written.set(Some(views));
+            let set = &self.sets;
+            set.write_image_at(slot, 0, sampled, inputs.depth, inputs.depth_layout);
+            set.write_image_at(slot, 1, sampled, inputs.normal, inputs.normal_layout);
+            set.write_image_at(slot, 2, sampled, bytes, vk::ImageLayout::GENERAL);
+            written.set(Some(key));
         }
         let clip_from_world = inputs.projection * inputs.view;
         let world_from_ndc = clip_from_world.inverse();
@@ -221,7 +215,7 @@ impl AoPass {
             .color_attachments(&color);
         unsafe { d.cmd_begin_rendering(cmd, &info) };
         set_viewport(d, cmd, self.extent);
-        self.pipeline.bind(cmd, &[slot_set.set.set]);
+        self.pipeline.bind(cmd, &[self.sets.sets[slot]]);
         self.pipeline.push(cmd, &push);
         unsafe {
             d.cmd_draw(cmd, 3, 1, 0, 0);

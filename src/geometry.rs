@@ -2,9 +2,11 @@
 //! voxelizer (positions) and the G-buffer (positions and normals).
 
 use crate::error::Result;
-use crate::scene::Scene;
+use crate::module::{Motion, ObjectDesc};
+use crate::scene::{Aabb, Scene};
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
+use crate::voxelize::MeshRef;
 use ash::vk;
 use glam::DVec3;
 use std::sync::Arc;
@@ -21,6 +23,8 @@ pub struct GpuObject {
     /// World position the object's vertices are relative to (its box centre), in f64: the f32
     /// vertex data stays precise however far the scene is from the world origin.
     pub local_origin: DVec3,
+    /// The object's box relative to `local_origin`.
+    pub local_bounds: Aabb,
 }
 
 pub struct SceneGeometry {
@@ -59,6 +63,10 @@ impl SceneGeometry {
                 first_vertex,
                 vertex_count,
                 local_origin,
+                local_bounds: Aabb {
+                    min: o.bounds().min - local_origin,
+                    max: o.bounds().max - local_origin,
+                },
             });
         }
         let bytes: Vec<u8> = data.iter().flat_map(|f| f.to_ne_bytes()).collect();
@@ -69,6 +77,28 @@ impl SceneGeometry {
             vk::BufferUsageFlags::VERTEX_BUFFER,
         )?;
         Ok(Self { vertices, objects })
+    }
+
+    /// The module's description of object `index`: its range of the vertex stream, read in
+    /// place, placed where the scene has it.
+    pub fn object_desc(&self, index: usize, motion: Motion) -> ObjectDesc {
+        let o = &self.objects[index];
+        ObjectDesc {
+            name: o.name.clone(),
+            mesh: MeshRef {
+                vertex_buffer: self.vertices.buffer,
+                vertex_offset: 0,
+                vertex_stride: VERTEX_STRIDE,
+                position_format: vk::Format::R32G32B32_SFLOAT,
+                indices: None,
+                first: o.first_vertex,
+                count: o.vertex_count,
+                base_vertex: 0,
+            },
+            world_from_object: glam::DMat4::from_translation(o.local_origin),
+            bounds: o.local_bounds,
+            motion,
+        }
     }
 
     /// Each object's transform that puts it where the scene has it (its local origin).

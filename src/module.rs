@@ -29,7 +29,7 @@ use crate::vk::barrier::{self, Access};
 use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
-use crate::voxelize::{MeshRef, VoxelDraw, VoxelizePass};
+use crate::voxelize::{MeshRef, VoxelDraw, VoxelizePass, POSITION_FORMATS};
 use ash::vk;
 use glam::DMat4;
 use std::sync::Arc;
@@ -258,6 +258,12 @@ impl AoModule {
             return Err(Error::InvalidArgument(format!(
                 "object '{}': {} vertices or indices is not a triangle list",
                 desc.name, desc.mesh.count
+            )));
+        }
+        if !POSITION_FORMATS.contains(&desc.mesh.position_format) {
+            return Err(Error::InvalidArgument(format!(
+                "object '{}': vertex position format {:?} is not one of {POSITION_FORMATS:?}",
+                desc.name, desc.mesh.position_format
             )));
         }
         if !desc.world_from_object.is_finite() || !desc.bounds.is_valid() {

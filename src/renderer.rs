@@ -8,16 +8,15 @@ use crate::ao::{AoInputs, NormalEncoding, NormalSpace, AO_FORMATS};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::gbuffer::GBufferPass;
-use crate::geometry::{SceneGeometry, VERTEX_STRIDE};
+use crate::geometry::SceneGeometry;
 use crate::grid::SliceGrid;
-use crate::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectDesc, ObjectId};
+use crate::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectId};
 use crate::scene::{Aabb, Scene};
 use crate::vk::barrier::{self, Access};
 use crate::vk::commands::OneShot;
 use crate::vk::resources::Buffer;
 use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
-use crate::voxelize::MeshRef;
 use ash::vk;
 use glam::{DMat4, DVec3};
 use gpu_allocator::MemoryLocation;
@@ -158,29 +157,10 @@ impl SlicemapAo {
         let mut module = AoModule::new(ctx, &module_desc)?;
         let geometry = SceneGeometry::new(ctx, scene)?;
         let mut objects = Vec::new();
-        for (i, (object, gpu)) in scene.objects.iter().zip(&geometry.objects).enumerate() {
-            let b = object.bounds();
-            let world_from_object = DMat4::from_translation(gpu.local_origin);
-            let id = module.add_object(ObjectDesc {
-                name: gpu.name.clone(),
-                mesh: MeshRef {
-                    vertex_buffer: geometry.vertices.buffer,
-                    vertex_offset: 0,
-                    vertex_stride: VERTEX_STRIDE,
-                    position_format: vk::Format::R32G32B32_SFLOAT,
-                    indices: None,
-                    first: gpu.first_vertex,
-                    count: gpu.vertex_count,
-                    base_vertex: 0,
-                },
-                world_from_object,
-                bounds: Aabb {
-                    min: b.min - gpu.local_origin,
-                    max: b.max - gpu.local_origin,
-                },
-                motion: motion(i),
-            })?;
-            objects.push((id, world_from_object));
+        for i in 0..geometry.objects.len() {
+            let desc = geometry.object_desc(i, motion(i));
+            let world_from_object = desc.world_from_object;
+            objects.push((module.add_object(desc)?, world_from_object));
         }
         let extent = vk::Extent2D {
             width: settings.width,

@@ -112,3 +112,40 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         assert!(!out.exists(), "{case:?} wrote an output file");
     }
 }
+
+#[test]
+fn animate_reports_frames_flicker_and_the_static_cache_saving() {
+    let o = run(&[
+        "animate",
+        "--scene",
+        "builtin:many",
+        "--size",
+        "32x32",
+        "--frames",
+        "4",
+        "--uncached-frames",
+        "2",
+        "--validate",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
+    let frames = v["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 4);
+    for f in frames {
+        for pass in ["voxelize", "repack", "gbuffer", "ao"] {
+            assert!(f[pass].as_f64().unwrap() > 0.0);
+        }
+    }
+    let flicker = v["flicker"]["mean"].as_f64().unwrap();
+    assert!(flicker.is_finite() && (0.0..=1.0).contains(&flicker));
+    let cached = v["static_cache"]["voxelize_ms"].as_f64().unwrap();
+    let uncached = v["static_cache"]["voxelize_ms_all_dynamic"]
+        .as_f64()
+        .unwrap();
+    assert!(cached > 0.0 && uncached > 0.0);
+    assert!(v["memory"]["rss_end_kib"].as_u64().unwrap() > 0);
+    assert_eq!(v["validation"]["errors"], 0);
+    assert_eq!(v["validation"]["warnings"], 0);
+}

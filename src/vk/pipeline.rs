@@ -248,12 +248,14 @@ impl Drop for Pipeline {
     }
 }
 
-/// One descriptor set with its own layout and pool (each pass binds one set).
+/// Descriptor sets of one layout, with their own pool: `set` is the first; a pass that keeps
+/// one set per frame slot allocates several (`with_count`), all compatible with one pipeline.
 pub struct DescriptorSet {
     ctx: Arc<Context>,
     pub layout: vk::DescriptorSetLayout,
     pool: vk::DescriptorPool,
     pub set: vk::DescriptorSet,
+    pub sets: Vec<vk::DescriptorSet>,
     sampler: vk::Sampler,
 }
 
@@ -266,12 +268,25 @@ impl DescriptorSet {
         stage: vk::ShaderStageFlags,
         types: &[vk::DescriptorType],
     ) -> Result<Self> {
+        Self::with_count(ctx, name, stage, types, 1)
+    }
+
+    /// `count` sets of one layout (one immutable sampler), so that one pipeline binds any.
+    pub fn with_count(
+        ctx: &Arc<Context>,
+        name: &str,
+        stage: vk::ShaderStageFlags,
+        types: &[vk::DescriptorType],
+        count: u32,
+    ) -> Result<Self> {
         let d = &ctx.device;
+        let count = count.max(1);
         let mut this = Self {
             ctx: ctx.clone(),
             layout: vk::DescriptorSetLayout::null(),
             pool: vk::DescriptorPool::null(),
             set: vk::DescriptorSet::null(),
+            sets: Vec::new(),
             sampler: vk::Sampler::null(),
         };
         if types.contains(&vk::DescriptorType::COMBINED_IMAGE_SAMPLER) {
@@ -313,35 +328,58 @@ impl DescriptorSet {
             .iter()
             .map(|t| vk::DescriptorPoolSize {
                 ty: *t,
-                descriptor_count: 1,
+                descriptor_count: count,
             })
             .collect();
         this.pool = unsafe {
             d.create_descriptor_pool(
                 &vk::DescriptorPoolCreateInfo::default()
-                    .max_sets(1)
+                    .max_sets(count)
                     .pool_sizes(&sizes),
                 None,
             )
         }
         .vk("vkCreateDescriptorPool")?;
         ctx.name(this.pool, &format!("{name} pool"));
-        let layouts = [this.layout];
-        this.set = unsafe {
+        let layouts = vec![this.layout; count as usize];
+        this.sets = unsafe {
             d.allocate_descriptor_sets(
                 &vk::DescriptorSetAllocateInfo::default()
                     .descriptor_pool(this.pool)
                     .set_layouts(&layouts),
             )
         }
-        .vk("vkAllocateDescriptorSets")?[0];
-        ctx.name(this.set, name);
+        .vk("vkAllocateDescriptorSets")?;
+        this.set = this.sets[0];
+        for (i, set) in this.sets.iter().enumerate() {
+            ctx.name(
+                *set,
+                &if count == 1 {
+                    name.to_string()
+                } else {
+                    format!("{name} {i}")
+                },
+            );
+        }
         Ok(this)
     }
 
-    /// Points binding `binding` (of type `ty`) at `view`, which shaders will see in `layout`.
+    /// Points binding `binding` (of type `ty`) of the first set at `view`, which shaders will
+    /// see in `layout`.
     pub fn write_image(
         &self,
+        binding: u32,
+        ty: vk::DescriptorType,
+        view: vk::ImageView,
+        layout: vk::ImageLayout,
+    ) {
+        self.write_image_at(0, binding, ty, view, layout);
+    }
+
+    /// Like [`Self::write_image`], for set `index`.
+    pub fn write_image_at(
+        &self,
+        index: usize,
         binding: u32,
         ty: vk::DescriptorType,
         view: vk::ImageView,
@@ -353,7 +391,7 @@ impl DescriptorSet {
             image_layout: layout,
         }];
         let write = vk::WriteDescriptorSet::default()
-            .dst_set(self.set)
+            .dst_set(self.sets[index])
             .dst_binding(binding)
             .descriptor_type(ty)
             .image_info(&info);

@@ -119,7 +119,9 @@ pub(crate) unsafe extern "system" fn messenger_callback(
     vk::FALSE
 }
 
-pub(crate) fn messenger_create_info(
+/// A messenger that records warnings and errors into `log`, for hosts that want the same
+/// counting (chain it into instance creation too). `log` must outlive the messenger.
+pub fn messenger_create_info(
     log: *const ValidationLog,
 ) -> vk::DebugUtilsMessengerCreateInfoEXT<'static> {
     vk::DebugUtilsMessengerCreateInfoEXT::default()

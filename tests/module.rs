@@ -1,0 +1,259 @@
+//! The engine-facing module: static caching, host mesh layouts, partial recording.
+
+mod common;
+
+use ash::vk;
+use common::validated;
+use glam::{DMat4, DVec3};
+use gpu_allocator::MemoryLocation;
+use slicemap_ao::module::{AoModule, ModuleDesc, Motion, ObjectDesc};
+use slicemap_ao::scene::Scene;
+use slicemap_ao::vk::commands::OneShot;
+use slicemap_ao::vk::resources::Buffer;
+use slicemap_ao::voxelize::{IndexRef, MeshRef};
+use slicemap_ao::{Camera, Settings, SlicemapAo};
+
+fn settings(s: &Scene) -> Settings {
+    Settings {
+        radius: s.defaults.radius,
+        voxels_per_radius: 4.0,
+        width: 32,
+        height: 32,
+    }
+}
+
+fn camera(s: &Scene) -> Camera {
+    let d = s.defaults;
+    Camera {
+        eye: d.eye,
+        target: d.target,
+        up: d.up,
+        fovy_degrees: d.fovy_degrees,
+    }
+}
+
+#[test]
+fn cached_statics_give_the_same_slicemap_and_ao_as_voxelizing_everything() {
+    let scene = Scene::builtin("default").unwrap();
+    validated(|ctx| {
+        let mut all = SlicemapAo::new(ctx, &scene, settings(&scene)).unwrap();
+        // Every other object static, the sphere (index 1, overlapping the floor) dynamic.
+        let mut cached = SlicemapAo::with_motion(ctx, &scene, settings(&scene), |i| {
+            if i % 2 == 1 {
+                Motion::Dynamic
+            } else {
+                Motion::Static
+            }
+        })
+        .unwrap();
+        for step in 0..3 {
+            let offset = DVec3::new(0.3 * step as f64, 0.0, -0.2 * step as f64);
+            for r in [&mut all, &mut cached] {
+                r.move_object(1, offset).unwrap();
+                r.move_object(2, -offset).unwrap(); // a static one moves too: the cache is rebuilt
+            }
+            let a = all.voxelize_and_read().unwrap();
+            let c = cached.voxelize_and_read().unwrap();
+            assert!(a.bytes.iter().any(|b| *b != 0));
+            assert!(a.bytes == c.bytes, "step {step}: slicemaps differ");
+            let (ao_a, _) = all.render(&camera(&scene)).unwrap();
+            let (ao_c, _) = cached.render(&camera(&scene)).unwrap();
+            assert_eq!(ao_a, ao_c, "step {step}: AO differs");
+        }
+    });
+}
+
+/// The scene's meshes as a host engine might keep them: indexed, 32-bit indices, positions as
+/// RGBA32F with 32-byte vertices (position then 16 bytes of other attributes).
+fn host_mesh_buffers(
+    ctx: &std::sync::Arc<slicemap_ao::vk::Context>,
+    scene: &Scene,
+) -> (Buffer, Buffer, Vec<ObjectDesc>) {
+    let (mut vertices, mut indices, mut descs) = (Vec::<f32>::new(), Vec::<u32>::new(), Vec::new());
+    for o in &scene.objects {
+        let origin = o.bounds().centre();
+        let base = (vertices.len() / 8) as i32;
+        let first = indices.len() as u32;
+        for p in &o.positions {
+            let l = *p - origin;
+            vertices
+                .extend_from_slice(&[l.x as f32, l.y as f32, l.z as f32, 1.0, 9.0, 9.0, 9.0, 9.0]);
+        }
+        indices.extend(o.triangles.iter().flatten());
+        let b = o.bounds();
+        descs.push(ObjectDesc {
+            name: o.name.clone(),
+            mesh: MeshRef {
+                vertex_buffer: vk::Buffer::null(),
+                vertex_offset: 0,
+                vertex_stride: 32,
+                position_format: vk::Format::R32G32B32A32_SFLOAT,
+                indices: None,
+                first,
+                count: (indices.len() as u32) - first,
+                base_vertex: base,
+            },
+            world_from_object: DMat4::from_translation(origin),
+            bounds: slicemap_ao::scene::Aabb {
+                min: b.min - origin,
+                max: b.max - origin,
+            },
+            motion: Motion::Static,
+        });
+    }
+    let bytes = |v: &[u8]| v.to_vec();
+    let vb = Buffer::with_data(
+        ctx,
+        "host vertices",
+        &bytes(bytemuck_f32(&vertices)),
+        vk::BufferUsageFlags::VERTEX_BUFFER,
+    )
+    .unwrap();
+    let ib = Buffer::with_data(
+        ctx,
+        "host indices",
+        &bytes(bytemuck_u32(&indices)),
+        vk::BufferUsageFlags::INDEX_BUFFER,
+    )
+    .unwrap();
+    for d in &mut descs {
+        d.mesh.vertex_buffer = vb.buffer;
+        d.mesh.indices = Some(IndexRef {
+            buffer: ib.buffer,
+            offset: 0,
+            index_type: vk::IndexType::UINT32,
+        });
+    }
+    (vb, ib, descs)
+}
+
+fn bytemuck_f32(v: &[f32]) -> &[u8] {
+    unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, v.len() * 4) }
+}
+
+fn bytemuck_u32(v: &[u32]) -> &[u8] {
+    unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, v.len() * 4) }
+}
+
+#[test]
+fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
+    let scene = Scene::builtin("default").unwrap();
+    validated(|ctx| {
+        let mut reference = SlicemapAo::new(ctx, &scene, settings(&scene)).unwrap();
+        let expected = reference.voxelize_and_read().unwrap();
+        let s = settings(&scene);
+        let desc = ModuleDesc {
+            bounds: scene.bounds(),
+            radius: s.radius,
+            voxels_per_radius: s.voxels_per_radius,
+            width: s.width,
+            height: s.height,
+            output_format: vk::Format::R8_UNORM,
+            frames_in_flight: 1,
+        };
+        let mut module = AoModule::new(ctx, &desc).unwrap();
+        let (_vb, _ib, descs) = host_mesh_buffers(ctx, &scene);
+        for d in descs {
+            module.add_object(d).unwrap();
+        }
+        let readback = Buffer::new(
+            ctx,
+            "bytes",
+            expected.bytes.len() as u64,
+            vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuToCpu,
+        )
+        .unwrap();
+        let submit = OneShot::new(ctx, "module test").unwrap();
+        let cmd = submit.begin().unwrap();
+        module.begin_frame(cmd, 0).unwrap();
+        module.record_voxelize(cmd, 0).unwrap();
+        module.record_repack(cmd, 0).unwrap();
+        module.record_slicemap_readback(cmd, &readback).unwrap();
+        submit.submit_and_wait().unwrap();
+        assert!(
+            readback.mapped().unwrap() == &expected.bytes[..],
+            "host-layout meshes voxelize differently"
+        );
+        // Only voxelize and repack were recorded: the AO pass reads as not recorded.
+        let t = module.timings(0).unwrap();
+        assert!(t.millis[0].is_some() && t.millis[1].is_some() && t.millis[2].is_none());
+        drop(submit);
+    });
+}
+
+#[test]
+fn bad_host_input_is_an_error_not_a_panic() {
+    let scene = Scene::builtin("plane").unwrap();
+    validated(|ctx| {
+        let s = settings(&scene);
+        let mut desc = ModuleDesc {
+            bounds: scene.bounds(),
+            radius: s.radius,
+            voxels_per_radius: 4.0,
+            width: 16,
+            height: 16,
+            output_format: vk::Format::R16_UNORM,
+            frames_in_flight: 2,
+        };
+        let mut module = AoModule::new(ctx, &desc).unwrap();
+        let mesh = MeshRef {
+            vertex_buffer: vk::Buffer::null(),
+            vertex_offset: 0,
+            vertex_stride: 12,
+            position_format: vk::Format::R8G8B8A8_UNORM,
+            indices: None,
+            first: 0,
+            count: 4,
+            base_vertex: 0,
+        };
+        let object = ObjectDesc {
+            name: "bad".into(),
+            mesh,
+            world_from_object: DMat4::IDENTITY,
+            bounds: scene.bounds(),
+            motion: Motion::Dynamic,
+        };
+        assert!(
+            module.add_object(object.clone()).is_err(),
+            "4 vertices is not a triangle list"
+        );
+        let submit = OneShot::new(ctx, "bad input").unwrap();
+        let cmd = submit.begin().unwrap();
+        assert!(module.begin_frame(cmd, 2).is_err(), "slot out of range");
+        let bad_format = ObjectDesc {
+            mesh: MeshRef { count: 3, ..mesh },
+            ..object.clone()
+        };
+        assert!(
+            module.add_object(bad_format).is_err(),
+            "unsupported position format"
+        );
+        let mesh = MeshRef {
+            count: 3,
+            position_format: vk::Format::R32G32B32_SFLOAT,
+            ..mesh
+        };
+        let nan = ObjectDesc {
+            mesh,
+            world_from_object: DMat4::from_translation(DVec3::NAN),
+            ..object.clone()
+        };
+        assert!(module.add_object(nan).is_err(), "non-finite transform");
+        let id = module.add_object(ObjectDesc { mesh, ..object }).unwrap();
+        assert!(module
+            .set_transform(id, DMat4::from_scale(DVec3::splat(f64::INFINITY)))
+            .is_err());
+        module.remove_object(id).unwrap();
+        assert!(module.remove_object(id).is_err());
+        submit.submit_and_wait().unwrap();
+        drop(submit);
+        for bad in [vk::Format::R8G8B8A8_UNORM] {
+            desc.output_format = bad;
+            assert!(AoModule::new(ctx, &desc).is_err());
+        }
+        desc.output_format = vk::Format::R8_UNORM;
+        desc.frames_in_flight = 0;
+        assert!(AoModule::new(ctx, &desc).is_err());
+    });
+}
