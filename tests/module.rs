@@ -248,10 +248,11 @@ fn bad_host_input_is_an_error_not_a_panic() {
         assert!(module.remove_object(id).is_err());
         submit.submit_and_wait().unwrap();
         drop(submit);
-        for bad in [vk::Format::R8G8B8A8_UNORM] {
-            desc.output_format = bad;
-            assert!(AoModule::new(ctx, &desc).is_err());
-        }
+        desc.output_format = vk::Format::R8G8B8A8_UNORM;
+        assert!(
+            AoModule::new(ctx, &desc).is_err(),
+            "AO output must be R8 or R16 UNORM"
+        );
         desc.output_format = vk::Format::R8_UNORM;
         desc.frames_in_flight = 0;
         assert!(AoModule::new(ctx, &desc).is_err());
