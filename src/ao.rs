@@ -125,7 +125,7 @@ impl AoPass {
                 logic_op: None,
                 set_layouts: &[sets.layout],
                 push_constant_size: std::mem::size_of::<Push>() as u32,
-                dynamic_vertex_stride: false,
+                ..Default::default()
             },
         )?;
         Ok(Self {

@@ -47,6 +47,18 @@ impl Camera {
         )
     }
 
+    /// Perspective with an infinite far plane, not reversed: depth = 1 - near / view distance
+    /// (the cleared value 1 is "no geometry").
+    pub fn projection_standard(&self, aspect: f64, near: f64) -> DMat4 {
+        let f = 1.0 / (self.fovy_degrees.to_radians() * 0.5).tan();
+        DMat4::from_cols(
+            DVec4::new(f / aspect, 0.0, 0.0, 0.0),
+            DVec4::new(0.0, -f, 0.0, 0.0),
+            DVec4::new(0.0, 0.0, -1.0, -1.0),
+            DVec4::new(0.0, 0.0, -near, 0.0),
+        )
+    }
+
     /// Reversed-Z perspective with an infinite far plane: depth = near / view distance.
     pub fn projection(&self, aspect: f64, near: f64) -> DMat4 {
         let f = 1.0 / (self.fovy_degrees.to_radians() * 0.5).tan();

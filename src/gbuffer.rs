@@ -1,6 +1,8 @@
-//! `GBufferPass`: depth (D32, reversed Z, infinite far plane) and world-space normals
-//! (RGBA16F) from the camera, for the image-space AO pass.
+//! `GBufferPass`: depth and normals from the camera, for the image-space AO pass, in any of
+//! the conventions a host engine may use ([`GBufferLayout`]): the standalone renderer's own
+//! (D32, reversed Z with an infinite far plane, RGBA16F world normals) by default.
 
+use crate::ao::{NormalEncoding, NormalSpace};
 use crate::error::Result;
 use crate::geometry::{SceneGeometry, VERTEX_STRIDE};
 use crate::shaders;
@@ -8,24 +10,49 @@ use crate::vk::pipeline::{set_viewport, GraphicsDesc, Pipeline};
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
-use glam::{DMat4, DVec3};
+use glam::{DMat3, DMat4};
 use std::sync::Arc;
 
 pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
 pub const NORMAL_FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
 
+/// How a G-buffer stores depth and normals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GBufferLayout {
+    pub depth_format: vk::Format,
+    /// Reversed Z (clear 0, GREATER) or not (clear 1, LESS); the projection must match.
+    pub reversed_z: bool,
+    pub normal_format: vk::Format,
+    pub normal_encoding: NormalEncoding,
+    pub normal_space: NormalSpace,
+}
+
+impl Default for GBufferLayout {
+    fn default() -> Self {
+        Self {
+            depth_format: DEPTH_FORMAT,
+            reversed_z: true,
+            normal_format: NORMAL_FORMAT,
+            normal_encoding: NormalEncoding::Xyz,
+            normal_space: NormalSpace::World,
+        }
+    }
+}
+
 #[repr(C)]
 #[derive(Clone, Copy)]
 struct Push {
     clip_from_local: [f32; 16],
+    /// xyz: the camera in the object's frame; w: the normal encoding (0, 1, 2).
     eye_local: [f32; 4],
-    /// Rotation part of world-from-object, for normals (columns, std430 mat3).
-    world_from_local: [[f32; 4]; 3],
+    /// Rotation from the object's frame to the normal space (columns, std430 mat3).
+    normal_from_local: [[f32; 4]; 3],
 }
 
 pub struct GBufferPass {
     ctx: Arc<Context>,
     pub extent: vk::Extent2D,
+    pub layout: GBufferLayout,
     pub depth: Image,
     pub normal: Image,
     pipeline: Pipeline,
@@ -33,6 +60,14 @@ pub struct GBufferPass {
 
 impl GBufferPass {
     pub fn new(ctx: &Arc<Context>, extent: vk::Extent2D) -> Result<Self> {
+        Self::with_layout(ctx, extent, GBufferLayout::default())
+    }
+
+    pub fn with_layout(
+        ctx: &Arc<Context>,
+        extent: vk::Extent2D,
+        layout: GBufferLayout,
+    ) -> Result<Self> {
         let image = |name, format, usage| {
             Image::new(
                 ctx,
@@ -49,12 +84,12 @@ impl GBufferPass {
         };
         let depth = image(
             "gbuffer depth",
-            DEPTH_FORMAT,
+            layout.depth_format,
             vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
         )?;
         let normal = image(
             "gbuffer normal",
-            NORMAL_FORMAT,
+            layout.normal_format,
             vk::ImageUsageFlags::COLOR_ATTACHMENT,
         )?;
         let pipeline = Pipeline::graphics(
@@ -68,17 +103,21 @@ impl GBufferPass {
                     SceneGeometry::position_attribute(),
                     SceneGeometry::normal_attribute(),
                 ],
-                color_formats: &[NORMAL_FORMAT],
-                depth_format: Some(DEPTH_FORMAT),
-                logic_op: None,
-                set_layouts: &[],
+                color_formats: &[layout.normal_format],
+                depth_format: Some(layout.depth_format),
                 push_constant_size: std::mem::size_of::<Push>() as u32,
-                dynamic_vertex_stride: false,
+                depth_compare: if layout.reversed_z {
+                    vk::CompareOp::GREATER
+                } else {
+                    vk::CompareOp::LESS
+                },
+                ..Default::default()
             },
         )?;
         Ok(Self {
             ctx: ctx.clone(),
             extent,
+            layout,
             depth,
             normal,
             pipeline,
@@ -94,8 +133,8 @@ impl GBufferPass {
         cmd: vk::CommandBuffer,
         geometry: &SceneGeometry,
         world_from_object: &[DMat4],
-        clip_from_world: DMat4,
-        eye: DVec3,
+        view: DMat4,
+        projection: DMat4,
     ) {
         let d = &self.ctx.device;
         let color = [vk::RenderingAttachmentInfo::default()
@@ -106,7 +145,8 @@ impl GBufferPass {
             .clear_value(vk::ClearValue {
                 color: vk::ClearColorValue { float32: [0.0; 4] },
             })];
-        // Reversed Z: 0 is infinitely far, and marks pixels that see no geometry.
+        // The far value marks pixels that see no geometry: 0 with reversed Z.
+        let far = if self.layout.reversed_z { 0.0 } else { 1.0 };
         let depth = vk::RenderingAttachmentInfo::default()
             .image_view(self.depth.view)
             .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
@@ -114,7 +154,7 @@ impl GBufferPass {
             .store_op(vk::AttachmentStoreOp::STORE)
             .clear_value(vk::ClearValue {
                 depth_stencil: vk::ClearDepthStencilValue {
-                    depth: 0.0,
+                    depth: far,
                     stencil: 0,
                 },
             });
@@ -130,21 +170,29 @@ impl GBufferPass {
         set_viewport(d, cmd, self.extent);
         self.pipeline.bind(cmd, &[]);
         geometry.bind(d, cmd);
+        let eye = view.inverse().w_axis.truncate();
+        let normal_from_world = match self.layout.normal_space {
+            NormalSpace::World => DMat3::IDENTITY,
+            NormalSpace::View => DMat3::from_mat4(view),
+        };
+        let encoding = match self.layout.normal_encoding {
+            NormalEncoding::Xyz => 0.0,
+            NormalEncoding::XyzUnorm => 1.0,
+            NormalEncoding::Octahedral => 2.0,
+        };
         for (o, world_from_local) in geometry.objects.iter().zip(world_from_object) {
-            let m = (clip_from_world * *world_from_local)
+            let m = (projection * view * *world_from_local)
                 .as_mat4()
                 .to_cols_array();
             let e = world_from_local.inverse().transform_point3(eye);
-            let r = glam::DMat3::from_mat4(*world_from_local).as_mat3();
+            let r = (normal_from_world * DMat3::from_mat4(*world_from_local)).as_mat3();
             let col = |c: glam::Vec3| [c.x, c.y, c.z, 0.0];
-            self.pipeline.push(
-                cmd,
-                &Push {
-                    clip_from_local: m,
-                    eye_local: [e.x as f32, e.y as f32, e.z as f32, 1.0],
-                    world_from_local: [col(r.x_axis), col(r.y_axis), col(r.z_axis)],
-                },
-            );
+            let push = Push {
+                clip_from_local: m,
+                eye_local: [e.x as f32, e.y as f32, e.z as f32, encoding],
+                normal_from_local: [col(r.x_axis), col(r.y_axis), col(r.z_axis)],
+            };
+            self.pipeline.push(cmd, &push);
             unsafe { d.cmd_draw(cmd, o.vertex_count, 1, o.first_vertex, 0) };
         }
         unsafe { d.cmd_end_rendering(cmd) };

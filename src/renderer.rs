@@ -4,17 +4,17 @@
 //!
 //! Per frame, in order: voxelize, repack (the module), G-buffer (this host), AO (the module).
 
-use crate::ao::{AoInputs, NormalEncoding, NormalSpace, AO_FORMATS};
+use crate::ao::{AoInputs, AO_FORMATS};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
-use crate::gbuffer::GBufferPass;
+use crate::gbuffer::{GBufferLayout, GBufferPass};
 use crate::geometry::SceneGeometry;
 use crate::grid::SliceGrid;
 use crate::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectId};
 use crate::scene::{Aabb, Scene};
 use crate::vk::barrier::{self, Access};
 use crate::vk::commands::OneShot;
-use crate::vk::resources::Buffer;
+use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
 use ash::vk;
@@ -110,6 +110,26 @@ impl SlicemapBits {
     }
 }
 
+/// The conventions of the host the standalone renderer plays.
+#[derive(Debug, Clone, Copy)]
+pub struct HostOptions {
+    pub gbuffer: GBufferLayout,
+    /// R8_UNORM or R16_UNORM.
+    pub output_format: vk::Format,
+    /// Render into an AO image of the host's instead of the module's own.
+    pub host_target: bool,
+}
+
+impl Default for HostOptions {
+    fn default() -> Self {
+        Self {
+            gbuffer: GBufferLayout::default(),
+            output_format: AO_FORMATS[1],
+            host_target: false,
+        }
+    }
+}
+
 pub struct SlicemapAo {
     module: AoModule,
     gbuffer: GBufferPass,
@@ -122,6 +142,10 @@ pub struct SlicemapAo {
     /// Module id and current world-from-object transform of each scene object.
     objects: Vec<(ObjectId, DMat4)>,
     depth_readback: Option<Buffer>,
+    options: HostOptions,
+    /// The host's own AO image, when `options.host_target`.
+    host_target: Option<Image>,
+    target_access: Access,
     pub grid: SliceGrid,
     pub settings: Settings,
     scene_bounds: Aabb,
@@ -145,13 +169,25 @@ impl SlicemapAo {
         settings: Settings,
         motion: impl Fn(usize) -> Motion,
     ) -> Result<Self> {
+        Self::with_options(ctx, scene, settings, motion, HostOptions::default())
+    }
+
+    /// Like [`Self::with_motion`], playing a host with other conventions (G-buffer layout, AO
+    /// format, its own AO target): tests of the module's inputs use it.
+    pub fn with_options(
+        ctx: &Arc<Context>,
+        scene: &Scene,
+        settings: Settings,
+        motion: impl Fn(usize) -> Motion,
+        options: HostOptions,
+    ) -> Result<Self> {
         let module_desc = ModuleDesc {
             bounds: scene.bounds(),
             radius: settings.radius,
             voxels_per_radius: settings.voxels_per_radius,
             width: settings.width,
             height: settings.height,
-            output_format: AO_FORMATS[1],
+            output_format: options.output_format,
             frames_in_flight: 1,
         };
         let mut module = AoModule::new(ctx, &module_desc)?;
@@ -166,7 +202,21 @@ impl SlicemapAo {
             width: settings.width,
             height: settings.height,
         };
-        let gbuffer = GBufferPass::new(ctx, extent)?;
+        let gbuffer = GBufferPass::with_layout(ctx, extent, options.gbuffer)?;
+        let host_target = if options.host_target {
+            let desc = ImageDesc {
+                name: "host AO target",
+                format: options.output_format,
+                extent,
+                layers: 1,
+                usage: vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
+                array: false,
+                layer_views: false,
+            };
+            Some(Image::new(ctx, &desc)?)
+        } else {
+            None
+        };
         let gbuffer_timestamps = TimestampPool::new(ctx, "gbuffer timestamps", 1)?;
         let grid = *module.grid();
         let (w, h) = grid.raster();
@@ -191,6 +241,9 @@ impl SlicemapAo {
             normal_access: Access::Nothing,
             objects,
             depth_readback: None,
+            options,
+            host_target,
+            target_access: Access::Nothing,
             grid,
             settings,
             scene_bounds: scene.bounds(),
@@ -227,7 +280,11 @@ impl SlicemapAo {
         let outside = (camera.eye - camera.eye.clamp(b.min, b.max)).length();
         // Reversed Z keeps precision at any near distance; stay in front of the scene.
         let near = (0.5 * outside).max(b.diagonal() * 1e-4);
-        camera.projection(aspect, near)
+        if self.options.gbuffer.reversed_z {
+            camera.projection(aspect, near)
+        } else {
+            camera.projection_standard(aspect, near)
+        }
     }
 
     /// The camera's clip-from-world matrix for this renderer's image and scene, in f64.
@@ -277,8 +334,8 @@ impl SlicemapAo {
                 cmd,
                 &self.geometry,
                 &transforms,
-                self.clip_from_world(camera),
-                camera.eye,
+                camera.view(),
+                self.projection(camera),
             );
             self.gbuffer_timestamps.end(cmd, 0);
             barrier::record(
@@ -312,13 +369,26 @@ impl SlicemapAo {
             depth_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
             normal: self.gbuffer.normal.view,
             normal_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-            normal_encoding: NormalEncoding::Xyz,
-            normal_space: NormalSpace::World,
+            normal_encoding: self.options.gbuffer.normal_encoding,
+            normal_space: self.options.gbuffer.normal_space,
             view: camera.view(),
             projection: self.projection(camera),
-            reversed_z: true,
+            reversed_z: self.options.gbuffer.reversed_z,
         };
-        self.module.record_ao(cmd, 0, &inputs, None)
+        if let Some(t) = &self.host_target {
+            // The host's target is rewritten after its last reader (a readback).
+            let b = barrier::image(
+                t.image,
+                t.range(),
+                self.target_access,
+                Access::ColorAttachmentWrite,
+                true,
+            );
+            barrier::record(d, cmd, &[b], &[]);
+            self.target_access = Access::ColorAttachmentWrite;
+        }
+        self.module
+            .record_ao(cmd, 0, &inputs, self.host_target.as_ref().map(|t| t.view))
     }
 
     /// Timings of the last frame, once it has completed.
@@ -349,7 +419,7 @@ impl SlicemapAo {
     pub fn render(&mut self, camera: &Camera) -> Result<(Vec<f32>, PassTimings)> {
         let cmd = self.submit.begin()?;
         self.record(cmd, camera)?;
-        self.module.record_ao_readback(cmd, 0, &self.readback)?;
+        self.record_ao_readback(cmd)?;
         self.submit.submit_and_wait()?;
         Ok((self.read_ao()?, self.timings()?))
     }
@@ -373,7 +443,7 @@ impl SlicemapAo {
         }
         let cmd = self.submit.begin()?;
         self.record(cmd, camera)?;
-        self.module.record_ao_readback(cmd, 0, &self.readback)?;
+        self.record_ao_readback(cmd)?;
         let depth_buffer = self.depth_readback.as_ref().expect("created above");
         self.depth_access =
             self.gbuffer
@@ -389,13 +459,28 @@ impl SlicemapAo {
         Ok((ao, depth, timings))
     }
 
+    fn record_ao_readback(&mut self, cmd: vk::CommandBuffer) -> Result<()> {
+        match &self.host_target {
+            Some(t) => {
+                self.target_access =
+                    t.record_copy_to_buffer(cmd, self.target_access, &self.readback);
+                Ok(())
+            }
+            None => self.module.record_ao_readback(cmd, 0, &self.readback),
+        }
+    }
+
     fn read_ao(&self) -> Result<Vec<f32>> {
         let data = self.readback.mapped()?;
         let n = (self.settings.width * self.settings.height) as usize;
-        Ok(data[..n * 2]
-            .chunks_exact(2)
-            .map(|c| u16::from_ne_bytes([c[0], c[1]]) as f32 / 65535.0)
-            .collect())
+        Ok(if self.options.output_format == vk::Format::R8_UNORM {
+            data[..n].iter().map(|b| *b as f32 / 255.0).collect()
+        } else {
+            data[..n * 2]
+                .chunks_exact(2)
+                .map(|c| u16::from_ne_bytes([c[0], c[1]]) as f32 / 65535.0)
+                .collect()
+        })
     }
 
     /// Voxelizes and repacks only, waits, and reads the R8 slicemap back (tests compare it with

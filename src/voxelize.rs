@@ -208,6 +208,7 @@ impl VoxelizePass {
                 set_layouts: &[],
                 push_constant_size: std::mem::size_of::<Push>() as u32,
                 dynamic_vertex_stride: true,
+                ..Default::default()
             },
         )?;
         self.pipelines.push((format, pipeline));

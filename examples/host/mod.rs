@@ -385,13 +385,8 @@ fn run_frames(
             );
             let aspect = config.width as f64 / config.height as f64;
             let projection = camera.projection(aspect, 0.05);
-            fr.gbuffer.record(
-                cmd,
-                &geometry,
-                &transforms,
-                projection * camera.view(),
-                camera.eye,
-            );
+            fr.gbuffer
+                .record(cmd, &geometry, &transforms, camera.view(), projection);
             barrier::record(
                 dev,
                 cmd,

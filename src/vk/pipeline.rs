@@ -45,6 +45,28 @@ pub struct GraphicsDesc<'a> {
     /// The vertex stride is set at bind time (`vkCmdBindVertexBuffers2`), for host meshes of
     /// any layout.
     pub dynamic_vertex_stride: bool,
+    /// Depth test (with `depth_format`): GREATER for reversed Z, LESS otherwise.
+    pub depth_compare: vk::CompareOp,
+}
+
+impl Default for GraphicsDesc<'_> {
+    /// No shaders, no attachments: call sites fill in what they use.
+    fn default() -> Self {
+        Self {
+            name: "",
+            vertex: &[],
+            fragment: &[],
+            vertex_stride: 0,
+            attributes: &[],
+            color_formats: &[],
+            depth_format: None,
+            logic_op: None,
+            set_layouts: &[],
+            push_constant_size: 0,
+            dynamic_vertex_stride: false,
+            depth_compare: vk::CompareOp::GREATER,
+        }
+    }
 }
 
 impl Pipeline {
@@ -163,11 +185,10 @@ impl Pipeline {
             .line_width(1.0);
         let multisample = vk::PipelineMultisampleStateCreateInfo::default()
             .rasterization_samples(vk::SampleCountFlags::TYPE_1);
-        // Reversed-Z: larger depth is nearer.
         let depth = vk::PipelineDepthStencilStateCreateInfo::default()
             .depth_test_enable(desc.depth_format.is_some())
             .depth_write_enable(desc.depth_format.is_some())
-            .depth_compare_op(vk::CompareOp::GREATER);
+            .depth_compare_op(desc.depth_compare);
         let blend_attachments: Vec<_> = desc
             .color_formats
             .iter()
