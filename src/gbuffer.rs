@@ -2,12 +2,13 @@
 //! the conventions a host engine may use ([`GBufferLayout`]): the standalone renderer's own
 //! (D32, reversed Z with an infinite far plane, RGBA16F world normals) by default.
 
-use crate::ao::{NormalEncoding, NormalSpace};
+use crate::ao::{AoInputs, NormalEncoding, NormalSpace};
 use crate::error::Result;
 use crate::geometry::{SceneGeometry, VERTEX_STRIDE};
 use crate::shaders;
+use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{set_viewport, GraphicsDesc, Pipeline};
-use crate::vk::resources::{Image, ImageDesc};
+use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
 use glam::{DMat3, DMat4};
@@ -56,6 +57,9 @@ pub struct GBufferPass {
     pub depth: Image,
     pub normal: Image,
     pipeline: Pipeline,
+    /// Last access of each image, for the next barrier.
+    depth_access: Access,
+    normal_access: Access,
 }
 
 impl GBufferPass {
@@ -121,7 +125,89 @@ impl GBufferPass {
             depth,
             normal,
             pipeline,
+            depth_access: Access::Nothing,
+            normal_access: Access::Nothing,
         })
+    }
+
+    /// Records the G-buffer for the AO pass, with the barriers on both sides, and returns the
+    /// AO pass's inputs for it: depth and normals sampled in SHADER_READ_ONLY_OPTIMAL.
+    pub fn record_for_ao(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        geometry: &SceneGeometry,
+        world_from_object: &[DMat4],
+        view: DMat4,
+        projection: DMat4,
+    ) -> AoInputs {
+        let d = &self.ctx.device;
+        let (depth, normal) = (&self.depth, &self.normal);
+        barrier::record(
+            d,
+            cmd,
+            &[
+                // Depth and normals are rewritten after their last readers (the last AO pass).
+                barrier::image(
+                    depth.image,
+                    depth.range(),
+                    self.depth_access,
+                    Access::DepthAttachmentWrite,
+                    true,
+                ),
+                barrier::image(
+                    normal.image,
+                    normal.range(),
+                    self.normal_access,
+                    Access::ColorAttachmentWrite,
+                    true,
+                ),
+            ],
+            &[],
+        );
+        self.record(cmd, geometry, world_from_object, view, projection);
+        let sampled = Access::FragmentSampledRead;
+        barrier::record(
+            d,
+            cmd,
+            &[
+                // The depth and normal writes complete before the AO pass samples them.
+                barrier::image(
+                    depth.image,
+                    depth.range(),
+                    Access::DepthAttachmentWrite,
+                    sampled,
+                    false,
+                ),
+                barrier::image(
+                    normal.image,
+                    normal.range(),
+                    Access::ColorAttachmentWrite,
+                    sampled,
+                    false,
+                ),
+            ],
+            &[],
+        );
+        self.depth_access = sampled;
+        self.normal_access = sampled;
+        AoInputs {
+            depth: depth.view,
+            depth_layout: sampled.layout(),
+            normal: normal.view,
+            normal_layout: sampled.layout(),
+            normal_encoding: self.layout.normal_encoding,
+            normal_space: self.layout.normal_space,
+            view,
+            projection,
+            reversed_z: self.layout.reversed_z,
+        }
+    }
+
+    /// Records a copy of the depth image (f32 or u16 texels, rows top first) into `buffer`.
+    pub fn record_depth_readback(&mut self, cmd: vk::CommandBuffer, buffer: &Buffer) {
+        self.depth_access = self
+            .depth
+            .record_copy_to_buffer(cmd, self.depth_access, buffer);
     }
 
     /// Expects depth and normal writable as attachments (the caller's barriers); clears both.

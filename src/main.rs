@@ -169,11 +169,12 @@ impl SceneArgs {
     fn resolve(&self) -> Result<(Scene, Camera, Settings)> {
         let scene = Scene::from_arg(&self.scene)?;
         let d = scene.defaults;
+        let default = d.camera();
         let camera = Camera {
-            eye: self.eye.unwrap_or(d.eye),
-            target: self.target.unwrap_or(d.target),
-            up: self.up.unwrap_or(d.up),
-            fovy_degrees: self.fovy.unwrap_or(d.fovy_degrees),
+            eye: self.eye.unwrap_or(default.eye),
+            target: self.target.unwrap_or(default.target),
+            up: self.up.unwrap_or(default.up),
+            fovy_degrees: self.fovy.unwrap_or(default.fovy_degrees),
         };
         camera.validate()?;
         let radius = self.radius.unwrap_or(d.radius);

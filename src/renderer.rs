@@ -4,7 +4,7 @@
 //!
 //! Per frame, in order: voxelize, repack (the module), G-buffer (this host), AO (the module).
 
-use crate::ao::{AoInputs, AO_FORMATS};
+use crate::ao::AO_FORMATS;
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::gbuffer::{GBufferLayout, GBufferPass};
@@ -137,8 +137,6 @@ pub struct SlicemapAo {
     gbuffer_timestamps: TimestampPool,
     readback: Buffer,
     submit: OneShot,
-    depth_access: Access,
-    normal_access: Access,
     /// Module id and current world-from-object transform of each scene object.
     objects: Vec<(ObjectId, DMat4)>,
     depth_readback: Option<Buffer>,
@@ -237,8 +235,6 @@ impl SlicemapAo {
             gbuffer_timestamps,
             readback,
             submit,
-            depth_access: Access::Nothing,
-            normal_access: Access::Nothing,
             objects,
             depth_readback: None,
             options,
@@ -302,78 +298,17 @@ impl SlicemapAo {
         self.module.record_voxelize(cmd, 0)?;
         self.module.record_repack(cmd, 0)?;
 
-        {
+        let inputs = {
             let _label = self.ctx.label(cmd, "gbuffer");
-            let (depth, normal) = (&self.gbuffer.depth, &self.gbuffer.normal);
             self.gbuffer_timestamps.reset(cmd);
-            barrier::record(
-                d,
-                cmd,
-                &[
-                    // Depth and normals are rewritten after the last frame's AO pass read them.
-                    barrier::image(
-                        depth.image,
-                        depth.range(),
-                        self.depth_access,
-                        Access::DepthAttachmentWrite,
-                        true,
-                    ),
-                    barrier::image(
-                        normal.image,
-                        normal.range(),
-                        self.normal_access,
-                        Access::ColorAttachmentWrite,
-                        true,
-                    ),
-                ],
-                &[],
-            );
             self.gbuffer_timestamps.begin(cmd, 0);
             let transforms: Vec<DMat4> = self.objects.iter().map(|o| o.1).collect();
-            self.gbuffer.record(
-                cmd,
-                &self.geometry,
-                &transforms,
-                camera.view(),
-                self.projection(camera),
-            );
+            let (view, projection) = (camera.view(), self.projection(camera));
+            let inputs =
+                self.gbuffer
+                    .record_for_ao(cmd, &self.geometry, &transforms, view, projection);
             self.gbuffer_timestamps.end(cmd, 0);
-            barrier::record(
-                d,
-                cmd,
-                &[
-                    // The G-buffer's depth and normal writes complete before AO samples them.
-                    barrier::image(
-                        depth.image,
-                        depth.range(),
-                        Access::DepthAttachmentWrite,
-                        Access::FragmentSampledRead,
-                        false,
-                    ),
-                    barrier::image(
-                        normal.image,
-                        normal.range(),
-                        Access::ColorAttachmentWrite,
-                        Access::FragmentSampledRead,
-                        false,
-                    ),
-                ],
-                &[],
-            );
-            self.depth_access = Access::FragmentSampledRead;
-            self.normal_access = Access::FragmentSampledRead;
-        }
-
-        let inputs = AoInputs {
-            depth: self.gbuffer.depth.view,
-            depth_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-            normal: self.gbuffer.normal.view,
-            normal_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-            normal_encoding: self.options.gbuffer.normal_encoding,
-            normal_space: self.options.gbuffer.normal_space,
-            view: camera.view(),
-            projection: self.projection(camera),
-            reversed_z: self.options.gbuffer.reversed_z,
+            inputs
         };
         if let Some(t) = &self.host_target {
             // The host's target is rewritten after its last reader (a readback).
@@ -424,37 +359,43 @@ impl SlicemapAo {
         Ok((self.read_ao()?, self.timings()?))
     }
 
-    /// Like [`Self::render`], and also returns the frame's depth per pixel (reversed Z: 0 where
-    /// no geometry is seen), to tell which pixels' surfaces moved between frames.
+    /// Like [`Self::render`], and also returns the frame's depth per pixel (0 where no
+    /// geometry is seen, with reversed Z), to tell which pixels' surfaces moved between frames.
+    /// Needs a D32_SFLOAT G-buffer.
     pub fn render_with_depth(
         &mut self,
         camera: &Camera,
     ) -> Result<(Vec<f32>, Vec<f32>, PassTimings)> {
-        if self.depth_readback.is_none() {
-            let size = self.settings.width as u64 * self.settings.height as u64 * 4;
-            let b = Buffer::new(
-                &self.ctx,
-                "depth readback",
-                size,
-                vk::BufferUsageFlags::TRANSFER_DST,
-                MemoryLocation::GpuToCpu,
-            )?;
-            self.depth_readback = Some(b);
+        if self.gbuffer.layout.depth_format != vk::Format::D32_SFLOAT {
+            return Err(Error::InvalidArgument(
+                "depth readback needs a D32_SFLOAT G-buffer".into(),
+            ));
         }
+        let depth_buffer = match self.depth_readback.take() {
+            Some(b) => b,
+            None => {
+                let size = self.settings.width as u64 * self.settings.height as u64 * 4;
+                let usage = vk::BufferUsageFlags::TRANSFER_DST;
+                Buffer::new(
+                    &self.ctx,
+                    "depth readback",
+                    size,
+                    usage,
+                    MemoryLocation::GpuToCpu,
+                )?
+            }
+        };
         let cmd = self.submit.begin()?;
         self.record(cmd, camera)?;
         self.record_ao_readback(cmd)?;
-        let depth_buffer = self.depth_readback.as_ref().expect("created above");
-        self.depth_access =
-            self.gbuffer
-                .depth
-                .record_copy_to_buffer(cmd, self.depth_access, depth_buffer);
+        self.gbuffer.record_depth_readback(cmd, &depth_buffer);
         self.submit.submit_and_wait()?;
         let depth = depth_buffer
             .mapped()?
             .chunks_exact(4)
             .map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
+        self.depth_readback = Some(depth_buffer);
         let (ao, timings) = (self.read_ao()?, self.timings()?);
         Ok((ao, depth, timings))
     }

@@ -100,6 +100,18 @@ pub struct SceneDefaults {
     pub radius: f64,
 }
 
+impl SceneDefaults {
+    /// The default camera.
+    pub fn camera(&self) -> crate::camera::Camera {
+        crate::camera::Camera {
+            eye: self.eye,
+            target: self.target,
+            up: self.up,
+            fovy_degrees: self.fovy_degrees,
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct Scene {
     pub objects: Vec<Object>,

@@ -150,24 +150,26 @@ impl VoxelizePass {
                 vk::ShaderStageFlags::COMPUTE,
                 &[vk::DescriptorType::STORAGE_IMAGE; 2],
             )?;
-            if self.merge.is_none() {
-                let scratch =
-                    Self::create_slabs(&self.ctx, &self.grid, "slicemap overlap scratch")?;
-                // Every target's set has an identical layout, so one pipeline serves them all.
-                let pipeline = Pipeline::compute(
-                    &self.ctx,
-                    "voxelize merge",
-                    shaders::VOXELIZE_MERGE_COMP,
-                    &[set.layout],
-                    0,
-                )?;
-                self.merge = Some(MergeStage {
-                    scratch,
-                    pipeline,
-                    sets: Vec::new(),
-                });
-            }
-            let merge = self.merge.as_mut().expect("created above");
+            let merge = match &mut self.merge {
+                Some(merge) => merge,
+                empty @ None => {
+                    let scratch =
+                        Self::create_slabs(&self.ctx, &self.grid, "slicemap overlap scratch")?;
+                    // Every target's set has an identical layout, so one pipeline serves them all.
+                    let pipeline = Pipeline::compute(
+                        &self.ctx,
+                        "voxelize merge",
+                        shaders::VOXELIZE_MERGE_COMP,
+                        &[set.layout],
+                        0,
+                    )?;
+                    empty.insert(MergeStage {
+                        scratch,
+                        pipeline,
+                        sets: Vec::new(),
+                    })
+                }
+            };
             let storage = vk::DescriptorType::STORAGE_IMAGE;
             set.write_image(0, storage, target.view, vk::ImageLayout::GENERAL);
             set.write_image(1, storage, merge.scratch.view, vk::ImageLayout::GENERAL);
@@ -212,7 +214,7 @@ impl VoxelizePass {
             },
         )?;
         self.pipelines.push((format, pipeline));
-        Ok(&self.pipelines.last().expect("pushed").1)
+        Ok(&self.pipelines[self.pipelines.len() - 1].1)
     }
 
     /// Records the voxelization of `draws` into `target` (after [`Self::prepare`] with the

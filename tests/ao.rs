@@ -9,12 +9,7 @@ use slicemap_ao::{Camera, Settings, SliceGrid, SlicemapAo};
 
 fn camera_of(s: &Scene) -> Camera {
     let d = s.defaults;
-    Camera {
-        eye: d.eye,
-        target: d.target,
-        up: d.up,
-        fovy_degrees: d.fovy_degrees,
-    }
+    d.camera()
 }
 
 /// Renders `scene` from its default camera; returns AO per pixel and the world ray through

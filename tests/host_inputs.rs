@@ -10,17 +10,12 @@ use common::validated;
 use slicemap_ao::ao::{NormalEncoding, NormalSpace};
 use slicemap_ao::gbuffer::GBufferLayout;
 use slicemap_ao::renderer::HostOptions;
-use slicemap_ao::{Camera, Motion, Scene, Settings, SlicemapAo};
+use slicemap_ao::{Motion, Scene, Settings, SlicemapAo};
 
 fn render(options: HostOptions) -> Vec<f32> {
     let scene = Scene::builtin("default").unwrap();
     let d = scene.defaults;
-    let camera = Camera {
-        eye: d.eye,
-        target: d.target,
-        up: d.up,
-        fovy_degrees: d.fovy_degrees,
-    };
+    let camera = d.camera();
     let settings = Settings {
         radius: d.radius,
         voxels_per_radius: 4.0,

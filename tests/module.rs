@@ -24,12 +24,7 @@ fn settings(s: &Scene) -> Settings {
 
 fn camera(s: &Scene) -> Camera {
     let d = s.defaults;
-    Camera {
-        eye: d.eye,
-        target: d.target,
-        up: d.up,
-        fovy_degrees: d.fovy_degrees,
-    }
+    d.camera()
 }
 
 #[test]

@@ -10,12 +10,7 @@ use slicemap_ao::{Camera, Scene, Settings, SlicemapAo};
 fn default_scene() -> (Scene, Camera, Settings) {
     let s = Scene::builtin("default").unwrap();
     let d = s.defaults;
-    let camera = Camera {
-        eye: d.eye,
-        target: d.target,
-        up: d.up,
-        fovy_degrees: d.fovy_degrees,
-    };
+    let camera = d.camera();
     let settings = Settings {
         radius: d.radius,
         voxels_per_radius: 4.0,

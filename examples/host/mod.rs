@@ -7,16 +7,14 @@ use ash::vk;
 use glam::{DMat4, DVec3};
 use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
 use gpu_allocator::MemoryLocation;
-use slicemap_ao::ao::{AoInputs, NormalEncoding, NormalSpace};
 use slicemap_ao::gbuffer::GBufferPass;
 use slicemap_ao::geometry::SceneGeometry;
 use slicemap_ao::module::{AoModule, ModuleDesc, ModulePass, ModuleTimings, Motion, ObjectId};
 use slicemap_ao::scene::Scene;
-use slicemap_ao::vk::barrier::{self, Access};
 use slicemap_ao::vk::resources::Buffer;
 use slicemap_ao::vk::validation::{messenger_create_info, ValidationLog};
 use slicemap_ao::vk::{Context, HostDevice};
-use slicemap_ao::{Camera, Error, Result};
+use slicemap_ao::{Error, Result};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
@@ -168,8 +166,6 @@ struct HostFrame {
     cmd: vk::CommandBuffer,
     fence: vk::Fence,
     gbuffer: GBufferPass,
-    depth_access: Access,
-    normal_access: Access,
     readback: Buffer,
     /// The frame number whose AO this slot's readback holds, once its fence signals.
     pending_png: Option<u32>,
@@ -209,12 +205,7 @@ fn run_frames(
     })?;
     let scene = Scene::builtin("default")?;
     let d = scene.defaults;
-    let camera = Camera {
-        eye: d.eye,
-        target: d.target,
-        up: d.up,
-        fovy_degrees: d.fovy_degrees,
-    };
+    let camera = d.camera();
     let moving: Vec<usize> = scene
         .objects
         .iter()
@@ -281,8 +272,6 @@ fn run_frames(
             cmd,
             fence,
             gbuffer: GBufferPass::new(&ctx, extent)?,
-            depth_access: Access::Nothing,
-            normal_access: Access::Nothing,
             readback: Buffer::new(
                 &ctx,
                 "host readback",
@@ -359,69 +348,13 @@ fn run_frames(
             module.record_voxelize(cmd, slot)?;
             module.record_repack(cmd, slot)?;
 
-            // The host's G-buffer pass, with the host's own barriers.
-            let (depth, normal) = (&fr.gbuffer.depth, &fr.gbuffer.normal);
-            barrier::record(
-                dev,
-                cmd,
-                &[
-                    // Rewritten after this slot's previous AO read them.
-                    barrier::image(
-                        depth.image,
-                        depth.range(),
-                        fr.depth_access,
-                        Access::DepthAttachmentWrite,
-                        true,
-                    ),
-                    barrier::image(
-                        normal.image,
-                        normal.range(),
-                        fr.normal_access,
-                        Access::ColorAttachmentWrite,
-                        true,
-                    ),
-                ],
-                &[],
-            );
+            // The host's G-buffer pass (reversed Z, infinite far plane), with its barriers: its
+            // writes are visible to the module's AO pass, which samples them.
             let aspect = config.width as f64 / config.height as f64;
             let projection = camera.projection(aspect, 0.05);
-            fr.gbuffer
-                .record(cmd, &geometry, &transforms, camera.view(), projection);
-            barrier::record(
-                dev,
-                cmd,
-                &[
-                    // G-buffer writes complete before the module's AO pass samples them.
-                    barrier::image(
-                        depth.image,
-                        depth.range(),
-                        Access::DepthAttachmentWrite,
-                        Access::FragmentSampledRead,
-                        false,
-                    ),
-                    barrier::image(
-                        normal.image,
-                        normal.range(),
-                        Access::ColorAttachmentWrite,
-                        Access::FragmentSampledRead,
-                        false,
-                    ),
-                ],
-                &[],
-            );
-            fr.depth_access = Access::FragmentSampledRead;
-            fr.normal_access = Access::FragmentSampledRead;
-            let inputs = AoInputs {
-                depth: depth.view,
-                depth_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-                normal: normal.view,
-                normal_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-                normal_encoding: NormalEncoding::Xyz,
-                normal_space: NormalSpace::World,
-                view: camera.view(),
-                projection,
-                reversed_z: true,
-            };
+            let inputs =
+                fr.gbuffer
+                    .record_for_ao(cmd, &geometry, &transforms, camera.view(), projection);
             module.record_ao(cmd, slot, &inputs, None)?;
             if let Some((every, _)) = &config.png {
                 if f % every == 0 {
