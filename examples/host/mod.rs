@@ -5,7 +5,7 @@
 
 use ash::vk;
 use glam::{DMat4, DVec3};
-use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
+use gpu_allocator::vulkan::Allocator;
 use gpu_allocator::MemoryLocation;
 use slicemap_ao::gbuffer::GBufferPass;
 use slicemap_ao::geometry::SceneGeometry;
@@ -13,7 +13,7 @@ use slicemap_ao::module::{AoModule, ModuleDesc, ModulePass, ModuleTimings, Motio
 use slicemap_ao::scene::Scene;
 use slicemap_ao::vk::resources::Buffer;
 use slicemap_ao::vk::validation::{messenger_create_info, ValidationLog};
-use slicemap_ao::vk::{Context, HostDevice};
+use slicemap_ao::vk::{create_allocator, create_device, Context, HostDevice};
 use slicemap_ao::{Error, Result};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -116,38 +116,12 @@ fn create_host_vulkan(validate: bool, log: Option<&Arc<ValidationLog>>) -> Resul
                     .contains(vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE)
             })
             .ok_or_else(|| Error::Unsupported("no graphics queue".into()))? as u32;
-    // The features slicemap-ao needs (slicemap_ao::vk::REQUIRED_FEATURES); a real engine checks
-    // they are supported first.
+    // A real engine checks the features slicemap-ao needs (slicemap_ao::vk::REQUIRED_FEATURES)
+    // are supported, and enables them with its own.
     let _supported = unsafe { instance.get_physical_device_features(physical_device) };
-    let features10 = vk::PhysicalDeviceFeatures::default()
-        .logic_op(true)
-        .shader_storage_image_extended_formats(true);
-    let mut features12 = vk::PhysicalDeviceVulkan12Features::default().host_query_reset(true);
-    let mut features13 = vk::PhysicalDeviceVulkan13Features::default()
-        .dynamic_rendering(true)
-        .synchronization2(true)
-        .maintenance4(true);
-    let priorities = [1.0];
-    let queues = [vk::DeviceQueueCreateInfo::default()
-        .queue_family_index(queue_family)
-        .queue_priorities(&priorities)];
-    let device_info = vk::DeviceCreateInfo::default()
-        .queue_create_infos(&queues)
-        .enabled_features(&features10)
-        .push_next(&mut features12)
-        .push_next(&mut features13);
-    let device = unsafe { instance.create_device(physical_device, &device_info, None) }
-        .map_err(vk_err("vkCreateDevice"))?;
+    let device = create_device(&instance, physical_device, queue_family)?;
     let queue = unsafe { device.get_device_queue(queue_family, 0) };
-    let allocator = Allocator::new(&AllocatorCreateDesc {
-        instance: instance.clone(),
-        device: device.clone(),
-        physical_device,
-        debug_settings: Default::default(),
-        buffer_device_address: false,
-        allocation_sizes: Default::default(),
-    })
-    .map_err(|e| Error::Memory(e.to_string()))?;
+    let allocator = create_allocator(&instance, &device, physical_device)?;
     Ok(HostVulkan {
         entry,
         instance,

@@ -127,37 +127,11 @@ impl Context {
         let properties = unsafe { instance.get_physical_device_properties(physical_device) };
         check_features(&instance, physical_device)?;
 
-        let priorities = [1.0f32];
-        let queue_info = [vk::DeviceQueueCreateInfo::default()
-            .queue_family_index(queue_family)
-            .queue_priorities(&priorities)];
-        let features10 = vk::PhysicalDeviceFeatures::default()
-            .logic_op(true)
-            .shader_storage_image_extended_formats(true);
-        let mut features12 = vk::PhysicalDeviceVulkan12Features::default().host_query_reset(true);
-        let mut features13 = vk::PhysicalDeviceVulkan13Features::default()
-            .dynamic_rendering(true)
-            .synchronization2(true)
-            .maintenance4(true);
-        let device_info = vk::DeviceCreateInfo::default()
-            .queue_create_infos(&queue_info)
-            .enabled_features(&features10)
-            .push_next(&mut features12)
-            .push_next(&mut features13);
-        let device = unsafe { instance.create_device(physical_device, &device_info, None) }
-            .vk("vkCreateDevice")?;
+        let device = create_device(&instance, physical_device, queue_family)?;
         partial.device = Some(device.clone());
         let queue = unsafe { device.get_device_queue(queue_family, 0) };
 
-        let allocator = Allocator::new(&AllocatorCreateDesc {
-            instance: instance.clone(),
-            device: device.clone(),
-            physical_device,
-            debug_settings: Default::default(),
-            buffer_device_address: false,
-            allocation_sizes: Default::default(),
-        })
-        .map_err(|e| Error::Memory(e.to_string()))?;
+        let allocator = create_allocator(&instance, &device, physical_device)?;
         let debug_device =
             debug_utils.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
         partial.disarm();
@@ -306,6 +280,50 @@ impl Context {
             validation: None,
         }))
     }
+}
+
+/// Creates a device on `physical_device` with one queue of `queue_family` and the features the
+/// module needs ([`REQUIRED_FEATURES`]): for hosts that create their device for it.
+pub fn create_device(
+    instance: &ash::Instance,
+    physical_device: vk::PhysicalDevice,
+    queue_family: u32,
+) -> Result<ash::Device> {
+    let priorities = [1.0f32];
+    let queue_info = [vk::DeviceQueueCreateInfo::default()
+        .queue_family_index(queue_family)
+        .queue_priorities(&priorities)];
+    let features10 = vk::PhysicalDeviceFeatures::default()
+        .logic_op(true)
+        .shader_storage_image_extended_formats(true);
+    let mut features12 = vk::PhysicalDeviceVulkan12Features::default().host_query_reset(true);
+    let mut features13 = vk::PhysicalDeviceVulkan13Features::default()
+        .dynamic_rendering(true)
+        .synchronization2(true)
+        .maintenance4(true);
+    let device_info = vk::DeviceCreateInfo::default()
+        .queue_create_infos(&queue_info)
+        .enabled_features(&features10)
+        .push_next(&mut features12)
+        .push_next(&mut features13);
+    unsafe { instance.create_device(physical_device, &device_info, None) }.vk("vkCreateDevice")
+}
+
+/// A gpu-allocator for `device`, as the module uses it (no buffer device address).
+pub fn create_allocator(
+    instance: &ash::Instance,
+    device: &ash::Device,
+    physical_device: vk::PhysicalDevice,
+) -> Result<Allocator> {
+    Allocator::new(&AllocatorCreateDesc {
+        instance: instance.clone(),
+        device: device.clone(),
+        physical_device,
+        debug_settings: Default::default(),
+        buffer_device_address: false,
+        allocation_sizes: Default::default(),
+    })
+    .map_err(|e| Error::Memory(e.to_string()))
 }
 
 /// Destroys what a failed `Context::new` created so far.

@@ -10,5 +10,7 @@ pub mod resources;
 pub mod timestamps;
 pub mod validation;
 
-pub use context::{Context, ContextDesc, HostDevice, REQUIRED_FEATURES};
+pub use context::{
+    create_allocator, create_device, Context, ContextDesc, HostDevice, REQUIRED_FEATURES,
+};
 pub use debug::Label;
