@@ -14,8 +14,10 @@ use std::sync::Arc;
 /// Warm-up frames before any timing (lavapipe compiles pipelines on first use).
 pub const WARM_UP_FRAMES: u32 = 2;
 
+/// What [`run`] animates.
 #[derive(Debug, Clone, Copy)]
 pub struct AnimationDesc {
+    /// Timed frames with static objects cached (after [`WARM_UP_FRAMES`] untimed ones).
     pub frames: u32,
     /// Index of the scene object that moves (the others are static).
     pub moving: usize,
@@ -25,23 +27,29 @@ pub struct AnimationDesc {
     pub uncached_frames: u32,
 }
 
+/// What [`run`] measured.
 #[derive(Debug, Clone)]
 pub struct AnimationReport {
+    /// The grid the run used.
     pub grid: SliceGrid,
+    /// Pass timings of each timed, cached frame.
     pub frames: Vec<PassTimings>,
     /// Mean absolute frame-to-frame AO change over pixels whose visible surface did not move,
     /// per consecutive pair of frames.
     pub flicker: Vec<f64>,
-    /// Median voxelize milliseconds with static objects cached, and with every object
-    /// voxelized every frame.
+    /// Median voxelize milliseconds with static objects cached.
     pub voxelize_cached: f64,
+    /// Median voxelize milliseconds with every object voxelized every frame; `None` when
+    /// [`AnimationDesc::uncached_frames`] is 0.
     pub voxelize_uncached: Option<f64>,
-    /// Resident set size after the warm-up and at the end, KiB (Linux; 0 elsewhere).
+    /// Resident set size after the warm-up, KiB (Linux; 0 elsewhere).
     pub rss_start_kib: u64,
+    /// Resident set size after the last cached frame, KiB (Linux; 0 elsewhere).
     pub rss_end_kib: u64,
 }
 
 impl AnimationReport {
+    /// Mean of [`Self::flicker`] over the frame pairs; 0 when there are none.
     pub fn mean_flicker(&self) -> f64 {
         if self.flicker.is_empty() {
             0.0
@@ -50,6 +58,7 @@ impl AnimationReport {
         }
     }
 
+    /// Per-pass median of the cached frames' timings.
     pub fn median(&self) -> PassTimings {
         PassTimings::median(&self.frames)
     }

@@ -34,6 +34,7 @@ pub enum NormalEncoding {
 /// Which space the normal image's normals are in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum NormalSpace {
+    /// World-space normals.
     #[default]
     World,
     /// The camera's view space (the `view` matrix of [`AoInputs`]).
@@ -49,10 +50,14 @@ pub struct AoInputs {
     /// DEPTH_READ_ONLY_OPTIMAL, DEPTH_STENCIL_READ_ONLY_OPTIMAL, SHADER_READ_ONLY_OPTIMAL or
     /// GENERAL.
     pub depth_layout: vk::ImageLayout,
+    /// A view of the host's normal image (colour, any samplable format matching
+    /// `normal_encoding`), in `normal_layout`.
     pub normal: vk::ImageView,
     /// SHADER_READ_ONLY_OPTIMAL or GENERAL.
     pub normal_layout: vk::ImageLayout,
+    /// How the normal image stores normals.
     pub normal_encoding: NormalEncoding,
+    /// Which space the normals are in.
     pub normal_space: NormalSpace,
     /// World to view, in f64 (engines keep camera matrices relative to a nearby origin; give the
     /// true world transform here: the module composes it with the grid in f64).
@@ -78,9 +83,14 @@ struct Push {
 /// only when the host hands in others.
 type Written = Cell<Option<([vk::ImageView; 3], [vk::ImageLayout; 2])>>;
 
+/// The AO pass: one full-screen triangle per frame writing [`AO_FORMATS`] texels, 1 =
+/// unoccluded (and 1 where the depth image holds the far value, i.e. no geometry). Keeps one
+/// descriptor set per frame slot.
 pub struct AoPass {
     ctx: Arc<Context>,
+    /// Size of the target and of the host's depth and normal images, in pixels.
     pub extent: vk::Extent2D,
+    /// Format of the target: one of [`AO_FORMATS`].
     pub format: vk::Format,
     /// R in voxels.
     voxels_per_radius: f32,
@@ -91,6 +101,12 @@ pub struct AoPass {
 }
 
 impl AoPass {
+    /// Creates the pass for targets of `extent` and `format`, with `slots` descriptor sets (at
+    /// least one) and a tangent sphere of `voxels_per_radius` voxels.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when `format` is not one of [`AO_FORMATS`]; [`Error::Vulkan`]
+    /// when creating an object fails.
     pub fn new(
         ctx: &Arc<Context>,
         extent: vk::Extent2D,

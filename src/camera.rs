@@ -7,15 +7,25 @@
 use crate::error::{Error, Result};
 use glam::{DMat4, DVec3, DVec4};
 
+/// A look-at camera, in f64 world coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Camera {
+    /// Camera position.
     pub eye: DVec3,
+    /// Point the camera looks at (the image centre).
     pub target: DVec3,
+    /// Approximate up direction; must not be parallel to `target - eye`.
     pub up: DVec3,
+    /// Vertical field of view in degrees, strictly between 0 and 180.
     pub fovy_degrees: f64,
 }
 
 impl Camera {
+    /// Checks that the camera defines a view and a projection.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for non-finite vectors, eye equal to target, an up vector that is
+    /// zero or parallel to the view direction, or a field of view outside (0, 180) degrees.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: &str| Err(Error::InvalidArgument(m.into()));
         if !(self.eye.is_finite() && self.target.is_finite() && self.up.is_finite()) {

@@ -11,7 +11,9 @@ use ash::vk;
 use glam::{DMat4, DVec3};
 use std::sync::Arc;
 
+/// Depth image format: reversed Z, cleared to 0 (no geometry).
 pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
+/// Normal image format: xyz the unit world-space normal facing the camera, w 0; cleared to 0.
 pub const NORMAL_FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
 
 #[repr(C)]
@@ -23,15 +25,25 @@ struct Push {
     world_from_local: [[f32; 4]; 3],
 }
 
+/// The G-buffer pass of the standalone host: a depth and a normal image it owns, drawn from a
+/// [`SceneGeometry`] with per-object transforms.
 pub struct GBufferPass {
     ctx: Arc<Context>,
+    /// Size of both images, in pixels.
     pub extent: vk::Extent2D,
+    /// Depth image ([`DEPTH_FORMAT`]; DEPTH_STENCIL_ATTACHMENT, SAMPLED and TRANSFER_SRC usage).
     pub depth: Image,
+    /// Normal image ([`NORMAL_FORMAT`]; COLOR_ATTACHMENT and SAMPLED usage).
     pub normal: Image,
     pipeline: Pipeline,
 }
 
 impl GBufferPass {
+    /// Creates the images (contents undefined) and the pipeline.
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`](crate::Error::Vulkan) or [`Error::Memory`](crate::Error::Memory) when
+    /// creating an object fails.
     pub fn new(ctx: &Arc<Context>, extent: vk::Extent2D) -> Result<Self> {
         let image = |name, format, usage| {
             Image::new(

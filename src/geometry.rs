@@ -17,8 +17,11 @@ pub const VERTEX_STRIDE: u32 = 24;
 /// One object's range of the vertex stream.
 #[derive(Debug, Clone)]
 pub struct GpuObject {
+    /// The scene object's name.
     pub name: String,
+    /// First vertex of the object in the stream.
     pub first_vertex: u32,
+    /// Vertices of the object: three per triangle.
     pub vertex_count: u32,
     /// World position the object's vertices are relative to (its box centre), in f64: the f32
     /// vertex data stays precise however far the scene is from the world origin.
@@ -27,8 +30,12 @@ pub struct GpuObject {
     pub local_bounds: Aabb,
 }
 
+/// The scene's vertex stream ([`VERTEX_STRIDE`] bytes per vertex, unindexed) and each object's
+/// range of it.
 pub struct SceneGeometry {
+    /// Host-visible vertex buffer (VERTEX_BUFFER usage), written once at creation.
     pub vertices: Buffer,
+    /// One range per scene object, in the scene's order.
     pub objects: Vec<GpuObject>,
 }
 
@@ -109,10 +116,12 @@ impl SceneGeometry {
             .collect()
     }
 
+    /// Binds the vertex stream to binding 0.
     pub fn bind(&self, device: &ash::Device, cmd: vk::CommandBuffer) {
         unsafe { device.cmd_bind_vertex_buffers(cmd, 0, &[self.vertices.buffer], &[0]) };
     }
 
+    /// The position attribute: location 0, R32G32B32_SFLOAT at offset 0.
     pub fn position_attribute() -> vk::VertexInputAttributeDescription {
         vk::VertexInputAttributeDescription {
             location: 0,
@@ -122,6 +131,7 @@ impl SceneGeometry {
         }
     }
 
+    /// The normal attribute: location 1, R32G32B32_SFLOAT at offset 12.
     pub fn normal_attribute() -> vk::VertexInputAttributeDescription {
         vk::VertexInputAttributeDescription {
             location: 1,

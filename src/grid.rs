@@ -14,8 +14,11 @@ use glam::{DMat4, DVec3, DVec4};
 pub const SLICES_PER_ATTACHMENT: u32 = 128;
 /// Colour attachments the voxelizer may use (the slicemap technique's limit: 1024 slices).
 pub const MAX_ATTACHMENTS: u32 = 8;
+/// Most slices a grid may have along its depth axis (1024).
 pub const MAX_SLICES: u32 = SLICES_PER_ATTACHMENT * MAX_ATTACHMENTS;
 
+/// A cubic-voxel grid over the scene's padded box, with the slicemap's axis assignment (see the
+/// [module docs](self)).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SliceGrid {
     /// World position of the grid's corner (voxel coordinates 0, 0, 0). Kept in f64; the GPU
@@ -143,6 +146,7 @@ impl SliceGrid {
         (self.dims[u], self.dims[v])
     }
 
+    /// Voxels along the depth axis `w`.
     pub fn slices(&self) -> u32 {
         self.dims[self.depth_axis]
     }
@@ -157,6 +161,7 @@ impl SliceGrid {
         self.slices().div_ceil(8)
     }
 
+    /// "x", "y" or "z": the depth axis, for reports.
     pub fn depth_axis_name(&self) -> &'static str {
         ["x", "y", "z"][self.depth_axis]
     }

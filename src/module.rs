@@ -44,41 +44,57 @@ pub struct ModuleDesc {
     pub radius: f64,
     /// Voxels per R (the paper's choice: 4).
     pub voxels_per_radius: f64,
-    /// Size of the depth, normal and AO images.
+    /// Width of the AO image in pixels (and of the host's depth and normal images).
     pub width: u32,
+    /// Height of the AO image in pixels (and of the host's depth and normal images).
     pub height: u32,
-    /// R8_UNORM or R16_UNORM.
+    /// Format of the AO image: one of [`AO_FORMATS`](crate::ao::AO_FORMATS) (R8_UNORM or
+    /// R16_UNORM).
     pub output_format: vk::Format,
+    /// Number of frame slots (1 to 8): how many frames the host may have recorded or executing at
+    /// once. Each slot has its own slabs, repacked bytes, AO image and timestamp pool.
     pub frames_in_flight: usize,
 }
 
 /// Whether an object is cached in the static slabs or voxelized every frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Motion {
+    /// Voxelized once into the cached static slabs; voxelized again (with every other static
+    /// object) only after a static object is added, moved or removed.
     Static,
+    /// Voxelized every frame into the frame slot's slabs.
     Dynamic,
 }
 
 /// One object of the host's scene: a closed solid.
 #[derive(Debug, Clone)]
 pub struct ObjectDesc {
+    /// For error messages.
     pub name: String,
+    /// The mesh's triangles in the host's buffers, read in place each time the object is voxelized:
+    /// the buffers must stay alive, unchanged in layout, while the object is in the module.
     pub mesh: MeshRef,
     /// Object to world, in f64.
     pub world_from_object: DMat4,
     /// The mesh's box in object space (for overlap detection).
     pub bounds: Aabb,
+    /// Whether the object is cached in the static slabs or voxelized every frame.
     pub motion: Motion,
 }
 
+/// Handle of an object in one [`AoModule`], returned by [`AoModule::add_object`]; ids are not
+/// reused within a module.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ObjectId(u64);
 
 /// The module's passes, the index of each one's timestamp pair.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ModulePass {
+    /// Voxelization of static and dynamic objects into slabs.
     Voxelize = 0,
+    /// Slabs to the R8 slicemap.
     Repack = 1,
+    /// The AO image from the host's depth and normals.
     Ao = 2,
 }
 
@@ -86,11 +102,16 @@ pub enum ModulePass {
 /// in it (or has not finished yet).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ModuleTimings {
+    /// GPU milliseconds per pass, indexed by [`ModulePass`] (`pass as usize`).
     pub millis: [Option<f64>; 3],
+    /// Raw (begin, end) timestamp ticks per pass (masked to the queue's valid bits), for ordering
+    /// checks.
     pub ticks: [Option<(u64, u64)>; 3],
 }
 
 impl ModuleTimings {
+    /// Milliseconds of `pass`; `None` if it was not recorded in the slot's last frame or has not
+    /// completed.
     pub fn get(&self, pass: ModulePass) -> Option<f64> {
         self.millis[pass as usize]
     }
@@ -119,6 +140,13 @@ struct Object {
     world_bounds: Aabb,
 }
 
+/// The engine-facing AO module: builds the slicemap from the host's meshes and the AO image from
+/// the host's G-buffer, recording into command buffers the host owns and submits (see the
+/// [module docs](self) for frames in flight and partial recording).
+///
+/// Everything it creates (images, pipelines, descriptor sets, query pools) is allocated from the
+/// [`Context`]'s device and allocator and freed on drop; the host must have waited for every
+/// submission that uses the module before dropping it.
 pub struct AoModule {
     // Passes and images first: they hold the context and are destroyed before it.
     voxelize: VoxelizePass,
@@ -141,6 +169,16 @@ pub struct AoModule {
 }
 
 impl AoModule {
+    /// Fits the grid to `desc.bounds` and creates the passes and every slot's resources. Creates no
+    /// command buffer and submits nothing.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for an image size of 0 or beyond the device's raster limits, for
+    /// `frames_in_flight` outside 1..=8, an output format not in
+    /// [`AO_FORMATS`](crate::ao::AO_FORMATS), or a bad radius or voxels per radius;
+    /// [`Error::Scene`] for invalid bounds; [`Error::Grid`] when the grid needs more than 1024
+    /// slices or too large a raster, or when its images would take more than 80% of the largest
+    /// device-local heap; [`Error::Vulkan`] or [`Error::Memory`] when creating an object fails.
     pub fn new(ctx: &Arc<Context>, desc: &ModuleDesc) -> Result<Self> {
         let limits = ctx.limits();
         let max_raster = limits
@@ -241,18 +279,28 @@ impl AoModule {
         })
     }
 
+    /// The voxel grid fitted to [`ModuleDesc::bounds`].
     pub fn grid(&self) -> &SliceGrid {
         &self.grid
     }
 
+    /// The description the module was built with.
     pub fn desc(&self) -> &ModuleDesc {
         &self.desc
     }
 
+    /// The context the module records with.
     pub fn context(&self) -> &Arc<Context> {
         &self.ctx
     }
 
+    /// Adds an object; it is voxelized from the next [`Self::record_voxelize`] on (a static one
+    /// marks the static cache for rebuilding).
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when the mesh's count is not a multiple of 3, its position format
+    /// is not one of [`POSITION_FORMATS`], or the transform or bounds are not finite. The buffers
+    /// themselves are not checked.
     pub fn add_object(&mut self, desc: ObjectDesc) -> Result<ObjectId> {
         if desc.mesh.count % 3 != 0 {
             return Err(Error::InvalidArgument(format!(
@@ -280,6 +328,11 @@ impl AoModule {
         Ok(id)
     }
 
+    /// Moves object `id` (object to world, f64) from the next [`Self::record_voxelize`] on;
+    /// moving a static object rebuilds the static cache.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for a non-finite transform or an unknown id.
     pub fn set_transform(&mut self, id: ObjectId, world_from_object: DMat4) -> Result<()> {
         if !world_from_object.is_finite() {
             return Err(Error::InvalidArgument(
@@ -294,6 +347,11 @@ impl AoModule {
         Ok(())
     }
 
+    /// Removes object `id`; later recordings no longer read its buffers (command buffers already
+    /// recorded still do until they complete). Removing a static object rebuilds the static cache.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for an unknown id.
     pub fn remove_object(&mut self, id: ObjectId) -> Result<()> {
         let i = self
             .objects

@@ -7,9 +7,13 @@ use glam::{DVec2, DVec3};
 
 /// A voxelization on the CPU. Voxel (i, j, k) is at index (k * height + j) * width + i.
 pub struct CpuSlicemap {
+    /// Raster width (the grid's u extent).
     pub width: u32,
+    /// Raster height (the grid's v extent).
     pub height: u32,
+    /// Slices along w.
     pub slices: u32,
+    /// Whether each voxel's centre lies inside a solid, at [`Self::index`].
     pub filled: Vec<bool>,
     /// Voxels the GPU may legitimately get either way: a slice centre within float rounding
     /// of a surface, or a column centre within rasterizer precision of a triangle edge.
@@ -17,6 +21,7 @@ pub struct CpuSlicemap {
 }
 
 impl CpuSlicemap {
+    /// Index of voxel (i, j, k) in `filled` and `ambiguous`.
     pub fn index(&self, i: u32, j: u32, k: u32) -> usize {
         ((k * self.height + j) * self.width + i) as usize
     }

@@ -31,22 +31,30 @@ pub struct Settings {
     pub radius: f64,
     /// Voxels per R (the paper's choice: 4).
     pub voxels_per_radius: f64,
+    /// Image width in pixels (G-buffer and AO).
     pub width: u32,
+    /// Image height in pixels (G-buffer and AO).
     pub height: u32,
 }
 
 /// The passes, in recording order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pass {
+    /// Voxelization of every object into slabs.
     Voxelize = 0,
+    /// Slabs to the R8 slicemap.
     Repack = 1,
+    /// Depth and world-space normals from the camera.
     GBuffer = 2,
+    /// The AO image.
     Ao = 3,
 }
 
 impl Pass {
+    /// Every pass, in recording order (the index of each is `pass as usize`).
     pub const ALL: [Pass; 4] = [Pass::Voxelize, Pass::Repack, Pass::GBuffer, Pass::Ao];
 
+    /// Lower-case name for reports and JSON keys: "voxelize", "repack", "gbuffer", "ao".
     pub fn name(self) -> &'static str {
         match self {
             Pass::Voxelize => "voxelize",
@@ -60,16 +68,19 @@ impl Pass {
 /// GPU milliseconds per pass, from timestamp queries.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct PassTimings {
+    /// Milliseconds per pass, indexed by [`Pass`] (`pass as usize`).
     pub millis: [f64; 4],
     /// Raw (begin, end) ticks per pass, for ordering checks.
     pub ticks: [(u64, u64); 4],
 }
 
 impl PassTimings {
+    /// Milliseconds of `pass`.
     pub fn get(&self, pass: Pass) -> f64 {
         self.millis[pass as usize]
     }
 
+    /// Sum of the passes' milliseconds (GPU time between passes not included).
     pub fn total(&self) -> f64 {
         self.millis.iter().sum()
     }
@@ -96,13 +107,20 @@ impl PassTimings {
 /// The slicemap as read back from the GPU: byte `layer` of column (i, j) holds slices
 /// 8 * layer .. 8 * layer + 7.
 pub struct SlicemapBits {
+    /// Raster width: the grid's u extent in voxels.
     pub width: u32,
+    /// Raster height: the grid's v extent in voxels.
     pub height: u32,
+    /// Byte layers ([`SliceGrid::byte_layers`]).
     pub layers: u32,
+    /// `layers * height * width` bytes: layer after layer, each row after row, as in
+    /// [`Self::get`].
     pub bytes: Vec<u8>,
 }
 
 impl SlicemapBits {
+    /// Whether voxel (i, j, `slice`) in (u, v, w) coordinates is filled. Expects `i < width`,
+    /// `j < height` and `slice < 8 * layers`; only an index past the end of `bytes` panics.
     pub fn get(&self, i: u32, j: u32, slice: u32) -> bool {
         let layer = slice / 8;
         let idx = ((layer * self.height + j) * self.width + i) as usize;
@@ -110,6 +128,8 @@ impl SlicemapBits {
     }
 }
 
+/// A standalone renderer for one scene: one frame slot, an R16_UNORM AO image, and a submit that
+/// waits after every frame. For the CLI, tests and measurements; engines use [`AoModule`].
 pub struct SlicemapAo {
     module: AoModule,
     gbuffer: GBufferPass,
@@ -122,7 +142,10 @@ pub struct SlicemapAo {
     /// Module id and current world-from-object transform of each scene object.
     objects: Vec<(ObjectId, DMat4)>,
     depth_readback: Option<Buffer>,
+    /// The module's grid (a copy, for reports: changing it changes nothing).
     pub grid: SliceGrid,
+    /// The settings the renderer was built with, for reports. Treat as read-only: the images were
+    /// created at this size, and [`Self::projection`] and the readbacks read `width` and `height`.
     pub settings: Settings,
     scene_bounds: Aabb,
     #[doc(hidden)]
@@ -199,10 +222,12 @@ impl SlicemapAo {
         })
     }
 
+    /// The context the renderer records and submits with.
     pub fn context(&self) -> &Arc<Context> {
         &self.ctx
     }
 
+    /// The AO module underneath (one frame slot, slot 0).
     pub fn module(&self) -> &AoModule {
         &self.module
     }

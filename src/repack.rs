@@ -16,6 +16,7 @@ use crate::vk::Context;
 use ash::vk;
 use std::sync::Arc;
 
+/// Format of the repacked slicemap: 8 slices per texel.
 pub const BYTE_FORMAT: vk::Format = vk::Format::R8_UINT;
 
 #[repr(C)]
@@ -28,10 +29,14 @@ struct Push {
 /// Which slab images hold anything this frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RepackSources {
+    /// The slot's slabs (dynamic objects) are read.
     pub frame: bool,
+    /// The static slabs (cached static objects) are read.
     pub statics: bool,
 }
 
+/// The repack pass: a compute dispatch per frame with one descriptor set per frame slot (see the
+/// [module docs](self) for the output layout).
 pub struct RepackPass {
     ctx: Arc<Context>,
     grid: SliceGrid,
@@ -78,6 +83,9 @@ impl RepackPass {
         })
     }
 
+    /// A bytes image for this grid: [`BYTE_FORMAT`], `grid.byte_layers()` layers of the (u, v)
+    /// raster, with STORAGE, SAMPLED and TRANSFER_SRC usage; its contents are undefined until the
+    /// first repack.
     pub fn create_bytes(ctx: &Arc<Context>, grid: &SliceGrid, name: &str) -> Result<Image> {
         let (w, h) = grid.raster();
         Image::new(

@@ -7,16 +7,20 @@ use std::path::Path;
 /// An axis-aligned box.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Aabb {
+    /// Lowest corner.
     pub min: DVec3,
+    /// Highest corner.
     pub max: DVec3,
 }
 
 impl Aabb {
+    /// The box of no points (min +inf, max -inf): the identity of [`Self::union`]; not valid.
     pub const EMPTY: Aabb = Aabb {
         min: DVec3::INFINITY,
         max: DVec3::NEG_INFINITY,
     };
 
+    /// The smallest box around `points` ([`Self::EMPTY`] for none).
     pub fn from_points<'a>(points: impl IntoIterator<Item = &'a DVec3>) -> Self {
         points.into_iter().fold(Self::EMPTY, |b, p| Aabb {
             min: b.min.min(*p),
@@ -24,6 +28,7 @@ impl Aabb {
         })
     }
 
+    /// The smallest box around both boxes.
     pub fn union(&self, o: &Aabb) -> Aabb {
         Aabb {
             min: self.min.min(o.min),
@@ -31,6 +36,7 @@ impl Aabb {
         }
     }
 
+    /// True when both corners are finite and `min <= max` on every axis (a flat box is valid).
     pub fn is_valid(&self) -> bool {
         self.min.is_finite() && self.max.is_finite() && self.min.cmple(self.max).all()
     }
@@ -40,10 +46,12 @@ impl Aabb {
         self.min.cmplt(o.max).all() && o.min.cmplt(self.max).all()
     }
 
+    /// The box's centre.
     pub fn centre(&self) -> DVec3 {
         (self.min + self.max) * 0.5
     }
 
+    /// Length of the box's diagonal.
     pub fn diagonal(&self) -> f64 {
         (self.max - self.min).length()
     }
@@ -68,18 +76,24 @@ impl Aabb {
 /// One closed solid (or, for later issues, a surface), as an indexed triangle mesh.
 #[derive(Debug, Clone)]
 pub struct Object {
+    /// Name from the OBJ file (`object N` when it has none) or of the built-in shape.
     pub name: String,
+    /// Vertex positions, world units.
     pub positions: Vec<DVec3>,
     /// One normal per position, when the file has them.
     pub normals: Option<Vec<DVec3>>,
+    /// Triangles as indices into `positions`, counter-clockwise seen from outside for built-in
+    /// shapes (winding does not matter to the voxelizer or the G-buffer).
     pub triangles: Vec<[u32; 3]>,
 }
 
 impl Object {
+    /// The box around every position (referenced or not).
     pub fn bounds(&self) -> Aabb {
         Aabb::from_points(&self.positions)
     }
 
+    /// Corners of triangle `t`.
     pub fn triangle(&self, t: usize) -> [DVec3; 3] {
         self.triangles[t].map(|i| self.positions[i as usize])
     }
@@ -93,16 +107,24 @@ impl Object {
 /// Camera and radius a scene suggests when the command line gives none.
 #[derive(Debug, Clone, Copy)]
 pub struct SceneDefaults {
+    /// Camera position.
     pub eye: DVec3,
+    /// Point the camera looks at.
     pub target: DVec3,
+    /// Camera up direction.
     pub up: DVec3,
+    /// Vertical field of view, degrees.
     pub fovy_degrees: f64,
+    /// Tangent-sphere radius R, world units.
     pub radius: f64,
 }
 
+/// A scene: the objects (each with at least one triangle) and its suggested camera and radius.
 #[derive(Debug, Clone)]
 pub struct Scene {
+    /// The solids, in file (or built-in) order; object indices elsewhere refer to this order.
     pub objects: Vec<Object>,
+    /// Camera and radius to use when none is given.
     pub defaults: SceneDefaults,
 }
 
@@ -149,6 +171,7 @@ impl Scene {
         Ok(Self { objects, defaults })
     }
 
+    /// The box around every object.
     pub fn bounds(&self) -> Aabb {
         self.objects
             .iter()
@@ -223,6 +246,10 @@ impl Scene {
         })
     }
 
+    /// A built-in scene, by one of the names in [`BUILTIN_SCENES`].
+    ///
+    /// # Errors
+    /// [`Error::Scene`] for an unknown name.
     pub fn builtin(name: &str) -> Result<Self> {
         let unknown = || {
             Error::Scene(format!(

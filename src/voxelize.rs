@@ -20,6 +20,8 @@ use ash::vk;
 use glam::DMat4;
 use std::sync::Arc;
 
+/// Format of the slab images: 128 slices per texel (see the [module docs](self) for the bit
+/// layout).
 pub const SLAB_FORMAT: vk::Format = vk::Format::R32G32B32A32_UINT;
 
 /// Vertex position formats the voxelizer reads (the fourth component, if any, is ignored).
@@ -36,10 +38,16 @@ pub const POSITION_FORMATS: [vk::Format; 3] = [
 /// upload barrier).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MeshRef {
+    /// The host's vertex buffer (VERTEX_BUFFER usage).
     pub vertex_buffer: vk::Buffer,
+    /// Byte offset of vertex 0's position in `vertex_buffer`: vertex n's position is read at
+    /// `vertex_offset + n * vertex_stride`.
     pub vertex_offset: vk::DeviceSize,
+    /// Bytes from one vertex to the next.
     pub vertex_stride: u32,
+    /// Format of the position: one of [`POSITION_FORMATS`].
     pub position_format: vk::Format,
+    /// The index buffer for an indexed mesh; `None` draws `count` vertices from `first`.
     pub indices: Option<IndexRef>,
     /// First index when indexed, else first vertex.
     pub first: u32,
@@ -49,16 +57,21 @@ pub struct MeshRef {
     pub base_vertex: i32,
 }
 
+/// A mesh's index buffer, read in place.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IndexRef {
+    /// The host's index buffer (INDEX_BUFFER usage).
     pub buffer: vk::Buffer,
+    /// Byte offset of index 0 in `buffer` (a multiple of the index size).
     pub offset: vk::DeviceSize,
+    /// UINT16 or UINT32.
     pub index_type: vk::IndexType,
 }
 
 /// One object to voxelize.
 #[derive(Debug, Clone, Copy)]
 pub struct VoxelDraw {
+    /// The object's triangles.
     pub mesh: MeshRef,
     /// Object space to (u, v, w) voxel coordinates, composed in f64.
     pub voxel_from_object: DMat4,
@@ -91,6 +104,8 @@ impl MergeStage {
     }
 }
 
+/// The voxelization pass for one grid: pipelines per position format, created on demand, and
+/// the overlap merge stage (with its scratch slab image) once any frame needs it.
 pub struct VoxelizePass {
     ctx: Arc<Context>,
     grid: SliceGrid,
@@ -100,6 +115,10 @@ pub struct VoxelizePass {
 }
 
 impl VoxelizePass {
+    /// Creates the pass for `grid`, with the pipeline for R32G32B32_SFLOAT positions.
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`] when creating the pipeline fails.
     pub fn new(ctx: &Arc<Context>, grid: &SliceGrid) -> Result<Self> {
         let mut this = Self {
             ctx: ctx.clone(),

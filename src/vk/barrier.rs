@@ -9,7 +9,9 @@ use ash::vk;
 pub enum Access {
     /// No earlier access in this command buffer that matters (first use; contents undefined).
     Nothing,
+    /// Written as a colour attachment, layout COLOR_ATTACHMENT_OPTIMAL.
     ColorAttachmentWrite,
+    /// Depth-tested and written as a depth attachment, layout DEPTH_ATTACHMENT_OPTIMAL.
     DepthAttachmentWrite,
     /// Storage image read by a compute shader (layout GENERAL).
     ComputeStorageRead,
@@ -22,12 +24,16 @@ pub enum Access {
     /// Sampled in a fragment shader while the image stays in GENERAL (the R8 slicemap, which
     /// a compute pass writes every frame).
     FragmentSampledReadGeneral,
+    /// Source of a copy, layout TRANSFER_SRC_OPTIMAL.
     TransferRead,
+    /// Destination of a copy, layout TRANSFER_DST_OPTIMAL.
     TransferWrite,
+    /// Read by the host after the submission completes (buffers: no layout).
     HostRead,
 }
 
 impl Access {
+    /// The pipeline stages of the access.
     pub fn stage(self) -> vk::PipelineStageFlags2 {
         use vk::PipelineStageFlags2 as S;
         match self {
@@ -43,6 +49,7 @@ impl Access {
         }
     }
 
+    /// The memory access flags of the access.
     pub fn access(self) -> vk::AccessFlags2 {
         use vk::AccessFlags2 as A;
         match self {
@@ -63,6 +70,8 @@ impl Access {
         }
     }
 
+    /// The image layout the access needs (UNDEFINED for [`Access::Nothing`] and
+    /// [`Access::HostRead`]).
     pub fn layout(self) -> vk::ImageLayout {
         use vk::ImageLayout as L;
         match self {

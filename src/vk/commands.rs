@@ -6,14 +6,21 @@ use crate::error::{Result, VkContext};
 use ash::vk;
 use std::sync::Arc;
 
+/// A reusable single command buffer: [`Self::begin`], record, [`Self::submit_and_wait`].
 pub struct OneShot {
     ctx: Arc<Context>,
     pool: vk::CommandPool,
+    /// The command buffer, also returned by [`Self::begin`].
     pub cmd: vk::CommandBuffer,
     fence: vk::Fence,
 }
 
 impl OneShot {
+    /// Creates the pool (of the context's queue family), the command buffer and the fence, named
+    /// after `name`.
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`](crate::Error::Vulkan) when creating an object fails.
     pub fn new(ctx: &Arc<Context>, name: &str) -> Result<Self> {
         let d = &ctx.device;
         // No RESET_COMMAND_BUFFER flag: the whole pool is reset before each use.

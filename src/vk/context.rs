@@ -21,12 +21,21 @@ pub struct ContextDesc {
 /// The Vulkan objects every pass needs. Passes and resources hold an `Arc<Context>`, so the
 /// device outlives everything created from it.
 pub struct Context {
+    /// The loaded Vulkan entry points.
     pub entry: ash::Entry,
+    /// The instance (owned only when created by [`Context::new`]).
     pub instance: ash::Instance,
+    /// The physical device `device` was created on.
     pub physical_device: vk::PhysicalDevice,
+    /// The logical device (owned only when created by [`Context::new`]).
     pub device: ash::Device,
+    /// Queue 0 of `queue_family`. The module never submits; [`OneShot`](super::commands::OneShot)
+    /// submits here.
     pub queue: vk::Queue,
+    /// A queue family with graphics, compute and timestamps: command pools for the module's command
+    /// buffers must be of this family.
     pub queue_family: u32,
+    /// The physical device's properties (limits, timestamp period, name).
     pub properties: vk::PhysicalDeviceProperties,
     allocator: ManuallyDrop<Arc<Mutex<Allocator>>>,
     /// False for a host's device: the host destroys its instance and device.
@@ -40,6 +49,15 @@ pub struct Context {
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
 
 impl Context {
+    /// Creates a standalone Vulkan 1.3 instance and device on the best device found (discrete, then
+    /// integrated, then virtual, then anything such as lavapipe), with one queue and a
+    /// gpu-allocator; everything is destroyed when the last `Arc` goes.
+    ///
+    /// # Errors
+    /// [`Error::Loader`] without a Vulkan loader; [`Error::Unsupported`] when validation is asked
+    /// for but its layer is not installed, or no device is Vulkan 1.3 with a graphics, compute and
+    /// timestamp queue and the [`REQUIRED_FEATURES`] (plus 8 colour attachments and fragment
+    /// outputs); [`Error::Vulkan`] or [`Error::Memory`] when creation fails.
     pub fn new(desc: &ContextDesc) -> Result<Arc<Self>> {
         // SAFETY: loading the system Vulkan loader; nothing else in the process unloads it.
         let entry = unsafe { ash::Entry::load() }.map_err(|e| Error::Loader(e.to_string()))?;
@@ -186,6 +204,7 @@ impl Context {
         self.validation.clone()
     }
 
+    /// The physical device's limits.
     pub fn limits(&self) -> &vk::PhysicalDeviceLimits {
         &self.properties.limits
     }
@@ -233,10 +252,16 @@ impl Drop for Context {
 /// `synchronization2` and `maintenance4` (1.3); and a queue of `queue_family` must support
 /// graphics, compute and timestamps. [`REQUIRED_FEATURES`] lists them by name.
 pub struct HostDevice {
+    /// The host's Vulkan entry points.
     pub entry: ash::Entry,
+    /// The host's instance (Vulkan 1.3).
     pub instance: ash::Instance,
+    /// The physical device of `device`.
     pub physical_device: vk::PhysicalDevice,
+    /// The host's device, created with the features listed above.
     pub device: ash::Device,
+    /// The family of the queue the host submits the module's work on (graphics, compute and
+    /// timestamps).
     pub queue_family: u32,
     /// The host's allocator, shared: the module allocates its images from it.
     pub allocator: Arc<Mutex<Allocator>>,

@@ -22,25 +22,36 @@ fn shader_module(ctx: &Context, name: &str, spv: &[u8]) -> Result<vk::ShaderModu
 /// A pipeline and its layout.
 pub struct Pipeline {
     ctx: Arc<Context>,
+    /// The pipeline handle.
     pub pipeline: vk::Pipeline,
+    /// Its layout: the given set layouts and, with push constants, one range from offset 0.
     pub layout: vk::PipelineLayout,
+    /// GRAPHICS or COMPUTE.
     pub bind_point: vk::PipelineBindPoint,
     push_stages: vk::ShaderStageFlags,
 }
 
 /// What differs between the crate's graphics pipelines.
 pub struct GraphicsDesc<'a> {
+    /// Debug name of the pipeline, its layout and shader modules.
     pub name: &'a str,
+    /// SPIR-V of the vertex shader (entry point `main`).
     pub vertex: &'a [u8],
+    /// SPIR-V of the fragment shader (entry point `main`).
     pub fragment: &'a [u8],
     /// Stride of the one vertex binding; 0 for pipelines without vertex input.
     pub vertex_stride: u32,
+    /// Vertex attributes of binding 0.
     pub attributes: &'a [vk::VertexInputAttributeDescription],
+    /// Colour attachment formats (dynamic rendering).
     pub color_formats: &'a [vk::Format],
+    /// Depth attachment format; `Some` also enables depth test and write (GREATER: reversed Z).
     pub depth_format: Option<vk::Format>,
     /// Logic op applied to every colour attachment (the voxelizer's XOR); `None` writes.
     pub logic_op: Option<vk::LogicOp>,
+    /// Descriptor set layouts, set 0 first.
     pub set_layouts: &'a [vk::DescriptorSetLayout],
+    /// Bytes of push constants visible to both stages; 0 for none.
     pub push_constant_size: u32,
     /// The vertex stride is set at bind time (`vkCmdBindVertexBuffers2`), for host meshes of
     /// any layout.
@@ -69,6 +80,11 @@ impl Pipeline {
         Ok(layout)
     }
 
+    /// A compute pipeline from `spv` (entry point `main`), with `push_size` bytes of push
+    /// constants.
+    ///
+    /// # Errors
+    /// [`Error::Io`] for SPIR-V that cannot be read; [`Error::Vulkan`] when creation fails.
     pub fn compute(
         ctx: &Arc<Context>,
         name: &str,
@@ -103,6 +119,11 @@ impl Pipeline {
         Ok(this)
     }
 
+    /// A graphics pipeline for dynamic rendering: triangle lists, no culling, one sample, dynamic
+    /// viewport and scissor.
+    ///
+    /// # Errors
+    /// [`Error::Io`] for SPIR-V that cannot be read; [`Error::Vulkan`] when creation fails.
     pub fn graphics(ctx: &Arc<Context>, desc: &GraphicsDesc) -> Result<Self> {
         let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
         let layout = Self::layout(
@@ -213,6 +234,7 @@ impl Pipeline {
         Ok(this)
     }
 
+    /// Binds the pipeline and, if any, `sets` from set 0.
     pub fn bind(&self, cmd: vk::CommandBuffer, sets: &[vk::DescriptorSet]) {
         let d = &self.ctx.device;
         unsafe {
@@ -252,9 +274,12 @@ impl Drop for Pipeline {
 /// one set per frame slot allocates several (`with_count`), all compatible with one pipeline.
 pub struct DescriptorSet {
     ctx: Arc<Context>,
+    /// The sets' layout.
     pub layout: vk::DescriptorSetLayout,
     pool: vk::DescriptorPool,
+    /// The first set (`sets[0]`).
     pub set: vk::DescriptorSet,
+    /// Every set, all of `layout`.
     pub sets: Vec<vk::DescriptorSet>,
     sampler: vk::Sampler,
 }

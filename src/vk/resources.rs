@@ -30,10 +30,15 @@ fn allocate(
 /// attachments, one view per layer.
 pub struct Image {
     ctx: Arc<Context>,
+    /// The image handle.
     pub image: vk::Image,
+    /// Format of the image and of its views.
     pub format: vk::Format,
+    /// Size in pixels.
     pub extent: vk::Extent2D,
+    /// Array layers.
     pub layers: u32,
+    /// DEPTH for D32_SFLOAT and D16_UNORM, COLOR otherwise.
     pub aspect: vk::ImageAspectFlags,
     /// The whole image: `TYPE_2D_ARRAY` when created with `array`, else `TYPE_2D`.
     pub view: vk::ImageView,
@@ -42,18 +47,31 @@ pub struct Image {
     allocation: Option<Allocation>,
 }
 
+/// How to create an [`Image`]: one mip level, one sample, optimal tiling, exclusive sharing,
+/// initial layout UNDEFINED, device-local memory.
 pub struct ImageDesc<'a> {
+    /// Debug name of the image, its memory and its views.
     pub name: &'a str,
+    /// Texel format.
     pub format: vk::Format,
+    /// Size in pixels.
     pub extent: vk::Extent2D,
+    /// Array layers (at least 1).
     pub layers: u32,
+    /// Usage flags.
     pub usage: vk::ImageUsageFlags,
     /// View the image as a 2D array even with one layer (shaders declare `*2DArray`).
     pub array: bool,
+    /// Also create one 2D view per layer (the voxelizer binds each as a colour attachment).
     pub layer_views: bool,
 }
 
 impl Image {
+    /// Creates the image in device-local memory from the context's allocator, with its views.
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`] when creating the image or a view fails;
+    /// [`Error::Memory`] when allocation fails.
     pub fn new(ctx: &Arc<Context>, desc: &ImageDesc) -> Result<Self> {
         let aspect = match desc.format {
             vk::Format::D32_SFLOAT | vk::Format::D16_UNORM => vk::ImageAspectFlags::DEPTH,
@@ -223,12 +241,19 @@ impl Drop for Image {
 /// A buffer with its memory; host-visible ones are persistently mapped.
 pub struct Buffer {
     ctx: Arc<Context>,
+    /// The buffer handle.
     pub buffer: vk::Buffer,
+    /// Size in bytes as asked for (the buffer itself is at least 1 byte).
     pub size: vk::DeviceSize,
     allocation: Option<Allocation>,
 }
 
 impl Buffer {
+    /// Creates a buffer of `size` bytes in `location` (host-visible locations are mapped).
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`] when creating the buffer fails;
+    /// [`Error::Memory`] when allocation fails.
     pub fn new(
         ctx: &Arc<Context>,
         name: &str,
@@ -275,6 +300,11 @@ impl Buffer {
         Ok(b)
     }
 
+    /// The buffer's `size` bytes, for a host-visible buffer. Read only what a completed submission
+    /// wrote (and, for device writes, made available to the host).
+    ///
+    /// # Errors
+    /// [`Error::Memory`] when the buffer is not host-visible.
     pub fn mapped(&self) -> Result<&[u8]> {
         self.allocation
             .as_ref()
@@ -283,6 +313,10 @@ impl Buffer {
             .ok_or_else(|| Error::Memory("buffer is not host-visible".into()))
     }
 
+    /// The buffer's `size` bytes for writing, for a host-visible buffer not in use by the device.
+    ///
+    /// # Errors
+    /// [`Error::Memory`] when the buffer is not host-visible.
     pub fn mapped_mut(&mut self) -> Result<&mut [u8]> {
         let size = self.size as usize;
         self.allocation

@@ -15,6 +15,11 @@ pub struct TimestampPool {
 }
 
 impl TimestampPool {
+    /// Creates the pool with `2 * passes` queries, reset on the host (so it reads "not available"
+    /// until written).
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`](crate::Error::Vulkan) when creating the pool fails.
     pub fn new(ctx: &Arc<Context>, name: &str, passes: u32) -> Result<Self> {
         let info = vk::QueryPoolCreateInfo::default()
             .query_type(vk::QueryType::TIMESTAMP)

@@ -21,10 +21,14 @@ pub const ALLOW_LIST: &[(&str, &str)] = &[
     ),
 ];
 
+/// One message from the validation layer.
 #[derive(Debug, Clone)]
 pub struct ValidationMessage {
+    /// WARNING or ERROR.
     pub severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    /// The message id name, e.g. `SYNC-HAZARD-WRITE-AFTER-READ`.
     pub id_name: String,
+    /// The message text.
     pub text: String,
 }
 
@@ -43,15 +47,20 @@ struct LogInner {
     messages: Vec<ValidationMessage>,
 }
 
-/// Counts of what the layer reported, allowed messages excluded.
+/// Counts of what the layer reported: `errors` and `warnings` leave out the allow-listed
+/// messages, which `allowed` counts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ValidationCounts {
+    /// Errors not on the allow-list.
     pub errors: u32,
+    /// Warnings not on the allow-list.
     pub warnings: u32,
+    /// Messages that matched [`ALLOW_LIST`] (not counted above).
     pub allowed: u32,
 }
 
 impl ValidationLog {
+    /// The counts so far.
     pub fn counts(&self) -> ValidationCounts {
         let g = self.lock();
         ValidationCounts {
