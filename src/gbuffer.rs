@@ -14,17 +14,25 @@ use ash::vk;
 use glam::{DMat3, DMat4};
 use std::sync::Arc;
 
+/// The default depth image format: reversed Z, cleared to 0 (no geometry).
 pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
+/// The default normal image format: xyz the unit world-space normal facing the camera, w 0;
+/// cleared to 0.
 pub const NORMAL_FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
 
 /// How a G-buffer stores depth and normals.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct GBufferLayout {
+    /// Any depth format the device can render and sample (D16_UNORM and D32_SFLOAT tested).
     pub depth_format: vk::Format,
     /// Reversed Z (clear 0, GREATER) or not (clear 1, LESS); the projection must match.
     pub reversed_z: bool,
+    /// A colour-attachment format able to hold `normal_encoding` (e.g. RGBA16F for `Xyz`,
+    /// RGBA8_UNORM for `XyzUnorm`, RG16_SNORM for `Octahedral`).
     pub normal_format: vk::Format,
+    /// How the normal is stored in the normal image.
     pub normal_encoding: NormalEncoding,
+    /// The space the normal is stored in (view space uses the camera's view matrix).
     pub normal_space: NormalSpace,
 }
 
@@ -50,11 +58,18 @@ struct Push {
     normal_from_local: [[f32; 4]; 3],
 }
 
+/// The G-buffer pass of the standalone host: a depth and a normal image it owns, drawn from a
+/// [`SceneGeometry`] with per-object transforms.
 pub struct GBufferPass {
     ctx: Arc<Context>,
+    /// Size of both images, in pixels.
     pub extent: vk::Extent2D,
+    /// The conventions the images follow (treat as read-only).
     pub layout: GBufferLayout,
+    /// Depth image (`layout.depth_format`; DEPTH_STENCIL_ATTACHMENT, SAMPLED and TRANSFER_SRC
+    /// usage).
     pub depth: Image,
+    /// Normal image (`layout.normal_format`; COLOR_ATTACHMENT and SAMPLED usage).
     pub normal: Image,
     pipeline: Pipeline,
     /// Last access of each image, for the next barrier.
@@ -63,10 +78,20 @@ pub struct GBufferPass {
 }
 
 impl GBufferPass {
+    /// Creates the images (contents undefined) and the pipeline.
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`](crate::Error::Vulkan) or [`Error::Memory`](crate::Error::Memory) when
+    /// creating an object fails.
     pub fn new(ctx: &Arc<Context>, extent: vk::Extent2D) -> Result<Self> {
         Self::with_layout(ctx, extent, GBufferLayout::default())
     }
 
+    /// Like [`Self::new`], with the images and pipeline following `layout`.
+    ///
+    /// # Errors
+    /// As [`Self::new`]; a format the device cannot render or sample fails image or pipeline
+    /// creation.
     pub fn with_layout(
         ctx: &Arc<Context>,
         extent: vk::Extent2D,
