@@ -74,9 +74,10 @@ pub fn path_offset(desc: &AnimationDesc, frame: u32) -> DVec3 {
 /// (and that see geometry): those whose visible surface did not move. `None` if there are none.
 pub fn flicker(prev_ao: &[f32], prev_depth: &[f32], ao: &[f32], depth: &[f32]) -> Option<f64> {
     let (mut sum, mut n) = (0.0, 0usize);
-    for i in 0..ao.len().min(prev_ao.len()) {
-        if depth[i] > 0.0 && depth[i] == prev_depth[i] {
-            sum += (ao[i] - prev_ao[i]).abs() as f64;
+    let pixels = prev_ao.iter().zip(prev_depth).zip(ao.iter().zip(depth));
+    for ((pa, pd), (a, d)) in pixels {
+        if *d > 0.0 && d == pd {
+            sum += (a - pa).abs() as f64;
             n += 1;
         }
     }
