@@ -7,9 +7,14 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+/// Slab attachment counts of the voxelizers' fragment shaders (one RGBA32UI per 128 slices).
+const ATTACHMENT_COUNTS: &[u32] = &[1, 2, 3, 4, 5, 6, 7, 8];
+
 /// (file, macro name, values): one SPIR-V module per value.
-const VARIANTS: &[(&str, &str, &[u32])] =
-    &[("voxelize.frag", "ATTACHMENTS", &[1, 2, 3, 4, 5, 6, 7, 8])];
+const VARIANTS: &[(&str, &str, &[u32])] = &[
+    ("voxelize.frag", "ATTACHMENTS", ATTACHMENT_COUNTS),
+    ("voxelize_surface.frag", "ATTACHMENTS", ATTACHMENT_COUNTS),
+];
 
 fn main() {
     let glsl = Path::new("glsl");

@@ -23,6 +23,10 @@ pub struct GpuObject {
     pub local_origin: DVec3,
     /// Overlap layer (see `Scene::overlap_layers`).
     pub layer: u32,
+    /// An open mesh, voxelized as a surface (OR) instead of a solid (XOR).
+    pub surface: bool,
+    /// `Object::mean_thickness`: solids thinner than a voxel are voxelized as surfaces too.
+    pub thickness: f64,
 }
 
 pub struct SceneGeometry {
@@ -36,14 +40,20 @@ impl SceneGeometry {
     /// it has usable ones, else the face normal.
     pub fn new(ctx: &Arc<Context>, scene: &Scene) -> Result<Self> {
         let layers = scene.overlap_layers();
+        let surfaces = scene.surfaces();
         let mut data: Vec<f32> = Vec::new();
         let mut objects = Vec::new();
-        for (o, layer) in scene.objects.iter().zip(&layers) {
+        for ((o, layer), surface) in scene.objects.iter().zip(&layers).zip(surfaces) {
             let local_origin = o.bounds().centre();
             let first_vertex = (data.len() / 6) as u32;
             for (t, tri) in o.triangles.iter().enumerate() {
                 let p = o.triangle(t);
-                let face = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+                // A zero-area triangle has no face normal; any unit vector keeps the G-buffer
+                // finite (it covers no pixel centre unless rounding makes it a sliver).
+                let face = (p[1] - p[0])
+                    .cross(p[2] - p[0])
+                    .try_normalize()
+                    .unwrap_or(DVec3::Y);
                 for (corner, &index) in tri.iter().enumerate() {
                     let n = o
                         .normals
@@ -64,6 +74,8 @@ impl SceneGeometry {
                 vertex_count,
                 local_origin,
                 layer: *layer,
+                surface,
+                thickness: o.mean_thickness(),
             });
         }
         let bytes: Vec<u8> = data.iter().flat_map(|f| f.to_ne_bytes()).collect();
@@ -71,7 +83,8 @@ impl SceneGeometry {
             ctx,
             "scene vertices",
             &bytes,
-            vk::BufferUsageFlags::VERTEX_BUFFER,
+            // Storage: the surface voxelizer pulls whole triangles (glsl/voxelize_surface.vert).
+            vk::BufferUsageFlags::VERTEX_BUFFER | vk::BufferUsageFlags::STORAGE_BUFFER,
         )?;
         let layers = layers.iter().max().map_or(1, |m| m + 1);
         Ok(Self {

@@ -9,6 +9,7 @@
 
 pub mod ao;
 pub mod camera;
+mod closed;
 pub mod error;
 pub mod gbuffer;
 pub mod geometry;
@@ -19,6 +20,7 @@ pub mod repack;
 pub mod scene;
 pub mod vk;
 pub mod voxelize;
+pub mod voxelize_surface;
 
 mod shaders {
     include!(concat!(env!("OUT_DIR"), "/shaders.rs"));

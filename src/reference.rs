@@ -1,8 +1,10 @@
 //! CPU references, in f64: a solid voxelizer with the GPU's rounding rule (the union of the
-//! scene's closed solids), used to check the GPU slicemap bit for bit.
+//! scene's closed solids, and the surfaces of its open meshes), used to check the GPU slicemap
+//! bit for bit.
 
 use crate::grid::SliceGrid;
 use crate::scene::Scene;
+use crate::voxelize_surface::voxelized_as_surface;
 use glam::{DVec2, DVec3};
 
 /// A voxelization on the CPU. Voxel (i, j, k) is at index (k * height + j) * width + i.
@@ -40,9 +42,11 @@ struct Crossing {
     slack: f64,
 }
 
-/// The solid voxelization of `scene` on `grid`: voxel k of column (i, j) is filled when its
-/// centre lies inside any object, by the parity of that object's crossings at or before it.
-/// Vertices go through the same f32 rounding as the GPU's vertex buffer.
+/// The voxelization of `scene` on `grid`. Closed objects: voxel k of column (i, j) is filled
+/// when its centre lies inside the object, by the parity of its crossings at or before it.
+/// Open objects and solids thinner than a voxel (`voxelized_as_surface`): voxel (i, j, k) is filled when a triangle meets
+/// [i, i+1] x [j, j+1] x [k, k+1) (see `add_surface`). Vertices go through the same f32
+/// rounding as the GPU's vertex buffer.
 pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
     let (w, h) = grid.raster();
     let slices = grid.slices();
@@ -55,7 +59,7 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
         ambiguous: vec![false; n],
     };
     let mut columns: Vec<Vec<Crossing>> = vec![Vec::new(); (w * h) as usize];
-    for object in &scene.objects {
+    for (object, surface) in scene.objects.iter().zip(scene.surfaces()) {
         columns.iter_mut().for_each(Vec::clear);
         let local_origin = object.bounds().centre();
         let m = grid.voxel_from_local(local_origin);
@@ -64,6 +68,12 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
             let l32 = DVec3::new(l.x as f32 as f64, l.y as f32 as f64, l.z as f32 as f64);
             m.transform_point3(l32)
         };
+        if voxelized_as_surface(surface, object.mean_thickness(), grid) {
+            for t in 0..object.triangles.len() {
+                add_surface(&mut out, object.triangle(t).map(to_grid));
+            }
+            continue;
+        }
         for t in 0..object.triangles.len() {
             let [a, b, c] = object.triangle(t).map(to_grid);
             add_crossings(&mut columns, w, h, a, b, c);
@@ -93,6 +103,82 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
         }
     }
     out
+}
+
+/// One triangle of a surface: every voxel it meets, the column's square closed, the slice
+/// half-open. The triangle is clipped to each column's square (as `glsl/voxelize_surface.frag`
+/// does in f32); the clipped polygon's depth range [w0, w1] fills slices floor(w0)..=floor(w1).
+///
+/// Ambiguous: the voxels that the range from the square grown by `DEPTH_EPSILON_VOXELS`, its
+/// ends pushed out by as much, reaches and the range from the square shrunk by as much, ends
+/// pulled in, does not (f32 corners and clipping may decide those either way).
+fn add_surface(out: &mut CpuSlicemap, corners: [DVec3; 3]) {
+    let eps = DEPTH_EPSILON_VOXELS;
+    let lo = corners[0].min(corners[1]).min(corners[2]);
+    let hi = corners[0].max(corners[1]).max(corners[2]);
+    let slices = out.slices as i64;
+    let slice_range = |w0: f64, w1: f64| {
+        (w0.floor().max(0.0) as i64)..=(w1.floor().min(slices as f64 - 1.0) as i64)
+    };
+    let i0 = ((lo.x - 2.0 * eps).floor().max(0.0)) as u32;
+    let i1 = ((hi.x + 2.0 * eps).floor().min(out.width as f64 - 1.0)) as u32;
+    let j0 = ((lo.y - 2.0 * eps).floor().max(0.0)) as u32;
+    let j1 = ((hi.y + 2.0 * eps).floor().min(out.height as f64 - 1.0)) as u32;
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            let square = |grow: f64| {
+                depth_range_in_square(corners, i as f64 - grow, j as f64 - grow, 1.0 + 2.0 * grow)
+            };
+            let Some((e0, e1)) = square(eps) else {
+                continue;
+            };
+            let exact = square(0.0);
+            let sure = square(-eps).map(|(w0, w1)| (w0 + eps, w1 - eps));
+            for k in slice_range(e0 - eps, e1 + eps) {
+                let idx = out.index(i, j, k as u32);
+                let inside = |r: Option<(f64, f64)>| {
+                    r.is_some_and(|(w0, w1)| slice_range(w0, w1).contains(&k))
+                };
+                out.filled[idx] |= inside(exact);
+                if !inside(sure) {
+                    out.ambiguous[idx] = true;
+                }
+            }
+        }
+    }
+}
+
+/// The depth range of the triangle within the closed square [x0, x0 + size] x [y0, y0 + size]
+/// of (u, v), or `None` when they do not meet: Sutherland-Hodgman clipping, as on the GPU.
+fn depth_range_in_square(corners: [DVec3; 3], x0: f64, y0: f64, size: f64) -> Option<(f64, f64)> {
+    if size < 0.0 {
+        return None;
+    }
+    let mut poly: Vec<DVec3> = corners.to_vec();
+    for (axis, bound, side) in [
+        (0, x0, 1.0),
+        (0, x0 + size, -1.0),
+        (1, y0, 1.0),
+        (1, y0 + size, -1.0),
+    ] {
+        let mut kept = Vec::with_capacity(poly.len() + 1);
+        for k in 0..poly.len() {
+            let (s, e) = (poly[k], poly[(k + 1) % poly.len()]);
+            let ds = side * (s[axis] - bound);
+            let de = side * (e[axis] - bound);
+            if ds >= 0.0 {
+                kept.push(s);
+            }
+            if (ds >= 0.0) != (de >= 0.0) {
+                kept.push(s.lerp(e, ds / (ds - de)));
+            }
+        }
+        poly = kept;
+    }
+    let w = poly.iter().map(|p| p.z);
+    let w0 = w.clone().fold(f64::INFINITY, f64::min);
+    let w1 = w.fold(f64::NEG_INFINITY, f64::max);
+    (!poly.is_empty()).then_some((w0, w1))
 }
 
 fn add_crossings(columns: &mut [Vec<Crossing>], w: u32, h: u32, a: DVec3, b: DVec3, c: DVec3) {

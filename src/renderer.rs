@@ -179,7 +179,7 @@ impl SlicemapAo {
         check_memory(ctx, &grid, layers, &settings)?;
 
         let geometry = SceneGeometry::new(ctx, scene)?;
-        let voxelize = VoxelizePass::new(ctx, &grid, geometry.layers)?;
+        let voxelize = VoxelizePass::new(ctx, &grid, &geometry)?;
         let repack = RepackPass::new(ctx, &grid, &voxelize.slabs)?;
         let extent = vk::Extent2D {
             width: settings.width,

@@ -68,6 +68,33 @@ impl Object {
         self.triangles[t].map(|i| self.positions[i as usize])
     }
 
+    /// Whether XOR parity fills this mesh correctly: every edge, welded by position and split
+    /// at the vertices lying on it (T-junctions), is shared by an even number of triangles, and
+    /// some face is not cancelled by a coincident copy. Parity needs even, not exactly two:
+    /// non-manifold edges of touching solids fill right. An object that fails is voxelized as a
+    /// surface (see `voxelize_surface`), never filled.
+    pub fn is_closed(&self) -> bool {
+        crate::closed::is_closed(&self.positions, &self.triangles)
+    }
+
+    /// Mean thickness 2 |V| / A (a plate's thickness, two thirds of a sphere's radius), from
+    /// the divergence theorem: exact for a consistently wound closed mesh, smaller otherwise.
+    /// Zero for a mesh without area.
+    pub fn mean_thickness(&self) -> f64 {
+        let c = self.bounds().centre();
+        let (mut volume, mut area) = (0.0, 0.0);
+        for t in 0..self.triangles.len() {
+            let [a, b, d] = self.triangle(t).map(|p| p - c);
+            volume += a.dot(b.cross(d)) / 6.0;
+            area += (b - a).cross(d - a).length() / 2.0;
+        }
+        if area > 0.0 {
+            2.0 * volume.abs() / area
+        } else {
+            0.0
+        }
+    }
+
     fn translated(mut self, d: DVec3) -> Self {
         self.positions.iter_mut().for_each(|p| *p += d);
         self
@@ -284,15 +311,22 @@ impl Scene {
         Ok(scene)
     }
 
+    /// Per object, whether it is voxelized as a surface (an open mesh, see `Object::is_closed`).
+    pub fn surfaces(&self) -> Vec<bool> {
+        self.objects.iter().map(|o| !o.is_closed()).collect()
+    }
+
     /// Assigns each object an overlap layer: objects in one layer have pairwise disjoint boxes,
     /// so XOR-ing them together gives their union. Greedy colouring of the box-overlap graph in
-    /// object order; a scene with no overlaps is one layer.
+    /// object order; a scene with no overlaps is one layer. Surfaces are OR-ed, never XOR-ed:
+    /// they stay in layer 0 and take no part in the colouring.
     pub fn overlap_layers(&self) -> Vec<u32> {
         let boxes: Vec<Aabb> = self.objects.iter().map(Object::bounds).collect();
+        let surface = self.surfaces();
         let mut layer = vec![0u32; boxes.len()];
-        for i in 0..boxes.len() {
+        for i in (0..boxes.len()).filter(|&i| !surface[i]) {
             let taken: Vec<u32> = (0..i)
-                .filter(|&j| boxes[i].overlaps(&boxes[j]))
+                .filter(|&j| !surface[j] && boxes[i].overlaps(&boxes[j]))
                 .map(|j| layer[j])
                 .collect();
             layer[i] = (0..).find(|l| !taken.contains(l)).unwrap_or(0);

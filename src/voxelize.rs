@@ -13,6 +13,7 @@ use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{set_viewport, DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
+use crate::voxelize_surface::{voxelized_as_surface, SurfaceVoxelizer};
 use ash::vk;
 use std::sync::Arc;
 
@@ -38,12 +39,15 @@ pub struct VoxelizePass {
     pub slabs: Image,
     pipeline: Pipeline,
     merge: Option<MergeStage>,
+    /// Open meshes, OR-ed in after layer 0's solids; only when the scene has some.
+    surfaces: Option<SurfaceVoxelizer>,
 }
 
 impl VoxelizePass {
-    /// `layers` is the scene's overlap-layer count; with one layer no scratch image, merge
-    /// pipeline or extra pass exists.
-    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid, layers: u32) -> Result<Self> {
+    /// With one overlap layer no scratch image, merge pipeline or extra pass exists; without
+    /// surface objects, no surface pipeline.
+    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid, geometry: &SceneGeometry) -> Result<Self> {
+        let layers = geometry.layers;
         let (w, h) = grid.raster();
         let n = grid.attachments();
         let slab_desc = |name| ImageDesc {
@@ -110,12 +114,22 @@ impl VoxelizePass {
         } else {
             None
         };
+        let surfaces = if geometry
+            .objects
+            .iter()
+            .any(|o| voxelized_as_surface(o.surface, o.thickness, grid))
+        {
+            Some(SurfaceVoxelizer::new(ctx, grid, geometry)?)
+        } else {
+            None
+        };
         Ok(Self {
             ctx: ctx.clone(),
             grid: *grid,
             slabs,
             pipeline,
             merge,
+            surfaces,
         })
     }
 
@@ -194,7 +208,8 @@ impl VoxelizePass {
         slabs_access
     }
 
-    /// XOR-rasterizes the objects of one overlap layer into `target`, cleared first.
+    /// XOR-rasterizes the solids of one overlap layer into `target`, cleared first; layer 0
+    /// then ORs in the surfaces.
     fn rasterize(
         &self,
         cmd: vk::CommandBuffer,
@@ -236,7 +251,9 @@ impl VoxelizePass {
         set_viewport(d, cmd, extent);
         self.pipeline.bind(cmd, &[]);
         geometry.bind(d, cmd);
-        for o in geometry.objects.iter().filter(|o| o.layer == layer) {
+        for o in geometry.objects.iter().filter(|o| {
+            o.layer == layer && !voxelized_as_surface(o.surface, o.thickness, &self.grid)
+        }) {
             let m = self
                 .grid
                 .voxel_from_local(o.local_origin)
@@ -250,6 +267,9 @@ impl VoxelizePass {
                 },
             );
             unsafe { d.cmd_draw(cmd, o.vertex_count, 1, o.first_vertex, 0) };
+        }
+        if let (0, Some(surfaces)) = (layer, &self.surfaces) {
+            surfaces.record(cmd, geometry, &self.grid);
         }
         unsafe { d.cmd_end_rendering(cmd) };
     }

@@ -353,6 +353,21 @@ impl DescriptorSet {
             .image_info(&info);
         unsafe { self.ctx.device.update_descriptor_sets(&[write], &[]) };
     }
+
+    /// Points binding `binding` (a storage buffer) at the whole of `buffer`.
+    pub fn write_storage_buffer(&self, binding: u32, buffer: vk::Buffer) {
+        let info = [vk::DescriptorBufferInfo {
+            buffer,
+            offset: 0,
+            range: vk::WHOLE_SIZE,
+        }];
+        let write = vk::WriteDescriptorSet::default()
+            .dst_set(self.set)
+            .dst_binding(binding)
+            .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+            .buffer_info(&info);
+        unsafe { self.ctx.device.update_descriptor_sets(&[write], &[]) };
+    }
 }
 
 impl Drop for DescriptorSet {

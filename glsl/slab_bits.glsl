@@ -1,0 +1,71 @@
+// The slabs as fragment outputs, and the masks of a run of slices. Included by the voxelizers.
+//
+// Bit layout: slice s lives in attachment s / 128, channel (s % 128) / 32, bit s % 32.
+// ATTACHMENTS (1..8) is defined by build.rs: one module per attachment count.
+
+#ifndef ATTACHMENTS
+#error "build.rs defines ATTACHMENTS"
+#endif
+
+layout(location = 0) out uvec4 slab0;
+#if ATTACHMENTS > 1
+layout(location = 1) out uvec4 slab1;
+#endif
+#if ATTACHMENTS > 2
+layout(location = 2) out uvec4 slab2;
+#endif
+#if ATTACHMENTS > 3
+layout(location = 3) out uvec4 slab3;
+#endif
+#if ATTACHMENTS > 4
+layout(location = 4) out uvec4 slab4;
+#endif
+#if ATTACHMENTS > 5
+layout(location = 5) out uvec4 slab5;
+#endif
+#if ATTACHMENTS > 6
+layout(location = 6) out uvec4 slab6;
+#endif
+#if ATTACHMENTS > 7
+layout(location = 7) out uvec4 slab7;
+#endif
+
+// Bits s >= first of the 32 slices starting at `base`.
+uint word_mask(int first, int base) {
+    int shift = first - base;
+    return shift <= 0 ? 0xffffffffu : (shift >= 32 ? 0u : (0xffffffffu << uint(shift)));
+}
+
+// Bits first <= s < end of slab `slab`.
+uvec4 slab_mask(int first, int end, int slab) {
+    int base = slab * 128;
+    uvec4 from_first = uvec4(word_mask(first, base), word_mask(first, base + 32), word_mask(first, base + 64), word_mask(first, base + 96));
+    uvec4 from_end = uvec4(word_mask(end, base), word_mask(end, base + 32), word_mask(end, base + 64), word_mask(end, base + 96));
+    return from_first & ~from_end;
+}
+
+// Writes the mask of slices first <= s < end to every slab (the logic op combines it).
+void write_slices(int first, int end) {
+    slab0 = slab_mask(first, end, 0);
+#if ATTACHMENTS > 1
+    slab1 = slab_mask(first, end, 1);
+#endif
+#if ATTACHMENTS > 2
+    slab2 = slab_mask(first, end, 2);
+#endif
+#if ATTACHMENTS > 3
+    slab3 = slab_mask(first, end, 3);
+#endif
+#if ATTACHMENTS > 4
+    slab4 = slab_mask(first, end, 4);
+#endif
+#if ATTACHMENTS > 5
+    slab5 = slab_mask(first, end, 5);
+#endif
+#if ATTACHMENTS > 6
+    slab6 = slab_mask(first, end, 6);
+#endif
+#if ATTACHMENTS > 7
+    slab7 = slab_mask(first, end, 7);
+#endif
+}

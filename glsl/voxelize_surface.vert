@@ -1,0 +1,47 @@
+#version 460
+// Surface voxelization of open meshes (no XOR fill: an unmatched crossing would flood the rest
+// of its column). Each triangle is drawn as the axis-aligned box of the raster columns it may
+// touch: lavapipe has no VK_EXT_conservative_rasterization, and a steep or edge-on triangle
+// covers few or no column centres. The fragment shader then clips the triangle to its column
+// exactly. The triangle's corners are pulled from the scene's vertex buffer (six vertices per
+// triangle: the box's two halves), so the fragment shader sees the whole triangle.
+
+layout(std430, set = 0, binding = 0) readonly buffer Vertices {
+    float vertex_data[]; // position (3 floats, object-local) then normal (3 floats)
+};
+
+layout(push_constant) uniform Push {
+    mat4 voxel_from_local; // object space -> (u, v, w) voxel coordinates
+    vec2 raster;           // raster size in voxels (u, v)
+} pc;
+
+layout(location = 0) flat out vec3 corner_a;
+layout(location = 1) flat out vec3 corner_b;
+layout(location = 2) flat out vec3 corner_c;
+
+// Box corners of the two triangles, in units of the box.
+const vec2 BOX[6] = vec2[](vec2(0, 0), vec2(1, 0), vec2(0, 1), vec2(0, 1), vec2(1, 0), vec2(1, 1));
+// Columns within this many voxels of the triangle's box are drawn too (the fragment shader
+// decides): rounding in the corners must not drop a column the triangle touches.
+const float MARGIN_VOXELS = 0.01;
+
+vec3 corner(int vertex) {
+    int o = vertex * 6;
+    vec3 local = vec3(vertex_data[o], vertex_data[o + 1], vertex_data[o + 2]);
+    return (pc.voxel_from_local * vec4(local, 1.0)).xyz;
+}
+
+void main() {
+    int triangle = gl_VertexIndex / 6;
+    corner_a = corner(3 * triangle);
+    corner_b = corner(3 * triangle + 1);
+    corner_c = corner(3 * triangle + 2);
+    vec2 lo = floor(min(min(corner_a.xy, corner_b.xy), corner_c.xy) - MARGIN_VOXELS);
+    vec2 hi = floor(max(max(corner_a.xy, corner_b.xy), corner_c.xy) + MARGIN_VOXELS) + 1.0;
+    // Clamped to just outside the raster: the viewport clips the rest.
+    lo = clamp(lo, vec2(-1.0), pc.raster + 1.0);
+    hi = clamp(hi, vec2(-1.0), pc.raster + 1.0);
+    vec2 g = mix(lo, hi, BOX[gl_VertexIndex % 6]);
+    // Row j of the raster covers v in [j, j + 1): clip y = -1 is row 0.
+    gl_Position = vec4(g / pc.raster * 2.0 - 1.0, 0.5, 1.0);
+}
