@@ -3,8 +3,12 @@
 // of its column). Each triangle is drawn as the axis-aligned box of the raster columns it may
 // touch: lavapipe has no VK_EXT_conservative_rasterization, and a steep or edge-on triangle
 // covers few or no column centres. The fragment shader then clips the triangle to its column
-// exactly. The triangle's corners are pulled from the scene's vertex buffer (six vertices per
-// triangle: the box's two halves), so the fragment shader sees the whole triangle.
+// exactly. Each draw has two instances, one per half of the boxes: vertex c of triangle t in
+// instance h is corner 3h + c of t's box. This vertex's own corner comes in as an attribute;
+// the triangle's three corners are pulled from the same vertex buffer bound as storage, so that
+// the fragment shader sees the whole triangle.
+
+layout(location = 0) in vec3 local_position;
 
 layout(std430, set = 0, binding = 0) readonly buffer Vertices {
     float vertex_data[]; // position (3 floats, object-local) then normal (3 floats)
@@ -32,16 +36,18 @@ vec3 corner(int vertex) {
 }
 
 void main() {
-    int triangle = gl_VertexIndex / 6;
-    corner_a = corner(3 * triangle);
-    corner_b = corner(3 * triangle + 1);
-    corner_c = corner(3 * triangle + 2);
+    int triangle = gl_VertexIndex / 3;
+    int own = gl_VertexIndex % 3;
+    vec3 mine = (pc.voxel_from_local * vec4(local_position, 1.0)).xyz;
+    corner_a = own == 0 ? mine : corner(3 * triangle);
+    corner_b = own == 1 ? mine : corner(3 * triangle + 1);
+    corner_c = own == 2 ? mine : corner(3 * triangle + 2);
     vec2 lo = floor(min(min(corner_a.xy, corner_b.xy), corner_c.xy) - MARGIN_VOXELS);
     vec2 hi = floor(max(max(corner_a.xy, corner_b.xy), corner_c.xy) + MARGIN_VOXELS) + 1.0;
     // Clamped to just outside the raster: the viewport clips the rest.
     lo = clamp(lo, vec2(-1.0), pc.raster + 1.0);
     hi = clamp(hi, vec2(-1.0), pc.raster + 1.0);
-    vec2 g = mix(lo, hi, BOX[gl_VertexIndex % 6]);
+    vec2 g = mix(lo, hi, BOX[3 * gl_InstanceIndex + own]);
     // Row j of the raster covers v in [j, j + 1): clip y = -1 is row 0.
     gl_Position = vec4(g / pc.raster * 2.0 - 1.0, 0.5, 1.0);
 }

@@ -47,6 +47,20 @@ impl Camera {
         )
     }
 
+    /// The inverse of `view`, built from the camera's basis (no general matrix inverse: that
+    /// loses the digits of a small scene far from the world origin).
+    pub fn world_from_view(&self) -> DMat4 {
+        let f = (self.target - self.eye).normalize();
+        let s = f.cross(self.up).normalize();
+        let u = s.cross(f);
+        DMat4::from_cols(
+            s.extend(0.0),
+            u.extend(0.0),
+            (-f).extend(0.0),
+            self.eye.extend(1.0),
+        )
+    }
+
     /// Reversed-Z perspective with an infinite far plane: depth = near / view distance.
     pub fn projection(&self, aspect: f64, near: f64) -> DMat4 {
         let f = 1.0 / (self.fovy_degrees.to_radians() * 0.5).tan();

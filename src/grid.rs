@@ -15,6 +15,8 @@ pub const SLICES_PER_ATTACHMENT: u32 = 128;
 /// Colour attachments the voxelizer may use (the slicemap technique's limit: 1024 slices).
 pub const MAX_ATTACHMENTS: u32 = 8;
 pub const MAX_SLICES: u32 = SLICES_PER_ATTACHMENT * MAX_ATTACHMENTS;
+/// Voxel counts this close above a whole number round down to it (see `SliceGrid::fit`).
+const COUNT_SNAP_VOXELS: f64 = 1e-4;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SliceGrid {
@@ -84,7 +86,10 @@ impl SliceGrid {
         let extent = bounds.max - bounds.min;
         let mut dims = [0u32; 3];
         for a in 0..3 {
-            let n = ((extent[a] + 2.0 * radius) / voxel).ceil();
+            // A count within rounding of a whole number is that number: the same scene moved
+            // far from the origin (f64 extents off by |position| * 1e-16) keeps the same grid.
+            // The padding may be short by the snap, a negligible fraction of R.
+            let n = ((extent[a] + 2.0 * radius) / voxel - COUNT_SNAP_VOXELS).ceil();
             // Anything beyond u32 is over every limit anyway; saturate to keep the error path.
             dims[a] = if n.is_finite() {
                 n.clamp(1.0, u32::MAX as f64) as u32

@@ -178,6 +178,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
         let ao = frames.pop().map(|f| f.0).unwrap_or_default();
         (ao, timings, renderer.grid)
     };
+    let surfaces = slicemap_ao::voxelize_surface::surface_names(&scene, &grid);
     // Everything is destroyed before the counts are read: leaks are reported at device
     // destruction.
     drop(ctx);
@@ -198,6 +199,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
                 "attachments": grid.attachments(),
             },
             "validation": { "errors": counts.errors, "warnings": counts.warnings },
+            "surfaces": surfaces,
         });
         println!("{json}");
     } else {
@@ -214,6 +216,12 @@ fn render(args: &RenderArgs) -> Result<i32> {
             grid.attachments(),
             if grid.attachments() == 1 { "" } else { "s" }
         );
+        if !surfaces.is_empty() {
+            println!(
+                "voxelized as surfaces (open or thinner than a voxel, not filled): {}",
+                surfaces.join(", ")
+            );
+        }
         for p in Pass::ALL {
             println!("  {:<9} {:8.3} ms", p.name(), timings.get(p));
         }

@@ -32,13 +32,28 @@ const EDGE_EPSILON_PX: f64 = 0.004;
 /// round either way.
 const DEPTH_EPSILON_VOXELS: f64 = 2e-3;
 
-/// A triangle crossing a column: its depth, whether it counts (the CPU's own coverage
-/// decision, with a watertight fill rule), and the depth range around it within which the GPU
-/// may decide a slice either way.
+/// Where coverage is also decided, around each column centre (pixels): four points at
+/// 2.24 x `EDGE_EPSILON_PX`, so that any edge within `EDGE_EPSILON_PX` of the centre lies
+/// between the centre and one of them. The GPU's snapped rasterizer decides as at some point
+/// that close: a voxel whose fill differs between the samples is ambiguous.
+const COVERAGE_SAMPLES: [DVec2; 5] = {
+    let e = EDGE_EPSILON_PX;
+    [
+        DVec2::new(0.0, 0.0),
+        DVec2::new(2.0 * e, e),
+        DVec2::new(-e, 2.0 * e),
+        DVec2::new(-2.0 * e, -e),
+        DVec2::new(e, -2.0 * e),
+    ]
+};
+
+/// A triangle crossing a column: its depth, whether it counts at each coverage sample (the
+/// CPU's own decision, with a watertight fill rule; sample 0 is the column centre), and the
+/// depth range around it within which the GPU may decide a slice either way.
 #[derive(Clone, Copy)]
 struct Crossing {
     depth: f64,
-    counts: bool,
+    counts: [bool; COVERAGE_SAMPLES.len()],
     slack: f64,
 }
 
@@ -86,16 +101,21 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
                 }
                 col.sort_by(|x, y| x.depth.total_cmp(&y.depth));
                 let mut next = 0;
-                let mut inside = false;
+                // Parity per coverage sample; where the samples disagree, the GPU's parity
+                // may be any of theirs.
+                let mut inside = [false; COVERAGE_SAMPLES.len()];
                 for k in 0..slices {
                     let centre = k as f64 + 0.5;
                     while next < col.len() && col[next].depth <= centre {
-                        inside ^= col[next].counts;
+                        for (parity, counts) in inside.iter_mut().zip(col[next].counts) {
+                            *parity ^= counts;
+                        }
                         next += 1;
                     }
                     let idx = out.index(i, j, k);
-                    out.filled[idx] |= inside;
-                    if col.iter().any(|x| (x.depth - centre).abs() < x.slack) {
+                    out.filled[idx] |= inside[0];
+                    let undecided = inside.iter().any(|&x| x != inside[0]);
+                    if undecided || col.iter().any(|x| (x.depth - centre).abs() < x.slack) {
                         out.ambiguous[idx] = true;
                     }
                 }
@@ -202,14 +222,19 @@ fn add_crossings(columns: &mut [Vec<Crossing>], w: u32, h: u32, a: DVec3, b: DVe
     for j in j0..=j1 {
         for i in i0..=i1 {
             let p = DVec2::new(i as f64 + 0.5, j as f64 + 0.5);
-            let mut covered = true;
             let mut near_edge = false;
             for k in 0..3 {
-                let (e, len, owns_ties) = oriented_edge(v[k], v[(k + 1) % 3], p, area > 0.0);
-                covered &= e > 0.0 || (e == 0.0 && owns_ties);
+                let (e, len, _) = oriented_edge(v[k], v[(k + 1) % 3], p, area > 0.0);
                 near_edge |= e.abs() < EDGE_EPSILON_PX * len;
             }
-            if !covered && !near_edge {
+            let counts = COVERAGE_SAMPLES.map(|offset| {
+                (0..3).all(|k| {
+                    let (e, _, owns_ties) =
+                        oriented_edge(v[k], v[(k + 1) % 3], p + offset, area > 0.0);
+                    e > 0.0 || (e == 0.0 && owns_ties)
+                })
+            });
+            if !counts.contains(&true) {
                 continue;
             }
             let wa = cross2(v[1] - p, v[2] - p) / area;
@@ -223,7 +248,7 @@ fn add_crossings(columns: &mut [Vec<Crossing>], w: u32, h: u32, a: DVec3, b: DVe
                 };
             columns[(j as u32 * w + i as u32) as usize].push(Crossing {
                 depth,
-                counts: covered,
+                counts,
                 slack,
             });
         }

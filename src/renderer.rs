@@ -228,12 +228,23 @@ impl SlicemapAo {
 
     /// The camera's clip-from-world matrix for this renderer's image and scene, in f64.
     pub fn clip_from_world(&self, camera: &Camera) -> DMat4 {
+        self.clip_from_view(camera) * camera.view()
+    }
+
+    /// The inverse of `clip_from_world`, as the product of the two inverses: inverting the
+    /// product directly loses the digits of a small scene far from the world origin (1e-4
+    /// units at 1e5: a visible shift of the reconstructed positions).
+    pub fn world_from_clip(&self, camera: &Camera) -> DMat4 {
+        camera.world_from_view() * self.clip_from_view(camera).inverse()
+    }
+
+    fn clip_from_view(&self, camera: &Camera) -> DMat4 {
         let aspect = self.settings.width as f64 / self.settings.height as f64;
         let b = self.scene_bounds;
         let outside = (camera.eye - camera.eye.clamp(b.min, b.max)).length();
         // Reversed Z keeps precision at any near distance; stay in front of the scene.
         let near = (0.5 * outside).max(b.diagonal() * 1e-4);
-        camera.projection(aspect, near) * camera.view()
+        camera.projection(aspect, near)
     }
 
     /// Records every pass of one frame into `cmd`, with the barriers between them and the
@@ -363,7 +374,7 @@ impl SlicemapAo {
             }
             barrier::record(d, cmd, &images, &[]);
             t.begin(cmd, Pass::Ao as u32);
-            let world_from_ndc = clip_from_world.inverse();
+            let world_from_ndc = self.world_from_clip(camera);
             self.ao.record(
                 cmd,
                 &self.grid,

@@ -9,8 +9,9 @@
 //! or render pass.
 
 use crate::error::Result;
-use crate::geometry::SceneGeometry;
+use crate::geometry::{SceneGeometry, VERTEX_STRIDE};
 use crate::grid::SliceGrid;
+use crate::scene::Scene;
 use crate::shaders;
 use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::Context;
@@ -25,6 +26,17 @@ pub fn voxelized_as_surface(open: bool, mean_thickness: f64, grid: &SliceGrid) -
     open || mean_thickness < grid.voxel
 }
 
+/// Names of the objects of `scene` that are voxelized as surfaces on `grid`, for the user.
+pub fn surface_names<'a>(scene: &'a Scene, grid: &SliceGrid) -> Vec<&'a str> {
+    scene
+        .objects
+        .iter()
+        .zip(scene.surfaces())
+        .filter(|(o, open)| voxelized_as_surface(*open, o.mean_thickness(), grid))
+        .map(|(o, _)| o.name.as_str())
+        .collect()
+}
+
 #[repr(C)]
 #[derive(Clone, Copy)]
 struct Push {
@@ -32,8 +44,8 @@ struct Push {
     raster: [f32; 2],
 }
 
-/// Vertices the surface pass draws per triangle: the two triangles of its column box.
-const BOX_VERTICES_PER_TRIANGLE: u32 = 6;
+/// Instances of each draw: the two halves of every triangle's column box.
+const BOX_HALVES: u32 = 2;
 
 pub struct SurfaceVoxelizer {
     ctx: Arc<Context>,
@@ -60,8 +72,8 @@ impl SurfaceVoxelizer {
                 name: "voxelize surfaces",
                 vertex: shaders::VOXELIZE_SURFACE_VERT,
                 fragment: shaders::VOXELIZE_SURFACE_FRAG[(n - 1) as usize],
-                vertex_stride: 0,
-                attributes: &[],
+                vertex_stride: VERTEX_STRIDE,
+                attributes: &[SceneGeometry::position_attribute()],
                 color_formats: &formats,
                 depth_format: None,
                 logic_op: Some(vk::LogicOp::OR),
@@ -98,18 +110,7 @@ impl SurfaceVoxelizer {
                     raster: [w as f32, h as f32],
                 },
             );
-            // Vertex 6t + c draws corner c of triangle t's box, so the first triangle of the
-            // object, first_vertex / 3, starts at box vertex 2 * first_vertex.
-            let per_vertex = BOX_VERTICES_PER_TRIANGLE / 3;
-            unsafe {
-                d.cmd_draw(
-                    cmd,
-                    o.vertex_count * per_vertex,
-                    1,
-                    o.first_vertex * per_vertex,
-                    0,
-                )
-            };
+            unsafe { d.cmd_draw(cmd, o.vertex_count, BOX_HALVES, o.first_vertex, 0) };
         }
     }
 }

@@ -2,20 +2,10 @@
 
 mod common;
 
-use common::{rotated, scene, validated};
-use glam::{DVec3, DVec4};
+use common::{camera_of, pixel_rays, rotated, scene, validated};
+use glam::DVec3;
 use slicemap_ao::scene::{cuboid, uv_sphere, Scene};
-use slicemap_ao::{Camera, Settings, SliceGrid, SlicemapAo};
-
-fn camera_of(s: &Scene) -> Camera {
-    let d = s.defaults;
-    Camera {
-        eye: d.eye,
-        target: d.target,
-        up: d.up,
-        fovy_degrees: d.fovy_degrees,
-    }
-}
+use slicemap_ao::{Settings, SliceGrid, SlicemapAo};
 
 /// Renders `scene` from its default camera; returns AO per pixel and the world ray through
 /// each pixel's centre (origin, direction).
@@ -34,22 +24,7 @@ fn render(
         let r = SlicemapAo::new(ctx, scene, settings).expect("renderer");
         let camera = camera_of(scene);
         let (ao, _) = r.render(&camera).expect("render");
-        let inv = r.clip_from_world(&camera).inverse();
-        let unproject = |x: f64, y: f64, z: f64| {
-            let p = inv * DVec4::new(x, y, z, 1.0);
-            p.truncate() / p.w
-        };
-        let mut rays = Vec::new();
-        for j in 0..size {
-            for i in 0..size {
-                let (x, y) = (
-                    (i as f64 + 0.5) / size as f64 * 2.0 - 1.0,
-                    (j as f64 + 0.5) / size as f64 * 2.0 - 1.0,
-                );
-                let (a, b) = (unproject(x, y, 1.0), unproject(x, y, 0.5));
-                rays.push((a, (b - a).normalize()));
-            }
-        }
+        let rays = pixel_rays(&r, &camera);
         (ao, rays, r.grid)
     })
 }

@@ -2,54 +2,13 @@
 
 mod common;
 
-use common::{rotated, scene, validated};
+use common::{compare_with_cpu, rotated, scene, validated, Comparison};
 use glam::DVec3;
-use slicemap_ao::reference;
 use slicemap_ao::scene::{cuboid, torus, uv_sphere, Object, Scene};
-use slicemap_ao::{Settings, SlicemapAo};
 use std::f64::consts::PI;
 
-struct Comparison {
-    filled: usize,
-    ambiguous: usize,
-    mismatches: usize,
-    voxel: f64,
-    attachments: u32,
-}
-
 fn compare(scene: &Scene, radius: f64) -> Comparison {
-    validated(|ctx| {
-        let settings = Settings {
-            radius,
-            voxels_per_radius: 4.0,
-            width: 8,
-            height: 8,
-        };
-        let r = SlicemapAo::new(ctx, scene, settings).expect("renderer");
-        let gpu = r.voxelize_and_read().expect("voxelize");
-        let cpu = reference::voxelize(scene, &r.grid);
-        let (mut filled, mut ambiguous, mut mismatches) = (0, 0, 0);
-        for k in 0..cpu.slices {
-            for j in 0..cpu.height {
-                for i in 0..cpu.width {
-                    let idx = cpu.index(i, j, k);
-                    filled += cpu.filled[idx] as usize;
-                    if cpu.ambiguous[idx] {
-                        ambiguous += 1;
-                    } else if cpu.filled[idx] != gpu.get(i, j, k) {
-                        mismatches += 1;
-                    }
-                }
-            }
-        }
-        Comparison {
-            filled,
-            ambiguous,
-            mismatches,
-            voxel: r.grid.voxel,
-            attachments: r.grid.attachments(),
-        }
-    })
+    validated(|ctx| compare_with_cpu(ctx, scene, radius))
 }
 
 /// Bit-exact outside the voxels the CPU marks as within rounding of a surface or an edge, few
@@ -73,7 +32,7 @@ fn check(name: &str, scene: &Scene, radius: f64, volume: f64, volume_tolerance: 
         c.ambiguous,
         c.filled
     );
-    let v = c.filled as f64 * c.voxel.powi(3);
+    let v = c.filled as f64 * c.grid.voxel.powi(3);
     assert!(
         (v - volume).abs() <= volume_tolerance * volume,
         "{name}: voxel volume {v}, solid volume {volume}"
@@ -119,7 +78,7 @@ fn sphere_matches_cpu_over_three_attachments() {
         0.03,
     );
     let c = check("sphere", &s, 0.03, 4.0 / 3.0 * PI, 0.03);
-    assert_eq!(c.attachments, 3);
+    assert_eq!(c.grid.attachments(), 3);
 }
 
 #[test]

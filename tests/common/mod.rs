@@ -1,10 +1,12 @@
 //! Shared by the integration tests: a validated lavapipe context whose log must stay empty.
 #![allow(dead_code)]
 
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec3, DVec4};
+use slicemap_ao::reference;
 use slicemap_ao::scene::{Object, Scene, SceneDefaults};
 use slicemap_ao::vk::validation::ValidationLog;
 use slicemap_ao::vk::{Context, ContextDesc};
+use slicemap_ao::{Camera, Settings, SliceGrid, SlicemapAo};
 use std::sync::Arc;
 
 /// Runs `f` with a context under validation (synchronization validation and best practices),
@@ -61,4 +63,84 @@ pub fn rotated(mut o: Object, axis: DVec3, angle: f64) -> Object {
     let r = DMat3::from_axis_angle(axis.normalize(), angle);
     o.positions.iter_mut().for_each(|p| *p = c + r * (*p - c));
     o
+}
+
+/// The scene's default camera.
+pub fn camera_of(s: &Scene) -> Camera {
+    let d = s.defaults;
+    Camera {
+        eye: d.eye,
+        target: d.target,
+        up: d.up,
+        fovy_degrees: d.fovy_degrees,
+    }
+}
+
+/// The world ray (origin, direction) through each pixel's centre, row 0 at the top.
+pub fn pixel_rays(r: &SlicemapAo, camera: &Camera) -> Vec<(DVec3, DVec3)> {
+    let (w, h) = (r.settings.width, r.settings.height);
+    let inv = r.world_from_clip(camera);
+    let unproject = |x: f64, y: f64, z: f64| {
+        let p = inv * DVec4::new(x, y, z, 1.0);
+        p.truncate() / p.w
+    };
+    let mut rays = Vec::new();
+    for j in 0..h {
+        for i in 0..w {
+            let (x, y) = (
+                (i as f64 + 0.5) / w as f64 * 2.0 - 1.0,
+                (j as f64 + 0.5) / h as f64 * 2.0 - 1.0,
+            );
+            let (a, b) = (unproject(x, y, 1.0), unproject(x, y, 0.5));
+            rays.push((a, (b - a).normalize()));
+        }
+    }
+    rays
+}
+
+/// The GPU slicemap against the CPU voxelizer.
+pub struct Comparison {
+    pub filled: usize,
+    pub ambiguous: usize,
+    pub mismatches: usize,
+    pub grid: SliceGrid,
+    /// The GPU's bits, voxel (i, j, k) at (k * height + j) * width + i.
+    pub gpu: Vec<bool>,
+}
+
+/// Voxelizes `scene` (voxel R / 4) on the GPU and on the CPU and counts the voxels that differ
+/// outside those the CPU marks as ambiguous.
+pub fn compare_with_cpu(ctx: &Arc<Context>, scene: &Scene, radius: f64) -> Comparison {
+    let settings = Settings {
+        radius,
+        voxels_per_radius: 4.0,
+        width: 8,
+        height: 8,
+    };
+    let r = SlicemapAo::new(ctx, scene, settings).expect("renderer");
+    let bits = r.voxelize_and_read().expect("voxelize");
+    let cpu = reference::voxelize(scene, &r.grid);
+    let (mut filled, mut ambiguous, mut mismatches) = (0, 0, 0);
+    let mut gpu = vec![false; cpu.filled.len()];
+    for k in 0..cpu.slices {
+        for j in 0..cpu.height {
+            for i in 0..cpu.width {
+                let idx = cpu.index(i, j, k);
+                gpu[idx] = bits.get(i, j, k);
+                filled += cpu.filled[idx] as usize;
+                if cpu.ambiguous[idx] {
+                    ambiguous += 1;
+                } else if cpu.filled[idx] != gpu[idx] {
+                    mismatches += 1;
+                }
+            }
+        }
+    }
+    Comparison {
+        filled,
+        ambiguous,
+        mismatches,
+        grid: r.grid,
+        gpu,
+    }
 }
