@@ -71,30 +71,56 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
     std::fs::write(&obj_range, "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n").unwrap();
     let not_obj = tmp("garbage.obj");
     std::fs::write(&not_obj, [0u8, 159, 146, 150, 1, 2, 3]).unwrap();
+    let obj_inf = tmp("inf.obj");
+    std::fs::write(&obj_inf, "o a\nv 0 0 0\nv 1 0 0\nv 0 -inf 0\nf 1 2 3\n").unwrap();
+    let text = tmp("text.obj");
+    std::fs::write(&text, "This is a note, not a mesh.\nIt has two lines.\n").unwrap();
+    let empty = tmp("empty.obj");
+    std::fs::write(&empty, "").unwrap();
+    let directory = tmp("a-directory.obj");
+    std::fs::create_dir_all(&directory).unwrap();
+    let points_only = tmp("points.obj");
+    std::fs::write(&points_only, "o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\n").unwrap();
     let cases: Vec<Vec<&str>> = vec![
         vec!["--scene", "/nonexistent/scene.obj"],
         vec!["--scene", obj_nan.to_str().unwrap()],
         vec!["--scene", obj_range.to_str().unwrap()],
         vec!["--scene", not_obj.to_str().unwrap()],
+        vec!["--scene", obj_inf.to_str().unwrap()],
+        vec!["--scene", text.to_str().unwrap()],
+        vec!["--scene", empty.to_str().unwrap()],
+        vec!["--scene", points_only.to_str().unwrap()],
+        vec!["--scene", directory.to_str().unwrap()],
         vec!["--scene", "builtin:nope"],
         vec!["--size", "0x10"],
         vec!["--size", "100000x100000"],
         vec!["--size", "banana"],
+        vec!["--size", "16384x16384"], // within the device's limits, over its memory
         vec!["--radius", "0"],
         vec!["--radius", "-1"],
         vec!["--radius", "nan"],
-        vec!["--radius", "0.0001"],
+        vec!["--radius", "0.0001"], // over 1024 slices
+        vec!["--scene", "builtin:plane", "--radius", "0.004"], // over memory: 8008x508x8008
+        vec!["--radius", "inf"],
         vec!["--eye", "1,nan,2"],
         vec!["--eye", "1,2"],
         vec!["--fovy", "180"],
+        vec!["--fovy", "0"],
+        vec!["--fovy", "-3"],
+        vec!["--fovy", "nan"],
         vec!["--voxels-per-radius", "0"],
+        vec!["--voxels-per-radius", "nan"],
         vec!["--eye", "0.3,0.4,0.2"], // eye on the target
         vec!["--out", "/nonexistent-dir/ao.png"],
     ];
     for case in cases {
         let out = tmp("bad.png");
         let _ = std::fs::remove_file(&out);
-        let mut args = vec!["render", "--size", "16x16", "--frames", "1"];
+        let mut args = vec!["render", "--frames", "1"];
+        // Each option once: a repeated --size would fail in clap, for the wrong reason.
+        if !case.contains(&"--size") {
+            args.extend(["--size", "16x16"]);
+        }
         args.extend(&case);
         if !case.contains(&"--out") {
             args.extend(["--out", out.to_str().unwrap()]);

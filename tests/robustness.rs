@@ -252,7 +252,7 @@ fn a_double_sided_sheet_is_drawn_as_a_surface() {
     let mut sheet = quad("sheet", 0.03, 1.013);
     sheet.triangles.extend([[0, 2, 1], [0, 3, 2]]);
     let s = scene(vec![sheet, marker()], 0.2);
-    assert_eq!(s.surfaces()[0], true, "XOR would cancel it to nothing");
+    assert!(s.surfaces()[0], "XOR would cancel it to nothing");
     let c = validated(|ctx| compare_with_cpu(ctx, &s, 0.2));
     assert_matches_cpu("sheet", &c);
     assert!(c.ambiguous < c.filled / 10, "off slice boundaries");
