@@ -104,9 +104,11 @@ impl SliceGrid {
             .unwrap_or(2);
         if dims[depth_axis] > MAX_SLICES {
             // dims = ceil(e K / R + 2K) <= MAX_SLICES  <=>  R >= e K / (MAX_SLICES - 2K).
-            let e = extent.min_element();
             let k = voxels_per_radius;
-            let r_min = e * k / (MAX_SLICES as f64 - 2.0 * k);
+            // Fewest slices on the thinnest axis, and a raster within the limit on the others
+            // (else the suggestion would fail again, on the raster).
+            let r_min = (extent.min_element() * k / (MAX_SLICES as f64 - 2.0 * k))
+                .max(extent.max_element() * k / (limits.max_raster as f64 - 2.0 * k));
             return Err(Error::Grid(format!(
                 "radius {radius} needs {} slices along every axis, more than {MAX_SLICES}; the smallest radius that fits is {}",
                 dims[depth_axis],
