@@ -438,35 +438,47 @@ fn tmp(name: &str) -> PathBuf {
     d.join(name)
 }
 
-/// An OBJ box (each face its own four vertices, as exporters write them) with `vn` lines when
-/// `normal` gives one per face.
-fn box_obj(normal: Option<&str>) -> String {
-    let b = cuboid("box", DVec3::ZERO, DVec3::new(1.0, 0.6, 0.8));
-    let floor = cuboid(
-        "floor",
-        DVec3::new(-1.5, -0.3, -1.5),
-        DVec3::new(2.5, 0.0, 2.3),
-    );
-    let mut text = String::new();
+/// OBJ text of `objects`, with the `vn` lines `normals`; corner c of triangle t of object o
+/// takes normal `normal_of(o, t, c)` (1-based, as in the file), or none.
+fn obj_text(
+    objects: &[Object],
+    normals: &[&str],
+    normal_of: impl Fn(usize, usize, usize) -> Option<usize>,
+) -> String {
+    let mut text: String = normals.iter().map(|n| format!("vn {n}\n")).collect();
     let mut base = 1;
-    for o in [&floor, &b] {
+    for (oi, o) in objects.iter().enumerate() {
         text += &format!("o {}\n", o.name);
         for p in &o.positions {
             text += &format!("v {} {} {}\n", p.x, p.y, p.z);
         }
-        if let Some(n) = normal {
-            text += &format!("vn {n}\n");
-        }
-        for t in &o.triangles {
-            let [a, b, c] = t.map(|i| i + base);
-            text += &match normal {
-                Some(_) => format!("f {a}//1 {b}//1 {c}//1\n"),
-                None => format!("f {a} {b} {c}\n"),
-            };
+        for (t, tri) in o.triangles.iter().enumerate() {
+            text += "f";
+            for (c, i) in tri.iter().enumerate() {
+                text += &match normal_of(oi, t, c) {
+                    Some(n) => format!(" {}//{n}", i + base),
+                    None => format!(" {}", i + base),
+                };
+            }
+            text += "\n";
         }
         base += o.positions.len() as u32;
     }
     text
+}
+
+/// An OBJ floor with a box on it, every corner with normal `normal` when given.
+fn box_obj(normal: Option<&str>) -> String {
+    let objects = [
+        cuboid(
+            "floor",
+            DVec3::new(-1.5, -0.3, -1.5),
+            DVec3::new(2.5, 0.0, 2.3),
+        ),
+        cuboid("box", DVec3::ZERO, DVec3::new(1.0, 0.6, 0.8)),
+    ];
+    let normals: Vec<&str> = normal.into_iter().collect();
+    obj_text(&objects, &normals, |_, _, _| normal.map(|_| 1))
 }
 
 #[test]
@@ -495,6 +507,47 @@ fn zero_and_nan_normals_in_the_file_fall_back_to_face_normals() {
     for (name, img) in ["zero", "nan"].iter().zip(&images[1..]) {
         assert_eq!(img, &images[0], "{name} normals");
     }
+}
+
+#[test]
+fn vertex_normals_that_cancel_leave_no_nan() {
+    // An open floor whose vertex normals alternate +y and -y: the interpolated normal passes
+    // through zero inside each triangle. After turning to the camera it is +y wherever it is not
+    // zero, and the face normal stands in where it is: the image is the one with face normals.
+    let objects = [
+        quad("floor", 0.0, 2.0),
+        cuboid("block", DVec3::ZERO, DVec3::splat(0.5)),
+    ];
+    let floor = |normals: bool| {
+        obj_text(&objects, &["0 1 0", "0 -1 0"], |o, t, c| {
+            (normals && o == 0).then_some(1 + (t + c) % 2)
+        })
+    };
+    let camera = Camera {
+        eye: DVec3::new(1.5, 2.5, 2.0),
+        target: DVec3::new(0.2, 0.0, 0.2),
+        up: DVec3::Y,
+        fovy_degrees: 50.0,
+    };
+    let mut images = Vec::new();
+    for normals in [false, true] {
+        let path = tmp(&format!("cancelling-{normals}.obj"));
+        std::fs::write(&path, floor(normals)).unwrap();
+        let mut s = Scene::load_obj(&path).expect("loads");
+        assert_eq!(s.surfaces(), vec![true, false]);
+        s.defaults.radius = 0.3;
+        images.push(render(&s, &camera, 48, 48));
+    }
+    assert!(
+        images[0].iter().any(|&a| a < 0.9),
+        "the block occludes the floor"
+    );
+    let max = images[0]
+        .iter()
+        .zip(&images[1])
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(max <= 1e-3, "cancelling normals change AO by {max}");
 }
 
 #[test]
