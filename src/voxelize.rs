@@ -6,7 +6,7 @@
 //! set when the centre of voxel (i, j, s) lies inside a solid.
 
 use crate::error::Result;
-use crate::geometry::{SceneGeometry, VERTEX_STRIDE};
+use crate::geometry::{GpuObject, SceneGeometry, VERTEX_STRIDE};
 use crate::grid::SliceGrid;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
@@ -24,6 +24,31 @@ pub const SLAB_FORMAT: vk::Format = vk::Format::R32G32B32A32_UINT;
 struct Push {
     voxel_from_local: [f32; 16],
     raster: [f32; 2],
+}
+
+/// Size of the push-constant block of both voxelizers.
+pub(crate) const VOXELIZE_PUSH_SIZE: u32 = std::mem::size_of::<Push>() as u32;
+
+/// Pushes the constants both voxelizers' vertex shaders take for object `o`: its
+/// voxel-from-local matrix (composed in f64) and the raster size.
+pub(crate) fn push_object(
+    pipeline: &Pipeline,
+    cmd: vk::CommandBuffer,
+    grid: &SliceGrid,
+    o: &GpuObject,
+) {
+    let (w, h) = grid.raster();
+    let m = grid
+        .voxel_from_local(o.local_origin)
+        .as_mat4()
+        .to_cols_array();
+    pipeline.push(
+        cmd,
+        &Push {
+            voxel_from_local: m,
+            raster: [w as f32, h as f32],
+        },
+    );
 }
 
 /// The second and later overlap layers: XOR-filled into `scratch`, then OR-ed into the slabs.
@@ -76,7 +101,7 @@ impl VoxelizePass {
                 depth_format: None,
                 logic_op: Some(vk::LogicOp::XOR),
                 set_layouts: &[],
-                push_constant_size: std::mem::size_of::<Push>() as u32,
+                push_constant_size: VOXELIZE_PUSH_SIZE,
             },
         )?;
         let merge = if layers > 1 {
@@ -254,18 +279,7 @@ impl VoxelizePass {
         for o in geometry.objects.iter().filter(|o| {
             o.layer == layer && !voxelized_as_surface(o.surface, o.thickness, &self.grid)
         }) {
-            let m = self
-                .grid
-                .voxel_from_local(o.local_origin)
-                .as_mat4()
-                .to_cols_array();
-            self.pipeline.push(
-                cmd,
-                &Push {
-                    voxel_from_local: m,
-                    raster: [w as f32, h as f32],
-                },
-            );
+            push_object(&self.pipeline, cmd, &self.grid, o);
             unsafe { d.cmd_draw(cmd, o.vertex_count, 1, o.first_vertex, 0) };
         }
         if let (0, Some(surfaces)) = (layer, &self.surfaces) {

@@ -15,7 +15,7 @@ use crate::scene::Scene;
 use crate::shaders;
 use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::Context;
-use crate::voxelize::SLAB_FORMAT;
+use crate::voxelize::{push_object, SLAB_FORMAT, VOXELIZE_PUSH_SIZE};
 use ash::vk;
 use std::sync::Arc;
 
@@ -35,13 +35,6 @@ pub fn surface_names<'a>(scene: &'a Scene, grid: &SliceGrid) -> Vec<&'a str> {
         .filter(|(o, open)| voxelized_as_surface(*open, o.mean_thickness(), grid))
         .map(|(o, _)| o.name.as_str())
         .collect()
-}
-
-#[repr(C)]
-#[derive(Clone, Copy)]
-struct Push {
-    voxel_from_local: [f32; 16],
-    raster: [f32; 2],
 }
 
 /// Instances of each draw: the two halves of every triangle's column box.
@@ -78,7 +71,8 @@ impl SurfaceVoxelizer {
                 depth_format: None,
                 logic_op: Some(vk::LogicOp::OR),
                 set_layouts: &[set.layout],
-                push_constant_size: std::mem::size_of::<Push>() as u32,
+                // The same block as the solid voxelizer's (see `push_object`).
+                push_constant_size: VOXELIZE_PUSH_SIZE,
             },
         )?;
         Ok(Self {
@@ -93,23 +87,12 @@ impl SurfaceVoxelizer {
     pub fn record(&self, cmd: vk::CommandBuffer, geometry: &SceneGeometry, grid: &SliceGrid) {
         let d = &self.ctx.device;
         self.pipeline.bind(cmd, &[self.set.set]);
-        let (w, h) = grid.raster();
         for o in geometry
             .objects
             .iter()
             .filter(|o| voxelized_as_surface(o.surface, o.thickness, grid))
         {
-            let m = grid
-                .voxel_from_local(o.local_origin)
-                .as_mat4()
-                .to_cols_array();
-            self.pipeline.push(
-                cmd,
-                &Push {
-                    voxel_from_local: m,
-                    raster: [w as f32, h as f32],
-                },
-            );
+            push_object(&self.pipeline, cmd, grid, o);
             unsafe { d.cmd_draw(cmd, o.vertex_count, BOX_HALVES, o.first_vertex, 0) };
         }
     }

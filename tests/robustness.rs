@@ -677,3 +677,26 @@ fn the_cli_names_the_objects_it_treats_as_surfaces() {
     assert!(line.contains("awning"), "{line}");
     assert!(!line.contains("floor") && !line.contains("box"), "{line}");
 }
+
+#[test]
+fn surfaces_beside_overlap_layers_match_cpu() {
+    // The built-in scene needs three overlap layers (merged by OR after layer 0's rendering,
+    // which ORs in the surfaces last): an open awning crossing the box and the wedge block.
+    let mut s = Scene::builtin("default").unwrap();
+    s.objects.push(Object {
+        name: "awning".into(),
+        positions: vec![
+            DVec3::new(0.2, 0.5, -1.8),
+            DVec3::new(2.7, 0.5, -1.8),
+            DVec3::new(2.7, 1.9, 0.7),
+            DVec3::new(0.2, 1.9, 0.7),
+        ],
+        normals: None,
+        triangles: vec![[0, 1, 2], [0, 2, 3]],
+    });
+    assert!(s.overlap_layers().iter().max() > Some(&0));
+    let c = validated(|ctx| compare_with_cpu(ctx, &s, 0.5));
+    assert_matches_cpu("default with an awning", &c);
+    let awning = s.objects.last().unwrap().clone();
+    assert!(assert_surface_covered("awning", &c, &awning) > 200);
+}
