@@ -2,11 +2,16 @@
 // Surface voxelization: OR in the slices the triangle meets within this fragment's column.
 //
 // Rule (the CPU reference, src/reference.rs, follows it): voxel (i, j, k) is set when the
-// closed triangle meets [i, i+1] x [j, j+1] x [k, k+1). The triangle is clipped to the
-// column's square; the clipped polygon's depth range [w0, w1] sets slices floor(w0) to
-// floor(w1). A flat surface thus sets the one voxel whose centre is nearest to it (ties go up,
-// as the half-open intervals do), and a steep one sets the whole depth it spans within the
-// column: no holes between neighbouring columns.
+// closed triangle meets [i, i+1] x [j, j+1] x [k, k+1). The depth range [w0, w1] of the
+// triangle within the column's closed square sets slices floor(w0) to floor(w1). A flat
+// surface thus sets the one voxel whose centre is nearest to it (ties go up, as the half-open
+// intervals do), and a steep one sets the whole depth it spans within the column: no holes
+// between neighbouring columns.
+//
+// The range is taken over the corners of the clipped polygon without building it (the CPU
+// clips, Sutherland-Hodgman; arrays indexed in loops are slow on llvmpipe): the triangle's
+// corners inside the square, the square's corners inside the triangle (depth from its plane),
+// and the crossings of the triangle's edges with the square's sides.
 
 #extension GL_GOOGLE_include_directive : require
 #include "slab_bits.glsl"
@@ -15,47 +20,63 @@ layout(location = 0) flat in vec3 corner_a;
 layout(location = 1) flat in vec3 corner_b;
 layout(location = 2) flat in vec3 corner_c;
 
-// A triangle clipped by four half-planes has at most 7 corners; room for rounding to add more.
-const int MAX_CORNERS = 9;
+float w0 = 1e30;
+float w1 = -1e30;
 
-// Keeps the part of the polygon where side * (p[axis] - bound) >= 0 (Sutherland-Hodgman).
-void clip(inout vec3 poly[MAX_CORNERS], inout int n, int axis, float bound, float side) {
-    vec3 kept[MAX_CORNERS];
-    int m = 0;
-    for (int k = 0; k < n; ++k) {
-        vec3 s = poly[k];
-        vec3 e = poly[(k + 1) % n];
-        float ds = side * (s[axis] - bound);
-        float de = side * (e[axis] - bound);
-        if (ds >= 0.0 && m < MAX_CORNERS) {
-            kept[m++] = s;
+void include_depth(float w) {
+    w0 = min(w0, w);
+    w1 = max(w1, w);
+}
+
+bool in_square(vec2 p, vec2 lo) {
+    return all(greaterThanEqual(p, lo)) && all(lessThanEqual(p, lo + 1.0));
+}
+
+// Where segment p-q crosses the square's sides x = lo.x, x = lo.x + 1 (axis 0) or the y ones
+// (axis 1), within the square.
+void edge_crossings(vec3 p, vec3 q, vec2 lo, int axis) {
+    int other = 1 - axis;
+    for (int side = 0; side < 2; ++side) {
+        float bound = lo[axis] + float(side);
+        float dp = p[axis] - bound, dq = q[axis] - bound;
+        if (dp * dq > 0.0 || dp == dq) {
+            continue; // both on one side, or parallel to it
         }
-        if ((ds >= 0.0) != (de >= 0.0) && m < MAX_CORNERS) {
-            kept[m++] = mix(s, e, ds / (ds - de));
+        vec3 x = mix(p, q, dp / (dp - dq));
+        if (x[other] >= lo[other] && x[other] <= lo[other] + 1.0) {
+            include_depth(x.z);
         }
     }
-    poly = kept;
-    n = m;
 }
 
 void main() {
-    vec2 column = floor(gl_FragCoord.xy);
-    vec3 poly[MAX_CORNERS];
-    poly[0] = corner_a;
-    poly[1] = corner_b;
-    poly[2] = corner_c;
-    int n = 3;
-    clip(poly, n, 0, column.x, 1.0);
-    clip(poly, n, 0, column.x + 1.0, -1.0);
-    clip(poly, n, 1, column.y, 1.0);
-    clip(poly, n, 1, column.y + 1.0, -1.0);
-    if (n == 0) {
-        discard;
+    vec2 lo = floor(gl_FragCoord.xy);
+    vec3 a = corner_a, b = corner_b, c = corner_c;
+    if (in_square(a.xy, lo)) include_depth(a.z);
+    if (in_square(b.xy, lo)) include_depth(b.z);
+    if (in_square(c.xy, lo)) include_depth(c.z);
+    edge_crossings(a, b, lo, 0);
+    edge_crossings(a, b, lo, 1);
+    edge_crossings(b, c, lo, 0);
+    edge_crossings(b, c, lo, 1);
+    edge_crossings(c, a, lo, 0);
+    edge_crossings(c, a, lo, 1);
+    // The square's corners inside the (non-degenerate) triangle, depth from its plane.
+    vec2 ab = b.xy - a.xy, ac = c.xy - a.xy;
+    float area = ab.x * ac.y - ab.y * ac.x;
+    if (area != 0.0) {
+        for (int k = 0; k < 4; ++k) {
+            vec2 q = lo + vec2(k & 1, k >> 1);
+            vec2 aq = q - a.xy;
+            float s = (aq.x * ac.y - aq.y * ac.x) / area;
+            float t = (ab.x * aq.y - ab.y * aq.x) / area;
+            if (s >= 0.0 && t >= 0.0 && s + t <= 1.0) {
+                include_depth(a.z + s * (b.z - a.z) + t * (c.z - a.z));
+            }
+        }
     }
-    float w0 = poly[0].z, w1 = poly[0].z;
-    for (int k = 1; k < n; ++k) {
-        w0 = min(w0, poly[k].z);
-        w1 = max(w1, poly[k].z);
+    if (w0 > w1) {
+        discard; // the triangle misses this column
     }
     // Clamped so that the int conversion is defined for any depth.
     int first = int(floor(clamp(w0, -2.0, 2048.0)));

@@ -113,9 +113,9 @@ fn a_lone_open_plane_is_one_voxel_thick_and_does_not_flood() {
     // (its edges fall on column boundaries, which the closed squares of both sides meet).
     let v = c.grid.voxel;
     let n = (4.0 / v).round() as usize;
-    // The marker's columns: at most 3 x 3.
+    // The marker, 2 x 2 voxels, touches at most 4 x 4 columns.
     assert!(
-        (n * n..=(n + 2) * (n + 2) + 9).contains(&columns),
+        (n * n..=(n + 2) * (n + 2) + 16).contains(&columns),
         "{columns} columns set, the plane covers {n} x {n}"
     );
     assert!(c.ambiguous < c.filled / 10, "off slice boundaries");
