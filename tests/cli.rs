@@ -77,6 +77,12 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
     std::fs::write(&text, "This is a note, not a mesh.\nIt has two lines.\n").unwrap();
     let empty = tmp("empty.obj");
     std::fs::write(&empty, "").unwrap();
+    let wide = tmp("wide.obj");
+    std::fs::write(
+        &wide,
+        "o plane\nv -50 0 -50\nv 50 0 -50\nv 50 0 50\nv -50 0 50\nf 1 2 3 4\n",
+    )
+    .unwrap();
     let directory = tmp("a-directory.obj");
     std::fs::create_dir_all(&directory).unwrap();
     let points_only = tmp("points.obj");
@@ -102,6 +108,8 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         vec!["--radius", "0.0001"], // over 1024 slices
         vec!["--scene", "builtin:plane", "--radius", "0.004"], // over memory: 8008x508x8008
         vec!["--radius", "inf"],
+        // 8 slices, but a 40008 x 40008 raster: over the device's image limit.
+        vec!["--scene", wide.to_str().unwrap(), "--radius", "0.01"],
         vec!["--eye", "1,nan,2"],
         vec!["--eye", "1,2"],
         vec!["--fovy", "180"],

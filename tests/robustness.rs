@@ -284,9 +284,11 @@ fn a_plate_a_quarter_voxel_thick_is_kept() {
 }
 
 #[test]
-fn geometry_on_slice_centres_and_at_the_padding_matches_cpu() {
-    // Fit the grid to a frame of two small cubes, then put a box whose faces lie exactly on
-    // slice centres (and column centres) inside it: the scene's box does not change.
+fn geometry_on_slice_centres_and_on_the_scene_border_matches_cpu() {
+    // Fit the grid to a frame of two small cubes at the scene's corners (on its border: the
+    // grid pads it by exactly R, K voxels, plus under a voxel of rounding), then put a box
+    // whose faces lie exactly on slice centres (and column centres) inside: the scene's box
+    // does not change.
     let (r, k) = (0.2, 4.0);
     let corner_a = cuboid("a", DVec3::splat(-1.0), DVec3::splat(-0.8));
     let corner_b = cuboid("b", DVec3::splat(0.8), DVec3::splat(1.0));
@@ -299,6 +301,24 @@ fn geometry_on_slice_centres_and_at_the_padding_matches_cpu() {
     let c = validated(|ctx| compare_with_cpu(ctx, &s, r));
     assert_eq!(c.grid, g);
     assert_matches_cpu("on slice centres", &c);
+    // The border cubes fill up to the padding and not into it: every set voxel is at least
+    // K - 1 voxels (the padding, less a voxel of rounding) from the grid's faces.
+    let (w, h) = g.raster();
+    let n = [w, h, g.slices()];
+    let pad = k as u32 - 1;
+    let mut touching = [false; 3];
+    for (idx, _) in c.gpu.iter().enumerate().filter(|(_, set)| **set) {
+        let idx = idx as u32;
+        let p = [idx % w, idx / w % h, idx / (w * h)];
+        for a in 0..3 {
+            assert!(
+                p[a] >= pad && p[a] < n[a] - pad,
+                "voxel {p:?} in the padding"
+            );
+            touching[a] |= p[a] <= pad + 1;
+        }
+    }
+    assert_eq!(touching, [true; 3], "the border cubes reach the padding");
     // The box is 12 voxels wide, its faces on centres: 12 or 13 voxels each way, depending on
     // how the ties round (ambiguous), never fewer or more, on the CPU and on the GPU.
     let count = |v: &[bool]| v.iter().filter(|&&x| x).count();
