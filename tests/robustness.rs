@@ -3,25 +3,25 @@
 
 mod common;
 
-use common::{camera_of, compare_with_cpu, pixel_rays, rotated, scene, validated, Comparison};
+use common::{
+    camera_of, compare_with_cpu, open_quad, pixel_rays, rotated, scene, validated, Comparison,
+};
 use glam::DVec3;
 use slicemap_ao::scene::{cuboid, Object, Scene};
 use slicemap_ao::{Camera, Settings, SliceGrid, SlicemapAo};
 use std::path::PathBuf;
 
-/// A flat quad (two triangles), open: y = `y`, x and z in [-half, half].
+/// A flat open quad: y = `y`, x and z in [-half, half].
 fn quad(name: &str, y: f64, half: f64) -> Object {
-    Object {
-        name: name.into(),
-        positions: vec![
+    open_quad(
+        name,
+        [
             DVec3::new(-half, y, -half),
             DVec3::new(half, y, -half),
             DVec3::new(half, y, half),
             DVec3::new(-half, y, half),
         ],
-        normals: None,
-        triangles: vec![[0, 1, 2], [0, 2, 3]],
-    }
+    )
 }
 
 /// Voxel coordinates (u, v, w) of a world point.
@@ -136,17 +136,15 @@ fn steep_and_edge_on_open_surfaces_leave_no_holes() {
         DVec3::new(0.3, 1.0, 0.6),
         0.8,
     );
-    let wall = Object {
-        name: "edge-on wall".into(),
-        positions: vec![
+    let wall = open_quad(
+        "edge-on wall",
+        [
             DVec3::new(-1.0, 0.1, 0.537),
             DVec3::new(1.0, 0.1, 0.537),
             DVec3::new(1.0, 0.9, 0.537),
             DVec3::new(-1.0, 0.9, 0.537),
         ],
-        normals: None,
-        triangles: vec![[0, 1, 2], [0, 2, 3]],
-    };
+    );
     // Not at y = 0: that would put the ground on a slice boundary (see `marker`).
     let ground = quad("ground", -0.013, 2.0);
     for (name, objects) in [
@@ -190,8 +188,8 @@ fn broken_closed_meshes_fill_like_the_clean_box() {
         .triangles
         .extend([[3, 3, 3], [1, 5, 1], [0, m, 6]]);
     degenerate.positions.push(mid);
-    // A face present three times is a face present once for parity... but its edges are odd:
-    // one more copy makes them even again.
+    // A face present three times: its crossings count once for parity, and its edges are
+    // shared by four triangles (even): closed, as it should be.
     let mut twice_duplicated = clean.clone();
     let extra = [twice_duplicated.triangles[0], twice_duplicated.triangles[0]];
     twice_duplicated.triangles.extend(extra);
@@ -703,17 +701,15 @@ fn surfaces_beside_overlap_layers_match_cpu() {
     // The built-in scene needs three overlap layers (merged by OR after layer 0's rendering,
     // which ORs in the surfaces last): an open awning crossing the box and the wedge block.
     let mut s = Scene::builtin("default").unwrap();
-    s.objects.push(Object {
-        name: "awning".into(),
-        positions: vec![
+    s.objects.push(open_quad(
+        "awning",
+        [
             DVec3::new(0.2, 0.5, -1.8),
             DVec3::new(2.7, 0.5, -1.8),
             DVec3::new(2.7, 1.9, 0.7),
             DVec3::new(0.2, 1.9, 0.7),
         ],
-        normals: None,
-        triangles: vec![[0, 1, 2], [0, 2, 3]],
-    });
+    ));
     assert!(s.overlap_layers().iter().max() > Some(&0));
     let c = validated(|ctx| compare_with_cpu(ctx, &s, 0.5));
     assert_matches_cpu("default with an awning", &c);

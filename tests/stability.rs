@@ -4,9 +4,9 @@
 
 mod common;
 
-use common::{camera_of, pixel_rays, scene, validated};
+use common::{camera_of, open_quad, pixel_rays, scene, validated};
 use glam::DVec3;
-use slicemap_ao::scene::{cuboid, Aabb, Object, Scene};
+use slicemap_ao::scene::{cuboid, Aabb, Scene};
 use slicemap_ao::vk::Context;
 use slicemap_ao::{Camera, Settings, SlicemapAo};
 use std::sync::Arc;
@@ -39,17 +39,15 @@ fn orbit(s: &Scene, a: f64) -> Camera {
 /// The built-in scene with an open awning (a surface) over the box, as users' scenes have.
 fn scene_with_surface() -> Scene {
     let mut s = Scene::builtin("default").unwrap();
-    s.objects.push(Object {
-        name: "awning".into(),
-        positions: vec![
+    s.objects.push(open_quad(
+        "awning",
+        [
             DVec3::new(0.2, 1.9, -1.8),
             DVec3::new(2.1, 1.9, -1.8),
             DVec3::new(2.1, 2.2, 0.1),
             DVec3::new(0.2, 2.2, 0.1),
         ],
-        normals: None,
-        triangles: vec![[0, 1, 2], [0, 2, 3]],
-    });
+    ));
     s
 }
 

@@ -144,3 +144,13 @@ pub fn compare_with_cpu(ctx: &Arc<Context>, scene: &Scene, radius: f64) -> Compa
         gpu,
     }
 }
+
+/// An open quad (two triangles) with corners in order around it.
+pub fn open_quad(name: &str, corners: [DVec3; 4]) -> Object {
+    Object {
+        name: name.into(),
+        positions: corners.to_vec(),
+        normals: None,
+        triangles: vec![[0, 1, 2], [0, 2, 3]],
+    }
+}
