@@ -187,8 +187,9 @@ impl AoPass {
             set.write_image_at(slot, 2, sampled, bytes, vk::ImageLayout::GENERAL);
             written.set(Some(key));
         }
-        let clip_from_world = inputs.projection * inputs.view;
-        let world_from_ndc = clip_from_world.inverse();
+        // The product of the two inverses: inverting projection * view directly loses the
+        // digits of a small scene far from the world origin.
+        let world_from_ndc = inputs.view.inverse() * inputs.projection.inverse();
         if !world_from_ndc.is_finite() {
             return Err(Error::InvalidArgument(
                 "the view-projection matrix is not invertible".into(),

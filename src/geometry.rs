@@ -2,11 +2,13 @@
 //! voxelizer (positions) and the G-buffer (positions and normals).
 
 use crate::error::Result;
+use crate::grid::SliceGrid;
 use crate::module::{Motion, ObjectDesc};
 use crate::scene::{Aabb, Scene};
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
 use crate::voxelize::MeshRef;
+use crate::voxelize_surface::voxelized_as_surface;
 use ash::vk;
 use glam::DVec3;
 use std::sync::Arc;
@@ -28,6 +30,10 @@ pub struct GpuObject {
     pub local_origin: DVec3,
     /// The object's box relative to `local_origin`.
     pub local_bounds: Aabb,
+    /// An open mesh (see `Object::is_closed`).
+    pub open: bool,
+    /// `Object::mean_thickness`: solids thinner than a voxel are voxelized as surfaces too.
+    pub thickness: f64,
 }
 
 /// The scene's vertex stream ([`VERTEX_STRIDE`] bytes per vertex, unindexed) and each object's
@@ -45,12 +51,17 @@ impl SceneGeometry {
     pub fn new(ctx: &Arc<Context>, scene: &Scene) -> Result<Self> {
         let mut data: Vec<f32> = Vec::new();
         let mut objects = Vec::new();
-        for o in &scene.objects {
+        for (o, open) in scene.objects.iter().zip(scene.surfaces()) {
             let local_origin = o.bounds().centre();
             let first_vertex = (data.len() / 6) as u32;
             for (t, tri) in o.triangles.iter().enumerate() {
                 let p = o.triangle(t);
-                let face = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+                // A zero-area triangle has no face normal; any unit vector keeps the G-buffer
+                // finite (it covers no pixel centre unless rounding makes it a sliver).
+                let face = (p[1] - p[0])
+                    .cross(p[2] - p[0])
+                    .try_normalize()
+                    .unwrap_or(DVec3::Y);
                 for (corner, &index) in tri.iter().enumerate() {
                     let n = o
                         .normals
@@ -74,6 +85,8 @@ impl SceneGeometry {
                     min: o.bounds().min - local_origin,
                     max: o.bounds().max - local_origin,
                 },
+                open,
+                thickness: o.mean_thickness(),
             });
         }
         let bytes: Vec<u8> = data.iter().flat_map(|f| f.to_ne_bytes()).collect();
@@ -81,14 +94,16 @@ impl SceneGeometry {
             ctx,
             "scene vertices",
             &bytes,
-            vk::BufferUsageFlags::VERTEX_BUFFER,
+            // Storage: the surface voxelizer pulls whole triangles (glsl/voxelize_surface.vert).
+            vk::BufferUsageFlags::VERTEX_BUFFER | vk::BufferUsageFlags::STORAGE_BUFFER,
         )?;
         Ok(Self { vertices, objects })
     }
 
     /// The module's description of object `index`: its range of the vertex stream, read in
-    /// place, placed where the scene has it.
-    pub fn object_desc(&self, index: usize, motion: Motion) -> ObjectDesc {
+    /// place, placed where the scene has it, a surface when it is open or thinner than a voxel
+    /// of `grid`.
+    pub fn object_desc(&self, index: usize, motion: Motion, grid: &SliceGrid) -> ObjectDesc {
         let o = &self.objects[index];
         ObjectDesc {
             name: o.name.clone(),
@@ -105,6 +120,7 @@ impl SceneGeometry {
             world_from_object: glam::DMat4::from_translation(o.local_origin),
             bounds: o.local_bounds,
             motion,
+            surface: voxelized_as_surface(o.open, o.thickness, grid),
         }
     }
 

@@ -16,6 +16,8 @@ pub const SLICES_PER_ATTACHMENT: u32 = 128;
 pub const MAX_ATTACHMENTS: u32 = 8;
 /// Most slices a grid may have along its depth axis (1024).
 pub const MAX_SLICES: u32 = SLICES_PER_ATTACHMENT * MAX_ATTACHMENTS;
+/// Voxel counts this close above a whole number round down to it (see `SliceGrid::fit`).
+const COUNT_SNAP_VOXELS: f64 = 1e-4;
 
 /// A cubic-voxel grid over the scene's padded box, with the slicemap's axis assignment (see the
 /// [module docs](self)).
@@ -87,7 +89,10 @@ impl SliceGrid {
         let extent = bounds.max - bounds.min;
         let mut dims = [0u32; 3];
         for a in 0..3 {
-            let n = ((extent[a] + 2.0 * radius) / voxel).ceil();
+            // A count within rounding of a whole number is that number: the same scene moved
+            // far from the origin (f64 extents off by |position| * 1e-16) keeps the same grid.
+            // The padding may be short by the snap, a negligible fraction of R.
+            let n = ((extent[a] + 2.0 * radius) / voxel - COUNT_SNAP_VOXELS).ceil();
             // Anything beyond u32 is over every limit anyway; saturate to keep the error path.
             dims[a] = if n.is_finite() {
                 n.clamp(1.0, u32::MAX as f64) as u32
@@ -102,9 +107,11 @@ impl SliceGrid {
             .unwrap_or(2);
         if dims[depth_axis] > MAX_SLICES {
             // dims = ceil(e K / R + 2K) <= MAX_SLICES  <=>  R >= e K / (MAX_SLICES - 2K).
-            let e = extent.min_element();
             let k = voxels_per_radius;
-            let r_min = e * k / (MAX_SLICES as f64 - 2.0 * k);
+            // Fewest slices on the thinnest axis, and a raster within the limit on the others
+            // (else the suggestion would fail again, on the raster).
+            let r_min = (extent.min_element() * k / (MAX_SLICES as f64 - 2.0 * k))
+                .max(extent.max_element() * k / (limits.max_raster as f64 - 2.0 * k));
             return Err(Error::Grid(format!(
                 "radius {radius} needs {} slices along every axis, more than {MAX_SLICES}; the smallest radius that fits is {}",
                 dims[depth_axis],

@@ -83,6 +83,7 @@
 //!     world_from_object: DMat4::IDENTITY,
 //!     bounds: Aabb { min: DVec3::splat(-0.5), max: DVec3::splat(0.5) },
 //!     motion: Motion::Dynamic,
+//!     surface: false,
 //! })?;
 //! for frame in 0..100u32 {
 //!     let slot = frame as usize % 2;
@@ -142,6 +143,7 @@
 pub mod animation;
 pub mod ao;
 pub mod camera;
+mod closed;
 pub mod error;
 pub mod gbuffer;
 pub mod geometry;
@@ -154,6 +156,7 @@ pub mod repack;
 pub mod scene;
 pub mod vk;
 pub mod voxelize;
+pub mod voxelize_surface;
 
 mod shaders {
     include!(concat!(env!("OUT_DIR"), "/shaders.rs"));

@@ -286,10 +286,17 @@ fn render(args: &RenderArgs) -> Result<i32> {
         let ao = frames.pop().map(|f| f.0).unwrap_or_default();
         (ao, timings, renderer.grid)
     };
+    let surfaces = slicemap_ao::voxelize_surface::surface_names(&scene, &grid);
     drop(ctx);
     slicemap_ao::png::write_ao(&args.out, settings.width, settings.height, &ao)?;
     if !c.json {
         println!("{}", c.summary(&device, &grid));
+        if !surfaces.is_empty() {
+            println!(
+                "voxelized as surfaces (open or thinner than a voxel, not filled): {}",
+                surfaces.join(", ")
+            );
+        }
         for p in Pass::ALL {
             println!("  {:<9} {:8.3} ms", p.name(), timings.get(p));
         }
@@ -299,7 +306,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
     if c.json {
         println!(
             "{}",
-            serde_json::json!({ "passes": passes_json(&timings), "grid": grid_json(&grid), "validation": validation })
+            serde_json::json!({ "passes": passes_json(&timings), "grid": grid_json(&grid), "validation": validation, "surfaces": surfaces })
         );
     } else {
         println!("wrote {}", args.out.display());

@@ -30,6 +30,7 @@ use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
 use crate::voxelize::{MeshRef, VoxelDraw, VoxelizePass, POSITION_FORMATS};
+use crate::voxelize_surface::check_surface_mesh;
 use ash::vk;
 use glam::DMat4;
 use std::sync::Arc;
@@ -80,6 +81,11 @@ pub struct ObjectDesc {
     pub bounds: Aabb,
     /// Whether the object is cached in the static slabs or voxelized every frame.
     pub motion: Motion,
+    /// Voxelize as a surface (the voxels its triangles meet, OR-ed) rather than as a closed
+    /// solid (XOR fill): for open meshes, and solids thinner than a voxel. Surface meshes must
+    /// be non-indexed with R32G32B32(A32)_SFLOAT positions, in a buffer that also has
+    /// STORAGE_BUFFER usage (see [`crate::voxelize_surface`]).
+    pub surface: bool,
 }
 
 /// Handle of an object in one [`AoModule`], returned by [`AoModule::add_object`]; ids are not
@@ -180,6 +186,12 @@ impl AoModule {
     /// slices or too large a raster, or when its images would take more than 80% of the largest
     /// device-local heap; [`Error::Vulkan`] or [`Error::Memory`] when creating an object fails.
     pub fn new(ctx: &Arc<Context>, desc: &ModuleDesc) -> Result<Self> {
+        Self::with_host_memory(ctx, desc, 0)
+    }
+
+    /// Like [`Self::new`], counting `host_bytes` more of the host's own images (its G-buffer)
+    /// in the check that everything fits the device's memory.
+    pub(crate) fn with_host_memory(ctx: &Arc<Context>, desc: &ModuleDesc, host_bytes: u64) -> Result<Self> {
         let limits = ctx.limits();
         let max_raster = limits
             .max_image_dimension2_d
@@ -207,7 +219,7 @@ impl AoModule {
             desc.voxels_per_radius,
             GridLimits { max_raster },
         )?;
-        check_memory(ctx, &grid, desc)?;
+        check_memory(ctx, &grid, desc, host_bytes)?;
         let extent = vk::Extent2D {
             width: desc.width,
             height: desc.height,
@@ -314,6 +326,9 @@ impl AoModule {
                 desc.name, desc.mesh.position_format
             )));
         }
+        if desc.surface {
+            check_surface_mesh(&desc.name, &desc.mesh)?;
+        }
         if !desc.world_from_object.is_finite() || !desc.bounds.is_valid() {
             return Err(Error::InvalidArgument(format!(
                 "object '{}': transform and bounds must be finite",
@@ -379,14 +394,24 @@ impl AoModule {
             .map(|(_, o)| o)
             .filter(|o| o.desc.motion == motion)
             .collect();
-        let layers = overlap_layers(&objects.iter().map(|o| o.world_bounds).collect::<Vec<_>>());
+        // Surfaces are OR-ed in layer 0 and take no part in the colouring.
+        let solid_boxes: Vec<Aabb> = objects
+            .iter()
+            .filter(|o| !o.desc.surface)
+            .map(|o| o.world_bounds)
+            .collect();
+        let mut solid_layers = overlap_layers(&solid_boxes).into_iter();
         objects
             .iter()
-            .zip(layers)
-            .map(|(o, layer)| VoxelDraw {
+            .map(|o| VoxelDraw {
                 mesh: o.desc.mesh,
                 voxel_from_object: self.grid.voxel_from_world() * o.desc.world_from_object,
-                layer,
+                layer: if o.desc.surface {
+                    0
+                } else {
+                    solid_layers.next().unwrap_or(0)
+                },
+                surface: o.desc.surface,
             })
             .collect()
     }
@@ -621,14 +646,15 @@ impl AoModule {
 }
 
 /// Fails early, with a clear message, when the grid's images would not fit the device.
-fn check_memory(ctx: &Context, grid: &SliceGrid, desc: &ModuleDesc) -> Result<()> {
+fn check_memory(ctx: &Context, grid: &SliceGrid, desc: &ModuleDesc, host_bytes: u64) -> Result<()> {
     let (w, h) = grid.raster();
     let texels = w as u64 * h as u64;
     let slots = desc.frames_in_flight as u64;
     let slab_sets = slots + 2; // per slot, static, overlap scratch
     let need = texels * grid.attachments() as u64 * 16 * slab_sets
         + texels * grid.byte_layers() as u64 * slots
-        + desc.width as u64 * desc.height as u64 * 2 * slots;
+        + desc.width as u64 * desc.height as u64 * 2 * slots
+        + host_bytes;
     let props = unsafe {
         ctx.instance
             .get_physical_device_memory_properties(ctx.physical_device)

@@ -212,11 +212,14 @@ impl SlicemapAo {
             output_format: options.output_format,
             frames_in_flight: 1,
         };
-        let mut module = AoModule::new(ctx, &module_desc)?;
+        // The G-buffer (depth and normals, at most 16 bytes a pixel), the readbacks and the host
+        // target count against the device's memory too.
+        let host_bytes = settings.width as u64 * settings.height as u64 * (16 + 4 + 2 + 2);
+        let mut module = AoModule::with_host_memory(ctx, &module_desc, host_bytes)?;
         let geometry = SceneGeometry::new(ctx, scene)?;
         let mut objects = Vec::new();
         for i in 0..geometry.objects.len() {
-            let desc = geometry.object_desc(i, motion(i));
+            let desc = geometry.object_desc(i, motion(i), module.grid());
             let world_from_object = desc.world_from_object;
             objects.push((module.add_object(desc)?, world_from_object));
         }
@@ -312,6 +315,12 @@ impl SlicemapAo {
     /// The camera's clip-from-world matrix for this renderer's image and scene, in f64.
     pub fn clip_from_world(&self, camera: &Camera) -> DMat4 {
         self.projection(camera) * camera.view()
+    }
+
+    /// The inverse of [`Self::clip_from_world`], as the product of the two inverses: inverting
+    /// the product directly loses the digits of a small scene far from the world origin.
+    pub fn world_from_clip(&self, camera: &Camera) -> DMat4 {
+        camera.world_from_view() * self.projection(camera).inverse()
     }
 
     /// Records every pass of one frame into `cmd`, with the barriers between them and the

@@ -98,6 +98,33 @@ impl Object {
         self.triangles[t].map(|i| self.positions[i as usize])
     }
 
+    /// Whether XOR parity fills this mesh correctly: every edge, welded by position and split
+    /// at the vertices lying on it (T-junctions), is shared by an even number of triangles, and
+    /// some face is not cancelled by a coincident copy. Parity needs even, not exactly two:
+    /// non-manifold edges of touching solids fill right. An object that fails is voxelized as a
+    /// surface (see `voxelize_surface`), never filled.
+    pub fn is_closed(&self) -> bool {
+        crate::closed::is_closed(&self.positions, &self.triangles)
+    }
+
+    /// Mean thickness 2 |V| / A (a plate's thickness, two thirds of a sphere's radius), from
+    /// the divergence theorem: exact for a consistently wound closed mesh, smaller otherwise.
+    /// Zero for a mesh without area.
+    pub fn mean_thickness(&self) -> f64 {
+        let c = self.bounds().centre();
+        let (mut volume, mut area) = (0.0, 0.0);
+        for t in 0..self.triangles.len() {
+            let [a, b, d] = self.triangle(t).map(|p| p - c);
+            volume += a.dot(b.cross(d)) / 6.0;
+            area += (b - a).cross(d - a).length() / 2.0;
+        }
+        if area > 0.0 {
+            2.0 * volume.abs() / area
+        } else {
+            0.0
+        }
+    }
+
     fn translated(mut self, d: DVec3) -> Self {
         self.positions.iter_mut().for_each(|p| *p += d);
         self
@@ -378,9 +405,22 @@ impl Scene {
         Ok(scene)
     }
 
-    /// Each object's overlap layer (see [`overlap_layers`]).
+    /// Per object, whether it is an open mesh (see `Object::is_closed`): voxelized as a surface.
+    pub fn surfaces(&self) -> Vec<bool> {
+        self.objects.iter().map(|o| !o.is_closed()).collect()
+    }
+
+    /// Each object's overlap layer (see [`overlap_layers`]). Surfaces are OR-ed, never XOR-ed:
+    /// they stay in layer 0 and take no part in the colouring.
     pub fn overlap_layers(&self) -> Vec<u32> {
-        overlap_layers(&self.objects.iter().map(Object::bounds).collect::<Vec<_>>())
+        let surface = self.surfaces();
+        let solids: Vec<usize> = (0..self.objects.len()).filter(|&i| !surface[i]).collect();
+        let boxes: Vec<Aabb> = solids.iter().map(|&i| self.objects[i].bounds()).collect();
+        let mut layer = vec![0u32; self.objects.len()];
+        for (i, l) in solids.into_iter().zip(overlap_layers(&boxes)) {
+            layer[i] = l;
+        }
+        layer
     }
 
     /// The same scene moved by `offset` and scaled by `scale` about the origin (radius too).

@@ -16,6 +16,7 @@ use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{set_viewport, DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
+use crate::voxelize_surface::SurfaceVoxelizer;
 use ash::vk;
 use glam::DMat4;
 use std::sync::Arc;
@@ -75,8 +76,11 @@ pub struct VoxelDraw {
     pub mesh: MeshRef,
     /// Object space to (u, v, w) voxel coordinates, composed in f64.
     pub voxel_from_object: DMat4,
-    /// Overlap layer: objects of one layer have pairwise disjoint boxes.
+    /// Overlap layer: objects of one layer have pairwise disjoint boxes. Surfaces are 0.
     pub layer: u32,
+    /// Voxelized as a surface (OR of the voxels the triangles meet, see
+    /// [`crate::voxelize_surface`]) instead of a solid (XOR fill).
+    pub surface: bool,
 }
 
 #[repr(C)]
@@ -112,6 +116,8 @@ pub struct VoxelizePass {
     /// One pipeline per position format, created when first needed.
     pipelines: Vec<(vk::Format, Pipeline)>,
     merge: Option<MergeStage>,
+    /// Open meshes, OR-ed in after layer 0's solids; only when the scene has some.
+    surfaces: Option<SurfaceVoxelizer>,
 }
 
 impl VoxelizePass {
@@ -125,6 +131,7 @@ impl VoxelizePass {
             grid: *grid,
             pipelines: Vec::new(),
             merge: None,
+            surfaces: None,
         };
         this.pipeline_for(vk::Format::R32G32B32_SFLOAT)?;
         Ok(this)
@@ -154,7 +161,12 @@ impl VoxelizePass {
     /// their position formats, and the merge stage with a set for `target` when there are
     /// several overlap layers.
     pub fn prepare(&mut self, draws: &[VoxelDraw], target: &Image) -> Result<()> {
-        for d in draws {
+        if draws.iter().any(|d| d.surface) {
+            self.surfaces
+                .get_or_insert_with(|| SurfaceVoxelizer::new(&self.ctx, &self.grid))
+                .prepare(draws)?;
+        }
+        for d in draws.iter().filter(|d| !d.surface) {
             self.pipeline_for(d.mesh.position_format)?;
         }
         if draws.iter().any(|d| d.layer > 0)
@@ -325,7 +337,8 @@ impl VoxelizePass {
         Ok(target_access)
     }
 
-    /// XOR-rasterizes the draws of one overlap layer into `target`, cleared first.
+    /// XOR-rasterizes the solids of one overlap layer into `target`, cleared first; layer 0
+    /// then ORs in the surfaces.
     fn rasterize(
         &self,
         cmd: vk::CommandBuffer,
@@ -366,7 +379,7 @@ impl VoxelizePass {
         unsafe { d.cmd_begin_rendering(cmd, &info) };
         set_viewport(d, cmd, extent);
         let mut bound: Option<vk::Format> = None;
-        for draw in draws.iter().filter(|o| o.layer == layer) {
+        for draw in draws.iter().filter(|o| o.layer == layer && !o.surface) {
             let m = &draw.mesh;
             let pipeline = &self
                 .pipelines
@@ -402,6 +415,9 @@ impl VoxelizePass {
                     None => d.cmd_draw(cmd, m.count, 1, m.first, 0),
                 }
             }
+        }
+        if let (0, Some(surfaces)) = (layer, &self.surfaces) {
+            surfaces.record(cmd, draws)?;
         }
         unsafe { d.cmd_end_rendering(cmd) };
         Ok(())

@@ -94,6 +94,7 @@ fn host_mesh_buffers(
                 max: b.max - origin,
             },
             motion: Motion::Static,
+            surface: false,
         });
     }
     let bytes = |v: &[u8]| v.to_vec();
@@ -208,6 +209,7 @@ fn bad_host_input_is_an_error_not_a_panic() {
             world_from_object: DMat4::IDENTITY,
             bounds: scene.bounds(),
             motion: Motion::Dynamic,
+            surface: false,
         };
         assert!(
             module.add_object(object.clone()).is_err(),

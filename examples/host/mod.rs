@@ -212,7 +212,8 @@ fn run_frames(
         } else {
             Motion::Static
         };
-        ids.push(module.add_object(geometry.object_desc(i, motion))?);
+        let desc = geometry.object_desc(i, motion, module.grid());
+        ids.push(module.add_object(desc)?);
     }
     let rest = geometry.rest_transforms();
 

@@ -1,0 +1,58 @@
+#version 460
+// Surface voxelization of open meshes (no XOR fill: an unmatched crossing would flood the rest
+// of its column). Each triangle is drawn as the axis-aligned box of the raster columns it may
+// touch: lavapipe has no VK_EXT_conservative_rasterization, and a steep or edge-on triangle
+// covers few or no column centres. The fragment shader then clips the triangle to its column
+// exactly. Each draw has two instances, one per half of the boxes: vertex c of triangle t in
+// instance h is corner 3h + c of t's box. This vertex's own corner comes in as an attribute;
+// the triangle's three corners are pulled from the same vertex buffer bound as storage (float
+// positions at the mesh's offset and stride), so that the fragment shader sees the whole
+// triangle. Non-indexed triangle lists only.
+
+layout(location = 0) in vec3 local_position;
+
+layout(std430, set = 0, binding = 0) readonly buffer Vertices {
+    float vertex_data[];
+};
+
+layout(push_constant) uniform Push {
+    mat4 voxel_from_local; // object space -> (u, v, w) voxel coordinates
+    vec2 raster;           // raster size in voxels (u, v)
+    uint first_vertex;     // the draw's first vertex
+    uint offset_floats;    // the mesh's vertex offset in the buffer, in floats
+    uint stride_floats;    // its vertex stride, in floats
+} pc;
+
+layout(location = 0) flat out vec3 corner_a;
+layout(location = 1) flat out vec3 corner_b;
+layout(location = 2) flat out vec3 corner_c;
+
+// Box corners of the two triangles, in units of the box.
+const vec2 BOX[6] = vec2[](vec2(0, 0), vec2(1, 0), vec2(0, 1), vec2(0, 1), vec2(1, 0), vec2(1, 1));
+// Columns within this many voxels of the triangle's box are drawn too (the fragment shader
+// decides): rounding in the corners must not drop a column the triangle touches.
+const float MARGIN_VOXELS = 0.01;
+
+vec3 corner(uint vertex) {
+    uint o = pc.offset_floats + vertex * pc.stride_floats;
+    vec3 local = vec3(vertex_data[o], vertex_data[o + 1], vertex_data[o + 2]);
+    return (pc.voxel_from_local * vec4(local, 1.0)).xyz;
+}
+
+void main() {
+    uint local_index = uint(gl_VertexIndex) - pc.first_vertex;
+    uint first = pc.first_vertex + local_index / 3u * 3u;
+    uint own = local_index % 3u;
+    vec3 mine = (pc.voxel_from_local * vec4(local_position, 1.0)).xyz;
+    corner_a = own == 0u ? mine : corner(first);
+    corner_b = own == 1u ? mine : corner(first + 1u);
+    corner_c = own == 2u ? mine : corner(first + 2u);
+    vec2 lo = floor(min(min(corner_a.xy, corner_b.xy), corner_c.xy) - MARGIN_VOXELS);
+    vec2 hi = floor(max(max(corner_a.xy, corner_b.xy), corner_c.xy) + MARGIN_VOXELS) + 1.0;
+    // Clamped to just outside the raster: the viewport clips the rest.
+    lo = clamp(lo, vec2(-1.0), pc.raster + 1.0);
+    hi = clamp(hi, vec2(-1.0), pc.raster + 1.0);
+    vec2 g = mix(lo, hi, BOX[3 * gl_InstanceIndex + int(own)]);
+    // Row j of the raster covers v in [j, j + 1): clip y = -1 is row 0.
+    gl_Position = vec4(g / pc.raster * 2.0 - 1.0, 0.5, 1.0);
+}

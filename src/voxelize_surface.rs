@@ -1,0 +1,188 @@
+//! `SurfaceVoxelizer`: open (non-watertight) meshes voxelized as surfaces, OR-ed into the
+//! slabs after the solids of overlap layer 0, inside the same rendering.
+//!
+//! An open mesh leaves unmatched crossings that XOR would turn into a flood of the rest of the
+//! column. Instead each triangle sets the voxels it meets (see `glsl/voxelize_surface.frag` for
+//! the rule, `reference::voxelize` for the CPU side). Why inside layer 0's rendering: colour
+//! attachment logic ops happen in primitive order, so OR-ing after every XOR draw of the layer
+//! cannot be undone by an XOR; later layers are OR-merged, and OR commutes. No extra barrier
+//! or render pass.
+//!
+//! The vertex shader reads each triangle's corners from the mesh's vertex buffer bound as a
+//! storage buffer: surface meshes are non-indexed, with R32G32B32_SFLOAT or R32G32B32A32_SFLOAT
+//! positions at a 4-byte-aligned offset and stride, in a buffer with STORAGE_BUFFER usage.
+
+use crate::error::{Error, Result};
+use crate::grid::SliceGrid;
+use crate::scene::Scene;
+use crate::shaders;
+use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
+use crate::vk::Context;
+use crate::voxelize::{MeshRef, VoxelDraw, SLAB_FORMAT};
+use ash::vk;
+use std::sync::Arc;
+
+/// Whether an object is voxelized as a surface on `grid`: an open mesh, or a solid whose mean
+/// thickness is under one voxel. Parity fill sets a voxel only when its centre is inside, so a
+/// plate a quarter of a voxel thick would mostly vanish; its surface voxels keep it.
+pub fn voxelized_as_surface(open: bool, mean_thickness: f64, grid: &SliceGrid) -> bool {
+    open || mean_thickness < grid.voxel
+}
+
+/// Names of the objects of `scene` that are voxelized as surfaces on `grid`, for the user.
+pub fn surface_names<'a>(scene: &'a Scene, grid: &SliceGrid) -> Vec<&'a str> {
+    scene
+        .objects
+        .iter()
+        .zip(scene.surfaces())
+        .filter(|(o, open)| voxelized_as_surface(*open, o.mean_thickness(), grid))
+        .map(|(o, _)| o.name.as_str())
+        .collect()
+}
+
+/// Checks that `mesh` can be voxelized as a surface (see the module docs).
+pub fn check_surface_mesh(name: &str, mesh: &MeshRef) -> Result<()> {
+    let float_positions = matches!(
+        mesh.position_format,
+        vk::Format::R32G32B32_SFLOAT | vk::Format::R32G32B32A32_SFLOAT
+    );
+    if mesh.indices.is_some()
+        || !float_positions
+        || mesh.vertex_offset % 4 != 0
+        || mesh.vertex_stride % 4 != 0
+    {
+        return Err(Error::InvalidArgument(format!(
+            "surface object '{name}': open meshes must be non-indexed, with R32G32B32(A32)_SFLOAT positions at a 4-byte-aligned offset and stride"
+        )));
+    }
+    Ok(())
+}
+
+/// Instances of each draw: the two halves of every triangle's column box.
+const BOX_HALVES: u32 = 2;
+
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct Push {
+    voxel_from_local: [f32; 16],
+    raster: [f32; 2],
+    first_vertex: u32,
+    offset_floats: u32,
+    stride_floats: u32,
+}
+
+/// The surface pipelines (one per position format) and the storage-buffer descriptor sets of
+/// the vertex buffers surfaces are read from, all created on demand by [`Self::prepare`].
+pub struct SurfaceVoxelizer {
+    ctx: Arc<Context>,
+    grid: SliceGrid,
+    /// One pipeline per position format, created when first needed.
+    pipelines: Vec<(vk::Format, Pipeline)>,
+    /// One storage-buffer set per vertex buffer the surfaces are read from.
+    sets: Vec<(vk::Buffer, DescriptorSet)>,
+}
+
+impl SurfaceVoxelizer {
+    /// An empty voxelizer for `grid`: nothing is created until [`Self::prepare`].
+    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid) -> Self {
+        Self {
+            ctx: ctx.clone(),
+            grid: *grid,
+            pipelines: Vec::new(),
+            sets: Vec::new(),
+        }
+    }
+
+    /// Creates the pipelines and descriptor sets the surface draws among `draws` need.
+    pub fn prepare(&mut self, draws: &[VoxelDraw]) -> Result<()> {
+        for d in draws.iter().filter(|d| d.surface) {
+            let m = &d.mesh;
+            if !self.sets.iter().any(|(b, _)| *b == m.vertex_buffer) {
+                let stage = vk::ShaderStageFlags::VERTEX;
+                let set = DescriptorSet::new(
+                    &self.ctx,
+                    "voxelize surfaces",
+                    stage,
+                    &[vk::DescriptorType::STORAGE_BUFFER],
+                )?;
+                set.write_storage_buffer(0, m.vertex_buffer);
+                self.sets.push((m.vertex_buffer, set));
+            }
+            if !self.pipelines.iter().any(|(f, _)| *f == m.position_format) {
+                let n = self.grid.attachments();
+                let formats = vec![SLAB_FORMAT; n as usize];
+                let attribute = vk::VertexInputAttributeDescription {
+                    location: 0,
+                    binding: 0,
+                    format: m.position_format,
+                    offset: 0,
+                };
+                let layout = self.sets[0].1.layout;
+                let pipeline = Pipeline::graphics(
+                    &self.ctx,
+                    &GraphicsDesc {
+                        name: "voxelize surfaces",
+                        vertex: shaders::VOXELIZE_SURFACE_VERT,
+                        fragment: shaders::VOXELIZE_SURFACE_FRAG[(n - 1) as usize],
+                        vertex_stride: 16,
+                        attributes: &[attribute],
+                        color_formats: &formats,
+                        logic_op: Some(vk::LogicOp::OR),
+                        // Identically defined set layouts: one pipeline serves every buffer's set.
+                        set_layouts: &[layout],
+                        push_constant_size: std::mem::size_of::<Push>() as u32,
+                        dynamic_vertex_stride: true,
+                        ..Default::default()
+                    },
+                )?;
+                self.pipelines.push((m.position_format, pipeline));
+            }
+        }
+        Ok(())
+    }
+
+    /// Records the surface draws among `draws`; must run inside the rendering of the slabs
+    /// (viewport set), after the XOR draws, and after [`Self::prepare`] with the same draws.
+    pub fn record(&self, cmd: vk::CommandBuffer, draws: &[VoxelDraw]) -> Result<()> {
+        let d = &self.ctx.device;
+        let (w, h) = self.grid.raster();
+        let unprepared =
+            || Error::InvalidArgument("SurfaceVoxelizer::prepare was not called".into());
+        for draw in draws.iter().filter(|d| d.surface) {
+            let m = &draw.mesh;
+            let pipeline = &self
+                .pipelines
+                .iter()
+                .find(|(f, _)| *f == m.position_format)
+                .ok_or_else(unprepared)?
+                .1;
+            let set = &self
+                .sets
+                .iter()
+                .find(|(b, _)| *b == m.vertex_buffer)
+                .ok_or_else(unprepared)?
+                .1;
+            pipeline.bind(cmd, &[set.set]);
+            let push = Push {
+                voxel_from_local: draw.voxel_from_object.as_mat4().to_cols_array(),
+                raster: [w as f32, h as f32],
+                first_vertex: m.first,
+                offset_floats: (m.vertex_offset / 4) as u32,
+                stride_floats: m.vertex_stride / 4,
+            };
+            pipeline.push(cmd, &push);
+            unsafe {
+                d.cmd_bind_vertex_buffers2(
+                    cmd,
+                    0,
+                    &[m.vertex_buffer],
+                    &[m.vertex_offset],
+                    None,
+                    Some(&[m.vertex_stride as vk::DeviceSize]),
+                );
+                d.cmd_draw(cmd, m.count, BOX_HALVES, m.first, 0);
+            }
+        }
+        Ok(())
+    }
+}
