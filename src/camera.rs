@@ -5,6 +5,7 @@
 //! cleared value, meaning "no geometry").
 
 use crate::error::{Error, Result};
+use crate::scene::Aabb;
 use glam::{DMat4, DVec3, DVec4};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,6 +46,19 @@ impl Camera {
             DVec4::new(s.z, u.z, -f.z, 0.0),
             DVec4::new(-s.dot(self.eye), -u.dot(self.eye), f.dot(self.eye), 1.0),
         )
+    }
+
+    /// The near plane used for a scene with box `bounds`: reversed Z keeps precision at any near
+    /// distance, so it only has to stay in front of the scene.
+    pub fn near_plane(&self, bounds: &Aabb) -> f64 {
+        let outside = (self.eye - self.eye.clamp(bounds.min, bounds.max)).length();
+        (0.5 * outside).max(bounds.diagonal() * 1e-4)
+    }
+
+    /// Clip-from-world for an image of the given aspect (W / H) looking at a scene with box
+    /// `bounds`, in f64.
+    pub fn clip_from_world(&self, aspect: f64, bounds: &Aabb) -> DMat4 {
+        self.projection(aspect, self.near_plane(bounds)) * self.view()
     }
 
     /// Reversed-Z perspective with an infinite far plane: depth = near / view distance.

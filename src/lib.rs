@@ -13,10 +13,13 @@ pub mod error;
 pub mod gbuffer;
 pub mod geometry;
 pub mod grid;
+pub mod gtao;
 pub mod reference;
 pub mod renderer;
 pub mod repack;
 pub mod scene;
+pub mod screen_space;
+pub mod ssao;
 pub mod vk;
 pub mod voxelize;
 
@@ -29,3 +32,4 @@ pub use error::{Error, Result};
 pub use grid::SliceGrid;
 pub use renderer::{Pass, PassTimings, Settings, SlicemapAo};
 pub use scene::Scene;
+pub use screen_space::Method;

@@ -3,9 +3,11 @@
 use anyhow::{anyhow, bail, Context as _, Result};
 use clap::{Parser, Subcommand};
 use glam::DVec3;
+use slicemap_ao::gtao::GtaoParams;
+use slicemap_ao::ssao::SsaoParams;
 use slicemap_ao::vk::validation::ValidationCounts;
 use slicemap_ao::vk::{Context, ContextDesc};
-use slicemap_ao::{Camera, Pass, PassTimings, Scene, Settings, SlicemapAo};
+use slicemap_ao::{Camera, Method, Pass, PassTimings, Scene, Settings, SlicemapAo};
 
 const WARM_UP_FRAMES: u32 = 2;
 use std::path::{Path, PathBuf};
@@ -53,6 +55,19 @@ struct RenderArgs {
     /// Voxels per radius K: the voxel edge is R / K.
     #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     voxels_per_radius: f64,
+    /// AO method: the slicemap's tangent sphere, or a screen-space baseline on the same
+    /// G-buffer.
+    #[arg(long, value_enum, default_value_t = MethodArg::Volumetric)]
+    method: MethodArg,
+    /// SSAO kernel samples per pixel.
+    #[arg(long, default_value_t = SsaoParams::default().samples)]
+    ssao_samples: u32,
+    /// GTAO slices (screen-space directions) per pixel.
+    #[arg(long, default_value_t = GtaoParams::default().slices)]
+    gtao_slices: u32,
+    /// GTAO depth samples per side of each slice.
+    #[arg(long, default_value_t = GtaoParams::default().steps)]
+    gtao_steps: u32,
     /// Output PNG.
     #[arg(long, default_value = "ao.png")]
     out: PathBuf,
@@ -67,6 +82,28 @@ struct RenderArgs {
     /// per-pass timings are the median over them.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
     frames: u32,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum MethodArg {
+    Volumetric,
+    Ssao,
+    Gtao,
+}
+
+impl RenderArgs {
+    fn method(&self) -> Method {
+        match self.method {
+            MethodArg::Volumetric => Method::Volumetric,
+            MethodArg::Ssao => Method::Ssao(SsaoParams {
+                samples: self.ssao_samples,
+            }),
+            MethodArg::Gtao => Method::Gtao(GtaoParams {
+                slices: self.gtao_slices,
+                steps: self.gtao_steps,
+            }),
+        }
+    }
 }
 
 fn parse_vec3(s: &str) -> Result<DVec3, String> {
@@ -152,6 +189,8 @@ fn render(args: &RenderArgs) -> Result<i32> {
     if !(radius.is_finite() && radius > 0.0) {
         bail!("--radius must be a positive number, got {radius}");
     }
+    let method = args.method();
+    method.validate()?;
     check_output_path(&args.out)?;
     let settings = Settings {
         radius,
@@ -166,7 +205,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
     let log = ctx.validation();
     let device = ctx.device_name();
     let (ao, timings, grid) = {
-        let renderer = SlicemapAo::new(&ctx, &scene, settings)?;
+        let renderer = SlicemapAo::with_method(&ctx, &scene, settings, method)?;
         for _ in 0..WARM_UP_FRAMES {
             renderer.render(&camera)?;
         }
@@ -190,6 +229,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
             .map(|p| (p.name().to_string(), timings.get(*p).into()))
             .collect();
         let json = serde_json::json!({
+            "method": method.name(),
             "passes": passes,
             "grid": {
                 "dims": grid.dims,
@@ -202,8 +242,9 @@ fn render(args: &RenderArgs) -> Result<i32> {
         println!("{json}");
     } else {
         println!(
-            "{} on {device}: {}x{} pixels, grid {}x{}x{} voxels of {:.4} (depth {}, {} attachment{})",
+            "{} ({}) on {device}: {}x{} pixels, grid {}x{}x{} voxels of {:.4} (depth {}, {} attachment{})",
             args.scene,
+            method.name(),
             settings.width,
             settings.height,
             grid.dims[0],

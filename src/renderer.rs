@@ -13,6 +13,7 @@ use crate::geometry::SceneGeometry;
 use crate::grid::{GridLimits, SliceGrid};
 use crate::repack::RepackPass;
 use crate::scene::Scene;
+use crate::screen_space::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
 use crate::vk::barrier::{self, Access};
 use crate::vk::commands::OneShot;
 use crate::vk::resources::{Buffer, Image};
@@ -135,6 +136,7 @@ fn last(c: &Cell<Option<Access>>) -> Access {
 
 pub struct SlicemapAo {
     // Field order is drop order: everything below holds an Arc of the context.
+    screen_space: Option<ScreenSpace>,
     ao: AoPass,
     gbuffer: GBufferPass,
     repack: RepackPass,
@@ -146,6 +148,7 @@ pub struct SlicemapAo {
     tracked: Tracked,
     pub grid: SliceGrid,
     pub settings: Settings,
+    pub method: Method,
     scene_bounds: crate::scene::Aabb,
     #[doc(hidden)]
     pub skip_barrier: Option<SkipBarrier>,
@@ -154,6 +157,17 @@ pub struct SlicemapAo {
 
 impl SlicemapAo {
     pub fn new(ctx: &Arc<Context>, scene: &Scene, settings: Settings) -> Result<Self> {
+        Self::with_method(ctx, scene, settings, Method::Volumetric)
+    }
+
+    /// A renderer whose AO stage runs `method` over the same G-buffer. The screen-space methods
+    /// skip voxelize and repack (their timestamps then read zero).
+    pub fn with_method(
+        ctx: &Arc<Context>,
+        scene: &Scene,
+        settings: Settings,
+        method: Method,
+    ) -> Result<Self> {
         let limits = ctx.limits();
         let max_raster = limits
             .max_image_dimension2_d
@@ -187,6 +201,7 @@ impl SlicemapAo {
         };
         let gbuffer = GBufferPass::new(ctx, extent)?;
         let ao = AoPass::new(ctx, extent, &gbuffer.depth, &gbuffer.normal, &repack.bytes)?;
+        let screen_space = ScreenSpace::new(ctx, &method, &gbuffer.depth, &gbuffer.normal)?;
         let timestamps = TimestampPool::new(ctx, "pass timestamps", Pass::ALL.len() as u32)?;
         let (w, h) = grid.raster();
         let readback_size = (settings.width as u64 * settings.height as u64 * 2)
@@ -200,6 +215,7 @@ impl SlicemapAo {
         )?;
         let submit = OneShot::new(ctx, "slicemap-ao frame")?;
         Ok(Self {
+            screen_space,
             ao,
             gbuffer,
             repack,
@@ -211,6 +227,7 @@ impl SlicemapAo {
             tracked: Tracked::default(),
             grid,
             settings,
+            method,
             scene_bounds: scene.bounds(),
             skip_barrier: None,
             ctx: ctx.clone(),
@@ -229,11 +246,7 @@ impl SlicemapAo {
     /// The camera's clip-from-world matrix for this renderer's image and scene, in f64.
     pub fn clip_from_world(&self, camera: &Camera) -> DMat4 {
         let aspect = self.settings.width as f64 / self.settings.height as f64;
-        let b = self.scene_bounds;
-        let outside = (camera.eye - camera.eye.clamp(b.min, b.max)).length();
-        // Reversed Z keeps precision at any near distance; stay in front of the scene.
-        let near = (0.5 * outside).max(b.diagonal() * 1e-4);
-        camera.projection(aspect, near) * camera.view()
+        camera.clip_from_world(aspect, &self.scene_bounds)
     }
 
     /// Records every pass of one frame into `cmd`, with the barriers between them and the
@@ -245,8 +258,17 @@ impl SlicemapAo {
         let tr = &self.tracked;
         let clip_from_world = self.clip_from_world(camera);
         t.reset(cmd);
+        let volumetric = self.method.uses_slicemap();
+        if !volumetric {
+            // Screen-space methods never read the slicemap: its passes are not recorded, and
+            // their timestamp pairs, written back to back, read zero.
+            for pass in [Pass::Voxelize, Pass::Repack] {
+                t.begin(cmd, pass as u32);
+                t.end(cmd, pass as u32);
+            }
+        }
 
-        {
+        if volumetric {
             let _label = self.ctx.label(cmd, "voxelize");
             t.begin(cmd, Pass::Voxelize as u32);
             let slabs = self.voxelize.record(cmd, &self.geometry, last(&tr.slabs));
@@ -254,7 +276,7 @@ impl SlicemapAo {
             tr.slabs.set(Some(slabs));
         }
 
-        {
+        if volumetric {
             let _label = self.ctx.label(cmd, "repack");
             let (slabs, bytes) = (&self.voxelize.slabs, &self.repack.bytes);
             barrier::record(
@@ -351,7 +373,7 @@ impl SlicemapAo {
                     true,
                 ),
             ];
-            if self.skip_barrier != Some(SkipBarrier::RepackToAo) {
+            if volumetric && self.skip_barrier != Some(SkipBarrier::RepackToAo) {
                 // Repack's byte writes complete before AO fetches them (same layout, GENERAL).
                 images.push(barrier::image(
                     bytes.image,
@@ -363,17 +385,27 @@ impl SlicemapAo {
             }
             barrier::record(d, cmd, &images, &[]);
             t.begin(cmd, Pass::Ao as u32);
-            let world_from_ndc = clip_from_world.inverse();
-            self.ao.record(
-                cmd,
-                &self.grid,
-                world_from_ndc,
-                self.settings.voxels_per_radius as f32,
-            );
+            match &self.screen_space {
+                None => self.ao.record(
+                    cmd,
+                    &self.grid,
+                    clip_from_world.inverse(),
+                    self.settings.voxels_per_radius as f32,
+                ),
+                Some(screen_space) => screen_space.pass().record(
+                    cmd,
+                    ao,
+                    camera,
+                    camera.near_plane(&self.scene_bounds),
+                    SCREEN_SPACE_RADIUS_IN_R * self.settings.radius,
+                ),
+            }
             t.end(cmd, Pass::Ao as u32);
             tr.depth.set(Some(Access::FragmentSampledRead));
             tr.normal.set(Some(Access::FragmentSampledRead));
-            tr.bytes.set(Some(Access::FragmentSampledReadGeneral));
+            if volumetric {
+                tr.bytes.set(Some(Access::FragmentSampledReadGeneral));
+            }
             tr.ao.set(Some(Access::ColorAttachmentWrite));
         }
         Ok(())

@@ -1,5 +1,6 @@
 //! Shader modules, pipelines with their layouts, and descriptor sets, each owning its objects.
 
+use super::resources::Image;
 use super::Context;
 use crate::error::{Error, Result, VkContext};
 use ash::vk;
@@ -101,6 +102,17 @@ impl Pipeline {
     }
 
     pub fn graphics(ctx: &Arc<Context>, desc: &GraphicsDesc) -> Result<Self> {
+        Self::graphics_specialized(ctx, desc, &[])
+    }
+
+    /// Like `graphics`, with the fragment shader's specialization constants: constant id `i`
+    /// takes `fragment_constants[i]` (32-bit each: quality parameters such as sample counts,
+    /// which the compiler can then unroll).
+    pub fn graphics_specialized(
+        ctx: &Arc<Context>,
+        desc: &GraphicsDesc,
+        fragment_constants: &[u32],
+    ) -> Result<Self> {
         let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
         let layout = Self::layout(
             ctx,
@@ -124,15 +136,34 @@ impl Pipeline {
                 return Err(e);
             }
         };
+        let entries: Vec<vk::SpecializationMapEntry> = (0..fragment_constants.len() as u32)
+            .map(|i| vk::SpecializationMapEntry {
+                constant_id: i,
+                offset: 4 * i,
+                size: 4,
+            })
+            .collect();
+        let constant_bytes: Vec<u8> = fragment_constants
+            .iter()
+            .flat_map(|c| c.to_ne_bytes())
+            .collect();
+        let specialization = vk::SpecializationInfo::default()
+            .map_entries(&entries)
+            .data(&constant_bytes);
+        let fragment_stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::FRAGMENT)
+            .module(fs)
+            .name(c"main");
         let shader_stages = [
             vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::VERTEX)
                 .module(vs)
                 .name(c"main"),
-            vk::PipelineShaderStageCreateInfo::default()
-                .stage(vk::ShaderStageFlags::FRAGMENT)
-                .module(fs)
-                .name(c"main"),
+            if fragment_constants.is_empty() {
+                fragment_stage
+            } else {
+                fragment_stage.specialization_info(&specialization)
+            },
         ];
         let bindings = [vk::VertexInputBindingDescription {
             binding: 0,
@@ -214,6 +245,38 @@ impl Pipeline {
             if !sets.is_empty() {
                 d.cmd_bind_descriptor_sets(cmd, self.bind_point, self.layout, 0, sets, &[]);
             }
+        }
+    }
+
+    /// Draws one full-screen triangle with this pipeline into `target` (colour attachment 0,
+    /// whose old contents are not loaded): the image-space passes' whole recording.
+    pub fn draw_fullscreen<T: Copy>(
+        &self,
+        cmd: vk::CommandBuffer,
+        target: &Image,
+        sets: &[vk::DescriptorSet],
+        push: &T,
+    ) {
+        let d = &self.ctx.device;
+        let color = [vk::RenderingAttachmentInfo::default()
+            .image_view(target.view)
+            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+            .load_op(vk::AttachmentLoadOp::DONT_CARE)
+            .store_op(vk::AttachmentStoreOp::STORE)];
+        let info = vk::RenderingInfo::default()
+            .render_area(vk::Rect2D {
+                offset: vk::Offset2D::default(),
+                extent: target.extent,
+            })
+            .layer_count(1)
+            .color_attachments(&color);
+        unsafe { d.cmd_begin_rendering(cmd, &info) };
+        set_viewport(d, cmd, target.extent);
+        self.bind(cmd, sets);
+        self.push(cmd, push);
+        unsafe {
+            d.cmd_draw(cmd, 3, 1, 0, 0);
+            d.cmd_end_rendering(cmd);
         }
     }
 

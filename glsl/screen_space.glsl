@@ -1,0 +1,57 @@
+// Shared by the screen-space baselines (ssao.frag, gtao.frag): the G-buffer, the push block and
+// view-space reconstruction. View space is the camera's (Camera::view): camera at the origin
+// looking down -z, x right, y up; image rows grow downward.
+
+layout(set = 0, binding = 0) uniform sampler2D depth_image;  // D32, reversed Z, infinite far
+layout(set = 0, binding = 1) uniform sampler2D normal_image; // world-space normal
+
+layout(push_constant) uniform Push {
+    vec4 view_from_world_0; // rows of the view rotation (w unused)
+    vec4 view_from_world_1;
+    vec4 view_from_world_2;
+    vec4 projection; // f / aspect, f = 1 / tan(fovy / 2), near plane, effect radius (world units)
+} pc;
+
+layout(location = 0) out float out_ao;
+
+const float PI = 3.14159265358979;
+
+vec2 image_size() {
+    return vec2(textureSize(depth_image, 0));
+}
+
+// Reversed Z with an infinite far plane: depth = near / view distance.
+vec3 view_position(vec2 pixel, float depth) {
+    vec2 ndc = pixel / image_size() * 2.0 - 1.0;
+    float distance = pc.projection.z / depth;
+    return vec3(ndc.x * distance / pc.projection.x, -ndc.y * distance / pc.projection.y, -distance);
+}
+
+// The pixel (continuous coordinates) a view-space point projects to.
+vec2 pixel_of(vec3 v) {
+    vec2 ndc = vec2(pc.projection.x * v.x, -pc.projection.y * v.y) / -v.z;
+    return (ndc * 0.5 + 0.5) * image_size();
+}
+
+// Depth at a pixel, clamped to the image as a clamp-to-edge sampler would: screen-space methods
+// know nothing beyond the screen.
+float depth_at(vec2 pixel) {
+    ivec2 p = clamp(ivec2(floor(pixel)), ivec2(0), ivec2(image_size()) - 1);
+    return texelFetch(depth_image, p, 0).r;
+}
+
+vec3 view_normal(ivec2 px) {
+    vec3 n = normalize(texelFetch(normal_image, px, 0).xyz);
+    return normalize(vec3(dot(pc.view_from_world_0.xyz, n), dot(pc.view_from_world_1.xyz, n),
+                          dot(pc.view_from_world_2.xyz, n)));
+}
+
+// Per-pixel noise in [0, 1) (PCG 3D hash): rotates kernels and jitters steps so that banding
+// turns into noise. No spatial denoiser follows, so the noise counts in the error.
+float noise(ivec2 px, uint k) {
+    uvec3 v = uvec3(px, k) * 1664525u + 1013904223u;
+    v.x += v.y * v.z; v.y += v.z * v.x; v.z += v.x * v.y;
+    v ^= v >> 16u;
+    v.x += v.y * v.z; v.y += v.z * v.x; v.z += v.x * v.y;
+    return float(v.x >> 8u) * (1.0 / 16777216.0);
+}

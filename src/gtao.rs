@@ -1,0 +1,35 @@
+//! GTAO (Jimenez et al. 2016, "Practical Realtime Strategies for Accurate Indirect
+//! Occlusion"), the horizon-based screen-space baseline, following Intel's XeGTAO main pass
+//! (see `glsl/gtao.frag`). Recorded through [`crate::screen_space::ScreenSpacePass`].
+
+use crate::error::Result;
+use crate::screen_space::check_range;
+
+/// GTAO's quality parameters: cost is slices x steps x 2 depth samples per pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GtaoParams {
+    /// Screen-space directions (each a slice through the hemisphere).
+    pub slices: u32,
+    /// Depth samples per side of each slice.
+    pub steps: u32,
+}
+
+impl Default for GtaoParams {
+    /// XeGTAO's "high" preset: 3 slices, 3 steps per side.
+    fn default() -> Self {
+        Self {
+            slices: 3,
+            steps: 3,
+        }
+    }
+}
+
+impl GtaoParams {
+    pub const MAX_SLICES: u32 = 32;
+    pub const MAX_STEPS: u32 = 64;
+
+    pub fn validate(&self) -> Result<()> {
+        check_range("gtao slices", self.slices, Self::MAX_SLICES)?;
+        check_range("gtao steps", self.steps, Self::MAX_STEPS)
+    }
+}

@@ -1,0 +1,182 @@
+//! The AO methods a renderer can run over the same G-buffer, and the plumbing the screen-space
+//! baselines share (`ssao`, `gtao`): a full-screen pass reading depth and normal only, with its
+//! quality parameters as specialization constants and the camera in its push block.
+
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::gtao::GtaoParams;
+use crate::ssao::SsaoParams;
+use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
+use crate::vk::resources::Image;
+use crate::vk::Context;
+use crate::{ao::AO_FORMAT, shaders};
+use ash::vk;
+use std::sync::Arc;
+
+/// Which AO estimator the renderer's AO stage runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    /// The slicemap's tangent sphere (voxelize, repack, AO): the crate's method.
+    Volumetric,
+    /// Normal-oriented hemisphere SSAO over the depth buffer.
+    Ssao(SsaoParams),
+    /// Horizon-based ground-truth AO over the depth buffer.
+    Gtao(GtaoParams),
+}
+
+impl Method {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Volumetric => "volumetric",
+            Method::Ssao(_) => "ssao",
+            Method::Gtao(_) => "gtao",
+        }
+    }
+
+    /// Whether the method reads the slicemap (and so needs the voxelize and repack passes).
+    pub fn uses_slicemap(&self) -> bool {
+        matches!(self, Method::Volumetric)
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        match self {
+            Method::Volumetric => Ok(()),
+            Method::Ssao(p) => p.validate(),
+            Method::Gtao(p) => p.validate(),
+        }
+    }
+}
+
+/// Checks a quality parameter: the shaders unroll loops over it, so it is kept to a range a
+/// pipeline compiles in reasonable time.
+pub(crate) fn check_range(name: &str, value: u32, max: u32) -> Result<()> {
+    if (1..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(Error::InvalidArgument(format!(
+            "{name} must be between 1 and {max}, got {value}"
+        )))
+    }
+}
+
+/// The effect radius of the screen-space methods, in units of the tangent-sphere radius R:
+/// the ray-traced reference's maximum distance (2R), the ground truth they are tuned against.
+pub const SCREEN_SPACE_RADIUS_IN_R: f64 = 2.0;
+
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct Push {
+    view_from_world: [[f32; 4]; 3],
+    /// f / aspect, f, near plane, effect radius.
+    projection: [f32; 4],
+}
+
+/// A full-screen pass over depth and normal (both sampled in SHADER_READ_ONLY_OPTIMAL) that
+/// writes AO into an R16_UNORM colour attachment.
+pub struct ScreenSpacePass {
+    pipeline: Pipeline,
+    set: DescriptorSet,
+}
+
+impl ScreenSpacePass {
+    /// `fragment_constants`: the shader's specialization constants, in constant-id order.
+    pub fn new(
+        ctx: &Arc<Context>,
+        name: &str,
+        fragment: &[u8],
+        fragment_constants: &[u32],
+        depth: &Image,
+        normal: &Image,
+    ) -> Result<Self> {
+        let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
+        let set = DescriptorSet::new(ctx, name, vk::ShaderStageFlags::FRAGMENT, &[sampled; 2])?;
+        let layout = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
+        set.write_image(0, sampled, depth.view, layout);
+        set.write_image(1, sampled, normal.view, layout);
+        let pipeline = Pipeline::graphics_specialized(
+            ctx,
+            &GraphicsDesc {
+                name,
+                vertex: shaders::AO_VERT,
+                fragment,
+                vertex_stride: 0,
+                attributes: &[],
+                color_formats: &[AO_FORMAT],
+                depth_format: None,
+                logic_op: None,
+                set_layouts: &[set.layout],
+                push_constant_size: std::mem::size_of::<Push>() as u32,
+            },
+            fragment_constants,
+        )?;
+        Ok(Self { pipeline, set })
+    }
+
+    /// Records the pass into `target` (writable as a colour attachment: the caller's barrier).
+    /// `near` is the near plane of the G-buffer's projection; `radius` the effect radius.
+    pub fn record(
+        &self,
+        cmd: vk::CommandBuffer,
+        target: &Image,
+        camera: &Camera,
+        near: f64,
+        radius: f64,
+    ) {
+        let view = camera.view();
+        let row = |r: usize| {
+            let v = view.row(r);
+            [v.x as f32, v.y as f32, v.z as f32, 0.0]
+        };
+        let f = 1.0 / (camera.fovy_degrees.to_radians() * 0.5).tan();
+        let aspect = target.extent.width as f64 / target.extent.height as f64;
+        let push = Push {
+            view_from_world: [row(0), row(1), row(2)],
+            projection: [(f / aspect) as f32, f as f32, near as f32, radius as f32],
+        };
+        self.pipeline
+            .draw_fullscreen(cmd, target, &[self.set.set], &push);
+    }
+}
+
+/// The screen-space pass a renderer holds when its method is not volumetric.
+pub enum ScreenSpace {
+    Ssao(ScreenSpacePass),
+    Gtao(ScreenSpacePass),
+}
+
+impl ScreenSpace {
+    /// The pass for `method`, or `None` for the volumetric method.
+    pub fn new(
+        ctx: &Arc<Context>,
+        method: &Method,
+        depth: &Image,
+        normal: &Image,
+    ) -> Result<Option<Self>> {
+        method.validate()?;
+        Ok(match method {
+            Method::Volumetric => None,
+            Method::Ssao(p) => Some(ScreenSpace::Ssao(ScreenSpacePass::new(
+                ctx,
+                "ssao",
+                shaders::SSAO_FRAG,
+                &[p.samples],
+                depth,
+                normal,
+            )?)),
+            Method::Gtao(p) => Some(ScreenSpace::Gtao(ScreenSpacePass::new(
+                ctx,
+                "gtao",
+                shaders::GTAO_FRAG,
+                &[p.slices, p.steps],
+                depth,
+                normal,
+            )?)),
+        })
+    }
+
+    pub fn pass(&self) -> &ScreenSpacePass {
+        match self {
+            ScreenSpace::Ssao(p) | ScreenSpace::Gtao(p) => p,
+        }
+    }
+}

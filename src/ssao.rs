@@ -1,0 +1,27 @@
+//! SSAO, the classic screen-space baseline: a normal-oriented hemisphere kernel of N samples
+//! with a range check, over the G-buffer's depth (see `glsl/ssao.frag`). Recorded through
+//! [`crate::screen_space::ScreenSpacePass`].
+
+use crate::error::Result;
+use crate::screen_space::check_range;
+
+/// SSAO's quality parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SsaoParams {
+    /// Kernel samples per pixel.
+    pub samples: u32,
+}
+
+impl Default for SsaoParams {
+    fn default() -> Self {
+        Self { samples: 16 }
+    }
+}
+
+impl SsaoParams {
+    pub const MAX_SAMPLES: u32 = 256;
+
+    pub fn validate(&self) -> Result<()> {
+        check_range("ssao samples", self.samples, Self::MAX_SAMPLES)
+    }
+}
