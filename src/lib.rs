@@ -9,6 +9,7 @@
 
 pub mod ao;
 pub mod camera;
+pub mod cpu_ao;
 pub mod error;
 pub mod gbuffer;
 pub mod geometry;

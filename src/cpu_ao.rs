@@ -1,0 +1,538 @@
+//! CPU references for AO from the true meshes and the same camera (no voxels, no depth buffer):
+//!
+//! - **exact volumetric AO**: the empty fraction of the tangent sphere (centre p + R n, radius
+//!   R) against the union of the scene's solids. Each column of a grid much finer than the
+//!   slicemap runs along one world axis; the intervals between its ray/mesh crossings are the
+//!   solids' inside, and the sphere's chord through the column is intersected with them exactly.
+//!   The only approximation left is the quadrature over columns.
+//! - **ray-traced AO**: cosine-weighted hemisphere visibility with a maximum distance (2R in the
+//!   report), N rays per pixel.
+//!
+//! Rays go through obvhs's compressed wide BVH (f32, vertices relative to the scene's centre);
+//! pixels and columns run in parallel with rayon.
+
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::scene::{Aabb, Scene};
+use glam::{DVec2, DVec3, DVec4, Vec3A};
+use indicatif::{ProgressBar, ProgressStyle};
+use obvhs::cwbvh::{builder::build_cwbvh_from_tris, CwBvh};
+use obvhs::ray::{Ray, RayHit};
+use obvhs::triangle::Triangle;
+use obvhs::BvhBuildParams;
+use rayon::prelude::*;
+use std::time::Duration;
+
+/// A point a camera ray hit: position, unit normal facing the camera (the file's normals
+/// interpolated when it has them, else the face normal, as the G-buffer does) and distance.
+#[derive(Debug, Clone, Copy)]
+pub struct SurfacePoint {
+    pub position: DVec3,
+    pub normal: DVec3,
+    pub distance: f64,
+}
+
+/// The scene's triangles in a BVH, with what each belongs to.
+pub struct Tracer {
+    bvh: CwBvh,
+    /// In the BVH's primitive order, relative to `origin`.
+    triangles: Vec<Triangle>,
+    /// Per triangle, in the same order: object index, world corners, corner normals.
+    object: Vec<u32>,
+    corners: Vec<[DVec3; 3]>,
+    normals: Vec<Option<[DVec3; 3]>>,
+    origin: DVec3,
+}
+
+impl Tracer {
+    pub fn new(scene: &Scene) -> Self {
+        let origin = scene.bounds().centre();
+        let mut object = Vec::new();
+        let mut corners = Vec::new();
+        let mut normals = Vec::new();
+        for (index, o) in scene.objects.iter().enumerate() {
+            for (t, tri) in o.triangles.iter().enumerate() {
+                object.push(index as u32);
+                corners.push(o.triangle(t));
+                normals.push(
+                    o.normals
+                        .as_ref()
+                        .map(|n| tri.map(|i| n[i as usize].normalize_or_zero())),
+                );
+            }
+        }
+        let local = |p: DVec3| (p - origin).as_vec3().into();
+        let triangles: Vec<Triangle> = corners
+            .iter()
+            .map(|c| Triangle {
+                v0: local(c[0]),
+                v1: local(c[1]),
+                v2: local(c[2]),
+            })
+            .collect();
+        let bvh = build_cwbvh_from_tris(
+            &triangles,
+            BvhBuildParams::medium_build(),
+            &mut Duration::default(),
+        );
+        // Lay the triangles out in the BVH's order, so that a hit's primitive id indexes them.
+        let order = &bvh.primitive_indices;
+        let pick = |i: &u32| *i as usize;
+        Self {
+            triangles: order.iter().map(|i| triangles[pick(i)]).collect(),
+            object: order.iter().map(|i| object[pick(i)]).collect(),
+            corners: order.iter().map(|i| corners[pick(i)]).collect(),
+            normals: order.iter().map(|i| normals[pick(i)]).collect(),
+            bvh,
+            origin,
+        }
+    }
+
+    fn ray(&self, origin: DVec3, direction: DVec3, max: f64) -> Ray {
+        Ray::new(
+            Vec3A::from((origin - self.origin).as_vec3()),
+            Vec3A::from(direction.as_vec3()),
+            0.0,
+            max as f32,
+        )
+    }
+
+    /// The nearest hit along a unit direction: distance and triangle.
+    pub fn closest(&self, origin: DVec3, direction: DVec3, max: f64) -> Option<(f64, usize)> {
+        let mut hit = RayHit::none();
+        let ray = self.ray(origin, direction, max);
+        self.bvh
+            .ray_traverse(ray, &mut hit, |r, id| self.triangles[id].intersect(r))
+            .then_some((hit.t as f64, hit.primitive_id as usize))
+    }
+
+    /// Whether anything lies within `max` along a unit direction.
+    pub fn occluded(&self, origin: DVec3, direction: DVec3, max: f64) -> bool {
+        let ray = self.ray(origin, direction, max);
+        !self
+            .bvh
+            .ray_traverse_miss(ray, |r, id| self.triangles[id].intersect(r))
+    }
+
+    /// The union of the solids along a ray, as sorted disjoint intervals of distance. Each
+    /// object's inside is the parity of its own crossings; a crossing found twice (a ray through
+    /// a shared edge hits both triangles) counts once.
+    pub fn inside_intervals(&self, origin: DVec3, direction: DVec3, max: f64) -> Vec<[f64; 2]> {
+        let ray = self.ray(origin, direction, max);
+        // (object, distance, entering)
+        let mut crossings: Vec<(u32, f64, bool)> = Vec::new();
+        self.bvh.ray_traverse_anyhit(ray, |r, id| {
+            let t = self.triangles[id].intersect(r);
+            if t.is_finite() {
+                let c = self.corners[id];
+                let facing = (c[1] - c[0]).cross(c[2] - c[0]).dot(direction);
+                crossings.push((self.object[id], t as f64, facing < 0.0));
+            }
+        });
+        crossings.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let tolerance = 1e-6 * max.max(1.0);
+        let mut intervals = Vec::new();
+        let mut previous: Option<(u32, f64, bool)> = None;
+        let mut open: Option<f64> = None;
+        for c in crossings {
+            if let Some(p) = previous {
+                if p.0 != c.0 {
+                    open = None; // An unclosed interval of a broken mesh is dropped.
+                } else if c.1 - p.1 < tolerance && c.2 == p.2 {
+                    continue;
+                }
+            }
+            previous = Some(c);
+            open = match open {
+                None => Some(c.1),
+                Some(start) => {
+                    intervals.push([start, c.1]);
+                    None
+                }
+            };
+        }
+        intervals.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        let mut merged: Vec<[f64; 2]> = Vec::with_capacity(intervals.len());
+        for i in intervals {
+            match merged.last_mut() {
+                Some(last) if i[0] <= last[1] => last[1] = last[1].max(i[1]),
+                _ => merged.push(i),
+            }
+        }
+        merged
+    }
+
+    /// What the camera ray through pixel (i, j)'s centre hits, for an image of `width` x
+    /// `height` looking at a scene with box `bounds` (the GPU's projection, from `Camera`).
+    pub fn surface_points(
+        &self,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+        bounds: &Aabb,
+    ) -> Vec<Option<SurfacePoint>> {
+        let world_from_clip = camera
+            .clip_from_world(width as f64 / height as f64, bounds)
+            .inverse();
+        let reach = 4.0 * bounds.diagonal() + (camera.eye - bounds.centre()).length();
+        (0..width * height)
+            .into_par_iter()
+            .map(|index| {
+                let (i, j) = (index % width, index / width);
+                let ndc = DVec2::new(
+                    (i as f64 + 0.5) / width as f64 * 2.0 - 1.0,
+                    (j as f64 + 0.5) / height as f64 * 2.0 - 1.0,
+                );
+                let p = world_from_clip * DVec4::new(ndc.x, ndc.y, 0.5, 1.0);
+                let direction = (p.truncate() / p.w - camera.eye).normalize();
+                let (t, tri) = self.closest(camera.eye, direction, reach)?;
+                let position = camera.eye + direction * t;
+                let c = self.corners[tri];
+                let face = (c[1] - c[0]).cross(c[2] - c[0]).normalize_or_zero();
+                let normal = match self.normals[tri] {
+                    Some(n) => {
+                        let w = barycentric(&c, position);
+                        (n[0] * w.x + n[1] * w.y + n[2] * w.z).normalize_or_zero()
+                    }
+                    None => face,
+                };
+                let normal = if normal == DVec3::ZERO || !normal.is_finite() {
+                    face
+                } else {
+                    normal
+                };
+                let normal = if normal.dot(direction) > 0.0 {
+                    -normal
+                } else {
+                    normal
+                };
+                Some(SurfacePoint {
+                    position,
+                    normal,
+                    distance: t,
+                })
+            })
+            .collect()
+    }
+
+    /// Cosine-weighted hemisphere visibility at `point` within `max_distance`, from `rays`
+    /// directions: a Hammersley set turned per pixel (`seed`) by a Cranley-Patterson rotation.
+    pub fn ray_traced_ao(
+        &self,
+        point: &SurfacePoint,
+        max_distance: f64,
+        rays: u32,
+        seed: u32,
+    ) -> f64 {
+        let n = point.normal;
+        let (t, b) = tangent_frame(n);
+        let rotation = DVec2::new(hash01(seed, 0), hash01(seed, 1));
+        // Off the surface by a small fraction of the reach: f32 vertices relative to the scene
+        // centre are good to about 1e-6 units.
+        let origin = point.position + n * (1e-3 * max_distance);
+        let visible = (0..rays)
+            .filter(|&k| {
+                let u1 = ((k as f64 + 0.5) / rays as f64 + rotation.x).fract();
+                let u2 = (radical_inverse(k) + rotation.y).fract();
+                let r = u1.sqrt();
+                let phi = std::f64::consts::TAU * u2;
+                let d = t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).sqrt();
+                !self.occluded(origin, d, max_distance)
+            })
+            .count();
+        visible as f64 / rays as f64
+    }
+}
+
+/// Barycentric weights of `p` (on the triangle's plane) in triangle `c`.
+fn barycentric(c: &[DVec3; 3], p: DVec3) -> DVec3 {
+    let n = (c[1] - c[0]).cross(c[2] - c[0]);
+    let area = n.length_squared();
+    if area <= 0.0 {
+        return DVec3::splat(1.0 / 3.0);
+    }
+    let w0 = (c[1] - p).cross(c[2] - p).dot(n) / area;
+    let w1 = (c[2] - p).cross(c[0] - p).dot(n) / area;
+    DVec3::new(w0, w1, 1.0 - w0 - w1)
+}
+
+fn tangent_frame(n: DVec3) -> (DVec3, DVec3) {
+    let helper = if n.z.abs() < 0.9 { DVec3::Z } else { DVec3::X };
+    let t = helper.cross(n).normalize();
+    (t, n.cross(t))
+}
+
+fn radical_inverse(mut i: u32) -> f64 {
+    i = i.reverse_bits();
+    i as f64 / 4294967296.0
+}
+
+/// A hash of (seed, k) in [0, 1) (PCG-style integer mixing): deterministic per pixel.
+fn hash01(seed: u32, k: u32) -> f64 {
+    let mut v = seed
+        .wrapping_mul(747796405)
+        .wrapping_add(k.wrapping_mul(2891336453))
+        .wrapping_add(1);
+    v ^= v >> 16;
+    v = v.wrapping_mul(0x7feb352d);
+    v ^= v >> 15;
+    v = v.wrapping_mul(0x846ca68b);
+    v ^= v >> 16;
+    v as f64 / 4294967296.0
+}
+
+/// The solids' inside along columns of a fine grid: the exact volumetric reference's data.
+pub struct ColumnField {
+    /// World axis the columns run along, and the two that index them.
+    axis: usize,
+    across: [usize; 2],
+    /// World position (along `across`) of column (0, 0)'s line.
+    origin: DVec2,
+    spacing: f64,
+    dims: [usize; 2],
+    /// World coordinate along `axis` where every column starts; the intervals are distances
+    /// from there.
+    start: f64,
+    intervals: Vec<Vec<[f64; 2]>>,
+}
+
+/// Columns sit a little off the half-integer positions of the grid: built-in meshes have
+/// vertices on round coordinates, and a column exactly on a diagonal edge would meet both of
+/// its triangles at once (or neither).
+const COLUMN_JITTER: [f64; 2] = [0.5137, 0.5291];
+
+impl ColumnField {
+    /// Columns `spacing` apart over `bounds` padded by `margin`, along the world axis that needs
+    /// the fewest columns.
+    pub fn new(tracer: &Tracer, bounds: &Aabb, margin: f64, spacing: f64) -> Self {
+        let extent = bounds.max - bounds.min + DVec3::splat(2.0 * margin);
+        let count = |a: usize| (extent[a] / spacing).ceil() as usize + 1;
+        let axis = (0..3)
+            .min_by_key(|&a| count((a + 1) % 3) * count((a + 2) % 3))
+            .unwrap_or(1);
+        let across = [(axis + 1) % 3, (axis + 2) % 3];
+        let low = bounds.min - DVec3::splat(margin);
+        let origin = DVec2::new(
+            low[across[0]] + COLUMN_JITTER[0] * spacing,
+            low[across[1]] + COLUMN_JITTER[1] * spacing,
+        );
+        let dims = [count(across[0]), count(across[1])];
+        let start = low[axis] - spacing;
+        let length = extent[axis] + 2.0 * spacing;
+        let mut direction = DVec3::ZERO;
+        direction[axis] = 1.0;
+        let intervals = (0..dims[0] * dims[1])
+            .into_par_iter()
+            .map(|index| {
+                let (i, j) = (index % dims[0], index / dims[0]);
+                let mut o = DVec3::ZERO;
+                o[axis] = start;
+                o[across[0]] = origin.x + i as f64 * spacing;
+                o[across[1]] = origin.y + j as f64 * spacing;
+                tracer.inside_intervals(o, direction, length)
+            })
+            .collect();
+        Self {
+            axis,
+            across,
+            origin,
+            spacing,
+            dims,
+            start,
+            intervals,
+        }
+    }
+
+    /// The empty fraction of the ball (centre `c`, radius `r`): over every column whose line
+    /// passes within r of c, the chord's length outside the solids over the chord's length.
+    pub fn ball_empty_fraction(&self, c: DVec3, r: f64) -> f64 {
+        let cu = (c[self.across[0]] - self.origin.x) / self.spacing;
+        let cv = (c[self.across[1]] - self.origin.y) / self.spacing;
+        let rc = r / self.spacing;
+        let ca = c[self.axis] - self.start;
+        let (mut filled, mut total) = (0.0, 0.0);
+        for i in (cu - rc).ceil() as i64..=(cu + rc).floor() as i64 {
+            let du = (i as f64 - cu) * self.spacing;
+            for j in (cv - rc).ceil() as i64..=(cv + rc).floor() as i64 {
+                let dv = (j as f64 - cv) * self.spacing;
+                let d2 = du * du + dv * dv;
+                if d2 >= r * r {
+                    continue;
+                }
+                let h = (r * r - d2).sqrt();
+                total += 2.0 * h;
+                if i < 0 || j < 0 || i as usize >= self.dims[0] || j as usize >= self.dims[1] {
+                    continue; // Beyond the padded box: empty.
+                }
+                let (lo, hi) = (ca - h, ca + h);
+                let column = &self.intervals[j as usize * self.dims[0] + i as usize];
+                for iv in column {
+                    filled += (hi.min(iv[1]) - lo.max(iv[0])).max(0.0);
+                }
+            }
+        }
+        if total > 0.0 {
+            1.0 - filled / total
+        } else {
+            1.0
+        }
+    }
+}
+
+/// How the references are computed.
+#[derive(Debug, Clone, Copy)]
+pub struct ReferenceOptions {
+    /// Columns per R of the exact reference's grid (the slicemap has 2 to 8 voxels per R).
+    pub columns_per_radius: f64,
+    /// Rays per pixel of the ray-traced reference.
+    pub rays: u32,
+    /// Maximum ray distance, in units of R.
+    pub max_distance_in_r: f64,
+    /// Show progress bars on stderr (hidden anyway when stderr is not a terminal).
+    pub progress: bool,
+}
+
+impl Default for ReferenceOptions {
+    fn default() -> Self {
+        Self {
+            columns_per_radius: 32.0,
+            rays: 256,
+            max_distance_in_r: 2.0,
+            progress: false,
+        }
+    }
+}
+
+/// Both references for one view, row 0 at the top, 1 = unoccluded (also where no geometry is
+/// seen, as on the GPU).
+pub struct References {
+    pub width: u32,
+    pub height: u32,
+    pub surface: Vec<Option<SurfacePoint>>,
+    pub exact: Vec<f64>,
+    pub ray_traced: Vec<f64>,
+    /// Pixels left out of error statistics: no geometry, or next to a depth discontinuity or
+    /// the background (see `silhouette_mask`).
+    pub silhouette: Vec<bool>,
+}
+
+fn progress_bar(show: bool, len: u64, what: &str) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len);
+    if let Ok(style) = ProgressStyle::with_template("{msg:>18} [{bar:40}] {pos}/{len} {eta}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message(what.to_string());
+    bar
+}
+
+/// Computes both references for `scene` seen by `camera` at `width` x `height`, with tangent
+/// sphere radius `radius`.
+pub fn references(
+    scene: &Scene,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    radius: f64,
+    options: &ReferenceOptions,
+) -> Result<References> {
+    camera.validate()?;
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(Error::InvalidArgument(format!(
+            "radius must be a positive number, got {radius}"
+        )));
+    }
+    if width == 0 || height == 0 {
+        return Err(Error::InvalidArgument(format!(
+            "image size must be at least 1x1, got {width}x{height}"
+        )));
+    }
+    if !(options.columns_per_radius >= 1.0 && options.rays >= 1) {
+        return Err(Error::InvalidArgument(
+            "references need at least one column per radius and one ray per pixel".into(),
+        ));
+    }
+    let tracer = Tracer::new(scene);
+    let bounds = scene.bounds();
+    let surface = tracer.surface_points(camera, width, height, &bounds);
+    let spacing = radius / options.columns_per_radius;
+    let field = ColumnField::new(&tracer, &bounds, 2.0 * radius + spacing, spacing);
+    let pixels = surface.len() as u64;
+    let bar = progress_bar(options.progress, pixels, "exact volumetric");
+    let exact = surface
+        .par_iter()
+        .map(|s| {
+            bar.inc(1);
+            s.map_or(1.0, |s| {
+                field.ball_empty_fraction(s.position + s.normal * radius, radius)
+            })
+        })
+        .collect();
+    bar.finish_and_clear();
+    let bar = progress_bar(options.progress, pixels, "ray-traced");
+    let max_distance = options.max_distance_in_r * radius;
+    let ray_traced = surface
+        .par_iter()
+        .enumerate()
+        .map(|(index, s)| {
+            bar.inc(1);
+            s.map_or(1.0, |s| {
+                tracer.ray_traced_ao(&s, max_distance, options.rays, index as u32)
+            })
+        })
+        .collect();
+    bar.finish_and_clear();
+    let silhouette = silhouette_mask(&surface, width, height, radius);
+    Ok(References {
+        width,
+        height,
+        surface,
+        exact,
+        ray_traced,
+        silhouette,
+    })
+}
+
+/// Marks pixels that see no geometry, or whose 4-neighbour sees none or lies more than R / 4
+/// off this pixel's tangent plane (a depth discontinuity: which surface the GPU's raster and
+/// the CPU's ray pick there may differ), then grows the mark by one pixel. Creases and contacts
+/// (a floor meeting a wall) stay in: the neighbour is then near the plane.
+pub fn silhouette_mask(
+    surface: &[Option<SurfacePoint>],
+    width: u32,
+    height: u32,
+    radius: f64,
+) -> Vec<bool> {
+    let (w, h) = (width as i64, height as i64);
+    let at = |i: i64, j: i64| -> Option<&Option<SurfacePoint>> {
+        (i >= 0 && j >= 0 && i < w && j < h).then(|| &surface[(j * w + i) as usize])
+    };
+    let edge: Vec<bool> = (0..w * h)
+        .map(|index| {
+            let (i, j) = (index % w, index / w);
+            let Some(p) = surface[index as usize] else {
+                return true;
+            };
+            [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().any(|(di, dj)| {
+                match at(i + di, j + dj) {
+                    None => false, // The image border is no discontinuity.
+                    Some(None) => true,
+                    Some(Some(q)) => (q.position - p.position).dot(p.normal).abs() > 0.25 * radius,
+                }
+            })
+        })
+        .collect();
+    (0..w * h)
+        .map(|index| {
+            let (i, j) = (index % w, index / w);
+            (-1..=1).any(|dj| {
+                (-1..=1).any(|di| {
+                    let (x, y) = (i + di, j + dj);
+                    x >= 0 && y >= 0 && x < w && y < h && edge[(y * w + x) as usize]
+                })
+            })
+        })
+        .collect()
+}
