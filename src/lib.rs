@@ -18,6 +18,7 @@ pub mod gtao;
 pub mod reference;
 pub mod renderer;
 pub mod repack;
+pub mod report;
 pub mod scene;
 pub mod screen_space;
 pub mod ssao;

@@ -4,12 +4,12 @@ use anyhow::{anyhow, bail, Context as _, Result};
 use clap::{Parser, Subcommand};
 use glam::DVec3;
 use slicemap_ao::gtao::GtaoParams;
+use slicemap_ao::report::{self, ReportPlan};
 use slicemap_ao::ssao::SsaoParams;
 use slicemap_ao::vk::validation::ValidationCounts;
 use slicemap_ao::vk::{Context, ContextDesc};
-use slicemap_ao::{Camera, Method, Pass, PassTimings, Scene, Settings, SlicemapAo};
+use slicemap_ao::{Camera, Method, Pass, Scene, Settings, SlicemapAo};
 
-const WARM_UP_FRAMES: u32 = 2;
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
@@ -27,6 +27,22 @@ struct Cli {
 enum Command {
     /// Render the AO of a scene to a 16-bit grayscale PNG (65535 = unoccluded).
     Render(RenderArgs),
+    /// Sweep every method's cost parameters over the built-in scenes and write the error
+    /// against GPU time: report.csv, report.md, error_vs_time.png and a PNG per scene.
+    Report(ReportArgs),
+}
+
+#[derive(clap::Args)]
+struct ReportArgs {
+    /// Tiny images and a few configurations (minutes on lavapipe).
+    #[arg(long)]
+    quick: bool,
+    /// Output directory (created if missing).
+    #[arg(long, default_value = "report")]
+    out: PathBuf,
+    /// Run under VK_LAYER_KHRONOS_validation; any message fails the run (exit code 3).
+    #[arg(long)]
+    validate: bool,
 }
 
 #[derive(clap::Args)]
@@ -163,13 +179,15 @@ fn main() {
         }
     };
     let code = match cli.command {
-        Command::Render(args) => match render(&args) {
-            Ok(code) => code,
-            Err(e) => {
-                eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
-                1
-            }
-        },
+        Command::Render(args) => render(&args),
+        Command::Report(args) => report(&args),
+    };
+    let code = match code {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
+            1
+        }
     };
     std::process::exit(code);
 }
@@ -206,15 +224,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
     let device = ctx.device_name();
     let (ao, timings, grid) = {
         let renderer = SlicemapAo::with_method(&ctx, &scene, settings, method)?;
-        for _ in 0..WARM_UP_FRAMES {
-            renderer.render(&camera)?;
-        }
-        let mut frames = Vec::new();
-        for _ in 0..args.frames {
-            frames.push(renderer.render(&camera)?);
-        }
-        let timings = PassTimings::median(frames.iter().map(|f| &f.1));
-        let ao = frames.pop().map(|f| f.0).unwrap_or_default();
+        let (ao, timings) = report::measure(&renderer, &camera, args.frames)?;
         (ao, timings, renderer.grid)
     };
     // Everything is destroyed before the counts are read: leaks are reported at device
@@ -267,6 +277,35 @@ fn render(args: &RenderArgs) -> Result<i32> {
         }
         println!("wrote {}", args.out.display());
     }
+    Ok(report_validation(log.as_deref(), counts))
+}
+
+/// Returns the exit code: 0, or 3 when validation reported anything.
+fn report(args: &ReportArgs) -> Result<i32> {
+    report::prepare_output(&args.out)?;
+    let plan = if args.quick {
+        ReportPlan::quick()
+    } else {
+        ReportPlan::full()
+    };
+    let ctx = Context::new(&ContextDesc {
+        validate: args.validate,
+    })?;
+    let log = ctx.validation();
+    let data = report::run(&ctx, &plan, true)?;
+    drop(ctx);
+    let counts = log.as_ref().map(|l| l.counts()).unwrap_or_default();
+    let written = report::write(&data, &args.out)?;
+    print!("{}", report::pareto_summary(&data));
+    println!(
+        "{} configurations x {} scenes on {} in {:.1} s; wrote {} files to {}",
+        data.rows.len() / plan.scenes.len().max(1),
+        plan.scenes.len(),
+        data.device,
+        data.seconds,
+        written.len(),
+        args.out.display()
+    );
     Ok(report_validation(log.as_deref(), counts))
 }
 

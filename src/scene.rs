@@ -210,8 +210,9 @@ impl Scene {
     pub fn builtin(name: &str) -> Result<Self> {
         let unknown = || {
             Error::Scene(format!(
-                "unknown built-in scene '{name}' (known: {})",
-                BUILTIN_SCENES.join(", ")
+                "unknown built-in scene '{name}' (known: {}, {})",
+                BUILTIN_SCENES.join(", "),
+                REPORT_SCENES.join(", ")
             ))
         };
         let floor = || {
@@ -277,7 +278,10 @@ impl Scene {
                     radius: 0.5,
                 },
             ),
-            _ => return Err(unknown()),
+            _ => match report_scene(name) {
+                Some(scene) => scene,
+                None => return Err(unknown()),
+            },
         };
         let mut scene = Self::new(objects)?;
         scene.defaults = defaults;
@@ -324,6 +328,126 @@ impl Scene {
             },
         }
     }
+}
+
+// ---- Built-in scenes of the error-against-time report ----------------------------------------
+// Each shows a case where screen-space AO is known to fail; all use R = 0.5 on an 8 x 8 floor.
+
+/// Names accepted by `builtin:NAME` besides `BUILTIN_SCENES`: the report's scenes.
+pub const REPORT_SCENES: &[&str] = &["offscreen", "floating-plate", "thin-walls", "room"];
+
+fn report_scene(name: &str) -> Option<(Vec<Object>, SceneDefaults)> {
+    let floor = cuboid(
+        "floor",
+        DVec3::new(-4.0, -0.5, -4.0),
+        DVec3::new(4.0, 0.0, 4.0),
+    );
+    let looking_down = |eye: DVec3, target: DVec3| SceneDefaults {
+        eye,
+        target,
+        up: DVec3::Y,
+        fovy_degrees: 45.0,
+        radius: 0.5,
+    };
+    Some(match name {
+        // Straight down at the floor; a wall stands just beyond the image's right edge, within
+        // R of the floor pixels there. The view narrows towards the camera, so no part of the
+        // wall is on screen.
+        "offscreen" => (
+            vec![
+                floor,
+                cuboid(
+                    "wall beyond the edge",
+                    DVec3::new(1.85, 0.0, -4.0),
+                    DVec3::new(2.6, 1.5, 4.0),
+                ),
+            ],
+            SceneDefaults {
+                eye: DVec3::new(0.0, 5.0, 0.0),
+                target: DVec3::ZERO,
+                up: DVec3::NEG_Z,
+                fovy_degrees: 40.0,
+                radius: 0.5,
+            },
+        ),
+        // A plate 2 units (4R) above the floor: nothing occludes the floor below it, but in the
+        // depth buffer the plate's edge is a cliff.
+        "floating-plate" => (
+            vec![
+                floor,
+                cuboid(
+                    "plate",
+                    DVec3::new(-1.2, 2.0, -1.2),
+                    DVec3::new(1.2, 2.15, 1.2),
+                ),
+            ],
+            looking_down(DVec3::new(3.5, 5.0, 5.5), DVec3::new(0.0, 0.6, 0.0)),
+        ),
+        // Walls thinner than R / 4 (one voxel at K = 4 or less): the depth buffer takes each
+        // for a solid as deep as the scene behind it.
+        "thin-walls" => {
+            let mut objects = vec![floor];
+            for (k, x) in [-1.5f64, -0.6, 0.3, 1.2].iter().enumerate() {
+                objects.push(cuboid(
+                    &format!("thin wall {k}"),
+                    DVec3::new(*x, 0.0, -2.5),
+                    DVec3::new(x + 0.1, 1.4, 2.5),
+                ));
+            }
+            (
+                objects,
+                looking_down(DVec3::new(4.5, 3.5, 3.0), DVec3::new(0.0, 0.5, 0.0)),
+            )
+        }
+        // A closed room (floor, ceiling, four walls) seen from inside a corner.
+        "room" => {
+            let (inner, t) = (3.0, 0.2);
+            let (lo, hi) = (-inner - t, inner + t);
+            (
+                vec![
+                    cuboid("floor", DVec3::new(lo, -t, lo), DVec3::new(hi, 0.0, hi)),
+                    cuboid(
+                        "ceiling",
+                        DVec3::new(lo, 3.0, lo),
+                        DVec3::new(hi, 3.0 + t, hi),
+                    ),
+                    cuboid(
+                        "wall -x",
+                        DVec3::new(lo, 0.0, lo),
+                        DVec3::new(-inner, 3.0, hi),
+                    ),
+                    cuboid(
+                        "wall +x",
+                        DVec3::new(inner, 0.0, lo),
+                        DVec3::new(hi, 3.0, hi),
+                    ),
+                    cuboid(
+                        "wall -z",
+                        DVec3::new(-inner, 0.0, lo),
+                        DVec3::new(inner, 3.0, -inner),
+                    ),
+                    cuboid(
+                        "wall +z",
+                        DVec3::new(-inner, 0.0, inner),
+                        DVec3::new(inner, 3.0, hi),
+                    ),
+                    cuboid(
+                        "block",
+                        DVec3::new(-1.0, 0.0, -1.6),
+                        DVec3::new(0.2, 0.9, -0.4),
+                    ),
+                ],
+                SceneDefaults {
+                    eye: DVec3::new(2.5, 2.3, 2.5),
+                    target: DVec3::new(-1.5, 0.7, -1.5),
+                    up: DVec3::Y,
+                    fovy_degrees: 70.0,
+                    radius: 0.5,
+                },
+            )
+        }
+        _ => return None,
+    })
 }
 
 /// A closed box, outward-facing counter-clockwise triangles.

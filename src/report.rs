@@ -1,0 +1,804 @@
+//! The error-against-time report: over the built-in scenes, each method's cost parameters are
+//! swept; every configuration is timed on the GPU (timestamp queries, median of warm frames)
+//! and compared with both CPU references (`cpu_ao`) over the pixels that are not on
+//! silhouettes. Writes report.csv, report.md, error_vs_time.png and one side-by-side PNG per
+//! scene, each through a temporary file renamed into place.
+
+use crate::camera::Camera;
+use crate::cpu_ao::{references, ReferenceOptions, References};
+use crate::error::{Error, Result};
+use crate::gtao::GtaoParams;
+use crate::renderer::{Pass, PassTimings, Settings, SlicemapAo};
+use crate::scene::Scene;
+use crate::screen_space::Method;
+use crate::ssao::SsaoParams;
+use crate::vk::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Frames rendered and thrown away before timing (lavapipe compiles a pipeline on first use).
+pub const WARM_UP_FRAMES: u32 = 2;
+
+/// Renders `frames` timed frames after the warm-up; returns the last frame's AO and the
+/// per-pass medians.
+pub fn measure(
+    renderer: &SlicemapAo,
+    camera: &Camera,
+    frames: u32,
+) -> Result<(Vec<f32>, PassTimings)> {
+    for _ in 0..WARM_UP_FRAMES {
+        renderer.render(camera)?;
+    }
+    let mut ao = Vec::new();
+    let mut timings = Vec::new();
+    for _ in 0..frames.max(1) {
+        let (values, t) = renderer.render(camera)?;
+        ao = values;
+        timings.push(t);
+    }
+    Ok((ao, PassTimings::median(&timings)))
+}
+
+/// The scenes the report runs over: the core's default scene, then the screen-space failure
+/// cases.
+pub const REPORT_SCENE_NAMES: &[&str] = &[
+    "default",
+    "offscreen",
+    "floating-plate",
+    "thin-walls",
+    "room",
+];
+
+/// What one report sweeps.
+#[derive(Debug, Clone)]
+pub struct ReportPlan {
+    pub scenes: Vec<String>,
+    /// Square image sizes; the volumetric method runs at every one, the screen-space methods at
+    /// the first (the main size).
+    pub sizes: Vec<u32>,
+    pub voxels_per_radius: Vec<f64>,
+    pub ssao_samples: Vec<u32>,
+    pub gtao: Vec<(u32, u32)>,
+    pub frames: u32,
+    pub references: ReferenceOptions,
+}
+
+impl ReportPlan {
+    /// The full sweep.
+    pub fn full() -> Self {
+        Self {
+            scenes: REPORT_SCENE_NAMES.iter().map(|s| s.to_string()).collect(),
+            sizes: vec![512, 256],
+            voxels_per_radius: vec![2.0, 3.0, 4.0, 6.0, 8.0],
+            ssao_samples: vec![4, 8, 16, 32, 64],
+            gtao: vec![(1, 2), (2, 2), (3, 3), (4, 4), (9, 3), (8, 8)],
+            frames: 7,
+            references: ReferenceOptions::default(),
+        }
+    }
+
+    /// Tiny sizes and few configurations: minutes on lavapipe, seconds of it in the test suite.
+    pub fn quick() -> Self {
+        Self {
+            scenes: REPORT_SCENE_NAMES.iter().map(|s| s.to_string()).collect(),
+            sizes: vec![64, 32],
+            voxels_per_radius: vec![2.0, 4.0, 8.0],
+            ssao_samples: vec![8, 16, 32],
+            gtao: vec![(1, 2), (3, 3), (9, 3)],
+            frames: 5,
+            references: ReferenceOptions {
+                columns_per_radius: 16.0,
+                rays: 64,
+                ..ReferenceOptions::default()
+            },
+        }
+    }
+
+    fn configurations(&self) -> Vec<(Method, f64, u32)> {
+        let main = self.sizes[0];
+        let mut out = Vec::new();
+        for &size in &self.sizes {
+            for &k in &self.voxels_per_radius {
+                out.push((Method::Volumetric, k, size));
+            }
+        }
+        let k = DEFAULT_VOXELS_PER_RADIUS;
+        for &samples in &self.ssao_samples {
+            out.push((Method::Ssao(SsaoParams { samples }), k, main));
+        }
+        for &(slices, steps) in &self.gtao {
+            out.push((Method::Gtao(GtaoParams { slices, steps }), k, main));
+        }
+        out
+    }
+}
+
+/// The volumetric method's default voxel density (the paper's), also the density of the
+/// screen-space configurations' grid (built, never used).
+const DEFAULT_VOXELS_PER_RADIUS: f64 = 4.0;
+
+/// Error of a method against a reference over the counted pixels.
+#[derive(Debug, Clone, Copy)]
+pub struct ErrorStats {
+    pub mae: f64,
+    pub rmse: f64,
+    /// 99th percentile of |error|.
+    pub p99: f64,
+    /// Mean signed error (method - reference): positive is too bright.
+    pub bias: f64,
+}
+
+/// `None` when no pixel counts.
+pub fn error_stats(values: &[f32], reference: &[f64], skip: &[bool]) -> Option<ErrorStats> {
+    let errors: Vec<f64> = values
+        .iter()
+        .zip(reference)
+        .zip(skip)
+        .filter(|(_, s)| !**s)
+        .map(|((v, r), _)| *v as f64 - r)
+        .collect();
+    if errors.is_empty() {
+        return None;
+    }
+    let n = errors.len() as f64;
+    let mut abs: Vec<f64> = errors.iter().map(|e| e.abs()).collect();
+    abs.sort_by(f64::total_cmp);
+    let p99 = abs[((abs.len() - 1) as f64 * 0.99).round() as usize];
+    Some(ErrorStats {
+        mae: abs.iter().sum::<f64>() / n,
+        rmse: (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
+        p99,
+        bias: errors.iter().sum::<f64>() / n,
+    })
+}
+
+/// One configuration on one scene.
+#[derive(Debug, Clone)]
+pub struct Row {
+    pub scene: String,
+    pub method: Method,
+    pub voxels_per_radius: f64,
+    pub size: u32,
+    pub timings: PassTimings,
+    pub pixels: usize,
+    pub vs_exact: ErrorStats,
+    pub vs_ray_traced: ErrorStats,
+}
+
+impl Row {
+    /// The method's own GPU time: voxelize + repack + AO for the volumetric method, the AO
+    /// pass for the screen-space ones. The G-buffer, shared by all, is left out.
+    pub fn method_ms(&self) -> f64 {
+        self.timings.get(Pass::Voxelize)
+            + self.timings.get(Pass::Repack)
+            + self.timings.get(Pass::Ao)
+    }
+
+    /// What the configuration is, e.g. "volumetric K=4 512x512".
+    pub fn label(&self) -> String {
+        format!(
+            "{} {}x{}",
+            parameters(&self.method, self.voxels_per_radius),
+            self.size,
+            self.size
+        )
+    }
+}
+
+fn parameters(method: &Method, voxels_per_radius: f64) -> String {
+    match method {
+        Method::Volumetric => format!("volumetric K={voxels_per_radius}"),
+        Method::Ssao(p) => format!("ssao N={}", p.samples),
+        Method::Gtao(p) => format!("gtao {}x{}", p.slices, p.steps),
+    }
+}
+
+/// Images kept for the side-by-side figure: the references and each method's default.
+struct SceneImages {
+    scene: String,
+    size: u32,
+    references: References,
+    methods: Vec<(String, Vec<f32>)>,
+}
+
+/// Everything a report measured.
+pub struct ReportData {
+    pub plan: ReportPlan,
+    pub rows: Vec<Row>,
+    pub device: String,
+    pub seconds: f64,
+    images: Vec<SceneImages>,
+}
+
+fn camera_of(scene: &Scene) -> Camera {
+    let d = scene.defaults;
+    Camera {
+        eye: d.eye,
+        target: d.target,
+        up: d.up,
+        fovy_degrees: d.fovy_degrees,
+    }
+}
+
+/// Whether (method, K) is the method's default (K = 4, `SsaoParams::default`,
+/// `GtaoParams::default`): the configurations the side-by-side figure shows.
+fn is_shown(method: &Method, k: f64) -> bool {
+    match method {
+        Method::Volumetric => k == DEFAULT_VOXELS_PER_RADIUS,
+        Method::Ssao(p) => *p == SsaoParams::default(),
+        Method::Gtao(p) => *p == GtaoParams::default(),
+    }
+}
+
+/// Runs the sweep. `progress` shows bars on stderr.
+pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<ReportData> {
+    if plan.sizes.is_empty()
+        || plan.voxels_per_radius.is_empty()
+        || plan.ssao_samples.is_empty()
+        || plan.gtao.is_empty()
+    {
+        return Err(Error::InvalidArgument(
+            "the report plan sweeps nothing".into(),
+        ));
+    }
+    let start = std::time::Instant::now();
+    let configurations = plan.configurations();
+    let bar = if progress {
+        let bar = ProgressBar::new((configurations.len() * plan.scenes.len()) as u64);
+        if let Ok(style) = ProgressStyle::with_template("{msg:>32} [{bar:40}] {pos}/{len} {eta}") {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar
+    } else {
+        ProgressBar::hidden()
+    };
+    let mut rows = Vec::new();
+    let mut images = Vec::new();
+    for name in &plan.scenes {
+        let scene = Scene::builtin(name)?;
+        let camera = camera_of(&scene);
+        let radius = scene.defaults.radius;
+        let mut refs = Vec::new();
+        for &size in &plan.sizes {
+            bar.set_message(format!("{name}: references {size}x{size}"));
+            let options = ReferenceOptions {
+                progress,
+                ..plan.references
+            };
+            refs.push(references(&scene, &camera, size, size, radius, &options)?);
+        }
+        let mut shown = Vec::new();
+        for (method, k, size) in &configurations {
+            bar.set_message(format!("{name}: {}", parameters(method, *k)));
+            let settings = Settings {
+                radius,
+                voxels_per_radius: *k,
+                width: *size,
+                height: *size,
+            };
+            let renderer = SlicemapAo::with_method(ctx, &scene, settings, *method)?;
+            let (ao, timings) = measure(&renderer, &camera, plan.frames)?;
+            let r = &refs[plan.sizes.iter().position(|s| s == size).unwrap_or(0)];
+            let (Some(vs_exact), Some(vs_ray_traced)) = (
+                error_stats(&ao, &r.exact, &r.silhouette),
+                error_stats(&ao, &r.ray_traced, &r.silhouette),
+            ) else {
+                return Err(Error::InvalidArgument(format!(
+                    "scene {name} at {size}x{size}: no pixel away from silhouettes"
+                )));
+            };
+            rows.push(Row {
+                scene: name.clone(),
+                method: *method,
+                voxels_per_radius: *k,
+                size: *size,
+                timings,
+                pixels: r.silhouette.iter().filter(|s| !**s).count(),
+                vs_exact,
+                vs_ray_traced,
+            });
+            if *size == plan.sizes[0] && is_shown(method, *k) {
+                shown.push((parameters(method, *k), ao));
+            }
+            bar.inc(1);
+        }
+        images.push(SceneImages {
+            scene: name.clone(),
+            size: plan.sizes[0],
+            references: refs.swap_remove(0),
+            methods: shown,
+        });
+    }
+    bar.finish_and_clear();
+    Ok(ReportData {
+        plan: plan.clone(),
+        rows,
+        device: ctx.device_name(),
+        seconds: start.elapsed().as_secs_f64(),
+        images,
+    })
+}
+
+/// Checks that `dir` exists or can be created, before any work.
+pub fn prepare_output(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::Io {
+        path: dir.display().to_string(),
+        message: format!("cannot create the output directory ({e})"),
+    })?;
+    if !dir.is_dir() {
+        return Err(Error::Io {
+            path: dir.display().to_string(),
+            message: "not a directory".into(),
+        });
+    }
+    Ok(())
+}
+
+/// Writes `bytes` to `dir/name` through a temporary file renamed into place.
+fn write_file(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf> {
+    let path = dir.join(name);
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let io = |e: std::io::Error| Error::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let result = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, &path));
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(e));
+    }
+    Ok(path)
+}
+
+fn encode_png(width: u32, height: u32, rgb: Vec<u8>) -> Result<Vec<u8>> {
+    let img = image::RgbImage::from_raw(width, height, rgb)
+        .ok_or_else(|| Error::InvalidArgument("internal: image size mismatch".into()))?;
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| Error::Io {
+        path: "png".into(),
+        message: e.to_string(),
+    })?;
+    Ok(bytes)
+}
+
+/// Writes every file of the report into `dir`; returns their paths.
+pub fn write(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
+    prepare_output(dir)?;
+    let mut written = vec![
+        write_file(dir, "report.csv", csv(data).as_bytes())?,
+        write_file(dir, "report.md", markdown(data).as_bytes())?,
+    ];
+    let (w, h, rgb) = plot(data)?;
+    written.push(write_file(
+        dir,
+        "error_vs_time.png",
+        &encode_png(w, h, rgb)?,
+    )?);
+    for images in &data.images {
+        let (w, h, rgb) = side_by_side(images);
+        written.push(write_file(
+            dir,
+            &format!("{}.png", images.scene),
+            &encode_png(w, h, rgb)?,
+        )?);
+    }
+    Ok(written)
+}
+
+pub const CSV_HEADER: &str = "scene,method,parameters,width,height,voxels_per_radius,voxelize_ms,repack_ms,gbuffer_ms,ao_ms,method_ms,pixels,exact_mae,exact_rmse,exact_p99,exact_bias,rt_mae,rt_rmse,rt_p99,rt_bias";
+
+fn csv(data: &ReportData) -> String {
+    let mut s = String::from(CSV_HEADER);
+    s.push('\n');
+    for r in &data.rows {
+        let t = &r.timings;
+        let (e, q) = (&r.vs_exact, &r.vs_ray_traced);
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}",
+            r.scene,
+            r.method.name(),
+            parameters(&r.method, r.voxels_per_radius),
+            r.size,
+            r.size,
+            r.voxels_per_radius,
+            t.get(Pass::Voxelize),
+            t.get(Pass::Repack),
+            t.get(Pass::GBuffer),
+            t.get(Pass::Ao),
+            r.method_ms(),
+            r.pixels,
+            e.mae,
+            e.rmse,
+            e.p99,
+            e.bias,
+            q.mae,
+            q.rmse,
+            q.p99,
+            q.bias
+        );
+    }
+    s
+}
+
+/// A configuration's mean over scenes: (label, method name, size, ms, MAE vs exact, MAE vs
+/// ray-traced).
+struct Mean {
+    label: String,
+    method: &'static str,
+    size: u32,
+    ms: f64,
+    exact: f64,
+    ray_traced: f64,
+}
+
+fn means(data: &ReportData) -> Vec<Mean> {
+    let mut out: Vec<Mean> = Vec::new();
+    let scenes = data.plan.scenes.len() as f64;
+    for r in &data.rows {
+        let label = r.label();
+        match out.iter_mut().find(|m| m.label == label) {
+            Some(m) => {
+                m.ms += r.method_ms() / scenes;
+                m.exact += r.vs_exact.mae / scenes;
+                m.ray_traced += r.vs_ray_traced.mae / scenes;
+            }
+            None => out.push(Mean {
+                label,
+                method: r.method.name(),
+                size: r.size,
+                ms: r.method_ms() / scenes,
+                exact: r.vs_exact.mae / scenes,
+                ray_traced: r.vs_ray_traced.mae / scenes,
+            }),
+        }
+    }
+    out
+}
+
+/// The configurations no other beats on both time and error, fastest first.
+fn pareto<'a>(means: &'a [Mean], error: impl Fn(&Mean) -> f64) -> Vec<&'a Mean> {
+    let mut front: Vec<&Mean> = means
+        .iter()
+        .filter(|m| {
+            !means.iter().any(|o| {
+                o.ms <= m.ms && error(o) <= error(m) && (o.ms < m.ms || error(o) < error(m))
+            })
+        })
+        .collect();
+    front.sort_by(|a, b| a.ms.total_cmp(&b.ms));
+    front
+}
+
+/// The Pareto summary: both fronts, as markdown lists (pasted into the closing note too).
+pub fn pareto_summary(data: &ReportData) -> String {
+    let main = data.plan.sizes[0];
+    let means: Vec<Mean> = means(data).into_iter().filter(|m| m.size == main).collect();
+    let mut s = String::new();
+    for (name, error) in [
+        ("exact volumetric", (|m: &Mean| m.exact) as fn(&Mean) -> f64),
+        ("ray-traced", |m: &Mean| m.ray_traced),
+    ] {
+        let _ = writeln!(
+            s,
+            "Pareto front at {main}x{main}, mean MAE against the {name} reference over the scenes against mean GPU ms:\n"
+        );
+        for m in pareto(&means, error) {
+            let _ = writeln!(s, "- {}: {:.3} ms, MAE {:.4}", m.label, m.ms, error(m));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn markdown(data: &ReportData) -> String {
+    let plan = &data.plan;
+    let mut s = String::new();
+    let _ = writeln!(s, "# AO error against GPU time\n");
+    let _ = writeln!(
+        s,
+        "Device: {}. {} configurations over {} scenes in {:.0} s. Times are GPU milliseconds from timestamp queries, per-pass medians of {} frames after {WARM_UP_FRAMES} warm-up frames. **method ms** is the method's own cost: voxelize + repack + AO for the volumetric method, the AO pass for SSAO and GTAO; the G-buffer (shared by all) is shown apart. Errors are over pixels that see geometry and are not within a pixel of a silhouette (a depth discontinuity of more than R / 4 or the background). References: exact volumetric (the tangent sphere's empty fraction against the true meshes, {} columns per R) and ray-traced (cosine-weighted visibility within {}R, {} rays per pixel). Screen-space methods use an effect radius of 2R and no denoiser.\n",
+        data.device,
+        data.rows.len() / plan.scenes.len().max(1),
+        plan.scenes.len(),
+        data.seconds,
+        plan.frames,
+        plan.references.columns_per_radius,
+        plan.references.max_distance_in_r,
+        plan.references.rays,
+    );
+    s.push_str(&pareto_summary(data));
+    s.push_str(&findings(data));
+    let main = plan.sizes[0];
+    for (scene, images) in plan.scenes.iter().zip(&data.images) {
+        let shown: Vec<&str> = images.methods.iter().map(|m| m.0.as_str()).collect();
+        let shown = shown.join(", ");
+        let _ = writeln!(s, "## {scene}\n");
+        let _ = writeln!(
+            s,
+            "![{scene}]({scene}.png)\n\nTop row: exact reference, ray-traced reference, then {shown} at {main}x{main}; middle row: signed error against the exact reference; bottom row: against the ray-traced reference (red: too dark, blue: too bright, full colour at 0.5; grey: silhouettes, not counted).\n"
+        );
+        let _ = writeln!(s, "| configuration | voxelize | repack | gbuffer | ao | method ms | MAE exact | RMSE exact | p99 exact | bias exact | MAE rt | RMSE rt | p99 rt | bias rt |");
+        let _ = writeln!(
+            s,
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        );
+        for r in data.rows.iter().filter(|r| &r.scene == scene) {
+            let t = &r.timings;
+            let (e, q) = (&r.vs_exact, &r.vs_ray_traced);
+            let _ = writeln!(
+                s,
+                "| {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.4} | {:.4} | {:.4} | {:+.4} | {:.4} | {:.4} | {:.4} | {:+.4} |",
+                r.label(),
+                t.get(Pass::Voxelize),
+                t.get(Pass::Repack),
+                t.get(Pass::GBuffer),
+                t.get(Pass::Ao),
+                r.method_ms(),
+                e.mae,
+                e.rmse,
+                e.p99,
+                e.bias,
+                q.mae,
+                q.rmse,
+                q.p99,
+                q.bias
+            );
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Sentences derived from the numbers (so that they stay true for any run).
+fn findings(data: &ReportData) -> String {
+    let mut s = String::from("## What the numbers show\n\n");
+    let main = data.plan.sizes[0];
+    let best = |scene: &str, method: &str, error: fn(&Row) -> f64| {
+        data.rows
+            .iter()
+            .filter(|r| r.scene == scene && r.method.name() == method && r.size == main)
+            .min_by(|a, b| error(a).total_cmp(&error(b)))
+    };
+    let vol: Vec<&Row> = data
+        .rows
+        .iter()
+        .filter(|r| r.method.name() == "volumetric" && r.size == main)
+        .collect();
+    let means = means(data);
+    let lowest = |m: &str| {
+        means
+            .iter()
+            .filter(|x| x.method == m && x.size == main)
+            .min_by(|a, b| a.ray_traced.total_cmp(&b.ray_traced))
+    };
+    if let (Some(v), Some(o), Some(g)) = (lowest("volumetric"), lowest("ssao"), lowest("gtao")) {
+        let _ = writeln!(
+            s,
+            "- Against the ray-traced reference, averaged over the scenes, the best volumetric configuration ({}) reaches MAE {:.4} in {:.2} ms; the best SSAO ({}) {:.4} in {:.2} ms; the best GTAO ({}) {:.4} in {:.2} ms.",
+            v.label, v.ray_traced, v.ms, o.label, o.ray_traced, o.ms, g.label, g.ray_traced, g.ms
+        );
+    }
+    if let (Some(lo), Some(hi)) = (
+        vol.iter()
+            .filter(|r| r.scene == "default")
+            .min_by(|a, b| a.voxels_per_radius.total_cmp(&b.voxels_per_radius)),
+        vol.iter()
+            .filter(|r| r.scene == "default")
+            .max_by(|a, b| a.voxels_per_radius.total_cmp(&b.voxels_per_radius)),
+    ) {
+        let _ = writeln!(
+            s,
+            "- On the default scene the volumetric method's error against the exact reference (its discretization error alone) goes from MAE {:.4} at K={} ({:.2} ms) to {:.4} at K={} ({:.2} ms); its error against the ray-traced reference stays near {:.3}, the gap between the tangent sphere's obscurance and cosine-weighted visibility.",
+            lo.vs_exact.mae, lo.voxels_per_radius, lo.method_ms(), hi.vs_exact.mae, hi.voxels_per_radius, hi.method_ms(), hi.vs_ray_traced.mae
+        );
+    }
+    for scene in &data.plan.scenes {
+        let rt = |r: &Row| r.vs_ray_traced.mae;
+        if let (Some(v), Some(o), Some(g)) = (
+            best(scene, "volumetric", rt),
+            best(scene, "ssao", rt),
+            best(scene, "gtao", rt),
+        ) {
+            let _ = writeln!(
+                s,
+                "- {scene}: lowest MAE against the ray-traced reference per method: volumetric {:.4} ({}), SSAO {:.4} ({}), GTAO {:.4} ({}); mean bias of those: {:+.4}, {:+.4}, {:+.4}.",
+                v.vs_ray_traced.mae,
+                parameters(&v.method, v.voxels_per_radius),
+                o.vs_ray_traced.mae,
+                parameters(&o.method, o.voxels_per_radius),
+                g.vs_ray_traced.mae,
+                parameters(&g.method, g.voxels_per_radius),
+                v.vs_ray_traced.bias,
+                o.vs_ray_traced.bias,
+                g.vs_ray_traced.bias
+            );
+        }
+    }
+    s.push('\n');
+    s
+}
+
+fn plotting_error(e: impl std::fmt::Display) -> Error {
+    Error::Io {
+        path: "error_vs_time.png".into(),
+        message: format!("plotting failed: {e}"),
+    }
+}
+
+/// The system font the plot's text uses (Debian's fonts-dejavu-core, see scripts/setup.sh).
+pub const PLOT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+
+fn register_font() -> Result<()> {
+    static REGISTERED: std::sync::OnceLock<std::result::Result<(), String>> =
+        std::sync::OnceLock::new();
+    REGISTERED
+        .get_or_init(|| {
+            let bytes = std::fs::read(PLOT_FONT).map_err(|e| {
+                format!("{PLOT_FONT}: {e} (install fonts-dejavu-core, scripts/setup.sh)")
+            })?;
+            plotters::style::register_font(
+                "sans-serif",
+                plotters::style::FontStyle::Normal,
+                Box::leak(bytes.into_boxed_slice()),
+            )
+            .map_err(|_| format!("{PLOT_FONT}: not a usable font"))
+        })
+        .clone()
+        .map_err(|message| Error::Io {
+            path: PLOT_FONT.into(),
+            message,
+        })
+}
+
+/// error_vs_time.png: mean MAE over the scenes against mean method ms (log axis), one curve
+/// per method (and per image size for the volumetric method); left against the exact
+/// reference, right against the ray-traced one.
+fn plot(data: &ReportData) -> Result<(u32, u32, Vec<u8>)> {
+    use plotters::prelude::*;
+    register_font()?;
+    let (w, h) = (1400u32, 600u32);
+    let mut rgb = vec![255u8; (w * h * 3) as usize];
+    let means = means(data);
+    let mut series: Vec<(String, Vec<&Mean>)> = Vec::new();
+    for m in &means {
+        let name = if m.method == "volumetric" {
+            format!("volumetric {}x{}", m.size, m.size)
+        } else {
+            m.method.to_string()
+        };
+        match series.iter_mut().find(|s| s.0 == name) {
+            Some(s) => s.1.push(m),
+            None => series.push((name, vec![m])),
+        }
+    }
+    for s in &mut series {
+        s.1.sort_by(|a, b| a.ms.total_cmp(&b.ms));
+    }
+    let ms_lo = means
+        .iter()
+        .map(|m| m.ms)
+        .fold(f64::INFINITY, f64::min)
+        .max(1e-3)
+        * 0.7;
+    let ms_hi = means
+        .iter()
+        .map(|m| m.ms)
+        .fold(0.0, f64::max)
+        .max(ms_lo * 2.0)
+        * 1.4;
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(plotting_error)?;
+        let panels = root.split_evenly((1, 2));
+        let colours = [
+            RGBColor(0, 90, 200),
+            RGBColor(200, 40, 40),
+            RGBColor(20, 150, 60),
+            RGBColor(120, 60, 180),
+            RGBColor(230, 140, 0),
+        ];
+        for (panel, (title, error)) in panels.iter().zip([
+            (
+                "against the exact volumetric reference",
+                (|m: &Mean| m.exact) as fn(&Mean) -> f64,
+            ),
+            ("against the ray-traced reference", |m: &Mean| m.ray_traced),
+        ]) {
+            let err_hi = means.iter().map(error).fold(0.0, f64::max).max(1e-3) * 1.15;
+            let mut chart = ChartBuilder::on(panel)
+                .caption(format!("Mean MAE {title}"), ("sans-serif", 20))
+                .margin(15)
+                .x_label_area_size(45)
+                .y_label_area_size(60)
+                .build_cartesian_2d((ms_lo..ms_hi).log_scale(), 0.0..err_hi)
+                .map_err(plotting_error)?;
+            chart
+                .configure_mesh()
+                .x_desc("GPU ms (method's passes, mean over scenes, log scale)")
+                .y_desc("MAE")
+                .label_style(("sans-serif", 14))
+                .draw()
+                .map_err(plotting_error)?;
+            for (k, (name, points)) in series.iter().enumerate() {
+                let colour = colours[k % colours.len()];
+                let xy: Vec<(f64, f64)> = points.iter().map(|m| (m.ms, error(m))).collect();
+                chart
+                    .draw_series(LineSeries::new(xy.clone(), colour.stroke_width(2)))
+                    .map_err(plotting_error)?
+                    .label(name.clone())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                    });
+                chart
+                    .draw_series(xy.iter().map(|p| Circle::new(*p, 4, colour.filled())))
+                    .map_err(plotting_error)?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .draw()
+                .map_err(plotting_error)?;
+        }
+        root.present().map_err(plotting_error)?;
+    }
+    Ok((w, h, rgb))
+}
+
+/// Per scene: the references and each method's image on the top row, the signed error against
+/// the exact reference below, against the ray-traced one at the bottom.
+fn side_by_side(images: &SceneImages) -> (u32, u32, Vec<u8>) {
+    let n = images.size as usize;
+    let refs = &images.references;
+    let columns = 2 + images.methods.len();
+    let gap = 4usize;
+    let (w, h) = (columns * n + (columns - 1) * gap, 3 * n + 2 * gap);
+    let mut rgb = vec![255u8; w * h * 3];
+    let mut put = |col: usize, row: usize, pixel: &dyn Fn(usize) -> [u8; 3]| {
+        for j in 0..n {
+            for i in 0..n {
+                let x = col * (n + gap) + i;
+                let y = row * (n + gap) + j;
+                rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&pixel(j * n + i));
+            }
+        }
+    };
+    let grey = |v: f64| {
+        let g = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+        [g, g, g]
+    };
+    let heat = |e: f64, skip: bool| {
+        if skip {
+            return [128, 128, 128];
+        }
+        // Diverging: blue (too bright) through white to red (too dark), full at |e| = 0.5.
+        let a = (e.abs() / 0.5).min(1.0);
+        let fade = (255.0 * (1.0 - a)).round() as u8;
+        if e < 0.0 {
+            [255, fade, fade]
+        } else {
+            [fade, fade, 255]
+        }
+    };
+    put(0, 0, &|p| grey(refs.exact[p]));
+    put(1, 0, &|p| grey(refs.ray_traced[p]));
+    for (k, (_, ao)) in images.methods.iter().enumerate() {
+        let col = 2 + k;
+        put(col, 0, &|p| grey(ao[p] as f64));
+        put(col, 1, &|p| {
+            heat(ao[p] as f64 - refs.exact[p], refs.silhouette[p])
+        });
+        put(col, 2, &|p| {
+            heat(ao[p] as f64 - refs.ray_traced[p], refs.silhouette[p])
+        });
+    }
+    (w as u32, h as u32, rgb)
+}
