@@ -33,10 +33,14 @@ vec2 pixel_of(vec3 v) {
     return (ndc * 0.5 + 0.5) * image_size();
 }
 
-// Depth at a pixel, clamped to the image as a clamp-to-edge sampler would: screen-space methods
-// know nothing beyond the screen.
+// Depth at a pixel; off the screen reads as the background (depth 0, nothing there): the
+// screen has no information beyond its edge, and a clamped read would put the edge pixel's
+// surface off the slice and occlude an open plane near the border.
 float depth_at(vec2 pixel) {
-    ivec2 p = clamp(ivec2(floor(pixel)), ivec2(0), ivec2(image_size()) - 1);
+    ivec2 p = ivec2(floor(pixel));
+    if (any(lessThan(p, ivec2(0))) || any(greaterThanEqual(p, ivec2(image_size())))) {
+        return 0.0;
+    }
     return texelFetch(depth_image, p, 0).r;
 }
 

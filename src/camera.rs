@@ -5,7 +5,7 @@
 //! cleared value, meaning "no geometry").
 
 use crate::error::{Error, Result};
-use crate::scene::Aabb;
+use crate::scene::{Aabb, Scene};
 use glam::{DMat4, DVec3, DVec4};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,6 +46,17 @@ impl Camera {
             DVec4::new(s.z, u.z, -f.z, 0.0),
             DVec4::new(-s.dot(self.eye), -u.dot(self.eye), f.dot(self.eye), 1.0),
         )
+    }
+
+    /// The camera a scene suggests (its defaults).
+    pub fn of_scene(scene: &Scene) -> Self {
+        let d = scene.defaults;
+        Self {
+            eye: d.eye,
+            target: d.target,
+            up: d.up,
+            fovy_degrees: d.fovy_degrees,
+        }
     }
 
     /// The near plane used for a scene with box `bounds`: reversed Z keeps precision at any near

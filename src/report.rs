@@ -212,16 +212,6 @@ pub struct ReportData {
     images: Vec<SceneImages>,
 }
 
-fn camera_of(scene: &Scene) -> Camera {
-    let d = scene.defaults;
-    Camera {
-        eye: d.eye,
-        target: d.target,
-        up: d.up,
-        fovy_degrees: d.fovy_degrees,
-    }
-}
-
 /// Whether (method, K) is the method's default (K = 4, `SsaoParams::default`,
 /// `GtaoParams::default`): the configurations the side-by-side figure shows.
 fn is_shown(method: &Method, k: f64) -> bool {
@@ -258,7 +248,7 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
     let mut images = Vec::new();
     for name in &plan.scenes {
         let scene = Scene::builtin(name)?;
-        let camera = camera_of(&scene);
+        let camera = Camera::of_scene(&scene);
         let radius = scene.defaults.radius;
         let mut refs = Vec::new();
         for &size in &plan.sizes {
@@ -463,7 +453,7 @@ fn means(data: &ReportData) -> Vec<Mean> {
 }
 
 /// The configurations no other beats on both time and error, fastest first.
-fn pareto<'a>(means: &'a [Mean], error: impl Fn(&Mean) -> f64) -> Vec<&'a Mean> {
+fn pareto(means: &[Mean], error: impl Fn(&Mean) -> f64) -> Vec<&Mean> {
     let mut front: Vec<&Mean> = means
         .iter()
         .filter(|m| {

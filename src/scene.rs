@@ -370,15 +370,16 @@ fn report_scene(name: &str) -> Option<(Vec<Object>, SceneDefaults)> {
                 radius: 0.5,
             },
         ),
-        // A plate 2 units (4R) above the floor: nothing occludes the floor below it, but in the
-        // depth buffer the plate's edge is a cliff.
+        // A plate 1.1 above the floor, beyond both references' reach (the tangent sphere's top
+        // at 2R = 1, the rays' 2R): nothing occludes the floor below it, but in the depth
+        // buffer the plate's edge is a cliff in front of the floor.
         "floating-plate" => (
             vec![
                 floor,
                 cuboid(
                     "plate",
-                    DVec3::new(-1.2, 2.0, -1.2),
-                    DVec3::new(1.2, 2.15, 1.2),
+                    DVec3::new(-1.2, 1.1, -1.2),
+                    DVec3::new(1.2, 1.25, 1.2),
                 ),
             ],
             looking_down(DVec3::new(3.5, 5.0, 5.5), DVec3::new(0.0, 0.6, 0.0)),

@@ -90,6 +90,9 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         vec!["--voxels-per-radius", "0"],
         vec!["--eye", "0.3,0.4,0.2"], // eye on the target
         vec!["--out", "/nonexistent-dir/ao.png"],
+        vec!["--method", "hbao"],
+        vec!["--method", "ssao", "--ssao-samples", "0"],
+        vec!["--method", "gtao", "--gtao-slices", "1000"],
     ];
     for case in cases {
         let out = tmp("bad.png");
@@ -111,4 +114,112 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         assert!(!err.contains("panicked"), "{case:?} panicked: {err}");
         assert!(!out.exists(), "{case:?} wrote an output file");
     }
+}
+
+#[test]
+fn render_methods_report_their_name_and_time_only_their_passes() {
+    for method in ["ssao", "gtao"] {
+        let out = tmp(&format!("{method}.png"));
+        let o = run(&[
+            "render",
+            "--method",
+            method,
+            "--size",
+            "32x32",
+            "--frames",
+            "1",
+            "--validate",
+            "--json",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["method"], method);
+        assert!(v["passes"]["ao"].as_f64().unwrap() > 0.0);
+        assert_eq!(v["validation"]["errors"], 0);
+        assert!(image::open(&out).is_ok());
+    }
+}
+
+/// `report --quick` under validation: every file is written, every number is finite, and the
+/// CSV has one row per configuration and scene.
+#[test]
+fn quick_report_writes_every_file_with_finite_numbers() {
+    let dir = tmp("report");
+    let _ = std::fs::remove_dir_all(&dir);
+    let o = run(&[
+        "report",
+        "--quick",
+        "--validate",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("Pareto front"), "{stdout}");
+    let scenes = slicemap_ao::report::REPORT_SCENE_NAMES;
+    let mut pngs = vec!["error_vs_time".to_string()];
+    pngs.extend(scenes.iter().map(|s| s.to_string()));
+    for name in &pngs {
+        let img = image::open(dir.join(format!("{name}.png"))).expect(name);
+        assert!(img.width() > 32 && img.height() > 32, "{name}");
+    }
+    let csv = std::fs::read_to_string(dir.join("report.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header.join(","), slicemap_ao::report::CSV_HEADER);
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let plan = slicemap_ao::report::ReportPlan::quick();
+    let per_scene =
+        plan.sizes.len() * plan.voxels_per_radius.len() + plan.ssao_samples.len() + plan.gtao.len();
+    assert_eq!(rows.len(), per_scene * scenes.len());
+    for row in &rows {
+        assert_eq!(row.len(), header.len(), "{row:?}");
+        assert!(scenes.contains(&row[0]), "{row:?}");
+        assert!(["volumetric", "ssao", "gtao"].contains(&row[1]), "{row:?}");
+        for (name, value) in header.iter().zip(row).skip(3) {
+            let x: f64 = value.parse().unwrap_or_else(|_| panic!("{name} = {value}"));
+            assert!(x.is_finite(), "{name} = {value} in {row:?}");
+        }
+        let field = |name: &str| -> f64 {
+            row[header.iter().position(|h| *h == name).unwrap()]
+                .parse()
+                .unwrap()
+        };
+        assert!(field("pixels") > 0.0 && field("method_ms") > 0.0 && field("ao_ms") > 0.0);
+        for e in ["exact_mae", "rt_mae", "exact_p99", "rt_rmse"] {
+            assert!((0.0..=1.0).contains(&field(e)), "{e} in {row:?}");
+        }
+    }
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for scene in scenes {
+        assert!(
+            md.contains(&format!("## {scene}")),
+            "report.md lacks {scene}"
+        );
+    }
+    assert!(md.contains("Pareto front") && !md.contains("NaN") && !md.contains(" inf"));
+    // Bad output directory: one line, exit 1, nothing written.
+    let file = dir.join("report.csv");
+    let o = run(&[
+        "report",
+        "--quick",
+        "--out",
+        file.join("sub").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr)
+            .trim_end()
+            .lines()
+            .count(),
+        1
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 }

@@ -7,16 +7,6 @@ use common::validated;
 use slicemap_ao::cpu_ao::{references, ReferenceOptions, References};
 use slicemap_ao::{Camera, Scene, Settings, SlicemapAo};
 
-fn camera_of(s: &Scene) -> Camera {
-    let d = s.defaults;
-    Camera {
-        eye: d.eye,
-        target: d.target,
-        up: d.up,
-        fovy_degrees: d.fovy_degrees,
-    }
-}
-
 /// The tangent sphere's empty fraction at a floor point d from a wall (tests/ao.rs).
 fn wall_sphere_ao(d: f64, r: f64) -> f64 {
     let h = (r - d).max(0.0);
@@ -73,7 +63,7 @@ fn references_match_the_analytic_wall_profiles() {
         rays: 256,
         ..ReferenceOptions::default()
     };
-    let refs = references(&scene, &camera_of(&scene), 64, 64, r, &options).unwrap();
+    let refs = references(&scene, &Camera::of_scene(&scene), 64, 64, r, &options).unwrap();
     let exact = wall_errors(&refs, &refs.exact, r, |d| wall_sphere_ao(d, r));
     let l = options.max_distance_in_r * r;
     let traced = wall_errors(&refs, &refs.ray_traced, l, |d| wall_ray_traced_ao(d, l));
@@ -104,7 +94,7 @@ fn references_match_the_analytic_wall_profiles() {
 #[test]
 fn volumetric_method_is_within_its_bound_of_the_exact_reference() {
     let scene = Scene::builtin("default").unwrap();
-    let camera = camera_of(&scene);
+    let camera = Camera::of_scene(&scene);
     let (w, h) = (64, 64);
     let r = scene.defaults.radius;
     let k = 4.0;
