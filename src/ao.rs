@@ -4,7 +4,7 @@
 use crate::error::Result;
 use crate::grid::SliceGrid;
 use crate::shaders;
-use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
+use crate::vk::pipeline::{set_viewport, DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
@@ -29,6 +29,7 @@ struct Push {
 }
 
 pub struct AoPass {
+    ctx: Arc<Context>,
     pub extent: vk::Extent2D,
     pub ao: Image,
     pipeline: Pipeline,
@@ -93,6 +94,7 @@ impl AoPass {
             },
         )?;
         Ok(Self {
+            ctx: ctx.clone(),
             extent,
             ao,
             pipeline,
@@ -110,13 +112,27 @@ impl AoPass {
         world_from_ndc: DMat4,
         voxels_per_radius: f32,
     ) {
+        let d = &self.ctx.device;
+        let color = [vk::RenderingAttachmentInfo::default()
+            .image_view(self.ao.view)
+            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+            .load_op(vk::AttachmentLoadOp::DONT_CARE)
+            .store_op(vk::AttachmentStoreOp::STORE)];
+        let info = vk::RenderingInfo::default()
+            .render_area(vk::Rect2D {
+                offset: vk::Offset2D::default(),
+                extent: self.extent,
+            })
+            .layer_count(1)
+            .color_attachments(&color);
+        unsafe { d.cmd_begin_rendering(cmd, &info) };
+        set_viewport(d, cmd, self.extent);
+        self.pipeline.bind(cmd, &[self.set.set]);
         let m = (grid.voxel_from_world() * world_from_ndc)
             .as_mat4()
             .to_cols_array();
-        self.pipeline.draw_fullscreen(
+        self.pipeline.push(
             cmd,
-            &self.ao,
-            &[self.set.set],
             &Push {
                 voxel_from_ndc: m,
                 radius: voxels_per_radius,
@@ -125,5 +141,9 @@ impl AoPass {
                 pad: 0,
             },
         );
+        unsafe {
+            d.cmd_draw(cmd, 3, 1, 0, 0);
+            d.cmd_end_rendering(cmd);
+        }
     }
 }

@@ -201,7 +201,8 @@ impl SlicemapAo {
         };
         let gbuffer = GBufferPass::new(ctx, extent)?;
         let ao = AoPass::new(ctx, extent, &gbuffer.depth, &gbuffer.normal, &repack.bytes)?;
-        let screen_space = ScreenSpace::new(ctx, &method, &gbuffer.depth, &gbuffer.normal)?;
+        let gbuffer_images = (&gbuffer.depth, &gbuffer.normal);
+        let screen_space = ScreenSpace::new(ctx, &method, gbuffer_images, ao.ao.format)?;
         let timestamps = TimestampPool::new(ctx, "pass timestamps", Pass::ALL.len() as u32)?;
         let (w, h) = grid.raster();
         let readback_size = (settings.width as u64 * settings.height as u64 * 2)

@@ -383,35 +383,52 @@ pub fn write(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
 
 pub const CSV_HEADER: &str = "scene,method,parameters,width,height,voxels_per_radius,voxelize_ms,repack_ms,gbuffer_ms,ao_ms,method_ms,pixels,exact_mae,exact_rmse,exact_p99,exact_bias,rt_mae,rt_rmse,rt_p99,rt_bias";
 
+impl Row {
+    /// voxelize, repack, gbuffer, ao and method milliseconds: the timing columns.
+    fn timing_columns(&self) -> [f64; 5] {
+        let t = &self.timings;
+        [
+            t.get(Pass::Voxelize),
+            t.get(Pass::Repack),
+            t.get(Pass::GBuffer),
+            t.get(Pass::Ao),
+            self.method_ms(),
+        ]
+    }
+
+    /// MAE, RMSE, p99 and bias against the exact reference, then against the ray-traced one.
+    fn error_columns(&self) -> [f64; 8] {
+        let (e, q) = (&self.vs_exact, &self.vs_ray_traced);
+        [e.mae, e.rmse, e.p99, e.bias, q.mae, q.rmse, q.p99, q.bias]
+    }
+}
+
 fn csv(data: &ReportData) -> String {
     let mut s = String::from(CSV_HEADER);
     s.push('\n');
     for r in &data.rows {
-        let t = &r.timings;
-        let (e, q) = (&r.vs_exact, &r.vs_ray_traced);
+        let timings: Vec<String> = r
+            .timing_columns()
+            .iter()
+            .map(|v| format!("{v:.4}"))
+            .collect();
+        let errors: Vec<String> = r
+            .error_columns()
+            .iter()
+            .map(|v| format!("{v:.5}"))
+            .collect();
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}",
+            "{},{},{},{},{},{},{},{},{}",
             r.scene,
             r.method.name(),
             parameters(&r.method, r.voxels_per_radius),
             r.size,
             r.size,
             r.voxels_per_radius,
-            t.get(Pass::Voxelize),
-            t.get(Pass::Repack),
-            t.get(Pass::GBuffer),
-            t.get(Pass::Ao),
-            r.method_ms(),
+            timings.join(","),
             r.pixels,
-            e.mae,
-            e.rmse,
-            e.p99,
-            e.bias,
-            q.mae,
-            q.rmse,
-            q.p99,
-            q.bias
+            errors.join(",")
         );
     }
     s
@@ -520,25 +537,30 @@ fn markdown(data: &ReportData) -> String {
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
         );
         for r in data.rows.iter().filter(|r| &r.scene == scene) {
-            let t = &r.timings;
-            let (e, q) = (&r.vs_exact, &r.vs_ray_traced);
+            let timings: Vec<String> = r
+                .timing_columns()
+                .iter()
+                .map(|v| format!("{v:.2}"))
+                .collect();
+            // Biases (the 4th of each reference's four) keep their sign.
+            let errors: Vec<String> = r
+                .error_columns()
+                .iter()
+                .enumerate()
+                .map(|(i, v)| {
+                    if i % 4 == 3 {
+                        format!("{v:+.4}")
+                    } else {
+                        format!("{v:.4}")
+                    }
+                })
+                .collect();
             let _ = writeln!(
                 s,
-                "| {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.4} | {:.4} | {:.4} | {:+.4} | {:.4} | {:.4} | {:.4} | {:+.4} |",
+                "| {} | {} | {} |",
                 r.label(),
-                t.get(Pass::Voxelize),
-                t.get(Pass::Repack),
-                t.get(Pass::GBuffer),
-                t.get(Pass::Ao),
-                r.method_ms(),
-                e.mae,
-                e.rmse,
-                e.p99,
-                e.bias,
-                q.mae,
-                q.rmse,
-                q.p99,
-                q.bias
+                timings.join(" | "),
+                errors.join(" | ")
             );
         }
         s.push('\n');

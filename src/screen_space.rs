@@ -5,11 +5,11 @@
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::gtao::GtaoParams;
+use crate::shaders;
 use crate::ssao::SsaoParams;
 use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::resources::Image;
 use crate::vk::Context;
-use crate::{ao::AO_FORMAT, shaders};
 use ash::vk;
 use std::sync::Arc;
 
@@ -72,21 +72,22 @@ struct Push {
 }
 
 /// A full-screen pass over depth and normal (both sampled in SHADER_READ_ONLY_OPTIMAL) that
-/// writes AO into an R16_UNORM colour attachment.
+/// writes AO into a single-channel UNORM colour attachment (the volumetric pass's format).
 pub struct ScreenSpacePass {
     pipeline: Pipeline,
     set: DescriptorSet,
 }
 
 impl ScreenSpacePass {
-    /// `fragment_constants`: the shader's specialization constants, in constant-id order.
+    /// `fragment_constants`: the shader's specialization constants, in constant-id order;
+    /// `format`: the AO target's.
     pub fn new(
         ctx: &Arc<Context>,
         name: &str,
         fragment: &[u8],
         fragment_constants: &[u32],
-        depth: &Image,
-        normal: &Image,
+        (depth, normal): (&Image, &Image),
+        format: vk::Format,
     ) -> Result<Self> {
         let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
         let set = DescriptorSet::new(ctx, name, vk::ShaderStageFlags::FRAGMENT, &[sampled; 2])?;
@@ -101,7 +102,7 @@ impl ScreenSpacePass {
                 fragment,
                 vertex_stride: 0,
                 attributes: &[],
-                color_formats: &[AO_FORMAT],
+                color_formats: &[format],
                 depth_format: None,
                 logic_op: None,
                 set_layouts: &[set.layout],
@@ -134,7 +135,7 @@ impl ScreenSpacePass {
             projection: [(f / aspect) as f32, f as f32, near as f32, radius as f32],
         };
         self.pipeline
-            .draw_fullscreen(cmd, target, &[self.set.set], &push);
+            .draw_fullscreen(cmd, target.view, target.extent, &[self.set.set], &push);
     }
 }
 
@@ -145,12 +146,13 @@ pub enum ScreenSpace {
 }
 
 impl ScreenSpace {
-    /// The pass for `method`, or `None` for the volumetric method.
+    /// The pass for `method` over (depth, normal) into targets of `format`, or `None` for the
+    /// volumetric method.
     pub fn new(
         ctx: &Arc<Context>,
         method: &Method,
-        depth: &Image,
-        normal: &Image,
+        gbuffer: (&Image, &Image),
+        format: vk::Format,
     ) -> Result<Option<Self>> {
         method.validate()?;
         Ok(match method {
@@ -160,16 +162,16 @@ impl ScreenSpace {
                 "ssao",
                 shaders::SSAO_FRAG,
                 &[p.samples],
-                depth,
-                normal,
+                gbuffer,
+                format,
             )?)),
             Method::Gtao(p) => Some(ScreenSpace::Gtao(ScreenSpacePass::new(
                 ctx,
                 "gtao",
                 shaders::GTAO_FRAG,
                 &[p.slices, p.steps],
-                depth,
-                normal,
+                gbuffer,
+                format,
             )?)),
         })
     }

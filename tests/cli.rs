@@ -120,19 +120,11 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
 fn render_methods_report_their_name_and_time_only_their_passes() {
     for method in ["ssao", "gtao"] {
         let out = tmp(&format!("{method}.png"));
-        let o = run(&[
-            "render",
-            "--method",
-            method,
-            "--size",
-            "32x32",
-            "--frames",
-            "1",
-            "--validate",
-            "--json",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let mut args = vec![
+            "render", "--method", method, "--size", "32x32", "--frames", "1",
+        ];
+        args.extend(["--validate", "--json", "--out", out.to_str().unwrap()]);
+        let o = run(&args);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v["method"], method);

@@ -1,6 +1,5 @@
 //! Shader modules, pipelines with their layouts, and descriptor sets, each owning its objects.
 
-use super::resources::Image;
 use super::Context;
 use crate::error::{Error, Result, VkContext};
 use ash::vk;
@@ -248,30 +247,32 @@ impl Pipeline {
         }
     }
 
-    /// Draws one full-screen triangle with this pipeline into `target` (colour attachment 0,
-    /// whose old contents are not loaded): the image-space passes' whole recording.
+    /// Draws one full-screen triangle with this pipeline into `target` of size `extent`
+    /// (colour attachment 0, in COLOR_ATTACHMENT_OPTIMAL, old contents not loaded): an
+    /// image-space pass's whole recording.
     pub fn draw_fullscreen<T: Copy>(
         &self,
         cmd: vk::CommandBuffer,
-        target: &Image,
+        target: vk::ImageView,
+        extent: vk::Extent2D,
         sets: &[vk::DescriptorSet],
         push: &T,
     ) {
         let d = &self.ctx.device;
         let color = [vk::RenderingAttachmentInfo::default()
-            .image_view(target.view)
+            .image_view(target)
             .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
             .load_op(vk::AttachmentLoadOp::DONT_CARE)
             .store_op(vk::AttachmentStoreOp::STORE)];
         let info = vk::RenderingInfo::default()
             .render_area(vk::Rect2D {
                 offset: vk::Offset2D::default(),
-                extent: target.extent,
+                extent,
             })
             .layer_count(1)
             .color_attachments(&color);
         unsafe { d.cmd_begin_rendering(cmd, &info) };
-        set_viewport(d, cmd, target.extent);
+        set_viewport(d, cmd, extent);
         self.bind(cmd, sets);
         self.push(cmd, push);
         unsafe {
