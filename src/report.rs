@@ -200,6 +200,8 @@ struct SceneImages {
     scene: String,
     size: u32,
     references: References,
+    /// The exact reference scored against the ray-traced one: how far apart the two are.
+    reference_gap: ErrorStats,
     methods: Vec<(String, Vec<f32>)>,
 }
 
@@ -294,10 +296,15 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
             }
             bar.inc(1);
         }
+        let main = refs.swap_remove(0);
+        let exact: Vec<f32> = main.exact.iter().map(|v| *v as f32).collect();
+        let reference_gap = error_stats(&exact, &main.ray_traced, &main.silhouette)
+            .ok_or_else(|| Error::InvalidArgument(format!("scene {name}: no pixel counted")))?;
         images.push(SceneImages {
             scene: name.clone(),
             size: plan.sizes[0],
-            references: refs.swap_remove(0),
+            references: main,
+            reference_gap,
             methods: shown,
         });
     }
@@ -607,10 +614,20 @@ fn findings(data: &ReportData) -> String {
     ) {
         let _ = writeln!(
             s,
-            "- On the default scene the volumetric method's error against the exact reference (its discretization error alone) goes from MAE {:.4} at K={} ({:.2} ms) to {:.4} at K={} ({:.2} ms); its error against the ray-traced reference stays near {:.3}, the gap between the tangent sphere's obscurance and cosine-weighted visibility.",
-            lo.vs_exact.mae, lo.voxels_per_radius, lo.method_ms(), hi.vs_exact.mae, hi.voxels_per_radius, hi.method_ms(), hi.vs_ray_traced.mae
+            "- On the default scene the volumetric method's error against the exact reference (its discretization error alone) goes from MAE {:.4} at K={} ({:.2} ms) to {:.4} at K={} ({:.2} ms); against the ray-traced reference it is {:.4} at K={}.",
+            lo.vs_exact.mae, lo.voxels_per_radius, lo.method_ms(), hi.vs_exact.mae, hi.voxels_per_radius, hi.method_ms(), hi.vs_ray_traced.mae, hi.voxels_per_radius
         );
     }
+    let scenes = data.images.len().max(1) as f64;
+    let gap = |f: fn(&ErrorStats) -> f64| {
+        data.images.iter().map(|i| f(&i.reference_gap)).sum::<f64>() / scenes
+    };
+    let _ = writeln!(
+        s,
+        "- The references differ: the exact volumetric one scores MAE {:.4} (bias {:+.4}) against the ray-traced one, averaged over the scenes. The tangent sphere's empty volume is not cosine-weighted visibility within 2R, so the volumetric method's error against the ray-traced reference cannot fall much below that, however fine its grid.",
+        gap(|e| e.mae),
+        gap(|e| e.bias)
+    );
     for scene in &data.plan.scenes {
         let rt = |r: &Row| r.vs_ray_traced.mae;
         if let (Some(v), Some(o), Some(g)) = (
