@@ -378,7 +378,7 @@ pub fn write(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
         &encode_png(w, h, rgb)?,
     )?);
     for images in &data.images {
-        let (w, h, rgb) = side_by_side(images);
+        let (w, h, rgb) = side_by_side(images)?;
         written.push(write_file(
             dir,
             &format!("{}.png", images.scene),
@@ -656,8 +656,8 @@ fn findings(data: &ReportData) -> String {
 
 fn plotting_error(e: impl std::fmt::Display) -> Error {
     Error::Io {
-        path: "error_vs_time.png".into(),
-        message: format!("plotting failed: {e}"),
+        path: "plotters".into(),
+        message: format!("drawing failed: {e}"),
     }
 }
 
@@ -784,18 +784,24 @@ fn plot(data: &ReportData) -> Result<(u32, u32, Vec<u8>)> {
 
 /// Per scene: the references and each method's image on the top row, the signed error against
 /// the exact reference below, against the ray-traced one at the bottom.
-fn side_by_side(images: &SceneImages) -> (u32, u32, Vec<u8>) {
+/// Height of the side-by-side figure's title strip, pixels.
+const TITLE_STRIP: usize = 20;
+
+fn side_by_side(images: &SceneImages) -> Result<(u32, u32, Vec<u8>)> {
     let n = images.size as usize;
     let refs = &images.references;
     let columns = 2 + images.methods.len();
     let gap = 4usize;
-    let (w, h) = (columns * n + (columns - 1) * gap, 3 * n + 2 * gap);
+    let (w, h) = (
+        columns * n + (columns - 1) * gap,
+        TITLE_STRIP + 3 * n + 2 * gap,
+    );
     let mut rgb = vec![255u8; w * h * 3];
     let mut put = |col: usize, row: usize, pixel: &dyn Fn(usize) -> [u8; 3]| {
         for j in 0..n {
             for i in 0..n {
                 let x = col * (n + gap) + i;
-                let y = row * (n + gap) + j;
+                let y = TITLE_STRIP + row * (n + gap) + j;
                 rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&pixel(j * n + i));
             }
         }
@@ -829,5 +835,27 @@ fn side_by_side(images: &SceneImages) -> (u32, u32, Vec<u8>) {
             heat(ao[p] as f64 - refs.ray_traced[p], refs.silhouette[p])
         });
     }
-    (w as u32, h as u32, rgb)
+    // Column titles over the top row.
+    {
+        use plotters::prelude::*;
+        register_font()?;
+        let root = BitMapBackend::with_buffer(&mut rgb, (w as u32, h as u32)).into_drawing_area();
+        let titles = ["exact", "ray-traced"].into_iter().map(String::from).chain(
+            images
+                .methods
+                .iter()
+                .map(|m| m.0.replace("volumetric", "vol.")),
+        );
+        for (col, title) in titles.enumerate() {
+            let x = (col * (n + gap) + 2) as i32;
+            root.draw_text(
+                &title,
+                &("sans-serif", 14).into_font().color(&BLACK),
+                (x, 3),
+            )
+            .map_err(plotting_error)?;
+        }
+        root.present().map_err(plotting_error)?;
+    }
+    Ok((w as u32, h as u32, rgb))
 }
