@@ -859,3 +859,47 @@ fn side_by_side(images: &SceneImages) -> Result<(u32, u32, Vec<u8>)> {
     }
     Ok((w as u32, h as u32, rgb))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_stats_skip_masked_pixels_and_sign_the_bias() {
+        // Errors +0.1, -0.3, +0.2 counted; the masked pixel's 0.9 would dominate every statistic.
+        let values = [0.6f32, 0.2, 0.7, 0.0];
+        let reference = [0.5, 0.5, 0.5, 0.9];
+        let stats = error_stats(&values, &reference, &[false, false, false, true]).unwrap();
+        assert!((stats.mae - 0.2).abs() < 1e-6, "{stats:?}");
+        assert!((stats.bias - 0.0).abs() < 1e-6, "{stats:?}");
+        assert!(
+            (stats.rmse - (0.14f64 / 3.0).sqrt()).abs() < 1e-6,
+            "{stats:?}"
+        );
+        assert!((stats.p99 - 0.3).abs() < 1e-6, "{stats:?}");
+        assert!(error_stats(&values, &reference, &[true; 4]).is_none());
+    }
+
+    #[test]
+    fn pareto_keeps_only_undominated_configurations_fastest_first() {
+        let mean = |label: &str, ms: f64, mae: f64| Mean {
+            label: label.into(),
+            method: "m",
+            size: 1,
+            ms,
+            exact: mae,
+            ray_traced: mae,
+        };
+        let means = [
+            mean("slow and good", 10.0, 0.01),
+            mean("dominated", 5.0, 0.05),
+            mean("fast", 1.0, 0.04),
+            mean("middle", 4.0, 0.02),
+        ];
+        let front: Vec<&str> = pareto(&means, |m| m.exact)
+            .iter()
+            .map(|m| m.label.as_str())
+            .collect();
+        assert_eq!(front, ["fast", "middle", "slow and good"]);
+    }
+}
