@@ -48,6 +48,17 @@ impl Camera {
         )
     }
 
+    /// Reversed-Z perspective with an infinite far plane: depth = near / view distance.
+    pub fn projection(&self, aspect: f64, near: f64) -> DMat4 {
+        let f = 1.0 / (self.fovy_degrees.to_radians() * 0.5).tan();
+        DMat4::from_cols(
+            DVec4::new(f / aspect, 0.0, 0.0, 0.0),
+            DVec4::new(0.0, -f, 0.0, 0.0),
+            DVec4::new(0.0, 0.0, 0.0, -1.0),
+            DVec4::new(0.0, 0.0, near, 0.0),
+        )
+    }
+
     /// The camera a scene suggests (its defaults).
     pub fn of_scene(scene: &Scene) -> Self {
         let d = scene.defaults;
@@ -70,16 +81,5 @@ impl Camera {
     /// `bounds`, in f64.
     pub fn clip_from_world(&self, aspect: f64, bounds: &Aabb) -> DMat4 {
         self.projection(aspect, self.near_plane(bounds)) * self.view()
-    }
-
-    /// Reversed-Z perspective with an infinite far plane: depth = near / view distance.
-    pub fn projection(&self, aspect: f64, near: f64) -> DMat4 {
-        let f = 1.0 / (self.fovy_degrees.to_radians() * 0.5).tan();
-        DMat4::from_cols(
-            DVec4::new(f / aspect, 0.0, 0.0, 0.0),
-            DVec4::new(0.0, -f, 0.0, 0.0),
-            DVec4::new(0.0, 0.0, 0.0, -1.0),
-            DVec4::new(0.0, 0.0, near, 0.0),
-        )
     }
 }
