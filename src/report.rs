@@ -259,7 +259,8 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
                 progress,
                 ..plan.references
             };
-            refs.push(references(&scene, &camera, size, size, radius, &options)?);
+            // The references draw their own bars meanwhile.
+            refs.push(bar.suspend(|| references(&scene, &camera, size, size, radius, &options))?);
         }
         let mut shown = Vec::new();
         for (method, k, size) in &configurations {
