@@ -11,8 +11,7 @@ use crate::vk::Context;
 use glam::DVec3;
 use std::sync::Arc;
 
-/// Warm-up frames before any timing (lavapipe compiles pipelines on first use).
-pub const WARM_UP_FRAMES: u32 = 2;
+pub use crate::renderer::WARM_UP_FRAMES;
 
 /// What [`run`] animates.
 #[derive(Debug, Clone, Copy)]

@@ -5,6 +5,7 @@
 //! cleared value, meaning "no geometry").
 
 use crate::error::{Error, Result};
+use crate::scene::{Aabb, Scene};
 use glam::{DMat4, DVec3, DVec4};
 
 /// A look-at camera, in f64 world coordinates.
@@ -92,5 +93,29 @@ impl Camera {
             DVec4::new(0.0, 0.0, 0.0, -1.0),
             DVec4::new(0.0, 0.0, near, 0.0),
         )
+    }
+
+    /// The camera a scene suggests (its defaults).
+    pub fn of_scene(scene: &Scene) -> Self {
+        let d = scene.defaults;
+        Self {
+            eye: d.eye,
+            target: d.target,
+            up: d.up,
+            fovy_degrees: d.fovy_degrees,
+        }
+    }
+
+    /// The near plane used for a scene with box `bounds`: reversed Z keeps precision at any near
+    /// distance, so it only has to stay in front of the scene.
+    pub fn near_plane(&self, bounds: &Aabb) -> f64 {
+        let outside = (self.eye - self.eye.clamp(bounds.min, bounds.max)).length();
+        (0.5 * outside).max(bounds.diagonal() * 1e-4)
+    }
+
+    /// Clip-from-world for an image of the given aspect (W / H) looking at a scene with box
+    /// `bounds`, in f64.
+    pub fn clip_from_world(&self, aspect: f64, bounds: &Aabb) -> DMat4 {
+        self.projection(aspect, self.near_plane(bounds)) * self.view()
     }
 }

@@ -4,13 +4,14 @@ use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use glam::DVec3;
 use slicemap_ao::animation::{self, AnimationDesc};
+use slicemap_ao::gtao::GtaoParams;
+use slicemap_ao::report::{self, ReportPlan};
+use slicemap_ao::ssao::SsaoParams;
 use slicemap_ao::vk::validation::ValidationLog;
 use slicemap_ao::vk::{Context, ContextDesc};
-use slicemap_ao::{Camera, Pass, PassTimings, Scene, Settings, SliceGrid, SlicemapAo};
+use slicemap_ao::{Camera, Method, Pass, PassTimings, Scene, Settings, SliceGrid, SlicemapAo};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-
-const WARM_UP_FRAMES: u32 = animation::WARM_UP_FRAMES;
 
 #[derive(Parser)]
 #[command(
@@ -30,6 +31,22 @@ enum Command {
     /// Move one object of a scene along a circle, frame after frame: per-frame pass timings,
     /// flicker, and the saving of caching the static objects.
     Animate(AnimateArgs),
+    /// Sweep every method's cost parameters over the built-in scenes and write the error
+    /// against GPU time: report.csv, report.md, error_vs_time.png and a PNG per scene.
+    Report(ReportArgs),
+}
+
+#[derive(clap::Args)]
+struct ReportArgs {
+    /// Tiny images and a few configurations (seconds on lavapipe).
+    #[arg(long)]
+    quick: bool,
+    /// Output directory (created if missing).
+    #[arg(long, default_value = "report")]
+    out: PathBuf,
+    /// Run under VK_LAYER_KHRONOS_validation; any message fails the run (exit code 3).
+    #[arg(long)]
+    validate: bool,
 }
 
 /// What every subcommand renders: the scene, the camera, the image and the grid.
@@ -72,6 +89,19 @@ struct SceneArgs {
 struct RenderArgs {
     #[command(flatten)]
     common: SceneArgs,
+    /// AO method: the slicemap's tangent sphere, or a screen-space baseline on the same
+    /// G-buffer.
+    #[arg(long, value_enum, default_value_t = MethodArg::Volumetric)]
+    method: MethodArg,
+    /// SSAO kernel samples per pixel.
+    #[arg(long, default_value_t = SsaoParams::default().samples)]
+    ssao_samples: u32,
+    /// GTAO slices (screen-space directions) per pixel.
+    #[arg(long, default_value_t = GtaoParams::default().slices)]
+    gtao_slices: u32,
+    /// GTAO depth samples per side of each slice.
+    #[arg(long, default_value_t = GtaoParams::default().steps)]
+    gtao_steps: u32,
     /// Output PNG.
     #[arg(long, default_value = "ao.png")]
     out: PathBuf,
@@ -79,6 +109,28 @@ struct RenderArgs {
     /// per-pass timings are the median over them.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
     frames: u32,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum MethodArg {
+    Volumetric,
+    Ssao,
+    Gtao,
+}
+
+impl RenderArgs {
+    fn method(&self) -> Method {
+        match self.method {
+            MethodArg::Volumetric => Method::Volumetric,
+            MethodArg::Ssao => Method::Ssao(SsaoParams {
+                samples: self.ssao_samples,
+            }),
+            MethodArg::Gtao => Method::Gtao(GtaoParams {
+                slices: self.gtao_slices,
+                steps: self.gtao_steps,
+            }),
+        }
+    }
 }
 
 #[derive(clap::Args)]
@@ -153,6 +205,7 @@ fn main() {
     let result = match cli.command {
         Command::Render(args) => render(&args),
         Command::Animate(args) => animate(&args),
+        Command::Report(args) => report(&args),
     };
     let code = match result {
         Ok(code) => code,
@@ -270,27 +323,21 @@ fn finish_validation(
 fn render(args: &RenderArgs) -> Result<i32> {
     let c = &args.common;
     let (scene, camera, settings) = c.resolve()?;
+    let method = args.method();
+    method.validate()?;
     check_output_path(&args.out)?;
     let (ctx, log) = c.context()?;
     let device = ctx.device_name();
     let (ao, timings, grid) = {
-        let mut renderer = SlicemapAo::new(&ctx, &scene, settings)?;
-        for _ in 0..WARM_UP_FRAMES {
-            renderer.render(&camera)?;
-        }
-        let mut frames = Vec::new();
-        for _ in 0..args.frames {
-            frames.push(renderer.render(&camera)?);
-        }
-        let timings = PassTimings::median(frames.iter().map(|f| &f.1));
-        let ao = frames.pop().map(|f| f.0).unwrap_or_default();
+        let mut renderer = SlicemapAo::with_method(&ctx, &scene, settings, method)?;
+        let (ao, timings) = renderer.measure(&camera, args.frames)?;
         (ao, timings, renderer.grid)
     };
     let surfaces = slicemap_ao::voxelize_surface::surface_names(&scene, &grid);
     drop(ctx);
     slicemap_ao::png::write_ao(&args.out, settings.width, settings.height, &ao)?;
     if !c.json {
-        println!("{}", c.summary(&device, &grid));
+        println!("{} ({})", c.summary(&device, &grid), method.name());
         if !surfaces.is_empty() {
             println!(
                 "voxelized as surfaces (open or thinner than a voxel, not filled): {}",
@@ -306,7 +353,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
     if c.json {
         println!(
             "{}",
-            serde_json::json!({ "passes": passes_json(&timings), "grid": grid_json(&grid), "validation": validation, "surfaces": surfaces })
+            serde_json::json!({ "method": method.name(), "passes": passes_json(&timings), "grid": grid_json(&grid), "validation": validation, "surfaces": surfaces })
         );
     } else {
         println!("wrote {}", args.out.display());
@@ -383,6 +430,34 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
             })
         );
     }
+    Ok(code)
+}
+
+fn report(args: &ReportArgs) -> Result<i32> {
+    report::prepare_output(&args.out)?;
+    let plan = if args.quick {
+        ReportPlan::quick()
+    } else {
+        ReportPlan::full()
+    };
+    let ctx = Context::new(&ContextDesc {
+        validate: args.validate,
+    })?;
+    let log = ctx.validation();
+    let data = report::run(&ctx, &plan, true)?;
+    drop(ctx);
+    let (_, code) = finish_validation(log.as_deref(), false, args.validate);
+    let written = report::write(&data, &args.out)?;
+    print!("{}", report::pareto_summary(&data));
+    println!(
+        "{} configurations x {} scenes on {} in {:.1} s; wrote {} files to {}",
+        data.rows.len() / plan.scenes.len().max(1),
+        plan.scenes.len(),
+        data.device,
+        data.seconds,
+        written.len(),
+        args.out.display()
+    );
     Ok(code)
 }
 

@@ -191,7 +191,11 @@ impl AoModule {
 
     /// Like [`Self::new`], counting `host_bytes` more of the host's own images (its G-buffer)
     /// in the check that everything fits the device's memory.
-    pub(crate) fn with_host_memory(ctx: &Arc<Context>, desc: &ModuleDesc, host_bytes: u64) -> Result<Self> {
+    pub(crate) fn with_host_memory(
+        ctx: &Arc<Context>,
+        desc: &ModuleDesc,
+        host_bytes: u64,
+    ) -> Result<Self> {
         let limits = ctx.limits();
         let max_raster = limits
             .max_image_dimension2_d

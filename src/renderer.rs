@@ -12,6 +12,7 @@ use crate::geometry::SceneGeometry;
 use crate::grid::SliceGrid;
 use crate::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectId};
 use crate::scene::{Aabb, Scene};
+use crate::screen_space::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
 use crate::vk::barrier::{self, Access};
 use crate::vk::commands::OneShot;
 use crate::vk::resources::{Buffer, Image, ImageDesc};
@@ -23,6 +24,9 @@ use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
 pub use crate::module::SkipBarrier;
+
+/// Frames rendered and thrown away before timing: lavapipe compiles each pipeline on first use.
+pub const WARM_UP_FRAMES: u32 = 2;
 
 /// What a renderer is built for.
 #[derive(Debug, Clone, Copy)]
@@ -152,6 +156,8 @@ impl Default for HostOptions {
 /// A standalone renderer for one scene: one frame slot, an R16_UNORM (or, with [`HostOptions`],
 /// R8_UNORM) AO image, and a submit that waits after every frame. For the CLI, tests and measurements; engines use [`AoModule`].
 pub struct SlicemapAo {
+    /// The baseline's pass, when `method` is a screen-space one.
+    screen_space: Option<ScreenSpace>,
     module: AoModule,
     gbuffer: GBufferPass,
     geometry: SceneGeometry,
@@ -170,6 +176,8 @@ pub struct SlicemapAo {
     /// The settings the renderer was built with, for reports. Treat as read-only: the images were
     /// created at this size, and [`Self::projection`] and the readbacks read `width` and `height`.
     pub settings: Settings,
+    /// The AO estimator the AO stage runs (treat as read-only).
+    pub method: Method,
     scene_bounds: Aabb,
     #[doc(hidden)]
     pub skip_barrier: Option<SkipBarrier>,
@@ -203,6 +211,39 @@ impl SlicemapAo {
         motion: impl Fn(usize) -> Motion,
         options: HostOptions,
     ) -> Result<Self> {
+        Self::build(ctx, scene, settings, motion, options, Method::Volumetric)
+    }
+
+    /// A renderer whose AO stage runs `method` over the same G-buffer (the baselines of the
+    /// report). The screen-space methods skip voxelize and repack (their timings read zero) and
+    /// render into an AO image of the renderer's own.
+    pub fn with_method(
+        ctx: &Arc<Context>,
+        scene: &Scene,
+        settings: Settings,
+        method: Method,
+    ) -> Result<Self> {
+        let options = HostOptions {
+            host_target: !method.uses_slicemap(),
+            ..HostOptions::default()
+        };
+        Self::build(ctx, scene, settings, |_| Motion::Dynamic, options, method)
+    }
+
+    fn build(
+        ctx: &Arc<Context>,
+        scene: &Scene,
+        settings: Settings,
+        motion: impl Fn(usize) -> Motion,
+        options: HostOptions,
+        method: Method,
+    ) -> Result<Self> {
+        if !method.uses_slicemap() && options.gbuffer != GBufferLayout::default() {
+            return Err(Error::InvalidArgument(format!(
+                "the {} baseline reads the default G-buffer only (D32 reversed Z, RGBA16F world normals)",
+                method.name()
+            )));
+        }
         let module_desc = ModuleDesc {
             bounds: scene.bounds(),
             radius: settings.radius,
@@ -242,7 +283,17 @@ impl SlicemapAo {
         } else {
             None
         };
-        let gbuffer_timestamps = TimestampPool::new(ctx, "gbuffer timestamps", 1)?;
+        let screen_space = match &host_target {
+            Some(target) => ScreenSpace::new(
+                ctx,
+                &method,
+                (&gbuffer.depth, &gbuffer.normal),
+                target.format,
+            )?,
+            None => None,
+        };
+        // The G-buffer's pair, and the screen-space pass's (when there is one).
+        let gbuffer_timestamps = TimestampPool::new(ctx, "host timestamps", 2)?;
         let grid = *module.grid();
         let (w, h) = grid.raster();
         let readback_size = (settings.width as u64 * settings.height as u64 * 2)
@@ -256,6 +307,7 @@ impl SlicemapAo {
         )?;
         let submit = OneShot::new(ctx, "slicemap-ao frame")?;
         Ok(Self {
+            screen_space,
             module,
             gbuffer,
             geometry,
@@ -269,6 +321,7 @@ impl SlicemapAo {
             target_access: Access::Nothing,
             grid,
             settings,
+            method,
             scene_bounds: scene.bounds(),
             skip_barrier: None,
             ctx: ctx.clone(),
@@ -301,10 +354,7 @@ impl SlicemapAo {
     /// The camera's reversed-Z projection for this renderer's image and scene, in f64.
     pub fn projection(&self, camera: &Camera) -> DMat4 {
         let aspect = self.settings.width as f64 / self.settings.height as f64;
-        let b = self.scene_bounds;
-        let outside = (camera.eye - camera.eye.clamp(b.min, b.max)).length();
-        // Reversed Z keeps precision at any near distance; stay in front of the scene.
-        let near = (0.5 * outside).max(b.diagonal() * 1e-4);
+        let near = camera.near_plane(&self.scene_bounds);
         if self.options.gbuffer.reversed_z {
             camera.projection(aspect, near)
         } else {
@@ -328,14 +378,17 @@ impl SlicemapAo {
     pub fn record(&mut self, cmd: vk::CommandBuffer, camera: &Camera) -> Result<()> {
         camera.validate()?;
         let d = &self.ctx.device;
-        self.module.skip_barrier = self.skip_barrier;
-        self.module.begin_frame(cmd, 0)?;
-        self.module.record_voxelize(cmd, 0)?;
-        self.module.record_repack(cmd, 0)?;
+        let volumetric = self.screen_space.is_none();
+        self.gbuffer_timestamps.reset(cmd);
+        if volumetric {
+            self.module.skip_barrier = self.skip_barrier;
+            self.module.begin_frame(cmd, 0)?;
+            self.module.record_voxelize(cmd, 0)?;
+            self.module.record_repack(cmd, 0)?;
+        }
 
         let inputs = {
             let _label = self.ctx.label(cmd, "gbuffer");
-            self.gbuffer_timestamps.reset(cmd);
             self.gbuffer_timestamps.begin(cmd, 0);
             let transforms: Vec<DMat4> = self.objects.iter().map(|o| o.1).collect();
             let (view, projection) = (camera.view(), self.projection(camera));
@@ -357,19 +410,46 @@ impl SlicemapAo {
             barrier::record(d, cmd, &[b], &[]);
             self.target_access = Access::ColorAttachmentWrite;
         }
-        self.module
-            .record_ao(cmd, 0, &inputs, self.host_target.as_ref().map(|t| t.view))
+        match (&self.screen_space, &self.host_target) {
+            (Some(screen_space), Some(target)) => {
+                let _label = self.ctx.label(cmd, self.method.name());
+                self.gbuffer_timestamps.begin(cmd, 1);
+                let near = camera.near_plane(&self.scene_bounds);
+                let radius = SCREEN_SPACE_RADIUS_IN_R * self.settings.radius;
+                screen_space
+                    .pass()
+                    .record(cmd, target, camera, near, radius);
+                self.gbuffer_timestamps.end(cmd, 1);
+                Ok(())
+            }
+            _ => self
+                .module
+                .record_ao(cmd, 0, &inputs, self.host_target.as_ref().map(|t| t.view)),
+        }
     }
 
-    /// Timings of the last frame, once it has completed.
+    /// Timings of the last frame, once it has completed. With a screen-space method, voxelize
+    /// and repack were not recorded and read zero.
     pub fn timings(&self) -> Result<PassTimings> {
-        let m = self.module.timings(0)?;
         let g = self.gbuffer_timestamps.ticks()?;
         let missing = || Error::Vulkan {
             call: "vkGetQueryPoolResults",
             result: vk::Result::NOT_READY,
         };
         let mut t = PassTimings::default();
+        let gt = g[0].ok_or_else(missing)?;
+        t.ticks[Pass::GBuffer as usize] = gt;
+        t.millis[Pass::GBuffer as usize] = self.gbuffer_timestamps.millis(gt);
+        if self.screen_space.is_some() {
+            let at = g[1].ok_or_else(missing)?;
+            t.ticks[Pass::Ao as usize] = at;
+            t.millis[Pass::Ao as usize] = self.gbuffer_timestamps.millis(at);
+            for pass in [Pass::Voxelize, Pass::Repack] {
+                t.ticks[pass as usize] = (gt.0, gt.0);
+            }
+            return Ok(t);
+        }
+        let m = self.module.timings(0)?;
         for (pass, module_pass) in [
             (Pass::Voxelize, ModulePass::Voxelize),
             (Pass::Repack, ModulePass::Repack),
@@ -378,10 +458,23 @@ impl SlicemapAo {
             t.ticks[pass as usize] = m.ticks[module_pass as usize].ok_or_else(missing)?;
             t.millis[pass as usize] = m.millis[module_pass as usize].ok_or_else(missing)?;
         }
-        let gt = g[0].ok_or_else(missing)?;
-        t.ticks[Pass::GBuffer as usize] = gt;
-        t.millis[Pass::GBuffer as usize] = self.gbuffer_timestamps.millis(gt);
         Ok(t)
+    }
+
+    /// Renders [`WARM_UP_FRAMES`] frames, then `frames` timed ones; returns the last frame's AO
+    /// and the per-pass medians.
+    pub fn measure(&mut self, camera: &Camera, frames: u32) -> Result<(Vec<f32>, PassTimings)> {
+        for _ in 0..WARM_UP_FRAMES {
+            self.render(camera)?;
+        }
+        let mut ao = Vec::new();
+        let mut timings = Vec::new();
+        for _ in 0..frames.max(1) {
+            let (values, t) = self.render(camera)?;
+            ao = values;
+            timings.push(t);
+        }
+        Ok((ao, PassTimings::median(&timings)))
     }
 
     /// Renders one frame, waits, and returns AO per pixel (row 0 at the top, 1 = unoccluded)
