@@ -4,7 +4,7 @@
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
-use crate::vk::pipeline::{set_viewport, DescriptorSet, GraphicsDesc, Pipeline};
+use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::Context;
 use ash::vk;
 use glam::{DMat3, DMat4};
@@ -87,7 +87,6 @@ type Written = Cell<Option<([vk::ImageView; 3], [vk::ImageLayout; 2])>>;
 /// unoccluded (and 1 where the depth image holds the far value, i.e. no geometry). Keeps one
 /// descriptor set per frame slot.
 pub struct AoPass {
-    ctx: Arc<Context>,
     /// Size of the target and of the host's depth and normal images, in pixels.
     pub extent: vk::Extent2D,
     /// Format of the target: one of [`AO_FORMATS`].
@@ -145,7 +144,6 @@ impl AoPass {
             },
         )?;
         Ok(Self {
-            ctx: ctx.clone(),
             extent,
             format,
             voxels_per_radius,
@@ -217,27 +215,8 @@ impl AoPass {
             far_depth: if inputs.reversed_z { 0.0 } else { 1.0 },
         };
 
-        let d = &self.ctx.device;
-        let color = [vk::RenderingAttachmentInfo::default()
-            .image_view(target)
-            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-            .load_op(vk::AttachmentLoadOp::DONT_CARE)
-            .store_op(vk::AttachmentStoreOp::STORE)];
-        let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D::default(),
-                extent: self.extent,
-            })
-            .layer_count(1)
-            .color_attachments(&color);
-        unsafe { d.cmd_begin_rendering(cmd, &info) };
-        set_viewport(d, cmd, self.extent);
-        self.pipeline.bind(cmd, &[self.sets.sets[slot]]);
-        self.pipeline.push(cmd, &push);
-        unsafe {
-            d.cmd_draw(cmd, 3, 1, 0, 0);
-            d.cmd_end_rendering(cmd);
-        }
+        self.pipeline
+            .draw_fullscreen(cmd, target, self.extent, &[self.sets.sets[slot]], &push);
         Ok(())
     }
 }
