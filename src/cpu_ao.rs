@@ -27,8 +27,11 @@ use std::time::Duration;
 /// interpolated when it has them, else the face normal, as the G-buffer does) and distance.
 #[derive(Debug, Clone, Copy)]
 pub struct SurfacePoint {
+    /// World-space hit point.
     pub position: DVec3,
+    /// Unit normal, flipped to face the camera.
     pub normal: DVec3,
+    /// Distance from the camera's eye to `position` along the unit ray, in world units.
     pub distance: f64,
 }
 
@@ -45,6 +48,8 @@ pub struct Tracer {
 }
 
 impl Tracer {
+    /// Builds the BVH over every object's triangles, stored relative to the scene bounds'
+    /// centre so f32 keeps precision far from the world origin.
     pub fn new(scene: &Scene) -> Self {
         let origin = scene.bounds().centre();
         let mut object = Vec::new();
@@ -406,10 +411,16 @@ impl Default for ReferenceOptions {
 /// Both references for one view, row 0 at the top, 1 = unoccluded (also where no geometry is
 /// seen, as on the GPU).
 pub struct References {
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// Per pixel, what the camera ray through its centre hits; `None` where it sees no geometry.
     pub surface: Vec<Option<SurfacePoint>>,
+    /// Per pixel, the exact volumetric AO: empty fraction of the tangent sphere, in [0, 1].
     pub exact: Vec<f64>,
+    /// Per pixel, the ray-traced AO: cosine-weighted visibility within
+    /// `max_distance_in_r` x R, in [0, 1].
     pub ray_traced: Vec<f64>,
     /// Pixels left out of error statistics: no geometry, or next to a depth discontinuity or
     /// the background (see `silhouette_mask`).

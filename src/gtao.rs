@@ -25,9 +25,13 @@ impl Default for GtaoParams {
 }
 
 impl GtaoParams {
+    /// Largest accepted `slices`: the shader unrolls its loop over slices.
     pub const MAX_SLICES: u32 = 32;
+    /// Largest accepted `steps`: the shader unrolls its loop over steps.
     pub const MAX_STEPS: u32 = 64;
 
+    /// Checks `slices` is in 1..=[`Self::MAX_SLICES`] and `steps` in 1..=[`Self::MAX_STEPS`];
+    /// returns [`crate::error::Error::InvalidArgument`] otherwise.
     pub fn validate(&self) -> Result<()> {
         check_range("gtao slices", self.slices, Self::MAX_SLICES)?;
         check_range("gtao steps", self.steps, Self::MAX_STEPS)

@@ -31,14 +31,20 @@ pub const REPORT_SCENE_NAMES: &[&str] = &[
 /// What one report sweeps.
 #[derive(Debug, Clone)]
 pub struct ReportPlan {
+    /// Built-in scene names to run, in order (see [`REPORT_SCENE_NAMES`]).
     pub scenes: Vec<String>,
     /// Square image sizes; the volumetric method runs at every one, the screen-space methods at
     /// the first (the main size).
     pub sizes: Vec<u32>,
+    /// Slicemap densities K (voxels per R) swept for the volumetric method.
     pub voxels_per_radius: Vec<f64>,
+    /// SSAO kernel sample counts swept.
     pub ssao_samples: Vec<u32>,
+    /// GTAO (slices, steps per side) pairs swept.
     pub gtao: Vec<(u32, u32)>,
+    /// Timed frames per configuration (after the warm-up frames); timings are their medians.
     pub frames: u32,
+    /// How the CPU references are computed (their progress flag is set by [`run`]).
     pub references: ReferenceOptions,
 }
 
@@ -99,7 +105,9 @@ const DEFAULT_VOXELS_PER_RADIUS: f64 = 4.0;
 /// Error of a method against a reference over the counted pixels.
 #[derive(Debug, Clone, Copy)]
 pub struct ErrorStats {
+    /// Mean absolute error.
     pub mae: f64,
+    /// Root-mean-square error.
     pub rmse: f64,
     /// 99th percentile of |error|.
     pub p99: f64,
@@ -107,7 +115,8 @@ pub struct ErrorStats {
     pub bias: f64,
 }
 
-/// `None` when no pixel counts.
+/// Error of `values` against `reference` over the pixels whose `skip` is false (the
+/// silhouette mask); `None` when no pixel counts.
 pub fn error_stats(values: &[f32], reference: &[f64], skip: &[bool]) -> Option<ErrorStats> {
     let errors: Vec<f64> = values
         .iter()
@@ -134,13 +143,21 @@ pub fn error_stats(values: &[f32], reference: &[f64], skip: &[bool]) -> Option<E
 /// One configuration on one scene.
 #[derive(Debug, Clone)]
 pub struct Row {
+    /// Built-in scene name.
     pub scene: String,
+    /// AO method and its quality parameters.
     pub method: Method,
+    /// Slicemap density K; the screen-space methods build (but never read) a grid at the default.
     pub voxels_per_radius: f64,
+    /// Square image size, pixels per side.
     pub size: u32,
+    /// Per-pass GPU medians, in milliseconds.
     pub timings: PassTimings,
+    /// Pixels the error statistics count (those off the silhouette mask).
     pub pixels: usize,
+    /// Error against the exact volumetric reference.
     pub vs_exact: ErrorStats,
+    /// Error against the ray-traced reference.
     pub vs_ray_traced: ErrorStats,
 }
 
@@ -184,9 +201,13 @@ struct SceneImages {
 
 /// Everything a report measured.
 pub struct ReportData {
+    /// The plan that was run.
     pub plan: ReportPlan,
+    /// One row per (scene, configuration), in run order.
     pub rows: Vec<Row>,
+    /// Name of the Vulkan device the timings come from.
     pub device: String,
+    /// Wall-clock seconds the whole run took, references included.
     pub seconds: f64,
     images: Vec<SceneImages>,
 }
@@ -366,6 +387,7 @@ pub fn write(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(written)
 }
 
+/// Header line of report.csv: the column names, in the order each row writes them.
 pub const CSV_HEADER: &str = "scene,method,parameters,width,height,voxels_per_radius,voxelize_ms,repack_ms,gbuffer_ms,ao_ms,method_ms,pixels,exact_mae,exact_rmse,exact_p99,exact_bias,rt_mae,rt_rmse,rt_p99,rt_bias";
 
 impl Row {

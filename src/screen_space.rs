@@ -25,6 +25,7 @@ pub enum Method {
 }
 
 impl Method {
+    /// Lower-case name ("volumetric", "ssao" or "gtao"), as the CLI output and report.csv print it.
     pub fn name(&self) -> &'static str {
         match self {
             Method::Volumetric => "volumetric",
@@ -38,6 +39,8 @@ impl Method {
         matches!(self, Method::Volumetric)
     }
 
+    /// Checks the method's quality parameters (always `Ok` for the volumetric method);
+    /// returns [`Error::InvalidArgument`] when one is out of range.
     pub fn validate(&self) -> Result<()> {
         match self {
             Method::Volumetric => Ok(()),
@@ -142,7 +145,9 @@ impl ScreenSpacePass {
 
 /// The screen-space pass a renderer holds when its method is not volumetric.
 pub enum ScreenSpace {
+    /// SSAO's pass, specialized on its sample count.
     Ssao(ScreenSpacePass),
+    /// GTAO's pass, specialized on its slice and step counts.
     Gtao(ScreenSpacePass),
 }
 
@@ -177,6 +182,7 @@ impl ScreenSpace {
         })
     }
 
+    /// The underlying full-screen pass, whichever method it runs.
     pub fn pass(&self) -> &ScreenSpacePass {
         match self {
             ScreenSpace::Ssao(p) | ScreenSpace::Gtao(p) => p,

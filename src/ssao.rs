@@ -19,8 +19,11 @@ impl Default for SsaoParams {
 }
 
 impl SsaoParams {
+    /// Largest accepted `samples`: the shader unrolls its loop over the kernel.
     pub const MAX_SAMPLES: u32 = 256;
 
+    /// Checks `samples` is in 1..=[`Self::MAX_SAMPLES`]; returns
+    /// [`crate::error::Error::InvalidArgument`] otherwise.
     pub fn validate(&self) -> Result<()> {
         check_range("ssao samples", self.samples, Self::MAX_SAMPLES)
     }
