@@ -58,6 +58,24 @@ pub struct MeshRef {
     pub base_vertex: i32,
 }
 
+impl MeshRef {
+    /// Binds the mesh's vertex buffer at binding 0 with its offset and stride (the pipelines
+    /// take the stride as dynamic state).
+    pub fn bind_vertices(&self, device: &ash::Device, cmd: vk::CommandBuffer) {
+        let stride = [self.vertex_stride as vk::DeviceSize];
+        unsafe {
+            device.cmd_bind_vertex_buffers2(
+                cmd,
+                0,
+                &[self.vertex_buffer],
+                &[self.vertex_offset],
+                None,
+                Some(&stride),
+            )
+        };
+    }
+}
+
 /// A mesh's index buffer, read in place.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IndexRef {
@@ -398,15 +416,8 @@ impl VoxelizePass {
                 raster: [w as f32, h as f32],
             };
             pipeline.push(cmd, &push);
+            m.bind_vertices(d, cmd);
             unsafe {
-                d.cmd_bind_vertex_buffers2(
-                    cmd,
-                    0,
-                    &[m.vertex_buffer],
-                    &[m.vertex_offset],
-                    None,
-                    Some(&[m.vertex_stride as vk::DeviceSize]),
-                );
                 match m.indices {
                     Some(ix) => {
                         d.cmd_bind_index_buffer(cmd, ix.buffer, ix.offset, ix.index_type);

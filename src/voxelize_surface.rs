@@ -171,15 +171,8 @@ impl SurfaceVoxelizer {
                 stride_floats: m.vertex_stride / 4,
             };
             pipeline.push(cmd, &push);
+            m.bind_vertices(d, cmd);
             unsafe {
-                d.cmd_bind_vertex_buffers2(
-                    cmd,
-                    0,
-                    &[m.vertex_buffer],
-                    &[m.vertex_offset],
-                    None,
-                    Some(&[m.vertex_stride as vk::DeviceSize]),
-                );
                 d.cmd_draw(cmd, m.count, BOX_HALVES, m.first, 0);
             }
         }
