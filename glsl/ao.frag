@@ -25,17 +25,20 @@ layout(push_constant) uniform Push {
     mat3 grid_from_normal; // the normal image's space (world or view) -> (u, v, w) directions
     float radius;          // R in voxels
     float offset;          // extra lift of the sphere's centre along the normal, voxels
-    uint encoding;         // normal encoding: 0 xyz signed, 1 xyz unorm (n * 0.5 + 0.5), 2 octahedral
     float far_depth;       // the depth of "no geometry": 0 with reversed Z, 1 without
 } pc;
+
+// The normal image's encoding: 0 xyz signed, 1 xyz unorm (n * 0.5 + 0.5), 2 octahedral. A
+// specialization constant, so that the decoding the host does not use is compiled out.
+layout(constant_id = 0) const uint ENCODING = 0u;
 
 layout(location = 0) out float out_ao;
 
 vec3 decode_normal(vec4 t) {
-    if (pc.encoding == 1u) {
+    if (ENCODING == 1u) {
         return t.xyz * 2.0 - 1.0;
     }
-    if (pc.encoding == 2u) {
+    if (ENCODING == 2u) {
         // Octahedral (Cigolle et al. 2014), signed.
         vec3 n = vec3(t.xy, 1.0 - abs(t.x) - abs(t.y));
         float f = max(-n.z, 0.0);

@@ -75,7 +75,6 @@ struct Push {
     grid_from_normal: [[f32; 4]; 3],
     radius: f32,
     offset: f32,
-    encoding: u32,
     far_depth: f32,
 }
 
@@ -87,13 +86,15 @@ type Written = Cell<Option<([vk::ImageView; 3], [vk::ImageLayout; 2])>>;
 /// unoccluded (and 1 where the depth image holds the far value, i.e. no geometry). Keeps one
 /// descriptor set per frame slot.
 pub struct AoPass {
+    ctx: Arc<Context>,
     /// Size of the target and of the host's depth and normal images, in pixels.
     pub extent: vk::Extent2D,
     /// Format of the target: one of [`AO_FORMATS`].
     pub format: vk::Format,
     /// R in voxels.
     voxels_per_radius: f32,
-    pipeline: Pipeline,
+    /// One pipeline per normal encoding (a specialization constant), created when first used.
+    pipelines: Vec<(NormalEncoding, Pipeline)>,
     /// One set per frame slot.
     sets: DescriptorSet,
     written: Vec<Written>,
@@ -127,30 +128,43 @@ impl AoPass {
             slots as u32,
         )?;
         let written = (0..slots).map(|_| Cell::new(None)).collect();
-        let pipeline = Pipeline::graphics(
-            ctx,
+        let mut this = Self {
+            ctx: ctx.clone(),
+            extent,
+            format,
+            voxels_per_radius,
+            pipelines: Vec::new(),
+            sets,
+            written,
+        };
+        this.pipeline_for(NormalEncoding::Xyz)?;
+        Ok(this)
+    }
+
+    fn pipeline_for(&mut self, encoding: NormalEncoding) -> Result<&Pipeline> {
+        if let Some(i) = self.pipelines.iter().position(|(e, _)| *e == encoding) {
+            return Ok(&self.pipelines[i].1);
+        }
+        let constant = match encoding {
+            NormalEncoding::Xyz => 0,
+            NormalEncoding::XyzUnorm => 1,
+            NormalEncoding::Octahedral => 2,
+        };
+        let pipeline = Pipeline::graphics_specialized(
+            &self.ctx,
             &GraphicsDesc {
                 name: "ao",
                 vertex: shaders::AO_VERT,
                 fragment: shaders::AO_FRAG,
-                vertex_stride: 0,
-                attributes: &[],
-                color_formats: &[format],
-                depth_format: None,
-                logic_op: None,
-                set_layouts: &[sets.layout],
+                color_formats: &[self.format],
+                set_layouts: &[self.sets.layout],
                 push_constant_size: std::mem::size_of::<Push>() as u32,
                 ..Default::default()
             },
+            &[constant],
         )?;
-        Ok(Self {
-            extent,
-            format,
-            voxels_per_radius,
-            pipeline,
-            sets,
-            written,
-        })
+        self.pipelines.push((encoding, pipeline));
+        Ok(&self.pipelines[self.pipelines.len() - 1].1)
     }
 
     /// Records the AO of one frame into `target` (a view of an image of this pass's format and
@@ -161,7 +175,7 @@ impl AoPass {
     /// writable as a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The slot's previous frame
     /// must have completed (its descriptor set may be rewritten).
     pub fn record(
-        &self,
+        &mut self,
         cmd: vk::CommandBuffer,
         slot: usize,
         grid: &SliceGrid,
@@ -207,16 +221,12 @@ impl AoPass {
             grid_from_normal: [col(g.x_axis), col(g.y_axis), col(g.z_axis)],
             radius: self.voxels_per_radius,
             offset: SURFACE_OFFSET_VOXELS,
-            encoding: match inputs.normal_encoding {
-                NormalEncoding::Xyz => 0,
-                NormalEncoding::XyzUnorm => 1,
-                NormalEncoding::Octahedral => 2,
-            },
             far_depth: if inputs.reversed_z { 0.0 } else { 1.0 },
         };
 
-        self.pipeline
-            .draw_fullscreen(cmd, target, self.extent, &[self.sets.sets[slot]], &push);
+        let (set, extent) = (self.sets.sets[slot], self.extent);
+        let pipeline = self.pipeline_for(inputs.normal_encoding)?;
+        pipeline.draw_fullscreen(cmd, target, extent, &[set], &push);
         Ok(())
     }
 }
