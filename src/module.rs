@@ -20,11 +20,11 @@
 //! [`AoModule::record_repack`], [`AoModule::record_ao`] (for instance only the AO, reusing
 //! the last frame's voxels). Each is recorded outside any render pass instance.
 //!
-//! Nothing is submitted, waited on or allocated from the GPU heap while recording. What a
-//! frame is the first to need is created then, on the CPU: a pipeline for a new vertex
-//! position format or normal encoding, the overlap merge stage and its scratch image the first
-//! time objects overlap, a descriptor set for a new surface vertex buffer. A host that wants
-//! no such first-use cost mid-game records one frame of its scene at load time.
+//! Nothing is submitted or waited on while recording. What a frame is the first to need is
+//! created then: a pipeline for a new vertex position format or normal encoding, a descriptor
+//! set for a new surface vertex buffer, and the overlap merge stage the first time objects
+//! overlap (its scratch slab image is the one GPU allocation recording can make). A host that
+//! wants no such first-use cost mid-game records one frame of its scene at load time.
 
 use crate::ao::{AoInputs, AoPass};
 use crate::error::{Error, Result};
