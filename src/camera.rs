@@ -97,13 +97,7 @@ impl Camera {
 
     /// The camera a scene suggests (its defaults).
     pub fn of_scene(scene: &Scene) -> Self {
-        let d = scene.defaults;
-        Self {
-            eye: d.eye,
-            target: d.target,
-            up: d.up,
-            fovy_degrees: d.fovy_degrees,
-        }
+        scene.defaults.camera()
     }
 
     /// The near plane used for a scene with box `bounds`: reversed Z keeps precision at any near
