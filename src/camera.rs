@@ -112,4 +112,10 @@ impl Camera {
     pub fn clip_from_world(&self, aspect: f64, bounds: &Aabb) -> DMat4 {
         self.projection(aspect, self.near_plane(bounds)) * self.view()
     }
+
+    /// The inverse of [`Self::clip_from_world`], as the product of the two inverses (see
+    /// [`Self::world_from_view`]: inverting the product loses a small far scene's digits).
+    pub fn world_from_clip(&self, aspect: f64, bounds: &Aabb) -> DMat4 {
+        self.world_from_view() * self.projection(aspect, self.near_plane(bounds)).inverse()
+    }
 }

@@ -176,9 +176,7 @@ impl Tracer {
         height: u32,
         bounds: &Aabb,
     ) -> Vec<Option<SurfacePoint>> {
-        let world_from_clip = camera
-            .clip_from_world(width as f64 / height as f64, bounds)
-            .inverse();
+        let world_from_clip = camera.world_from_clip(width as f64 / height as f64, bounds);
         let reach = 4.0 * bounds.diagonal() + (camera.eye - bounds.centre()).length();
         (0..width * height)
             .into_par_iter()
