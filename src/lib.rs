@@ -37,11 +37,11 @@
 //! ```no_run
 //! use ash::vk;
 //! use glam::{DMat4, DVec3};
-//! use slicemap_ao::ao::{AoInputs, NormalEncoding, NormalSpace};
+//! use slicemap_ao::passes::ao::{AoInputs, NormalEncoding, NormalSpace};
 //! use slicemap_ao::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectDesc};
-//! use slicemap_ao::scene::Aabb;
+//! use slicemap_ao::tooling::scene::Aabb;
 //! use slicemap_ao::vk::{Context, HostDevice};
-//! use slicemap_ao::voxelize::MeshRef;
+//! use slicemap_ao::passes::voxelize::MeshRef;
 //!
 //! # fn frame_loop(
 //! #     host: HostDevice,
@@ -140,37 +140,21 @@
 
 #![warn(missing_docs)]
 
-pub mod animation;
-pub mod ao;
-pub mod camera;
-mod closed;
-pub mod cpu_ao;
 pub mod error;
-pub mod gbuffer;
-pub mod geometry;
 pub mod grid;
-pub mod gtao;
 pub mod module;
-pub mod png;
-pub mod reference;
-pub mod renderer;
-pub mod repack;
-pub mod report;
-pub mod scene;
-pub mod screen_space;
-pub mod ssao;
+pub mod passes;
+pub mod tooling;
 pub mod vk;
-pub mod voxelize;
-pub mod voxelize_surface;
 
 mod shaders {
     include!(concat!(env!("OUT_DIR"), "/shaders.rs"));
 }
 
-pub use camera::Camera;
 pub use error::{Error, Result};
 pub use grid::SliceGrid;
 pub use module::{AoModule, ModuleDesc, Motion, ObjectDesc, ObjectId};
-pub use renderer::{Pass, PassTimings, Settings, SlicemapAo};
-pub use scene::Scene;
-pub use screen_space::Method;
+pub use tooling::baselines::Method;
+pub use tooling::camera::Camera;
+pub use tooling::host::{Pass, PassTimings, Settings, SlicemapAo};
+pub use tooling::scene::Scene;

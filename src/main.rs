@@ -3,10 +3,10 @@
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use glam::DVec3;
-use slicemap_ao::animation::{self, AnimationDesc};
-use slicemap_ao::gtao::GtaoParams;
-use slicemap_ao::report::{self, ReportPlan};
-use slicemap_ao::ssao::SsaoParams;
+use slicemap_ao::tooling::animation::{self, AnimationDesc};
+use slicemap_ao::tooling::baselines::gtao::GtaoParams;
+use slicemap_ao::tooling::baselines::ssao::SsaoParams;
+use slicemap_ao::tooling::report::{self, ReportPlan};
 use slicemap_ao::vk::validation::ValidationLog;
 use slicemap_ao::vk::{Context, ContextDesc};
 use slicemap_ao::{Camera, Method, Pass, PassTimings, Scene, Settings, SliceGrid, SlicemapAo};
@@ -339,9 +339,9 @@ fn render(args: &RenderArgs) -> Result<i32> {
         let (ao, timings) = renderer.measure(&camera, args.frames)?;
         (ao, timings, renderer.grid)
     };
-    let surfaces = slicemap_ao::voxelize_surface::surface_names(&scene, &grid);
+    let surfaces = slicemap_ao::passes::voxelize_surface::surface_names(&scene, &grid);
     drop(ctx);
-    slicemap_ao::png::write_ao(&args.out, settings.width, settings.height, &ao)?;
+    slicemap_ao::tooling::png::write_ao(&args.out, settings.width, settings.height, &ao)?;
     if !c.json {
         println!("{} ({})", c.summary(&device, &grid), method.name());
         if !surfaces.is_empty() {

@@ -221,7 +221,7 @@ fn quick_report_writes_every_file_with_finite_numbers() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("Pareto front"), "{stdout}");
-    let scenes = slicemap_ao::report::REPORT_SCENE_NAMES;
+    let scenes = slicemap_ao::tooling::report::REPORT_SCENE_NAMES;
     let mut pngs = vec!["error_vs_time".to_string()];
     pngs.extend(scenes.iter().map(|s| s.to_string()));
     for name in &pngs {
@@ -231,9 +231,9 @@ fn quick_report_writes_every_file_with_finite_numbers() {
     let csv = std::fs::read_to_string(dir.join("report.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(header.join(","), slicemap_ao::report::CSV_HEADER);
+    assert_eq!(header.join(","), slicemap_ao::tooling::report::CSV_HEADER);
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    let plan = slicemap_ao::report::ReportPlan::quick();
+    let plan = slicemap_ao::tooling::report::ReportPlan::quick();
     let per_scene =
         plan.sizes.len() * plan.voxels_per_radius.len() + plan.ssao_samples.len() + plan.gtao.len();
     assert_eq!(rows.len(), per_scene * scenes.len());

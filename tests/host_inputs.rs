@@ -7,9 +7,9 @@ mod common;
 
 use ash::vk;
 use common::validated;
-use slicemap_ao::ao::{NormalEncoding, NormalSpace};
-use slicemap_ao::gbuffer::GBufferLayout;
-use slicemap_ao::renderer::HostOptions;
+use slicemap_ao::passes::ao::{NormalEncoding, NormalSpace};
+use slicemap_ao::tooling::host::gbuffer::GBufferLayout;
+use slicemap_ao::tooling::host::HostOptions;
 use slicemap_ao::{Motion, Scene, Settings, SlicemapAo};
 
 fn render(options: HostOptions) -> Vec<f32> {

@@ -7,10 +7,10 @@ use common::validated;
 use glam::{DMat4, DVec3};
 use gpu_allocator::MemoryLocation;
 use slicemap_ao::module::{AoModule, ModuleDesc, Motion, ObjectDesc};
-use slicemap_ao::scene::Scene;
+use slicemap_ao::passes::voxelize::{IndexRef, MeshRef};
+use slicemap_ao::tooling::scene::Scene;
 use slicemap_ao::vk::commands::OneShot;
 use slicemap_ao::vk::resources::Buffer;
-use slicemap_ao::voxelize::{IndexRef, MeshRef};
 use slicemap_ao::{Camera, Settings, SlicemapAo};
 
 fn settings(s: &Scene) -> Settings {
@@ -89,7 +89,7 @@ fn host_mesh_buffers(
                 base_vertex: base,
             },
             world_from_object: DMat4::from_translation(origin),
-            bounds: slicemap_ao::scene::Aabb {
+            bounds: slicemap_ao::tooling::scene::Aabb {
                 min: b.min - origin,
                 max: b.max - origin,
             },

@@ -12,7 +12,7 @@ use glam::DVec3;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 use slicemap_ao::grid::{GridLimits, SliceGrid, MAX_SLICES};
-use slicemap_ao::scene::{cuboid, uv_sphere, Aabb, Object};
+use slicemap_ao::tooling::scene::{cuboid, uv_sphere, Aabb, Object};
 use slicemap_ao::Error;
 
 fn vec3(range: std::ops::Range<f64>) -> impl Strategy<Value = DVec3> {

@@ -4,7 +4,7 @@
 mod common;
 
 use common::validated;
-use slicemap_ao::cpu_ao::{references, ReferenceOptions, References};
+use slicemap_ao::tooling::reference::ao::{references, ReferenceOptions, References};
 use slicemap_ao::{Camera, Scene, Settings, SlicemapAo};
 
 /// The tangent sphere's empty fraction at a floor point d from a wall (tests/ao.rs).

@@ -7,7 +7,7 @@ use common::{
     camera_of, compare_with_cpu, open_quad, pixel_rays, rotated, scene, validated, Comparison,
 };
 use glam::DVec3;
-use slicemap_ao::scene::{cuboid, Object, Scene};
+use slicemap_ao::tooling::scene::{cuboid, Object, Scene};
 use slicemap_ao::{Camera, Settings, SliceGrid, SlicemapAo};
 use std::path::PathBuf;
 

@@ -3,9 +3,9 @@
 mod common;
 
 use common::validated;
-use slicemap_ao::cpu_ao::Tracer;
-use slicemap_ao::gtao::GtaoParams;
-use slicemap_ao::ssao::SsaoParams;
+use slicemap_ao::tooling::baselines::gtao::GtaoParams;
+use slicemap_ao::tooling::baselines::ssao::SsaoParams;
+use slicemap_ao::tooling::reference::ao::Tracer;
 use slicemap_ao::{Camera, Method, Scene, Settings, SlicemapAo};
 
 fn render(scene: &Scene, method: Method, size: u32) -> Vec<f32> {

@@ -4,7 +4,7 @@
 mod common;
 
 use common::{validated, validated_log};
-use slicemap_ao::renderer::SkipBarrier;
+use slicemap_ao::tooling::host::SkipBarrier;
 use slicemap_ao::{Camera, Scene, Settings, SlicemapAo};
 
 fn default_scene() -> (Scene, Camera, Settings) {

@@ -4,7 +4,7 @@ mod common;
 
 use common::{compare_with_cpu, rotated, scene, validated, Comparison};
 use glam::DVec3;
-use slicemap_ao::scene::{cuboid, torus, uv_sphere, Object, Scene};
+use slicemap_ao::tooling::scene::{cuboid, torus, uv_sphere, Object, Scene};
 use std::f64::consts::PI;
 
 fn compare(scene: &Scene, radius: f64) -> Comparison {

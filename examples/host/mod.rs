@@ -7,10 +7,10 @@ use ash::vk;
 use glam::{DMat4, DVec3};
 use gpu_allocator::vulkan::Allocator;
 use gpu_allocator::MemoryLocation;
-use slicemap_ao::gbuffer::GBufferPass;
-use slicemap_ao::geometry::SceneGeometry;
 use slicemap_ao::module::{AoModule, ModuleDesc, ModulePass, ModuleTimings, Motion, ObjectId};
-use slicemap_ao::scene::Scene;
+use slicemap_ao::tooling::host::gbuffer::GBufferPass;
+use slicemap_ao::tooling::host::geometry::SceneGeometry;
+use slicemap_ao::tooling::scene::Scene;
 use slicemap_ao::vk::resources::Buffer;
 use slicemap_ao::vk::validation::{messenger_create_info, ValidationLog};
 use slicemap_ao::vk::{create_allocator, create_device, Context, HostDevice};
@@ -288,7 +288,12 @@ fn run_frames(
                             .png_means
                             .push(ao.iter().map(|a| *a as f64).sum::<f64>() / ao.len() as f64);
                         let path = dir.join(format!("frame{n:04}.png"));
-                        slicemap_ao::png::write_ao(&path, config.width, config.height, &ao)?;
+                        slicemap_ao::tooling::png::write_ao(
+                            &path,
+                            config.width,
+                            config.height,
+                            &ao,
+                        )?;
                         report.pngs.push(path);
                     }
                 }

@@ -2,8 +2,8 @@
 #![allow(dead_code)]
 
 use glam::{DMat3, DVec3, DVec4};
-use slicemap_ao::reference;
-use slicemap_ao::scene::{Object, Scene, SceneDefaults};
+use slicemap_ao::tooling::reference::voxels as reference;
+use slicemap_ao::tooling::scene::{Object, Scene, SceneDefaults};
 use slicemap_ao::vk::validation::ValidationLog;
 use slicemap_ao::vk::{Context, ContextDesc};
 use slicemap_ao::{Camera, Settings, SliceGrid, SlicemapAo};

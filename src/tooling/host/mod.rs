@@ -4,15 +4,15 @@
 //!
 //! Per frame, in order: voxelize, repack (the module), G-buffer (this host), AO (the module).
 
-use crate::ao::AO_FORMATS;
-use crate::camera::Camera;
 use crate::error::{Error, Result};
-use crate::gbuffer::{GBufferLayout, GBufferPass};
-use crate::geometry::SceneGeometry;
 use crate::grid::SliceGrid;
 use crate::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectId};
-use crate::scene::{Aabb, Scene};
-use crate::screen_space::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
+use crate::passes::ao::AO_FORMATS;
+use crate::tooling::baselines::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
+use crate::tooling::camera::Camera;
+use crate::tooling::host::gbuffer::{GBufferLayout, GBufferPass};
+use crate::tooling::host::geometry::SceneGeometry;
+use crate::tooling::scene::{Aabb, Scene};
 use crate::vk::barrier::{self, Access};
 use crate::vk::commands::OneShot;
 use crate::vk::resources::{Buffer, Image, ImageDesc};
@@ -22,6 +22,9 @@ use ash::vk;
 use glam::{DMat4, DVec3};
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
+
+pub mod gbuffer;
+pub mod geometry;
 
 pub use crate::module::SkipBarrier;
 

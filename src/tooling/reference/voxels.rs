@@ -3,8 +3,8 @@
 //! bit for bit.
 
 use crate::grid::SliceGrid;
-use crate::scene::Scene;
-use crate::voxelize_surface::voxelized_as_surface;
+use crate::passes::voxelize_surface::voxelized_as_surface;
+use crate::tooling::scene::Scene;
 use glam::{DVec2, DVec3};
 
 /// A voxelization on the CPU. Voxel (i, j, k) is at index (k * height + j) * width + i.

@@ -4,14 +4,14 @@
 //! silhouettes. Writes report.csv, report.md, error_vs_time.png and one side-by-side PNG per
 //! scene, each through a temporary file renamed into place.
 
-use crate::camera::Camera;
-use crate::cpu_ao::{references, ReferenceOptions, References};
 use crate::error::{Error, Result};
-use crate::gtao::GtaoParams;
-use crate::renderer::{Pass, PassTimings, Settings, SlicemapAo, WARM_UP_FRAMES};
-use crate::scene::Scene;
-use crate::screen_space::Method;
-use crate::ssao::SsaoParams;
+use crate::tooling::baselines::gtao::GtaoParams;
+use crate::tooling::baselines::ssao::SsaoParams;
+use crate::tooling::baselines::Method;
+use crate::tooling::camera::Camera;
+use crate::tooling::host::{Pass, PassTimings, Settings, SlicemapAo, WARM_UP_FRAMES};
+use crate::tooling::reference::ao::{references, ReferenceOptions, References};
+use crate::tooling::scene::Scene;
 use crate::vk::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write as _;

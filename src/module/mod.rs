@@ -26,17 +26,17 @@
 //! overlap (its scratch slab image is the one GPU allocation recording can make). A host that
 //! wants no such first-use cost mid-game records one frame of its scene at load time.
 
-use crate::ao::{AoInputs, AoPass};
 use crate::error::{Error, Result};
 use crate::grid::{GridLimits, SliceGrid};
-use crate::repack::{RepackPass, RepackSources};
-use crate::scene::{overlap_layers, Aabb};
+use crate::passes::ao::{AoInputs, AoPass};
+use crate::passes::repack::{RepackPass, RepackSources};
+use crate::passes::voxelize::{MeshRef, VoxelDraw, VoxelizePass, POSITION_FORMATS};
+use crate::passes::voxelize_surface::check_surface_mesh;
+use crate::tooling::scene::{overlap_layers, Aabb};
 use crate::vk::barrier::{self, Access};
 use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
-use crate::voxelize::{MeshRef, VoxelDraw, VoxelizePass, POSITION_FORMATS};
-use crate::voxelize_surface::check_surface_mesh;
 use ash::vk;
 use glam::DMat4;
 use std::sync::Arc;
@@ -55,7 +55,7 @@ pub struct ModuleDesc {
     pub width: u32,
     /// Height of the AO image in pixels (and of the host's depth and normal images).
     pub height: u32,
-    /// Format of the AO image: one of [`AO_FORMATS`](crate::ao::AO_FORMATS) (R8_UNORM or
+    /// Format of the AO image: one of [`AO_FORMATS`](crate::passes::ao::AO_FORMATS) (R8_UNORM or
     /// R16_UNORM).
     pub output_format: vk::Format,
     /// Number of frame slots (1 to 8): how many frames the host may have recorded or executing at
@@ -90,7 +90,7 @@ pub struct ObjectDesc {
     /// Voxelize as a surface (the voxels its triangles meet, OR-ed) rather than as a closed
     /// solid (XOR fill): for open meshes, and solids thinner than a voxel. Surface meshes must
     /// be non-indexed with R32G32B32(A32)_SFLOAT positions, in a buffer that also has
-    /// STORAGE_BUFFER usage (see [`crate::voxelize_surface`]).
+    /// STORAGE_BUFFER usage (see [`crate::passes::voxelize_surface`]).
     pub surface: bool,
 }
 
@@ -187,7 +187,7 @@ impl AoModule {
     /// # Errors
     /// [`Error::InvalidArgument`] for an image size of 0 or beyond the device's raster limits, for
     /// `frames_in_flight` outside 1..=8, an output format not in
-    /// [`AO_FORMATS`](crate::ao::AO_FORMATS), or a bad radius or voxels per radius;
+    /// [`AO_FORMATS`](crate::passes::ao::AO_FORMATS), or a bad radius or voxels per radius;
     /// [`Error::Scene`] for invalid bounds; [`Error::Grid`] when the grid needs more than 1024
     /// slices or too large a raster, or when its images would take more than 80% of the largest
     /// device-local heap; [`Error::Vulkan`] or [`Error::Memory`] when creating an object fails.

@@ -11,12 +11,12 @@
 
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
+use crate::passes::voxelize_surface::SurfaceVoxelizer;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{set_viewport, DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
-use crate::voxelize_surface::SurfaceVoxelizer;
 use ash::vk;
 use glam::DMat4;
 use std::sync::Arc;
@@ -97,7 +97,7 @@ pub struct VoxelDraw {
     /// Overlap layer: objects of one layer have pairwise disjoint boxes. Surfaces are 0.
     pub layer: u32,
     /// Voxelized as a surface (OR of the voxels the triangles meet, see
-    /// [`crate::voxelize_surface`]) instead of a solid (XOR fill).
+    /// [`crate::passes::voxelize_surface`]) instead of a solid (XOR fill).
     pub surface: bool,
 }
 

@@ -2,16 +2,19 @@
 //! baselines share (`ssao`, `gtao`): a full-screen pass reading depth and normal only, with its
 //! quality parameters as specialization constants and the camera in its push block.
 
-use crate::camera::Camera;
 use crate::error::{Error, Result};
-use crate::gtao::GtaoParams;
 use crate::shaders;
-use crate::ssao::SsaoParams;
+use crate::tooling::baselines::gtao::GtaoParams;
+use crate::tooling::baselines::ssao::SsaoParams;
+use crate::tooling::camera::Camera;
 use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::resources::Image;
 use crate::vk::Context;
 use ash::vk;
 use std::sync::Arc;
+
+pub mod gtao;
+pub mod ssao;
 
 /// Which AO estimator the renderer's AO stage runs.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -4,11 +4,11 @@
 use crate::error::Result;
 use crate::grid::SliceGrid;
 use crate::module::{Motion, ObjectDesc};
-use crate::scene::{Aabb, Scene};
+use crate::passes::voxelize::MeshRef;
+use crate::passes::voxelize_surface::voxelized_as_surface;
+use crate::tooling::scene::{Aabb, Scene};
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
-use crate::voxelize::MeshRef;
-use crate::voxelize_surface::voxelized_as_surface;
 use ash::vk;
 use glam::DVec3;
 use std::sync::Arc;

@@ -109,7 +109,7 @@ fn toggle(edges: &mut HashMap<(u32, u32), u32>, a: u32, b: u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::{cuboid, torus, uv_sphere};
+    use crate::tooling::scene::{cuboid, torus, uv_sphere};
 
     #[test]
     fn built_in_solids_are_closed() {

@@ -14,11 +14,11 @@
 
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
-use crate::scene::Scene;
+use crate::passes::voxelize::{MeshRef, VoxelDraw, SLAB_FORMAT};
 use crate::shaders;
+use crate::tooling::scene::Scene;
 use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::Context;
-use crate::voxelize::{MeshRef, VoxelDraw, SLAB_FORMAT};
 use ash::vk;
 use std::sync::Arc;
 

@@ -2,10 +2,10 @@
 //! the conventions a host engine may use ([`GBufferLayout`]): the standalone renderer's own
 //! (D32, reversed Z with an infinite far plane, RGBA16F world normals) by default.
 
-use crate::ao::{AoInputs, NormalEncoding, NormalSpace};
 use crate::error::Result;
-use crate::geometry::{SceneGeometry, VERTEX_STRIDE};
+use crate::passes::ao::{AoInputs, NormalEncoding, NormalSpace};
 use crate::shaders;
+use crate::tooling::host::geometry::{SceneGeometry, VERTEX_STRIDE};
 use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{set_viewport, GraphicsDesc, Pipeline};
 use crate::vk::resources::{Buffer, Image, ImageDesc};

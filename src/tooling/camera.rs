@@ -5,7 +5,7 @@
 //! cleared value, meaning "no geometry").
 
 use crate::error::{Error, Result};
-use crate::scene::{Aabb, Scene};
+use crate::tooling::scene::{Aabb, Scene};
 use glam::{DMat4, DVec3, DVec4};
 
 /// A look-at camera, in f64 world coordinates.

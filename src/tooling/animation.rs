@@ -1,17 +1,17 @@
 //! Animated runs: one object moves along a path while the rest stay, frame after frame, with
 //! per-frame timings, the flicker figure, and the saving that caching static objects brings.
 
-use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::module::Motion;
-use crate::renderer::{Pass, PassTimings, Settings, SlicemapAo};
-use crate::scene::Scene;
+use crate::tooling::camera::Camera;
+use crate::tooling::host::{Pass, PassTimings, Settings, SlicemapAo};
+use crate::tooling::scene::Scene;
 use crate::vk::Context;
 use glam::DVec3;
 use std::sync::Arc;
 
-pub use crate::renderer::WARM_UP_FRAMES;
+pub use crate::tooling::host::WARM_UP_FRAMES;
 
 /// What [`run`] animates.
 #[derive(Debug, Clone, Copy)]

@@ -4,6 +4,8 @@ use crate::error::{Error, Result};
 use glam::DVec3;
 use std::path::Path;
 
+pub(crate) mod closed;
+
 /// An axis-aligned box.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Aabb {
@@ -104,7 +106,7 @@ impl Object {
     /// non-manifold edges of touching solids fill right. An object that fails is voxelized as a
     /// surface (see `voxelize_surface`), never filled.
     pub fn is_closed(&self) -> bool {
-        crate::closed::is_closed(&self.positions, &self.triangles)
+        crate::tooling::scene::closed::is_closed(&self.positions, &self.triangles)
     }
 
     /// Mean thickness 2 |V| / A (a plate's thickness, two thirds of a sphere's radius), from
@@ -148,8 +150,8 @@ pub struct SceneDefaults {
 
 impl SceneDefaults {
     /// The default camera.
-    pub fn camera(&self) -> crate::camera::Camera {
-        crate::camera::Camera {
+    pub fn camera(&self) -> crate::tooling::camera::Camera {
+        crate::tooling::camera::Camera {
             eye: self.eye,
             target: self.target,
             up: self.up,

@@ -1,9 +1,9 @@
 //! GTAO (Jimenez et al. 2016, "Practical Realtime Strategies for Accurate Indirect
 //! Occlusion"), the horizon-based screen-space baseline, following Intel's XeGTAO main pass
-//! (see `glsl/gtao.frag`). Recorded through [`crate::screen_space::ScreenSpacePass`].
+//! (see `glsl/gtao.frag`). Recorded through [`crate::tooling::baselines::ScreenSpacePass`].
 
 use crate::error::Result;
-use crate::screen_space::check_range;
+use crate::tooling::baselines::check_range;
 
 /// GTAO's quality parameters: cost is slices x steps x 2 depth samples per pixel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,9 +1,9 @@
 //! SSAO, the classic screen-space baseline: a normal-oriented hemisphere kernel of N samples
 //! with a range check, over the G-buffer's depth (see `glsl/ssao.frag`). Recorded through
-//! [`crate::screen_space::ScreenSpacePass`].
+//! [`crate::tooling::baselines::ScreenSpacePass`].
 
 use crate::error::Result;
-use crate::screen_space::check_range;
+use crate::tooling::baselines::check_range;
 
 /// SSAO's quality parameter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,0 +1,6 @@
+//! The slicemap's passes, one file each, with their shaders in `glsl/` under the same name.
+
+pub mod ao;
+pub mod repack;
+pub mod voxelize;
+pub mod voxelize_surface;

@@ -1,0 +1,4 @@
+//! CPU references.
+
+pub mod ao;
+pub mod voxels;
