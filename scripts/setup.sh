@@ -1,10 +1,9 @@
 #!/usr/bin/env bash
 # Installs what slicemap-ao builds and tests against on Debian 12: lavapipe (Mesa's CPU Vulkan
-# driver), the Vulkan loader, the Khronos validation layer and the system shaderc (static
-# archives of glslang and SPIRV-Tools, linked through .cargo/config.toml), and DejaVu Sans for
-# the report's plot (src/report.rs reads it at run time).
+# driver), the Vulkan loader, the Khronos validation layer, glslc (shaderc's GLSL compiler,
+# which build.rs runs), and DejaVu Sans for the report's plot (read at run time).
 set -euo pipefail
-packages=(mesa-vulkan-drivers libvulkan1 libvulkan-dev vulkan-validationlayers libshaderc-dev glslang-dev spirv-tools fonts-dejavu-core)
+packages=(mesa-vulkan-drivers libvulkan1 vulkan-validationlayers glslc fonts-dejavu-core)
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -6,8 +6,8 @@
 //! right-handed. Voxel (i, j, k) covers [i, i+1) x [j, j+1) x [k, k+1) in those coordinates; its
 //! centre is (i + 0.5, j + 0.5, k + 0.5).
 
+use crate::bounds::Aabb;
 use crate::error::{Error, Result};
-use crate::tooling::scene::Aabb;
 use glam::{DMat4, DVec3, DVec4};
 
 /// Slices per RGBA32UI attachment.
@@ -54,7 +54,7 @@ impl SliceGrid {
     /// ```
     /// use glam::DVec3;
     /// use slicemap_ao::grid::{GridLimits, SliceGrid};
-    /// use slicemap_ao::tooling::scene::Aabb;
+    /// use slicemap_ao::bounds::Aabb;
     ///
     /// // A flat room: 20 x 3 x 20 units, R = 0.5 at 4 voxels per radius.
     /// let room = Aabb { min: DVec3::new(-10.0, 0.0, -10.0), max: DVec3::new(10.0, 3.0, 10.0) };

@@ -39,7 +39,7 @@
 //! use glam::{DMat4, DVec3};
 //! use slicemap_ao::passes::ao::{AoInputs, NormalEncoding, NormalSpace};
 //! use slicemap_ao::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectDesc};
-//! use slicemap_ao::tooling::scene::Aabb;
+//! use slicemap_ao::bounds::Aabb;
 //! use slicemap_ao::vk::{Context, HostDevice};
 //! use slicemap_ao::passes::voxelize::MeshRef;
 //!
@@ -140,10 +140,12 @@
 
 #![warn(missing_docs)]
 
+pub mod bounds;
 pub mod error;
 pub mod grid;
 pub mod module;
 pub mod passes;
+#[cfg(feature = "tooling")]
 pub mod tooling;
 pub mod vk;
 
@@ -154,7 +156,11 @@ mod shaders {
 pub use error::{Error, Result};
 pub use grid::SliceGrid;
 pub use module::{AoModule, ModuleDesc, Motion, ObjectDesc, ObjectId};
+#[cfg(feature = "tooling")]
 pub use tooling::baselines::Method;
+#[cfg(feature = "tooling")]
 pub use tooling::camera::Camera;
+#[cfg(feature = "tooling")]
 pub use tooling::host::{Pass, PassTimings, Settings, SlicemapAo};
+#[cfg(feature = "tooling")]
 pub use tooling::scene::Scene;

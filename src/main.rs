@@ -339,7 +339,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
         let (ao, timings) = renderer.measure(&camera, args.frames)?;
         (ao, timings, renderer.grid)
     };
-    let surfaces = slicemap_ao::passes::voxelize_surface::surface_names(&scene, &grid);
+    let surfaces = scene.surface_names(&grid);
     drop(ctx);
     slicemap_ao::tooling::png::write_ao(&args.out, settings.width, settings.height, &ao)?;
     if !c.json {

@@ -89,7 +89,7 @@ fn host_mesh_buffers(
                 base_vertex: base,
             },
             world_from_object: DMat4::from_translation(origin),
-            bounds: slicemap_ao::tooling::scene::Aabb {
+            bounds: slicemap_ao::bounds::Aabb {
                 min: b.min - origin,
                 max: b.max - origin,
             },

@@ -11,8 +11,9 @@ use common::{compare_with_cpu, rotated, scene, validated};
 use glam::DVec3;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+use slicemap_ao::bounds::Aabb;
 use slicemap_ao::grid::{GridLimits, SliceGrid, MAX_SLICES};
-use slicemap_ao::tooling::scene::{cuboid, uv_sphere, Aabb, Object};
+use slicemap_ao::tooling::scene::{cuboid, uv_sphere, Object};
 use slicemap_ao::Error;
 
 fn vec3(range: std::ops::Range<f64>) -> impl Strategy<Value = DVec3> {

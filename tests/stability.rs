@@ -6,7 +6,8 @@ mod common;
 
 use common::{camera_of, open_quad, pixel_rays, scene, validated};
 use glam::DVec3;
-use slicemap_ao::tooling::scene::{cuboid, Aabb, Scene};
+use slicemap_ao::bounds::Aabb;
+use slicemap_ao::tooling::scene::{cuboid, Scene};
 use slicemap_ao::vk::Context;
 use slicemap_ao::{Camera, Settings, SlicemapAo};
 use std::sync::Arc;

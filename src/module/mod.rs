@@ -26,13 +26,13 @@
 //! overlap (its scratch slab image is the one GPU allocation recording can make). A host that
 //! wants no such first-use cost mid-game records one frame of its scene at load time.
 
+use crate::bounds::{overlap_layers, Aabb};
 use crate::error::{Error, Result};
 use crate::grid::{GridLimits, SliceGrid};
 use crate::passes::ao::{AoInputs, AoPass};
 use crate::passes::repack::{RepackPass, RepackSources};
 use crate::passes::voxelize::{MeshRef, VoxelDraw, VoxelizePass, POSITION_FORMATS};
 use crate::passes::voxelize_surface::check_surface_mesh;
-use crate::tooling::scene::{overlap_layers, Aabb};
 use crate::vk::barrier::{self, Access};
 use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::timestamps::TimestampPool;

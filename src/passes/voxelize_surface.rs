@@ -16,7 +16,6 @@ use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::passes::voxelize::{MeshRef, VoxelDraw, SLAB_FORMAT};
 use crate::shaders;
-use crate::tooling::scene::Scene;
 use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
 use crate::vk::Context;
 use ash::vk;
@@ -27,17 +26,6 @@ use std::sync::Arc;
 /// plate a quarter of a voxel thick would mostly vanish; its surface voxels keep it.
 pub fn voxelized_as_surface(open: bool, mean_thickness: f64, grid: &SliceGrid) -> bool {
     open || mean_thickness < grid.voxel
-}
-
-/// Names of the objects of `scene` that are voxelized as surfaces on `grid`, for the user.
-pub fn surface_names<'a>(scene: &'a Scene, grid: &SliceGrid) -> Vec<&'a str> {
-    scene
-        .objects
-        .iter()
-        .zip(scene.surfaces())
-        .filter(|(o, open)| voxelized_as_surface(*open, o.mean_thickness(), grid))
-        .map(|(o, _)| o.name.as_str())
-        .collect()
 }
 
 /// Checks that `mesh` can be voxelized as a surface (see the module docs).

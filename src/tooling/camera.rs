@@ -4,8 +4,9 @@
 //! [0, 1], and with reversed Z a depth of 1 is the near plane and 0 is infinitely far (the
 //! cleared value, meaning "no geometry").
 
+use crate::bounds::Aabb;
 use crate::error::{Error, Result};
-use crate::tooling::scene::{Aabb, Scene};
+use crate::tooling::scene::Scene;
 use glam::{DMat4, DVec3, DVec4};
 
 /// A look-at camera, in f64 world coordinates.

@@ -1,12 +1,13 @@
 //! `SceneGeometry`: the scene's triangles on the GPU, one vertex stream shared by the
 //! voxelizer (positions) and the G-buffer (positions and normals).
 
+use crate::bounds::Aabb;
 use crate::error::Result;
 use crate::grid::SliceGrid;
 use crate::module::{Motion, ObjectDesc};
 use crate::passes::voxelize::MeshRef;
 use crate::passes::voxelize_surface::voxelized_as_surface;
-use crate::tooling::scene::{Aabb, Scene};
+use crate::tooling::scene::Scene;
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
 use ash::vk;

@@ -4,6 +4,7 @@
 //!
 //! Per frame, in order: voxelize, repack (the module), G-buffer (this host), AO (the module).
 
+use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectId};
@@ -12,7 +13,7 @@ use crate::tooling::baselines::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
 use crate::tooling::camera::Camera;
 use crate::tooling::host::gbuffer::{GBufferLayout, GBufferPass};
 use crate::tooling::host::geometry::SceneGeometry;
-use crate::tooling::scene::{Aabb, Scene};
+use crate::tooling::scene::Scene;
 use crate::vk::barrier::{self, Access};
 use crate::vk::commands::OneShot;
 use crate::vk::resources::{Buffer, Image, ImageDesc};

@@ -11,9 +11,10 @@
 //! Rays go through obvhs's compressed wide BVH (f32, vertices relative to the scene's centre);
 //! pixels and columns run in parallel with rayon.
 
+use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::tooling::camera::Camera;
-use crate::tooling::scene::{Aabb, Scene};
+use crate::tooling::scene::Scene;
 use glam::{DVec2, DVec3, DVec4, Vec3A};
 use indicatif::{ProgressBar, ProgressStyle};
 use obvhs::cwbvh::{builder::build_cwbvh_from_tris, CwBvh};
