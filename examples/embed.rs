@@ -6,7 +6,7 @@
 
 mod host;
 
-use slicemap_ao::module::ModulePass;
+use slicemap_ao::module::Pass;
 
 fn main() {
     let validate = std::env::args().any(|a| a == "--validate");
@@ -29,7 +29,7 @@ fn main() {
     };
     match host::run(&config) {
         Ok(report) => {
-            for p in [ModulePass::Voxelize, ModulePass::Repack, ModulePass::Ao] {
+            for p in [Pass::Voxelize, Pass::Repack, Pass::Ao] {
                 if let Some(ms) = host::median(&report.timings, p) {
                     println!(
                         "{p:?}: {ms:.3} ms (median over {} frames)",

@@ -2,30 +2,36 @@
 //! Ambient Occlusion from Volumetric Proxies"), in explicit Vulkan through ash.
 //!
 //! Three passes, each recorded into a command buffer the caller hands in:
-//! [`voxelize::VoxelizePass`] (XOR raster into RGBA32UI slabs, OR-merged across overlap
-//! layers), [`repack::RepackPass`] (slabs to an R8_UINT array) and [`ao::AoPass`] (the tangent
-//! sphere's empty fraction per pixel, over a G-buffer such as [`gbuffer::GBufferPass`]'s).
-//! [`AoModule`] wires them together with their barriers and timestamps; [`SlicemapAo`] hosts it
-//! with its own G-buffer and submission, on a standalone [`vk::Context`].
+//! [`passes::voxelize::VoxelizePass`] (XOR raster into RGBA32UI slabs, OR-merged across overlap
+//! layers), [`passes::repack::RepackPass`] (slabs to the layout the AO pass reads) and
+//! [`passes::ao::AoPass`] (the tangent sphere's empty fraction per pixel, over the host's depth
+//! and normals). [`AoModule`] wires them together with their barriers and timestamps.
 //!
 //! # Architecture
 //!
-//! - [`vk`]: Vulkan plumbing shared by every pass (context, memory, barriers, pipelines,
-//!   timestamps, debug names, validation); nothing there knows about slicemaps.
-//! - One pass per file: [`voxelize`], [`repack`], [`ao`], and [`gbuffer`] (the standalone
-//!   host's G-buffer). A pass records into a command buffer it is given and expects its inputs
-//!   in the layouts and accesses its docs state; the caller records the barriers between
-//!   passes (described with [`vk::barrier::Access`]).
-//! - [`module`]: [`AoModule`], the engine-facing module. It records the voxelize, repack and
-//!   AO passes into the host's command buffers, over the host's device
-//!   ([`vk::Context::from_host`]), meshes ([`voxelize::MeshRef`]) and G-buffer
-//!   ([`ao::AoInputs`]), with frames in flight and cached static objects.
-//! - [`renderer`]: [`SlicemapAo`], a standalone host of [`AoModule`] for one scene: it owns the
-//!   scene's vertex buffer, a G-buffer and a submit-and-wait per frame, on a context usually
-//!   made by [`vk::Context::new`]. The CLI, the tests and [`animation`] use it.
-//! - CPU side: [`scene`] (meshes in f64, OBJ and built-in scenes), [`grid`] (the voxel grid and
-//!   world-to-voxel mapping), [`camera`], [`reference`](mod@reference) (a CPU voxelizer for
-//!   checks), [`png`].
+//! ```text
+//! src/
+//! ├── vk/            Vulkan plumbing, nothing of slicemaps: context (instance, device,
+//! │                  allocator, or the host's), resources, barriers, pipelines and descriptor
+//! │                  sets, timestamps, debug names, validation, one-shot submission
+//! ├── passes/        one pass a file, its shaders in glsl/ under the same name:
+//! │                  voxelize (+ voxelize_surface), repack, ao
+//! ├── module/        AoModule, the engine-facing module: desc (what a host describes),
+//! │                  objects, frame (recording and barriers), timings
+//! ├── grid.rs        the voxel grid and the world-to-voxel mapping
+//! ├── bounds.rs      boxes and overlap layers
+//! ├── error.rs       the error type
+//! └── tooling/       feature "tooling": never imported by the core
+//!     ├── host/      SlicemapAo, a standalone host with its own G-buffer pass and submission
+//!     ├── scene/     CPU meshes, OBJ loading, built-in scenes, open-mesh detection
+//!     ├── reference/ CPU references: the voxelizer's, and exact and ray-traced AO
+//!     ├── baselines/ SSAO and GTAO over the same G-buffer
+//!     ├── camera.rs, png.rs, animation.rs, report.rs
+//! main.rs            the command line (feature "cli")
+//! ```
+//!
+//! With `default-features = false` the crate is the core alone (ash, gpu-allocator, glam,
+//! thiserror); the default features add the tooling and the command line.
 //!
 //! # In an engine
 //!
@@ -37,11 +43,11 @@
 //! ```no_run
 //! use ash::vk;
 //! use glam::{DMat4, DVec3};
-//! use slicemap_ao::passes::ao::{AoInputs, NormalEncoding, NormalSpace};
-//! use slicemap_ao::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectDesc};
-//! use slicemap_ao::bounds::Aabb;
 //! use slicemap_ao::vk::{Context, HostDevice};
-//! use slicemap_ao::passes::voxelize::MeshRef;
+//! use slicemap_ao::{
+//!     Aabb, AoInputs, AoModule, MeshRef, ModuleDesc, Motion, NormalEncoding, NormalSpace,
+//!     ObjectDesc, Pass,
+//! };
 //!
 //! # fn frame_loop(
 //! #     host: HostDevice,
@@ -91,7 +97,7 @@
 //!     // timings of the frame recorded into the slot two frames ago are ready.
 //!     if frame >= 2 {
 //!         let t = module.timings(slot)?;
-//!         println!("AO pass: {:?} ms", t.get(ModulePass::Ao));
+//!         println!("AO pass: {:?} ms", t.get(Pass::Ao));
 //!     }
 //!     let offset = DVec3::new(0.0, 0.5, frame as f64 * 0.01);
 //!     module.set_transform(cube, DMat4::from_translation(offset))?;
@@ -118,25 +124,8 @@
 //!
 //! # Standalone
 //!
-//! [`SlicemapAo`] creates everything but the context itself and waits for each frame; AO comes
-//! back per pixel, row 0 at the top, 1 = unoccluded.
-//!
-//! ```
-//! use slicemap_ao::vk::{Context, ContextDesc};
-//! use slicemap_ao::{Camera, Scene, Settings, SlicemapAo};
-//!
-//! let ctx = Context::new(&ContextDesc { validate: false })?;
-//! let scene = Scene::builtin("plane")?;
-//! let d = scene.defaults;
-//! let camera = Camera { eye: d.eye, target: d.target, up: d.up, fovy_degrees: d.fovy_degrees };
-//! let settings = Settings { radius: d.radius, voxels_per_radius: 4.0, width: 8, height: 8 };
-//! let mut renderer = SlicemapAo::new(&ctx, &scene, settings)?;
-//! let (ao, timings) = renderer.render(&camera)?;
-//! assert_eq!(ao.len(), 8 * 8);
-//! assert!(ao.iter().all(|a| (0.0..=1.0).contains(a)));
-//! assert!(timings.total() >= 0.0);
-//! # Ok::<(), slicemap_ao::Error>(())
-//! ```
+//! [`tooling::SlicemapAo`] (feature "tooling") hosts the module for one scene with its own
+//! G-buffer and a submit-and-wait per frame: the command line, the tests and the report use it.
 
 #![warn(missing_docs)]
 
@@ -153,14 +142,9 @@ mod shaders {
     include!(concat!(env!("OUT_DIR"), "/shaders.rs"));
 }
 
+pub use bounds::Aabb;
 pub use error::{Error, Result};
 pub use grid::SliceGrid;
-pub use module::{AoModule, ModuleDesc, Motion, ObjectDesc, ObjectId};
-#[cfg(feature = "tooling")]
-pub use tooling::baselines::Method;
-#[cfg(feature = "tooling")]
-pub use tooling::camera::Camera;
-#[cfg(feature = "tooling")]
-pub use tooling::host::{Pass, PassTimings, Settings, SlicemapAo};
-#[cfg(feature = "tooling")]
-pub use tooling::scene::Scene;
+pub use module::{AoModule, ModuleDesc, Motion, ObjectDesc, ObjectId, Pass, PassTimings};
+pub use passes::ao::{AoInputs, NormalEncoding, NormalSpace};
+pub use passes::voxelize::{IndexRef, MeshRef};

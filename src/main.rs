@@ -7,9 +7,10 @@ use slicemap_ao::tooling::animation::{self, AnimationDesc};
 use slicemap_ao::tooling::baselines::gtao::GtaoParams;
 use slicemap_ao::tooling::baselines::ssao::SsaoParams;
 use slicemap_ao::tooling::report::{self, ReportPlan};
+use slicemap_ao::tooling::{Camera, Method, Scene, Settings, SlicemapAo};
 use slicemap_ao::vk::validation::ValidationLog;
 use slicemap_ao::vk::{Context, ContextDesc};
-use slicemap_ao::{Camera, Method, Pass, PassTimings, Scene, Settings, SliceGrid, SlicemapAo};
+use slicemap_ao::{Pass, PassTimings, SliceGrid};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -277,7 +278,7 @@ impl SceneArgs {
 fn passes_json(t: &PassTimings) -> serde_json::Value {
     Pass::ALL
         .iter()
-        .map(|p| (p.name().to_string(), t.get(*p).into()))
+        .map(|p| (p.name().to_string(), t.ms(*p).into()))
         .collect::<serde_json::Map<_, _>>()
         .into()
 }
@@ -351,7 +352,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
             );
         }
         for p in Pass::ALL {
-            println!("  {:<9} {:8.3} ms", p.name(), timings.get(p));
+            println!("  {:<9} {:8.3} ms", p.name(), timings.ms(p));
         }
         println!("  {:<9} {:8.3} ms", "total", timings.total());
     }
@@ -397,7 +398,7 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
             scene.objects[moving].name, args.frames
         );
         for p in Pass::ALL {
-            println!("  {:<9} {:8.3} ms (median)", p.name(), median.get(p));
+            println!("  {:<9} {:8.3} ms (median)", p.name(), median.ms(p));
         }
         println!(
             "  flicker   {:.5} mean |dAO| per frame over pixels whose surface did not move",

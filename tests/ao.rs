@@ -5,7 +5,8 @@ mod common;
 use common::{camera_of, pixel_rays, rotated, scene, validated};
 use glam::DVec3;
 use slicemap_ao::tooling::scene::{cuboid, uv_sphere, Scene};
-use slicemap_ao::{Settings, SliceGrid, SlicemapAo};
+use slicemap_ao::tooling::{Settings, SlicemapAo};
+use slicemap_ao::SliceGrid;
 
 /// Renders `scene` from its default camera; returns AO per pixel and the world ray through
 /// each pixel's centre (origin, direction).

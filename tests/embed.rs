@@ -5,7 +5,7 @@ mod common;
 #[path = "../examples/host/mod.rs"]
 mod host;
 
-use slicemap_ao::module::ModulePass;
+use slicemap_ao::module::Pass;
 
 #[test]
 fn host_with_two_frames_in_flight_is_clean_for_60_frames() {
@@ -25,7 +25,7 @@ fn host_with_two_frames_in_flight_is_clean_for_60_frames() {
     // Every frame's timings were read a frame later, without waiting on the GPU.
     assert_eq!(report.timings.len(), 60);
     for (f, t) in report.timings.iter().enumerate() {
-        for pass in [ModulePass::Voxelize, ModulePass::Repack, ModulePass::Ao] {
+        for pass in [Pass::Voxelize, Pass::Repack, Pass::Ao] {
             let ms = t
                 .get(pass)
                 .unwrap_or_else(|| panic!("frame {f}: no {pass:?} timing"));

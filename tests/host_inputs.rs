@@ -10,7 +10,8 @@ use common::validated;
 use slicemap_ao::passes::ao::{NormalEncoding, NormalSpace};
 use slicemap_ao::tooling::host::gbuffer::GBufferLayout;
 use slicemap_ao::tooling::host::HostOptions;
-use slicemap_ao::{Motion, Scene, Settings, SlicemapAo};
+use slicemap_ao::tooling::{Scene, Settings, SlicemapAo};
+use slicemap_ao::Motion;
 
 fn render(options: HostOptions) -> Vec<f32> {
     let scene = Scene::builtin("default").unwrap();

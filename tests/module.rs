@@ -6,12 +6,12 @@ use ash::vk;
 use common::validated;
 use glam::{DMat4, DVec3};
 use gpu_allocator::MemoryLocation;
-use slicemap_ao::module::{AoModule, ModuleDesc, Motion, ObjectDesc};
+use slicemap_ao::module::{AoModule, ModuleDesc, Motion, ObjectDesc, Pass};
 use slicemap_ao::passes::voxelize::{IndexRef, MeshRef};
 use slicemap_ao::tooling::scene::Scene;
+use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
 use slicemap_ao::vk::commands::OneShot;
 use slicemap_ao::vk::resources::Buffer;
-use slicemap_ao::{Camera, Settings, SlicemapAo};
 
 fn settings(s: &Scene) -> Settings {
     Settings {
@@ -173,7 +173,8 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
         );
         // Only voxelize and repack were recorded: the AO pass reads as not recorded.
         let t = module.timings(0).unwrap();
-        assert!(t.millis[0].is_some() && t.millis[1].is_some() && t.millis[2].is_none());
+        assert!(t.get(Pass::Voxelize).is_some() && t.get(Pass::Repack).is_some());
+        assert!(t.get(Pass::Ao).is_none() && t.get(Pass::GBuffer).is_none());
         drop(submit);
     });
 }

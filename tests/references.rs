@@ -5,7 +5,7 @@ mod common;
 
 use common::validated;
 use slicemap_ao::tooling::reference::ao::{references, ReferenceOptions, References};
-use slicemap_ao::{Camera, Scene, Settings, SlicemapAo};
+use slicemap_ao::tooling::{Camera, Scene, Settings, SlicemapAo};
 
 /// The tangent sphere's empty fraction at a floor point d from a wall (tests/ao.rs).
 fn wall_sphere_ao(d: f64, r: f64) -> f64 {

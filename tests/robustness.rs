@@ -8,7 +8,8 @@ use common::{
 };
 use glam::DVec3;
 use slicemap_ao::tooling::scene::{cuboid, Object, Scene};
-use slicemap_ao::{Camera, Settings, SliceGrid, SlicemapAo};
+use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
+use slicemap_ao::SliceGrid;
 use std::path::PathBuf;
 
 /// A flat open quad: y = `y`, x and z in [-half, half].

@@ -6,7 +6,7 @@ use common::validated;
 use slicemap_ao::tooling::baselines::gtao::GtaoParams;
 use slicemap_ao::tooling::baselines::ssao::SsaoParams;
 use slicemap_ao::tooling::reference::ao::Tracer;
-use slicemap_ao::{Camera, Method, Scene, Settings, SlicemapAo};
+use slicemap_ao::tooling::{Camera, Method, Scene, Settings, SlicemapAo};
 
 fn render(scene: &Scene, method: Method, size: u32) -> Vec<f32> {
     validated(|ctx| {

@@ -1,11 +1,11 @@
-//! Synchronization validation is on and sees hazards; timestamps are sane; the tool is clean
+//! Validation is clean over several frames (the hazard test that proves synchronization
+//! validation is on lives in `src/tooling/host/tests.rs`: it needs a test-only hook); timestamps are sane; the tool is clean
 //! when the layer is injected from outside.
 
 mod common;
 
-use common::{validated, validated_log};
-use slicemap_ao::tooling::host::SkipBarrier;
-use slicemap_ao::{Camera, Scene, Settings, SlicemapAo};
+use common::validated;
+use slicemap_ao::tooling::{Camera, Scene, Settings, SlicemapAo};
 
 fn default_scene() -> (Scene, Camera, Settings) {
     let s = Scene::builtin("default").unwrap();
@@ -21,25 +21,6 @@ fn default_scene() -> (Scene, Camera, Settings) {
 }
 
 #[test]
-fn removing_the_repack_to_ao_barrier_is_a_hazard() {
-    let (scene, camera, settings) = default_scene();
-    let (_, log) = validated_log(|ctx| {
-        let mut r = SlicemapAo::new(ctx, &scene, settings).unwrap();
-        r.skip_barrier = Some(SkipBarrier::RepackToAo);
-        r.render(&camera).unwrap();
-    });
-    let messages = log.messages();
-    assert!(
-        messages
-            .iter()
-            .any(|m| m.id_name.contains("SYNC-HAZARD-READ-AFTER-WRITE")
-                || m.id_name.contains("SYNC-HAZARD-READ_AFTER_WRITE")),
-        "expected a read-after-write hazard, got: {:?}",
-        messages.iter().map(|m| &m.id_name).collect::<Vec<_>>()
-    );
-}
-
-#[test]
 fn several_frames_are_clean_and_timestamps_ordered() {
     let (scene, camera, settings) = default_scene();
     validated(|ctx| {
@@ -51,16 +32,18 @@ fn several_frames_are_clean_and_timestamps_ordered() {
                 ao.iter().any(|a| *a < 0.9),
                 "the default scene has occlusion somewhere"
             );
-            for (i, (begin, end)) in t.ticks.iter().enumerate() {
+            for (i, tick) in t.ticks.iter().enumerate() {
+                let (begin, end) = tick.expect("every pass is recorded");
                 assert!(
                     end > begin,
                     "frame {frame}, pass {i}: end {end} not after begin {begin}"
                 );
-                assert!(t.millis[i] > 0.0 && t.millis[i].is_finite());
+                let ms = t.millis[i].expect("every pass is timed");
+                assert!(ms > 0.0 && ms.is_finite());
                 if i > 0 {
-                    let (pb, pe) = t.ticks[i - 1];
+                    let (pb, pe) = t.ticks[i - 1].unwrap();
                     assert!(
-                        *begin >= pb && *end >= pe,
+                        begin >= pb && end >= pe,
                         "frame {frame}: pass {i} out of order"
                     );
                 }

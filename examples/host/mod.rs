@@ -7,7 +7,7 @@ use ash::vk;
 use glam::{DMat4, DVec3};
 use gpu_allocator::vulkan::Allocator;
 use gpu_allocator::MemoryLocation;
-use slicemap_ao::module::{AoModule, ModuleDesc, ModulePass, ModuleTimings, Motion, ObjectId};
+use slicemap_ao::module::{AoModule, ModuleDesc, Motion, ObjectId, Pass, PassTimings};
 use slicemap_ao::tooling::host::gbuffer::GBufferPass;
 use slicemap_ao::tooling::host::geometry::SceneGeometry;
 use slicemap_ao::tooling::scene::Scene;
@@ -30,7 +30,7 @@ pub struct HostConfig {
 
 pub struct HostReport {
     /// Timings of every completed frame, read a frame later without waiting.
-    pub timings: Vec<ModuleTimings>,
+    pub timings: Vec<PassTimings>,
     pub pngs: Vec<PathBuf>,
     /// Mean AO of each frame written to PNG (to see that the image changes).
     pub png_means: Vec<f64>,
@@ -365,7 +365,7 @@ fn run_frames(
 }
 
 /// Milliseconds of a pass over the frames that recorded it.
-pub fn median(timings: &[ModuleTimings], pass: ModulePass) -> Option<f64> {
+pub fn median(timings: &[PassTimings], pass: Pass) -> Option<f64> {
     let mut v: Vec<f64> = timings.iter().filter_map(|t| t.get(pass)).collect();
     v.sort_by(f64::total_cmp);
     v.get(v.len() / 2).copied()

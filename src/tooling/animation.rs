@@ -4,8 +4,9 @@
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::module::Motion;
+use crate::module::{Pass, PassTimings};
 use crate::tooling::camera::Camera;
-use crate::tooling::host::{Pass, PassTimings, Settings, SlicemapAo};
+use crate::tooling::host::{Settings, SlicemapAo};
 use crate::tooling::scene::Scene;
 use crate::vk::Context;
 use glam::DVec3;
@@ -133,7 +134,7 @@ pub fn run(
         prev = Some((ao, depth));
     }
     report.rss_end_kib = rss_kib();
-    report.voxelize_cached = report.median().get(Pass::Voxelize);
+    report.voxelize_cached = report.median().ms(Pass::Voxelize);
     drop(r);
 
     if desc.uncached_frames > 0 {
@@ -146,7 +147,7 @@ pub fn run(
                 frames.push(t);
             }
         }
-        report.voxelize_uncached = Some(PassTimings::median(&frames).get(Pass::Voxelize));
+        report.voxelize_uncached = Some(PassTimings::median(&frames).ms(Pass::Voxelize));
     }
     Ok(report)
 }

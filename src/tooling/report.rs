@@ -5,11 +5,12 @@
 //! scene, each through a temporary file renamed into place.
 
 use crate::error::{Error, Result};
+use crate::module::{Pass, PassTimings};
 use crate::tooling::baselines::gtao::GtaoParams;
 use crate::tooling::baselines::ssao::SsaoParams;
 use crate::tooling::baselines::Method;
 use crate::tooling::camera::Camera;
-use crate::tooling::host::{Pass, PassTimings, Settings, SlicemapAo, WARM_UP_FRAMES};
+use crate::tooling::host::{Settings, SlicemapAo, WARM_UP_FRAMES};
 use crate::tooling::reference::ao::{references, ReferenceOptions, References};
 use crate::tooling::scene::Scene;
 use crate::vk::Context;
@@ -165,9 +166,7 @@ impl Row {
     /// The method's own GPU time: voxelize + repack + AO for the volumetric method, the AO
     /// pass for the screen-space ones. The G-buffer, shared by all, is left out.
     pub fn method_ms(&self) -> f64 {
-        self.timings.get(Pass::Voxelize)
-            + self.timings.get(Pass::Repack)
-            + self.timings.get(Pass::Ao)
+        self.timings.ms(Pass::Voxelize) + self.timings.ms(Pass::Repack) + self.timings.ms(Pass::Ao)
     }
 
     /// What the configuration is, e.g. "volumetric K=4 512x512".
@@ -395,10 +394,10 @@ impl Row {
     fn timing_columns(&self) -> [f64; 5] {
         let t = &self.timings;
         [
-            t.get(Pass::Voxelize),
-            t.get(Pass::Repack),
-            t.get(Pass::GBuffer),
-            t.get(Pass::Ao),
+            t.ms(Pass::Voxelize),
+            t.ms(Pass::Repack),
+            t.ms(Pass::GBuffer),
+            t.ms(Pass::Ao),
             self.method_ms(),
         ]
     }

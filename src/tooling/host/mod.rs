@@ -7,7 +7,7 @@
 use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
-use crate::module::{AoModule, ModuleDesc, ModulePass, Motion, ObjectId};
+use crate::module::{AoModule, ModuleDesc, Motion, ObjectId, Pass, PassTimings};
 use crate::passes::ao::AO_FORMATS;
 use crate::tooling::baselines::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
 use crate::tooling::camera::Camera;
@@ -26,8 +26,11 @@ use std::sync::Arc;
 
 pub mod gbuffer;
 pub mod geometry;
+#[cfg(test)]
+mod tests;
 
-pub use crate::module::SkipBarrier;
+#[cfg(test)]
+use crate::module::SkipBarrier;
 
 /// Frames rendered and thrown away before timing: lavapipe compiles each pipeline on first use.
 pub const WARM_UP_FRAMES: u32 = 2;
@@ -43,73 +46,6 @@ pub struct Settings {
     pub width: u32,
     /// Image height in pixels (G-buffer and AO).
     pub height: u32,
-}
-
-/// The passes, in recording order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Pass {
-    /// Voxelization of every object into slabs.
-    Voxelize = 0,
-    /// Slabs to the R8 slicemap.
-    Repack = 1,
-    /// Depth and world-space normals from the camera.
-    GBuffer = 2,
-    /// The AO image.
-    Ao = 3,
-}
-
-impl Pass {
-    /// Every pass, in recording order (the index of each is `pass as usize`).
-    pub const ALL: [Pass; 4] = [Pass::Voxelize, Pass::Repack, Pass::GBuffer, Pass::Ao];
-
-    /// Lower-case name for reports and JSON keys: "voxelize", "repack", "gbuffer", "ao".
-    pub fn name(self) -> &'static str {
-        match self {
-            Pass::Voxelize => "voxelize",
-            Pass::Repack => "repack",
-            Pass::GBuffer => "gbuffer",
-            Pass::Ao => "ao",
-        }
-    }
-}
-
-/// GPU milliseconds per pass, from timestamp queries.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct PassTimings {
-    /// Milliseconds per pass, indexed by [`Pass`] (`pass as usize`).
-    pub millis: [f64; 4],
-    /// Raw (begin, end) ticks per pass, for ordering checks.
-    pub ticks: [(u64, u64); 4],
-}
-
-impl PassTimings {
-    /// Milliseconds of `pass`.
-    pub fn get(&self, pass: Pass) -> f64 {
-        self.millis[pass as usize]
-    }
-
-    /// Sum of the passes' milliseconds (GPU time between passes not included).
-    pub fn total(&self) -> f64 {
-        self.millis.iter().sum()
-    }
-
-    /// Per-pass median over frames (ticks are the last frame's).
-    pub fn median<'a>(frames: impl IntoIterator<Item = &'a PassTimings>) -> PassTimings {
-        let frames: Vec<&PassTimings> = frames.into_iter().collect();
-        let mut out = frames.last().map(|f| **f).unwrap_or_default();
-        for (i, m) in out.millis.iter_mut().enumerate() {
-            let mut v: Vec<f64> = frames.iter().map(|f| f.millis[i]).collect();
-            v.sort_by(f64::total_cmp);
-            *m = if v.is_empty() {
-                0.0
-            } else if v.len() % 2 == 1 {
-                v[v.len() / 2]
-            } else {
-                0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2])
-            };
-        }
-        out
-    }
 }
 
 /// The slicemap as read back from the GPU: byte `layer` of column (i, j) holds slices
@@ -183,8 +119,8 @@ pub struct SlicemapAo {
     /// The AO estimator the AO stage runs (treat as read-only).
     pub method: Method,
     scene_bounds: Aabb,
-    #[doc(hidden)]
-    pub skip_barrier: Option<SkipBarrier>,
+    #[cfg(test)]
+    pub(crate) skip_barrier: Option<SkipBarrier>,
     ctx: Arc<Context>,
 }
 
@@ -327,6 +263,7 @@ impl SlicemapAo {
             settings,
             method,
             scene_bounds: scene.bounds(),
+            #[cfg(test)]
             skip_barrier: None,
             ctx: ctx.clone(),
         })
@@ -385,7 +322,10 @@ impl SlicemapAo {
         let volumetric = self.screen_space.is_none();
         self.gbuffer_timestamps.reset(cmd);
         if volumetric {
-            self.module.skip_barrier = self.skip_barrier;
+            #[cfg(test)]
+            {
+                self.module.skip_barrier = self.skip_barrier;
+            }
             self.module.begin_frame(cmd, 0)?;
             self.module.record_voxelize(cmd, 0)?;
             self.module.record_repack(cmd, 0)?;
@@ -432,36 +372,31 @@ impl SlicemapAo {
         }
     }
 
-    /// Timings of the last frame, once it has completed. With a screen-space method, voxelize
-    /// and repack were not recorded and read zero.
+    /// Timings of the last frame, once it has completed: the module's passes and this host's
+    /// G-buffer. With a screen-space method, voxelize and repack were not recorded (`None`) and
+    /// the baseline's pass is timed as [`Pass::Ao`].
     pub fn timings(&self) -> Result<PassTimings> {
         let g = self.gbuffer_timestamps.ticks()?;
         let missing = || Error::Vulkan {
             call: "vkGetQueryPoolResults",
             result: vk::Result::NOT_READY,
         };
-        let mut t = PassTimings::default();
-        let gt = g[0].ok_or_else(missing)?;
-        t.ticks[Pass::GBuffer as usize] = gt;
-        t.millis[Pass::GBuffer as usize] = self.gbuffer_timestamps.millis(gt);
-        if self.screen_space.is_some() {
+        let mut t = if self.screen_space.is_some() {
+            let mut t = PassTimings::default();
             let at = g[1].ok_or_else(missing)?;
-            t.ticks[Pass::Ao as usize] = at;
-            t.millis[Pass::Ao as usize] = self.gbuffer_timestamps.millis(at);
-            for pass in [Pass::Voxelize, Pass::Repack] {
-                t.ticks[pass as usize] = (gt.0, gt.0);
+            t.ticks[Pass::Ao as usize] = Some(at);
+            t.millis[Pass::Ao as usize] = Some(self.gbuffer_timestamps.millis(at));
+            t
+        } else {
+            let t = self.module.timings(0)?;
+            for pass in [Pass::Voxelize, Pass::Repack, Pass::Ao] {
+                t.get(pass).ok_or_else(missing)?;
             }
-            return Ok(t);
-        }
-        let m = self.module.timings(0)?;
-        for (pass, module_pass) in [
-            (Pass::Voxelize, ModulePass::Voxelize),
-            (Pass::Repack, ModulePass::Repack),
-            (Pass::Ao, ModulePass::Ao),
-        ] {
-            t.ticks[pass as usize] = m.ticks[module_pass as usize].ok_or_else(missing)?;
-            t.millis[pass as usize] = m.millis[module_pass as usize].ok_or_else(missing)?;
-        }
+            t
+        };
+        let gt = g[0].ok_or_else(missing)?;
+        t.ticks[Pass::GBuffer as usize] = Some(gt);
+        t.millis[Pass::GBuffer as usize] = Some(self.gbuffer_timestamps.millis(gt));
         Ok(t)
     }
 

@@ -1,0 +1,65 @@
+//! What a host describes: the module (grid, image, frames in flight) and its objects.
+
+use crate::bounds::Aabb;
+use crate::passes::voxelize::MeshRef;
+use ash::vk;
+use glam::DMat4;
+
+/// How to build the module.
+#[derive(Debug, Clone, Copy)]
+pub struct ModuleDesc {
+    /// The world box the grid covers (padded by `radius` on every side). Geometry outside it
+    /// is ignored, column by column.
+    pub bounds: Aabb,
+    /// Tangent-sphere radius R, world units.
+    pub radius: f64,
+    /// Voxels per R (the paper's choice: 4).
+    pub voxels_per_radius: f64,
+    /// Width of the AO image in pixels (and of the host's depth and normal images).
+    pub width: u32,
+    /// Height of the AO image in pixels (and of the host's depth and normal images).
+    pub height: u32,
+    /// Format of the AO image: one of [`AO_FORMATS`](crate::passes::ao::AO_FORMATS) (R8_UNORM or
+    /// R16_UNORM).
+    pub output_format: vk::Format,
+    /// Number of frame slots (1 to 8): how many frames the host may have recorded or executing at
+    /// once. Each slot has its own slabs, repacked bytes, AO image and timestamp pool.
+    pub frames_in_flight: usize,
+}
+
+/// Whether an object is cached in the static slabs or voxelized every frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Motion {
+    /// Voxelized once into the cached static slabs; voxelized again (with every other static
+    /// object) only after a static object is added, moved or removed.
+    Static,
+    /// Voxelized every frame into the frame slot's slabs.
+    Dynamic,
+}
+
+/// One object of the host's scene: a closed solid.
+#[derive(Debug, Clone)]
+pub struct ObjectDesc {
+    /// For error messages.
+    pub name: String,
+    /// The mesh's triangles in the host's buffers, read in place each time the object is voxelized:
+    /// the buffers must stay alive, unchanged in layout, while the object is in the module.
+    pub mesh: MeshRef,
+    /// Object to world, in f64.
+    pub world_from_object: DMat4,
+    /// The mesh's box in object space (for overlap detection).
+    pub bounds: Aabb,
+    /// Whether the object is cached in the static slabs or voxelized every frame.
+    pub motion: Motion,
+    /// Voxelize as a surface (the voxels its triangles meet, OR-ed) rather than as a closed
+    /// solid (XOR fill): for open meshes, and solids thinner than a voxel. Surface meshes must
+    /// be non-indexed with R32G32B32(A32)_SFLOAT positions, in a buffer that also has
+    /// STORAGE_BUFFER usage (see [`crate::passes::voxelize_surface`]).
+    pub surface: bool,
+}
+
+/// Handle of an object in one [`AoModule`](super::AoModule), returned by
+/// [`AoModule::add_object`](super::AoModule::add_object); ids are not
+/// reused within a module.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ObjectId(pub(super) u64);

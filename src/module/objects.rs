@@ -1,0 +1,125 @@
+//! The module's objects: added, moved and removed by the host, turned into voxelizer draws.
+
+use super::{AoModule, Motion, ObjectDesc, ObjectId};
+use crate::bounds::{overlap_layers, Aabb};
+use crate::error::{Error, Result};
+use crate::passes::voxelize::{VoxelDraw, POSITION_FORMATS};
+use crate::passes::voxelize_surface::check_surface_mesh;
+use glam::DMat4;
+
+pub(super) struct Object {
+    pub(super) desc: ObjectDesc,
+    pub(super) world_bounds: Aabb,
+}
+
+impl AoModule {
+    /// Adds an object; it is voxelized from the next [`Self::record_voxelize`] on (a static one
+    /// marks the static cache for rebuilding).
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when the mesh's count is not a multiple of 3, its position format
+    /// is not one of [`POSITION_FORMATS`], or the transform or bounds are not finite. The buffers
+    /// themselves are not checked.
+    pub fn add_object(&mut self, desc: ObjectDesc) -> Result<ObjectId> {
+        if desc.mesh.count % 3 != 0 {
+            return Err(Error::InvalidArgument(format!(
+                "object '{}': {} vertices or indices is not a triangle list",
+                desc.name, desc.mesh.count
+            )));
+        }
+        if !POSITION_FORMATS.contains(&desc.mesh.position_format) {
+            return Err(Error::InvalidArgument(format!(
+                "object '{}': vertex position format {:?} is not one of {POSITION_FORMATS:?}",
+                desc.name, desc.mesh.position_format
+            )));
+        }
+        if desc.surface {
+            check_surface_mesh(&desc.name, &desc.mesh)?;
+        }
+        if !desc.world_from_object.is_finite() || !desc.bounds.is_valid() {
+            return Err(Error::InvalidArgument(format!(
+                "object '{}': transform and bounds must be finite",
+                desc.name
+            )));
+        }
+        let id = ObjectId(self.next_id);
+        self.next_id += 1;
+        self.static_dirty |= desc.motion == Motion::Static;
+        let world_bounds = desc.bounds.transformed(&desc.world_from_object);
+        self.objects.push((id, Object { desc, world_bounds }));
+        Ok(id)
+    }
+
+    /// Moves object `id` (object to world, f64) from the next [`Self::record_voxelize`] on;
+    /// moving a static object rebuilds the static cache.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for a non-finite transform or an unknown id.
+    pub fn set_transform(&mut self, id: ObjectId, world_from_object: DMat4) -> Result<()> {
+        if !world_from_object.is_finite() {
+            return Err(Error::InvalidArgument(
+                "object transform must be finite".into(),
+            ));
+        }
+        let o = self.object_mut(id)?;
+        o.desc.world_from_object = world_from_object;
+        o.world_bounds = o.desc.bounds.transformed(&world_from_object);
+        let is_static = o.desc.motion == Motion::Static;
+        self.static_dirty |= is_static;
+        Ok(())
+    }
+
+    /// Removes object `id`; later recordings no longer read its buffers (command buffers already
+    /// recorded still do until they complete). Removing a static object rebuilds the static cache.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for an unknown id.
+    pub fn remove_object(&mut self, id: ObjectId) -> Result<()> {
+        let i = self
+            .objects
+            .iter()
+            .position(|(k, _)| *k == id)
+            .ok_or_else(|| Error::InvalidArgument(format!("no object {id:?}")))?;
+        let (_, o) = self.objects.remove(i);
+        self.static_dirty |= o.desc.motion == Motion::Static;
+        Ok(())
+    }
+
+    fn object_mut(&mut self, id: ObjectId) -> Result<&mut Object> {
+        self.objects
+            .iter_mut()
+            .find(|(k, _)| *k == id)
+            .map(|(_, o)| o)
+            .ok_or_else(|| Error::InvalidArgument(format!("no object {id:?}")))
+    }
+
+    /// The voxelizer's draws for the objects of one motion class, with their overlap layers.
+    pub(super) fn draws(&self, motion: Motion) -> Vec<VoxelDraw> {
+        let objects: Vec<&Object> = self
+            .objects
+            .iter()
+            .map(|(_, o)| o)
+            .filter(|o| o.desc.motion == motion)
+            .collect();
+        // Surfaces are OR-ed in layer 0 and take no part in the colouring.
+        let solid_boxes: Vec<Aabb> = objects
+            .iter()
+            .filter(|o| !o.desc.surface)
+            .map(|o| o.world_bounds)
+            .collect();
+        let mut solid_layers = overlap_layers(&solid_boxes).into_iter();
+        objects
+            .iter()
+            .map(|o| VoxelDraw {
+                mesh: o.desc.mesh,
+                voxel_from_object: self.grid.voxel_from_world() * o.desc.world_from_object,
+                layer: if o.desc.surface {
+                    0
+                } else {
+                    solid_layers.next().unwrap_or(0)
+                },
+                surface: o.desc.surface,
+            })
+            .collect()
+    }
+}
