@@ -4,7 +4,7 @@
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
-use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
+use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
 use crate::vk::Context;
 use ash::vk;
 use glam::{DMat3, DMat4};
@@ -94,7 +94,7 @@ pub struct AoPass {
     /// R in voxels.
     voxels_per_radius: f32,
     /// One pipeline per normal encoding (a specialization constant), created when first used.
-    pipelines: Vec<(NormalEncoding, Pipeline)>,
+    pipelines: PipelineSet<NormalEncoding>,
     /// One set per frame slot.
     sets: DescriptorSet,
     written: Vec<Written>,
@@ -133,7 +133,7 @@ impl AoPass {
             extent,
             format,
             voxels_per_radius,
-            pipelines: Vec::new(),
+            pipelines: PipelineSet::default(),
             sets,
             written,
         };
@@ -142,29 +142,27 @@ impl AoPass {
     }
 
     fn pipeline_for(&mut self, encoding: NormalEncoding) -> Result<&Pipeline> {
-        if let Some(i) = self.pipelines.iter().position(|(e, _)| *e == encoding) {
-            return Ok(&self.pipelines[i].1);
-        }
         let constant = match encoding {
             NormalEncoding::Xyz => 0,
             NormalEncoding::XyzUnorm => 1,
             NormalEncoding::Octahedral => 2,
         };
-        let pipeline = Pipeline::graphics_specialized(
-            &self.ctx,
-            &GraphicsDesc {
-                name: "ao",
-                vertex: shaders::AO_VERT,
-                fragment: shaders::AO_FRAG,
-                color_formats: &[self.format],
-                set_layouts: &[self.sets.layout],
-                push_constant_size: std::mem::size_of::<Push>() as u32,
-                ..Default::default()
-            },
-            &[constant],
-        )?;
-        self.pipelines.push((encoding, pipeline));
-        Ok(&self.pipelines[self.pipelines.len() - 1].1)
+        let (ctx, format, layout) = (&self.ctx, self.format, self.sets.layout);
+        self.pipelines.get_or_create(encoding, || {
+            Pipeline::graphics_specialized(
+                ctx,
+                &GraphicsDesc {
+                    name: "ao",
+                    vertex: shaders::AO_VERT,
+                    fragment: shaders::AO_FRAG,
+                    color_formats: &[format],
+                    set_layouts: &[layout],
+                    push_constant_size: std::mem::size_of::<Push>() as u32,
+                    ..Default::default()
+                },
+                &[constant],
+            )
+        })
     }
 
     /// Records the AO of one frame into `target` (a view of an image of this pass's format and

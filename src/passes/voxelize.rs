@@ -14,7 +14,7 @@ use crate::grid::SliceGrid;
 use crate::passes::voxelize_surface::SurfaceVoxelizer;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
-use crate::vk::pipeline::{set_viewport, DescriptorSet, GraphicsDesc, Pipeline};
+use crate::vk::pipeline::{set_viewport, DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
@@ -132,7 +132,7 @@ pub struct VoxelizePass {
     ctx: Arc<Context>,
     grid: SliceGrid,
     /// One pipeline per position format, created when first needed.
-    pipelines: Vec<(vk::Format, Pipeline)>,
+    pipelines: PipelineSet<vk::Format>,
     merge: Option<MergeStage>,
     /// Open meshes, OR-ed in after layer 0's solids; only when the scene has some.
     surfaces: Option<SurfaceVoxelizer>,
@@ -147,7 +147,7 @@ impl VoxelizePass {
         let mut this = Self {
             ctx: ctx.clone(),
             grid: *grid,
-            pipelines: Vec::new(),
+            pipelines: PipelineSet::default(),
             merge: None,
             surfaces: None,
         };
@@ -233,10 +233,7 @@ impl VoxelizePass {
                 "vertex position format {format:?} is not one of {POSITION_FORMATS:?}"
             )));
         }
-        if let Some(i) = self.pipelines.iter().position(|(f, _)| *f == format) {
-            return Ok(&self.pipelines[i].1);
-        }
-        let n = self.grid.attachments();
+        let (ctx, n) = (&self.ctx, self.grid.attachments());
         let formats = vec![SLAB_FORMAT; n as usize];
         let attribute = vk::VertexInputAttributeDescription {
             location: 0,
@@ -244,26 +241,26 @@ impl VoxelizePass {
             format,
             offset: 0,
         };
-        let pipeline = Pipeline::graphics(
-            &self.ctx,
-            &GraphicsDesc {
-                name: "voxelize",
-                vertex: shaders::VOXELIZE_VERT,
-                fragment: shaders::VOXELIZE_FRAG[(n - 1) as usize],
-                // Set per draw: the host's meshes have any stride.
-                vertex_stride: 16,
-                attributes: &[attribute],
-                color_formats: &formats,
-                depth_format: None,
-                logic_op: Some(vk::LogicOp::XOR),
-                set_layouts: &[],
-                push_constant_size: std::mem::size_of::<Push>() as u32,
-                dynamic_vertex_stride: true,
-                ..Default::default()
-            },
-        )?;
-        self.pipelines.push((format, pipeline));
-        Ok(&self.pipelines[self.pipelines.len() - 1].1)
+        self.pipelines.get_or_create(format, || {
+            Pipeline::graphics(
+                ctx,
+                &GraphicsDesc {
+                    name: "voxelize",
+                    vertex: shaders::VOXELIZE_VERT,
+                    fragment: shaders::VOXELIZE_FRAG[(n - 1) as usize],
+                    // Set per draw: the host's meshes have any stride.
+                    vertex_stride: 16,
+                    attributes: &[attribute],
+                    color_formats: &formats,
+                    depth_format: None,
+                    logic_op: Some(vk::LogicOp::XOR),
+                    set_layouts: &[],
+                    push_constant_size: std::mem::size_of::<Push>() as u32,
+                    dynamic_vertex_stride: true,
+                    ..Default::default()
+                },
+            )
+        })
     }
 
     /// Records the voxelization of `draws` into `target` (after [`Self::prepare`] with the
@@ -399,14 +396,9 @@ impl VoxelizePass {
         let mut bound: Option<vk::Format> = None;
         for draw in draws.iter().filter(|o| o.layer == layer && !o.surface) {
             let m = &draw.mesh;
-            let pipeline = &self
-                .pipelines
-                .iter()
-                .find(|(f, _)| *f == m.position_format)
-                .ok_or_else(|| {
-                    Error::InvalidArgument("VoxelizePass::prepare was not called".into())
-                })?
-                .1;
+            let pipeline = self.pipelines.get(m.position_format).ok_or_else(|| {
+                Error::InvalidArgument("VoxelizePass::prepare was not called".into())
+            })?;
             if bound != Some(m.position_format) {
                 pipeline.bind(cmd, &[]);
                 bound = Some(m.position_format);

@@ -16,7 +16,7 @@ use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::passes::voxelize::{MeshRef, VoxelDraw, SLAB_FORMAT};
 use crate::shaders;
-use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
+use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
 use crate::vk::Context;
 use ash::vk;
 use std::sync::Arc;
@@ -65,7 +65,7 @@ pub struct SurfaceVoxelizer {
     ctx: Arc<Context>,
     grid: SliceGrid,
     /// One pipeline per position format, created when first needed.
-    pipelines: Vec<(vk::Format, Pipeline)>,
+    pipelines: PipelineSet<vk::Format>,
     /// One storage-buffer set per vertex buffer the surfaces are read from.
     sets: Vec<(vk::Buffer, DescriptorSet)>,
 }
@@ -76,7 +76,7 @@ impl SurfaceVoxelizer {
         Self {
             ctx: ctx.clone(),
             grid: *grid,
-            pipelines: Vec::new(),
+            pipelines: PipelineSet::default(),
             sets: Vec::new(),
         }
     }
@@ -96,18 +96,18 @@ impl SurfaceVoxelizer {
                 set.write_storage_buffer(0, m.vertex_buffer);
                 self.sets.push((m.vertex_buffer, set));
             }
-            if !self.pipelines.iter().any(|(f, _)| *f == m.position_format) {
-                let n = self.grid.attachments();
-                let formats = vec![SLAB_FORMAT; n as usize];
-                let attribute = vk::VertexInputAttributeDescription {
-                    location: 0,
-                    binding: 0,
-                    format: m.position_format,
-                    offset: 0,
-                };
-                let layout = self.sets[0].1.layout;
-                let pipeline = Pipeline::graphics(
-                    &self.ctx,
+            let (ctx, n) = (&self.ctx, self.grid.attachments());
+            let formats = vec![SLAB_FORMAT; n as usize];
+            let attribute = vk::VertexInputAttributeDescription {
+                location: 0,
+                binding: 0,
+                format: m.position_format,
+                offset: 0,
+            };
+            let layout = self.sets[0].1.layout;
+            self.pipelines.get_or_create(m.position_format, || {
+                Pipeline::graphics(
+                    ctx,
                     &GraphicsDesc {
                         name: "voxelize surfaces",
                         vertex: shaders::VOXELIZE_SURFACE_VERT,
@@ -122,9 +122,8 @@ impl SurfaceVoxelizer {
                         dynamic_vertex_stride: true,
                         ..Default::default()
                     },
-                )?;
-                self.pipelines.push((m.position_format, pipeline));
-            }
+                )
+            })?;
         }
         Ok(())
     }
@@ -138,12 +137,10 @@ impl SurfaceVoxelizer {
             || Error::InvalidArgument("SurfaceVoxelizer::prepare was not called".into());
         for draw in draws.iter().filter(|d| d.surface) {
             let m = &draw.mesh;
-            let pipeline = &self
+            let pipeline = self
                 .pipelines
-                .iter()
-                .find(|(f, _)| *f == m.position_format)
-                .ok_or_else(unprepared)?
-                .1;
+                .get(m.position_format)
+                .ok_or_else(unprepared)?;
             let set = &self
                 .sets
                 .iter()

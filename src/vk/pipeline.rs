@@ -355,6 +355,49 @@ impl Drop for Pipeline {
     }
 }
 
+/// The pipelines of one pass that differ by a key (a vertex position format, a normal
+/// encoding), each created the first time its key is asked for.
+pub struct PipelineSet<K> {
+    pipelines: Vec<(K, Pipeline)>,
+}
+
+impl<K: Copy + PartialEq> Default for PipelineSet<K> {
+    fn default() -> Self {
+        Self {
+            pipelines: Vec::new(),
+        }
+    }
+}
+
+impl<K: Copy + PartialEq> PipelineSet<K> {
+    /// The pipeline of `key`, if it was created.
+    pub fn get(&self, key: K) -> Option<&Pipeline> {
+        self.pipelines
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, p)| p)
+    }
+
+    /// The pipeline of `key`, created by `create` if it is not there yet.
+    ///
+    /// # Errors
+    /// What `create` returns.
+    pub fn get_or_create(
+        &mut self,
+        key: K,
+        create: impl FnOnce() -> Result<Pipeline>,
+    ) -> Result<&Pipeline> {
+        let i = match self.pipelines.iter().position(|(k, _)| *k == key) {
+            Some(i) => i,
+            None => {
+                self.pipelines.push((key, create()?));
+                self.pipelines.len() - 1
+            }
+        };
+        Ok(&self.pipelines[i].1)
+    }
+}
+
 /// Descriptor sets of one layout, with their own pool: `set` is the first; a pass that keeps
 /// one set per frame slot allocates several (`with_count`), all compatible with one pipeline.
 pub struct DescriptorSet {
