@@ -26,6 +26,11 @@ const ATTACHMENT_COUNTS: &[u32] = &[1, 2, 3, 4, 5, 6, 7, 8];
 const VARIANTS: &[(&str, &str, &[u32])] = &[
     ("voxelize.frag", "ATTACHMENTS", ATTACHMENT_COUNTS),
     ("voxelize_surface.frag", "ATTACHMENTS", ATTACHMENT_COUNTS),
+    // The load counter writes a storage buffer from the fragment stage, which needs the
+    // fragmentStoresAndAtomics feature even where a specialization constant leaves the code
+    // dead: the instrumented AO shaders are modules of their own.
+    ("ao.frag", "COUNT_LOADS", &[0, 1]),
+    ("ao_bytes.frag", "COUNT_LOADS", &[0, 1]),
 ];
 
 /// One glslc run: a shader, an optional define, the constant it becomes.

@@ -1,4 +1,10 @@
 #version 460
+// COUNT_LOADS (0 or 1, defined by build.rs): the instrumented variant, which counts slicemap
+// loads into `counter`.
+// The reference path: volumetric ambient occlusion from the bytes slicemap (one R8 texel per
+// column and 8 slices), the first layout, kept to check the brick layout's shader (ao.frag)
+// against. Same push block, constants and counter as ao.frag; full resolution only.
+//
 // Volumetric ambient occlusion from the repacked slicemap (Cox and Kautz; volumetric AO after
 // Szirmay-Kalos et al. 2010): the empty fraction of the tangent sphere of radius R whose
 // centre sits R (plus a half-voxel offset, see below) above the shaded point along its normal.
@@ -20,13 +26,21 @@ layout(set = 0, binding = 0) uniform sampler2D depth_image;
 layout(set = 0, binding = 1) uniform sampler2D normal_image;
 layout(set = 0, binding = 2) uniform usampler2DArray slicemap;
 
+#if COUNT_LOADS
+layout(set = 0, binding = 3, std430) buffer LoadCounter {
+    uint totals[4];
+    vec4 per_pixel[];
+} counter;
+#endif
+
 layout(push_constant) uniform Push {
     mat4 voxel_from_ndc;   // (ndc.x, ndc.y, depth, 1) -> homogeneous (u, v, w) voxel coordinates
     mat3 grid_from_normal; // the normal image's space (world or view) -> (u, v, w) directions
-    float radius;          // R in voxels
-    float offset;          // extra lift of the sphere's centre along the normal, voxels
     float far_depth;       // the depth of "no geometry": 0 with reversed Z, 1 without
 } pc;
+
+layout(constant_id = 1) const float RADIUS = 4.0;
+layout(constant_id = 2) const float OFFSET = 0.50390625;
 
 // The normal image's encoding: 0 xyz signed, 1 xyz unorm (n * 0.5 + 0.5), 2 octahedral. A
 // specialization constant, so that the decoding the host does not use is compiled out.
@@ -60,8 +74,24 @@ void main() {
     vec4 h = pc.voxel_from_ndc * vec4(ndc, depth, 1.0);
     vec3 p = h.xyz / h.w;
     vec3 n = normalize(pc.grid_from_normal * decode_normal(texelFetch(normal_image, px, 0)));
-    float R = pc.radius;
-    vec3 c = p + (R + pc.offset) * n;
+    float R = RADIUS;
+    vec3 c = p + (R + OFFSET) * n;
+    uint loads = 0u;
+    ivec3 grid = ivec3(textureSize(slicemap, 0).xy, textureSize(slicemap, 0).z * 8);
+    // A non-finite centre, or a sphere wholly outside the grid: nothing to sample (and loop
+    // bounds from it would be meaningless).
+    if (any(isnan(c)) || any(isinf(c))) {
+        out_ao = 1.0;
+        return;
+    }
+    if (any(lessThan(c + R, vec3(0.0))) || any(greaterThan(c - R, vec3(grid)))) {
+#if COUNT_LOADS
+        atomicAdd(counter.totals[1], 1u);
+        counter.per_pixel[px.y * textureSize(depth_image, 0).x + px.x] = vec4(c, 1.0);
+#endif
+        out_ao = 1.0;
+        return;
+    }
 
     ivec3 size = textureSize(slicemap, 0);
     int slices = size.z * 8;
@@ -93,6 +123,7 @@ void main() {
             int count = 0;
             for (int layer = a >> 3; layer <= (b >> 3); ++layer) {
                 uint byte = texelFetch(slicemap, ivec3(i, j, layer), 0).r;
+                loads += 1u;
                 int lo = max(a - layer * 8, 0), hi = min(b - layer * 8, 7);
                 uint mask = ((2u << uint(hi)) - 1u) & ~((1u << uint(lo)) - 1u);
                 count += bitCount(byte & mask);
@@ -109,5 +140,12 @@ void main() {
             }
         }
     }
+#if COUNT_LOADS
+    {
+        atomicAdd(counter.totals[0], loads);
+        atomicAdd(counter.totals[1], 1u);
+        counter.per_pixel[px.y * textureSize(depth_image, 0).x + px.x] = vec4(c, float(loads + 1u));
+    }
+#endif
     out_ao = total > 0.0 ? clamp(1.0 - occupied / total, 0.0, 1.0) : 1.0;
 }

@@ -13,7 +13,7 @@ layout(set = 0, binding = 1, r8ui) uniform writeonly uimage2DArray bytes;
 layout(set = 0, binding = 2, rgba32ui) uniform readonly uimage2DArray static_slabs;
 
 layout(push_constant) uniform Push {
-    int byte_layers;
+    int slices;
     uint sources; // bit 0: frame slabs, bit 1: static slabs
 } pc;
 
@@ -33,7 +33,7 @@ void main() {
     for (int c = 0; c < 4; ++c) {
         for (int b = 0; b < 4; ++b) {
             int layer = p.z * 16 + c * 4 + b;
-            if (layer < pc.byte_layers) {
+            if (layer < (pc.slices + 7) / 8) {
                 imageStore(bytes, ivec3(p.xy, layer), uvec4((texel[c] >> uint(8 * b)) & 0xffu));
             }
         }

@@ -62,7 +62,7 @@ impl SliceGrid {
     /// assert_eq!(grid.depth_axis_name(), "y"); // the axis with the fewest slices
     /// assert_eq!(grid.slices(), 32);            // (3 + 2 * 0.5) / 0.125
     /// assert_eq!(grid.attachments(), 1);        // 32 slices fit one RGBA32UI attachment
-    /// assert_eq!(grid.byte_layers(), 4);
+    /// assert_eq!(grid.slab_bytes(), 168 * 168 * 16);
     /// ```
     pub fn fit(
         bounds: &Aabb,
@@ -163,9 +163,10 @@ impl SliceGrid {
         self.slices().div_ceil(SLICES_PER_ATTACHMENT)
     }
 
-    /// R8 layers of the repacked slicemap: one byte holds 8 consecutive slices.
-    pub fn byte_layers(&self) -> u32 {
-        self.slices().div_ceil(8)
+    /// Bytes of one slab image (RGBA32UI, one layer per attachment, over the raster).
+    pub fn slab_bytes(&self) -> u64 {
+        let (w, h) = self.raster();
+        w as u64 * h as u64 * self.attachments() as u64 * 16
     }
 
     /// "x", "y" or "z": the depth axis, for reports.

@@ -71,6 +71,9 @@
 //!         height: 1080,
 //!         output_format: vk::Format::R8_UNORM,
 //!         frames_in_flight: 2,
+//!         layout: Default::default(),
+//!         ao_scale: 1.0,
+//!         count_loads: false,
 //!     },
 //! )?;
 //! // A unit cube in the host's vertex buffer (position first, 32-byte vertices), read in place.

@@ -3,9 +3,11 @@
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use glam::DVec3;
+use slicemap_ao::passes::repack::SlicemapLayout;
 use slicemap_ao::tooling::animation::{self, AnimationDesc};
 use slicemap_ao::tooling::baselines::gtao::GtaoParams;
 use slicemap_ao::tooling::baselines::ssao::SsaoParams;
+use slicemap_ao::tooling::host::HostOptions;
 use slicemap_ao::tooling::report::{self, ReportPlan};
 use slicemap_ao::tooling::{Camera, Method, Scene, Settings, SlicemapAo};
 use slicemap_ao::vk::validation::ValidationLog;
@@ -77,6 +79,14 @@ struct SceneArgs {
     /// Voxels per radius K: the voxel edge is R / K.
     #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     voxels_per_radius: f64,
+    /// AO resolution: 1, or 0.5 (half width and height, then a depth- and normal-aware
+    /// upsample).
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    ao_scale: f32,
+    /// Slicemap layout the AO pass reads: bricks4x2 (the default, the fastest measured),
+    /// bricks2x2, bricks4x4, or bytes (the first layout, kept as the reference).
+    #[arg(long, default_value = "bricks4x2")]
+    layout: String,
     /// Run under VK_LAYER_KHRONOS_validation with synchronization validation; any message
     /// fails the run (exit code 3).
     #[arg(long)]
@@ -110,6 +120,10 @@ struct RenderArgs {
     /// per-pass timings are the median over them.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
     frames: u32,
+    /// Render one more frame with the instrumented AO shader and report the mean slicemap
+    /// texel loads per shaded pixel (the timed frames stay uninstrumented).
+    #[arg(long)]
+    count_loads: bool,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -247,7 +261,24 @@ impl SceneArgs {
             width: self.size.0,
             height: self.size.1,
         };
+        if !(self.ao_scale == 1.0 || self.ao_scale == 0.5) {
+            bail!("--ao-scale must be 1 or 0.5, got {}", self.ao_scale);
+        }
+        let layout = SlicemapLayout::from_name(&self.layout)?;
+        if self.ao_scale == 0.5 && layout.brick().is_none() {
+            bail!("--ao-scale 0.5 needs a brick layout, not {}", layout.name());
+        }
         Ok((scene, camera, settings))
+    }
+
+    /// The module's layout, AO scale and (with `count_loads`) load counter.
+    fn host_options(&self, count_loads: bool) -> Result<HostOptions> {
+        Ok(HostOptions {
+            layout: SlicemapLayout::from_name(&self.layout)?,
+            ao_scale: self.ao_scale,
+            count_loads,
+            ..HostOptions::default()
+        })
     }
 
     fn context(&self) -> Result<(Arc<Context>, Option<Arc<ValidationLog>>)> {
@@ -283,12 +314,14 @@ fn passes_json(t: &PassTimings) -> serde_json::Value {
         .into()
 }
 
-fn grid_json(grid: &SliceGrid) -> serde_json::Value {
+fn grid_json(grid: &SliceGrid, layout: &str, memory_bytes: u64) -> serde_json::Value {
     serde_json::json!({
         "dims": grid.dims,
         "voxel": grid.voxel,
         "depth_axis": grid.depth_axis_name(),
         "attachments": grid.attachments(),
+        "layout": layout,
+        "memory_bytes": memory_bytes,
     })
 }
 
@@ -335,10 +368,19 @@ fn render(args: &RenderArgs) -> Result<i32> {
     check_output_path(&args.out)?;
     let (ctx, log) = c.context()?;
     let device = ctx.device_name();
-    let (ao, timings, grid) = {
-        let mut renderer = SlicemapAo::with_method(&ctx, &scene, settings, method)?;
+    let count = args.count_loads && method.uses_slicemap();
+    let options = c.host_options(count)?;
+    let (ao, timings, grid, loads, memory) = {
+        let mut renderer =
+            SlicemapAo::with_method_and_options(&ctx, &scene, settings, method, options)?;
         let (ao, timings) = renderer.measure(&camera, args.frames)?;
-        (ao, timings, renderer.grid)
+        let loads = if count {
+            Some(renderer.count_loads(&camera)?.0.per_pixel())
+        } else {
+            None
+        };
+        let memory = renderer.module().slicemap_bytes();
+        (ao, timings, renderer.grid, loads, memory)
     };
     let surfaces = scene.surface_names(&grid);
     drop(ctx);
@@ -355,13 +397,20 @@ fn render(args: &RenderArgs) -> Result<i32> {
             println!("  {:<9} {:8.3} ms", p.name(), timings.ms(p));
         }
         println!("  {:<9} {:8.3} ms", "total", timings.total());
+        if let Some(l) = loads {
+            println!(
+                "  slicemap loads: {l:.2} per shaded pixel ({} layout)",
+                options.layout.name()
+            );
+        }
     }
     let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate);
     if c.json {
-        println!(
-            "{}",
-            serde_json::json!({ "method": method.name(), "passes": passes_json(&timings), "grid": grid_json(&grid), "validation": validation, "surfaces": surfaces })
-        );
+        let mut json = serde_json::json!({ "method": method.name(), "passes": passes_json(&timings), "grid": grid_json(&grid, options.layout.name(), memory), "validation": validation, "surfaces": surfaces });
+        if let Some(l) = loads {
+            json["ao_loads_per_pixel"] = l.into();
+        }
+        println!("{json}");
     } else {
         println!("wrote {}", args.out.display());
     }
@@ -381,6 +430,7 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
         moving,
         path_radius,
         uncached_frames: args.uncached_frames,
+        options: c.host_options(false)?,
     };
     let (ctx, log) = c.context()?;
     let device = ctx.device_name();
@@ -432,7 +482,7 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
                     "saving": saving,
                 },
                 "memory": { "rss_start_kib": report.rss_start_kib, "rss_end_kib": report.rss_end_kib },
-                "grid": grid_json(&grid),
+                "grid": grid_json(&grid, desc.options.layout.name(), report.memory_bytes),
                 "validation": validation,
             })
         );

@@ -146,6 +146,9 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
             height: s.height,
             output_format: vk::Format::R8_UNORM,
             frames_in_flight: 1,
+            layout: Default::default(),
+            ao_scale: 1.0,
+            count_loads: false,
         };
         let mut module = AoModule::new(ctx, &desc).unwrap();
         let (_vb, _ib, descs) = host_mesh_buffers(ctx, &scene);
@@ -192,6 +195,9 @@ fn bad_host_input_is_an_error_not_a_panic() {
             height: 16,
             output_format: vk::Format::R16_UNORM,
             frames_in_flight: 2,
+            layout: Default::default(),
+            ao_scale: 1.0,
+            count_loads: false,
         };
         let mut module = AoModule::new(ctx, &desc).unwrap();
         let mesh = MeshRef {

@@ -6,6 +6,7 @@ mod common;
 
 use common::validated;
 use slicemap_ao::tooling::{Camera, Scene, Settings, SlicemapAo};
+use slicemap_ao::Pass;
 
 fn default_scene() -> (Scene, Camera, Settings) {
     let s = Scene::builtin("default").unwrap();
@@ -32,19 +33,22 @@ fn several_frames_are_clean_and_timestamps_ordered() {
                 ao.iter().any(|a| *a < 0.9),
                 "the default scene has occlusion somewhere"
             );
-            for (i, tick) in t.ticks.iter().enumerate() {
-                let (begin, end) = tick.expect("every pass is recorded");
+            // Full resolution: every pass but the upsample, in recording order.
+            assert_eq!(t.get(Pass::Upsample), None);
+            let recorded = [Pass::Voxelize, Pass::Repack, Pass::GBuffer, Pass::Ao];
+            for (k, pass) in recorded.iter().enumerate() {
+                let (begin, end) = t.ticks[*pass as usize].expect("the pass is recorded");
                 assert!(
                     end > begin,
-                    "frame {frame}, pass {i}: end {end} not after begin {begin}"
+                    "frame {frame}, {pass:?}: end {end} not after begin {begin}"
                 );
-                let ms = t.millis[i].expect("every pass is timed");
+                let ms = t.get(*pass).expect("the pass is timed");
                 assert!(ms > 0.0 && ms.is_finite());
-                if i > 0 {
-                    let (pb, pe) = t.ticks[i - 1].unwrap();
+                if k > 0 {
+                    let (pb, pe) = t.ticks[recorded[k - 1] as usize].unwrap();
                     assert!(
                         begin >= pb && end >= pe,
-                        "frame {frame}: pass {i} out of order"
+                        "frame {frame}: {pass:?} out of order"
                     );
                 }
             }

@@ -202,6 +202,9 @@ fn run_frames(
             height: config.height,
             output_format: vk::Format::R16_UNORM,
             frames_in_flight: config.frames_in_flight,
+            layout: Default::default(),
+            ao_scale: 1.0,
+            count_loads: false,
         },
     )?;
     let geometry = SceneGeometry::new(&ctx, &scene)?;

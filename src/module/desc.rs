@@ -1,6 +1,7 @@
 //! What a host describes: the module (grid, image, frames in flight) and its objects.
 
 use crate::bounds::Aabb;
+use crate::passes::repack::SlicemapLayout;
 use crate::passes::voxelize::MeshRef;
 use ash::vk;
 use glam::DMat4;
@@ -23,8 +24,19 @@ pub struct ModuleDesc {
     /// R16_UNORM).
     pub output_format: vk::Format,
     /// Number of frame slots (1 to 8): how many frames the host may have recorded or executing at
-    /// once. Each slot has its own slabs, repacked bytes, AO image and timestamp pool.
+    /// once. Each slot has its own slabs, repacked slicemap, AO image and timestamp pool.
     pub frames_in_flight: usize,
+    /// How the repacked slicemap stores its slices: [`SlicemapLayout::default`] (the fastest
+    /// measured) unless a host measures another.
+    pub layout: SlicemapLayout,
+    /// 1.0: AO at full resolution; 0.5: the AO pass runs at half width and height over the
+    /// nearest sample of each 2x2 block, and a depth- and normal-aware upsample writes the
+    /// full-size output (a brick layout only).
+    pub ao_scale: f32,
+    /// Keep room for the instrumented AO variant's per-pixel load records
+    /// ([`AoModule::record_ao_counting_loads`](super::AoModule::record_ao_counting_loads)):
+    /// 16 bytes a pixel of host-visible memory.
+    pub count_loads: bool,
 }
 
 /// Whether an object is cached in the static slabs or voxelized every frame.

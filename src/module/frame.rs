@@ -5,7 +5,7 @@
 use super::SkipBarrier;
 use super::{AoModule, Motion, Pass, PassTimings};
 use crate::error::{Error, Result};
-use crate::passes::ao::AoInputs;
+use crate::passes::ao::{AoInputs, LoadCount};
 use crate::passes::repack::RepackSources;
 use crate::vk::barrier::{self, Access};
 use crate::vk::resources::{Buffer, Image};
@@ -16,10 +16,13 @@ use ash::vk;
 pub(super) struct FrameSlot {
     pub(super) slabs: Image,
     pub(super) slabs_access: Access,
-    pub(super) bytes: Image,
-    pub(super) bytes_access: Access,
+    pub(super) slicemap: Image,
+    pub(super) slicemap_access: Access,
     pub(super) ao: Image,
     pub(super) ao_access: Access,
+    /// The AO pass's target at half resolution (the upsample's input).
+    pub(super) half: Option<Image>,
+    pub(super) half_access: Access,
     pub(super) timestamps: TimestampPool,
 }
 
@@ -78,7 +81,7 @@ impl AoModule {
         Ok(())
     }
 
-    /// Repacks the union of the slot's slabs and the static slabs into the slot's bytes, which
+    /// Repacks the union of the slot's slabs and the static slabs into the slot's slicemap, which
     /// the next [`Self::record_ao`] (of any slot) reads.
     pub fn record_repack(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
         let d = &self.ctx.device;
@@ -103,11 +106,11 @@ impl AoModule {
                     Access::ComputeStorageRead,
                     false,
                 ),
-                // The bytes are overwritten only after their last readers (an earlier AO pass).
+                // The slicemap is overwritten only after its last readers (an earlier AO pass).
                 barrier::image(
-                    s.bytes.image,
-                    s.bytes.range(),
-                    s.bytes_access,
+                    s.slicemap.image,
+                    s.slicemap.range(),
+                    s.slicemap_access,
                     Access::ComputeStorageWrite,
                     true,
                 ),
@@ -123,14 +126,14 @@ impl AoModule {
         s.timestamps.end(cmd, Pass::Repack as u32);
         let s = &mut self.slots[slot];
         s.slabs_access = Access::ComputeStorageRead;
-        s.bytes_access = Access::ComputeStorageWrite;
+        s.slicemap_access = Access::ComputeStorageWrite;
         self.static_access = Access::ComputeStorageRead;
-        self.latest_bytes = Some(slot);
+        self.latest_slicemap = Some(slot);
         Ok(())
     }
 
     /// Records the AO of one frame from the host's depth and normal images and the latest
-    /// repacked slicemap.
+    /// repacked slicemap (at half resolution: the AO pass, then the upsample).
     ///
     /// On entry the host's depth and normal images must be in the layouts `inputs` names, with
     /// their writes made visible to FRAGMENT_SHADER reads (SHADER_SAMPLED_READ) by the host's
@@ -146,24 +149,62 @@ impl AoModule {
         inputs: &AoInputs,
         target: Option<vk::ImageView>,
     ) -> Result<()> {
+        self.record_ao_variant(cmd, slot, inputs, target, false)
+    }
+
+    /// Like [`Self::record_ao`] with the instrumented AO shader, which counts its slicemap
+    /// texel loads: once the frame has completed, [`Self::load_count`] holds them (one counter
+    /// for the module: at most one counting frame in flight). For profiling, not every frame;
+    /// needs [`ModuleDesc::count_loads`](super::ModuleDesc::count_loads).
+    pub fn record_ao_counting_loads(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        inputs: &AoInputs,
+        target: Option<vk::ImageView>,
+    ) -> Result<()> {
+        self.record_ao_variant(cmd, slot, inputs, target, true)
+    }
+
+    /// The loads the last counting frame made ([`Self::record_ao_counting_loads`]); read after
+    /// it completed.
+    pub fn load_count(&self) -> Result<LoadCount> {
+        self.ao.load_count()
+    }
+
+    /// The last counting frame's record per AO-pass pixel: the sphere's centre in voxels and
+    /// 1 + its loads (zeros where nothing was sampled), to check against
+    /// [`analytic_loads`](crate::passes::ao::analytic_loads).
+    pub fn load_records(&self) -> Result<Vec<[f32; 4]>> {
+        self.ao.load_records()
+    }
+
+    fn record_ao_variant(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        inputs: &AoInputs,
+        target: Option<vk::ImageView>,
+        count: bool,
+    ) -> Result<()> {
         self.slot(slot)?;
-        let bytes_slot = self.latest_bytes.ok_or_else(|| {
+        let source = self.latest_slicemap.ok_or_else(|| {
             Error::InvalidArgument("record_ao before any record_repack: no slicemap yet".into())
         })?;
         let d = &self.ctx.device;
         let _label = self.ctx.label(cmd, "slicemap-ao ao");
         let mut images = Vec::new();
-        let bytes = &self.slots[bytes_slot];
+        let src = &self.slots[source];
         #[cfg(test)]
         let skipped = self.skip_barrier == Some(SkipBarrier::RepackToAo);
         #[cfg(not(test))]
         let skipped = false;
-        if bytes.bytes_access != Access::FragmentSampledReadGeneral && !skipped {
-            // Repack's byte writes complete before AO fetches them (same layout, GENERAL).
+        if src.slicemap_access != Access::FragmentSampledReadGeneral && !skipped {
+            // Repack's writes complete before AO fetches them (same layout, GENERAL).
             images.push(barrier::image(
-                bytes.bytes.image,
-                bytes.bytes.range(),
-                bytes.bytes_access,
+                src.slicemap.image,
+                src.slicemap.range(),
+                src.slicemap_access,
                 Access::FragmentSampledReadGeneral,
                 false,
             ));
@@ -179,19 +220,50 @@ impl AoModule {
                 true,
             ));
         }
+        if let Some(half) = &s.half {
+            // The half-resolution AO is overwritten after the last upsample read it.
+            images.push(barrier::image(
+                half.image,
+                half.range(),
+                s.half_access,
+                Access::ColorAttachmentWrite,
+                true,
+            ));
+        }
         barrier::record(d, cmd, &images, &[]);
+        let output = target.unwrap_or(s.ao.view);
+        let ao_target = s.half.as_ref().map_or(output, |h| h.view);
+        let slicemap = src.slicemap.view;
         s.timestamps.begin(cmd, Pass::Ao as u32);
-        let view = target.unwrap_or(s.ao.view);
-        self.ao.record(
-            cmd,
-            slot,
-            &self.grid,
-            inputs,
-            self.slots[bytes_slot].bytes.view,
-            view,
-        )?;
+        if count {
+            self.ao
+                .record_counting_loads(cmd, slot, &self.grid, inputs, slicemap, ao_target)?;
+        } else {
+            self.ao
+                .record(cmd, slot, &self.grid, inputs, slicemap, ao_target)?;
+        }
         s.timestamps.end(cmd, Pass::Ao as u32);
-        self.slots[bytes_slot].bytes_access = Access::FragmentSampledReadGeneral;
+        if let (Some(half), Some(upsample)) = (&s.half, &mut self.upsample) {
+            let _label = self.ctx.label(cmd, "slicemap-ao upsample");
+            barrier::record(
+                d,
+                cmd,
+                // The half-resolution AO is written before the upsample samples it.
+                &[barrier::image(
+                    half.image,
+                    half.range(),
+                    Access::ColorAttachmentWrite,
+                    Access::FragmentSampledRead,
+                    false,
+                )],
+                &[],
+            );
+            s.timestamps.begin(cmd, Pass::Upsample as u32);
+            upsample.record(cmd, slot, &self.grid, inputs, half.view, output)?;
+            s.timestamps.end(cmd, Pass::Upsample as u32);
+            self.slots[slot].half_access = Access::FragmentSampledRead;
+        }
+        self.slots[source].slicemap_access = Access::FragmentSampledReadGeneral;
         if target.is_none() {
             self.slots[slot].ao_access = Access::ColorAttachmentWrite;
         }
@@ -230,18 +302,21 @@ impl AoModule {
     }
 
     /// Records a copy of the latest repacked slicemap into `buffer` (layer after layer, rows of
-    /// the (u, v) raster), for checks and debugging.
+    /// texels; [`SlicemapBits`](crate::passes::repack::SlicemapBits) decodes it), for checks and
+    /// debugging.
     pub fn record_slicemap_readback(
         &mut self,
         cmd: vk::CommandBuffer,
         buffer: &Buffer,
     ) -> Result<()> {
         let slot = self
-            .latest_bytes
+            .latest_slicemap
             .ok_or_else(|| Error::InvalidArgument("no slicemap yet: record_repack first".into()))?;
         let s = &self.slots[slot];
-        let access = s.bytes.record_copy_to_buffer(cmd, s.bytes_access, buffer);
-        self.slots[slot].bytes_access = access;
+        let access = s
+            .slicemap
+            .record_copy_to_buffer(cmd, s.slicemap_access, buffer);
+        self.slots[slot].slicemap_access = access;
         Ok(())
     }
 }

@@ -28,8 +28,9 @@
 
 use crate::error::{Error, Result};
 use crate::grid::{GridLimits, SliceGrid};
-use crate::passes::ao::AoPass;
+use crate::passes::ao::{AoPass, AoPassDesc, HALF_FORMAT};
 use crate::passes::repack::RepackPass;
+use crate::passes::upsample::UpsamplePass;
 use crate::passes::voxelize::VoxelizePass;
 use crate::vk::barrier::Access;
 use crate::vk::resources::{Image, ImageDesc};
@@ -61,13 +62,15 @@ pub struct AoModule {
     voxelize: VoxelizePass,
     repack: RepackPass,
     ao: AoPass,
+    /// At half resolution: the pass from the slots' half images to the output.
+    upsample: Option<UpsamplePass>,
     slots: Vec<FrameSlot>,
     static_slabs: Image,
     static_access: Access,
     static_dirty: bool,
     static_count: usize,
-    /// The slot whose bytes were repacked last: what the AO pass reads.
-    latest_bytes: Option<usize>,
+    /// The slot whose slicemap was repacked last: what the AO pass reads.
+    latest_slicemap: Option<usize>,
     objects: Vec<(ObjectId, Object)>,
     next_id: u64,
     grid: SliceGrid,
@@ -130,6 +133,15 @@ impl AoModule {
                 desc.frames_in_flight
             )));
         }
+        let scale = match desc.ao_scale {
+            1.0 => 1,
+            0.5 => 2,
+            other => {
+                return Err(Error::InvalidArgument(format!(
+                    "AO scale must be 1 or 0.5, got {other}"
+                )))
+            }
+        };
         let grid = SliceGrid::fit(
             &desc.bounds,
             desc.radius,
@@ -141,6 +153,34 @@ impl AoModule {
             width: desc.width,
             height: desc.height,
         };
+        let ao_desc = AoPassDesc {
+            extent,
+            format: desc.output_format,
+            slots: desc.frames_in_flight,
+            voxels_per_radius: desc.voxels_per_radius as f32,
+            layout: desc.layout,
+            scale,
+            count_loads: desc.count_loads,
+        };
+        if desc.count_loads {
+            let f = unsafe {
+                ctx.instance
+                    .get_physical_device_features(ctx.physical_device)
+            };
+            if f.fragment_stores_and_atomics != vk::TRUE {
+                return Err(Error::Unsupported(
+                    "counting loads needs fragmentStoresAndAtomics".into(),
+                ));
+            }
+        }
+        // Checked before any image is made (the pass itself checks again).
+        if scale == 2 && desc.layout.brick().is_none() {
+            return Err(Error::InvalidArgument(format!(
+                "AO scale 0.5 needs a brick layout, not {}",
+                desc.layout.name()
+            )));
+        }
+        let (half_w, half_h) = AoPass::output_size(&ao_desc);
         let mut slots = Vec::new();
         for slot in 0..desc.frames_in_flight {
             slots.push(FrameSlot {
@@ -150,12 +190,13 @@ impl AoModule {
                     &format!("slicemap slabs slot {slot}"),
                 )?,
                 slabs_access: Access::Nothing,
-                bytes: RepackPass::create_bytes(
+                slicemap: RepackPass::create_output(
                     ctx,
                     &grid,
-                    &format!("slicemap bytes slot {slot}"),
+                    desc.layout,
+                    &format!("slicemap slot {slot}"),
                 )?,
-                bytes_access: Access::Nothing,
+                slicemap_access: Access::Nothing,
                 ao: Image::new(
                     ctx,
                     &ImageDesc {
@@ -171,6 +212,27 @@ impl AoModule {
                     },
                 )?,
                 ao_access: Access::Nothing,
+                half: if scale == 2 {
+                    Some(Image::new(
+                        ctx,
+                        &ImageDesc {
+                            name: &format!("half-resolution ambient occlusion slot {slot}"),
+                            format: HALF_FORMAT,
+                            extent: vk::Extent2D {
+                                width: half_w,
+                                height: half_h,
+                            },
+                            layers: 1,
+                            usage: vk::ImageUsageFlags::COLOR_ATTACHMENT
+                                | vk::ImageUsageFlags::SAMPLED,
+                            array: false,
+                            layer_views: false,
+                        },
+                    )?)
+                } else {
+                    None
+                },
+                half_access: Access::Nothing,
                 timestamps: TimestampPool::new(
                     ctx,
                     &format!("slicemap-ao timestamps slot {slot}"),
@@ -179,26 +241,31 @@ impl AoModule {
             });
         }
         let static_slabs = VoxelizePass::create_slabs(ctx, &grid, "slicemap static slabs")?;
-        let pairs: Vec<(&Image, &Image)> = slots.iter().map(|s| (&s.slabs, &s.bytes)).collect();
-        let repack = RepackPass::new(ctx, &grid, &static_slabs, &pairs)?;
-        let ao = AoPass::new(
-            ctx,
-            extent,
-            desc.output_format,
-            desc.frames_in_flight,
-            desc.voxels_per_radius as f32,
-        )?;
+        let pairs: Vec<(&Image, &Image)> = slots.iter().map(|s| (&s.slabs, &s.slicemap)).collect();
+        let repack = RepackPass::new(ctx, &grid, desc.layout, &static_slabs, &pairs)?;
+        let ao = AoPass::new(ctx, &ao_desc)?;
+        let upsample = if scale == 2 {
+            Some(UpsamplePass::new(
+                ctx,
+                extent,
+                desc.output_format,
+                desc.frames_in_flight,
+            )?)
+        } else {
+            None
+        };
         let voxelize = VoxelizePass::new(ctx, &grid)?;
         Ok(Self {
             voxelize,
             repack,
             ao,
+            upsample,
             slots,
             static_slabs,
             static_access: Access::Nothing,
             static_dirty: false,
             static_count: 0,
-            latest_bytes: None,
+            latest_slicemap: None,
             objects: Vec::new(),
             next_id: 0,
             grid,
@@ -217,6 +284,14 @@ impl AoModule {
     /// The description the module was built with.
     pub fn desc(&self) -> &ModuleDesc {
         &self.desc
+    }
+
+    /// Bytes of GPU memory the slicemap takes: every slab image (per slot, static, the overlap
+    /// scratch when objects overlap) and every repacked image.
+    pub fn slicemap_bytes(&self) -> u64 {
+        let slabs = self.grid.slab_bytes();
+        let sets = self.slots.len() as u64 + 1 + self.voxelize.has_scratch() as u64;
+        slabs * sets + self.desc.layout.bytes(&self.grid) * self.slots.len() as u64
     }
 
     /// The context the module records with.
@@ -240,9 +315,17 @@ fn check_memory(ctx: &Context, grid: &SliceGrid, desc: &ModuleDesc, host_bytes: 
     let texels = w as u64 * h as u64;
     let slots = desc.frames_in_flight as u64;
     let slab_sets = slots + 2; // per slot, static, overlap scratch
+    let pixels = desc.width as u64 * desc.height as u64;
+    let half = if desc.ao_scale == 0.5 {
+        pixels / 4 * 16
+    } else {
+        0
+    };
+    let counter = if desc.count_loads { pixels * 16 } else { 0 };
     let need = texels * grid.attachments() as u64 * 16 * slab_sets
-        + texels * grid.byte_layers() as u64 * slots
-        + desc.width as u64 * desc.height as u64 * 2 * slots
+        + desc.layout.bytes(grid) * slots
+        + (pixels * 2 + half) * slots
+        + counter
         + host_bytes;
     let props = unsafe {
         ctx.instance

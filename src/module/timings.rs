@@ -13,24 +13,34 @@ pub enum Pass {
     Repack = 1,
     /// The host's depth and normals (not recorded by the module).
     GBuffer = 2,
-    /// The AO image from the host's depth and normals.
+    /// The AO image from the host's depth and normals (at half resolution, the half image).
     Ao = 3,
+    /// Half-resolution AO to the full-size output (only with `ao_scale` 0.5).
+    Upsample = 4,
 }
 
 impl Pass {
     /// How many passes there are.
-    pub const COUNT: usize = 4;
+    pub const COUNT: usize = 5;
 
     /// Every pass, in recording order (the index of each is `pass as usize`).
-    pub const ALL: [Pass; Pass::COUNT] = [Pass::Voxelize, Pass::Repack, Pass::GBuffer, Pass::Ao];
+    pub const ALL: [Pass; Pass::COUNT] = [
+        Pass::Voxelize,
+        Pass::Repack,
+        Pass::GBuffer,
+        Pass::Ao,
+        Pass::Upsample,
+    ];
 
-    /// Lower-case name for reports and JSON keys: "voxelize", "repack", "gbuffer", "ao".
+    /// Lower-case name for reports and JSON keys: "voxelize", "repack", "gbuffer", "ao",
+    /// "upsample".
     pub fn name(self) -> &'static str {
         match self {
             Pass::Voxelize => "voxelize",
             Pass::Repack => "repack",
             Pass::GBuffer => "gbuffer",
             Pass::Ao => "ao",
+            Pass::Upsample => "upsample",
         }
     }
 }
@@ -87,7 +97,7 @@ mod tests {
     #[test]
     fn median_takes_the_frames_that_recorded_each_pass() {
         let frame = |ao: Option<f64>| PassTimings {
-            millis: [Some(1.0), None, None, ao],
+            millis: [Some(1.0), None, None, ao, None],
             ..Default::default()
         };
         let m = PassTimings::median(&[frame(Some(3.0)), frame(None), frame(Some(5.0))]);

@@ -1,18 +1,35 @@
 //! `AoPass`: volumetric AO per pixel from a depth and a normal image and the repacked slicemap
-//! (see `glsl/ao.frag` for the estimator). Output: R8_UNORM or R16_UNORM, 1 = unoccluded.
+//! (see `glsl/ao.frag` for the estimator and the brick layout's loop, `glsl/ao_bytes.frag` for
+//! the bytes layout's). Output: R8_UNORM or R16_UNORM, 1 = unoccluded; at half resolution an
+//! R32G32B32A32_SFLOAT image of (AO, shaded point in voxels) for [`super::upsample`].
+//!
+//! The loop's bounds are specialization constants computed from R in voxels
+//! ([`LoopShape`]); a pixel's data never sets them, and a pixel whose sphere centre is not
+//! finite (a NaN or zero normal, a depth that unprojects to infinity, a wrong `reversed_z`)
+//! writes 1.
+//!
+//! An instrumented variant (a specialization constant) counts the slicemap loads per pixel
+//! into a host-visible buffer ([`AoPass::load_count`]).
 
+use super::repack::SlicemapLayout;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
+use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
+use crate::vk::resources::Buffer;
 use crate::vk::Context;
 use ash::vk;
 use glam::{DMat3, DMat4};
+use gpu_allocator::MemoryLocation;
 use std::cell::Cell;
 use std::sync::Arc;
 
 /// Output formats the AO pass writes.
 pub const AO_FORMATS: [vk::Format; 2] = [vk::Format::R8_UNORM, vk::Format::R16_UNORM];
+
+/// Format of the half-resolution AO: (AO, u, v, w of the shaded point in voxels).
+pub const HALF_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 
 /// Lift of the tangent sphere's centre beyond R, in voxels: half a voxel keeps the filled
 /// voxels of the shaded surface itself out of the sphere; 1/256 more absorbs depth
@@ -68,135 +85,22 @@ pub struct AoInputs {
     pub reversed_z: bool,
 }
 
+/// The push block of the AO and upsample passes: how to get a pixel's point and normal in
+/// voxel coordinates from the host's depth and normal images.
 #[repr(C)]
 #[derive(Clone, Copy)]
-struct Push {
+pub(crate) struct SurfacePush {
     voxel_from_ndc: [f32; 16],
     grid_from_normal: [[f32; 4]; 3],
-    radius: f32,
-    offset: f32,
     far_depth: f32,
 }
 
-/// The views and layouts a slot's descriptor set was last written with: a set is rewritten
-/// only when the host hands in others.
-type Written = Cell<Option<([vk::ImageView; 3], [vk::ImageLayout; 2])>>;
-
-/// The AO pass: one full-screen triangle per frame writing [`AO_FORMATS`] texels, 1 =
-/// unoccluded (and 1 where the depth image holds the far value, i.e. no geometry). Keeps one
-/// descriptor set per frame slot.
-pub struct AoPass {
-    ctx: Arc<Context>,
-    /// Size of the target and of the host's depth and normal images, in pixels.
-    pub extent: vk::Extent2D,
-    /// Format of the target: one of [`AO_FORMATS`].
-    pub format: vk::Format,
-    /// R in voxels.
-    voxels_per_radius: f32,
-    /// One pipeline per normal encoding (a specialization constant), created when first used.
-    pipelines: PipelineSet<NormalEncoding>,
-    /// One set per frame slot.
-    sets: DescriptorSet,
-    written: Vec<Written>,
-}
-
-impl AoPass {
-    /// Creates the pass for targets of `extent` and `format`, with `slots` descriptor sets (at
-    /// least one) and a tangent sphere of `voxels_per_radius` voxels.
+impl SurfacePush {
+    /// The block for `inputs` over `grid`.
     ///
     /// # Errors
-    /// [`Error::InvalidArgument`] when `format` is not one of [`AO_FORMATS`]; [`Error::Vulkan`]
-    /// when creating an object fails.
-    pub fn new(
-        ctx: &Arc<Context>,
-        extent: vk::Extent2D,
-        format: vk::Format,
-        slots: usize,
-        voxels_per_radius: f32,
-    ) -> Result<Self> {
-        if !AO_FORMATS.contains(&format) {
-            return Err(Error::InvalidArgument(format!(
-                "AO output format {format:?} is not one of {AO_FORMATS:?}"
-            )));
-        }
-        let slots = slots.max(1);
-        let sets = DescriptorSet::with_count(
-            ctx,
-            "ao slot",
-            vk::ShaderStageFlags::FRAGMENT,
-            &[vk::DescriptorType::COMBINED_IMAGE_SAMPLER; 3],
-            slots as u32,
-        )?;
-        let written = (0..slots).map(|_| Cell::new(None)).collect();
-        let mut this = Self {
-            ctx: ctx.clone(),
-            extent,
-            format,
-            voxels_per_radius,
-            pipelines: PipelineSet::default(),
-            sets,
-            written,
-        };
-        this.pipeline_for(NormalEncoding::Xyz)?;
-        Ok(this)
-    }
-
-    fn pipeline_for(&mut self, encoding: NormalEncoding) -> Result<&Pipeline> {
-        let constant = match encoding {
-            NormalEncoding::Xyz => 0,
-            NormalEncoding::XyzUnorm => 1,
-            NormalEncoding::Octahedral => 2,
-        };
-        let (ctx, format, layout) = (&self.ctx, self.format, self.sets.layout);
-        self.pipelines.get_or_create(encoding, || {
-            Pipeline::graphics_specialized(
-                ctx,
-                &GraphicsDesc {
-                    name: "ao",
-                    vertex: shaders::AO_VERT,
-                    fragment: shaders::AO_FRAG,
-                    color_formats: &[format],
-                    set_layouts: &[layout],
-                    push_constant_size: std::mem::size_of::<Push>() as u32,
-                    ..Default::default()
-                },
-                &[constant],
-            )
-        })
-    }
-
-    /// Records the AO of one frame into `target` (a view of an image of this pass's format and
-    /// extent).
-    ///
-    /// Expects the depth and normal images in the layouts `inputs` gives, their writes made
-    /// visible to fragment-shader reads; the slicemap (`bytes`) sampled in GENERAL; `target`
-    /// writable as a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The slot's previous frame
-    /// must have completed (its descriptor set may be rewritten).
-    pub fn record(
-        &mut self,
-        cmd: vk::CommandBuffer,
-        slot: usize,
-        grid: &SliceGrid,
-        inputs: &AoInputs,
-        bytes: vk::ImageView,
-        target: vk::ImageView,
-    ) -> Result<()> {
-        let written = self
-            .written
-            .get(slot)
-            .ok_or_else(|| Error::InvalidArgument(format!("frame slot {slot} out of range")))?;
-        let key = (
-            [inputs.depth, inputs.normal, bytes],
-            [inputs.depth_layout, inputs.normal_layout],
-        );
-        if written.get() != Some(key) {
-            let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
-            let set = &self.sets;
-            set.write_image_at(slot, 0, sampled, inputs.depth, inputs.depth_layout);
-            set.write_image_at(slot, 1, sampled, inputs.normal, inputs.normal_layout);
-            set.write_image_at(slot, 2, sampled, bytes, vk::ImageLayout::GENERAL);
-            written.set(Some(key));
-        }
+    /// [`Error::InvalidArgument`] when the view-projection matrix is not invertible.
+    pub(crate) fn new(grid: &SliceGrid, inputs: &AoInputs) -> Result<Self> {
         // The product of the two inverses: inverting projection * view directly loses the
         // digits of a small scene far from the world origin.
         let world_from_ndc = inputs.view.inverse() * inputs.projection.inverse();
@@ -212,18 +116,480 @@ impl AoPass {
         };
         let g = grid_from_normal.as_mat3();
         let col = |c: glam::Vec3| [c.x, c.y, c.z, 0.0];
-        let push = Push {
+        Ok(Self {
             voxel_from_ndc: (grid.voxel_from_world() * world_from_ndc)
                 .as_mat4()
                 .to_cols_array(),
             grid_from_normal: [col(g.x_axis), col(g.y_axis), col(g.z_axis)],
-            radius: self.voxels_per_radius,
-            offset: SURFACE_OFFSET_VOXELS,
             far_depth: if inputs.reversed_z { 0.0 } else { 1.0 },
-        };
+        })
+    }
+}
 
-        let (set, extent) = (self.sets.sets[slot], self.extent);
-        let pipeline = self.pipeline_for(inputs.normal_encoding)?;
+impl NormalEncoding {
+    /// The shaders' specialization constant for the encoding.
+    pub(crate) fn constant(self) -> u32 {
+        match self {
+            NormalEncoding::Xyz => 0,
+            NormalEncoding::XyzUnorm => 1,
+            NormalEncoding::Octahedral => 2,
+        }
+    }
+}
+
+/// The brick loop's bounds for R in voxels, as `glsl/ao.frag` takes them (specialization
+/// constants).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LoopShape {
+    /// Columns per axis around floor(c) that can lie within R: ceil(R + 0.5) - 1.
+    pub reach: i32,
+    /// Bricks along u and v that those columns can touch.
+    pub bricks: (i32, i32),
+    /// Window layers a pixel reads per brick: ceil((stride + 2R) / bits).
+    pub windows: i32,
+}
+
+impl LoopShape {
+    /// The shape for a tangent sphere of `radius` voxels over `layout` (bytes: one column a
+    /// texel, 8 slices).
+    pub fn new(radius: f32, layout: SlicemapLayout) -> Self {
+        let b = layout.brick().unwrap_or(super::repack::BrickShape {
+            x: 1,
+            y: 1,
+            bits: 8,
+            stride: 8,
+        });
+        let reach = (radius as f64 + 0.5).ceil() as i32 - 1;
+        let bricks_along = |n: u32| (n as i32 - 1 + 2 * reach) / n as i32 + 1;
+        let windows = ((b.stride as f64 + 2.0 * radius as f64) / b.bits as f64).ceil() as i32;
+        Self {
+            reach,
+            bricks: (bricks_along(b.x), bricks_along(b.y)),
+            windows: windows.max(1),
+        }
+    }
+}
+
+/// The slicemap texel loads that `glsl/ao.frag` makes for a sphere of `radius` voxels centred
+/// at `c` (in voxels), on a grid of `columns` (u, v) and `slices` under `layout`: the analytic
+/// count the instrumented shader is checked against. Bricks: per brick with a column centre
+/// within R, inside the grid, one load per window layer that exists and starts at or below the
+/// sphere's top. Bytes: per column within R, one load per byte its chord's slices touch.
+pub fn analytic_loads(
+    c: [f32; 3],
+    radius: f32,
+    layout: SlicemapLayout,
+    columns: (u32, u32),
+    slices: u32,
+) -> u32 {
+    let r = radius;
+    if c.iter().any(|v| !v.is_finite()) {
+        return 0;
+    }
+    let Some(b) = layout.brick() else {
+        let mut loads = 0;
+        let (i0, i1) = ((c[0] - r).floor() as i64, (c[0] + r).floor() as i64);
+        let (j0, j1) = ((c[1] - r).floor() as i64, (c[1] + r).floor() as i64);
+        for i in i0..=i1 {
+            for j in j0..=j1 {
+                let (du, dv) = (i as f32 + 0.5 - c[0], j as f32 + 0.5 - c[1]);
+                let d2 = du * du + dv * dv;
+                if d2 >= r * r || i < 0 || j < 0 || i >= columns.0 as i64 || j >= columns.1 as i64 {
+                    continue;
+                }
+                let h = (r * r - d2).sqrt();
+                let a = ((c[2] - h).floor() as i64).max(0);
+                let top = ((c[2] + h).floor() as i64).min(slices as i64 - 1);
+                if a <= top {
+                    loads += (top >> 3) - (a >> 3) + 1;
+                }
+            }
+        }
+        return loads as u32;
+    };
+    let shape = LoopShape::new(r, layout);
+    let (bw, bh) = (
+        columns.0.div_ceil(b.x) as i64,
+        columns.1.div_ceil(b.y) as i64,
+    );
+    let layers = slices.div_ceil(b.stride) as i64;
+    let top = (columns.0 as f32, columns.1 as f32);
+    let outside = c[0] + r < 0.0
+        || c[1] + r < 0.0
+        || c[0] - r > top.0
+        || c[1] - r > top.1
+        || c[2] + r < 0.0
+        || c[2] - r > (layers as u32 * b.stride + b.bits) as f32;
+    if outside {
+        return 0;
+    }
+    let layer0 = ((c[2] - r) / b.stride as f32).floor() as i64;
+    let cw = c[2] - (layer0 * b.stride as i64) as f32;
+    let cell = (c[0].floor() as i64, c[1].floor() as i64);
+    let first_brick = (
+        (cell.0 - shape.reach as i64).div_euclid(b.x as i64),
+        (cell.1 - shape.reach as i64).div_euclid(b.y as i64),
+    );
+    let mut loads = 0;
+    for by in 0..shape.bricks.1 as i64 {
+        for bx in 0..shape.bricks.0 as i64 {
+            let brick = (first_brick.0 + bx, first_brick.1 + by);
+            let first = (brick.0 * b.x as i64, brick.1 * b.y as i64);
+            let nearest = |cell: i64, first: i64, n: u32| {
+                (cell as f32 + 0.5).clamp(first as f32 + 0.5, (first + n as i64) as f32 - 0.5)
+            };
+            let dn = (
+                nearest(cell.0, first.0, b.x) - c[0],
+                nearest(cell.1, first.1, b.y) - c[1],
+            );
+            if dn.0 * dn.0 + dn.1 * dn.1 >= r * r {
+                continue;
+            }
+            if brick.0 < 0 || brick.1 < 0 || brick.0 >= bw || brick.1 >= bh {
+                continue;
+            }
+            for m in 0..shape.windows as i64 {
+                let layer = layer0 + m * (b.bits / b.stride) as i64;
+                if (m * b.bits as i64) as f32 <= cw + r && (0..layers).contains(&layer) {
+                    loads += 1;
+                }
+            }
+        }
+    }
+    loads
+}
+
+/// What the instrumented AO frame counted ([`AoPass::load_count`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LoadCount {
+    /// Slicemap texel loads over the frame.
+    pub loads: u64,
+    /// Pixels that sampled the slicemap (saw geometry, had a finite sphere centre).
+    pub pixels: u64,
+}
+
+impl LoadCount {
+    /// Mean loads per sampled pixel (0 with none).
+    pub fn per_pixel(&self) -> f64 {
+        if self.pixels == 0 {
+            0.0
+        } else {
+            self.loads as f64 / self.pixels as f64
+        }
+    }
+}
+
+/// What an AO pass is built for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AoPassDesc {
+    /// Size of the host's depth and normal images, in pixels.
+    pub extent: vk::Extent2D,
+    /// Format of the full-resolution output: one of [`AO_FORMATS`].
+    pub format: vk::Format,
+    /// Descriptor sets, one per frame slot (at least one).
+    pub slots: usize,
+    /// R in voxels.
+    pub voxels_per_radius: f32,
+    /// The slicemap's layout.
+    pub layout: SlicemapLayout,
+    /// 1: full resolution; 2: half width and height into [`HALF_FORMAT`] (bricks only).
+    pub scale: u32,
+    /// Room in the load counter for the instrumented variant's per-pixel record; without it
+    /// the counter is 16 bytes and [`AoPass::record_counting_loads`] is an error.
+    pub count_loads: bool,
+}
+
+/// The views and layouts a slot's descriptor set was last written with: a set is rewritten
+/// only when the host hands in others.
+type Written = Cell<Option<([vk::ImageView; 3], [vk::ImageLayout; 2])>>;
+
+/// The AO pass: one full-screen triangle per frame writing the AO of each pixel (see the
+/// [module docs](self)). Keeps one descriptor set per frame slot and the load counter.
+pub struct AoPass {
+    ctx: Arc<Context>,
+    desc: AoPassDesc,
+    /// One pipeline per (normal encoding, instrumented), created when first used.
+    pipelines: PipelineSet<(NormalEncoding, bool)>,
+    /// One set per frame slot.
+    sets: DescriptorSet,
+    written: Vec<Written>,
+    /// Totals and per-pixel records of the instrumented variant (host-visible).
+    counter: Buffer,
+    counter_access: Access,
+}
+
+impl AoPass {
+    /// Creates the pass (and its default pipeline).
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when `format` is not one of [`AO_FORMATS`], the scale is not 1
+    /// or 2, or half resolution is asked of the bytes layout; [`Error::Vulkan`] or
+    /// [`Error::Memory`] when creating an object fails.
+    pub fn new(ctx: &Arc<Context>, desc: &AoPassDesc) -> Result<Self> {
+        if !AO_FORMATS.contains(&desc.format) {
+            return Err(Error::InvalidArgument(format!(
+                "AO output format {:?} is not one of {AO_FORMATS:?}",
+                desc.format
+            )));
+        }
+        if !(desc.scale == 1 || desc.scale == 2 && desc.layout.brick().is_some()) {
+            return Err(Error::InvalidArgument(format!(
+                "AO scale 1/{} with the {} layout: the AO pass runs at full resolution, or at half with a brick layout",
+                desc.scale,
+                desc.layout.name()
+            )));
+        }
+        let slots = desc.slots.max(1);
+        let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
+        let sets = DescriptorSet::with_count(
+            ctx,
+            "ao slot",
+            vk::ShaderStageFlags::FRAGMENT,
+            &[
+                sampled,
+                sampled,
+                sampled,
+                vk::DescriptorType::STORAGE_BUFFER,
+            ],
+            slots as u32,
+        )?;
+        let (w, h) = Self::output_size(desc);
+        let counter_size = 16
+            + if desc.count_loads {
+                16 * w as u64 * h as u64
+            } else {
+                0
+            };
+        let counter = Buffer::new(
+            ctx,
+            "ao load counter",
+            counter_size,
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuToCpu,
+        )?;
+        for slot in 0..slots {
+            sets.write_storage_buffer_at(slot, 3, counter.buffer);
+        }
+        let written = (0..slots).map(|_| Cell::new(None)).collect();
+        let mut this = Self {
+            ctx: ctx.clone(),
+            desc: AoPassDesc { slots, ..*desc },
+            pipelines: PipelineSet::default(),
+            sets,
+            written,
+            counter,
+            counter_access: Access::Nothing,
+        };
+        this.pipeline_for(NormalEncoding::Xyz, false)?;
+        Ok(this)
+    }
+
+    /// The size the pass renders at: the host's images, or half of them rounded up.
+    pub fn output_size(desc: &AoPassDesc) -> (u32, u32) {
+        (
+            desc.extent.width.div_ceil(desc.scale),
+            desc.extent.height.div_ceil(desc.scale),
+        )
+    }
+
+    /// What the pass was built for.
+    pub fn desc(&self) -> &AoPassDesc {
+        &self.desc
+    }
+
+    fn pipeline_for(&mut self, encoding: NormalEncoding, count: bool) -> Result<&Pipeline> {
+        let d = self.desc;
+        let format = if d.scale == 2 { HALF_FORMAT } else { d.format };
+        let shape = LoopShape::new(d.voxels_per_radius, d.layout);
+        let b = d.layout.brick();
+        let constants = [
+            encoding.constant(),
+            d.voxels_per_radius.to_bits(),
+            SURFACE_OFFSET_VOXELS.to_bits(),
+            b.map_or(1, |b| b.x),
+            b.map_or(1, |b| b.y),
+            b.map_or(8, |b| b.bits),
+            b.map_or(8, |b| b.stride),
+            shape.windows as u32,
+            shape.bricks.0 as u32,
+            shape.bricks.1 as u32,
+            shape.reach as u32,
+            // Constant 11 is unused: the instrumented shader is its own module.
+            0,
+            d.scale,
+        ];
+        let (ctx, layout) = (&self.ctx, self.sets.layout);
+        let fragment = match b {
+            Some(_) => shaders::AO_FRAG[count as usize],
+            None => shaders::AO_BYTES_FRAG[count as usize],
+        };
+        self.pipelines.get_or_create((encoding, count), || {
+            Pipeline::graphics_specialized(
+                ctx,
+                &GraphicsDesc {
+                    name: if count { "ao counting loads" } else { "ao" },
+                    vertex: shaders::AO_VERT,
+                    fragment,
+                    color_formats: &[format],
+                    set_layouts: &[layout],
+                    push_constant_size: std::mem::size_of::<SurfacePush>() as u32,
+                    ..Default::default()
+                },
+                &constants,
+            )
+        })
+    }
+
+    /// Records the AO of one frame into `target`: a view of an image of the pass's output size
+    /// ([`Self::output_size`]) and format (the module's, or [`HALF_FORMAT`] at half resolution).
+    ///
+    /// Expects the depth and normal images in the layouts `inputs` gives, their writes made
+    /// visible to fragment-shader reads; the slicemap sampled in GENERAL; `target` writable as
+    /// a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The slot's previous frame must have
+    /// completed (its descriptor set may be rewritten).
+    pub fn record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        grid: &SliceGrid,
+        inputs: &AoInputs,
+        slicemap: vk::ImageView,
+        target: vk::ImageView,
+    ) -> Result<()> {
+        self.record_variant(cmd, slot, grid, inputs, slicemap, target, false)
+    }
+
+    /// Like [`Self::record`] with the instrumented variant: the counter is cleared first and
+    /// holds this frame's loads once it completes ([`Self::load_count`]). The pass must have
+    /// been created with `count_loads`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_counting_loads(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        grid: &SliceGrid,
+        inputs: &AoInputs,
+        slicemap: vk::ImageView,
+        target: vk::ImageView,
+    ) -> Result<()> {
+        if !self.desc.count_loads {
+            return Err(Error::InvalidArgument(
+                "counting loads needs a module created with count_loads".into(),
+            ));
+        }
+        let ctx = self.ctx.clone();
+        let d = &ctx.device;
+        let c = self.counter.buffer;
+        barrier::record(
+            d,
+            cmd,
+            &[],
+            // Earlier uses of the counter (a previous count, the host's read) are done before
+            // the clear.
+            &[barrier::buffer(
+                c,
+                self.counter_access,
+                Access::TransferWrite,
+            )],
+        );
+        unsafe { d.cmd_fill_buffer(cmd, c, 0, vk::WHOLE_SIZE, 0) };
+        barrier::record(
+            d,
+            cmd,
+            &[],
+            // The clear lands before the shader's atomics and writes.
+            &[barrier::buffer(
+                c,
+                Access::TransferWrite,
+                Access::FragmentStorageReadWrite,
+            )],
+        );
+        self.record_variant(cmd, slot, grid, inputs, slicemap, target, true)?;
+        barrier::record(
+            d,
+            cmd,
+            &[],
+            // The counts are made available to the host's read after the submission.
+            &[barrier::buffer(
+                c,
+                Access::FragmentStorageReadWrite,
+                Access::HostRead,
+            )],
+        );
+        self.counter_access = Access::HostRead;
+        Ok(())
+    }
+
+    /// The loads the last instrumented frame counted; read once that frame has completed.
+    ///
+    /// # Errors
+    /// [`Error::Memory`] if the counter cannot be read.
+    pub fn load_count(&self) -> Result<LoadCount> {
+        let bytes = self.counter.mapped()?;
+        let word =
+            |i: usize| u32::from_ne_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+        Ok(LoadCount {
+            loads: word(0) as u64,
+            pixels: word(4) as u64,
+        })
+    }
+
+    /// The last instrumented frame's record per output pixel (rows top first): the sphere's
+    /// centre in voxels and 1 + its loads, or zeros for a pixel that sampled nothing. For
+    /// checks against [`analytic_loads`].
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] without `count_loads`; [`Error::Memory`] if it cannot be read.
+    pub fn load_records(&self) -> Result<Vec<[f32; 4]>> {
+        if !self.desc.count_loads {
+            return Err(Error::InvalidArgument(
+                "per-pixel load records need a module created with count_loads".into(),
+            ));
+        }
+        Ok(self.counter.mapped()?[16..]
+            .chunks_exact(16)
+            .map(|c| {
+                let f = |i: usize| f32::from_ne_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
+                [f(0), f(4), f(8), f(12)]
+            })
+            .collect())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn record_variant(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        grid: &SliceGrid,
+        inputs: &AoInputs,
+        slicemap: vk::ImageView,
+        target: vk::ImageView,
+        count: bool,
+    ) -> Result<()> {
+        let written = self
+            .written
+            .get(slot)
+            .ok_or_else(|| Error::InvalidArgument(format!("frame slot {slot} out of range")))?;
+        let key = (
+            [inputs.depth, inputs.normal, slicemap],
+            [inputs.depth_layout, inputs.normal_layout],
+        );
+        if written.get() != Some(key) {
+            let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
+            let set = &self.sets;
+            set.write_image_at(slot, 0, sampled, inputs.depth, inputs.depth_layout);
+            set.write_image_at(slot, 1, sampled, inputs.normal, inputs.normal_layout);
+            set.write_image_at(slot, 2, sampled, slicemap, vk::ImageLayout::GENERAL);
+            written.set(Some(key));
+        }
+        let push = SurfacePush::new(grid, inputs)?;
+        let (w, h) = Self::output_size(&self.desc);
+        let extent = vk::Extent2D {
+            width: w,
+            height: h,
+        };
+        let set = self.sets.sets[slot];
+        let pipeline = self.pipeline_for(inputs.normal_encoding, count)?;
         pipeline.draw_fullscreen(cmd, target, extent, &[set], &push);
         Ok(())
     }

@@ -2,5 +2,6 @@
 
 pub mod ao;
 pub mod repack;
+pub mod upsample;
 pub mod voxelize;
 pub mod voxelize_surface;

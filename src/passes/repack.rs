@@ -1,13 +1,21 @@
-//! `RepackPass`: 128-bit slab texels into an R8_UINT 2D array, so that an AO lookup fetches
-//! one byte (8 consecutive slices) instead of 16. The bytes are the union (OR) of a frame's
-//! slabs and the cached slabs of static objects.
+//! `RepackPass`: the voxelizer's 128-bit slab texels into the layout the AO pass reads, the
+//! union (OR) of a frame's slabs and the cached slabs of static objects.
 //!
-//! Output: a bytes image from [`RepackPass::create_bytes`], `grid.byte_layers()` layers of the
-//! (u, v) raster; layer b holds slices 8b .. 8b + 7, slice 8b + i in bit i. Written and read in
-//! layout GENERAL (written by compute, sampled by the AO pass) so that the barrier between them
-//! is a pure memory dependency.
+//! The layouts ([`SlicemapLayout`]):
+//! - **Bricks** (the default, [`SlicemapLayout::Bricks4x2`]): an RGBA32UI 2D array; texel
+//!   (bi, bj) of layer L holds a brick of `x` x `y` columns, slices `L * stride` ..
+//!   `L * stride + bits - 1` of each; column (bi * x + i, bj * y + j) at bit `(i + j * x) * bits`
+//!   (word bit / 32, bit bit % 32). With the stride at half the window, the windows overlap by
+//!   half, so that every chord of the tangent sphere lies in one window of each column and a
+//!   brick costs one load for all its columns (see `glsl/ao.frag`).
+//! - **Bytes** ([`SlicemapLayout::Bytes`]): R8_UINT, one column per texel, layer b holding
+//!   slices 8b .. 8b + 7 in bits 0 .. 7: the first layout, kept as the reference path.
+//!
+//! Slices at or past the grid's count read 0. Written and read in layout GENERAL (written by
+//! compute, sampled by the AO pass) so that the barrier between them is a pure memory
+//! dependency.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
 use crate::vk::pipeline::{DescriptorSet, Pipeline};
@@ -16,13 +24,123 @@ use crate::vk::Context;
 use ash::vk;
 use std::sync::Arc;
 
-/// Format of the repacked slicemap: 8 slices per texel.
-pub const BYTE_FORMAT: vk::Format = vk::Format::R8_UINT;
+/// A brick: `x` x `y` columns, windows of `bits` consecutive slices starting every `stride`
+/// slices, `x * y * bits` = 128 (one RGBA32UI texel).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BrickShape {
+    /// Columns along u (a power of two).
+    pub x: u32,
+    /// Columns along v (a power of two).
+    pub y: u32,
+    /// Slices per window.
+    pub bits: u32,
+    /// Slices from one window layer to the next (`bits` or `bits / 2`).
+    pub stride: u32,
+}
+
+/// How the repacked slicemap stores the slices (see the [module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SlicemapLayout {
+    /// Bricks of 4 x 2 columns x 16 slices, windows overlapping by 8: the fastest measured
+    /// (README, "The AO pass's cost").
+    #[default]
+    Bricks4x2,
+    /// Bricks of 2 x 2 columns x 32 slices, windows overlapping by 16.
+    Bricks2x2,
+    /// Bricks of 4 x 4 columns x 8 slices, windows side by side.
+    Bricks4x4,
+    /// One column per R8 texel, 8 slices: the reference path.
+    Bytes,
+}
+
+impl SlicemapLayout {
+    /// Every layout.
+    pub const ALL: [SlicemapLayout; 4] = [
+        SlicemapLayout::Bricks4x2,
+        SlicemapLayout::Bricks2x2,
+        SlicemapLayout::Bricks4x4,
+        SlicemapLayout::Bytes,
+    ];
+
+    /// "bricks4x2", "bricks2x2", "bricks4x4" or "bytes".
+    pub fn name(self) -> &'static str {
+        match self {
+            SlicemapLayout::Bricks4x2 => "bricks4x2",
+            SlicemapLayout::Bricks2x2 => "bricks2x2",
+            SlicemapLayout::Bricks4x4 => "bricks4x4",
+            SlicemapLayout::Bytes => "bytes",
+        }
+    }
+
+    /// The layout called `name` (see [`Self::name`]).
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for another name.
+    pub fn from_name(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|l| l.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|l| l.name()).collect();
+                Error::InvalidArgument(format!(
+                    "unknown slicemap layout '{name}' (one of {})",
+                    names.join(", ")
+                ))
+            })
+    }
+
+    /// The brick shape, `None` for [`SlicemapLayout::Bytes`].
+    pub fn brick(self) -> Option<BrickShape> {
+        let shape = |x, y, bits, stride| Some(BrickShape { x, y, bits, stride });
+        match self {
+            SlicemapLayout::Bricks4x2 => shape(4, 2, 16, 8),
+            SlicemapLayout::Bricks2x2 => shape(2, 2, 32, 16),
+            SlicemapLayout::Bricks4x4 => shape(4, 4, 8, 8),
+            SlicemapLayout::Bytes => None,
+        }
+    }
+
+    /// Texel format of the repacked image.
+    pub fn format(self) -> vk::Format {
+        match self {
+            SlicemapLayout::Bytes => vk::Format::R8_UINT,
+            _ => vk::Format::R32G32B32A32_UINT,
+        }
+    }
+
+    /// Columns per texel along (u, v), slices per layer step and per texel.
+    fn shape(self) -> BrickShape {
+        self.brick().unwrap_or(BrickShape {
+            x: 1,
+            y: 1,
+            bits: 8,
+            stride: 8,
+        })
+    }
+
+    /// Size (texels along u, v; layers) of the repacked image for `grid`.
+    pub fn extent(self, grid: &SliceGrid) -> (u32, u32, u32) {
+        let (w, h) = grid.raster();
+        let s = self.shape();
+        (
+            w.div_ceil(s.x),
+            h.div_ceil(s.y),
+            grid.slices().div_ceil(s.stride),
+        )
+    }
+
+    /// Bytes of one repacked image for `grid`.
+    pub fn bytes(self, grid: &SliceGrid) -> u64 {
+        let (w, h, layers) = self.extent(grid);
+        let texel = if self == SlicemapLayout::Bytes { 1 } else { 16 };
+        w as u64 * h as u64 * layers as u64 * texel
+    }
+}
 
 #[repr(C)]
 #[derive(Clone, Copy)]
 struct Push {
-    byte_layers: i32,
+    slices: i32,
     sources: u32,
 }
 
@@ -35,27 +153,70 @@ pub struct RepackSources {
     pub statics: bool,
 }
 
+/// The slicemap as read back from the GPU (a copy of a repacked image, layer after layer, rows
+/// of texels top first), decoded by [`Self::get`].
+pub struct SlicemapBits {
+    /// The layout the bytes are in.
+    pub layout: SlicemapLayout,
+    /// The grid's raster: columns along u and v.
+    pub columns: (u32, u32),
+    /// The image's size: texels along u, v and layers ([`SlicemapLayout::extent`]).
+    pub extent: (u32, u32, u32),
+    /// The texels.
+    pub bytes: Vec<u8>,
+}
+
+impl SlicemapBits {
+    /// Whether voxel (i, j, `slice`) in (u, v, w) coordinates is filled. Expects `i`, `j` within
+    /// the raster and `slice` below the grid's slices; only an index past the end of `bytes`
+    /// panics.
+    pub fn get(&self, i: u32, j: u32, slice: u32) -> bool {
+        let s = self.layout.shape();
+        let (w, h, _) = self.extent;
+        let layer = slice / s.stride;
+        let texel = ((layer * h + j / s.y) * w + i / s.x) as usize;
+        if self.layout == SlicemapLayout::Bytes {
+            return (self.bytes[texel] >> (slice % 8)) & 1 != 0;
+        }
+        let bit = ((i % s.x) + (j % s.y) * s.x) * s.bits + slice - layer * s.stride;
+        let at = texel * 16 + (bit / 32) as usize * 4;
+        let word = u32::from_le_bytes([
+            self.bytes[at],
+            self.bytes[at + 1],
+            self.bytes[at + 2],
+            self.bytes[at + 3],
+        ]);
+        (word >> (bit % 32)) & 1 != 0
+    }
+}
+
 /// The repack pass: a compute dispatch per frame with one descriptor set per frame slot (see the
-/// [module docs](self) for the output layout).
+/// [module docs](self) for the output layouts).
 pub struct RepackPass {
     ctx: Arc<Context>,
     grid: SliceGrid,
+    layout: SlicemapLayout,
     pipeline: Pipeline,
-    /// One set per (frame slabs, bytes) pair, each also reading the static slabs.
+    /// One set per (frame slabs, output) pair, each also reading the static slabs.
     sets: Vec<DescriptorSet>,
 }
 
 impl RepackPass {
-    /// `pairs`: the (frame slabs, bytes) of each frame slot, in slot order.
+    /// `pairs`: the (frame slabs, repacked output) of each frame slot, in slot order; outputs
+    /// from [`Self::create_output`] with the same layout.
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`] when creating an object fails.
     pub fn new(
         ctx: &Arc<Context>,
         grid: &SliceGrid,
+        layout: SlicemapLayout,
         static_slabs: &Image,
         pairs: &[(&Image, &Image)],
     ) -> Result<Self> {
         let mut sets = Vec::new();
         let storage = vk::DescriptorType::STORAGE_IMAGE;
-        for (slot, (slabs, bytes)) in pairs.iter().enumerate() {
+        for (slot, (slabs, output)) in pairs.iter().enumerate() {
             let set = DescriptorSet::new(
                 ctx,
                 &format!("repack slot {slot}"),
@@ -63,41 +224,61 @@ impl RepackPass {
                 &[storage; 3],
             )?;
             set.write_image(0, storage, slabs.view, vk::ImageLayout::GENERAL);
-            set.write_image(1, storage, bytes.view, vk::ImageLayout::GENERAL);
+            set.write_image(1, storage, output.view, vk::ImageLayout::GENERAL);
             set.write_image(2, storage, static_slabs.view, vk::ImageLayout::GENERAL);
             sets.push(set);
         }
-        let layout = sets.first().map(|s| s.layout).unwrap_or_default();
-        let pipeline = Pipeline::compute(
-            ctx,
-            "repack",
-            shaders::REPACK_COMP,
-            &[layout],
-            std::mem::size_of::<Push>() as u32,
-        )?;
+        let set_layout = sets.first().map(|s| s.layout).unwrap_or_default();
+        let push_size = std::mem::size_of::<Push>() as u32;
+        let pipeline = match layout.brick() {
+            Some(b) => Pipeline::compute_specialized(
+                ctx,
+                "repack",
+                shaders::REPACK_COMP,
+                &[set_layout],
+                push_size,
+                &[b.x, b.y, b.bits, b.stride],
+            )?,
+            None => Pipeline::compute(
+                ctx,
+                "repack bytes",
+                shaders::REPACK_BYTES_COMP,
+                &[set_layout],
+                push_size,
+            )?,
+        };
         Ok(Self {
             ctx: ctx.clone(),
             grid: *grid,
+            layout,
             pipeline,
             sets,
         })
     }
 
-    /// A bytes image for this grid: [`BYTE_FORMAT`], `grid.byte_layers()` layers of the (u, v)
-    /// raster, with STORAGE, SAMPLED and TRANSFER_SRC usage; its contents are undefined until the
-    /// first repack.
-    pub fn create_bytes(ctx: &Arc<Context>, grid: &SliceGrid, name: &str) -> Result<Image> {
-        let (w, h) = grid.raster();
+    /// A repacked image of `layout` for this grid ([`SlicemapLayout::extent`],
+    /// [`SlicemapLayout::format`]), with STORAGE, SAMPLED and TRANSFER_SRC usage; its contents
+    /// are undefined until the first repack.
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`] or [`Error::Memory`] when creating it fails.
+    pub fn create_output(
+        ctx: &Arc<Context>,
+        grid: &SliceGrid,
+        layout: SlicemapLayout,
+        name: &str,
+    ) -> Result<Image> {
+        let (w, h, layers) = layout.extent(grid);
         Image::new(
             ctx,
             &ImageDesc {
                 name,
-                format: BYTE_FORMAT,
+                format: layout.format(),
                 extent: vk::Extent2D {
                     width: w,
                     height: h,
                 },
-                layers: grid.byte_layers(),
+                layers,
                 usage: vk::ImageUsageFlags::STORAGE
                     | vk::ImageUsageFlags::SAMPLED
                     | vk::ImageUsageFlags::TRANSFER_SRC,
@@ -108,20 +289,29 @@ impl RepackPass {
     }
 
     /// Expects the slot's slabs and the static slabs readable by compute in GENERAL, and the
-    /// slot's bytes writable by compute in GENERAL (the caller's barriers); leaves the bytes
+    /// slot's output writable by compute in GENERAL (the caller's barriers); leaves the output
     /// with pending compute writes.
     pub fn record(&self, cmd: vk::CommandBuffer, slot: usize, sources: RepackSources) {
         let (w, h) = self.grid.raster();
         self.pipeline.bind(cmd, &[self.sets[slot].set]);
         let push = Push {
-            byte_layers: self.grid.byte_layers() as i32,
+            slices: self.grid.slices() as i32,
             sources: sources.frame as u32 | (sources.statics as u32) << 1,
         };
         self.pipeline.push(cmd, &push);
+        // Bricks: one invocation per brick and slab attachment; bytes: per slab texel.
+        let (bw, bh, _) = self.layout.extent(&self.grid);
+        let (gx, gy) = match self.layout {
+            SlicemapLayout::Bytes => (w, h),
+            _ => (bw, bh),
+        };
         unsafe {
-            self.ctx
-                .device
-                .cmd_dispatch(cmd, w.div_ceil(8), h.div_ceil(8), self.grid.attachments())
+            self.ctx.device.cmd_dispatch(
+                cmd,
+                gx.div_ceil(8),
+                gy.div_ceil(8),
+                self.grid.attachments(),
+            )
         };
     }
 }

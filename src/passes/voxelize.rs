@@ -155,6 +155,11 @@ impl VoxelizePass {
         Ok(this)
     }
 
+    /// Whether the overlap scratch slab image exists (objects overlapped in some frame).
+    pub fn has_scratch(&self) -> bool {
+        self.merge.is_some()
+    }
+
     /// A slab image for this grid (the voxelizer's target and the repack's source).
     pub fn create_slabs(ctx: &Arc<Context>, grid: &SliceGrid, name: &str) -> Result<Image> {
         let (w, h) = grid.raster();

@@ -6,7 +6,7 @@ use crate::grid::SliceGrid;
 use crate::module::Motion;
 use crate::module::{Pass, PassTimings};
 use crate::tooling::camera::Camera;
-use crate::tooling::host::{Settings, SlicemapAo};
+use crate::tooling::host::{HostOptions, Settings, SlicemapAo};
 use crate::tooling::scene::Scene;
 use crate::vk::Context;
 use glam::DVec3;
@@ -25,6 +25,8 @@ pub struct AnimationDesc {
     pub path_radius: f64,
     /// Frames of the comparison run where every object is voxelized every frame (0: none).
     pub uncached_frames: u32,
+    /// The module's layout and AO scale.
+    pub options: HostOptions,
 }
 
 /// What [`run`] measured.
@@ -32,6 +34,8 @@ pub struct AnimationDesc {
 pub struct AnimationReport {
     /// The grid the run used.
     pub grid: SliceGrid,
+    /// GPU memory of the slicemap ([`crate::AoModule::slicemap_bytes`]).
+    pub memory_bytes: u64,
     /// Pass timings of each timed, cached frame.
     pub frames: Vec<PassTimings>,
     /// Mean absolute frame-to-frame AO change over pixels whose visible surface did not move,
@@ -107,13 +111,14 @@ pub fn run(
             Motion::Static
         }
     };
-    let mut r = SlicemapAo::with_motion(ctx, scene, settings, motion)?;
+    let mut r = SlicemapAo::with_options(ctx, scene, settings, motion, desc.options)?;
     for f in 0..WARM_UP_FRAMES {
         r.move_object(desc.moving, path_offset(desc, f))?;
         r.render(camera)?;
     }
     let mut report = AnimationReport {
         grid: r.grid,
+        memory_bytes: r.module().slicemap_bytes(),
         frames: Vec::new(),
         flicker: Vec::new(),
         voxelize_cached: 0.0,
@@ -138,7 +143,8 @@ pub fn run(
     drop(r);
 
     if desc.uncached_frames > 0 {
-        let mut r = SlicemapAo::new(ctx, scene, settings)?;
+        let mut r =
+            SlicemapAo::with_options(ctx, scene, settings, |_| Motion::Dynamic, desc.options)?;
         let mut frames = Vec::new();
         for f in 0..WARM_UP_FRAMES + desc.uncached_frames {
             r.move_object(desc.moving, path_offset(desc, f))?;

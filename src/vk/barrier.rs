@@ -19,6 +19,8 @@ pub enum Access {
     ComputeStorageWrite,
     /// Storage image read and written by a compute shader (layout GENERAL).
     ComputeStorageReadWrite,
+    /// Storage buffer or image read and written (atomics) by a fragment shader (layout GENERAL).
+    FragmentStorageReadWrite,
     /// Sampled (texelFetch) in a fragment shader, layout SHADER_READ_ONLY_OPTIMAL.
     FragmentSampledRead,
     /// Sampled in a fragment shader while the image stays in GENERAL (the R8 slicemap, which
@@ -43,7 +45,9 @@ impl Access {
             Access::ComputeStorageRead
             | Access::ComputeStorageWrite
             | Access::ComputeStorageReadWrite => S::COMPUTE_SHADER,
-            Access::FragmentSampledRead | Access::FragmentSampledReadGeneral => S::FRAGMENT_SHADER,
+            Access::FragmentSampledRead
+            | Access::FragmentSampledReadGeneral
+            | Access::FragmentStorageReadWrite => S::FRAGMENT_SHADER,
             Access::TransferRead | Access::TransferWrite => S::COPY,
             Access::HostRead => S::HOST,
         }
@@ -61,7 +65,9 @@ impl Access {
             }
             Access::ComputeStorageRead => A::SHADER_STORAGE_READ,
             Access::ComputeStorageWrite => A::SHADER_STORAGE_WRITE,
-            Access::ComputeStorageReadWrite => A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE,
+            Access::ComputeStorageReadWrite | Access::FragmentStorageReadWrite => {
+                A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE
+            }
             // Best practices: SHADER_READ, not SHADER_SAMPLED_READ, with SHADER_READ_ONLY_OPTIMAL.
             Access::FragmentSampledRead | Access::FragmentSampledReadGeneral => A::SHADER_READ,
             Access::TransferRead => A::TRANSFER_READ,
@@ -81,6 +87,7 @@ impl Access {
             Access::ComputeStorageRead
             | Access::ComputeStorageWrite
             | Access::ComputeStorageReadWrite
+            | Access::FragmentStorageReadWrite
             | Access::FragmentSampledReadGeneral => L::GENERAL,
             Access::FragmentSampledRead => L::SHADER_READ_ONLY_OPTIMAL,
             Access::TransferRead => L::TRANSFER_SRC_OPTIMAL,
@@ -95,6 +102,7 @@ impl Access {
                 | Access::DepthAttachmentWrite
                 | Access::ComputeStorageWrite
                 | Access::ComputeStorageReadWrite
+                | Access::FragmentStorageReadWrite
                 | Access::TransferWrite
         )
     }

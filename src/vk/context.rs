@@ -308,7 +308,9 @@ impl Context {
 }
 
 /// Creates a device on `physical_device` with one queue of `queue_family` and the features the
-/// module needs ([`REQUIRED_FEATURES`]): for hosts that create their device for it.
+/// module needs ([`REQUIRED_FEATURES`]), and `fragmentStoresAndAtomics` where the device has it
+/// (for [`ModuleDesc::count_loads`](crate::ModuleDesc::count_loads)): for hosts that create
+/// their device for it.
 pub fn create_device(
     instance: &ash::Instance,
     physical_device: vk::PhysicalDevice,
@@ -318,9 +320,13 @@ pub fn create_device(
     let queue_info = [vk::DeviceQueueCreateInfo::default()
         .queue_family_index(queue_family)
         .queue_priorities(&priorities)];
+    // fragmentStoresAndAtomics only where supported: the profiling load counter needs it
+    // (`ModuleDesc::count_loads`), nothing else does.
+    let supported = unsafe { instance.get_physical_device_features(physical_device) };
     let features10 = vk::PhysicalDeviceFeatures::default()
         .logic_op(true)
-        .shader_storage_image_extended_formats(true);
+        .shader_storage_image_extended_formats(true)
+        .fragment_stores_and_atomics(supported.fragment_stores_and_atomics == vk::TRUE);
     let mut features12 = vk::PhysicalDeviceVulkan12Features::default().host_query_reset(true);
     let mut features13 = vk::PhysicalDeviceVulkan13Features::default()
         .dynamic_rendering(true)

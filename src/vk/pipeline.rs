@@ -19,6 +19,33 @@ fn shader_module(ctx: &Context, name: &str, spv: &[u8]) -> Result<vk::ShaderModu
     Ok(m)
 }
 
+/// Specialization constants 0, 1, ... of 32 bits each, as Vulkan takes them.
+struct Specialization {
+    entries: Vec<vk::SpecializationMapEntry>,
+    bytes: Vec<u8>,
+}
+
+impl Specialization {
+    fn new(constants: &[u32]) -> Self {
+        Self {
+            entries: (0..constants.len() as u32)
+                .map(|i| vk::SpecializationMapEntry {
+                    constant_id: i,
+                    offset: 4 * i,
+                    size: 4,
+                })
+                .collect(),
+            bytes: constants.iter().flat_map(|c| c.to_ne_bytes()).collect(),
+        }
+    }
+
+    fn info(&self) -> vk::SpecializationInfo<'_> {
+        vk::SpecializationInfo::default()
+            .map_entries(&self.entries)
+            .data(&self.bytes)
+    }
+}
+
 /// A pipeline and its layout.
 pub struct Pipeline {
     ctx: Arc<Context>,
@@ -114,6 +141,19 @@ impl Pipeline {
         set_layouts: &[vk::DescriptorSetLayout],
         push_size: u32,
     ) -> Result<Self> {
+        Self::compute_specialized(ctx, name, spv, set_layouts, push_size, &[])
+    }
+
+    /// Like [`Self::compute`], with specialization constants: constant id `i` takes
+    /// `constants[i]` (32 bits each; a float constant takes its `to_bits()`).
+    pub fn compute_specialized(
+        ctx: &Arc<Context>,
+        name: &str,
+        spv: &[u8],
+        set_layouts: &[vk::DescriptorSetLayout],
+        push_size: u32,
+        constants: &[u32],
+    ) -> Result<Self> {
         let stages = vk::ShaderStageFlags::COMPUTE;
         let layout = Self::layout(ctx, name, set_layouts, push_size, stages)?;
         let mut this = Self {
@@ -124,10 +164,13 @@ impl Pipeline {
             push_stages: stages,
         };
         let module = shader_module(ctx, name, spv)?;
+        let specialization = Specialization::new(constants);
+        let specialization_info = specialization.info();
         let stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(stages)
             .module(module)
-            .name(c"main");
+            .name(c"main")
+            .specialization_info(&specialization_info);
         let info = [vk::ComputePipelineCreateInfo::default()
             .stage(stage)
             .layout(layout)];
@@ -181,20 +224,8 @@ impl Pipeline {
                 return Err(e);
             }
         };
-        let entries: Vec<vk::SpecializationMapEntry> = (0..fragment_constants.len() as u32)
-            .map(|i| vk::SpecializationMapEntry {
-                constant_id: i,
-                offset: 4 * i,
-                size: 4,
-            })
-            .collect();
-        let constant_bytes: Vec<u8> = fragment_constants
-            .iter()
-            .flat_map(|c| c.to_ne_bytes())
-            .collect();
-        let specialization = vk::SpecializationInfo::default()
-            .map_entries(&entries)
-            .data(&constant_bytes);
+        let specialization = Specialization::new(fragment_constants);
+        let specialization_info = specialization.info();
         let fragment_stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(vk::ShaderStageFlags::FRAGMENT)
             .module(fs)
@@ -207,7 +238,7 @@ impl Pipeline {
             if fragment_constants.is_empty() {
                 fragment_stage
             } else {
-                fragment_stage.specialization_info(&specialization)
+                fragment_stage.specialization_info(&specialization_info)
             },
         ];
         let bindings = [vk::VertexInputBindingDescription {
@@ -551,15 +582,20 @@ impl DescriptorSet {
         unsafe { self.ctx.device.update_descriptor_sets(&[write], &[]) };
     }
 
-    /// Points binding `binding` (a storage buffer) at the whole of `buffer`.
+    /// Points binding `binding` (a storage buffer) of the first set at the whole of `buffer`.
     pub fn write_storage_buffer(&self, binding: u32, buffer: vk::Buffer) {
+        self.write_storage_buffer_at(0, binding, buffer);
+    }
+
+    /// Like [`Self::write_storage_buffer`], for set `index`.
+    pub fn write_storage_buffer_at(&self, index: usize, binding: u32, buffer: vk::Buffer) {
         let info = [vk::DescriptorBufferInfo {
             buffer,
             offset: 0,
             range: vk::WHOLE_SIZE,
         }];
         let write = vk::WriteDescriptorSet::default()
-            .dst_set(self.set)
+            .dst_set(self.sets[index])
             .dst_binding(binding)
             .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
             .buffer_info(&info);

@@ -8,7 +8,9 @@ use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::module::{AoModule, ModuleDesc, Motion, ObjectId, Pass, PassTimings};
+use crate::passes::ao::LoadCount;
 use crate::passes::ao::AO_FORMATS;
+use crate::passes::repack::{SlicemapBits, SlicemapLayout};
 use crate::tooling::baselines::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
 use crate::tooling::camera::Camera;
 use crate::tooling::host::gbuffer::{GBufferLayout, GBufferPass};
@@ -48,30 +50,6 @@ pub struct Settings {
     pub height: u32,
 }
 
-/// The slicemap as read back from the GPU: byte `layer` of column (i, j) holds slices
-/// 8 * layer .. 8 * layer + 7.
-pub struct SlicemapBits {
-    /// Raster width: the grid's u extent in voxels.
-    pub width: u32,
-    /// Raster height: the grid's v extent in voxels.
-    pub height: u32,
-    /// Byte layers ([`SliceGrid::byte_layers`]).
-    pub layers: u32,
-    /// `layers * height * width` bytes: layer after layer, each row after row, as in
-    /// [`Self::get`].
-    pub bytes: Vec<u8>,
-}
-
-impl SlicemapBits {
-    /// Whether voxel (i, j, `slice`) in (u, v, w) coordinates is filled. Expects `i < width`,
-    /// `j < height` and `slice < 8 * layers`; only an index past the end of `bytes` panics.
-    pub fn get(&self, i: u32, j: u32, slice: u32) -> bool {
-        let layer = slice / 8;
-        let idx = ((layer * self.height + j) * self.width + i) as usize;
-        (self.bytes[idx] >> (slice % 8)) & 1 != 0
-    }
-}
-
 /// The conventions of the host the standalone renderer plays.
 #[derive(Debug, Clone, Copy)]
 pub struct HostOptions {
@@ -81,6 +59,12 @@ pub struct HostOptions {
     pub output_format: vk::Format,
     /// Render into an AO image of the host's instead of the module's own.
     pub host_target: bool,
+    /// The module's slicemap layout.
+    pub layout: SlicemapLayout,
+    /// The module's AO scale (1 or 0.5).
+    pub ao_scale: f32,
+    /// Make room for [`SlicemapAo::count_loads`].
+    pub count_loads: bool,
 }
 
 impl Default for HostOptions {
@@ -89,6 +73,9 @@ impl Default for HostOptions {
             gbuffer: GBufferLayout::default(),
             output_format: AO_FORMATS[1],
             host_target: false,
+            layout: SlicemapLayout::default(),
+            ao_scale: 1.0,
+            count_loads: false,
         }
     }
 }
@@ -111,6 +98,8 @@ pub struct SlicemapAo {
     /// The host's own AO image, when `options.host_target`.
     host_target: Option<Image>,
     target_access: Access,
+    /// The next recorded frame uses the instrumented AO shader.
+    counting_loads: bool,
     /// The module's grid (a copy, for reports: changing it changes nothing).
     pub grid: SliceGrid,
     /// The settings the renderer was built with, for reports. Treat as read-only: the images were
@@ -163,9 +152,21 @@ impl SlicemapAo {
         settings: Settings,
         method: Method,
     ) -> Result<Self> {
+        Self::with_method_and_options(ctx, scene, settings, method, HostOptions::default())
+    }
+
+    /// Like [`Self::with_method`], with the module's layout, AO scale and load counting from
+    /// `options` (a screen-space method renders into a host target whatever `options` says).
+    pub fn with_method_and_options(
+        ctx: &Arc<Context>,
+        scene: &Scene,
+        settings: Settings,
+        method: Method,
+        options: HostOptions,
+    ) -> Result<Self> {
         let options = HostOptions {
-            host_target: !method.uses_slicemap(),
-            ..HostOptions::default()
+            host_target: options.host_target || !method.uses_slicemap(),
+            ..options
         };
         Self::build(ctx, scene, settings, |_| Motion::Dynamic, options, method)
     }
@@ -192,6 +193,9 @@ impl SlicemapAo {
             height: settings.height,
             output_format: options.output_format,
             frames_in_flight: 1,
+            layout: options.layout,
+            ao_scale: options.ao_scale,
+            count_loads: options.count_loads,
         };
         // The G-buffer (depth and normals, at most 16 bytes a pixel), the readbacks and the host
         // target count against the device's memory too.
@@ -235,9 +239,8 @@ impl SlicemapAo {
         // The G-buffer's pair, and the screen-space pass's (when there is one).
         let gbuffer_timestamps = TimestampPool::new(ctx, "host timestamps", 2)?;
         let grid = *module.grid();
-        let (w, h) = grid.raster();
-        let readback_size = (settings.width as u64 * settings.height as u64 * 2)
-            .max(w as u64 * h as u64 * grid.byte_layers() as u64);
+        let readback_size =
+            (settings.width as u64 * settings.height as u64 * 2).max(options.layout.bytes(&grid));
         let readback = Buffer::new(
             ctx,
             "readback",
@@ -259,6 +262,7 @@ impl SlicemapAo {
             options,
             host_target,
             target_access: Access::Nothing,
+            counting_loads: false,
             grid,
             settings,
             method,
@@ -366,9 +370,15 @@ impl SlicemapAo {
                 self.gbuffer_timestamps.end(cmd, 1);
                 Ok(())
             }
-            _ => self
-                .module
-                .record_ao(cmd, 0, &inputs, self.host_target.as_ref().map(|t| t.view)),
+            _ => {
+                let target = self.host_target.as_ref().map(|t| t.view);
+                if self.counting_loads {
+                    self.module
+                        .record_ao_counting_loads(cmd, 0, &inputs, target)
+                } else {
+                    self.module.record_ao(cmd, 0, &inputs, target)
+                }
+            }
         }
     }
 
@@ -491,8 +501,8 @@ impl SlicemapAo {
         })
     }
 
-    /// Voxelizes and repacks only, waits, and reads the R8 slicemap back (tests compare it with
-    /// the CPU voxelizer).
+    /// Voxelizes and repacks only, waits, and reads the repacked slicemap back (tests compare
+    /// it with the CPU voxelizer).
     pub fn voxelize_and_read(&mut self) -> Result<SlicemapBits> {
         let cmd = self.submit.begin()?;
         self.module.begin_frame(cmd, 0)?;
@@ -500,13 +510,31 @@ impl SlicemapAo {
         self.module.record_repack(cmd, 0)?;
         self.module.record_slicemap_readback(cmd, &self.readback)?;
         self.submit.submit_and_wait()?;
-        let (w, h) = self.grid.raster();
-        let n = (w * h * self.grid.byte_layers()) as usize;
+        let layout = self.options.layout;
+        let n = layout.bytes(&self.grid) as usize;
         Ok(SlicemapBits {
-            width: w,
-            height: h,
-            layers: self.grid.byte_layers(),
+            layout,
+            columns: self.grid.raster(),
+            extent: layout.extent(&self.grid),
             bytes: self.readback.mapped()?[..n].to_vec(),
         })
+    }
+
+    /// Renders one frame with the instrumented AO shader (the module must have been built with
+    /// [`HostOptions::count_loads`]) and returns its load count and per-pixel records (see
+    /// [`AoModule::load_records`]).
+    pub fn count_loads(&mut self, camera: &Camera) -> Result<(LoadCount, Vec<[f32; 4]>)> {
+        if self.screen_space.is_some() {
+            return Err(Error::InvalidArgument(
+                "loads are counted for the volumetric method only".into(),
+            ));
+        }
+        let cmd = self.submit.begin()?;
+        self.counting_loads = true;
+        let recorded = self.record(cmd, camera);
+        self.counting_loads = false;
+        recorded?;
+        self.submit.submit_and_wait()?;
+        Ok((self.module.load_count()?, self.module.load_records()?))
     }
 }

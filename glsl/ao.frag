@@ -1,0 +1,232 @@
+#version 460
+// COUNT_LOADS (0 or 1, defined by build.rs): the instrumented variant, which counts slicemap
+// loads into `counter`.
+// Volumetric ambient occlusion from the brick slicemap (Cox and Kautz; volumetric AO after
+// Szirmay-Kalos et al. 2010): the empty fraction of the tangent sphere of radius R whose
+// centre sits R (plus a half-voxel offset, see below) above the shaded point along its normal.
+//
+// Dense sampling: every slicemap column (u, v) whose centre lies within R of the sphere's
+// centre contributes its chord through the sphere, [c.w - h, c.w + h] with h^2 = R^2 - d^2.
+// Voxels are boxes along w and points in (u, v): a filled voxel k contributes its overlap with
+// the chord. The estimate is continuous in the sphere's centre (a column enters with a chord of
+// zero length, a voxel with zero overlap), so AO does not jump as the centre crosses voxels.
+//
+// The layout (src/passes/repack.rs): one RGBA32UI texel holds a brick of BRICK_X x BRICK_Y
+// columns, WINDOW_BITS consecutive slices of each; window layer L starts at slice
+// L * WINDOW_STRIDE (windows overlap when the stride is half the width). A pixel reads the
+// WINDOWS layers L0, L0 + WINDOW_BITS / WINDOW_STRIDE, ... from L0 = floor((c.w - R) / stride):
+// together they hold every slice of the sphere's w extent, for every column, so a brick costs
+// WINDOWS loads at most and the loop bounds come from R alone (specialization constants), never
+// from the pixel's data.
+//
+// The offset: voxel k is filled when its centre is inside a solid, so filled boxes may stick
+// out of the true surface by up to half a voxel along w. Lifting the sphere by half a voxel
+// along the normal keeps them out of it (an open plane of any orientation gives exactly 1) and
+// leaves room for depth-reconstruction error; surfaces the sphere should touch are unchanged
+// when they are perpendicular to the shaded surface (the wall profile).
+
+layout(set = 0, binding = 0) uniform sampler2D depth_image;
+layout(set = 0, binding = 1) uniform sampler2D normal_image;
+layout(set = 0, binding = 2) uniform usampler2DArray slicemap;
+// Only written with COUNT_LOADS: [0] slicemap loads, [1] pixels sampled; per pixel the sphere's
+// centre and 1 + its loads, (c.u, c.v, c.w, 1 + loads) (left as the host cleared it, 0, for
+// pixels that see no geometry or have no finite centre).
+#if COUNT_LOADS
+layout(set = 0, binding = 3, std430) buffer LoadCounter {
+    uint totals[4];
+    vec4 per_pixel[];
+} counter;
+#endif
+
+layout(push_constant) uniform Push {
+    mat4 voxel_from_ndc;   // (ndc.x, ndc.y, depth, 1) -> homogeneous (u, v, w) voxel coordinates
+    mat3 grid_from_normal; // the normal image's space (world or view) -> (u, v, w) directions
+    float far_depth;       // the depth of "no geometry": 0 with reversed Z, 1 without
+} pc;
+
+// The normal image's encoding: 0 xyz signed, 1 xyz unorm (n * 0.5 + 0.5), 2 octahedral.
+layout(constant_id = 0) const uint ENCODING = 0u;
+// R in voxels, and the extra lift of the sphere's centre along the normal, in voxels.
+layout(constant_id = 1) const float RADIUS = 4.0;
+layout(constant_id = 2) const float OFFSET = 0.50390625;
+// The brick layout.
+layout(constant_id = 3) const int BRICK_X = 4;
+layout(constant_id = 4) const int BRICK_Y = 2;
+layout(constant_id = 5) const int WINDOW_BITS = 16;
+layout(constant_id = 6) const int WINDOW_STRIDE = 8;
+// Layers a pixel reads per brick: ceil((WINDOW_STRIDE + 2R) / WINDOW_BITS).
+layout(constant_id = 7) const int WINDOWS = 1;
+// Bricks per axis that the columns within R of any centre can touch.
+layout(constant_id = 8) const int BRICKS_U = 3;
+layout(constant_id = 9) const int BRICKS_V = 5;
+// Columns per axis around floor(c) that can lie within R: floor(c) - REACH .. floor(c) + REACH,
+// REACH = ceil(R + 0.5) - 1.
+layout(constant_id = 10) const int REACH = 4;
+// Half-resolution AO (2): each pixel of the target stands for a 2x2 block of the depth image,
+// represented by its nearest sample; the output is (AO, u, v, w) for the upsample.
+layout(constant_id = 12) const int SCALE = 1;
+
+// The position the half-resolution output gives for a pixel that sees no geometry: far from
+// any surface, so that the upsample never takes it.
+const float NO_SURFACE = -1.0e30;
+
+const int WORDS = (WINDOWS * WINDOW_BITS + 31) / 32;
+const int LAYER_STEP = WINDOW_BITS / WINDOW_STRIDE;
+
+layout(location = 0) out vec4 out_ao;
+
+vec3 decode_normal(vec4 t) {
+    if (ENCODING == 1u) {
+        return t.xyz * 2.0 - 1.0;
+    }
+    if (ENCODING == 2u) {
+        // Octahedral (Cigolle et al. 2014), signed.
+        vec3 n = vec3(t.xy, 1.0 - abs(t.x) - abs(t.y));
+        float f = max(-n.z, 0.0);
+        n.xy += vec2(n.x >= 0.0 ? -f : f, n.y >= 0.0 ? -f : f);
+        return n;
+    }
+    return t.xyz;
+}
+
+// Bit `bit` of a column's window words.
+float bit_at(uint words[WORDS], int bit) {
+    return float((words[bit >> 5] >> uint(bit & 31)) & 1u);
+}
+
+// Filled slices r0 .. r1 (inclusive, 0 <= r0 <= r1 < 32 * WORDS) of a column's window words.
+int count_bits(uint words[WORDS], int r0, int r1) {
+    int count = 0;
+    for (int q = 0; q < WORDS; ++q) {
+        int lo = clamp(r0 - 32 * q, 0, 32), hi = clamp(r1 + 1 - 32 * q, 0, 32);
+        uint below_hi = hi >= 32 ? 0xffffffffu : ((1u << uint(hi)) - 1u);
+        uint below_lo = lo >= 32 ? 0xffffffffu : ((1u << uint(lo)) - 1u);
+        count += bitCount(words[q] & below_hi & ~below_lo);
+    }
+    return count;
+}
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    ivec2 depth_size = textureSize(depth_image, 0);
+    // The sample this pixel shades: itself, or the nearest of its 2x2 block at half resolution.
+    ivec2 sp = px * SCALE;
+    float depth = texelFetch(depth_image, sp, 0).r;
+    if (SCALE == 2) {
+        // Nearest is larger with reversed Z (far_depth 0), smaller without.
+        float sign_near = pc.far_depth == 0.0 ? 1.0 : -1.0;
+        for (int k = 1; k < 4; ++k) {
+            ivec2 q = min(px * 2 + ivec2(k & 1, k >> 1), depth_size - 1);
+            float d = texelFetch(depth_image, q, 0).r;
+            if (sign_near * (d - depth) > 0.0) {
+                depth = d;
+                sp = q;
+            }
+        }
+    }
+    // The cleared depth: this pixel sees no geometry and does no AO work.
+    if (depth == pc.far_depth) {
+        out_ao = vec4(1.0, NO_SURFACE, NO_SURFACE, NO_SURFACE);
+        return;
+    }
+    vec2 ndc = (vec2(sp) + 0.5) / vec2(depth_size) * 2.0 - 1.0;
+    vec4 h = pc.voxel_from_ndc * vec4(ndc, depth, 1.0);
+    vec3 p = h.xyz / h.w;
+    vec3 n = normalize(pc.grid_from_normal * decode_normal(texelFetch(normal_image, sp, 0)));
+    const float R = RADIUS;
+    vec3 c = p + (R + OFFSET) * n;
+    // A NaN or zero normal, a depth that unprojects to infinity: nothing to sample.
+    if (any(isnan(c)) || any(isinf(c))) {
+        out_ao = vec4(1.0, p);
+        return;
+    }
+
+    ivec3 size = textureSize(slicemap, 0); // bricks in u, v; window layers
+    ivec2 columns = size.xy * ivec2(BRICK_X, BRICK_Y);
+    uint loads = 0u;
+    float occupied = 0.0;
+    float total = 0.0;
+    // A sphere wholly outside the grid sees only empty space. (This also keeps the integer
+    // conversions below within range for centres far from the grid.)
+    bool outside = any(lessThan(c.xy + R, vec2(0.0))) || any(greaterThan(c.xy - R, vec2(columns)))
+        || c.z + R < 0.0 || c.z - R > float(size.z * WINDOW_STRIDE + WINDOW_BITS);
+    if (!outside) {
+        // The windows' first slice, and the chord ends relative to it (>= 0, < 32 * WORDS).
+        int layer0 = int(floor((c.z - R) / float(WINDOW_STRIDE)));
+        float cw = c.z - float(layer0 * WINDOW_STRIDE);
+        ivec2 cell = ivec2(floor(c.xy));
+        ivec2 brick0 = (cell - REACH) >> ivec2(findLSB(BRICK_X), findLSB(BRICK_Y));
+        for (int by = 0; by < BRICKS_V; ++by) {
+            for (int bx = 0; bx < BRICKS_U; ++bx) {
+                ivec2 brick = brick0 + ivec2(bx, by);
+                ivec2 first = brick * ivec2(BRICK_X, BRICK_Y);
+                // The brick's column centre nearest to c: is any column of it within R?
+                vec2 nearest = clamp(vec2(cell) + 0.5, vec2(first) + 0.5,
+                                     vec2(first + ivec2(BRICK_X, BRICK_Y)) - 0.5);
+                vec2 dn = nearest - c.xy;
+                if (dot(dn, dn) >= R * R) {
+                    continue;
+                }
+                uvec4 texels[WINDOWS];
+                bool in_grid = all(greaterThanEqual(brick, ivec2(0))) && all(lessThan(brick, size.xy));
+                for (int m = 0; m < WINDOWS; ++m) {
+                    int layer = layer0 + m * LAYER_STEP;
+                    texels[m] = uvec4(0u);
+                    // Layers beyond the sphere's top, below 0 or past the grid hold nothing.
+                    bool needed = float(m * WINDOW_BITS) <= cw + R;
+                    if (in_grid && needed && layer >= 0 && layer < size.z) {
+                        texels[m] = texelFetch(slicemap, ivec3(brick, layer), 0);
+                        loads += 1u;
+                    }
+                }
+                for (int jj = 0; jj < BRICK_Y; ++jj) {
+                    float dv = float(first.y + jj) + 0.5 - c.y;
+                    for (int ii = 0; ii < BRICK_X; ++ii) {
+                        float du = float(first.x + ii) + 0.5 - c.x;
+                        float h2 = R * R - du * du - dv * dv;
+                        if (h2 <= 0.0) {
+                            continue;
+                        }
+                        float half_chord = sqrt(h2);
+                        total += 2.0 * half_chord;
+                        // The column's slices from the pixel's first window on.
+                        int bit = (ii + jj * BRICK_X) * WINDOW_BITS;
+                        uint words[WORDS];
+                        for (int q = 0; q < WORDS; ++q) {
+                            words[q] = 0u;
+                        }
+                        for (int m = 0; m < WINDOWS; ++m) {
+                            uint window = texels[m][bit >> 5] >> uint(bit & 31);
+                            if (WINDOW_BITS < 32) {
+                                window &= (1u << uint(WINDOW_BITS)) - 1u;
+                            }
+                            int at = m * WINDOW_BITS;
+                            words[at >> 5] |= window << uint(at & 31);
+                        }
+                        // Clamped against rounding in cw: 0 <= w0 <= w1 < 32 * WORDS.
+                        float w0 = max(cw - half_chord, 0.0);
+                        float w1 = min(cw + half_chord, float(32 * WORDS) - 1.0 / 64.0);
+                        int r0 = int(w0), r1 = int(w1);
+                        // The end voxels count only their overlap with the chord.
+                        occupied += float(count_bits(words, r0, r1))
+                            - fract(w0) * bit_at(words, r0)
+                            - (1.0 - fract(w1)) * bit_at(words, r1);
+                    }
+                }
+            }
+        }
+    } else {
+        // Every column within R counts toward the sphere's volume; none is filled.
+        total = 1.0;
+    }
+#if COUNT_LOADS
+    {
+        atomicAdd(counter.totals[0], loads);
+        atomicAdd(counter.totals[1], 1u);
+        int width = (depth_size.x + SCALE - 1) / SCALE;
+        counter.per_pixel[px.y * width + px.x] = vec4(c, float(loads + 1u));
+    }
+#endif
+    float ao = total > 0.0 ? clamp(1.0 - occupied / total, 0.0, 1.0) : 1.0;
+    out_ao = vec4(ao, p);
+}
