@@ -153,7 +153,10 @@ void main() {
     if (!outside) {
         // The windows' first slice, and the chord ends relative to it (>= 0, < 32 * WORDS).
         int layer0 = int(floor((c.z - R) / float(WINDOW_STRIDE)));
-        float cw = c.z - float(layer0 * WINDOW_STRIDE);
+        // R <= cw < R + stride up to rounding; clamped so that every chord end lies in the
+        // windows, 0 <= cw - h <= cw + h < 32 * WORDS, with no clamp per column.
+        float cw = clamp(c.z - float(layer0 * WINDOW_STRIDE), R,
+                         float(WINDOWS * WINDOW_BITS) - R - 1.0 / 64.0);
         ivec2 cell = ivec2(floor(c.xy));
         ivec2 brick0 = (cell - REACH) >> ivec2(findLSB(BRICK_X), findLSB(BRICK_Y));
         for (int by = 0; by < BRICKS_V; ++by) {
@@ -179,16 +182,17 @@ void main() {
                         loads += 1u;
                     }
                 }
+                vec2 d0 = vec2(first) + 0.5 - c.xy;
                 for (int jj = 0; jj < BRICK_Y; ++jj) {
-                    float dv = float(first.y + jj) + 0.5 - c.y;
+                    float dv = d0.y + float(jj);
                     for (int ii = 0; ii < BRICK_X; ++ii) {
-                        float du = float(first.x + ii) + 0.5 - c.x;
+                        float du = d0.x + float(ii);
                         float h2 = R * R - du * du - dv * dv;
                         if (h2 <= 0.0) {
                             continue;
                         }
                         float half_chord = sqrt(h2);
-                        total += 2.0 * half_chord;
+                        total += half_chord;
                         // The column's slices from the pixel's first window on.
                         int bit = (ii + jj * BRICK_X) * WINDOW_BITS;
                         uint words[WORDS];
@@ -203,18 +207,31 @@ void main() {
                             int at = m * WINDOW_BITS;
                             words[at >> 5] |= window << uint(at & 31);
                         }
-                        // Clamped against rounding in cw: 0 <= w0 <= w1 < 32 * WORDS.
-                        float w0 = max(cw - half_chord, 0.0);
-                        float w1 = min(cw + half_chord, float(32 * WORDS) - 1.0 / 64.0);
-                        int r0 = int(w0), r1 = int(w1);
+                        float w0 = cw - half_chord, w1 = cw + half_chord;
+                        // w >= 0: truncation is floor, and w - floor(w) the fraction.
+                        float k0 = floor(w0), k1 = floor(w1);
+                        int r0 = int(k0), r1 = int(k1);
+                        float f0 = w0 - k0, f1 = w1 - k1;
+                        float b0, b1;
+                        int count;
+                        if (WORDS == 1) {
+                            uint bits = words[0];
+                            count = bitCount(bits & (0xffffffffu >> uint(31 - r1)) & (0xffffffffu << uint(r0)));
+                            b0 = float((bits >> uint(r0)) & 1u);
+                            b1 = float((bits >> uint(r1)) & 1u);
+                        } else {
+                            count = count_bits(words, r0, r1);
+                            b0 = bit_at(words, r0);
+                            b1 = bit_at(words, r1);
+                        }
                         // The end voxels count only their overlap with the chord.
-                        occupied += float(count_bits(words, r0, r1))
-                            - fract(w0) * bit_at(words, r0)
-                            - (1.0 - fract(w1)) * bit_at(words, r1);
+                        occupied += float(count) - f0 * b0 - (1.0 - f1) * b1;
                     }
                 }
             }
         }
+        // The chords' lengths: twice the half chords summed above.
+        total *= 2.0;
     } else {
         // Every column within R counts toward the sphere's volume; none is filled.
         total = 1.0;

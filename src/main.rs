@@ -7,6 +7,7 @@ use slicemap_ao::passes::repack::SlicemapLayout;
 use slicemap_ao::tooling::animation::{self, AnimationDesc};
 use slicemap_ao::tooling::baselines::gtao::GtaoParams;
 use slicemap_ao::tooling::baselines::ssao::SsaoParams;
+use slicemap_ao::tooling::compare;
 use slicemap_ao::tooling::host::HostOptions;
 use slicemap_ao::tooling::report::{self, ReportPlan};
 use slicemap_ao::tooling::{Camera, Method, Scene, Settings, SlicemapAo};
@@ -37,6 +38,22 @@ enum Command {
     /// Sweep every method's cost parameters over the built-in scenes and write the error
     /// against GPU time: report.csv, report.md, error_vs_time.png and a PNG per scene.
     Report(ReportArgs),
+    /// The AO pass's cost against GTAO 3x3 and SSAO 16 in one run: every configuration on one
+    /// context, frame by frame in turn; medians of per-round ratios to GTAO.
+    Compare(CompareArgs),
+}
+
+#[derive(clap::Args)]
+struct CompareArgs {
+    #[command(flatten)]
+    common: SceneArgs,
+    /// Rounds: each renders one frame of every configuration.
+    #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    rounds: u32,
+    /// Slicemap layouts to time at full resolution, comma-separated (the --layout one is
+    /// always timed, at full and half resolution).
+    #[arg(long, value_delimiter = ',')]
+    layouts: Vec<String>,
 }
 
 #[derive(clap::Args)]
@@ -227,6 +244,7 @@ fn main() {
         Command::Render(args) => render(&args),
         Command::Animate(args) => animate(&args),
         Command::Report(args) => report(&args),
+        Command::Compare(args) => compare(&args),
     };
     let code = match result {
         Ok(code) => code,
@@ -485,6 +503,81 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
                 "grid": grid_json(&grid, desc.options.layout.name(), report.memory_bytes),
                 "validation": validation,
             })
+        );
+    }
+    Ok(code)
+}
+
+fn compare(args: &CompareArgs) -> Result<i32> {
+    let c = &args.common;
+    let (scene, camera, settings) = c.resolve()?;
+    let chosen = c.host_options(false)?;
+    let mut configs: Vec<compare::Config> = compare::Config::baselines().to_vec();
+    let volumetric = |options| compare::Config {
+        method: Method::Volumetric,
+        options,
+    };
+    configs.push(volumetric(HostOptions {
+        ao_scale: 1.0,
+        ..chosen
+    }));
+    if chosen.layout.brick().is_some() {
+        configs.push(volumetric(HostOptions {
+            ao_scale: 0.5,
+            ..chosen
+        }));
+    }
+    for name in &args.layouts {
+        let layout = SlicemapLayout::from_name(name)?;
+        if layout != chosen.layout {
+            configs.push(volumetric(HostOptions {
+                layout,
+                ao_scale: 1.0,
+                ..chosen
+            }));
+        }
+    }
+    let (ctx, log) = c.context()?;
+    let device = ctx.device_name();
+    let measured = compare::run(&ctx, &scene, &camera, settings, &configs, args.rounds)?;
+    drop(ctx);
+    let gtao = &measured[0];
+    if !c.json {
+        println!(
+            "{} on {device}: {}x{} pixels, K = {}, {} rounds (AO ms include the upsample)",
+            c.scene, c.size.0, c.size.1, c.voxels_per_radius, args.rounds
+        );
+        for m in &measured {
+            let loads = m
+                .loads_per_pixel
+                .map(|l| format!(", {l:.2} loads per shaded pixel"))
+                .unwrap_or_default();
+            println!(
+                "  {:<28} {:8.3} ms  {:5.2}x {}{loads}",
+                m.config.label(),
+                m.median_ms(),
+                m.ratio_to(gtao),
+                gtao.config.label()
+            );
+        }
+    }
+    let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate);
+    if c.json {
+        let rows: Vec<serde_json::Value> = measured
+            .iter()
+            .map(|m| {
+                serde_json::json!({
+                    "config": m.config.label(),
+                    "ms": m.median_ms(),
+                    "upsample_ms": m.median_upsample_ms(),
+                    "ratio_to_gtao": m.ratio_to(gtao),
+                    "loads_per_pixel": m.loads_per_pixel,
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({ "scene": c.scene, "configs": rows, "validation": validation })
         );
     }
     Ok(code)

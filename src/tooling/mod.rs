@@ -24,6 +24,7 @@
 pub mod animation;
 pub mod baselines;
 pub mod camera;
+pub mod compare;
 pub mod host;
 pub mod png;
 pub mod reference;
