@@ -27,7 +27,9 @@
 
 layout(set = 0, binding = 0) uniform sampler2D depth_image;
 layout(set = 0, binding = 1) uniform sampler2D normal_image;
-layout(set = 0, binding = 2) uniform usampler2DArray slicemap;
+layout(set = 0, binding = 2, std430) readonly buffer Slicemap {
+    uvec4 bricks[]; // (layer * bricks_v + brick.y) * bricks_u + brick.x
+} slicemap;
 // Only written with COUNT_LOADS: [0] slicemap loads, [1] pixels sampled; per pixel the sphere's
 // centre and 1 + its loads, (c.u, c.v, c.w, 1 + loads) (left as the host cleared it, 0, for
 // pixels that see no geometry or have no finite centre).
@@ -42,6 +44,9 @@ layout(push_constant) uniform Push {
     mat4 voxel_from_ndc;   // (ndc.x, ndc.y, depth, 1) -> homogeneous (u, v, w) voxel coordinates
     mat3 grid_from_normal; // the normal image's space (world or view) -> (u, v, w) directions
     float far_depth;       // the depth of "no geometry": 0 with reversed Z, 1 without
+    int bricks_u;          // the slicemap's size: bricks along u and v, window layers
+    int bricks_v;
+    int layers;
 } pc;
 
 // The normal image's encoding: 0 xyz signed, 1 xyz unorm (n * 0.5 + 0.5), 2 octahedral.
@@ -141,7 +146,7 @@ void main() {
         return;
     }
 
-    ivec3 size = textureSize(slicemap, 0); // bricks in u, v; window layers
+    ivec3 size = ivec3(pc.bricks_u, pc.bricks_v, pc.layers);
     ivec2 columns = size.xy * ivec2(BRICK_X, BRICK_Y);
     uint loads = 0u;
     float occupied = 0.0;
@@ -178,7 +183,7 @@ void main() {
                     // Layers beyond the sphere's top, below 0 or past the grid hold nothing.
                     bool needed = float(m * WINDOW_BITS) <= cw + R;
                     if (in_grid && needed && layer >= 0 && layer < size.z) {
-                        texels[m] = texelFetch(slicemap, ivec3(brick, layer), 0);
+                        texels[m] = slicemap.bricks[(layer * size.y + brick.y) * size.x + brick.x];
                         loads += 1u;
                     }
                 }

@@ -24,7 +24,10 @@
 
 layout(set = 0, binding = 0) uniform sampler2D depth_image;
 layout(set = 0, binding = 1) uniform sampler2D normal_image;
-layout(set = 0, binding = 2) uniform usampler2DArray slicemap;
+// The bytes layout's storage: 128-bit texels of 16 columns along u, one byte (8 slices) each.
+layout(set = 0, binding = 2, std430) readonly buffer Slicemap {
+    uvec4 texels[]; // (layer * rows + j) * texels_u + i / 16
+} slicemap;
 
 #if COUNT_LOADS
 layout(set = 0, binding = 3, std430) buffer LoadCounter {
@@ -37,7 +40,17 @@ layout(push_constant) uniform Push {
     mat4 voxel_from_ndc;   // (ndc.x, ndc.y, depth, 1) -> homogeneous (u, v, w) voxel coordinates
     mat3 grid_from_normal; // the normal image's space (world or view) -> (u, v, w) directions
     float far_depth;       // the depth of "no geometry": 0 with reversed Z, 1 without
+    int texels_u;          // the slicemap's size: texels along u, rows along v, byte layers
+    int rows;
+    int layers;
 } pc;
+
+// Byte `layer` of column (i, j): slices 8 * layer .. 8 * layer + 7.
+uint slice_byte(int i, int j, int layer) {
+    uvec4 t = slicemap.texels[(layer * pc.rows + j) * pc.texels_u + (i >> 4)];
+    int bit = (i & 15) * 8;
+    return (t[bit >> 5] >> uint(bit & 31)) & 0xffu;
+}
 
 layout(constant_id = 1) const float RADIUS = 4.0;
 layout(constant_id = 2) const float OFFSET = 0.50390625;
@@ -77,7 +90,7 @@ void main() {
     float R = RADIUS;
     vec3 c = p + (R + OFFSET) * n;
     uint loads = 0u;
-    ivec3 grid = ivec3(textureSize(slicemap, 0).xy, textureSize(slicemap, 0).z * 8);
+    ivec3 grid = ivec3(pc.texels_u * 16, pc.rows, pc.layers * 8);
     // A non-finite centre, or a sphere wholly outside the grid: nothing to sample (and loop
     // bounds from it would be meaningless).
     if (any(isnan(c)) || any(isinf(c))) {
@@ -93,7 +106,7 @@ void main() {
         return;
     }
 
-    ivec3 size = textureSize(slicemap, 0);
+    ivec3 size = ivec3(pc.texels_u * 16, pc.rows, pc.layers);
     int slices = size.z * 8;
     float occupied = 0.0;
     float total = 0.0;
@@ -122,7 +135,7 @@ void main() {
             uint first_byte = 0u, last_byte = 0u;
             int count = 0;
             for (int layer = a >> 3; layer <= (b >> 3); ++layer) {
-                uint byte = texelFetch(slicemap, ivec3(i, j, layer), 0).r;
+                uint byte = slice_byte(i, j, layer);
                 loads += 1u;
                 int lo = max(a - layer * 8, 0), hi = min(b - layer * 8, 7);
                 uint mask = ((2u << uint(hi)) - 1u) & ~((1u << uint(lo)) - 1u);

@@ -1,6 +1,6 @@
 #version 460
-// 128-bit slab texels -> the brick slicemap the AO pass reads (src/passes/repack.rs): one
-// RGBA32UI texel per brick of BRICK_X x BRICK_Y columns and window layer L, holding slices
+// 128-bit slab texels -> the brick slicemap the AO pass reads (src/passes/repack.rs), a storage
+// buffer of 128-bit texels: one per brick of BRICK_X x BRICK_Y columns and window layer L, holding slices
 // L * WINDOW_STRIDE .. + WINDOW_BITS - 1 of each column; column (i, j) of the brick at bit
 // (i + j * BRICK_X) * WINDOW_BITS. Slices at or past the grid's count read 0.
 //
@@ -14,12 +14,17 @@
 layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
 
 layout(set = 0, binding = 0, rgba32ui) uniform readonly uimage2DArray frame_slabs;
-layout(set = 0, binding = 1, rgba32ui) uniform writeonly uimage2DArray bricks;
+layout(set = 0, binding = 1, std430) writeonly buffer Bricks {
+    uvec4 texels[]; // (layer * bricks_v + brick.y) * bricks_u + brick.x
+} bricks;
 layout(set = 0, binding = 2, rgba32ui) uniform readonly uimage2DArray static_slabs;
 
 layout(push_constant) uniform Push {
     int slices;
     uint sources; // bit 0: frame slabs, bit 1: static slabs
+    int bricks_u;
+    int bricks_v;
+    int layers;
 } pc;
 
 layout(constant_id = 0) const int BRICK_X = 4;
@@ -43,7 +48,7 @@ uvec4 slab_texel(ivec3 p) {
 
 void main() {
     ivec3 id = ivec3(gl_GlobalInvocationID);
-    ivec3 out_size = imageSize(bricks);
+    ivec3 out_size = ivec3(pc.bricks_u, pc.bricks_v, pc.layers);
     ivec3 slab_size = imageSize(frame_slabs);
     if (any(greaterThanEqual(id.xy, out_size.xy))) {
         return;
@@ -86,6 +91,6 @@ void main() {
             int bit = col * WINDOW_BITS;
             texel[bit >> 5] |= window << uint(bit & 31);
         }
-        imageStore(bricks, ivec3(id.xy, layer), texel);
+        bricks.texels[(layer * out_size.y + id.y) * out_size.x + id.x] = texel;
     }
 }

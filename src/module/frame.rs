@@ -16,7 +16,7 @@ use ash::vk;
 pub(super) struct FrameSlot {
     pub(super) slabs: Image,
     pub(super) slabs_access: Access,
-    pub(super) slicemap: Image,
+    pub(super) slicemap: Buffer,
     pub(super) slicemap_access: Access,
     pub(super) ao: Image,
     pub(super) ao_access: Access,
@@ -106,16 +106,13 @@ impl AoModule {
                     Access::ComputeStorageRead,
                     false,
                 ),
-                // The slicemap is overwritten only after its last readers (an earlier AO pass).
-                barrier::image(
-                    s.slicemap.image,
-                    s.slicemap.range(),
-                    s.slicemap_access,
-                    Access::ComputeStorageWrite,
-                    true,
-                ),
             ],
-            &[],
+            // The slicemap is overwritten only after its last readers (an earlier AO pass).
+            &[barrier::buffer(
+                s.slicemap.buffer,
+                s.slicemap_access,
+                Access::ComputeStorageWrite,
+            )],
         );
         s.timestamps.begin(cmd, Pass::Repack as u32);
         let sources = RepackSources {
@@ -194,19 +191,18 @@ impl AoModule {
         let d = &self.ctx.device;
         let _label = self.ctx.label(cmd, "slicemap-ao ao");
         let mut images = Vec::new();
+        let mut buffers = Vec::new();
         let src = &self.slots[source];
         #[cfg(test)]
         let skipped = self.skip_barrier == Some(SkipBarrier::RepackToAo);
         #[cfg(not(test))]
         let skipped = false;
-        if src.slicemap_access != Access::FragmentSampledReadGeneral && !skipped {
-            // Repack's writes complete before AO fetches them (same layout, GENERAL).
-            images.push(barrier::image(
-                src.slicemap.image,
-                src.slicemap.range(),
+        if src.slicemap_access != Access::FragmentStorageRead && !skipped {
+            // Repack's writes complete before AO loads them.
+            buffers.push(barrier::buffer(
+                src.slicemap.buffer,
                 src.slicemap_access,
-                Access::FragmentSampledReadGeneral,
-                false,
+                Access::FragmentStorageRead,
             ));
         }
         let s = &self.slots[slot];
@@ -230,10 +226,10 @@ impl AoModule {
                 true,
             ));
         }
-        barrier::record(d, cmd, &images, &[]);
+        barrier::record(d, cmd, &images, &buffers);
         let output = target.unwrap_or(s.ao.view);
         let ao_target = s.half.as_ref().map_or(output, |h| h.view);
-        let slicemap = src.slicemap.view;
+        let slicemap = src.slicemap.buffer;
         s.timestamps.begin(cmd, Pass::Ao as u32);
         if count {
             self.ao
@@ -263,7 +259,7 @@ impl AoModule {
             s.timestamps.end(cmd, Pass::Upsample as u32);
             self.slots[slot].half_access = Access::FragmentSampledRead;
         }
-        self.slots[source].slicemap_access = Access::FragmentSampledReadGeneral;
+        self.slots[source].slicemap_access = Access::FragmentStorageRead;
         if target.is_none() {
             self.slots[slot].ao_access = Access::ColorAttachmentWrite;
         }
@@ -315,7 +311,7 @@ impl AoModule {
         let s = &self.slots[slot];
         let access = s
             .slicemap
-            .record_copy_to_buffer(cmd, s.slicemap_access, buffer);
+            .record_copy_to(cmd, s.slicemap_access, buffer)?;
         self.slots[slot].slicemap_access = access;
         Ok(())
     }

@@ -33,7 +33,7 @@ use crate::passes::repack::RepackPass;
 use crate::passes::upsample::UpsamplePass;
 use crate::passes::voxelize::VoxelizePass;
 use crate::vk::barrier::Access;
-use crate::vk::resources::{Image, ImageDesc};
+use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
 use ash::vk;
@@ -241,7 +241,7 @@ impl AoModule {
             });
         }
         let static_slabs = VoxelizePass::create_slabs(ctx, &grid, "slicemap static slabs")?;
-        let pairs: Vec<(&Image, &Image)> = slots.iter().map(|s| (&s.slabs, &s.slicemap)).collect();
+        let pairs: Vec<(&Image, &Buffer)> = slots.iter().map(|s| (&s.slabs, &s.slicemap)).collect();
         let repack = RepackPass::new(ctx, &grid, desc.layout, &static_slabs, &pairs)?;
         let ao = AoPass::new(ctx, &ao_desc)?;
         let upsample = if scale == 2 {

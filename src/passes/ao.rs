@@ -299,9 +299,18 @@ pub struct AoPassDesc {
     pub count_loads: bool,
 }
 
-/// The views and layouts a slot's descriptor set was last written with: a set is rewritten
-/// only when the host hands in others.
-type Written = Cell<Option<([vk::ImageView; 3], [vk::ImageLayout; 2])>>;
+/// The views, slicemap buffer and layouts a slot's descriptor set was last written with: a set
+/// is rewritten only when the host hands in others.
+type Written = Cell<Option<([vk::ImageView; 2], vk::Buffer, [vk::ImageLayout; 2])>>;
+
+/// The AO pass's push block: the surface reconstruction, then the slicemap's size in texels
+/// (along u, v) and layers.
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct AoPush {
+    surface: SurfacePush,
+    extent: [i32; 3],
+}
 
 /// The AO pass: one full-screen triangle per frame writing the AO of each pixel (see the
 /// [module docs](self)). Keeps one descriptor set per frame slot and the load counter.
@@ -432,7 +441,7 @@ impl AoPass {
                     fragment,
                     color_formats: &[format],
                     set_layouts: &[layout],
-                    push_constant_size: std::mem::size_of::<SurfacePush>() as u32,
+                    push_constant_size: std::mem::size_of::<AoPush>() as u32,
                     ..Default::default()
                 },
                 &constants,
@@ -444,7 +453,8 @@ impl AoPass {
     /// ([`Self::output_size`]) and format (the module's, or [`HALF_FORMAT`] at half resolution).
     ///
     /// Expects the depth and normal images in the layouts `inputs` gives, their writes made
-    /// visible to fragment-shader reads; the slicemap sampled in GENERAL; `target` writable as
+    /// visible to fragment-shader reads; the slicemap's writes visible to fragment-shader
+    /// storage reads; `target` writable as
     /// a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The slot's previous frame must have
     /// completed (its descriptor set may be rewritten).
     pub fn record(
@@ -453,7 +463,7 @@ impl AoPass {
         slot: usize,
         grid: &SliceGrid,
         inputs: &AoInputs,
-        slicemap: vk::ImageView,
+        slicemap: vk::Buffer,
         target: vk::ImageView,
     ) -> Result<()> {
         self.record_variant(cmd, slot, grid, inputs, slicemap, target, false)
@@ -469,7 +479,7 @@ impl AoPass {
         slot: usize,
         grid: &SliceGrid,
         inputs: &AoInputs,
-        slicemap: vk::ImageView,
+        slicemap: vk::Buffer,
         target: vk::ImageView,
     ) -> Result<()> {
         if !self.desc.count_loads {
@@ -562,7 +572,7 @@ impl AoPass {
         slot: usize,
         grid: &SliceGrid,
         inputs: &AoInputs,
-        slicemap: vk::ImageView,
+        slicemap: vk::Buffer,
         target: vk::ImageView,
         count: bool,
     ) -> Result<()> {
@@ -571,7 +581,8 @@ impl AoPass {
             .get(slot)
             .ok_or_else(|| Error::InvalidArgument(format!("frame slot {slot} out of range")))?;
         let key = (
-            [inputs.depth, inputs.normal, slicemap],
+            [inputs.depth, inputs.normal],
+            slicemap,
             [inputs.depth_layout, inputs.normal_layout],
         );
         if written.get() != Some(key) {
@@ -579,10 +590,14 @@ impl AoPass {
             let set = &self.sets;
             set.write_image_at(slot, 0, sampled, inputs.depth, inputs.depth_layout);
             set.write_image_at(slot, 1, sampled, inputs.normal, inputs.normal_layout);
-            set.write_image_at(slot, 2, sampled, slicemap, vk::ImageLayout::GENERAL);
+            set.write_storage_buffer_at(slot, 2, slicemap);
             written.set(Some(key));
         }
-        let push = SurfacePush::new(grid, inputs)?;
+        let (u, v, layers) = self.desc.layout.extent(grid);
+        let push = AoPush {
+            surface: SurfacePush::new(grid, inputs)?,
+            extent: [u as i32, v as i32, layers as i32],
+        };
         let (w, h) = Self::output_size(&self.desc);
         let extent = vk::Extent2D {
             width: w,

@@ -1,27 +1,31 @@
 //! `RepackPass`: the voxelizer's 128-bit slab texels into the layout the AO pass reads, the
 //! union (OR) of a frame's slabs and the cached slabs of static objects.
 //!
-//! The layouts ([`SlicemapLayout`]):
-//! - **Bricks** (the default, [`SlicemapLayout::Bricks4x2`]): an RGBA32UI 2D array; texel
-//!   (bi, bj) of layer L holds a brick of `x` x `y` columns, slices `L * stride` ..
-//!   `L * stride + bits - 1` of each; column (bi * x + i, bj * y + j) at bit `(i + j * x) * bits`
-//!   (word bit / 32, bit bit % 32). With the stride at half the window, the windows overlap by
-//!   half, so that every chord of the tangent sphere lies in one window of each column and a
-//!   brick costs one load for all its columns (see `glsl/ao.frag`).
-//! - **Bytes** ([`SlicemapLayout::Bytes`]): R8_UINT, one column per texel, layer b holding
-//!   slices 8b .. 8b + 7 in bits 0 .. 7: the first layout, kept as the reference path.
+//! Every layout is a storage buffer of 128-bit texels ([`BrickShape`]): texel
+//! `(L * bricks_v + bj) * bricks_u + bi` holds a brick of `x` x `y` columns, slices
+//! `L * stride` .. `L * stride + bits - 1` of each; column (bi * x + i, bj * y + j) at bit
+//! `(i + j * x) * bits` (word bit / 32, bit bit % 32). Slices at or past the grid's count, and
+//! columns past its raster, read 0.
+//! - **Bricks** (the default, [`SlicemapLayout::Bricks4x2`]): with the stride at half the
+//!   window, the windows overlap by half, so that every chord of the tangent sphere lies in one
+//!   window of each column and a brick costs one load for all its columns (see
+//!   `glsl/ao.frag`).
+//! - **Bytes** ([`SlicemapLayout::Bytes`]): 16 x 1 columns of 8 slices: one byte per column and
+//!   8 slices, the first layout (then an R8_UINT image), read column by column by
+//!   `glsl/ao_bytes.frag`, kept as the reference path.
 //!
-//! Slices at or past the grid's count read 0. Written and read in layout GENERAL (written by
-//! compute, sampled by the AO pass) so that the barrier between them is a pure memory
-//! dependency.
+//! A storage buffer rather than an image: lavapipe's texel fetches cost a bounds check and a
+//! format conversion each, its buffer loads a plain gather; on a GPU both go through the same
+//! caches.
 
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
 use crate::vk::pipeline::{DescriptorSet, Pipeline};
-use crate::vk::resources::{Image, ImageDesc};
+use crate::vk::resources::{Buffer, Image};
 use crate::vk::Context;
 use ash::vk;
+use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
 /// A brick: `x` x `y` columns, windows of `bits` consecutive slices starting every `stride`
@@ -100,25 +104,17 @@ impl SlicemapLayout {
         }
     }
 
-    /// Texel format of the repacked image.
-    pub fn format(self) -> vk::Format {
-        match self {
-            SlicemapLayout::Bytes => vk::Format::R8_UINT,
-            _ => vk::Format::R32G32B32A32_UINT,
-        }
-    }
-
-    /// Columns per texel along (u, v), slices per layer step and per texel.
-    fn shape(self) -> BrickShape {
+    /// The storage's shape: the brick, or for the bytes layout 16 x 1 columns of 8 slices.
+    pub fn shape(self) -> BrickShape {
         self.brick().unwrap_or(BrickShape {
-            x: 1,
+            x: 16,
             y: 1,
             bits: 8,
             stride: 8,
         })
     }
 
-    /// Size (texels along u, v; layers) of the repacked image for `grid`.
+    /// Size (texels along u, v; layers) of the repacked slicemap for `grid`.
     pub fn extent(self, grid: &SliceGrid) -> (u32, u32, u32) {
         let (w, h) = grid.raster();
         let s = self.shape();
@@ -129,11 +125,10 @@ impl SlicemapLayout {
         )
     }
 
-    /// Bytes of one repacked image for `grid`.
+    /// Bytes of one repacked slicemap for `grid` (16 a texel).
     pub fn bytes(self, grid: &SliceGrid) -> u64 {
         let (w, h, layers) = self.extent(grid);
-        let texel = if self == SlicemapLayout::Bytes { 1 } else { 16 };
-        w as u64 * h as u64 * layers as u64 * texel
+        w as u64 * h as u64 * layers as u64 * 16
     }
 }
 
@@ -142,6 +137,9 @@ impl SlicemapLayout {
 struct Push {
     slices: i32,
     sources: u32,
+    bricks_u: i32,
+    bricks_v: i32,
+    layers: i32,
 }
 
 /// Which slab images hold anything this frame.
@@ -153,14 +151,14 @@ pub struct RepackSources {
     pub statics: bool,
 }
 
-/// The slicemap as read back from the GPU (a copy of a repacked image, layer after layer, rows
-/// of texels top first), decoded by [`Self::get`].
+/// The slicemap as read back from the GPU (a copy of the repacked buffer), decoded by
+/// [`Self::get`].
 pub struct SlicemapBits {
     /// The layout the bytes are in.
     pub layout: SlicemapLayout,
     /// The grid's raster: columns along u and v.
     pub columns: (u32, u32),
-    /// The image's size: texels along u, v and layers ([`SlicemapLayout::extent`]).
+    /// The storage's size: texels along u, v and layers ([`SlicemapLayout::extent`]).
     pub extent: (u32, u32, u32),
     /// The texels.
     pub bytes: Vec<u8>,
@@ -175,9 +173,6 @@ impl SlicemapBits {
         let (w, h, _) = self.extent;
         let layer = slice / s.stride;
         let texel = ((layer * h + j / s.y) * w + i / s.x) as usize;
-        if self.layout == SlicemapLayout::Bytes {
-            return (self.bytes[texel] >> (slice % 8)) & 1 != 0;
-        }
         let bit = ((i % s.x) + (j % s.y) * s.x) * s.bits + slice - layer * s.stride;
         let at = texel * 16 + (bit / 32) as usize * 4;
         let word = u32::from_le_bytes([
@@ -212,41 +207,32 @@ impl RepackPass {
         grid: &SliceGrid,
         layout: SlicemapLayout,
         static_slabs: &Image,
-        pairs: &[(&Image, &Image)],
+        pairs: &[(&Image, &Buffer)],
     ) -> Result<Self> {
         let mut sets = Vec::new();
-        let storage = vk::DescriptorType::STORAGE_IMAGE;
+        let image = vk::DescriptorType::STORAGE_IMAGE;
         for (slot, (slabs, output)) in pairs.iter().enumerate() {
             let set = DescriptorSet::new(
                 ctx,
                 &format!("repack slot {slot}"),
                 vk::ShaderStageFlags::COMPUTE,
-                &[storage; 3],
+                &[image, vk::DescriptorType::STORAGE_BUFFER, image],
             )?;
-            set.write_image(0, storage, slabs.view, vk::ImageLayout::GENERAL);
-            set.write_image(1, storage, output.view, vk::ImageLayout::GENERAL);
-            set.write_image(2, storage, static_slabs.view, vk::ImageLayout::GENERAL);
+            set.write_image(0, image, slabs.view, vk::ImageLayout::GENERAL);
+            set.write_storage_buffer(1, output.buffer);
+            set.write_image(2, image, static_slabs.view, vk::ImageLayout::GENERAL);
             sets.push(set);
         }
         let set_layout = sets.first().map(|s| s.layout).unwrap_or_default();
-        let push_size = std::mem::size_of::<Push>() as u32;
-        let pipeline = match layout.brick() {
-            Some(b) => Pipeline::compute_specialized(
-                ctx,
-                "repack",
-                shaders::REPACK_COMP,
-                &[set_layout],
-                push_size,
-                &[b.x, b.y, b.bits, b.stride],
-            )?,
-            None => Pipeline::compute(
-                ctx,
-                "repack bytes",
-                shaders::REPACK_BYTES_COMP,
-                &[set_layout],
-                push_size,
-            )?,
-        };
+        let b = layout.shape();
+        let pipeline = Pipeline::compute_specialized(
+            ctx,
+            "repack",
+            shaders::REPACK_COMP,
+            &[set_layout],
+            std::mem::size_of::<Push>() as u32,
+            &[b.x, b.y, b.bits, b.stride],
+        )?;
         Ok(Self {
             ctx: ctx.clone(),
             grid: *grid,
@@ -256,9 +242,9 @@ impl RepackPass {
         })
     }
 
-    /// A repacked image of `layout` for this grid ([`SlicemapLayout::extent`],
-    /// [`SlicemapLayout::format`]), with STORAGE, SAMPLED and TRANSFER_SRC usage; its contents
-    /// are undefined until the first repack.
+    /// A repacked slicemap of `layout` for this grid ([`SlicemapLayout::bytes`]): a
+    /// device-local storage buffer, also a transfer source for readbacks; its contents are
+    /// undefined until the first repack.
     ///
     /// # Errors
     /// [`Error::Vulkan`] or [`Error::Memory`] when creating it fails.
@@ -267,49 +253,36 @@ impl RepackPass {
         grid: &SliceGrid,
         layout: SlicemapLayout,
         name: &str,
-    ) -> Result<Image> {
-        let (w, h, layers) = layout.extent(grid);
-        Image::new(
+    ) -> Result<Buffer> {
+        Buffer::new(
             ctx,
-            &ImageDesc {
-                name,
-                format: layout.format(),
-                extent: vk::Extent2D {
-                    width: w,
-                    height: h,
-                },
-                layers,
-                usage: vk::ImageUsageFlags::STORAGE
-                    | vk::ImageUsageFlags::SAMPLED
-                    | vk::ImageUsageFlags::TRANSFER_SRC,
-                array: true,
-                layer_views: false,
-            },
+            name,
+            layout.bytes(grid),
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
+            MemoryLocation::GpuOnly,
         )
     }
 
     /// Expects the slot's slabs and the static slabs readable by compute in GENERAL, and the
-    /// slot's output writable by compute in GENERAL (the caller's barriers); leaves the output
-    /// with pending compute writes.
+    /// slot's output writable by compute (the caller's barriers); leaves the output with
+    /// pending compute writes.
     pub fn record(&self, cmd: vk::CommandBuffer, slot: usize, sources: RepackSources) {
-        let (w, h) = self.grid.raster();
         self.pipeline.bind(cmd, &[self.sets[slot].set]);
+        let (bw, bh, layers) = self.layout.extent(&self.grid);
         let push = Push {
             slices: self.grid.slices() as i32,
             sources: sources.frame as u32 | (sources.statics as u32) << 1,
+            bricks_u: bw as i32,
+            bricks_v: bh as i32,
+            layers: layers as i32,
         };
         self.pipeline.push(cmd, &push);
-        // Bricks: one invocation per brick and slab attachment; bytes: per slab texel.
-        let (bw, bh, _) = self.layout.extent(&self.grid);
-        let (gx, gy) = match self.layout {
-            SlicemapLayout::Bytes => (w, h),
-            _ => (bw, bh),
-        };
+        // One invocation per brick and slab attachment.
         unsafe {
             self.ctx.device.cmd_dispatch(
                 cmd,
-                gx.div_ceil(8),
-                gy.div_ceil(8),
+                bw.div_ceil(8),
+                bh.div_ceil(8),
                 self.grid.attachments(),
             )
         };

@@ -21,6 +21,8 @@ pub enum Access {
     ComputeStorageReadWrite,
     /// Storage buffer or image read and written (atomics) by a fragment shader (layout GENERAL).
     FragmentStorageReadWrite,
+    /// Storage buffer read by a fragment shader (the repacked slicemap).
+    FragmentStorageRead,
     /// Sampled (texelFetch) in a fragment shader, layout SHADER_READ_ONLY_OPTIMAL.
     FragmentSampledRead,
     /// Sampled in a fragment shader while the image stays in GENERAL (the R8 slicemap, which
@@ -47,7 +49,8 @@ impl Access {
             | Access::ComputeStorageReadWrite => S::COMPUTE_SHADER,
             Access::FragmentSampledRead
             | Access::FragmentSampledReadGeneral
-            | Access::FragmentStorageReadWrite => S::FRAGMENT_SHADER,
+            | Access::FragmentStorageReadWrite
+            | Access::FragmentStorageRead => S::FRAGMENT_SHADER,
             Access::TransferRead | Access::TransferWrite => S::COPY,
             Access::HostRead => S::HOST,
         }
@@ -63,7 +66,7 @@ impl Access {
             Access::DepthAttachmentWrite => {
                 A::DEPTH_STENCIL_ATTACHMENT_READ | A::DEPTH_STENCIL_ATTACHMENT_WRITE
             }
-            Access::ComputeStorageRead => A::SHADER_STORAGE_READ,
+            Access::ComputeStorageRead | Access::FragmentStorageRead => A::SHADER_STORAGE_READ,
             Access::ComputeStorageWrite => A::SHADER_STORAGE_WRITE,
             Access::ComputeStorageReadWrite | Access::FragmentStorageReadWrite => {
                 A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE
@@ -88,6 +91,7 @@ impl Access {
             | Access::ComputeStorageWrite
             | Access::ComputeStorageReadWrite
             | Access::FragmentStorageReadWrite
+            | Access::FragmentStorageRead
             | Access::FragmentSampledReadGeneral => L::GENERAL,
             Access::FragmentSampledRead => L::SHADER_READ_ONLY_OPTIMAL,
             Access::TransferRead => L::TRANSFER_SRC_OPTIMAL,

@@ -327,6 +327,54 @@ impl Buffer {
     }
 }
 
+impl Buffer {
+    /// Records a copy of the whole buffer into `dst` (at least as large), with the barriers
+    /// around it; `prev` is this buffer's last access. Returns its new last access; `dst`'s
+    /// contents are visible to the host once the submission completes.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when `dst` is smaller.
+    pub fn record_copy_to(
+        &self,
+        cmd: vk::CommandBuffer,
+        prev: Access,
+        dst: &Buffer,
+    ) -> Result<Access> {
+        if dst.size < self.size {
+            return Err(Error::InvalidArgument(format!(
+                "copy of {} bytes into a buffer of {}",
+                self.size, dst.size
+            )));
+        }
+        let d = &self.ctx.device;
+        // The buffer's last writes complete before the copy reads it.
+        barrier::record(
+            d,
+            cmd,
+            &[],
+            &[barrier::buffer(self.buffer, prev, Access::TransferRead)],
+        );
+        let region = vk::BufferCopy {
+            src_offset: 0,
+            dst_offset: 0,
+            size: self.size.max(1),
+        };
+        unsafe { d.cmd_copy_buffer(cmd, self.buffer, dst.buffer, &[region]) };
+        // The copy's writes are made available to host reads.
+        barrier::record(
+            d,
+            cmd,
+            &[],
+            &[barrier::buffer(
+                dst.buffer,
+                Access::TransferWrite,
+                Access::HostRead,
+            )],
+        );
+        Ok(Access::TransferRead)
+    }
+}
+
 impl Drop for Buffer {
     fn drop(&mut self) {
         unsafe { self.ctx.device.destroy_buffer(self.buffer, None) };
