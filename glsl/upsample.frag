@@ -6,8 +6,8 @@
 // samples around it with bilinear weights, each times how close the sample's point lies to the
 // pixel's own tangent plane (1 on the plane, 0 a voxel or more off it): across a silhouette the
 // samples of the other surface are voxels off the plane and drop out, so AO does not bleed over
-// depth edges. A pixel none of whose four samples lies on its plane takes the sample of the
-// 3x3 around it whose point is nearest its plane.
+// depth edges. A pixel none of whose four samples lies on its plane takes the one of the four
+// whose point is nearest its plane.
 
 layout(set = 0, binding = 0) uniform sampler2D depth_image;
 layout(set = 0, binding = 1) uniform sampler2D normal_image;
@@ -61,34 +61,24 @@ void main() {
     vec2 t = f - vec2(q0);
     float weight = 0.0;
     float occlusion = 0.0;
+    float nearest = 1.0e30;
+    float nearest_ao = 1.0;
     for (int k = 0; k < 4; ++k) {
         ivec2 o = ivec2(k & 1, k >> 1);
         ivec2 q = clamp(q0 + o, ivec2(0), half_size - 1);
         vec4 s = texelFetch(half_ao, q, 0);
         float off_plane = abs(dot(n, s.yzw - p));
         vec2 b = mix(1.0 - t, t, vec2(o));
-        // NaN-safe: a sample with no finite point gets weight 0.
+        // NaN-safe: a sample with no finite point gets weight 0 and is never the nearest.
         float w = b.x * b.y * clamp(1.0 - off_plane / PLANE_TOLERANCE, 0.0, 1.0);
         w = w > 0.0 ? w : 0.0;
         weight += w;
         occlusion += w * (1.0 - s.x);
-    }
-    if (weight > 1.0e-3) {
-        // 1 - (weighted occlusion): exactly 1 where every sample is 1.
-        out_ao = 1.0 - occlusion / weight;
-        return;
-    }
-    ivec2 centre = clamp(ivec2(floor(f + 0.5)), ivec2(0), half_size - 1);
-    float best = 1.0e30;
-    float best_ao = 1.0;
-    for (int k = 0; k < 9; ++k) {
-        ivec2 q = clamp(centre + ivec2(k % 3 - 1, k / 3 - 1), ivec2(0), half_size - 1);
-        vec4 s = texelFetch(half_ao, q, 0);
-        float off_plane = abs(dot(n, s.yzw - p));
-        if (off_plane < best) {
-            best = off_plane;
-            best_ao = s.x;
+        if (off_plane < nearest) {
+            nearest = off_plane;
+            nearest_ao = s.x;
         }
     }
-    out_ao = best_ao;
+    // 1 - (weighted occlusion): exactly 1 where every sample is 1.
+    out_ao = weight > 1.0e-3 ? 1.0 - occlusion / weight : nearest_ao;
 }

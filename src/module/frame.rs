@@ -309,9 +309,7 @@ impl AoModule {
             .latest_slicemap
             .ok_or_else(|| Error::InvalidArgument("no slicemap yet: record_repack first".into()))?;
         let s = &self.slots[slot];
-        let access = s
-            .slicemap
-            .record_copy_to(cmd, s.slicemap_access, buffer)?;
+        let access = s.slicemap.record_copy_to(cmd, s.slicemap_access, buffer)?;
         self.slots[slot].slicemap_access = access;
         Ok(())
     }

@@ -174,7 +174,8 @@ impl LoopShape {
 /// at `c` (in voxels), on a grid of `columns` (u, v) and `slices` under `layout`: the analytic
 /// count the instrumented shader is checked against. Bricks: per brick with a column centre
 /// within R, inside the grid, one load per window layer that exists and starts at or below the
-/// sphere's top. Bytes: per column within R, one load per byte its chord's slices touch.
+/// sphere's top. Bytes: per column within R inside the storage (the raster padded to 16
+/// columns), one load per byte its chord's slices touch.
 pub fn analytic_loads(
     c: [f32; 3],
     radius: f32,
@@ -187,6 +188,8 @@ pub fn analytic_loads(
         return 0;
     }
     let Some(b) = layout.brick() else {
+        // The bytes shader treats the storage's padding columns (to 16) as part of the grid.
+        let columns = (columns.0.div_ceil(16) * 16, columns.1);
         let mut loads = 0;
         let (i0, i1) = ((c[0] - r).floor() as i64, (c[0] + r).floor() as i64);
         let (j0, j1) = ((c[1] - r).floor() as i64, (c[1] + r).floor() as i64);
@@ -357,7 +360,7 @@ impl AoPass {
             &[
                 sampled,
                 sampled,
-                sampled,
+                vk::DescriptorType::STORAGE_BUFFER,
                 vk::DescriptorType::STORAGE_BUFFER,
             ],
             slots as u32,
