@@ -68,6 +68,10 @@ struct SceneArgs {
     /// Vertical field of view in degrees (default: the scene's).
     #[arg(long, allow_hyphen_values = true)]
     fovy: Option<f64>,
+    /// Orthographic projection, HEIGHT world units tall (width by the aspect); --fovy is then
+    /// ignored.
+    #[arg(long, value_name = "HEIGHT", allow_hyphen_values = true)]
+    ortho: Option<f64>,
     /// Image size, WxH.
     #[arg(long, default_value = "512x512", value_parser = parse_size)]
     size: (u32, u32),
@@ -235,6 +239,7 @@ impl SceneArgs {
             target: self.target.unwrap_or(default.target),
             up: self.up.unwrap_or(default.up),
             fovy_degrees: self.fovy.unwrap_or(default.fovy_degrees),
+            ortho_height: self.ortho,
         };
         camera.validate()?;
         let radius = self.radius.unwrap_or(d.radius);

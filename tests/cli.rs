@@ -116,6 +116,10 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         vec!["--fovy", "0"],
         vec!["--fovy", "-3"],
         vec!["--fovy", "nan"],
+        vec!["--ortho", "0"],
+        vec!["--ortho", "-2"],
+        vec!["--ortho", "nan"],
+        vec!["--ortho", "inf"],
         vec!["--voxels-per-radius", "0"],
         vec!["--voxels-per-radius", "nan"],
         vec!["--eye", "0.3,0.4,0.2"], // eye on the target
@@ -202,6 +206,26 @@ fn render_methods_report_their_name_and_time_only_their_passes() {
         assert!(v["passes"]["ao"].as_f64().unwrap() > 0.0);
         assert_eq!(v["validation"]["errors"], 0);
         assert!(image::open(&out).is_ok());
+    }
+}
+
+#[test]
+fn ortho_renders_every_method_and_ignores_fovy() {
+    for method in ["volumetric", "ssao", "gtao"] {
+        let out = tmp(&format!("ortho-{method}.png"));
+        let mut args = vec![
+            "render", "--method", method, "--ortho", "6", "--fovy", "500",
+        ];
+        args.extend(["--size", "32x32", "--frames", "1", "--validate", "--json"]);
+        args.extend(["--out", out.to_str().unwrap()]);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["method"], method);
+        assert_eq!(v["validation"]["errors"], 0);
+        assert_eq!(v["validation"]["warnings"], 0);
+        let px = image::open(&out).unwrap().to_luma16();
+        assert!(px.pixels().any(|p| p[0] < 60000), "{method}: no occlusion");
     }
 }
 

@@ -380,6 +380,7 @@ fn an_open_floor_reads_as_open() {
                 target: DVec3::ZERO,
                 up: DVec3::Z,
                 fovy_degrees: 60.0,
+                ortho_height: None,
             };
             let (ao, rays) = validated(|ctx| {
                 let settings = Settings {
@@ -516,6 +517,7 @@ fn zero_and_nan_normals_in_the_file_fall_back_to_face_normals() {
             eye: DVec3::new(2.5, 2.0, 3.0),
             target: DVec3::new(0.5, 0.0, 0.4),
             up: DVec3::Y,
+            ortho_height: None,
             fovy_degrees: 50.0,
         };
         let mut s = s;
@@ -545,6 +547,7 @@ fn vertex_normals_that_cancel_leave_no_nan() {
     let camera = Camera {
         eye: DVec3::new(1.5, 2.5, 2.0),
         target: DVec3::new(0.2, 0.0, 0.2),
+        ortho_height: None,
         up: DVec3::Y,
         fovy_degrees: 50.0,
     };
@@ -577,6 +580,7 @@ fn grazing_views_keep_an_open_floor_at_one() {
     for eye_y in [0.05, 0.01] {
         let camera = Camera {
             eye: DVec3::new(-3.9, eye_y, -3.9),
+            ortho_height: None,
             target: DVec3::new(4.0, 0.0, 4.0),
             up: DVec3::Y,
             fovy_degrees: 20.0,
@@ -598,6 +602,7 @@ fn the_centre_ray_is_shaded_alike_at_any_fovy_and_image_shape() {
     for fovy in [45.0, 0.01, 179.0] {
         for (w, h) in [(33, 33), (1, 1), (63, 1), (1, 63), (255, 3)] {
             let camera = Camera {
+                ortho_height: None,
                 eye: DVec3::new(-1.6, 2.5, 0.7),
                 target: DVec3::new(-0.15, 0.0, 0.0),
                 up: DVec3::Y,

@@ -160,6 +160,7 @@ fn flicker(frames: usize, step_voxels: f64) -> Flicker {
         target: DVec3::new(0.0, 0.0, 0.0),
         up: DVec3::NEG_Z,
         fovy_degrees: 40.0,
+        ortho_height: None,
     };
     let size = 64;
     let (images, rays) = validated(|ctx| {

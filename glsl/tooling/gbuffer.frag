@@ -3,6 +3,7 @@
 layout(location = 0) in vec3 normal;  // in the G-buffer's normal space (world or view)
 layout(location = 1) in vec3 to_eye;  // same space
 layout(location = 2) flat in uint encoding;
+layout(location = 3) in vec3 position; // same space
 
 layout(location = 0) out vec4 out_normal;
 
@@ -21,7 +22,7 @@ void main() {
     // face's own normal, from the derivatives of the position, stands in (and the direction to
     // the eye, should the triangle be degenerate), so that no NaN reaches the AO pass.
     // Derivatives outside the branch: they need the whole quad.
-    vec3 face = cross(dFdx(to_eye), dFdy(to_eye));
+    vec3 face = cross(dFdx(position), dFdy(position));
     vec3 n = normal;
     if (!(dot(n, n) > 1e-24)) {
         n = face;

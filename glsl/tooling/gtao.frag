@@ -28,14 +28,14 @@ void main() {
     vec2 centre = vec2(px) + 0.5;
     vec3 p = view_position(centre, depth);
     vec3 normal = view_normal(px);
-    vec3 view = normalize(-p);
+    vec3 view = toward_camera(p);
     float radius = pc.projection.w;
     float falloff_range = FALLOFF_RANGE * radius;
     float falloff_from = radius - falloff_range;
     float falloff_mul = -1.0 / falloff_range;
     float falloff_add = falloff_from / falloff_range + 1.0;
     // Pixels per world unit at this depth: the radius on screen.
-    float screen_radius = radius * pc.projection.y * 0.5 * image_size().y / -p.z;
+    float screen_radius = radius * pixels_per_unit(p);
     float min_s = PIXEL_TOO_CLOSE / screen_radius;
     float slice_noise = noise(px, 0u);
     float step_noise = noise(px, 1u);

@@ -9,7 +9,10 @@ layout(push_constant) uniform Push {
     vec4 view_from_world_0; // rows of the view rotation (w unused)
     vec4 view_from_world_1;
     vec4 view_from_world_2;
-    vec4 projection; // f / aspect, f = 1 / tan(fovy / 2), near plane, effect radius (world units)
+    // x and y scales to NDC (perspective: f / aspect and f = 1 / tan(fovy / 2), at view
+    // distance 1; orthographic: 2 / width, 2 / height), near plane, effect radius (world units)
+    vec4 projection;
+    vec4 depth_model; // x: 1 orthographic, 0 perspective; y: far plane (orthographic)
 } pc;
 
 layout(location = 0) out float out_ao;
@@ -20,17 +23,44 @@ vec2 image_size() {
     return vec2(textureSize(depth_image, 0));
 }
 
-// Reversed Z with an infinite far plane: depth = near / view distance.
+bool orthographic() {
+    return pc.depth_model.x > 0.5;
+}
+
+// The view distance at a depth, reversed Z: perspective with an infinite far plane, depth =
+// near / distance; orthographic, depth = (far - distance) / (far - near).
+float view_distance(float depth) {
+    float near = pc.projection.z;
+    float far = pc.depth_model.y;
+    return orthographic() ? far - depth * (far - near) : near / depth;
+}
+
+// How much a view-space length shrinks on screen at a view distance (the perspective divide).
+float divide(float distance) {
+    return orthographic() ? 1.0 : distance;
+}
+
 vec3 view_position(vec2 pixel, float depth) {
     vec2 ndc = pixel / image_size() * 2.0 - 1.0;
-    float distance = pc.projection.z / depth;
-    return vec3(ndc.x * distance / pc.projection.x, -ndc.y * distance / pc.projection.y, -distance);
+    float distance = view_distance(depth);
+    float s = divide(distance);
+    return vec3(ndc.x * s / pc.projection.x, -ndc.y * s / pc.projection.y, -distance);
 }
 
 // The pixel (continuous coordinates) a view-space point projects to.
 vec2 pixel_of(vec3 v) {
-    vec2 ndc = vec2(pc.projection.x * v.x, -pc.projection.y * v.y) / -v.z;
+    vec2 ndc = vec2(pc.projection.x * v.x, -pc.projection.y * v.y) / divide(-v.z);
     return (ndc * 0.5 + 0.5) * image_size();
+}
+
+// Unit vector from a view-space point toward the camera.
+vec3 toward_camera(vec3 p) {
+    return orthographic() ? vec3(0.0, 0.0, 1.0) : normalize(-p);
+}
+
+// Pixels per world unit at a view-space point (image height).
+float pixels_per_unit(vec3 p) {
+    return pc.projection.y * 0.5 * image_size().y / divide(-p.z);
 }
 
 // Depth at a pixel; off the screen reads as the background (depth 0, nothing there): the

@@ -46,7 +46,7 @@ void main() {
         if (scene_depth <= 0.0) {
             continue; // Sky: nothing in front of the sample.
         }
-        float scene_distance = pc.projection.z / scene_depth;
+        float scene_distance = view_distance(scene_depth);
         float sample_distance = -q.z;
         float range = smoothstep(0.0, 1.0, radius / abs(-p.z - scene_distance));
         occlusion += scene_distance < sample_distance - bias ? range : 0.0;

@@ -11,7 +11,9 @@
 //! let ctx = Context::new(&ContextDesc { validate: false })?;
 //! let scene = Scene::builtin("plane")?;
 //! let d = scene.defaults;
-//! let camera = Camera { eye: d.eye, target: d.target, up: d.up, fovy_degrees: d.fovy_degrees };
+//! let camera = Camera {
+//!     eye: d.eye, target: d.target, up: d.up, fovy_degrees: d.fovy_degrees, ortho_height: None,
+//! };
 //! let settings = Settings { radius: d.radius, voxels_per_radius: 4.0, width: 8, height: 8 };
 //! let mut renderer = SlicemapAo::new(&ctx, &scene, settings)?;
 //! let (ao, timings) = renderer.render(&camera)?;

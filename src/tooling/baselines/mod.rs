@@ -2,6 +2,7 @@
 //! baselines share (`ssao`, `gtao`): a full-screen pass reading depth and normal only, with its
 //! quality parameters as specialization constants and the camera in its push block.
 
+use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::shaders;
 use crate::tooling::baselines::gtao::GtaoParams;
@@ -73,8 +74,11 @@ pub const SCREEN_SPACE_RADIUS_IN_R: f64 = 2.0;
 #[derive(Clone, Copy)]
 struct Push {
     view_from_world: [[f32; 4]; 3],
-    /// f / aspect, f, near plane, effect radius.
+    /// x and y scales to NDC (perspective: f / aspect, f at view distance 1; orthographic:
+    /// 2 / width, 2 / height), near plane, effect radius.
     projection: [f32; 4],
+    /// 1 when orthographic, else 0; the far plane (orthographic only); unused; unused.
+    depth_model: [f32; 4],
 }
 
 /// A full-screen pass over depth and normal (both sampled in SHADER_READ_ONLY_OPTIMAL) that
@@ -121,13 +125,14 @@ impl ScreenSpacePass {
     }
 
     /// Records the pass into `target` (writable as a colour attachment: the caller's barrier).
-    /// `near` is the near plane of the G-buffer's projection; `radius` the effect radius.
+    /// `bounds` is the scene's box (it sets the G-buffer's near and far planes, see
+    /// [`Camera::projection_for`]); `radius` the effect radius.
     pub fn record(
         &self,
         cmd: vk::CommandBuffer,
         target: &Image,
         camera: &Camera,
-        near: f64,
+        bounds: &Aabb,
         radius: f64,
     ) {
         let view = camera.view();
@@ -135,11 +140,19 @@ impl ScreenSpacePass {
             let v = view.row(r);
             [v.x as f32, v.y as f32, v.z as f32, 0.0]
         };
-        let f = 1.0 / (camera.fovy_degrees.to_radians() * 0.5).tan();
         let aspect = target.extent.width as f64 / target.extent.height as f64;
+        // The projection's own x and y scales: the G-buffer's matrix, read back.
+        let projection = camera.projection_for(aspect, bounds, true);
+        let (sx, sy) = (projection.x_axis.x, -projection.y_axis.y);
+        let near = camera.near_plane(bounds);
+        let depth_model = match camera.ortho_height {
+            Some(_) => [1.0, camera.far_plane(bounds) as f32, 0.0, 0.0],
+            None => [0.0; 4],
+        };
         let push = Push {
             view_from_world: [row(0), row(1), row(2)],
-            projection: [(f / aspect) as f32, f as f32, near as f32, radius as f32],
+            projection: [sx as f32, sy as f32, near as f32, radius as f32],
+            depth_model,
         };
         self.pipeline
             .draw_fullscreen(cmd, target.view, target.extent, &[self.set.set], &push);

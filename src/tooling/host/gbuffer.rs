@@ -52,7 +52,8 @@ impl Default for GBufferLayout {
 #[derive(Clone, Copy)]
 struct Push {
     clip_from_local: [f32; 16],
-    /// xyz: the camera in the object's frame; w: the normal encoding (0, 1, 2).
+    /// xyz: the camera in the object's frame (perspective) or the direction toward it
+    /// (orthographic); w: the normal encoding (0, 1, 2), plus 4 when orthographic.
     eye_local: [f32; 4],
     /// Rotation from the object's frame to the normal space (columns, std430 mat3).
     normal_from_local: [[f32; 4]; 3],
@@ -281,7 +282,13 @@ impl GBufferPass {
         set_viewport(d, cmd, self.extent);
         self.pipeline.bind(cmd, &[]);
         geometry.bind(d, cmd);
-        let eye = view.inverse().w_axis.truncate();
+        // The camera as a homogeneous point: the eye, or for an orthographic (affine)
+        // projection the point at infinity toward the camera (view space +z).
+        let orthographic = projection.w_axis.w != 0.0;
+        let eye = match orthographic {
+            true => view.inverse().z_axis,
+            false => view.inverse().w_axis,
+        };
         let normal_from_world = match self.layout.normal_space {
             NormalSpace::World => DMat3::IDENTITY,
             NormalSpace::View => DMat3::from_mat4(view),
@@ -290,12 +297,17 @@ impl GBufferPass {
             NormalEncoding::Xyz => 0.0,
             NormalEncoding::XyzUnorm => 1.0,
             NormalEncoding::Octahedral => 2.0,
-        };
+        } + if orthographic { 4.0 } else { 0.0 };
         for (o, world_from_local) in geometry.objects.iter().zip(world_from_object) {
             let m = (projection * view * *world_from_local)
                 .as_mat4()
                 .to_cols_array();
-            let e = world_from_local.inverse().transform_point3(eye);
+            let e = world_from_local.inverse() * eye;
+            let e = if orthographic {
+                e.truncate()
+            } else {
+                e.truncate() / e.w
+            };
             let r = (normal_from_world * DMat3::from_mat4(*world_from_local)).as_mat3();
             let col = |c: glam::Vec3| [c.x, c.y, c.z, 0.0];
             let push = Push {

@@ -292,15 +292,11 @@ impl SlicemapAo {
         self.module.set_transform(self.objects[index].0, m)
     }
 
-    /// The camera's reversed-Z projection for this renderer's image and scene, in f64.
+    /// The camera's projection (perspective or orthographic, reversed Z or not as the G-buffer
+    /// has it) for this renderer's image and scene, in f64.
     pub fn projection(&self, camera: &Camera) -> DMat4 {
         let aspect = self.settings.width as f64 / self.settings.height as f64;
-        let near = camera.near_plane(&self.scene_bounds);
-        if self.options.gbuffer.reversed_z {
-            camera.projection(aspect, near)
-        } else {
-            camera.projection_standard(aspect, near)
-        }
+        camera.projection_for(aspect, &self.scene_bounds, self.options.gbuffer.reversed_z)
     }
 
     /// The camera's clip-from-world matrix for this renderer's image and scene, in f64.
@@ -358,11 +354,10 @@ impl SlicemapAo {
             (Some(screen_space), Some(target)) => {
                 let _label = self.ctx.label(cmd, self.method.name());
                 self.gbuffer_timestamps.begin(cmd, 1);
-                let near = camera.near_plane(&self.scene_bounds);
                 let radius = SCREEN_SPACE_RADIUS_IN_R * self.settings.radius;
                 screen_space
                     .pass()
-                    .record(cmd, target, camera, near, radius);
+                    .record(cmd, target, camera, &self.scene_bounds, radius);
                 self.gbuffer_timestamps.end(cmd, 1);
                 Ok(())
             }

@@ -15,7 +15,7 @@ use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::tooling::camera::Camera;
 use crate::tooling::scene::Scene;
-use glam::{DVec2, DVec3, DVec4, Vec3A};
+use glam::{DVec2, DVec3, Vec3A};
 use indicatif::{ProgressBar, ProgressStyle};
 use obvhs::cwbvh::{builder::build_cwbvh_from_tris, CwBvh};
 use obvhs::ray::{Ray, RayHit};
@@ -32,7 +32,8 @@ pub struct SurfacePoint {
     pub position: DVec3,
     /// Unit normal, flipped to face the camera.
     pub normal: DVec3,
-    /// Distance from the camera's eye to `position` along the unit ray, in world units.
+    /// Distance from the ray's origin (the eye; the near plane when orthographic) to `position`
+    /// along the unit ray, in world units.
     pub distance: f64,
 }
 
@@ -187,10 +188,9 @@ impl Tracer {
                     (i as f64 + 0.5) / width as f64 * 2.0 - 1.0,
                     (j as f64 + 0.5) / height as f64 * 2.0 - 1.0,
                 );
-                let p = world_from_clip * DVec4::new(ndc.x, ndc.y, 0.5, 1.0);
-                let direction = (p.truncate() / p.w - camera.eye).normalize();
-                let (t, tri) = self.closest(camera.eye, direction, reach)?;
-                let position = camera.eye + direction * t;
+                let (origin, direction) = camera.ray(&world_from_clip, ndc);
+                let (t, tri) = self.closest(origin, direction, reach)?;
+                let position = origin + direction * t;
                 let c = self.corners[tri];
                 let face = (c[1] - c[0]).cross(c[2] - c[0]).normalize_or_zero();
                 let normal = match self.normals[tri] {

@@ -90,6 +90,7 @@ impl SceneDefaults {
             target: self.target,
             up: self.up,
             fovy_degrees: self.fovy_degrees,
+            ortho_height: None,
         }
     }
 }
