@@ -2,7 +2,7 @@
 # Builds, in a temporary folder, a crate that depends on slicemap-ao by path with
 # default-features = false, as a host engine would: no .cargo/config.toml of ours, only the
 # packages scripts/setup.sh installs. Fails when it does not build, or when a tooling crate
-# (CLI, plots, progress bars, BVH, thread pool, OBJ, PNG) reaches the host's dependency tree.
+# (CLI, plots, progress bars, BVH, thread pool, OBJ, glTF, PNG) reaches the host's dependency tree.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 tmp="$(mktemp -d)"
@@ -37,7 +37,7 @@ cd "$tmp/host"
 export CARGO_TARGET_DIR="$tmp/target"
 cargo build --release --quiet
 tree="$(cargo tree --prefix none -e normal,build)"
-for crate in clap plotters indicatif obvhs rayon tobj image serde_json anyhow shaderc; do
+for crate in clap plotters indicatif obvhs rayon tobj gltf image serde_json anyhow shaderc; do
     if grep -q "^$crate v" <<<"$tree"; then
         echo "error: $crate is in a default-features = false host's dependency tree" >&2
         exit 1

@@ -154,6 +154,109 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
     }
 }
 
+/// A one-triangle glTF document: positions in buffer 0 (36 bytes), with `edit` applied.
+fn triangle_gltf(name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
+    let mut doc = serde_json::json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "mode": 4}]}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+            "min": [0.0, 0.0, 0.0], "max": [1.0, 1.0, 0.0]}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "buffers": [{"byteLength": 36, "uri": "triangle.bin"}],
+    });
+    edit(&mut doc);
+    let path = tmp(name);
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    path
+}
+
+#[test]
+fn bad_gltf_fails_with_one_line_naming_the_problem() {
+    let positions: Vec<u8> = [0f32, 0., 0., 1., 0., 0., 0., 1., 0.]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    std::fs::write(tmp("triangle.bin"), &positions).unwrap();
+    let garbage = tmp("garbage.glb");
+    std::fs::write(&garbage, [0u8, 159, 146, 150, 1, 2, 3]).unwrap();
+    let text = tmp("text.gltf");
+    std::fs::write(&text, "This is a note, not a scene.\n").unwrap();
+    let cases: Vec<(PathBuf, &str)> = vec![
+        (tmp("nonexistent.gltf"), "no such file"),
+        (garbage, "not a readable glTF file"),
+        (text, "not a readable glTF file"),
+        (
+            triangle_gltf("no-buffer.gltf", |d| {
+                d["buffers"][0]["uri"] = "missing.bin".into()
+            }),
+            "external buffer",
+        ),
+        (
+            triangle_gltf("short.gltf", |d| d["buffers"][0]["byteLength"] = 48.into()),
+            "36 bytes, 48 declared",
+        ),
+        (
+            triangle_gltf("points.gltf", |d| {
+                d["meshes"][0]["primitives"][0]["mode"] = 0.into()
+            }),
+            "only triangle primitives",
+        ),
+        (
+            triangle_gltf("no-positions.gltf", |d| {
+                d["meshes"][0]["primitives"][0]["attributes"] = serde_json::json!({"NORMAL": 0})
+            }),
+            "POSITION",
+        ),
+        (
+            triangle_gltf("cycle.gltf", |d| {
+                d["nodes"] = serde_json::json!([{"mesh": 0, "children": [1]}, {"children": [0]}])
+            }),
+            "its own ancestor",
+        ),
+        (
+            triangle_gltf("no-mesh.gltf", |d| d["nodes"][0] = serde_json::json!({})),
+            "no triangle primitives",
+        ),
+    ];
+    for (scene, expected) in cases {
+        let out = tmp("bad-gltf.png");
+        let _ = std::fs::remove_file(&out);
+        let o = run(&[
+            "render",
+            "--frames",
+            "1",
+            "--size",
+            "16x16",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        let name = scene.file_name().unwrap().to_string_lossy();
+        assert_eq!(o.status.code(), Some(1), "{name}: {err}");
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{name}: not one line:\n{err}"
+        );
+        assert!(err.contains(expected), "{name}: '{expected}' not in: {err}");
+        assert!(!out.exists(), "{name} wrote an output file");
+    }
+    // The valid triangle renders.
+    let good = triangle_gltf("good.gltf", |_| {});
+    let out = tmp("good-gltf.png");
+    let o = run(&["render", "--frames", "1", "--size", "16x16", "--scene"]
+        .into_iter()
+        .chain([good.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.exists());
+}
+
 #[test]
 fn animate_reports_frames_flicker_and_the_static_cache_saving() {
     let o = run(&[

@@ -1,4 +1,5 @@
-//! The scene on the CPU: closed solids as triangle meshes in f64, loaded from OBJ or built in.
+//! The scene on the CPU: closed solids as triangle meshes in f64, loaded from OBJ or glTF or
+//! built in.
 
 use crate::bounds::{overlap_layers, Aabb};
 use crate::error::{Error, Result};
@@ -8,6 +9,7 @@ use glam::DVec3;
 use std::path::Path;
 
 pub(crate) mod closed;
+pub mod gltf;
 
 /// One closed solid (or, for later issues, a surface), as an indexed triangle mesh.
 #[derive(Debug, Clone)]
@@ -155,12 +157,22 @@ impl Scene {
             .fold(Aabb::EMPTY, |a, b| a.union(&b))
     }
 
-    /// `builtin:NAME` or a path to an OBJ file.
+    /// `builtin:NAME`, or a path to a glTF file (`.gltf` or `.glb`, any case) or else an OBJ
+    /// file.
     pub fn from_arg(arg: &str) -> Result<Self> {
-        match arg.strip_prefix("builtin:") {
-            Some(name) => Self::builtin(name),
-            None => Self::load_obj(Path::new(arg)),
+        let path = Path::new(arg);
+        let extension = path.extension().map(|e| e.to_ascii_lowercase());
+        match (arg.strip_prefix("builtin:"), extension) {
+            (Some(name), _) => Self::builtin(name),
+            (None, Some(e)) if e == "gltf" || e == "glb" => Self::load_gltf(path),
+            (None, _) => Self::load_obj(path),
         }
+    }
+
+    /// Loads a glTF 2.0 file: each triangle primitive of the default scene's nodes is one
+    /// object, in world coordinates (see [`gltf`]).
+    pub fn load_gltf(path: &Path) -> Result<Self> {
+        gltf::load(path)
     }
 
     /// Loads an OBJ file: each `o` (or `g`) is one object. Faces are triangulated; normals
