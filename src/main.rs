@@ -107,6 +107,9 @@ struct RenderArgs {
     /// GTAO depth samples per side of each slice.
     #[arg(long, default_value_t = GtaoParams::default().steps)]
     gtao_steps: u32,
+    /// Passes of XeGTAO's spatial denoiser after GTAO: 1 (on) or 0 (off).
+    #[arg(long, default_value_t = GtaoParams::default().denoise_passes)]
+    gtao_denoise: u32,
     /// Output PNG.
     #[arg(long, default_value = "ao.png")]
     out: PathBuf,
@@ -133,6 +136,7 @@ impl RenderArgs {
             MethodArg::Gtao => Method::Gtao(GtaoParams {
                 slices: self.gtao_slices,
                 steps: self.gtao_steps,
+                denoise_passes: self.gtao_denoise,
             }),
         }
     }

@@ -36,6 +36,10 @@ fn json_has_the_documented_shape_and_a_16_bit_png_is_written() {
     for pass in ["voxelize", "repack", "gbuffer", "ao"] {
         assert!(v["passes"][pass].as_f64().unwrap() > 0.0, "pass {pass}");
     }
+    assert_eq!(
+        v["passes"]["denoise"], 0.0,
+        "the volumetric method runs no denoiser"
+    );
     let dims: Vec<u64> = v["grid"]["dims"]
         .as_array()
         .unwrap()
@@ -127,6 +131,7 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         vec!["--method", "hbao"],
         vec!["--method", "ssao", "--ssao-samples", "0"],
         vec!["--method", "gtao", "--gtao-slices", "1000"],
+        vec!["--method", "gtao", "--gtao-denoise", "2"],
     ];
     for case in cases {
         let out = tmp("bad.png");
@@ -296,18 +301,35 @@ fn animate_reports_frames_flicker_and_the_static_cache_saving() {
 
 #[test]
 fn render_methods_report_their_name_and_time_only_their_passes() {
-    for method in ["ssao", "gtao"] {
-        let out = tmp(&format!("{method}.png"));
+    // (method, extra arguments, whether a denoise pass runs): GTAO's denoiser is on by default.
+    let cases: [(&str, &[&str], bool); 3] = [
+        ("ssao", &[], false),
+        ("gtao", &[], true),
+        ("gtao", &["--gtao-denoise", "0"], false),
+    ];
+    for (method, extra, denoised) in cases {
+        let out = tmp(&format!("{method}-{denoised}.png"));
         let mut args = vec![
             "render", "--method", method, "--size", "32x32", "--frames", "1",
         ];
+        args.extend(extra);
         args.extend(["--validate", "--json", "--out", out.to_str().unwrap()]);
         let o = run(&args);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v["method"], method);
         assert!(v["passes"]["ao"].as_f64().unwrap() > 0.0);
+        let denoise = v["passes"]["denoise"].as_f64().unwrap();
+        assert_eq!(
+            denoise > 0.0,
+            denoised,
+            "{method} {extra:?}: denoise {denoise} ms"
+        );
+        for pass in ["voxelize", "repack"] {
+            assert_eq!(v["passes"][pass], 0.0, "{method} {extra:?}: {pass}");
+        }
         assert_eq!(v["validation"]["errors"], 0);
+        assert_eq!(v["validation"]["warnings"], 0);
         assert!(image::open(&out).is_ok());
     }
 }
@@ -361,8 +383,9 @@ fn quick_report_writes_every_file_with_finite_numbers() {
     assert_eq!(header.join(","), slicemap_ao::tooling::report::CSV_HEADER);
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let plan = slicemap_ao::tooling::report::ReportPlan::quick();
-    let per_scene =
-        plan.sizes.len() * plan.voxels_per_radius.len() + plan.ssao_samples.len() + plan.gtao.len();
+    let per_scene = plan.sizes.len() * plan.voxels_per_radius.len()
+        + plan.ssao_samples.len()
+        + plan.gtao.len() * plan.gtao_denoise_passes.len();
     assert_eq!(rows.len(), per_scene * scenes.len());
     for row in &rows {
         assert_eq!(row.len(), header.len(), "{row:?}");

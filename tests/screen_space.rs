@@ -39,13 +39,27 @@ fn cameras(scene: &Scene, turn_degrees: f64) -> [(&'static str, Camera); 2] {
     [("perspective", c), ("orthographic", ortho)]
 }
 
-const METHODS: [Method; 2] = [
+const METHODS: [Method; 3] = [
     Method::Ssao(SsaoParams { samples: 16 }),
     Method::Gtao(GtaoParams {
         slices: 3,
         steps: 3,
+        denoise_passes: 0,
+    }),
+    Method::Gtao(GtaoParams {
+        slices: 3,
+        steps: 3,
+        denoise_passes: 1,
     }),
 ];
+
+/// The method's name, and whether GTAO's denoiser runs.
+fn label(method: &Method) -> String {
+    match method {
+        Method::Gtao(p) if p.denoise_passes > 0 => "gtao+denoise".into(),
+        m => m.name().into(),
+    }
+}
 
 #[test]
 fn an_open_plane_is_unoccluded() {
@@ -55,7 +69,7 @@ fn an_open_plane_is_unoccluded() {
             let ao = render(&scene, method, 48, &camera);
             let worst = ao.iter().cloned().fold(1.0f32, f32::min);
             let mean = ao.iter().map(|a| *a as f64).sum::<f64>() / ao.len() as f64;
-            let name = format!("{} ({view})", method.name());
+            let name = format!("{} ({view})", label(&method));
             eprintln!("{name}: open plane: worst pixel {worst}, mean {mean:.4}");
             // GTAO integrates each slice in closed form against the normal projected into it; on a
             // plane tilted to the view ray a slice's visibility is 1 only on average over slice
@@ -78,7 +92,7 @@ fn floor_next_to_the_wall_is_darker_than_far_from_it() {
     for (view, camera) in cameras(&scene, 30.0) {
         let points = Tracer::new(&scene).surface_points(&camera, size, size, &scene.bounds());
         for method in METHODS {
-            let name = format!("{} ({view})", method.name());
+            let name = format!("{} ({view})", label(&method));
             floor_near_the_wall(&name, &render(&scene, method, size, &camera), &points, r);
         }
     }
@@ -125,11 +139,15 @@ fn quality_parameters_out_of_range_are_errors() {
             Method::Ssao(SsaoParams { samples: 100_000 }),
             Method::Gtao(GtaoParams {
                 slices: 0,
-                steps: 3,
+                ..GtaoParams::default()
             }),
             Method::Gtao(GtaoParams {
-                slices: 3,
                 steps: 1000,
+                ..GtaoParams::default()
+            }),
+            Method::Gtao(GtaoParams {
+                denoise_passes: 2,
+                ..GtaoParams::default()
             }),
         ] {
             assert!(

@@ -5,7 +5,9 @@
 mod common;
 
 use common::validated;
-use slicemap_ao::tooling::{Camera, Scene, Settings, SlicemapAo};
+use slicemap_ao::tooling::baselines::gtao::GtaoParams;
+use slicemap_ao::tooling::{Camera, Method, Scene, Settings, SlicemapAo};
+use slicemap_ao::Pass;
 
 fn default_scene() -> (Scene, Camera, Settings) {
     let s = Scene::builtin("default").unwrap();
@@ -23,29 +25,47 @@ fn default_scene() -> (Scene, Camera, Settings) {
 #[test]
 fn several_frames_are_clean_and_timestamps_ordered() {
     let (scene, camera, settings) = default_scene();
+    // The volumetric method records every pass but the denoiser; GTAO as it ships records the
+    // G-buffer, its main pass (as the AO) and its denoiser.
+    let gtao = Method::Gtao(GtaoParams::default());
+    let cases = [
+        (
+            Method::Volumetric,
+            &[Pass::Voxelize, Pass::Repack, Pass::GBuffer, Pass::Ao][..],
+        ),
+        (gtao, &[Pass::GBuffer, Pass::Ao, Pass::Denoise][..]),
+    ];
     validated(|ctx| {
-        let mut r = SlicemapAo::new(ctx, &scene, settings).unwrap();
-        for frame in 0..3 {
-            let (ao, t) = r.render(&camera).unwrap();
-            assert!(ao.iter().all(|a| (0.0..=1.0).contains(a)));
-            assert!(
-                ao.iter().any(|a| *a < 0.9),
-                "the default scene has occlusion somewhere"
-            );
-            for (i, tick) in t.ticks.iter().enumerate() {
-                let (begin, end) = tick.expect("every pass is recorded");
+        for (method, recorded) in cases {
+            let mut r = SlicemapAo::with_method(ctx, &scene, settings, method).unwrap();
+            for frame in 0..3 {
+                let (ao, t) = r.render(&camera).unwrap();
+                assert!(ao.iter().all(|a| (0.0..=1.0).contains(a)));
                 assert!(
-                    end > begin,
-                    "frame {frame}, pass {i}: end {end} not after begin {begin}"
+                    ao.iter().any(|a| *a < 0.9),
+                    "the default scene has occlusion somewhere"
                 );
-                let ms = t.millis[i].expect("every pass is timed");
-                assert!(ms > 0.0 && ms.is_finite());
-                if i > 0 {
-                    let (pb, pe) = t.ticks[i - 1].unwrap();
+                let mut previous: Option<(u64, u64)> = None;
+                for pass in Pass::ALL {
+                    let i = pass as usize;
+                    if !recorded.contains(&pass) {
+                        assert_eq!(t.ticks[i], None, "{method:?}: {pass:?} not recorded");
+                        continue;
+                    }
+                    let (begin, end) = t.ticks[i].expect("every recorded pass has timestamps");
                     assert!(
-                        begin >= pb && end >= pe,
-                        "frame {frame}: pass {i} out of order"
+                        end > begin,
+                        "frame {frame}, pass {i}: end {end} not after begin {begin}"
                     );
+                    let ms = t.millis[i].expect("every recorded pass is timed");
+                    assert!(ms > 0.0 && ms.is_finite());
+                    if let Some((pb, pe)) = previous {
+                        assert!(
+                            begin >= pb && end >= pe,
+                            "frame {frame}: pass {i} out of order"
+                        );
+                    }
+                    previous = Some((begin, end));
                 }
             }
         }

@@ -15,22 +15,33 @@ pub enum Pass {
     GBuffer = 2,
     /// The AO image from the host's depth and normals.
     Ao = 3,
+    /// A host's filter after the AO (the standalone host's GTAO denoiser; not recorded by the
+    /// module).
+    Denoise = 4,
 }
 
 impl Pass {
     /// How many passes there are.
-    pub const COUNT: usize = 4;
+    pub const COUNT: usize = 5;
 
     /// Every pass, in recording order (the index of each is `pass as usize`).
-    pub const ALL: [Pass; Pass::COUNT] = [Pass::Voxelize, Pass::Repack, Pass::GBuffer, Pass::Ao];
+    pub const ALL: [Pass; Pass::COUNT] = [
+        Pass::Voxelize,
+        Pass::Repack,
+        Pass::GBuffer,
+        Pass::Ao,
+        Pass::Denoise,
+    ];
 
-    /// Lower-case name for reports and JSON keys: "voxelize", "repack", "gbuffer", "ao".
+    /// Lower-case name for reports and JSON keys: "voxelize", "repack", "gbuffer", "ao",
+    /// "denoise".
     pub fn name(self) -> &'static str {
         match self {
             Pass::Voxelize => "voxelize",
             Pass::Repack => "repack",
             Pass::GBuffer => "gbuffer",
             Pass::Ao => "ao",
+            Pass::Denoise => "denoise",
         }
     }
 }
@@ -87,7 +98,7 @@ mod tests {
     #[test]
     fn median_takes_the_frames_that_recorded_each_pass() {
         let frame = |ao: Option<f64>| PassTimings {
-            millis: [Some(1.0), None, None, ao],
+            millis: [Some(1.0), None, None, ao, None],
             ..Default::default()
         };
         let m = PassTimings::median(&[frame(Some(3.0)), frame(None), frame(Some(5.0))]);

@@ -43,6 +43,8 @@ pub struct ReportPlan {
     pub ssao_samples: Vec<u32>,
     /// GTAO (slices, steps per side) pairs swept.
     pub gtao: Vec<(u32, u32)>,
+    /// GTAO denoise passes swept for every pair of `gtao` (0: off, 1: XeGTAO's denoiser).
+    pub gtao_denoise_passes: Vec<u32>,
     /// Timed frames per configuration (after the warm-up frames); timings are their medians.
     pub frames: u32,
     /// How the CPU references are computed (their progress flag is set by [`run`]).
@@ -58,6 +60,7 @@ impl ReportPlan {
             voxels_per_radius: vec![2.0, 3.0, 4.0, 6.0, 8.0],
             ssao_samples: vec![4, 8, 16, 32, 64],
             gtao: vec![(1, 2), (2, 2), (3, 3), (4, 4), (9, 3), (8, 8)],
+            gtao_denoise_passes: vec![0, 1],
             frames: 7,
             references: ReferenceOptions::default(),
         }
@@ -71,6 +74,7 @@ impl ReportPlan {
             voxels_per_radius: vec![2.0, 4.0, 8.0],
             ssao_samples: vec![8, 16, 32],
             gtao: vec![(1, 2), (3, 3), (9, 3)],
+            gtao_denoise_passes: vec![0, 1],
             frames: 5,
             references: ReferenceOptions {
                 columns_per_radius: 16.0,
@@ -93,7 +97,14 @@ impl ReportPlan {
             out.push((Method::Ssao(SsaoParams { samples }), k, main));
         }
         for &(slices, steps) in &self.gtao {
-            out.push((Method::Gtao(GtaoParams { slices, steps }), k, main));
+            for &denoise_passes in &self.gtao_denoise_passes {
+                let p = GtaoParams {
+                    slices,
+                    steps,
+                    denoise_passes,
+                };
+                out.push((Method::Gtao(p), k, main));
+            }
         }
         out
     }
@@ -164,9 +175,11 @@ pub struct Row {
 
 impl Row {
     /// The method's own GPU time: voxelize + repack + AO for the volumetric method, the AO
-    /// pass for the screen-space ones. The G-buffer, shared by all, is left out.
+    /// pass (and GTAO's denoiser, when on) for the screen-space ones. The G-buffer, shared by
+    /// all, is left out.
     pub fn method_ms(&self) -> f64 {
-        self.timings.ms(Pass::Voxelize) + self.timings.ms(Pass::Repack) + self.timings.ms(Pass::Ao)
+        let t = &self.timings;
+        t.ms(Pass::Voxelize) + t.ms(Pass::Repack) + t.ms(Pass::Ao) + t.ms(Pass::Denoise)
     }
 
     /// What the configuration is, e.g. "volumetric K=4 512x512".
@@ -184,7 +197,18 @@ fn parameters(method: &Method, voxels_per_radius: f64) -> String {
     match method {
         Method::Volumetric => format!("volumetric K={voxels_per_radius}"),
         Method::Ssao(p) => format!("ssao N={}", p.samples),
+        Method::Gtao(p) if p.denoise_passes > 0 => {
+            format!("gtao {}x{} denoised", p.slices, p.steps)
+        }
         Method::Gtao(p) => format!("gtao {}x{}", p.slices, p.steps),
+    }
+}
+
+/// The curve a configuration belongs to: the method's name, GTAO with its denoiser apart.
+fn series(method: &Method) -> &'static str {
+    match method {
+        Method::Gtao(p) if p.denoise_passes > 0 => "gtao+denoise",
+        m => m.name(),
     }
 }
 
@@ -212,12 +236,14 @@ pub struct ReportData {
 }
 
 /// Whether (method, K) is the method's default (K = 4, `SsaoParams::default`,
-/// `GtaoParams::default`): the configurations the side-by-side figure shows.
+/// `GtaoParams::default` with and without its denoiser): the configurations the side-by-side
+/// figure shows.
 fn is_shown(method: &Method, k: f64) -> bool {
+    let gtao = GtaoParams::default();
     match method {
         Method::Volumetric => k == DEFAULT_VOXELS_PER_RADIUS,
         Method::Ssao(p) => *p == SsaoParams::default(),
-        Method::Gtao(p) => *p == GtaoParams::default(),
+        Method::Gtao(p) => (p.slices, p.steps) == (gtao.slices, gtao.steps),
     }
 }
 
@@ -227,6 +253,7 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
         || plan.voxels_per_radius.is_empty()
         || plan.ssao_samples.is_empty()
         || plan.gtao.is_empty()
+        || plan.gtao_denoise_passes.is_empty()
     {
         return Err(Error::InvalidArgument(
             "the report plan sweeps nothing".into(),
@@ -387,17 +414,18 @@ pub fn write(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
 }
 
 /// Header line of report.csv: the column names, in the order each row writes them.
-pub const CSV_HEADER: &str = "scene,method,parameters,width,height,voxels_per_radius,voxelize_ms,repack_ms,gbuffer_ms,ao_ms,method_ms,pixels,exact_mae,exact_rmse,exact_p99,exact_bias,rt_mae,rt_rmse,rt_p99,rt_bias";
+pub const CSV_HEADER: &str = "scene,method,parameters,width,height,voxels_per_radius,voxelize_ms,repack_ms,gbuffer_ms,ao_ms,denoise_ms,method_ms,pixels,exact_mae,exact_rmse,exact_p99,exact_bias,rt_mae,rt_rmse,rt_p99,rt_bias";
 
 impl Row {
-    /// voxelize, repack, gbuffer, ao and method milliseconds: the timing columns.
-    fn timing_columns(&self) -> [f64; 5] {
+    /// voxelize, repack, gbuffer, ao, denoise and method milliseconds: the timing columns.
+    fn timing_columns(&self) -> [f64; 6] {
         let t = &self.timings;
         [
             t.ms(Pass::Voxelize),
             t.ms(Pass::Repack),
             t.ms(Pass::GBuffer),
             t.ms(Pass::Ao),
+            t.ms(Pass::Denoise),
             self.method_ms(),
         ]
     }
@@ -440,8 +468,8 @@ fn csv(data: &ReportData) -> String {
     s
 }
 
-/// A configuration's mean over scenes: (label, method name, size, ms, MAE vs exact, MAE vs
-/// ray-traced).
+/// A configuration's mean over scenes: (label, series (see [`series`]), size, ms, MAE vs
+/// exact, MAE vs ray-traced).
 struct Mean {
     label: String,
     method: &'static str,
@@ -464,7 +492,7 @@ fn means(data: &ReportData) -> Vec<Mean> {
             }
             None => out.push(Mean {
                 label,
-                method: r.method.name(),
+                method: series(&r.method),
                 size: r.size,
                 ms: r.method_ms() / scenes,
                 exact: r.vs_exact.mae / scenes,
@@ -516,7 +544,7 @@ fn markdown(data: &ReportData) -> String {
     let _ = writeln!(s, "# AO error against GPU time\n");
     let _ = writeln!(
         s,
-        "Device: {}. {} configurations over {} scenes in {:.0} s. Times are GPU milliseconds from timestamp queries, per-pass medians of {} frames after {WARM_UP_FRAMES} warm-up frames. **method ms** is the method's own cost: voxelize + repack + AO for the volumetric method, the AO pass for SSAO and GTAO; the G-buffer (shared by all) is shown apart. Errors are over pixels that see geometry and are not within a pixel of a silhouette (a depth discontinuity of more than R / 4 or the background). References: exact volumetric (the tangent sphere's empty fraction against the true meshes, {} columns per R) and ray-traced (cosine-weighted visibility within {}R, {} rays per pixel). Screen-space methods use an effect radius of 2R and no denoiser.\n",
+        "Device: {}. {} configurations over {} scenes in {:.0} s. Times are GPU milliseconds from timestamp queries, per-pass medians of {} frames after {WARM_UP_FRAMES} warm-up frames. **method ms** is the method's own cost: voxelize + repack + AO for the volumetric method, the AO pass for SSAO, the AO pass plus the denoiser for GTAO when it runs one; the G-buffer (shared by all) is shown apart. Errors are over pixels that see geometry and are not within a pixel of a silhouette (a depth discontinuity of more than R / 4 or the background). References: exact volumetric (the tangent sphere's empty fraction against the true meshes, {} columns per R) and ray-traced (cosine-weighted visibility within {}R, {} rays per pixel). Screen-space methods use an effect radius of 2R; GTAO runs without and with XeGTAO's spatial denoiser (one pass, \"denoised\"), SSAO without.\n",
         data.device,
         data.rows.len() / plan.scenes.len().max(1),
         plan.scenes.len(),
@@ -537,10 +565,10 @@ fn markdown(data: &ReportData) -> String {
             s,
             "![{scene}]({scene}.png)\n\nTop row: exact reference, ray-traced reference, then {shown} at {main}x{main}; middle row: signed error against the exact reference; bottom row: against the ray-traced reference (red: too dark, blue: too bright, full colour at 0.5; grey: silhouettes, not counted).\n"
         );
-        let _ = writeln!(s, "| configuration | voxelize | repack | gbuffer | ao | method ms | MAE exact | RMSE exact | p99 exact | bias exact | MAE rt | RMSE rt | p99 rt | bias rt |");
+        let _ = writeln!(s, "| configuration | voxelize | repack | gbuffer | ao | denoise | method ms | MAE exact | RMSE exact | p99 exact | bias exact | MAE rt | RMSE rt | p99 rt | bias rt |");
         let _ = writeln!(
             s,
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
         );
         for r in data.rows.iter().filter(|r| &r.scene == scene) {
             let timings: Vec<String> = r
@@ -599,8 +627,54 @@ fn findings(data: &ReportData) -> String {
     if let (Some(v), Some(o), Some(g)) = (lowest("volumetric"), lowest("ssao"), lowest("gtao")) {
         let _ = writeln!(
             s,
-            "- Against the ray-traced reference, averaged over the scenes, the best volumetric configuration ({}) reaches MAE {:.4} in {:.2} ms; the best SSAO ({}) {:.4} in {:.2} ms; the best GTAO ({}) {:.4} in {:.2} ms.",
+            "- Against the ray-traced reference, averaged over the scenes, the best volumetric configuration ({}) reaches MAE {:.4} in {:.2} ms; the best SSAO ({}) {:.4} in {:.2} ms; the best GTAO without its denoiser ({}) {:.4} in {:.2} ms.",
             v.label, v.ray_traced, v.ms, o.label, o.ray_traced, o.ms, g.label, g.ray_traced, g.ms
+        );
+    }
+    if let Some(g) = lowest("gtao+denoise") {
+        let _ = writeln!(
+            s,
+            "- The best GTAO with XeGTAO's denoiser ({}) reaches MAE {:.4} against the ray-traced reference in {:.2} ms.",
+            g.label, g.ray_traced, g.ms
+        );
+    }
+    // GTAO with and without its denoiser: what the filter costs and what it buys.
+    let mean_of = |label: String| means.iter().find(|m| m.label == label && m.size == main);
+    for &(slices, steps) in &data.plan.gtao {
+        let plain = mean_of(format!("gtao {slices}x{steps} {main}x{main}"));
+        let denoised = mean_of(format!("gtao {slices}x{steps} denoised {main}x{main}"));
+        let denoise_rows: Vec<f64> = data
+            .rows
+            .iter()
+            .filter(|r| {
+                r.size == main
+                    && matches!(r.method, Method::Gtao(p) if (p.slices, p.steps) == (slices, steps) && p.denoise_passes > 0)
+            })
+            .map(|r| r.timings.ms(Pass::Denoise))
+            .collect();
+        if let (Some(a), Some(b), false) = (plain, denoised, denoise_rows.is_empty()) {
+            let denoise_ms = denoise_rows.iter().sum::<f64>() / denoise_rows.len() as f64;
+            let _ = writeln!(
+                s,
+                "- GTAO {slices}x{steps}: XeGTAO's denoiser takes {denoise_ms:.2} ms (method ms {:.2} without it, {:.2} with it, mean over the scenes) and moves the mean MAE from {:.4} to {:.4} against the ray-traced reference, from {:.4} to {:.4} against the exact one.",
+                a.ms, b.ms, a.ray_traced, b.ray_traced, a.exact, b.exact
+            );
+        }
+    }
+    let gtao = GtaoParams::default();
+    if let (Some(v), Some(g)) = (
+        mean_of(format!(
+            "volumetric K={DEFAULT_VOXELS_PER_RADIUS} {main}x{main}"
+        )),
+        mean_of(format!(
+            "gtao {}x{} denoised {main}x{main}",
+            gtao.slices, gtao.steps
+        )),
+    ) {
+        let _ = writeln!(
+            s,
+            "- The volumetric method needs no denoiser (its estimate is deterministic and continuous in the shading point): at K={DEFAULT_VOXELS_PER_RADIUS} it reaches mean MAE {:.4} (ray-traced) and {:.4} (exact) in {:.2} ms, against {:.4} and {:.4} in {:.2} ms for GTAO {}x{} as it ships, denoised.",
+            v.ray_traced, v.exact, v.ms, g.ray_traced, g.exact, g.ms, gtao.slices, gtao.steps
         );
     }
     if let (Some(lo), Some(hi)) = (

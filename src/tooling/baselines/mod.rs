@@ -1,11 +1,13 @@
 //! The AO methods a renderer can run over the same G-buffer, and the plumbing the screen-space
-//! baselines share (`ssao`, `gtao`): a full-screen pass reading depth and normal only, with its
-//! quality parameters as specialization constants and the camera in its push block.
+//! baselines share (`ssao`, `gtao` and its denoiser `gtao_denoise`): a full-screen pass reading
+//! depth and normal (and, for the denoiser, its own inputs), with its quality parameters as
+//! specialization constants and the camera in its push block.
 
 use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::shaders;
 use crate::tooling::baselines::gtao::GtaoParams;
+use crate::tooling::baselines::gtao_denoise::GtaoDenoise;
 use crate::tooling::baselines::ssao::SsaoParams;
 use crate::tooling::camera::Camera;
 use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
@@ -15,6 +17,7 @@ use ash::vk;
 use std::sync::Arc;
 
 pub mod gtao;
+pub mod gtao_denoise;
 pub mod ssao;
 
 /// Which AO estimator the renderer's AO stage runs.
@@ -81,8 +84,9 @@ struct Push {
     depth_model: [f32; 4],
 }
 
-/// A full-screen pass over depth and normal (both sampled in SHADER_READ_ONLY_OPTIMAL) that
-/// writes AO into a single-channel UNORM colour attachment (the volumetric pass's format).
+/// A full-screen pass over depth and normal (bindings 0 and 1) and any further images
+/// (bindings 2 on), all sampled in SHADER_READ_ONLY_OPTIMAL, that writes one channel into a
+/// UNORM colour attachment (AO in the volumetric pass's format, or the denoiser's edges).
 pub struct ScreenSpacePass {
     pipeline: Pipeline,
     set: DescriptorSet,
@@ -90,20 +94,26 @@ pub struct ScreenSpacePass {
 
 impl ScreenSpacePass {
     /// `fragment_constants`: the shader's specialization constants, in constant-id order;
-    /// `format`: the AO target's.
+    /// `inputs`: what bindings 2 on sample; `format`: the target's.
     pub fn new(
         ctx: &Arc<Context>,
         name: &str,
-        fragment: &[u8],
-        fragment_constants: &[u32],
+        (fragment, fragment_constants): (&[u8], &[u32]),
         (depth, normal): (&Image, &Image),
+        inputs: &[&Image],
         format: vk::Format,
     ) -> Result<Self> {
         let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
-        let set = DescriptorSet::new(ctx, name, vk::ShaderStageFlags::FRAGMENT, &[sampled; 2])?;
+        let images: Vec<&Image> = [depth, normal]
+            .into_iter()
+            .chain(inputs.iter().copied())
+            .collect();
+        let types = vec![sampled; images.len()];
+        let set = DescriptorSet::new(ctx, name, vk::ShaderStageFlags::FRAGMENT, &types)?;
         let layout = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
-        set.write_image(0, sampled, depth.view, layout);
-        set.write_image(1, sampled, normal.view, layout);
+        for (binding, image) in images.iter().enumerate() {
+            set.write_image(binding as u32, sampled, image.view, layout);
+        }
         let pipeline = Pipeline::graphics_specialized(
             ctx,
             &GraphicsDesc {
@@ -163,8 +173,8 @@ impl ScreenSpacePass {
 pub enum ScreenSpace {
     /// SSAO's pass, specialized on its sample count.
     Ssao(ScreenSpacePass),
-    /// GTAO's pass, specialized on its slice and step counts.
-    Gtao(ScreenSpacePass),
+    /// GTAO's main pass, specialized on its slice and step counts, and its denoiser when on.
+    Gtao(ScreenSpacePass, Option<GtaoDenoise>),
 }
 
 impl ScreenSpace {
@@ -182,26 +192,34 @@ impl ScreenSpace {
             Method::Ssao(p) => Some(ScreenSpace::Ssao(ScreenSpacePass::new(
                 ctx,
                 "ssao",
-                shaders::SSAO_FRAG,
-                &[p.samples],
+                (shaders::SSAO_FRAG, &[p.samples]),
                 gbuffer,
+                &[],
                 format,
             )?)),
-            Method::Gtao(p) => Some(ScreenSpace::Gtao(ScreenSpacePass::new(
-                ctx,
-                "gtao",
-                shaders::GTAO_FRAG,
-                &[p.slices, p.steps],
-                gbuffer,
-                format,
-            )?)),
+            Method::Gtao(p) => {
+                let main = ScreenSpacePass::new(
+                    ctx,
+                    "gtao",
+                    (shaders::GTAO_FRAG, &[p.slices, p.steps]),
+                    gbuffer,
+                    &[],
+                    format,
+                )?;
+                let denoise = match p.denoise_passes {
+                    0 => None,
+                    _ => Some(GtaoDenoise::new(ctx, gbuffer, format)?),
+                };
+                Some(ScreenSpace::Gtao(main, denoise))
+            }
         })
     }
 
-    /// The underlying full-screen pass, whichever method it runs.
-    pub fn pass(&self) -> &ScreenSpacePass {
+    /// The method's main full-screen pass, and the denoiser that follows it (GTAO's, when on).
+    pub fn passes(&mut self) -> (&ScreenSpacePass, Option<&mut GtaoDenoise>) {
         match self {
-            ScreenSpace::Ssao(p) | ScreenSpace::Gtao(p) => p,
+            ScreenSpace::Ssao(p) => (p, None),
+            ScreenSpace::Gtao(p, denoise) => (p, denoise.as_mut()),
         }
     }
 }

@@ -232,8 +232,8 @@ impl SlicemapAo {
             )?,
             None => None,
         };
-        // The G-buffer's pair, and the screen-space pass's (when there is one).
-        let gbuffer_timestamps = TimestampPool::new(ctx, "host timestamps", 2)?;
+        // The G-buffer's pair, the screen-space pass's and its denoiser's (when there are).
+        let gbuffer_timestamps = TimestampPool::new(ctx, "host timestamps", 3)?;
         let grid = *module.grid();
         let (w, h) = grid.raster();
         let readback_size = (settings.width as u64 * settings.height as u64 * 2)
@@ -350,15 +350,28 @@ impl SlicemapAo {
             barrier::record(d, cmd, &[b], &[]);
             self.target_access = Access::ColorAttachmentWrite;
         }
-        match (&self.screen_space, &self.host_target) {
+        match (&mut self.screen_space, &self.host_target) {
             (Some(screen_space), Some(target)) => {
-                let _label = self.ctx.label(cmd, self.method.name());
-                self.gbuffer_timestamps.begin(cmd, 1);
                 let radius = SCREEN_SPACE_RADIUS_IN_R * self.settings.radius;
-                screen_space
-                    .pass()
-                    .record(cmd, target, camera, &self.scene_bounds, radius);
-                self.gbuffer_timestamps.end(cmd, 1);
+                let bounds = &self.scene_bounds;
+                let (pass, mut denoise) = screen_space.passes();
+                {
+                    let _label = self.ctx.label(cmd, self.method.name());
+                    self.gbuffer_timestamps.begin(cmd, 1);
+                    // With a denoiser the main pass draws into the denoiser's input.
+                    let main_target = match denoise.as_mut() {
+                        Some(d) => d.record_raw_target(cmd),
+                        None => target,
+                    };
+                    pass.record(cmd, main_target, camera, bounds, radius);
+                    self.gbuffer_timestamps.end(cmd, 1);
+                }
+                if let Some(d) = denoise {
+                    let _label = self.ctx.label(cmd, Pass::Denoise.name());
+                    self.gbuffer_timestamps.begin(cmd, 2);
+                    d.record(cmd, target, camera, bounds, radius);
+                    self.gbuffer_timestamps.end(cmd, 2);
+                }
                 Ok(())
             }
             _ => self
@@ -368,8 +381,9 @@ impl SlicemapAo {
     }
 
     /// Timings of the last frame, once it has completed: the module's passes and this host's
-    /// G-buffer. With a screen-space method, voxelize and repack were not recorded (`None`) and
-    /// the baseline's pass is timed as [`Pass::Ao`].
+    /// G-buffer. With a screen-space method, voxelize and repack were not recorded (`None`), the
+    /// baseline's pass is timed as [`Pass::Ao`] and GTAO's denoiser, when on, as
+    /// [`Pass::Denoise`] (`None` otherwise).
     pub fn timings(&self) -> Result<PassTimings> {
         let g = self.gbuffer_timestamps.ticks()?;
         let missing = || Error::Vulkan {
@@ -381,6 +395,10 @@ impl SlicemapAo {
             let at = g[1].ok_or_else(missing)?;
             t.ticks[Pass::Ao as usize] = Some(at);
             t.millis[Pass::Ao as usize] = Some(self.gbuffer_timestamps.millis(at));
+            if let Some(dt) = g[2] {
+                t.ticks[Pass::Denoise as usize] = Some(dt);
+                t.millis[Pass::Denoise as usize] = Some(self.gbuffer_timestamps.millis(dt));
+            }
             t
         } else {
             let t = self.module.timings(0)?;
