@@ -210,3 +210,64 @@ fn the_same_scene_as_obj_glb_and_gltf_gives_the_same_image() {
         assert_eq!(ao, reference, "{}", path.display());
     }
 }
+
+#[test]
+fn normals_follow_the_inverse_transpose_and_strips_and_fans_are_triangles() {
+    // Two triangles in the tilted plane x = -z, with the plane's normal at every vertex; the
+    // node scales non-uniformly and turns about x, so that normals transformed like positions
+    // would leave the surface.
+    let positions: [[f32; 3]; 4] = [[0., 0., 0.], [1., 0., -1.], [0., 1., 0.], [1., 1., -1.]];
+    let n = std::f32::consts::FRAC_1_SQRT_2;
+    let mut bin = Vec::new();
+    for v in positions.iter().chain(&[[n, 0., n]; 4]) {
+        v.iter()
+            .for_each(|c| bin.extend_from_slice(&c.to_le_bytes()));
+    }
+    std::fs::write(tmp("tilted.bin"), &bin).unwrap();
+    let (s, c) = (0.5f64.sqrt(), 0.5f64.sqrt());
+    let accessor = |view: usize, min: [f32; 3], max: [f32; 3]| {
+        json!({"bufferView": view, "componentType": 5126, "count": 4, "type": "VEC3",
+            "min": min, "max": max})
+    };
+    let primitive = |mode: u32| json!({"attributes": {"POSITION": 0, "NORMAL": 1}, "mode": mode});
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "scale": [2.0, 1.0, 0.5], "rotation": [s, 0.0, 0.0, c]}],
+        "meshes": [{"primitives": [primitive(5), primitive(6)]}],
+        "accessors": [accessor(0, [0., 0., -1.], [1., 1., 0.]), accessor(1, [n, 0., n], [n, 0., n])],
+        "bufferViews": [{"buffer": 0, "byteLength": 48}, {"buffer": 0, "byteOffset": 48, "byteLength": 48}],
+        "buffers": [{"byteLength": 96, "uri": "tilted.bin"}],
+    });
+    let path = tmp("tilted.gltf");
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let scene = load(&path);
+    // One object per primitive: the strip (4 indices: 2 triangles) and the fan (2 triangles).
+    assert_eq!(scene.objects.len(), 2);
+    for o in &scene.objects {
+        assert_eq!(o.triangles.len(), 2, "{}", o.name);
+        let normals = o.normals.as_ref().expect("the file has normals");
+        for t in 0..o.triangles.len() {
+            let [a, b, d] = o.triangle(t);
+            let face = (b - a).cross(d - a).normalize();
+            for &k in &o.triangles[t] {
+                let n = normals[k as usize];
+                assert!(
+                    (n.length() - 1.0).abs() < 1e-6,
+                    "{}: |n| = {}",
+                    o.name,
+                    n.length()
+                );
+                assert!(
+                    n.cross(face).length() < 1e-6,
+                    "{}: normal {n} off the face's {face}",
+                    o.name
+                );
+            }
+        }
+    }
+    // The node's first vertex sits at the origin; (0, 1, 0) is scaled by 1 and turned a quarter
+    // about x onto (0, 0, 1).
+    let p = scene.objects[0].positions[2];
+    assert!((p - DVec3::new(0.0, 0.0, 1.0)).length() < 1e-6, "{p}");
+}

@@ -641,25 +641,39 @@ fn findings(data: &ReportData) -> String {
     // GTAO with and without its denoiser: what the filter costs and what it buys.
     let mean_of = |label: String| means.iter().find(|m| m.label == label && m.size == main);
     for &(slices, steps) in &data.plan.gtao {
-        let plain = mean_of(format!("gtao {slices}x{steps} {main}x{main}"));
-        let denoised = mean_of(format!("gtao {slices}x{steps} denoised {main}x{main}"));
-        let denoise_rows: Vec<f64> = data
-            .rows
-            .iter()
-            .filter(|r| {
-                r.size == main
-                    && matches!(r.method, Method::Gtao(p) if (p.slices, p.steps) == (slices, steps) && p.denoise_passes > 0)
-            })
-            .map(|r| r.timings.ms(Pass::Denoise))
-            .collect();
-        if let (Some(a), Some(b), false) = (plain, denoised, denoise_rows.is_empty()) {
-            let denoise_ms = denoise_rows.iter().sum::<f64>() / denoise_rows.len() as f64;
-            let _ = writeln!(
-                s,
-                "- GTAO {slices}x{steps}: XeGTAO's denoiser takes {denoise_ms:.2} ms (method ms {:.2} without it, {:.2} with it, mean over the scenes) and moves the mean MAE from {:.4} to {:.4} against the ray-traced reference, from {:.4} to {:.4} against the exact one.",
-                a.ms, b.ms, a.ray_traced, b.ray_traced, a.exact, b.exact
-            );
+        let rows = |denoised: bool| -> Vec<&Row> {
+            data.rows
+                .iter()
+                .filter(|r| {
+                    r.size == main
+                        && matches!(r.method, Method::Gtao(p) if (p.slices, p.steps) == (slices, steps) && (p.denoise_passes > 0) == denoised)
+                })
+                .collect()
+        };
+        let (plain, denoised) = (rows(false), rows(true));
+        if plain.is_empty() || denoised.is_empty() {
+            continue;
         }
+        let mean = |rows: &[&Row], f: &dyn Fn(&Row) -> f64| {
+            rows.iter().map(|r| f(r)).sum::<f64>() / rows.len() as f64
+        };
+        let errors = |rows: &[&Row]| {
+            [
+                mean(rows, &|r| r.vs_ray_traced.mae),
+                mean(rows, &|r| r.vs_ray_traced.rmse),
+                mean(rows, &|r| r.vs_exact.mae),
+                mean(rows, &|r| r.vs_exact.rmse),
+            ]
+        };
+        let (a, b) = (errors(&plain), errors(&denoised));
+        let _ = writeln!(
+            s,
+            "- GTAO {slices}x{steps}: XeGTAO's denoiser takes {:.2} ms (method ms {:.2} without it, {:.2} with it) and moves MAE / RMSE from {:.4} / {:.4} to {:.4} / {:.4} against the ray-traced reference, from {:.4} / {:.4} to {:.4} / {:.4} against the exact one (means over the scenes).",
+            mean(&denoised, &|r| r.timings.ms(Pass::Denoise)),
+            mean(&plain, &|r| r.method_ms()),
+            mean(&denoised, &|r| r.method_ms()),
+            a[0], a[1], b[0], b[1], a[2], a[3], b[2], b[3]
+        );
     }
     let gtao = GtaoParams::default();
     if let (Some(v), Some(g)) = (
