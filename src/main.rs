@@ -53,7 +53,9 @@ struct ReportArgs {
 /// What every subcommand renders: the scene, the camera, the image and the grid.
 #[derive(clap::Args)]
 struct SceneArgs {
-    /// An OBJ file (each `o` a closed solid) or builtin:NAME (default, plane, wall, many).
+    /// An OBJ file (each `o` a closed solid or a surface), a glTF file (.gltf or .glb: each
+    /// triangle primitive of the default scene an object) or builtin:NAME (default, plane,
+    /// wall, many).
     #[arg(long, default_value = "builtin:default")]
     scene: String,
     /// Camera position, X,Y,Z (default: the scene's).

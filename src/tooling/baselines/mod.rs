@@ -173,8 +173,9 @@ impl ScreenSpacePass {
 pub enum ScreenSpace {
     /// SSAO's pass, specialized on its sample count.
     Ssao(ScreenSpacePass),
-    /// GTAO's main pass, specialized on its slice and step counts, and its denoiser when on.
-    Gtao(ScreenSpacePass, Option<GtaoDenoise>),
+    /// GTAO's main pass, specialized on its slice and step counts, and its denoiser when on
+    /// (boxed: it holds two passes and two images).
+    Gtao(ScreenSpacePass, Option<Box<GtaoDenoise>>),
 }
 
 impl ScreenSpace {
@@ -208,7 +209,7 @@ impl ScreenSpace {
                 )?;
                 let denoise = match p.denoise_passes {
                     0 => None,
-                    _ => Some(GtaoDenoise::new(ctx, gbuffer, format)?),
+                    _ => Some(Box::new(GtaoDenoise::new(ctx, gbuffer, format)?)),
                 };
                 Some(ScreenSpace::Gtao(main, denoise))
             }
@@ -219,7 +220,7 @@ impl ScreenSpace {
     pub fn passes(&mut self) -> (&ScreenSpacePass, Option<&mut GtaoDenoise>) {
         match self {
             ScreenSpace::Ssao(p) => (p, None),
-            ScreenSpace::Gtao(p, denoise) => (p, denoise.as_mut()),
+            ScreenSpace::Gtao(p, denoise) => (p, denoise.as_deref_mut()),
         }
     }
 }

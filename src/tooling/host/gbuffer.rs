@@ -285,9 +285,10 @@ impl GBufferPass {
         // The camera as a homogeneous point: the eye, or for an orthographic (affine)
         // projection the point at infinity toward the camera (view space +z).
         let orthographic = projection.w_axis.w != 0.0;
-        let eye = match orthographic {
-            true => view.inverse().z_axis,
-            false => view.inverse().w_axis,
+        let eye = if orthographic {
+            view.inverse().z_axis
+        } else {
+            view.inverse().w_axis
         };
         let normal_from_world = match self.layout.normal_space {
             NormalSpace::World => DMat3::IDENTITY,

@@ -356,13 +356,13 @@ impl SlicemapAo {
                 let bounds = &self.scene_bounds;
                 let (pass, mut denoise) = screen_space.passes();
                 {
-                    let _label = self.ctx.label(cmd, self.method.name());
-                    self.gbuffer_timestamps.begin(cmd, 1);
                     // With a denoiser the main pass draws into the denoiser's input.
                     let main_target = match denoise.as_mut() {
                         Some(d) => d.record_raw_target(cmd),
                         None => target,
                     };
+                    let _label = self.ctx.label(cmd, self.method.name());
+                    self.gbuffer_timestamps.begin(cmd, 1);
                     pass.record(cmd, main_target, camera, bounds, radius);
                     self.gbuffer_timestamps.end(cmd, 1);
                 }
