@@ -72,7 +72,9 @@ struct ReportArgs {
 /// What every subcommand renders: the scene, the camera, the image and the grid.
 #[derive(clap::Args)]
 struct SceneArgs {
-    /// An OBJ file (each `o` a closed solid) or builtin:NAME (default, plane, wall, many).
+    /// An OBJ file (each `o` a closed solid or a surface), a glTF file (.gltf or .glb: each
+    /// triangle primitive of the default scene an object) or builtin:NAME (default, plane,
+    /// wall, many).
     #[arg(long, default_value = "builtin:default")]
     scene: String,
     /// Camera position, X,Y,Z (default: the scene's).
@@ -87,6 +89,10 @@ struct SceneArgs {
     /// Vertical field of view in degrees (default: the scene's).
     #[arg(long, allow_hyphen_values = true)]
     fovy: Option<f64>,
+    /// Orthographic projection, HEIGHT world units tall (width by the aspect); --fovy is then
+    /// ignored.
+    #[arg(long, value_name = "HEIGHT", allow_hyphen_values = true)]
+    ortho: Option<f64>,
     /// Image size, WxH.
     #[arg(long, default_value = "512x512", value_parser = parse_size)]
     size: (u32, u32),
@@ -130,6 +136,9 @@ struct RenderArgs {
     /// GTAO depth samples per side of each slice.
     #[arg(long, default_value_t = GtaoParams::default().steps)]
     gtao_steps: u32,
+    /// Passes of XeGTAO's spatial denoiser after GTAO: 1 (on) or 0 (off).
+    #[arg(long, default_value_t = GtaoParams::default().denoise_passes)]
+    gtao_denoise: u32,
     /// Output PNG.
     #[arg(long, default_value = "ao.png")]
     out: PathBuf,
@@ -160,6 +169,7 @@ impl RenderArgs {
             MethodArg::Gtao => Method::Gtao(GtaoParams {
                 slices: self.gtao_slices,
                 steps: self.gtao_steps,
+                denoise_passes: self.gtao_denoise,
             }),
         }
     }
@@ -267,6 +277,7 @@ impl SceneArgs {
             target: self.target.unwrap_or(default.target),
             up: self.up.unwrap_or(default.up),
             fovy_degrees: self.fovy.unwrap_or(default.fovy_degrees),
+            ortho_height: self.ortho,
         };
         camera.validate()?;
         let radius = self.radius.unwrap_or(d.radius);

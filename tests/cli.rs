@@ -36,6 +36,10 @@ fn json_has_the_documented_shape_and_a_16_bit_png_is_written() {
     for pass in ["voxelize", "repack", "gbuffer", "ao"] {
         assert!(v["passes"][pass].as_f64().unwrap() > 0.0, "pass {pass}");
     }
+    assert_eq!(
+        v["passes"]["denoise"], 0.0,
+        "the volumetric method runs no denoiser"
+    );
     let dims: Vec<u64> = v["grid"]["dims"]
         .as_array()
         .unwrap()
@@ -116,6 +120,10 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         vec!["--fovy", "0"],
         vec!["--fovy", "-3"],
         vec!["--fovy", "nan"],
+        vec!["--ortho", "0"],
+        vec!["--ortho", "-2"],
+        vec!["--ortho", "nan"],
+        vec!["--ortho", "inf"],
         vec!["--voxels-per-radius", "0"],
         vec!["--voxels-per-radius", "nan"],
         vec!["--eye", "0.3,0.4,0.2"], // eye on the target
@@ -123,6 +131,7 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         vec!["--method", "hbao"],
         vec!["--method", "ssao", "--ssao-samples", "0"],
         vec!["--method", "gtao", "--gtao-slices", "1000"],
+        vec!["--method", "gtao", "--gtao-denoise", "2"],
     ];
     for case in cases {
         let out = tmp("bad.png");
@@ -148,6 +157,109 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         assert!(!err.contains("panicked"), "{case:?} panicked: {err}");
         assert!(!out.exists(), "{case:?} wrote an output file");
     }
+}
+
+/// A one-triangle glTF document: positions in buffer 0 (36 bytes), with `edit` applied.
+fn triangle_gltf(name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
+    let mut doc = serde_json::json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "mode": 4}]}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+            "min": [0.0, 0.0, 0.0], "max": [1.0, 1.0, 0.0]}],
+        "bufferViews": [{"buffer": 0, "byteLength": 36}],
+        "buffers": [{"byteLength": 36, "uri": "triangle.bin"}],
+    });
+    edit(&mut doc);
+    let path = tmp(name);
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    path
+}
+
+#[test]
+fn bad_gltf_fails_with_one_line_naming_the_problem() {
+    let positions: Vec<u8> = [0f32, 0., 0., 1., 0., 0., 0., 1., 0.]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    std::fs::write(tmp("triangle.bin"), &positions).unwrap();
+    let garbage = tmp("garbage.glb");
+    std::fs::write(&garbage, [0u8, 159, 146, 150, 1, 2, 3]).unwrap();
+    let text = tmp("text.gltf");
+    std::fs::write(&text, "This is a note, not a scene.\n").unwrap();
+    let cases: Vec<(PathBuf, &str)> = vec![
+        (tmp("nonexistent.gltf"), "no such file"),
+        (garbage, "not a readable glTF file"),
+        (text, "not a readable glTF file"),
+        (
+            triangle_gltf("no-buffer.gltf", |d| {
+                d["buffers"][0]["uri"] = "missing.bin".into()
+            }),
+            "external buffer",
+        ),
+        (
+            triangle_gltf("short.gltf", |d| d["buffers"][0]["byteLength"] = 48.into()),
+            "36 bytes, 48 declared",
+        ),
+        (
+            triangle_gltf("points.gltf", |d| {
+                d["meshes"][0]["primitives"][0]["mode"] = 0.into()
+            }),
+            "only triangle primitives",
+        ),
+        (
+            triangle_gltf("no-positions.gltf", |d| {
+                d["meshes"][0]["primitives"][0]["attributes"] = serde_json::json!({"NORMAL": 0})
+            }),
+            "POSITION",
+        ),
+        (
+            triangle_gltf("cycle.gltf", |d| {
+                d["nodes"] = serde_json::json!([{"mesh": 0, "children": [1]}, {"children": [0]}])
+            }),
+            "its own ancestor",
+        ),
+        (
+            triangle_gltf("no-mesh.gltf", |d| d["nodes"][0] = serde_json::json!({})),
+            "no triangle primitives",
+        ),
+    ];
+    for (scene, expected) in cases {
+        let out = tmp("bad-gltf.png");
+        let _ = std::fs::remove_file(&out);
+        let o = run(&[
+            "render",
+            "--frames",
+            "1",
+            "--size",
+            "16x16",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        let name = scene.file_name().unwrap().to_string_lossy();
+        assert_eq!(o.status.code(), Some(1), "{name}: {err}");
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{name}: not one line:\n{err}"
+        );
+        assert!(err.contains(expected), "{name}: '{expected}' not in: {err}");
+        assert!(!out.exists(), "{name} wrote an output file");
+    }
+    // The valid triangle renders.
+    let good = triangle_gltf("good.gltf", |_| {});
+    let out = tmp("good-gltf.png");
+    let o = run(&["render", "--frames", "1", "--size", "16x16", "--scene"]
+        .into_iter()
+        .chain([good.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.exists());
 }
 
 #[test]
@@ -189,19 +301,56 @@ fn animate_reports_frames_flicker_and_the_static_cache_saving() {
 
 #[test]
 fn render_methods_report_their_name_and_time_only_their_passes() {
-    for method in ["ssao", "gtao"] {
-        let out = tmp(&format!("{method}.png"));
+    // (method, extra arguments, whether a denoise pass runs): GTAO's denoiser is on by default.
+    let cases: [(&str, &[&str], bool); 3] = [
+        ("ssao", &[], false),
+        ("gtao", &[], true),
+        ("gtao", &["--gtao-denoise", "0"], false),
+    ];
+    for (method, extra, denoised) in cases {
+        let out = tmp(&format!("{method}-{denoised}.png"));
         let mut args = vec![
             "render", "--method", method, "--size", "32x32", "--frames", "1",
         ];
+        args.extend(extra);
         args.extend(["--validate", "--json", "--out", out.to_str().unwrap()]);
         let o = run(&args);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v["method"], method);
         assert!(v["passes"]["ao"].as_f64().unwrap() > 0.0);
+        let denoise = v["passes"]["denoise"].as_f64().unwrap();
+        assert_eq!(
+            denoise > 0.0,
+            denoised,
+            "{method} {extra:?}: denoise {denoise} ms"
+        );
+        for pass in ["voxelize", "repack"] {
+            assert_eq!(v["passes"][pass], 0.0, "{method} {extra:?}: {pass}");
+        }
         assert_eq!(v["validation"]["errors"], 0);
+        assert_eq!(v["validation"]["warnings"], 0);
         assert!(image::open(&out).is_ok());
+    }
+}
+
+#[test]
+fn ortho_renders_every_method_and_ignores_fovy() {
+    for method in ["volumetric", "ssao", "gtao"] {
+        let out = tmp(&format!("ortho-{method}.png"));
+        let mut args = vec![
+            "render", "--method", method, "--ortho", "6", "--fovy", "500",
+        ];
+        args.extend(["--size", "32x32", "--frames", "1", "--validate", "--json"]);
+        args.extend(["--out", out.to_str().unwrap()]);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["method"], method);
+        assert_eq!(v["validation"]["errors"], 0);
+        assert_eq!(v["validation"]["warnings"], 0);
+        let px = image::open(&out).unwrap().to_luma16();
+        assert!(px.pixels().any(|p| p[0] < 60000), "{method}: no occlusion");
     }
 }
 
@@ -234,8 +383,9 @@ fn quick_report_writes_every_file_with_finite_numbers() {
     assert_eq!(header.join(","), slicemap_ao::tooling::report::CSV_HEADER);
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let plan = slicemap_ao::tooling::report::ReportPlan::quick();
-    let per_scene =
-        plan.sizes.len() * plan.voxels_per_radius.len() + plan.ssao_samples.len() + plan.gtao.len();
+    let per_scene = plan.sizes.len() * plan.voxels_per_radius.len()
+        + plan.ssao_samples.len()
+        + plan.gtao.len() * plan.gtao_denoise_passes.len();
     assert_eq!(rows.len(), per_scene * scenes.len());
     for row in &rows {
         assert_eq!(row.len(), header.len(), "{row:?}");

@@ -17,11 +17,14 @@ pub enum Pass {
     Ao = 3,
     /// Half-resolution AO to the full-size output (only with `ao_scale` 0.5).
     Upsample = 4,
+    /// A host's filter after the AO (the standalone host's GTAO denoiser; not recorded by the
+    /// module).
+    Denoise = 5,
 }
 
 impl Pass {
     /// How many passes there are.
-    pub const COUNT: usize = 5;
+    pub const COUNT: usize = 6;
 
     /// Every pass, in recording order (the index of each is `pass as usize`).
     pub const ALL: [Pass; Pass::COUNT] = [
@@ -30,10 +33,11 @@ impl Pass {
         Pass::GBuffer,
         Pass::Ao,
         Pass::Upsample,
+        Pass::Denoise,
     ];
 
     /// Lower-case name for reports and JSON keys: "voxelize", "repack", "gbuffer", "ao",
-    /// "upsample".
+    /// "upsample", "denoise".
     pub fn name(self) -> &'static str {
         match self {
             Pass::Voxelize => "voxelize",
@@ -41,6 +45,7 @@ impl Pass {
             Pass::GBuffer => "gbuffer",
             Pass::Ao => "ao",
             Pass::Upsample => "upsample",
+            Pass::Denoise => "denoise",
         }
     }
 }
@@ -97,7 +102,7 @@ mod tests {
     #[test]
     fn median_takes_the_frames_that_recorded_each_pass() {
         let frame = |ao: Option<f64>| PassTimings {
-            millis: [Some(1.0), None, None, ao, None],
+            millis: [Some(1.0), None, None, ao, None, None],
             ..Default::default()
         };
         let m = PassTimings::median(&[frame(Some(3.0)), frame(None), frame(Some(5.0))]);
