@@ -8,6 +8,11 @@
 // the triangle's three corners are pulled from the same vertex buffer bound as storage (float
 // positions at the mesh's offset and stride), so that the fragment shader sees the whole
 // triangle. Non-indexed triangle lists only.
+//
+// A thin solid's mid-surface (src/passes/voxelize_surface.rs, `Voxelization`): only the faces
+// whose counter-clockwise normal leans towards MID_SURFACE_LEAN are drawn, each moved by
+// mid_surface_shift along its unit normal in object space; the others are put outside the
+// viewport whole.
 
 layout(location = 0) in vec3 local_position;
 
@@ -21,6 +26,8 @@ layout(push_constant) uniform Push {
     uint first_vertex;     // the draw's first vertex
     uint offset_floats;    // the mesh's vertex offset in the buffer, in floats
     uint stride_floats;    // its vertex stride, in floats
+    uint mid_surface;      // 1: draw the mid-surface faces only, moved; 0: every face as is
+    float mid_surface_shift; // along the face's counter-clockwise unit normal, object units
 } pc;
 
 layout(location = 0) flat out vec3 corner_a;
@@ -32,10 +39,15 @@ const vec2 BOX[6] = vec2[](vec2(0, 0), vec2(1, 0), vec2(0, 1), vec2(0, 1), vec2(
 // Columns within this many voxels of the triangle's box are drawn too (the fragment shader
 // decides): rounding in the corners must not drop a column the triangle touches.
 const float MARGIN_VOXELS = 0.01;
+// Must match MID_SURFACE_LEAN in src/passes/voxelize_surface.rs.
+const vec3 MID_SURFACE_LEAN = vec3(0.40824829, 0.57735027, 0.70710678);
 
-vec3 corner(uint vertex) {
+vec3 local_corner(uint vertex) {
     uint o = pc.offset_floats + vertex * pc.stride_floats;
-    vec3 local = vec3(vertex_data[o], vertex_data[o + 1], vertex_data[o + 2]);
+    return vec3(vertex_data[o], vertex_data[o + 1], vertex_data[o + 2]);
+}
+
+vec3 to_voxels(vec3 local) {
     return (pc.voxel_from_local * vec4(local, 1.0)).xyz;
 }
 
@@ -43,10 +55,27 @@ void main() {
     uint local_index = uint(gl_VertexIndex) - pc.first_vertex;
     uint first = pc.first_vertex + local_index / 3u * 3u;
     uint own = local_index % 3u;
-    vec3 mine = (pc.voxel_from_local * vec4(local_position, 1.0)).xyz;
-    corner_a = own == 0u ? mine : corner(first);
-    corner_b = own == 1u ? mine : corner(first + 1u);
-    corner_c = own == 2u ? mine : corner(first + 2u);
+    vec3 la = own == 0u ? local_position : local_corner(first);
+    vec3 lb = own == 1u ? local_position : local_corner(first + 1u);
+    vec3 lc = own == 2u ? local_position : local_corner(first + 2u);
+    if (pc.mid_surface != 0u) {
+        vec3 n = cross(lb - la, lc - la);
+        float len = length(n);
+        if (!(len > 0.0) || dot(n, MID_SURFACE_LEAN) <= 0.0) {
+            // Not a mid-surface face (or no normal): every vertex of both halves lands here,
+            // outside the viewport, so the triangle covers nothing.
+            corner_a = corner_b = corner_c = vec3(0.0);
+            gl_Position = vec4(-2.0, -2.0, 0.5, 1.0);
+            return;
+        }
+        vec3 shift = n * (pc.mid_surface_shift / len);
+        la += shift;
+        lb += shift;
+        lc += shift;
+    }
+    corner_a = to_voxels(la);
+    corner_b = to_voxels(lb);
+    corner_c = to_voxels(lc);
     vec2 lo = floor(min(min(corner_a.xy, corner_b.xy), corner_c.xy) - MARGIN_VOXELS);
     vec2 hi = floor(max(max(corner_a.xy, corner_b.xy), corner_c.xy) + MARGIN_VOXELS) + 1.0;
     // Clamped to just outside the raster: the viewport clips the rest.

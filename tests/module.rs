@@ -95,6 +95,7 @@ fn host_mesh_buffers(
             },
             motion: Motion::Static,
             surface: false,
+            mid_surface_shift: None,
         });
     }
     let bytes = |v: &[u8]| v.to_vec();
@@ -211,6 +212,7 @@ fn bad_host_input_is_an_error_not_a_panic() {
             bounds: scene.bounds(),
             motion: Motion::Dynamic,
             surface: false,
+            mid_surface_shift: None,
         };
         assert!(
             module.add_object(object.clone()).is_err(),

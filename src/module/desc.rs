@@ -56,6 +56,11 @@ pub struct ObjectDesc {
     /// be non-indexed with R32G32B32(A32)_SFLOAT positions, in a buffer that also has
     /// STORAGE_BUFFER usage (see [`crate::passes::voxelize_surface`]).
     pub surface: bool,
+    /// For a closed solid thinner than a voxel: its mid-surface is OR-ed in besides the XOR
+    /// fill, its faces selected by `is_mid_surface_face` moved by this much (object units)
+    /// along their counter-clockwise normal; see `voxelize_surface::voxelization`, which
+    /// gives it. Same mesh requirements as `surface`; ignored for surfaces.
+    pub mid_surface_shift: Option<f64>,
 }
 
 /// Handle of an object in one [`AoModule`](super::AoModule), returned by

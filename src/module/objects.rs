@@ -33,12 +33,15 @@ impl AoModule {
                 desc.name, desc.mesh.position_format
             )));
         }
-        if desc.surface {
+        if desc.surface || desc.mid_surface_shift.is_some() {
             check_surface_mesh(&desc.name, &desc.mesh)?;
         }
-        if !desc.world_from_object.is_finite() || !desc.bounds.is_valid() {
+        if !desc.world_from_object.is_finite()
+            || !desc.bounds.is_valid()
+            || desc.mid_surface_shift.is_some_and(|s| !s.is_finite())
+        {
             return Err(Error::InvalidArgument(format!(
-                "object '{}': transform and bounds must be finite",
+                "object '{}': transform, bounds and mid-surface shift must be finite",
                 desc.name
             )));
         }
@@ -119,6 +122,7 @@ impl AoModule {
                     solid_layers.next().unwrap_or(0)
                 },
                 surface: o.desc.surface,
+                mid_surface_shift: o.desc.mid_surface_shift,
             })
             .collect()
     }

@@ -21,11 +21,62 @@ use crate::vk::Context;
 use ash::vk;
 use std::sync::Arc;
 
-/// Whether an object is voxelized as a surface on `grid`: an open mesh, or a solid whose mean
-/// thickness is under one voxel. Parity fill sets a voxel only when its centre is inside, so a
-/// plate a quarter of a voxel thick would mostly vanish; its surface voxels keep it.
-pub fn voxelized_as_surface(open: bool, mean_thickness: f64, grid: &SliceGrid) -> bool {
-    open || mean_thickness < grid.voxel
+/// How an object is voxelized on a grid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Voxelization {
+    /// A closed solid: XOR fill, a voxel is set when its centre is inside.
+    Solid,
+    /// An open mesh: every voxel a triangle meets, OR-ed (an unmatched crossing would flood
+    /// the rest of its column under XOR).
+    Surface,
+    /// A closed solid thinner than a voxel (a plate, a fin, a thin shell): XOR-filled as any
+    /// solid, and its mid-surface OR-ed in as a surface, so that it keeps about one voxel per
+    /// column it crosses instead of vanishing where no voxel centre lies inside it. The
+    /// mid-surface is the faces [`is_mid_surface_face`] selects, each moved by `shift` along its
+    /// counter-clockwise normal (object units: minus half the thickness for a mesh wound
+    /// counter-clockwise seen from outside, plus half for the opposite winding).
+    SolidWithMidSurface {
+        /// Displacement of the selected faces along their counter-clockwise unit normal.
+        shift: f64,
+    },
+}
+
+/// How an object is voxelized on `grid`: open meshes as surfaces; closed ones as solids, with
+/// their mid-surface too when their mean thickness is under one voxel. `signed_thickness` is
+/// the mean thickness, negative for a mesh wound clockwise seen from outside.
+///
+/// Why not the faces of a thin solid: every voxel its two faces meet makes a plate a quarter of
+/// a voxel thick one or two voxels thick, and volumetric AO counts volume (issue 13). Why not
+/// parity alone: it keeps a thin plate only where a voxel centre lies inside it, so a plate
+/// along a slice boundary vanishes whole. The mid-surface sets the voxel nearest to the
+/// plate's middle in each column it crosses (all the depth it spans in a steep column), and
+/// parity's voxels of a flat plate are among those (a voxel centre inside a plate thinner than
+/// a voxel lies in the voxel holding its middle). The decision is per object, by mean thickness:
+/// a thick object keeps parity alone, and a thin one is still filled, never a shell.
+pub fn voxelization(open: bool, signed_thickness: f64, grid: &SliceGrid) -> Voxelization {
+    if open {
+        Voxelization::Surface
+    } else if signed_thickness.abs() < grid.voxel {
+        Voxelization::SolidWithMidSurface {
+            shift: -signed_thickness / 2.0,
+        }
+    } else {
+        Voxelization::Solid
+    }
+}
+
+/// The direction the mid-surface's faces lean towards: of the two faces of a thin plate (or
+/// shell), the one whose counter-clockwise normal has a positive component along it. Its
+/// components are rationally independent (1, sqrt 2, sqrt 3, normalized), so that no plate
+/// with a simple normal (an axis, a diagonal) is edge-on to it and rounding cannot pick both
+/// faces or neither. Must match `MID_SURFACE_LEAN` in `glsl/voxelize_surface.vert`.
+pub const MID_SURFACE_LEAN: [f64; 3] = [0.408_248_29, 0.577_350_27, 0.707_106_78];
+
+/// Whether a face with counter-clockwise (unnormalized) normal `normal` belongs to the
+/// mid-surface (see [`Voxelization::SolidWithMidSurface`]).
+pub fn is_mid_surface_face(normal: [f64; 3]) -> bool {
+    let d = MID_SURFACE_LEAN;
+    normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2] > 0.0
 }
 
 /// Checks that `mesh` can be voxelized as a surface (see the module docs).
@@ -57,6 +108,9 @@ struct Push {
     first_vertex: u32,
     offset_floats: u32,
     stride_floats: u32,
+    /// 1: draw only the mid-surface faces, moved by `mid_surface_shift`; 0: every face as is.
+    mid_surface: u32,
+    mid_surface_shift: f32,
 }
 
 /// The surface pipelines (one per position format) and the storage-buffer descriptor sets of
@@ -83,7 +137,7 @@ impl SurfaceVoxelizer {
 
     /// Creates the pipelines and descriptor sets the surface draws among `draws` need.
     pub fn prepare(&mut self, draws: &[VoxelDraw]) -> Result<()> {
-        for d in draws.iter().filter(|d| d.surface) {
+        for d in draws.iter().filter(|d| d.draws_surface()) {
             let m = &d.mesh;
             if !self.sets.iter().any(|(b, _)| *b == m.vertex_buffer) {
                 let stage = vk::ShaderStageFlags::VERTEX;
@@ -135,7 +189,7 @@ impl SurfaceVoxelizer {
         let (w, h) = self.grid.raster();
         let unprepared =
             || Error::InvalidArgument("SurfaceVoxelizer::prepare was not called".into());
-        for draw in draws.iter().filter(|d| d.surface) {
+        for draw in draws.iter().filter(|d| d.draws_surface()) {
             let m = &draw.mesh;
             let pipeline = self
                 .pipelines
@@ -154,6 +208,8 @@ impl SurfaceVoxelizer {
                 first_vertex: m.first,
                 offset_floats: (m.vertex_offset / 4) as u32,
                 stride_floats: m.vertex_stride / 4,
+                mid_surface: draw.mid_surface_shift.is_some() as u32,
+                mid_surface_shift: draw.mid_surface_shift.unwrap_or(0.0) as f32,
             };
             pipeline.push(cmd, &push);
             m.bind_vertices(d, cmd);

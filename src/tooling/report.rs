@@ -26,6 +26,7 @@ pub const REPORT_SCENE_NAMES: &[&str] = &[
     "offscreen",
     "floating-plate",
     "thin-walls",
+    "thin-plates",
     "room",
 ];
 

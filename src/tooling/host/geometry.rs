@@ -6,8 +6,9 @@ use crate::error::Result;
 use crate::grid::SliceGrid;
 use crate::module::{Motion, ObjectDesc};
 use crate::passes::voxelize::MeshRef;
-use crate::passes::voxelize_surface::voxelized_as_surface;
-use crate::tooling::scene::Scene;
+use crate::passes::voxelize_surface::Voxelization;
+use crate::passes::voxelize_surface::voxelization;
+use crate::tooling::scene::{Scene, ThinRule};
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
 use ash::vk;
@@ -33,8 +34,8 @@ pub struct GpuObject {
     pub local_bounds: Aabb,
     /// An open mesh (see `Object::is_closed`).
     pub open: bool,
-    /// `Object::mean_thickness`: solids thinner than a voxel are voxelized as surfaces too.
-    pub thickness: f64,
+    /// `Object::signed_mean_thickness`: solids thinner than a voxel get their mid-surface.
+    pub signed_thickness: f64,
 }
 
 /// The scene's vertex stream ([`VERTEX_STRIDE`] bytes per vertex, unindexed) and each object's
@@ -44,6 +45,8 @@ pub struct SceneGeometry {
     pub vertices: Buffer,
     /// One range per scene object, in the scene's order.
     pub objects: Vec<GpuObject>,
+    /// The scene's rule for thin solids.
+    pub thin_rule: ThinRule,
 }
 
 impl SceneGeometry {
@@ -87,7 +90,7 @@ impl SceneGeometry {
                     max: o.bounds().max - local_origin,
                 },
                 open,
-                thickness: o.mean_thickness(),
+                signed_thickness: o.signed_mean_thickness(),
             });
         }
         let bytes: Vec<u8> = data.iter().flat_map(|f| f.to_ne_bytes()).collect();
@@ -98,14 +101,21 @@ impl SceneGeometry {
             // Storage: the surface voxelizer pulls whole triangles (glsl/voxelize_surface.vert).
             vk::BufferUsageFlags::VERTEX_BUFFER | vk::BufferUsageFlags::STORAGE_BUFFER,
         )?;
-        Ok(Self { vertices, objects })
+        Ok(Self {
+            vertices,
+            objects,
+            thin_rule: scene.thin_rule,
+        })
     }
 
     /// The module's description of object `index`: its range of the vertex stream, read in
-    /// place, placed where the scene has it, a surface when it is open or thinner than a voxel
-    /// of `grid`.
+    /// place, placed where the scene has it, voxelized as `Scene::voxelization` says on `grid`
+    /// (a surface when open, a solid with its mid-surface when thinner than a voxel).
     pub fn object_desc(&self, index: usize, motion: Motion, grid: &SliceGrid) -> ObjectDesc {
         let o = &self.objects[index];
+        let rule = self
+            .thin_rule
+            .apply(voxelization(o.open, o.signed_thickness, grid));
         ObjectDesc {
             name: o.name.clone(),
             mesh: MeshRef {
@@ -121,7 +131,11 @@ impl SceneGeometry {
             world_from_object: glam::DMat4::from_translation(o.local_origin),
             bounds: o.local_bounds,
             motion,
-            surface: voxelized_as_surface(o.open, o.thickness, grid),
+            surface: rule == Voxelization::Surface,
+            mid_surface_shift: match rule {
+                Voxelization::SolidWithMidSurface { shift } => Some(shift),
+                _ => None,
+            },
         }
     }
 

@@ -3,7 +3,7 @@
 //! bit for bit.
 
 use crate::grid::SliceGrid;
-use crate::passes::voxelize_surface::voxelized_as_surface;
+use crate::passes::voxelize_surface::{is_mid_surface_face, Voxelization, MID_SURFACE_LEAN};
 use crate::tooling::scene::Scene;
 use glam::{DVec2, DVec3};
 
@@ -64,9 +64,10 @@ struct Crossing {
 
 /// The voxelization of `scene` on `grid`. Closed objects: voxel k of column (i, j) is filled
 /// when its centre lies inside the object, by the parity of its crossings at or before it.
-/// Open objects and solids thinner than a voxel (`voxelized_as_surface`): voxel (i, j, k) is filled when a triangle meets
-/// [i, i+1] x [j, j+1] x [k, k+1) (see `add_surface`). Vertices go through the same f32
-/// rounding as the GPU's vertex buffer.
+/// Open objects (`Scene::voxelization`): voxel (i, j, k) is filled when a triangle meets
+/// [i, i+1] x [j, j+1] x [k, k+1) (see `add_surface`). Solids thinner than a voxel: parity,
+/// and the same for their mid-surface's faces, moved (`add_mid_surface`). Vertices go through
+/// the same f32 rounding as the GPU's vertex buffer.
 pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
     let (w, h) = grid.raster();
     let slices = grid.slices();
@@ -79,20 +80,30 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
         ambiguous: vec![false; n],
     };
     let mut columns: Vec<Vec<Crossing>> = vec![Vec::new(); (w * h) as usize];
-    for (object, surface) in scene.objects.iter().zip(scene.surfaces()) {
+    for (index, object) in scene.objects.iter().enumerate() {
         columns.iter_mut().for_each(Vec::clear);
         let local_origin = object.bounds().centre();
         let m = grid.voxel_from_local(local_origin);
-        let to_grid = |p: DVec3| {
+        // The vertex buffer's f32 position, relative to the object's local origin.
+        let local = |p: DVec3| {
             let l = p - local_origin;
-            let l32 = DVec3::new(l.x as f32 as f64, l.y as f32 as f64, l.z as f32 as f64);
-            m.transform_point3(l32)
+            DVec3::new(l.x as f32 as f64, l.y as f32 as f64, l.z as f32 as f64)
         };
-        if voxelized_as_surface(surface, object.mean_thickness(), grid) {
-            for t in 0..object.triangles.len() {
-                add_surface(&mut out, object.triangle(t).map(to_grid));
+        let to_grid = |p: DVec3| m.transform_point3(local(p));
+        match scene.voxelization(index, grid) {
+            Voxelization::Surface => {
+                for t in 0..object.triangles.len() {
+                    add_surface(&mut out, object.triangle(t).map(to_grid), true);
+                }
+                continue;
             }
-            continue;
+            Voxelization::SolidWithMidSurface { shift } => {
+                for t in 0..object.triangles.len() {
+                    let corners = object.triangle(t).map(local);
+                    add_mid_surface(&mut out, corners, shift, |p| m.transform_point3(p));
+                }
+            }
+            Voxelization::Solid => {}
         }
         for t in 0..object.triangles.len() {
             let [a, b, c] = object.triangle(t).map(to_grid);
@@ -130,14 +141,45 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
     out
 }
 
+/// One face of a thin solid's mid-surface (see `Voxelization::SolidWithMidSurface`), given by
+/// its corners in object space: when `is_mid_surface_face` selects it, moved by `shift` along
+/// its unit normal and voxelized as a surface, as `glsl/voxelize_surface.vert` does in f32. A
+/// face within rounding of edge-on to the lean direction may go either way: its voxels are
+/// ambiguous.
+fn add_mid_surface(
+    out: &mut CpuSlicemap,
+    corners: [DVec3; 3],
+    shift: f64,
+    to_grid: impl Fn(DVec3) -> DVec3,
+) {
+    let n = (corners[1] - corners[0]).cross(corners[2] - corners[0]);
+    let len = n.length();
+    if len == 0.0 {
+        return; // No normal: the GPU draws nothing either.
+    }
+    let unit = n / len;
+    let lean = unit.dot(DVec3::from(MID_SURFACE_LEAN));
+    let selected = is_mid_surface_face(n.to_array());
+    if !selected && lean.abs() > LEAN_EPSILON {
+        return;
+    }
+    let moved = corners.map(|p| to_grid(p + unit * shift));
+    add_surface(out, moved, lean.abs() > LEAN_EPSILON);
+}
+
+/// How close to edge-on to `MID_SURFACE_LEAN` (cosine) a face's f32 normal may decide its
+/// selection either way.
+const LEAN_EPSILON: f64 = 1e-5;
+
 /// One triangle of a surface: every voxel it meets, the column's square closed, the slice
 /// half-open. The triangle is clipped to each column's square (as `glsl/voxelize_surface.frag`
 /// does in f32); the clipped polygon's depth range [w0, w1] fills slices floor(w0)..=floor(w1).
 ///
 /// Ambiguous: the voxels that the range from the square grown by `DEPTH_EPSILON_VOXELS`, its
 /// ends pushed out by as much, reaches and the range from the square shrunk by as much, ends
-/// pulled in, does not (f32 corners and clipping may decide those either way).
-fn add_surface(out: &mut CpuSlicemap, corners: [DVec3; 3]) {
+/// pulled in, does not (f32 corners and clipping may decide those either way). Unless
+/// `certain`, the GPU may not draw the triangle at all: every voxel it meets is ambiguous.
+fn add_surface(out: &mut CpuSlicemap, corners: [DVec3; 3], certain: bool) {
     let eps = DEPTH_EPSILON_VOXELS;
     let lo = corners[0].min(corners[1]).min(corners[2]);
     let hi = corners[0].max(corners[1]).max(corners[2]);
@@ -164,8 +206,8 @@ fn add_surface(out: &mut CpuSlicemap, corners: [DVec3; 3]) {
                 let inside = |r: Option<(f64, f64)>| {
                     r.is_some_and(|(w0, w1)| slice_range(w0, w1).contains(&k))
                 };
-                out.filled[idx] |= inside(exact);
-                if !inside(sure) {
+                out.filled[idx] |= certain && inside(exact);
+                if !certain || !inside(sure) {
                     out.ambiguous[idx] = true;
                 }
             }

@@ -3,7 +3,7 @@
 use crate::bounds::{overlap_layers, Aabb};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
-use crate::passes::voxelize_surface::voxelized_as_surface;
+use crate::passes::voxelize_surface::{voxelization, Voxelization};
 use glam::DVec3;
 use std::path::Path;
 
@@ -47,6 +47,12 @@ impl Object {
     /// the divergence theorem: exact for a consistently wound closed mesh, smaller otherwise.
     /// Zero for a mesh without area.
     pub fn mean_thickness(&self) -> f64 {
+        self.signed_mean_thickness().abs()
+    }
+
+    /// 2 V / A with V signed: [`Self::mean_thickness`], negative for a mesh wound clockwise
+    /// seen from outside (the mid-surface of a thin solid moves its faces inward by it).
+    pub fn signed_mean_thickness(&self) -> f64 {
         let c = self.bounds().centre();
         let (mut volume, mut area) = (0.0, 0.0);
         for t in 0..self.triangles.len() {
@@ -55,10 +61,21 @@ impl Object {
             area += (b - a).cross(d - a).length() / 2.0;
         }
         if area > 0.0 {
-            2.0 * volume.abs() / area
+            2.0 * volume / area
         } else {
             0.0
         }
+    }
+
+    /// The object turned by `angle` radians about `axis` through its box centre.
+    pub fn rotated(mut self, axis: DVec3, angle: f64) -> Self {
+        let c = self.bounds().centre();
+        let r = glam::DMat3::from_axis_angle(axis.normalize(), angle);
+        self.positions.iter_mut().for_each(|p| *p = c + r * (*p - c));
+        if let Some(normals) = &mut self.normals {
+            normals.iter_mut().for_each(|n| *n = r * *n);
+        }
+        self
     }
 
     fn translated(mut self, d: DVec3) -> Self {
@@ -101,6 +118,35 @@ pub struct Scene {
     pub objects: Vec<Object>,
     /// Camera and radius to use when none is given.
     pub defaults: SceneDefaults,
+    /// How solids thinner than a voxel are voxelized: the product's rule unless a measurement
+    /// asks for another.
+    pub thin_rule: ThinRule,
+}
+
+/// How the tooling (host and CPU reference alike) voxelizes closed solids thinner than a
+/// voxel: the product's rule, or one of the rules it is measured against (issue 13).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ThinRule {
+    /// Parity fill plus the mid-surface ([`Voxelization::SolidWithMidSurface`]): the product.
+    #[default]
+    MidSurface,
+    /// Parity fill alone, as for thick solids: the paper's voxel-centre rule.
+    VoxelCentres,
+    /// Every voxel the solid's faces meet, no fill, as an open mesh: the rule before issue 13.
+    Faces,
+}
+
+impl ThinRule {
+    /// `rule` as this one turns it for a thin solid; thick solids and open meshes unchanged.
+    pub fn apply(self, rule: Voxelization) -> Voxelization {
+        match (self, rule) {
+            (ThinRule::VoxelCentres, Voxelization::SolidWithMidSurface { .. }) => {
+                Voxelization::Solid
+            }
+            (ThinRule::Faces, Voxelization::SolidWithMidSurface { .. }) => Voxelization::Surface,
+            _ => rule,
+        }
+    }
 }
 
 /// Names accepted by `builtin:NAME`.
@@ -143,7 +189,11 @@ impl Scene {
             fovy_degrees: 45.0,
             radius: d / 20.0,
         };
-        Ok(Self { objects, defaults })
+        Ok(Self {
+            objects,
+            defaults,
+            thin_rule: ThinRule::default(),
+        })
     }
 
     /// The box around every object.
@@ -345,14 +395,19 @@ impl Scene {
         Ok(scene)
     }
 
-    /// Names of the objects voxelized as surfaces on `grid` (open, or thinner than a voxel),
-    /// for the user.
+    /// How object `index` is voxelized on `grid` (see [`voxelization`]), under `thin_rule`.
+    pub fn voxelization(&self, index: usize, grid: &SliceGrid) -> Voxelization {
+        let o = &self.objects[index];
+        self.thin_rule
+            .apply(voxelization(!o.is_closed(), o.signed_mean_thickness(), grid))
+    }
+
+    /// Names of the objects voxelized with a surface on `grid` (open meshes, and the
+    /// mid-surfaces of solids thinner than a voxel), for the user.
     pub fn surface_names(&self, grid: &SliceGrid) -> Vec<&str> {
-        self.objects
-            .iter()
-            .zip(self.surfaces())
-            .filter(|(o, open)| voxelized_as_surface(*open, o.mean_thickness(), grid))
-            .map(|(o, _)| o.name.as_str())
+        (0..self.objects.len())
+            .filter(|&i| self.voxelization(i, grid) != Voxelization::Solid)
+            .map(|i| self.objects[i].name.as_str())
             .collect()
     }
 
@@ -396,6 +451,7 @@ impl Scene {
                 radius: d.radius * scale,
                 ..d
             },
+            thin_rule: self.thin_rule,
         }
     }
 }
@@ -404,7 +460,13 @@ impl Scene {
 // Each shows a case where screen-space AO is known to fail; all use R = 0.5 on an 8 x 8 floor.
 
 /// Names accepted by `builtin:NAME` besides `BUILTIN_SCENES`: the report's scenes.
-pub const REPORT_SCENES: &[&str] = &["offscreen", "floating-plate", "thin-walls", "room"];
+pub const REPORT_SCENES: &[&str] = &[
+    "offscreen",
+    "floating-plate",
+    "thin-walls",
+    "thin-plates",
+    "room",
+];
 
 fn report_scene(name: &str) -> Option<(Vec<Object>, SceneDefaults)> {
     let floor = cuboid(
@@ -468,6 +530,60 @@ fn report_scene(name: &str) -> Option<(Vec<Object>, SceneDefaults)> {
             (
                 objects,
                 looking_down(DVec3::new(4.5, 3.5, 3.0), DVec3::new(0.0, 0.5, 0.0)),
+            )
+        }
+        // Issue 13's thin solids, R = 0.4 (voxel 0.1 at K = 4): standing plates 1/8, 1/4,
+        // 1/2, 1 and 2 voxels (of K = 4) thick, turned and tilted; floating plates, flat and
+        // steep; a comb of fins 1/5 voxel thick. At K = 2 every plate is a voxel or less, at
+        // K = 8 the two thinnest are.
+        "thin-plates" => {
+            let mut objects = vec![cuboid(
+                "floor",
+                DVec3::new(-2.4, -0.3, -2.4),
+                DVec3::new(2.4, 0.0, 2.4),
+            )];
+            let thickness = [0.0125, 0.025, 0.05, 0.1, 0.2];
+            let names = ["1/8", "1/4", "1/2", "1", "2"];
+            for (i, (t, name)) in thickness.iter().zip(names).enumerate() {
+                let x = -1.6 + 0.8 * i as f64;
+                let plate = cuboid(
+                    &format!("standing plate {name} voxel"),
+                    DVec3::new(x - 0.35, 0.0, -0.4 - t / 2.0),
+                    DVec3::new(x + 0.35, 0.6, -0.4 + t / 2.0),
+                );
+                let turn = (17.0 * i as f64).to_radians();
+                let tilt = (7.0 * i as f64).to_radians();
+                objects.push(plate.rotated(DVec3::Y, turn).rotated(DVec3::X, tilt));
+            }
+            for (i, (t, angle)) in [(0.0125, 4.0f64), (0.05, 11.0), (0.025, 40.0)]
+                .iter()
+                .enumerate()
+            {
+                let x = -1.2 + 1.1 * i as f64;
+                let plate = cuboid(
+                    &format!("floating plate {i}"),
+                    DVec3::new(x - 0.4, 0.3 - t / 2.0, 0.7),
+                    DVec3::new(x + 0.4, 0.3 + t / 2.0, 1.5),
+                );
+                objects.push(plate.rotated(DVec3::new(0.3, 0.0, 1.0), angle.to_radians()));
+            }
+            for i in 0..5 {
+                let x = -0.9 + 0.15 * i as f64;
+                objects.push(cuboid(
+                    &format!("fin {i}"),
+                    DVec3::new(x, 0.0, -1.9),
+                    DVec3::new(x + 0.02, 0.5, -1.2),
+                ));
+            }
+            (
+                objects,
+                SceneDefaults {
+                    eye: DVec3::new(2.6, 2.6, 3.2),
+                    target: DVec3::new(0.0, 0.2, -0.2),
+                    up: DVec3::Y,
+                    fovy_degrees: 45.0,
+                    radius: 0.4,
+                },
             )
         }
         // A closed room (floor, ceiling, four walls) seen from inside a corner.
