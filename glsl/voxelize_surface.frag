@@ -12,6 +12,10 @@
 // clips, Sutherland-Hodgman; arrays indexed in loops are slow on llvmpipe): the triangle's
 // corners inside the square, the square's corners inside the triangle (depth from its plane),
 // and the crossings of the triangle's edges with the square's sides.
+//
+// A thin solid's mid-surface is dithered (src/passes/voxelize_surface.rs, `dither_threshold`):
+// the column's run is kept when the R3 lattice's point for (column, first slice) is under the
+// face's keep fraction.
 
 #extension GL_GOOGLE_include_directive : require
 #include "slab_bits.glsl"
@@ -19,6 +23,10 @@
 layout(location = 0) flat in vec3 corner_a;
 layout(location = 1) flat in vec3 corner_b;
 layout(location = 2) flat in vec3 corner_c;
+layout(location = 3) flat in float keep_fraction;
+
+// Steps of the R3 lattice in units of 2^-32 (DITHER_STEPS on the CPU).
+const uvec3 DITHER_STEPS = uvec3(0xd1b54a33u, 0xabc98389u, 0x8cb92ba7u);
 
 float w0 = 1e30;
 float w1 = -1e30;
@@ -81,5 +89,13 @@ void main() {
     // Clamped so that the int conversion is defined for any depth.
     int first = int(floor(clamp(w0, -2.0, 2048.0)));
     int last = int(floor(clamp(w1, -2.0, 2048.0)));
+    if (keep_fraction < 1.0) {
+        uvec3 point = uvec3(uvec2(lo), uint(first + 2));
+        uint h = point.x * DITHER_STEPS.x + point.y * DITHER_STEPS.y + point.z * DITHER_STEPS.z;
+        // 24 bits: exact in f32, as on the CPU.
+        if (float(h >> 8u) * (1.0 / 16777216.0) >= keep_fraction) {
+            discard;
+        }
+    }
     write_slices(first, last + 1);
 }

@@ -9,10 +9,10 @@
 // positions at the mesh's offset and stride), so that the fragment shader sees the whole
 // triangle. Non-indexed triangle lists only.
 //
-// A thin solid's mid-surface (src/passes/voxelize_surface.rs, `Voxelization`): only the faces
-// whose counter-clockwise normal leans towards MID_SURFACE_LEAN are drawn, each moved by
-// mid_surface_shift along its unit normal in object space; the others are put outside the
-// viewport whole.
+// A thin solid's dithered mid-surface (src/passes/voxelize_surface.rs, `Voxelization`): only
+// the faces whose counter-clockwise normal leans towards MID_SURFACE_LEAN are drawn, each moved
+// by mid_surface_shift along its unit normal in object space (the others are put outside the
+// viewport whole), with the fraction of their runs to keep (`keep_fraction` there).
 
 layout(location = 0) in vec3 local_position;
 
@@ -26,13 +26,16 @@ layout(push_constant) uniform Push {
     uint first_vertex;     // the draw's first vertex
     uint offset_floats;    // the mesh's vertex offset in the buffer, in floats
     uint stride_floats;    // its vertex stride, in floats
-    uint mid_surface;      // 1: draw the mid-surface faces only, moved; 0: every face as is
+    uint thin_solid;       // 1: a thin solid's dithered mid-surface; 0: every face as is
     float mid_surface_shift; // along the face's counter-clockwise unit normal, object units
+    float thickness_voxels;  // the thin solid's thickness in voxels
 } pc;
 
 layout(location = 0) flat out vec3 corner_a;
 layout(location = 1) flat out vec3 corner_b;
 layout(location = 2) flat out vec3 corner_c;
+// Fraction of the face's runs to keep (dithered by the fragment shader); 2 keeps every run.
+layout(location = 3) flat out float keep_fraction;
 
 // Box corners of the two triangles, in units of the box.
 const vec2 BOX[6] = vec2[](vec2(0, 0), vec2(1, 0), vec2(0, 1), vec2(0, 1), vec2(1, 0), vec2(1, 1));
@@ -58,13 +61,14 @@ void main() {
     vec3 la = own == 0u ? local_position : local_corner(first);
     vec3 lb = own == 1u ? local_position : local_corner(first + 1u);
     vec3 lc = own == 2u ? local_position : local_corner(first + 2u);
-    if (pc.mid_surface != 0u) {
+    if (pc.thin_solid != 0u) {
         vec3 n = cross(lb - la, lc - la);
         float len = length(n);
         if (!(len > 0.0) || dot(n, MID_SURFACE_LEAN) <= 0.0) {
             // Not a mid-surface face (or no normal): every vertex of both halves lands here,
             // outside the viewport, so the triangle covers nothing.
             corner_a = corner_b = corner_c = vec3(0.0);
+            keep_fraction = 0.0;
             gl_Position = vec4(-2.0, -2.0, 0.5, 1.0);
             return;
         }
@@ -76,6 +80,12 @@ void main() {
     corner_a = to_voxels(la);
     corner_b = to_voxels(lb);
     corner_c = to_voxels(lc);
+    keep_fraction = 2.0;
+    if (pc.thin_solid != 0u) {
+        vec3 n = cross(corner_b - corner_a, corner_c - corner_a);
+        vec3 m = abs(n);
+        keep_fraction = pc.thickness_voxels * length(n) / (m.x + m.y + m.z);
+    }
     vec2 lo = floor(min(min(corner_a.xy, corner_b.xy), corner_c.xy) - MARGIN_VOXELS);
     vec2 hi = floor(max(max(corner_a.xy, corner_b.xy), corner_c.xy) + MARGIN_VOXELS) + 1.0;
     // Clamped to just outside the raster: the viewport clips the rest.

@@ -90,7 +90,7 @@
 //!     bounds: Aabb { min: DVec3::splat(-0.5), max: DVec3::splat(0.5) },
 //!     motion: Motion::Dynamic,
 //!     surface: false,
-//!     mid_surface_shift: None,
+//!     thin_solid_thickness: None,
 //! })?;
 //! for frame in 0..100u32 {
 //!     let slot = frame as usize % 2;

@@ -95,7 +95,7 @@ fn host_mesh_buffers(
             },
             motion: Motion::Static,
             surface: false,
-            mid_surface_shift: None,
+            thin_solid_thickness: None,
         });
     }
     let bytes = |v: &[u8]| v.to_vec();
@@ -212,7 +212,7 @@ fn bad_host_input_is_an_error_not_a_panic() {
             bounds: scene.bounds(),
             motion: Motion::Dynamic,
             surface: false,
-            mid_surface_shift: None,
+            thin_solid_thickness: None,
         };
         assert!(
             module.add_object(object.clone()).is_err(),

@@ -263,7 +263,8 @@ fn a_double_sided_sheet_is_drawn_as_a_surface() {
 fn a_plate_a_quarter_voxel_thick_is_kept() {
     // Voxel 0.05; the plate spans y in [0.0125, 0.025], which holds no slice centre of a grid
     // whose slice boundaries fall at multiples of 0.05 from the padding: parity fill would set
-    // nothing. Solids thinner than a voxel are voxelized as surfaces.
+    // nothing. Solids thinner than a voxel are voxelized as their dithered mid-surface, which
+    // keeps about their volume (tests/thin.rs checks it at 1/8 to 2 voxels).
     let plate = rotated(
         cuboid(
             "plate",
@@ -278,8 +279,12 @@ fn a_plate_a_quarter_voxel_thick_is_kept() {
     let c = validated(|ctx| compare_with_cpu(ctx, &s, 0.2));
     assert!(s.objects[0].mean_thickness() < c.grid.voxel);
     assert_matches_cpu("thin plate", &c);
-    let checked = assert_surface_covered("thin plate", &c, &s.objects[0]);
-    assert!(checked > 1000);
+    let volume = 2.0 * 2.0 * 0.0125 / 0.05f64.powi(3);
+    let set = c.gpu.iter().filter(|b| **b).count() as f64;
+    assert!(
+        set > 0.75 * volume && set < 1.5 * volume,
+        "{set} voxels for a volume of {volume} voxels"
+    );
 }
 
 #[test]

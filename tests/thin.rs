@@ -23,57 +23,15 @@ fn set_voxels(c: &Comparison) -> usize {
     c.gpu.iter().filter(|b| **b).count()
 }
 
-/// Points spread over `o`'s triangles whose voxel is not set on the GPU (points within 0.01
-/// voxel of a voxel boundary are skipped: either side is right), and the points checked.
-fn holes(c: &Comparison, o: &Object) -> (usize, usize) {
-    let g = &c.grid;
-    let (w, h) = g.raster();
-    let (mut holes, mut checked) = (0, 0);
-    let steps = 24;
-    for t in 0..o.triangles.len() {
-        let [a, b, d] = o.triangle(t);
-        for i in 0..=steps {
-            for j in 0..=steps - i {
-                let (s, r) = (i as f64 / steps as f64, j as f64 / steps as f64);
-                let p = g
-                    .voxel_from_world()
-                    .transform_point3(a + (b - a) * s + (d - a) * r);
-                let f = p - p.floor();
-                if f.min_element() < 0.01 || f.max_element() > 0.99 {
-                    continue;
-                }
-                let (i, j, k) = (p.x as u32, p.y as u32, p.z as u32);
-                holes += !c.gpu[((k * h + j) * w + i) as usize] as usize;
-                checked += 1;
-            }
-        }
-    }
-    (holes, checked)
-}
-
 /// A square plate `thickness` thick, 0.8 wide, its centre at (mid, mid, mid), turned by `angle`
-/// about `axis`; and its mid-surface as the rule places it (its top face moved down by half
-/// its mean thickness), as a cuboid of no thickness (`holes` samples its two big faces).
-fn plate(thickness: f64, mid: f64, axis: DVec3, angle: f64) -> (Object, Object) {
-    let box_of = |lo: f64, hi: f64| {
-        cuboid(
-            "plate",
-            DVec3::new(mid - 0.4, lo, mid - 0.4),
-            DVec3::new(mid + 0.4, hi, mid + 0.4),
-        )
-    };
-    let solid = box_of(mid - thickness / 2.0, mid + thickness / 2.0);
-    let middle = mid + thickness / 2.0 - solid.mean_thickness() / 2.0;
-    let turn = |o: Object| {
-        // About the plate's centre, whatever the mid-surface's height.
-        let c = DVec3::splat(mid);
-        let r = glam::DMat3::from_axis_angle(axis.normalize(), angle);
-        Object {
-            positions: o.positions.iter().map(|p| c + r * (*p - c)).collect(),
-            ..o
-        }
-    };
-    (turn(solid), turn(box_of(middle, middle)))
+/// about `axis`.
+fn plate(thickness: f64, mid: f64, axis: DVec3, angle: f64) -> Object {
+    let solid = cuboid(
+        "plate",
+        DVec3::new(mid - 0.4, mid - thickness / 2.0, mid - 0.4),
+        DVec3::new(mid + 0.4, mid + thickness / 2.0, mid + 0.4),
+    );
+    rotated(solid, axis, angle)
 }
 
 /// A cube below and beside the plates that fixes the grid, so that plates of each thickness
@@ -88,77 +46,176 @@ fn marker() -> Object {
 }
 
 #[test]
-fn thin_plates_match_the_cpu_voxelizer_and_keep_one_voxel_per_column() {
+fn thin_plates_match_the_cpu_voxelizer_and_keep_their_volume() {
     // R = 0.2, K = 4: voxel 0.05.
     let voxel = 0.05;
     let orientations = [
         (DVec3::X, 0.0),
         (DVec3::new(0.2, 0.0, 1.0), 0.3),
         (DVec3::new(1.0, 1.0, 0.0), 0.7),
-        (DVec3::Z, std::f64::consts::FRAC_PI_2), // standing: parallel to a column axis
+        (DVec3::Z, std::f64::consts::FRAC_PI_2), // standing: along a column axis or across
     ];
+    let marker_voxels = 8;
     validated(|ctx| {
         for fraction in [0.125, 0.25, 0.5, 1.0, 2.0] {
             let t = fraction * voxel;
-            // Voxels set by the mid-surface rule and by the faces over the orientations.
-            let mut totals = (0, 0);
             for (axis, angle) in orientations {
-                let (solid, mid_plane) = plate(t, 0.013, axis, angle);
-                let name = format!("plate {fraction} voxel, {angle} about {axis}");
-                let mut s = scene(vec![solid, marker()], 0.2);
+                let name = format!("plate {fraction} voxel, {angle:.2} about {axis}");
+                let mut s = scene(vec![plate(t, 0.013, axis, angle), marker()], 0.2);
                 let c = compare_with_cpu(ctx, &s, 0.2);
+                let rule = s.voxelization(0, &c.grid);
+                let voxels = set_voxels(&c) - marker_voxels;
                 eprintln!(
-                    "{name}: {:?}, filled {} ambiguous {} mismatches {}",
-                    s.voxelization(0, &c.grid),
-                    c.filled,
-                    c.ambiguous,
-                    c.mismatches
+                    "{name}: {rule:?}, filled {} ambiguous {} mismatches {}, {voxels} voxels",
+                    c.filled, c.ambiguous, c.mismatches
                 );
                 assert_eq!(c.mismatches, 0, "{name}: GPU and CPU voxelizers differ");
-                assert!(c.ambiguous < c.filled / 8, "{name}: mostly decided");
+                // Mostly decided: besides an eighth, a rim along a slice or column boundary
+                // (two voxels in each of its 17 columns).
+                assert!(c.ambiguous <= c.filled / 8 + 34, "{name}: mostly decided");
                 if fraction > 1.0 {
                     // Thicker than a voxel: parity alone, as before issue 13.
-                    assert_eq!(s.voxelization(0, &c.grid), Voxelization::Solid, "{name}");
+                    assert_eq!(rule, Voxelization::Solid, "{name}");
                     continue;
                 }
+                assert!(matches!(rule, Voxelization::ThinSolid { .. }), "{name}");
+                // About the plate's volume: within a quarter of it, plus what the dither
+                // keeps of the voxels along the rim (a face meets the columns it touches
+                // with closed squares: up to a voxel more around its edges), plus one run of
+                // a standing plate (17 voxels: along the columns, whole runs are kept).
+                let volume = 0.8 * 0.8 * t / voxel.powi(3);
+                let rim = 4.0 * 0.8 / voxel * fraction;
+                let n = voxels as f64;
                 assert!(
-                    matches!(
-                        s.voxelization(0, &c.grid),
-                        Voxelization::SolidWithMidSurface { .. }
-                    ),
-                    "{name}"
+                    n >= 0.75 * volume && n <= 1.25 * volume + rim + 17.0,
+                    "{name}: {voxels} voxels for a volume of {volume:.1}"
                 );
-                // No holes: every point of the mid-plane lies in a set voxel.
-                let (missing, checked) = holes(&c, &mid_plane);
-                assert!(checked > 300, "{name}: {checked} points");
-                assert_eq!(missing, 0, "{name}: {missing} of {checked} points in holes");
-                // Less volume than the faces' voxels (the rule before issue 13), which make a
-                // flat plate one or two voxels thick; not more than the mid-surface's own
-                // voxels, which are about one per column for a plate within 45 degrees of
-                // flat (the sum of its normal's components over the largest: at most 1.6
-                // here) and its height in voxels for a standing one.
+                // Fewer than the faces' voxels (the rule before issue 13).
                 s.thin_rule = ThinRule::Faces;
-                let faces = compare_with_cpu(ctx, &s, 0.2);
-                assert!(
-                    set_voxels(&c) <= set_voxels(&faces),
-                    "{name}: {} voxels, the faces {}",
-                    set_voxels(&c),
-                    set_voxels(&faces)
-                );
-                totals.0 += set_voxels(&c);
-                totals.1 += set_voxels(&faces);
-                let area = 0.8 * 0.8 / (voxel * voxel);
-                eprintln!(
-                    "  {} voxels, faces {}, plate area {area:.0} voxels",
-                    set_voxels(&c),
-                    set_voxels(&faces)
-                );
-            }
-            if fraction <= 1.0 {
-                assert!(totals.0 < totals.1, "{fraction} voxel: {totals:?}");
+                let faces = set_voxels(&compare_with_cpu(ctx, &s, 0.2)) - marker_voxels;
+                assert!(voxels < faces, "{name}: {voxels} voxels, the faces {faces}");
             }
         }
     });
+}
+
+/// The enclosed-side test: a closed ring of four walls a quarter of a voxel thick (R = 0.4,
+/// K = 4: voxel 0.1, walls 0.025) on a floor, seen from above. Every wall lies between two
+/// voxel centres across its thickness, so parity alone (the paper's rule) keeps none of it.
+/// Over the floor pixels inside the ring (the enclosed side) within R / 2 of a wall, the mean
+/// AO must be within 0.01 of the exact reference's (which sees the walls occlude) and not
+/// brighter than it by more than 0.005: the walls still occlude. Parity alone, for contrast,
+/// reads those pixels unoccluded.
+#[test]
+fn a_thin_wall_still_occludes_its_enclosed_side() {
+    let (r, k, size) = (0.4, 4.0, 64);
+    let floor = cuboid(
+        "floor",
+        DVec3::new(-2.0, -0.3, -2.0),
+        DVec3::new(2.0, 0.0, 2.0),
+    );
+    // Fixes the grid's box: the walls lie inside it.
+    let marker = cuboid(
+        "marker",
+        DVec3::new(1.7, 0.0, 1.7),
+        DVec3::new(1.9, 1.0, 1.9),
+    );
+    let frame = scene(vec![floor.clone(), marker.clone()], r);
+    let g = SliceGrid::fit(&frame.bounds(), r, k, Default::default()).unwrap();
+    // Across each wall: from 0.6 to 0.85 of a voxel, no voxel centre inside.
+    let between_centres = |x: f64, axis: usize| {
+        let i = ((x - g.origin[axis]) / g.voxel).floor();
+        let lo = g.origin[axis] + (i + 0.6) * g.voxel;
+        (lo, lo + 0.25 * g.voxel)
+    };
+    let (x0, x1) = (between_centres(-0.6, 0), between_centres(0.6, 0));
+    let (z0, z1) = (between_centres(-0.6, 2), between_centres(0.6, 2));
+    let height = 0.8;
+    let walls = vec![
+        cuboid(
+            "wall -x",
+            DVec3::new(x0.0, 0.0, z0.0),
+            DVec3::new(x0.1, height, z1.1),
+        ),
+        cuboid(
+            "wall +x",
+            DVec3::new(x1.0, 0.0, z0.0),
+            DVec3::new(x1.1, height, z1.1),
+        ),
+        cuboid(
+            "wall -z",
+            DVec3::new(x0.0, 0.0, z0.0),
+            DVec3::new(x1.1, height, z0.1),
+        ),
+        cuboid(
+            "wall +z",
+            DVec3::new(x0.0, 0.0, z1.0),
+            DVec3::new(x1.1, height, z1.1),
+        ),
+    ];
+    let mut objects = vec![floor, marker];
+    objects.extend(walls);
+    let mut s = scene(objects, r);
+    s.defaults = SceneDefaults {
+        eye: DVec3::new(0.0, 3.2, 0.3),
+        target: DVec3::ZERO,
+        up: DVec3::Y,
+        fovy_degrees: 30.0,
+        radius: r,
+    };
+    let camera = Camera::of_scene(&s);
+    let options = ReferenceOptions {
+        rays: 1,
+        ..Default::default()
+    };
+    let refs = references(&s, &camera, size, size, r, &options).unwrap();
+    let settings = Settings {
+        radius: r,
+        voxels_per_radius: k,
+        width: size,
+        height: size,
+    };
+    let (ours, parity, pixels) = validated(|ctx| {
+        let mut renderer = SlicemapAo::new(ctx, &s, settings).unwrap();
+        assert_eq!(renderer.grid, g, "the walls leave the grid as it was");
+        assert!((2..6).all(|i| matches!(s.voxelization(i, &g), Voxelization::ThinSolid { .. })));
+        // Floor pixels on the enclosed side within R / 2 of a wall's inner face.
+        let pixels: Vec<usize> = common::pixel_rays(&renderer, &camera)
+            .iter()
+            .enumerate()
+            .filter_map(|(i, (o, d))| {
+                let p = *o + *d * (-o.y / d.y);
+                let gap = (p.x - x0.1).min(x1.0 - p.x).min(p.z - z0.1).min(z1.0 - p.z);
+                (gap > 0.0 && gap < r / 2.0 && !refs.silhouette[i]).then_some(i)
+            })
+            .collect();
+        let ours = renderer.render(&camera).unwrap().0;
+        let parity = render(ctx, &s, ThinRule::VoxelCentres, Method::Volumetric, k, size);
+        (ours, parity, pixels)
+    });
+    let mean =
+        |v: &dyn Fn(usize) -> f64| pixels.iter().map(|&i| v(i)).sum::<f64>() / pixels.len() as f64;
+    let exact = mean(&|i| refs.exact[i]);
+    let with_dither = mean(&|i| ours[i] as f64);
+    let with_parity = mean(&|i| parity[i] as f64);
+    eprintln!(
+        "enclosed side, {} pixels: exact {exact:.4}, dithered mid-surface {with_dither:.4}, parity alone {with_parity:.4}",
+        pixels.len()
+    );
+    assert!(pixels.len() > 200, "{} pixels", pixels.len());
+    assert!(exact < 0.99, "the walls occlude in the reference: {exact}");
+    assert!(
+        (with_dither - exact).abs() <= 0.01,
+        "{with_dither} vs {exact}"
+    );
+    assert!(
+        with_dither <= exact + 0.005,
+        "brighter than the reference: light leaks"
+    );
+    assert!(
+        with_parity > exact + 0.01,
+        "parity alone was expected to leak here"
+    );
 }
 
 /// The volumetric method's AO of `scene` from its default camera under `rule`, or `method`'s.
@@ -227,11 +284,54 @@ fn thin_solid_errors(name: &str, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
     })
 }
 
+/// `cargo test --release --test thin rules -- --nocapture` prints the table of the README.
 #[test]
-fn on_thin_plates_the_mid_surface_beats_the_faces() {
-    let rows = thin_solid_errors("thin-plates", 64);
-    for (k, [mid, centres, faces, gtao]) in rows {
-        let _ = (centres, gtao);
-        assert!(mid.mae < faces.mae, "K = {k}: MAE {} vs {}", mid.mae, faces.mae);
+fn thin_solid_rules_against_the_exact_reference() {
+    for (k, [mid, centres, faces, gtao]) in thin_solid_errors("thin-plates", 64) {
+        let at = format!("thin-plates, K = {k}");
+        // Far from the faces' over-darkening, below GTAO 3 x 3.
+        assert!(
+            mid.mae < faces.mae / 3.0,
+            "{at}: MAE {} vs {}",
+            mid.mae,
+            faces.mae
+        );
+        assert!(
+            mid.bias.abs() < faces.bias.abs() / 3.0,
+            "{at}: bias {}",
+            mid.bias
+        );
+        assert!(
+            mid.mae < gtao.mae && mid.p99 < gtao.p99,
+            "{at}: {mid:?} vs {gtao:?}"
+        );
+        // Parity is a fine dither of these turned plates: the mid-surface stays within 2.5
+        // times its error (the price of never dropping an aligned plate whole).
+        assert!(
+            mid.mae < 2.5 * centres.mae,
+            "{at}: MAE {} vs {}",
+            mid.mae,
+            centres.mae
+        );
+    }
+    for (k, [mid, centres, faces, _]) in thin_solid_errors("thin-walls", 64) {
+        let at = format!("thin-walls, K = {k}");
+        assert!(mid.bias.abs() <= 0.02, "{at}: bias {}", mid.bias);
+        assert!(
+            mid.mae <= faces.mae,
+            "{at}: MAE {} vs {}",
+            mid.mae,
+            faces.mae
+        );
+        if k == 4.0 {
+            // Walls of 0.8 voxel, axis-aligned: parity keeps or drops each whole.
+            assert!(centres.bias > 0.02, "{at}: parity was expected to leak");
+            assert!(
+                mid.mae < centres.mae,
+                "{at}: MAE {} vs {}",
+                mid.mae,
+                centres.mae
+            );
+        }
     }
 }

@@ -56,11 +56,12 @@ pub struct ObjectDesc {
     /// be non-indexed with R32G32B32(A32)_SFLOAT positions, in a buffer that also has
     /// STORAGE_BUFFER usage (see [`crate::passes::voxelize_surface`]).
     pub surface: bool,
-    /// For a closed solid thinner than a voxel: its mid-surface is OR-ed in besides the XOR
-    /// fill, its faces selected by `is_mid_surface_face` moved by this much (object units)
-    /// along their counter-clockwise normal; see `voxelize_surface::voxelization`, which
-    /// gives it. Same mesh requirements as `surface`; ignored for surfaces.
-    pub mid_surface_shift: Option<f64>,
+    /// With `surface`: the object is a closed solid thinner than a voxel, of this mean
+    /// thickness in object units (negative for a mesh wound clockwise seen from outside),
+    /// voxelized as its dithered mid-surface rather than as its faces, so that it keeps its
+    /// volume on average (see `voxelize_surface::voxelization`, which decides it, and
+    /// `Voxelization::ThinSolid`). Needs a transform without shear or non-uniform scale.
+    pub thin_solid_thickness: Option<f64>,
 }
 
 /// Handle of an object in one [`AoModule`](super::AoModule), returned by

@@ -33,15 +33,17 @@ impl AoModule {
                 desc.name, desc.mesh.position_format
             )));
         }
-        if desc.surface || desc.mid_surface_shift.is_some() {
+        if desc.surface {
             check_surface_mesh(&desc.name, &desc.mesh)?;
         }
         if !desc.world_from_object.is_finite()
             || !desc.bounds.is_valid()
-            || desc.mid_surface_shift.is_some_and(|s| !s.is_finite())
+            || desc
+                .thin_solid_thickness
+                .is_some_and(|t| !t.is_finite() || !desc.surface)
         {
             return Err(Error::InvalidArgument(format!(
-                "object '{}': transform, bounds and mid-surface shift must be finite",
+                "object '{}': transform, bounds and thin-solid thickness must be finite (the thickness only with surface)",
                 desc.name
             )));
         }
@@ -122,7 +124,7 @@ impl AoModule {
                     solid_layers.next().unwrap_or(0)
                 },
                 surface: o.desc.surface,
-                mid_surface_shift: o.desc.mid_surface_shift,
+                thin_solid_thickness: o.desc.thin_solid_thickness,
             })
             .collect()
     }

@@ -99,20 +99,11 @@ pub struct VoxelDraw {
     /// Voxelized as a surface (OR of the voxels the triangles meet, see
     /// [`crate::passes::voxelize_surface`]) instead of a solid (XOR fill).
     pub surface: bool,
-    /// For a solid thinner than a voxel: its mid-surface is OR-ed in too, the faces
-    /// [`is_mid_surface_face`](crate::passes::voxelize_surface::is_mid_surface_face) selects
-    /// moved by this much along their counter-clockwise normal, object units (see
-    /// [`Voxelization::SolidWithMidSurface`](crate::passes::voxelize_surface::Voxelization)).
-    /// Ignored for surfaces.
-    pub mid_surface_shift: Option<f64>,
-}
-
-impl VoxelDraw {
-    /// Whether the surface voxelizer draws this object: a surface, or a thin solid's
-    /// mid-surface.
-    pub fn draws_surface(&self) -> bool {
-        self.surface || self.mid_surface_shift.is_some()
-    }
+    /// With `surface`: a closed solid thinner than a voxel, of this mean thickness (object
+    /// units, signed as in
+    /// [`Voxelization::ThinSolid`](crate::passes::voxelize_surface::Voxelization)), drawn as
+    /// its dithered mid-surface rather than as its faces.
+    pub thin_solid_thickness: Option<f64>,
 }
 
 #[repr(C)]
@@ -193,7 +184,7 @@ impl VoxelizePass {
     /// their position formats, and the merge stage with a set for `target` when there are
     /// several overlap layers.
     pub fn prepare(&mut self, draws: &[VoxelDraw], target: &Image) -> Result<()> {
-        if draws.iter().any(VoxelDraw::draws_surface) {
+        if draws.iter().any(|d| d.surface) {
             self.surfaces
                 .get_or_insert_with(|| SurfaceVoxelizer::new(&self.ctx, &self.grid))
                 .prepare(draws)?;

@@ -29,36 +29,44 @@ pub enum Voxelization {
     /// An open mesh: every voxel a triangle meets, OR-ed (an unmatched crossing would flood
     /// the rest of its column under XOR).
     Surface,
-    /// A closed solid thinner than a voxel (a plate, a fin, a thin shell): XOR-filled as any
-    /// solid, and its mid-surface OR-ed in as a surface, so that it keeps about one voxel per
-    /// column it crosses instead of vanishing where no voxel centre lies inside it. The
-    /// mid-surface is the faces [`is_mid_surface_face`] selects, each moved by `shift` along its
-    /// counter-clockwise normal (object units: minus half the thickness for a mesh wound
-    /// counter-clockwise seen from outside, plus half for the opposite winding).
-    SolidWithMidSurface {
-        /// Displacement of the selected faces along their counter-clockwise unit normal.
-        shift: f64,
+    /// A closed solid thinner than a voxel (a plate, a fin, a thin shell), drawn by the surface
+    /// voxelizer as its dithered mid-surface instead of by XOR fill: the faces
+    /// [`is_mid_surface_face`] selects, moved by half the thickness into the solid, and of the
+    /// voxels such a face meets in a column (one for a flat face, the depth it spans for a
+    /// steep one) the whole run kept when the column's [`dither_threshold`] is under
+    /// [`keep_fraction`]. Each voxel of the mid-surface is kept with probability thickness
+    /// over the voxels the face meets per unit area (the L1 norm of its unit normal, in
+    /// voxels), so the voxels hold the solid's volume on average, spread evenly.
+    ThinSolid {
+        /// Mean thickness, object units: negative for a mesh wound clockwise seen from
+        /// outside (the faces then move along their counter-clockwise normal, still inward).
+        thickness: f64,
     },
 }
 
-/// How an object is voxelized on `grid`: open meshes as surfaces; closed ones as solids, with
-/// their mid-surface too when their mean thickness is under one voxel. `signed_thickness` is
-/// the mean thickness, negative for a mesh wound clockwise seen from outside.
+/// How an object is voxelized on `grid`: open meshes as surfaces; closed ones as solids, or as
+/// their dithered mid-surface when their mean thickness is under one voxel.
+/// `signed_thickness` is the mean thickness, negative for a mesh wound clockwise seen from
+/// outside.
 ///
-/// Why not the faces of a thin solid: every voxel its two faces meet makes a plate a quarter of
-/// a voxel thick one or two voxels thick, and volumetric AO counts volume (issue 13). Why not
-/// parity alone: it keeps a thin plate only where a voxel centre lies inside it, so a plate
-/// along a slice boundary vanishes whole. The mid-surface sets the voxel nearest to the
-/// plate's middle in each column it crosses (all the depth it spans in a steep column), and
-/// parity's voxels of a flat plate are among those (a voxel centre inside a plate thinner than
-/// a voxel lies in the voxel holding its middle). The decision is per object, by mean thickness:
-/// a thick object keeps parity alone, and a thin one is still filled, never a shell.
+/// Why (issue 13, measured in the README): volumetric AO counts volume. The faces' voxels
+/// make a plate a quarter of a voxel thick one or two voxels thick (too dark); parity keeps a
+/// voxel only where its centre is inside, so an axis-aligned plate between two slice centres
+/// vanishes whole (light leaks) and one around a centre becomes a full voxel; the mid-surface
+/// alone, one voxel per column, is still up to eight times the volume of a plate 1/8 voxel
+/// thick. The dithered mid-surface keeps the volume on average, with the kept columns spread
+/// by a low-discrepancy lattice, so that no plate vanishes or doubles as a whole.
+///
+/// Per object, by mean thickness: a mostly thick object (a box with a fin) keeps parity and
+/// loses the fin where no voxel centre is inside it; a mostly thin one is all dithered
+/// mid-surface, its thick parts a sparse shell. Per-region decisions would need each
+/// triangle's local thickness on the GPU: not done.
 pub fn voxelization(open: bool, signed_thickness: f64, grid: &SliceGrid) -> Voxelization {
     if open {
         Voxelization::Surface
     } else if signed_thickness.abs() < grid.voxel {
-        Voxelization::SolidWithMidSurface {
-            shift: -signed_thickness / 2.0,
+        Voxelization::ThinSolid {
+            thickness: signed_thickness,
         }
     } else {
         Voxelization::Solid
@@ -73,10 +81,36 @@ pub fn voxelization(open: bool, signed_thickness: f64, grid: &SliceGrid) -> Voxe
 pub const MID_SURFACE_LEAN: [f64; 3] = [0.408_248_29, 0.577_350_27, 0.707_106_78];
 
 /// Whether a face with counter-clockwise (unnormalized) normal `normal` belongs to the
-/// mid-surface (see [`Voxelization::SolidWithMidSurface`]).
+/// mid-surface (see [`Voxelization::ThinSolid`]).
 pub fn is_mid_surface_face(normal: [f64; 3]) -> bool {
     let d = MID_SURFACE_LEAN;
     normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2] > 0.0
+}
+
+/// The fraction of a thin solid's mid-surface voxels to keep for a face with (unnormalized)
+/// normal `normal` in voxel coordinates, `thickness` voxels thick: a face meets |n|_1 voxels
+/// per unit area (n its unit normal), the solid holds `thickness` of volume there. Above 1
+/// for a solid almost a voxel thick and steep: every voxel is kept.
+pub fn keep_fraction(thickness: f64, normal: [f64; 3]) -> f64 {
+    let [x, y, z] = normal;
+    thickness * (x * x + y * y + z * z).sqrt() / (x.abs() + y.abs() + z.abs())
+}
+
+/// Steps of the dither lattice per column (u, v) and per first slice of the run, in units of
+/// 2^-32: the R3 sequence (powers of 1 / 1.2207..., the "plastic" constant of 3D), whose
+/// points cover [0, 1) evenly along any line or plane of the grid. Must match
+/// `glsl/voxelize_surface.frag`.
+const DITHER_STEPS: [u32; 3] = [0xd1b5_4a33, 0xabc9_8389, 0x8cb9_2ba7];
+
+/// The dither threshold in [0, 1) of the run starting at slice `first` (clamped to -2 at
+/// least, as on the GPU) in column (i, j), in steps of 2^-24 (exact in f32): the run is kept
+/// when it is under the face's [`keep_fraction`].
+pub fn dither_threshold(i: u32, j: u32, first: i32) -> f64 {
+    let h = i
+        .wrapping_mul(DITHER_STEPS[0])
+        .wrapping_add(j.wrapping_mul(DITHER_STEPS[1]))
+        .wrapping_add(((first + 2) as u32).wrapping_mul(DITHER_STEPS[2]));
+    (h >> 8) as f64 / (1u32 << 24) as f64
 }
 
 /// Checks that `mesh` can be voxelized as a surface (see the module docs).
@@ -108,9 +142,12 @@ struct Push {
     first_vertex: u32,
     offset_floats: u32,
     stride_floats: u32,
-    /// 1: draw only the mid-surface faces, moved by `mid_surface_shift`; 0: every face as is.
-    mid_surface: u32,
+    /// 1: a thin solid's dithered mid-surface; 0: every face as is.
+    thin_solid: u32,
+    /// Along the face's counter-clockwise unit normal, object units: minus half the thickness.
     mid_surface_shift: f32,
+    /// The thin solid's thickness in voxels.
+    thickness_voxels: f32,
 }
 
 /// The surface pipelines (one per position format) and the storage-buffer descriptor sets of
@@ -137,7 +174,7 @@ impl SurfaceVoxelizer {
 
     /// Creates the pipelines and descriptor sets the surface draws among `draws` need.
     pub fn prepare(&mut self, draws: &[VoxelDraw]) -> Result<()> {
-        for d in draws.iter().filter(|d| d.draws_surface()) {
+        for d in draws.iter().filter(|d| d.surface) {
             let m = &d.mesh;
             if !self.sets.iter().any(|(b, _)| *b == m.vertex_buffer) {
                 let stage = vk::ShaderStageFlags::VERTEX;
@@ -189,7 +226,7 @@ impl SurfaceVoxelizer {
         let (w, h) = self.grid.raster();
         let unprepared =
             || Error::InvalidArgument("SurfaceVoxelizer::prepare was not called".into());
-        for draw in draws.iter().filter(|d| d.draws_surface()) {
+        for draw in draws.iter().filter(|d| d.surface) {
             let m = &draw.mesh;
             let pipeline = self
                 .pipelines
@@ -202,14 +239,18 @@ impl SurfaceVoxelizer {
                 .ok_or_else(unprepared)?
                 .1;
             pipeline.bind(cmd, &[set.set]);
+            let t = draw.thin_solid_thickness.unwrap_or(0.0);
             let push = Push {
                 voxel_from_local: draw.voxel_from_object.as_mat4().to_cols_array(),
                 raster: [w as f32, h as f32],
                 first_vertex: m.first,
                 offset_floats: (m.vertex_offset / 4) as u32,
                 stride_floats: m.vertex_stride / 4,
-                mid_surface: draw.mid_surface_shift.is_some() as u32,
-                mid_surface_shift: draw.mid_surface_shift.unwrap_or(0.0) as f32,
+                thin_solid: draw.thin_solid_thickness.is_some() as u32,
+                mid_surface_shift: (-t / 2.0) as f32,
+                // The transform is a similarity: its scale is any axis's length.
+                thickness_voxels: (t.abs() * draw.voxel_from_object.x_axis.truncate().length())
+                    as f32,
             };
             pipeline.push(cmd, &push);
             m.bind_vertices(d, cmd);

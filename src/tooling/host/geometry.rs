@@ -6,8 +6,8 @@ use crate::error::Result;
 use crate::grid::SliceGrid;
 use crate::module::{Motion, ObjectDesc};
 use crate::passes::voxelize::MeshRef;
-use crate::passes::voxelize_surface::Voxelization;
 use crate::passes::voxelize_surface::voxelization;
+use crate::passes::voxelize_surface::Voxelization;
 use crate::tooling::scene::{Scene, ThinRule};
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
@@ -34,7 +34,8 @@ pub struct GpuObject {
     pub local_bounds: Aabb,
     /// An open mesh (see `Object::is_closed`).
     pub open: bool,
-    /// `Object::signed_mean_thickness`: solids thinner than a voxel get their mid-surface.
+    /// `Object::signed_mean_thickness`: solids thinner than a voxel are drawn as their
+    /// dithered mid-surface.
     pub signed_thickness: f64,
 }
 
@@ -110,7 +111,7 @@ impl SceneGeometry {
 
     /// The module's description of object `index`: its range of the vertex stream, read in
     /// place, placed where the scene has it, voxelized as `Scene::voxelization` says on `grid`
-    /// (a surface when open, a solid with its mid-surface when thinner than a voxel).
+    /// (a surface when open, a dithered mid-surface when thinner than a voxel).
     pub fn object_desc(&self, index: usize, motion: Motion, grid: &SliceGrid) -> ObjectDesc {
         let o = &self.objects[index];
         let rule = self
@@ -131,9 +132,9 @@ impl SceneGeometry {
             world_from_object: glam::DMat4::from_translation(o.local_origin),
             bounds: o.local_bounds,
             motion,
-            surface: rule == Voxelization::Surface,
-            mid_surface_shift: match rule {
-                Voxelization::SolidWithMidSurface { shift } => Some(shift),
+            surface: rule != Voxelization::Solid,
+            thin_solid_thickness: match rule {
+                Voxelization::ThinSolid { thickness } => Some(thickness),
                 _ => None,
             },
         }

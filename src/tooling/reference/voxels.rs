@@ -3,7 +3,9 @@
 //! bit for bit.
 
 use crate::grid::SliceGrid;
-use crate::passes::voxelize_surface::{is_mid_surface_face, Voxelization, MID_SURFACE_LEAN};
+use crate::passes::voxelize_surface::{
+    dither_threshold, is_mid_surface_face, keep_fraction, Voxelization, MID_SURFACE_LEAN,
+};
 use crate::tooling::scene::Scene;
 use glam::{DVec2, DVec3};
 
@@ -65,8 +67,8 @@ struct Crossing {
 /// The voxelization of `scene` on `grid`. Closed objects: voxel k of column (i, j) is filled
 /// when its centre lies inside the object, by the parity of its crossings at or before it.
 /// Open objects (`Scene::voxelization`): voxel (i, j, k) is filled when a triangle meets
-/// [i, i+1] x [j, j+1] x [k, k+1) (see `add_surface`). Solids thinner than a voxel: parity,
-/// and the same for their mid-surface's faces, moved (`add_mid_surface`). Vertices go through
+/// [i, i+1] x [j, j+1] x [k, k+1) (see `add_surface`). Solids thinner than a voxel: the same
+/// for their mid-surface's faces, moved and dithered (`add_mid_surface`). Vertices go through
 /// the same f32 rounding as the GPU's vertex buffer.
 pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
     let (w, h) = grid.raster();
@@ -93,15 +95,18 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
         match scene.voxelization(index, grid) {
             Voxelization::Surface => {
                 for t in 0..object.triangles.len() {
-                    add_surface(&mut out, object.triangle(t).map(to_grid), true);
+                    add_surface(&mut out, object.triangle(t).map(to_grid), true, None);
                 }
                 continue;
             }
-            Voxelization::SolidWithMidSurface { shift } => {
+            Voxelization::ThinSolid { thickness } => {
+                let thickness_voxels = thickness.abs() / grid.voxel;
                 for t in 0..object.triangles.len() {
                     let corners = object.triangle(t).map(local);
-                    add_mid_surface(&mut out, corners, shift, |p| m.transform_point3(p));
+                    let to_grid = |p| m.transform_point3(p);
+                    add_mid_surface(&mut out, corners, thickness, thickness_voxels, to_grid);
                 }
+                continue;
             }
             Voxelization::Solid => {}
         }
@@ -141,15 +146,16 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
     out
 }
 
-/// One face of a thin solid's mid-surface (see `Voxelization::SolidWithMidSurface`), given by
-/// its corners in object space: when `is_mid_surface_face` selects it, moved by `shift` along
-/// its unit normal and voxelized as a surface, as `glsl/voxelize_surface.vert` does in f32. A
-/// face within rounding of edge-on to the lean direction may go either way: its voxels are
-/// ambiguous.
+/// One face of a thin solid's dithered mid-surface (see `Voxelization::ThinSolid`), given by
+/// its corners in object space: when `is_mid_surface_face` selects it, moved by half of
+/// `thickness` into the solid and voxelized as a surface, each column's run kept by the dither,
+/// as `glsl/voxelize_surface.vert` and `.frag` do in f32. A face within rounding of edge-on to
+/// the lean direction may go either way: its voxels are ambiguous.
 fn add_mid_surface(
     out: &mut CpuSlicemap,
     corners: [DVec3; 3],
-    shift: f64,
+    thickness: f64,
+    thickness_voxels: f64,
     to_grid: impl Fn(DVec3) -> DVec3,
 ) {
     let n = (corners[1] - corners[0]).cross(corners[2] - corners[0]);
@@ -159,17 +165,21 @@ fn add_mid_surface(
     }
     let unit = n / len;
     let lean = unit.dot(DVec3::from(MID_SURFACE_LEAN));
-    let selected = is_mid_surface_face(n.to_array());
-    if !selected && lean.abs() > LEAN_EPSILON {
+    if !is_mid_surface_face(n.to_array()) && lean.abs() > LEAN_EPSILON {
         return;
     }
-    let moved = corners.map(|p| to_grid(p + unit * shift));
-    add_surface(out, moved, lean.abs() > LEAN_EPSILON);
+    let moved = corners.map(|p| to_grid(p - unit * (thickness / 2.0)));
+    let normal = (moved[1] - moved[0]).cross(moved[2] - moved[0]);
+    let keep = keep_fraction(thickness_voxels, normal.to_array());
+    add_surface(out, moved, lean.abs() > LEAN_EPSILON, Some(keep));
 }
 
 /// How close to edge-on to `MID_SURFACE_LEAN` (cosine) a face's f32 normal may decide its
 /// selection either way.
 const LEAN_EPSILON: f64 = 1e-5;
+/// How close a dither threshold may come to the f32 keep fraction before the GPU could decide
+/// either way.
+const DITHER_EPSILON: f64 = 1e-4;
 
 /// One triangle of a surface: every voxel it meets, the column's square closed, the slice
 /// half-open. The triangle is clipped to each column's square (as `glsl/voxelize_surface.frag`
@@ -179,7 +189,11 @@ const LEAN_EPSILON: f64 = 1e-5;
 /// ends pushed out by as much, reaches and the range from the square shrunk by as much, ends
 /// pulled in, does not (f32 corners and clipping may decide those either way). Unless
 /// `certain`, the GPU may not draw the triangle at all: every voxel it meets is ambiguous.
-fn add_surface(out: &mut CpuSlicemap, corners: [DVec3; 3], certain: bool) {
+///
+/// `keep`: a thin solid's keep fraction (see `dither_threshold`): a column's run is kept when
+/// the threshold of its first slice is under it. The run is ambiguous where its first slice
+/// or the comparison is within rounding.
+fn add_surface(out: &mut CpuSlicemap, corners: [DVec3; 3], certain: bool, keep: Option<f64>) {
     let eps = DEPTH_EPSILON_VOXELS;
     let lo = corners[0].min(corners[1]).min(corners[2]);
     let hi = corners[0].max(corners[1]).max(corners[2]);
@@ -201,13 +215,32 @@ fn add_surface(out: &mut CpuSlicemap, corners: [DVec3; 3], certain: bool) {
             };
             let exact = square(0.0);
             let sure = square(-eps).map(|(w0, w1)| (w0 + eps, w1 - eps));
+            // The GPU's first slice, clamped as there, and whether rounding could change it.
+            let first = |w0: f64| w0.clamp(-2.0, 2048.0).floor() as i32;
+            let (kept, dither_certain) = match (keep, exact) {
+                (None, _) => (true, true),
+                (Some(_), None) => (false, false),
+                (Some(p), Some((w0, _))) => {
+                    let f = first(w0);
+                    let threshold = dither_threshold(i, j, f);
+                    let stable = sure.is_some_and(|(s0, _)| first(s0 - eps) == f)
+                        && first(e0 - eps) == f
+                        && first(w0 + eps) == f;
+                    (
+                        p >= 1.0 || threshold < p,
+                        stable
+                            && (p >= 1.0 + DITHER_EPSILON
+                                || (threshold - p).abs() > DITHER_EPSILON),
+                    )
+                }
+            };
             for k in slice_range(e0 - eps, e1 + eps) {
                 let idx = out.index(i, j, k as u32);
                 let inside = |r: Option<(f64, f64)>| {
                     r.is_some_and(|(w0, w1)| slice_range(w0, w1).contains(&k))
                 };
-                out.filled[idx] |= certain && inside(exact);
-                if !certain || !inside(sure) {
+                out.filled[idx] |= certain && kept && inside(exact);
+                if !certain || !dither_certain || !inside(sure) {
                     out.ambiguous[idx] = true;
                 }
             }

@@ -51,7 +51,7 @@ impl Object {
     }
 
     /// 2 V / A with V signed: [`Self::mean_thickness`], negative for a mesh wound clockwise
-    /// seen from outside (the mid-surface of a thin solid moves its faces inward by it).
+    /// seen from outside (a thin solid's mid-surface moves its faces inward by half of it).
     pub fn signed_mean_thickness(&self) -> f64 {
         let c = self.bounds().centre();
         let (mut volume, mut area) = (0.0, 0.0);
@@ -71,7 +71,9 @@ impl Object {
     pub fn rotated(mut self, axis: DVec3, angle: f64) -> Self {
         let c = self.bounds().centre();
         let r = glam::DMat3::from_axis_angle(axis.normalize(), angle);
-        self.positions.iter_mut().for_each(|p| *p = c + r * (*p - c));
+        self.positions
+            .iter_mut()
+            .for_each(|p| *p = c + r * (*p - c));
         if let Some(normals) = &mut self.normals {
             normals.iter_mut().for_each(|n| *n = r * *n);
         }
@@ -127,7 +129,7 @@ pub struct Scene {
 /// voxel: the product's rule, or one of the rules it is measured against (issue 13).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ThinRule {
-    /// Parity fill plus the mid-surface ([`Voxelization::SolidWithMidSurface`]): the product.
+    /// The dithered mid-surface ([`Voxelization::ThinSolid`]): the product.
     #[default]
     MidSurface,
     /// Parity fill alone, as for thick solids: the paper's voxel-centre rule.
@@ -140,10 +142,8 @@ impl ThinRule {
     /// `rule` as this one turns it for a thin solid; thick solids and open meshes unchanged.
     pub fn apply(self, rule: Voxelization) -> Voxelization {
         match (self, rule) {
-            (ThinRule::VoxelCentres, Voxelization::SolidWithMidSurface { .. }) => {
-                Voxelization::Solid
-            }
-            (ThinRule::Faces, Voxelization::SolidWithMidSurface { .. }) => Voxelization::Surface,
+            (ThinRule::VoxelCentres, Voxelization::ThinSolid { .. }) => Voxelization::Solid,
+            (ThinRule::Faces, Voxelization::ThinSolid { .. }) => Voxelization::Surface,
             _ => rule,
         }
     }
@@ -398,12 +398,15 @@ impl Scene {
     /// How object `index` is voxelized on `grid` (see [`voxelization`]), under `thin_rule`.
     pub fn voxelization(&self, index: usize, grid: &SliceGrid) -> Voxelization {
         let o = &self.objects[index];
-        self.thin_rule
-            .apply(voxelization(!o.is_closed(), o.signed_mean_thickness(), grid))
+        self.thin_rule.apply(voxelization(
+            !o.is_closed(),
+            o.signed_mean_thickness(),
+            grid,
+        ))
     }
 
-    /// Names of the objects voxelized with a surface on `grid` (open meshes, and the
-    /// mid-surfaces of solids thinner than a voxel), for the user.
+    /// Names of the objects voxelized as surfaces on `grid` (open meshes, and solids thinner
+    /// than a voxel as their dithered mid-surface), for the user.
     pub fn surface_names(&self, grid: &SliceGrid) -> Vec<&str> {
         (0..self.objects.len())
             .filter(|&i| self.voxelization(i, grid) != Voxelization::Solid)
