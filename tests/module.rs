@@ -240,6 +240,20 @@ fn bad_host_input_is_an_error_not_a_panic() {
             ..object.clone()
         };
         assert!(module.add_object(nan).is_err(), "non-finite transform");
+        let thin = |surface, thickness| ObjectDesc {
+            mesh,
+            surface,
+            thin_solid_thickness: Some(thickness),
+            ..object.clone()
+        };
+        assert!(
+            module.add_object(thin(false, 0.01)).is_err(),
+            "a thin-solid thickness without surface"
+        );
+        assert!(
+            module.add_object(thin(true, f64::NAN)).is_err(),
+            "a non-finite thin-solid thickness"
+        );
         let id = module.add_object(ObjectDesc { mesh, ..object }).unwrap();
         assert!(module
             .set_transform(id, DMat4::from_scale(DVec3::splat(f64::INFINITY)))
