@@ -99,6 +99,59 @@ fn thin_plates_match_the_cpu_voxelizer_and_keep_their_volume() {
     });
 }
 
+/// 32 plates (16 cases of two) of random thickness (0.1 to 1 voxel), size, place and turn, two at a time and
+/// beside a thick box, at random radii: GPU = CPU outside ambiguous voxels.
+#[test]
+fn random_thin_plates_match_the_cpu_voxelizer() {
+    // xorshift64*: reproducible without a dependency.
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = |lo: f64, hi: f64| {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        let x = state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
+        lo + (hi - lo) * (x as f64 / (1u64 << 53) as f64)
+    };
+    validated(|ctx| {
+        for case in 0..16 {
+            let r = uniform(0.1, 0.3);
+            let voxel = r / 4.0;
+            let mut objects = vec![cuboid(
+                "box",
+                DVec3::new(0.6, -0.2, 0.1),
+                DVec3::new(0.9, 0.3, 0.5),
+            )];
+            for _ in 0..2 {
+                let (t, half) = (uniform(0.1, 1.0) * voxel, uniform(0.15, 0.45));
+                let centre = DVec3::new(uniform(-0.5, 0.5), uniform(-0.5, 0.5), uniform(-0.5, 0.5));
+                let axis = DVec3::new(uniform(-1.0, 1.0), uniform(-1.0, 1.0), uniform(0.1, 1.0));
+                let plate = cuboid(
+                    "plate",
+                    centre - DVec3::new(half, t / 2.0, half),
+                    centre + DVec3::new(half, t / 2.0, half),
+                );
+                objects.push(rotated(plate, axis, uniform(0.0, 3.1)));
+            }
+            let s = scene(objects, r);
+            let c = compare_with_cpu(ctx, &s, r);
+            let thin = (1..3)
+                .filter(|&i| matches!(s.voxelization(i, &c.grid), Voxelization::ThinSolid { .. }))
+                .count();
+            assert_eq!(thin, 2, "case {case}: both plates thin");
+            assert_eq!(
+                c.mismatches, 0,
+                "case {case}: GPU and CPU voxelizers differ"
+            );
+            assert!(
+                c.ambiguous * 4 <= c.filled,
+                "case {case}: {} ambiguous of {}",
+                c.ambiguous,
+                c.filled
+            );
+        }
+    });
+}
+
 /// The enclosed-side test: a closed ring of four walls a quarter of a voxel thick (R = 0.4,
 /// K = 4: voxel 0.1, walls 0.025) on a floor, seen from above. Every wall lies between two
 /// voxel centres across its thickness, so parity alone (the paper's rule) keeps none of it.
@@ -334,4 +387,144 @@ fn thin_solid_rules_against_the_exact_reference() {
             );
         }
     }
+}
+
+/// Frame-to-frame flicker of a wall 1/4 voxel thick (R = 0.4, K = 4), turned 20 degrees about
+/// the vertical, sliding 1/8 voxel a frame for one voxel over a floor seen from above: the mean
+/// and worst change of the floor pixels 0.25 to 0.45 from the wall's middle (within reach of
+/// the tangent sphere, clear of the wall in the image), per rule, against the exact
+/// reference's own change (`cargo test --release --test thin flicker -- --nocapture`).
+#[test]
+fn flicker_of_a_sliding_thin_wall() {
+    let (r, k, size, frames) = (0.4, 4.0, 64, 9);
+    let floor = cuboid(
+        "floor",
+        DVec3::new(-1.5, -0.3, -1.5),
+        DVec3::new(1.5, 0.0, 1.5),
+    );
+    let marker = cuboid(
+        "marker",
+        DVec3::new(1.2, 0.0, 1.2),
+        DVec3::new(1.4, 0.8, 1.4),
+    );
+    let turn = 20f64.to_radians();
+    let normal = DVec3::new(turn.cos(), 0.0, -turn.sin());
+    let wall_at = |f: usize| {
+        let x = -0.3 + f as f64 * 0.125 * (r / k);
+        let wall = cuboid(
+            "wall",
+            DVec3::new(x - 0.0125, 0.0, -0.8),
+            DVec3::new(x + 0.0125, 0.6, 0.8),
+        );
+        (rotated(wall, DVec3::Y, turn), DVec3::new(x, 0.0, 0.0))
+    };
+    let scene_at = |f: usize, rule: ThinRule| {
+        let mut s = scene(vec![floor.clone(), marker.clone(), wall_at(f).0], r);
+        s.thin_rule = rule;
+        s.defaults = SceneDefaults {
+            eye: DVec3::new(0.1, 4.0, 0.3),
+            target: DVec3::ZERO,
+            up: DVec3::Y,
+            fovy_degrees: 30.0,
+            radius: r,
+        };
+        s
+    };
+    let rules = [
+        ThinRule::MidSurface,
+        ThinRule::VoxelCentres,
+        ThinRule::Faces,
+    ];
+    let settings = Settings {
+        radius: r,
+        voxels_per_radius: k,
+        width: size,
+        height: size,
+    };
+    let options = ReferenceOptions {
+        rays: 1,
+        ..Default::default()
+    };
+    let camera = Camera::of_scene(&scene_at(0, ThinRule::MidSurface));
+    let exact: Vec<Vec<f64>> = (0..frames)
+        .map(|f| {
+            let s = scene_at(f, ThinRule::MidSurface);
+            references(&s, &camera, size, size, r, &options)
+                .unwrap()
+                .exact
+        })
+        .collect();
+    let (images, rays) = validated(|ctx| {
+        let images: Vec<Vec<Vec<f32>>> = rules
+            .iter()
+            .map(|&rule| {
+                (0..frames)
+                    .map(|f| {
+                        let s = scene_at(f, rule);
+                        let mut renderer = SlicemapAo::new(ctx, &s, settings).unwrap();
+                        renderer.render(&camera).unwrap().0
+                    })
+                    .collect()
+            })
+            .collect();
+        let s = scene_at(0, ThinRule::MidSurface);
+        let rays = common::pixel_rays(&SlicemapAo::new(ctx, &s, settings).unwrap(), &camera);
+        (images, rays)
+    });
+    // The wall's 0.6 of height leans at most 0.15 in this view.
+    let pixels: Vec<usize> = (0..rays.len())
+        .filter(|&i| {
+            let (o, d) = rays[i];
+            let p = o + d * (-o.y / d.y);
+            p.x.abs() < 1.4
+                && p.z.abs() < 1.4
+                && (0..frames).all(|f| {
+                    let gap = (p - wall_at(f).1).dot(normal).abs();
+                    gap > 0.25 && gap < 0.45
+                })
+        })
+        .collect();
+    let flicker = |image: &dyn Fn(usize, usize) -> f64| {
+        let (mut mean, mut worst) = (0.0, 0.0f64);
+        for f in 1..frames {
+            for &i in &pixels {
+                let change = (image(f, i) - image(f - 1, i)).abs();
+                mean += change / ((frames - 1) * pixels.len()) as f64;
+                worst = worst.max(change);
+            }
+        }
+        (mean, worst)
+    };
+    let reference = flicker(&|f, i| exact[f][i]);
+    eprintln!(
+        "sliding thin wall, {} floor pixels: exact reference changes by {:.5} mean, {:.4} worst",
+        pixels.len(),
+        reference.0,
+        reference.1
+    );
+    let mut changes = Vec::new();
+    for (rule, frames) in rules.iter().zip(&images) {
+        let (mean, worst) = flicker(&|f, i| frames[f][i] as f64);
+        let error: f64 = (0..frames.len())
+            .map(|f| {
+                pixels
+                    .iter()
+                    .map(|&i| (frames[f][i] as f64 - exact[f][i]).abs())
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+            / (frames.len() * pixels.len()) as f64;
+        eprintln!("  {rule:?}: changes by {mean:.5} mean, {worst:.4} worst; MAE {error:.4}");
+        changes.push((mean, worst));
+    }
+    assert!(pixels.len() > 200, "{} pixels", pixels.len());
+    // The dither re-decides runs as the wall moves: no more flicker than the faces' voxels
+    // (the rule before), and no pixel steps by more than a face moving one voxel would (0.75 /
+    // K, plus the quadrature error of either frame; tests/stability.rs).
+    let (dithered, faces, bound) = (changes[0], changes[2], 0.75 / k + 0.04);
+    assert!(
+        dithered.0 <= faces.0,
+        "{dithered:?} vs the faces' {faces:?}"
+    );
+    assert!(dithered.1 <= bound, "step {}", dithered.1);
 }

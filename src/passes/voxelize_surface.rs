@@ -1,4 +1,5 @@
-//! `SurfaceVoxelizer`: open (non-watertight) meshes voxelized as surfaces, OR-ed into the
+//! `SurfaceVoxelizer`: open (non-watertight) meshes voxelized as surfaces, and solids thinner
+//! than a voxel as their dithered mid-surface ([`Voxelization::ThinSolid`]), OR-ed into the
 //! slabs after the solids of overlap layer 0, inside the same rendering.
 //!
 //! An open mesh leaves unmatched crossings that XOR would turn into a flood of the rest of the
