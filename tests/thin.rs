@@ -311,13 +311,20 @@ fn thin_solid_errors(name: &str, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
             slices: 3,
             steps: 3,
         });
-        let gtao = stats(&render(ctx, &scene, ThinRule::MidSurface, gtao, 4.0, size));
+        let gtao = stats(&render(
+            ctx,
+            &scene,
+            ThinRule::DitheredMidSurface,
+            gtao,
+            4.0,
+            size,
+        ));
         [2.0, 4.0, 8.0]
             .iter()
             .map(|&k| {
                 let rule = |rule| stats(&render(ctx, &scene, rule, Method::Volumetric, k, size));
                 let row = [
-                    rule(ThinRule::MidSurface),
+                    rule(ThinRule::DitheredMidSurface),
                     rule(ThinRule::VoxelCentres),
                     rule(ThinRule::Faces),
                     gtao,
@@ -431,7 +438,7 @@ fn flicker_of_a_sliding_thin_wall() {
         s
     };
     let rules = [
-        ThinRule::MidSurface,
+        ThinRule::DitheredMidSurface,
         ThinRule::VoxelCentres,
         ThinRule::Faces,
     ];
@@ -445,10 +452,10 @@ fn flicker_of_a_sliding_thin_wall() {
         rays: 1,
         ..Default::default()
     };
-    let camera = Camera::of_scene(&scene_at(0, ThinRule::MidSurface));
+    let camera = Camera::of_scene(&scene_at(0, ThinRule::DitheredMidSurface));
     let exact: Vec<Vec<f64>> = (0..frames)
         .map(|f| {
-            let s = scene_at(f, ThinRule::MidSurface);
+            let s = scene_at(f, ThinRule::DitheredMidSurface);
             references(&s, &camera, size, size, r, &options)
                 .unwrap()
                 .exact
@@ -467,7 +474,7 @@ fn flicker_of_a_sliding_thin_wall() {
                     .collect()
             })
             .collect();
-        let s = scene_at(0, ThinRule::MidSurface);
+        let s = scene_at(0, ThinRule::DitheredMidSurface);
         let rays = common::pixel_rays(&SlicemapAo::new(ctx, &s, settings).unwrap(), &camera);
         (images, rays)
     });

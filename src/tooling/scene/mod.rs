@@ -131,7 +131,7 @@ pub struct Scene {
 pub enum ThinRule {
     /// The dithered mid-surface ([`Voxelization::ThinSolid`]): the product.
     #[default]
-    MidSurface,
+    DitheredMidSurface,
     /// Parity fill alone, as for thick solids: the paper's voxel-centre rule.
     VoxelCentres,
     /// Every voxel the solid's faces meet, no fill, as an open mesh: the rule before issue 13.
