@@ -36,9 +36,14 @@ impl AoModule {
         if desc.surface {
             check_surface_mesh(&desc.name, &desc.mesh)?;
         }
-        if !desc.world_from_object.is_finite() || !desc.bounds.is_valid() {
+        if !desc.world_from_object.is_finite()
+            || !desc.bounds.is_valid()
+            || desc
+                .thin_solid_thickness
+                .is_some_and(|t| !t.is_finite() || !desc.surface)
+        {
             return Err(Error::InvalidArgument(format!(
-                "object '{}': transform and bounds must be finite",
+                "object '{}': transform, bounds and thin-solid thickness must be finite (the thickness only with surface)",
                 desc.name
             )));
         }
@@ -119,6 +124,7 @@ impl AoModule {
                     solid_layers.next().unwrap_or(0)
                 },
                 surface: o.desc.surface,
+                thin_solid_thickness: o.desc.thin_solid_thickness,
             })
             .collect()
     }

@@ -99,6 +99,11 @@ pub struct VoxelDraw {
     /// Voxelized as a surface (OR of the voxels the triangles meet, see
     /// [`crate::passes::voxelize_surface`]) instead of a solid (XOR fill).
     pub surface: bool,
+    /// With `surface`: a closed solid thinner than a voxel, of this mean thickness (object
+    /// units, signed as in
+    /// [`Voxelization::ThinSolid`](crate::passes::voxelize_surface::Voxelization)), drawn as
+    /// its dithered mid-surface rather than as its faces.
+    pub thin_solid_thickness: Option<f64>,
 }
 
 #[repr(C)]

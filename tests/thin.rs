@@ -1,0 +1,539 @@
+//! Thin solids (issue 13): plates from 1/8 to 2 voxels at several orientations against the CPU
+//! voxelizer, the mid-surface's coverage and volume, a thin wall that still occludes its
+//! enclosed side, and the error of the thin-solid rules against the exact volumetric reference
+//! on `builtin:thin-plates`. On lavapipe under validation.
+
+mod common;
+
+use common::{compare_with_cpu, rotated, scene, validated, Comparison};
+use glam::DVec3;
+use slicemap_ao::passes::voxelize_surface::Voxelization;
+use slicemap_ao::tooling::baselines::gtao::GtaoParams;
+use slicemap_ao::tooling::baselines::Method;
+use slicemap_ao::tooling::reference::ao::{references, ReferenceOptions};
+use slicemap_ao::tooling::report::{error_stats, ErrorStats};
+use slicemap_ao::tooling::scene::{cuboid, Object, Scene, SceneDefaults, ThinRule};
+use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
+use slicemap_ao::vk::Context;
+use slicemap_ao::SliceGrid;
+use std::sync::Arc;
+
+/// The slicemap's voxel count.
+fn set_voxels(c: &Comparison) -> usize {
+    c.gpu.iter().filter(|b| **b).count()
+}
+
+/// A square plate `thickness` thick, 0.8 wide, its centre at (mid, mid, mid), turned by `angle`
+/// about `axis`.
+fn plate(thickness: f64, mid: f64, axis: DVec3, angle: f64) -> Object {
+    let solid = cuboid(
+        "plate",
+        DVec3::new(mid - 0.4, mid - thickness / 2.0, mid - 0.4),
+        DVec3::new(mid + 0.4, mid + thickness / 2.0, mid + 0.4),
+    );
+    rotated(solid, axis, angle)
+}
+
+/// A cube below and beside the plates that fixes the grid, so that plates of each thickness
+/// sit at a different offset to the slice boundaries (a lone plate's box would put its bottom
+/// face on one).
+fn marker() -> Object {
+    cuboid(
+        "marker",
+        DVec3::new(-0.63, -0.21, -0.67),
+        DVec3::new(-0.53, -0.11, -0.57),
+    )
+}
+
+#[test]
+fn thin_plates_match_the_cpu_voxelizer_and_keep_their_volume() {
+    // R = 0.2, K = 4: voxel 0.05.
+    let voxel = 0.05;
+    let orientations = [
+        (DVec3::X, 0.0),
+        (DVec3::new(0.2, 0.0, 1.0), 0.3),
+        (DVec3::new(1.0, 1.0, 0.0), 0.7),
+        (DVec3::Z, std::f64::consts::FRAC_PI_2), // standing: along a column axis or across
+    ];
+    let marker_voxels = 8;
+    validated(|ctx| {
+        for fraction in [0.125, 0.25, 0.5, 1.0, 2.0] {
+            let t = fraction * voxel;
+            for (axis, angle) in orientations {
+                let name = format!("plate {fraction} voxel, {angle:.2} about {axis}");
+                let mut s = scene(vec![plate(t, 0.013, axis, angle), marker()], 0.2);
+                let c = compare_with_cpu(ctx, &s, 0.2);
+                let rule = s.voxelization(0, &c.grid);
+                let voxels = set_voxels(&c) - marker_voxels;
+                eprintln!(
+                    "{name}: {rule:?}, filled {} ambiguous {} mismatches {}, {voxels} voxels",
+                    c.filled, c.ambiguous, c.mismatches
+                );
+                assert_eq!(c.mismatches, 0, "{name}: GPU and CPU voxelizers differ");
+                // Mostly decided: besides an eighth, a rim along a slice or column boundary
+                // (two voxels in each of its 17 columns).
+                assert!(c.ambiguous <= c.filled / 8 + 34, "{name}: mostly decided");
+                if fraction > 1.0 {
+                    // Thicker than a voxel: parity alone, as before issue 13.
+                    assert_eq!(rule, Voxelization::Solid, "{name}");
+                    continue;
+                }
+                assert!(matches!(rule, Voxelization::ThinSolid { .. }), "{name}");
+                // About the plate's volume: within a quarter of it, plus what the dither
+                // keeps of the voxels along the rim (a face meets the columns it touches
+                // with closed squares: up to a voxel more around its edges), plus one run of
+                // a standing plate (17 voxels: along the columns, whole runs are kept).
+                let volume = 0.8 * 0.8 * t / voxel.powi(3);
+                let rim = 4.0 * 0.8 / voxel * fraction;
+                let n = voxels as f64;
+                assert!(
+                    n >= 0.75 * volume && n <= 1.25 * volume + rim + 17.0,
+                    "{name}: {voxels} voxels for a volume of {volume:.1}"
+                );
+                // Fewer than the faces' voxels (the rule before issue 13).
+                s.thin_rule = ThinRule::Faces;
+                let faces = set_voxels(&compare_with_cpu(ctx, &s, 0.2)) - marker_voxels;
+                assert!(voxels < faces, "{name}: {voxels} voxels, the faces {faces}");
+            }
+        }
+    });
+}
+
+/// 32 plates (16 cases of two) of random thickness (0.1 to 1 voxel), size, place and turn, two at a time and
+/// beside a thick box, at random radii: GPU = CPU outside ambiguous voxels.
+#[test]
+fn random_thin_plates_match_the_cpu_voxelizer() {
+    // xorshift64*: reproducible without a dependency.
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = |lo: f64, hi: f64| {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        let x = state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
+        lo + (hi - lo) * (x as f64 / (1u64 << 53) as f64)
+    };
+    validated(|ctx| {
+        for case in 0..16 {
+            let r = uniform(0.1, 0.3);
+            let voxel = r / 4.0;
+            let mut objects = vec![cuboid(
+                "box",
+                DVec3::new(0.6, -0.2, 0.1),
+                DVec3::new(0.9, 0.3, 0.5),
+            )];
+            for _ in 0..2 {
+                let (t, half) = (uniform(0.1, 1.0) * voxel, uniform(0.15, 0.45));
+                let centre = DVec3::new(uniform(-0.5, 0.5), uniform(-0.5, 0.5), uniform(-0.5, 0.5));
+                let axis = DVec3::new(uniform(-1.0, 1.0), uniform(-1.0, 1.0), uniform(0.1, 1.0));
+                let plate = cuboid(
+                    "plate",
+                    centre - DVec3::new(half, t / 2.0, half),
+                    centre + DVec3::new(half, t / 2.0, half),
+                );
+                objects.push(rotated(plate, axis, uniform(0.0, 3.1)));
+            }
+            let s = scene(objects, r);
+            let c = compare_with_cpu(ctx, &s, r);
+            let thin = (1..3)
+                .filter(|&i| matches!(s.voxelization(i, &c.grid), Voxelization::ThinSolid { .. }))
+                .count();
+            assert_eq!(thin, 2, "case {case}: both plates thin");
+            assert_eq!(
+                c.mismatches, 0,
+                "case {case}: GPU and CPU voxelizers differ"
+            );
+            assert!(
+                c.ambiguous * 4 <= c.filled,
+                "case {case}: {} ambiguous of {}",
+                c.ambiguous,
+                c.filled
+            );
+        }
+    });
+}
+
+/// The enclosed-side test: a closed ring of four walls a quarter of a voxel thick (R = 0.4,
+/// K = 4: voxel 0.1, walls 0.025) on a floor, seen from above. Every wall lies between two
+/// voxel centres across its thickness, so parity alone (the paper's rule) keeps none of it.
+/// Over the floor pixels inside the ring (the enclosed side) within R / 2 of a wall, the mean
+/// AO must be within 0.01 of the exact reference's (which sees the walls occlude) and not
+/// brighter than it by more than 0.005: the walls still occlude. Parity alone, for contrast,
+/// reads those pixels unoccluded.
+#[test]
+fn a_thin_wall_still_occludes_its_enclosed_side() {
+    let (r, k, size) = (0.4, 4.0, 64);
+    let floor = cuboid(
+        "floor",
+        DVec3::new(-2.0, -0.3, -2.0),
+        DVec3::new(2.0, 0.0, 2.0),
+    );
+    // Fixes the grid's box: the walls lie inside it.
+    let marker = cuboid(
+        "marker",
+        DVec3::new(1.7, 0.0, 1.7),
+        DVec3::new(1.9, 1.0, 1.9),
+    );
+    let frame = scene(vec![floor.clone(), marker.clone()], r);
+    let g = SliceGrid::fit(&frame.bounds(), r, k, Default::default()).unwrap();
+    // Across each wall: from 0.6 to 0.85 of a voxel, no voxel centre inside.
+    let between_centres = |x: f64, axis: usize| {
+        let i = ((x - g.origin[axis]) / g.voxel).floor();
+        let lo = g.origin[axis] + (i + 0.6) * g.voxel;
+        (lo, lo + 0.25 * g.voxel)
+    };
+    let (x0, x1) = (between_centres(-0.6, 0), between_centres(0.6, 0));
+    let (z0, z1) = (between_centres(-0.6, 2), between_centres(0.6, 2));
+    let height = 0.8;
+    let walls = vec![
+        cuboid(
+            "wall -x",
+            DVec3::new(x0.0, 0.0, z0.0),
+            DVec3::new(x0.1, height, z1.1),
+        ),
+        cuboid(
+            "wall +x",
+            DVec3::new(x1.0, 0.0, z0.0),
+            DVec3::new(x1.1, height, z1.1),
+        ),
+        cuboid(
+            "wall -z",
+            DVec3::new(x0.0, 0.0, z0.0),
+            DVec3::new(x1.1, height, z0.1),
+        ),
+        cuboid(
+            "wall +z",
+            DVec3::new(x0.0, 0.0, z1.0),
+            DVec3::new(x1.1, height, z1.1),
+        ),
+    ];
+    let mut objects = vec![floor, marker];
+    objects.extend(walls);
+    let mut s = scene(objects, r);
+    s.defaults = SceneDefaults {
+        eye: DVec3::new(0.0, 3.2, 0.3),
+        target: DVec3::ZERO,
+        up: DVec3::Y,
+        fovy_degrees: 30.0,
+        radius: r,
+    };
+    let camera = Camera::of_scene(&s);
+    let options = ReferenceOptions {
+        rays: 1,
+        ..Default::default()
+    };
+    let refs = references(&s, &camera, size, size, r, &options).unwrap();
+    let settings = Settings {
+        radius: r,
+        voxels_per_radius: k,
+        width: size,
+        height: size,
+    };
+    let (ours, parity, pixels) = validated(|ctx| {
+        let mut renderer = SlicemapAo::new(ctx, &s, settings).unwrap();
+        assert_eq!(renderer.grid, g, "the walls leave the grid as it was");
+        assert!((2..6).all(|i| matches!(s.voxelization(i, &g), Voxelization::ThinSolid { .. })));
+        // Floor pixels on the enclosed side within R / 2 of a wall's inner face.
+        let pixels: Vec<usize> = common::pixel_rays(&renderer, &camera)
+            .iter()
+            .enumerate()
+            .filter_map(|(i, (o, d))| {
+                let p = *o + *d * (-o.y / d.y);
+                let gap = (p.x - x0.1).min(x1.0 - p.x).min(p.z - z0.1).min(z1.0 - p.z);
+                (gap > 0.0 && gap < r / 2.0 && !refs.silhouette[i]).then_some(i)
+            })
+            .collect();
+        let ours = renderer.render(&camera).unwrap().0;
+        let parity = render(ctx, &s, ThinRule::VoxelCentres, Method::Volumetric, k, size);
+        (ours, parity, pixels)
+    });
+    let mean =
+        |v: &dyn Fn(usize) -> f64| pixels.iter().map(|&i| v(i)).sum::<f64>() / pixels.len() as f64;
+    let exact = mean(&|i| refs.exact[i]);
+    let with_dither = mean(&|i| ours[i] as f64);
+    let with_parity = mean(&|i| parity[i] as f64);
+    eprintln!(
+        "enclosed side, {} pixels: exact {exact:.4}, dithered mid-surface {with_dither:.4}, parity alone {with_parity:.4}",
+        pixels.len()
+    );
+    assert!(pixels.len() > 200, "{} pixels", pixels.len());
+    assert!(exact < 0.99, "the walls occlude in the reference: {exact}");
+    assert!(
+        (with_dither - exact).abs() <= 0.01,
+        "{with_dither} vs {exact}"
+    );
+    assert!(
+        with_dither <= exact + 0.005,
+        "brighter than the reference: light leaks"
+    );
+    assert!(
+        with_parity > exact + 0.01,
+        "parity alone was expected to leak here"
+    );
+}
+
+/// The volumetric method's AO of `scene` from its default camera under `rule`, or `method`'s.
+fn render(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    rule: ThinRule,
+    method: Method,
+    k: f64,
+    size: u32,
+) -> Vec<f32> {
+    let scene = Scene {
+        thin_rule: rule,
+        ..scene.clone()
+    };
+    let settings = Settings {
+        radius: scene.defaults.radius,
+        voxels_per_radius: k,
+        width: size,
+        height: size,
+    };
+    let mut r = SlicemapAo::with_method(ctx, &scene, settings, method).expect("renderer");
+    r.render(&Camera::of_scene(&scene)).expect("render").0
+}
+
+/// Errors against the exact volumetric reference of the three thin-solid rules (the mid-surface,
+/// the paper's voxel centres, the faces as before issue 13) at K = 2, 4, 8, and of GTAO 3 x 3.
+fn thin_solid_errors(name: &str, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
+    let scene = Scene::builtin(name).unwrap();
+    let camera = Camera::of_scene(&scene);
+    let options = ReferenceOptions {
+        rays: 1,
+        ..Default::default()
+    };
+    let r = scene.defaults.radius;
+    let refs = references(&scene, &camera, size, size, r, &options).unwrap();
+    let stats = |ao: &[f32]| error_stats(ao, &refs.exact, &refs.silhouette).unwrap();
+    validated(|ctx| {
+        // GTAO 3x3 without its denoiser, as measured for issue 13.
+        let gtao = Method::Gtao(GtaoParams {
+            slices: 3,
+            steps: 3,
+            denoise_passes: 0,
+        });
+        let gtao = stats(&render(
+            ctx,
+            &scene,
+            ThinRule::DitheredMidSurface,
+            gtao,
+            4.0,
+            size,
+        ));
+        [2.0, 4.0, 8.0]
+            .iter()
+            .map(|&k| {
+                let rule = |rule| stats(&render(ctx, &scene, rule, Method::Volumetric, k, size));
+                let row = [
+                    rule(ThinRule::DitheredMidSurface),
+                    rule(ThinRule::VoxelCentres),
+                    rule(ThinRule::Faces),
+                    gtao,
+                ];
+                for (label, e) in ["mid-surface", "voxel centres", "faces", "gtao 3x3"]
+                    .iter()
+                    .zip(&row)
+                {
+                    eprintln!(
+                        "{name} {size}x{size} K = {k}: {label:>13}: MAE {:.4} p99 {:.4} bias {:+.4}",
+                        e.mae, e.p99, e.bias
+                    );
+                }
+                (k, row)
+            })
+            .collect()
+    })
+}
+
+/// `cargo test --release --test thin rules -- --nocapture` prints the table of the README.
+#[test]
+fn thin_solid_rules_against_the_exact_reference() {
+    for (k, [mid, centres, faces, gtao]) in thin_solid_errors("thin-plates", 64) {
+        let at = format!("thin-plates, K = {k}");
+        // Far from the faces' over-darkening, below GTAO 3 x 3.
+        assert!(
+            mid.mae < faces.mae / 3.0,
+            "{at}: MAE {} vs {}",
+            mid.mae,
+            faces.mae
+        );
+        assert!(
+            mid.bias.abs() < faces.bias.abs() / 3.0,
+            "{at}: bias {}",
+            mid.bias
+        );
+        assert!(
+            mid.mae < gtao.mae && mid.p99 < gtao.p99,
+            "{at}: {mid:?} vs {gtao:?}"
+        );
+        // Parity is a fine dither of these turned plates: the mid-surface stays within 2.5
+        // times its error (the price of never dropping an aligned plate whole).
+        assert!(
+            mid.mae < 2.5 * centres.mae,
+            "{at}: MAE {} vs {}",
+            mid.mae,
+            centres.mae
+        );
+    }
+    for (k, [mid, centres, faces, _]) in thin_solid_errors("thin-walls", 64) {
+        let at = format!("thin-walls, K = {k}");
+        assert!(mid.bias.abs() <= 0.02, "{at}: bias {}", mid.bias);
+        assert!(
+            mid.mae <= faces.mae,
+            "{at}: MAE {} vs {}",
+            mid.mae,
+            faces.mae
+        );
+        if k == 4.0 {
+            // Walls of 0.8 voxel, axis-aligned: parity keeps or drops each whole.
+            assert!(centres.bias > 0.02, "{at}: parity was expected to leak");
+            assert!(
+                mid.mae < centres.mae,
+                "{at}: MAE {} vs {}",
+                mid.mae,
+                centres.mae
+            );
+        }
+    }
+}
+
+/// Frame-to-frame flicker of a wall 1/4 voxel thick (R = 0.4, K = 4), turned 20 degrees about
+/// the vertical, sliding 1/8 voxel a frame for one voxel over a floor seen from above: the mean
+/// and worst change of the floor pixels 0.25 to 0.45 from the wall's middle (within reach of
+/// the tangent sphere, clear of the wall in the image), per rule, against the exact
+/// reference's own change (`cargo test --release --test thin flicker -- --nocapture`).
+#[test]
+fn flicker_of_a_sliding_thin_wall() {
+    let (r, k, size, frames) = (0.4, 4.0, 64, 9);
+    let floor = cuboid(
+        "floor",
+        DVec3::new(-1.5, -0.3, -1.5),
+        DVec3::new(1.5, 0.0, 1.5),
+    );
+    let marker = cuboid(
+        "marker",
+        DVec3::new(1.2, 0.0, 1.2),
+        DVec3::new(1.4, 0.8, 1.4),
+    );
+    let turn = 20f64.to_radians();
+    let normal = DVec3::new(turn.cos(), 0.0, -turn.sin());
+    let wall_at = |f: usize| {
+        let x = -0.3 + f as f64 * 0.125 * (r / k);
+        let wall = cuboid(
+            "wall",
+            DVec3::new(x - 0.0125, 0.0, -0.8),
+            DVec3::new(x + 0.0125, 0.6, 0.8),
+        );
+        (rotated(wall, DVec3::Y, turn), DVec3::new(x, 0.0, 0.0))
+    };
+    let scene_at = |f: usize, rule: ThinRule| {
+        let mut s = scene(vec![floor.clone(), marker.clone(), wall_at(f).0], r);
+        s.thin_rule = rule;
+        s.defaults = SceneDefaults {
+            eye: DVec3::new(0.1, 4.0, 0.3),
+            target: DVec3::ZERO,
+            up: DVec3::Y,
+            fovy_degrees: 30.0,
+            radius: r,
+        };
+        s
+    };
+    let rules = [
+        ThinRule::DitheredMidSurface,
+        ThinRule::VoxelCentres,
+        ThinRule::Faces,
+    ];
+    let settings = Settings {
+        radius: r,
+        voxels_per_radius: k,
+        width: size,
+        height: size,
+    };
+    let options = ReferenceOptions {
+        rays: 1,
+        ..Default::default()
+    };
+    let camera = Camera::of_scene(&scene_at(0, ThinRule::DitheredMidSurface));
+    let exact: Vec<Vec<f64>> = (0..frames)
+        .map(|f| {
+            let s = scene_at(f, ThinRule::DitheredMidSurface);
+            references(&s, &camera, size, size, r, &options)
+                .unwrap()
+                .exact
+        })
+        .collect();
+    let (images, rays) = validated(|ctx| {
+        let images: Vec<Vec<Vec<f32>>> = rules
+            .iter()
+            .map(|&rule| {
+                (0..frames)
+                    .map(|f| {
+                        let s = scene_at(f, rule);
+                        let mut renderer = SlicemapAo::new(ctx, &s, settings).unwrap();
+                        renderer.render(&camera).unwrap().0
+                    })
+                    .collect()
+            })
+            .collect();
+        let s = scene_at(0, ThinRule::DitheredMidSurface);
+        let rays = common::pixel_rays(&SlicemapAo::new(ctx, &s, settings).unwrap(), &camera);
+        (images, rays)
+    });
+    // The wall's 0.6 of height leans at most 0.15 in this view.
+    let pixels: Vec<usize> = (0..rays.len())
+        .filter(|&i| {
+            let (o, d) = rays[i];
+            let p = o + d * (-o.y / d.y);
+            p.x.abs() < 1.4
+                && p.z.abs() < 1.4
+                && (0..frames).all(|f| {
+                    let gap = (p - wall_at(f).1).dot(normal).abs();
+                    gap > 0.25 && gap < 0.45
+                })
+        })
+        .collect();
+    let flicker = |image: &dyn Fn(usize, usize) -> f64| {
+        let (mut mean, mut worst) = (0.0, 0.0f64);
+        for f in 1..frames {
+            for &i in &pixels {
+                let change = (image(f, i) - image(f - 1, i)).abs();
+                mean += change / ((frames - 1) * pixels.len()) as f64;
+                worst = worst.max(change);
+            }
+        }
+        (mean, worst)
+    };
+    let reference = flicker(&|f, i| exact[f][i]);
+    eprintln!(
+        "sliding thin wall, {} floor pixels: exact reference changes by {:.5} mean, {:.4} worst",
+        pixels.len(),
+        reference.0,
+        reference.1
+    );
+    let mut changes = Vec::new();
+    for (rule, frames) in rules.iter().zip(&images) {
+        let (mean, worst) = flicker(&|f, i| frames[f][i] as f64);
+        let error: f64 = (0..frames.len())
+            .map(|f| {
+                pixels
+                    .iter()
+                    .map(|&i| (frames[f][i] as f64 - exact[f][i]).abs())
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+            / (frames.len() * pixels.len()) as f64;
+        eprintln!("  {rule:?}: changes by {mean:.5} mean, {worst:.4} worst; MAE {error:.4}");
+        changes.push((mean, worst));
+    }
+    assert!(pixels.len() > 200, "{} pixels", pixels.len());
+    // The dither re-decides runs as the wall moves: no more flicker than the faces' voxels
+    // (the rule before), and no pixel steps by more than a face moving one voxel would (0.75 /
+    // K, plus the quadrature error of either frame; tests/stability.rs).
+    let (dithered, faces, bound) = (changes[0], changes[2], 0.75 / k + 0.04);
+    assert!(
+        dithered.0 <= faces.0,
+        "{dithered:?} vs the faces' {faces:?}"
+    );
+    assert!(dithered.1 <= bound, "step {}", dithered.1);
+}
