@@ -67,6 +67,40 @@ fn json_has_the_documented_shape_and_a_16_bit_png_is_written() {
     );
 }
 
+/// `--count-loads` adds the mean loads per shaded pixel; `--ao-scale 0.5` times the upsample;
+/// the grid names its layout and the slicemap's memory.
+#[test]
+fn json_reports_loads_the_upsample_and_the_slicemap_memory() {
+    let out = tmp("loads.png");
+    let json = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec![
+            "render",
+            "--size",
+            "48x32",
+            "--frames",
+            "1",
+            "--json",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).expect("one JSON object on stdout")
+    };
+    let full = json(&["--count-loads"]);
+    let loads = full["ao_loads_per_pixel"].as_f64().unwrap();
+    assert!(loads > 1.0 && loads <= 24.0, "{loads} loads per pixel at K = 4");
+    assert_eq!(full["passes"]["upsample"], 0.0, "no upsample at full resolution");
+    assert_eq!(full["grid"]["layout"], "bricks4x2");
+    assert!(full["grid"]["memory_bytes"].as_u64().unwrap() > 0);
+    let half = json(&["--ao-scale", "0.5"]);
+    assert!(half["passes"]["upsample"].as_f64().unwrap() > 0.0);
+    assert!(half.get("ao_loads_per_pixel").is_none(), "counted only when asked");
+    let bytes = json(&["--layout", "bytes", "--count-loads"]);
+    assert!(bytes["ao_loads_per_pixel"].as_f64().unwrap() > 3.0 * loads);
+}
+
 #[test]
 fn bad_input_fails_with_one_line_and_writes_nothing() {
     let obj_nan = tmp("nan.obj");
@@ -132,6 +166,10 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         vec!["--method", "ssao", "--ssao-samples", "0"],
         vec!["--method", "gtao", "--gtao-slices", "1000"],
         vec!["--method", "gtao", "--gtao-denoise", "2"],
+        vec!["--ao-scale", "0.3"],
+        vec!["--ao-scale", "nan"],
+        vec!["--layout", "bricks9x9"],
+        vec!["--layout", "bytes", "--ao-scale", "0.5"],
     ];
     for case in cases {
         let out = tmp("bad.png");
