@@ -1,5 +1,6 @@
 //! The command-line contract: output, JSON shape, and bad input.
 
+use slicemap_ao::passes::repack::SlicemapLayout;
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
@@ -90,13 +91,22 @@ fn json_reports_loads_the_upsample_and_the_slicemap_memory() {
     };
     let full = json(&["--count-loads"]);
     let loads = full["ao_loads_per_pixel"].as_f64().unwrap();
-    assert!(loads > 1.0 && loads <= 24.0, "{loads} loads per pixel at K = 4");
-    assert_eq!(full["passes"]["upsample"], 0.0, "no upsample at full resolution");
+    assert!(
+        loads > 1.0 && loads <= 24.0,
+        "{loads} loads per pixel at K = 4"
+    );
+    assert_eq!(
+        full["passes"]["upsample"], 0.0,
+        "no upsample at full resolution"
+    );
     assert_eq!(full["grid"]["layout"], "bricks4x2");
     assert!(full["grid"]["memory_bytes"].as_u64().unwrap() > 0);
     let half = json(&["--ao-scale", "0.5"]);
     assert!(half["passes"]["upsample"].as_f64().unwrap() > 0.0);
-    assert!(half.get("ao_loads_per_pixel").is_none(), "counted only when asked");
+    assert!(
+        half.get("ao_loads_per_pixel").is_none(),
+        "counted only when asked"
+    );
     let bytes = json(&["--layout", "bytes", "--count-loads"]);
     assert!(bytes["ao_loads_per_pixel"].as_f64().unwrap() > 3.0 * loads);
 }
@@ -422,6 +432,8 @@ fn quick_report_writes_every_file_with_finite_numbers() {
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let plan = slicemap_ao::tooling::report::ReportPlan::quick();
     let per_scene = plan.sizes.len() * plan.voxels_per_radius.len()
+        + plan.half_resolution.len()
+        + plan.layouts.len()
         + plan.ssao_samples.len()
         + plan.gtao.len() * plan.gtao_denoise_passes.len();
     assert_eq!(rows.len(), per_scene * scenes.len());
@@ -430,6 +442,13 @@ fn quick_report_writes_every_file_with_finite_numbers() {
         assert!(scenes.contains(&row[0]), "{row:?}");
         assert!(["volumetric", "ssao", "gtao"].contains(&row[1]), "{row:?}");
         for (name, value) in header.iter().zip(row).skip(3) {
+            if *name == "layout" {
+                assert!(
+                    SlicemapLayout::from_name(value).is_ok(),
+                    "{value} in {row:?}"
+                );
+                continue;
+            }
             let x: f64 = value.parse().unwrap_or_else(|_| panic!("{name} = {value}"));
             assert!(x.is_finite(), "{name} = {value} in {row:?}");
         }

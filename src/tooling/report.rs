@@ -6,11 +6,12 @@
 
 use crate::error::{Error, Result};
 use crate::module::{Pass, PassTimings};
+use crate::passes::repack::SlicemapLayout;
 use crate::tooling::baselines::gtao::GtaoParams;
 use crate::tooling::baselines::ssao::SsaoParams;
 use crate::tooling::baselines::Method;
 use crate::tooling::camera::Camera;
-use crate::tooling::host::{Settings, SlicemapAo, WARM_UP_FRAMES};
+use crate::tooling::host::{HostOptions, Settings, SlicemapAo, WARM_UP_FRAMES};
 use crate::tooling::reference::ao::{references, ReferenceOptions, References};
 use crate::tooling::scene::Scene;
 use crate::vk::Context;
@@ -46,6 +47,11 @@ pub struct ReportPlan {
     pub gtao: Vec<(u32, u32)>,
     /// GTAO denoise passes swept for every pair of `gtao` (0: off, 1: XeGTAO's denoiser).
     pub gtao_denoise_passes: Vec<u32>,
+    /// Densities K at which the volumetric method also runs at half resolution (AO scale 0.5),
+    /// at the main size.
+    pub half_resolution: Vec<f64>,
+    /// Slicemap layouts besides the default, run at the default K and the main size.
+    pub layouts: Vec<SlicemapLayout>,
     /// Timed frames per configuration (after the warm-up frames); timings are their medians.
     pub frames: u32,
     /// How the CPU references are computed (their progress flag is set by [`run`]).
@@ -62,6 +68,8 @@ impl ReportPlan {
             ssao_samples: vec![4, 8, 16, 32, 64],
             gtao: vec![(1, 2), (2, 2), (3, 3), (4, 4), (9, 3), (8, 8)],
             gtao_denoise_passes: vec![0, 1],
+            half_resolution: vec![2.0, 4.0, 8.0],
+            layouts: vec![SlicemapLayout::Bricks2x2, SlicemapLayout::Bytes],
             frames: 7,
             references: ReferenceOptions::default(),
         }
@@ -76,6 +84,8 @@ impl ReportPlan {
             ssao_samples: vec![8, 16, 32],
             gtao: vec![(1, 2), (3, 3), (9, 3)],
             gtao_denoise_passes: vec![0, 1],
+            half_resolution: vec![4.0],
+            layouts: vec![SlicemapLayout::Bytes],
             frames: 5,
             references: ReferenceOptions {
                 columns_per_radius: 16.0,
@@ -85,17 +95,29 @@ impl ReportPlan {
         }
     }
 
-    fn configurations(&self) -> Vec<(Method, f64, u32)> {
+    fn configurations(&self) -> Vec<(Method, f64, u32, Variant)> {
         let main = self.sizes[0];
+        let default = Variant::default();
         let mut out = Vec::new();
         for &size in &self.sizes {
             for &k in &self.voxels_per_radius {
-                out.push((Method::Volumetric, k, size));
+                out.push((Method::Volumetric, k, size, default));
             }
         }
+        for &k in &self.half_resolution {
+            let half = Variant {
+                ao_scale: 0.5,
+                ..default
+            };
+            out.push((Method::Volumetric, k, main, half));
+        }
         let k = DEFAULT_VOXELS_PER_RADIUS;
+        for &layout in &self.layouts {
+            let v = Variant { layout, ..default };
+            out.push((Method::Volumetric, k, main, v));
+        }
         for &samples in &self.ssao_samples {
-            out.push((Method::Ssao(SsaoParams { samples }), k, main));
+            out.push((Method::Ssao(SsaoParams { samples }), k, main, default));
         }
         for &(slices, steps) in &self.gtao {
             for &denoise_passes in &self.gtao_denoise_passes {
@@ -104,10 +126,28 @@ impl ReportPlan {
                     steps,
                     denoise_passes,
                 };
-                out.push((Method::Gtao(p), k, main));
+                out.push((Method::Gtao(p), k, main, default));
             }
         }
         out
+    }
+}
+
+/// How a volumetric configuration reads its slicemap: the layout and the AO resolution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Variant {
+    /// The slicemap's layout.
+    pub layout: SlicemapLayout,
+    /// 1, or 0.5 for half-resolution AO with its upsample.
+    pub ao_scale: f32,
+}
+
+impl Default for Variant {
+    fn default() -> Self {
+        Self {
+            layout: SlicemapLayout::default(),
+            ao_scale: 1.0,
+        }
     }
 }
 
@@ -164,6 +204,8 @@ pub struct Row {
     pub voxels_per_radius: f64,
     /// Square image size, pixels per side.
     pub size: u32,
+    /// The slicemap layout and AO scale (the defaults for the screen-space methods).
+    pub variant: Variant,
     /// Per-pass GPU medians, in milliseconds.
     pub timings: PassTimings,
     /// Pixels the error statistics count (those off the silhouette mask).
@@ -175,28 +217,46 @@ pub struct Row {
 }
 
 impl Row {
-    /// The method's own GPU time: voxelize + repack + AO for the volumetric method, the AO
-    /// pass (and GTAO's denoiser, when on) for the screen-space ones. The G-buffer, shared by
-    /// all, is left out.
+    /// The method's own GPU time: voxelize + repack + AO (+ upsample at half resolution) for
+    /// the volumetric method, the AO pass (and GTAO's denoiser, when on) for the screen-space
+    /// ones. The G-buffer, shared by all, is left out.
     pub fn method_ms(&self) -> f64 {
         let t = &self.timings;
-        t.ms(Pass::Voxelize) + t.ms(Pass::Repack) + t.ms(Pass::Ao) + t.ms(Pass::Denoise)
+        t.ms(Pass::Voxelize)
+            + t.ms(Pass::Repack)
+            + t.ms(Pass::Ao)
+            + t.ms(Pass::Upsample)
+            + t.ms(Pass::Denoise)
+    }
+
+    /// The default layout at full resolution.
+    pub fn is_default_variant(&self) -> bool {
+        self.variant == Variant::default()
     }
 
     /// What the configuration is, e.g. "volumetric K=4 512x512".
     pub fn label(&self) -> String {
         format!(
             "{} {}x{}",
-            parameters(&self.method, self.voxels_per_radius),
+            parameters(&self.method, self.voxels_per_radius, self.variant),
             self.size,
             self.size
         )
     }
 }
 
-fn parameters(method: &Method, voxels_per_radius: f64) -> String {
+fn parameters(method: &Method, voxels_per_radius: f64, variant: Variant) -> String {
     match method {
-        Method::Volumetric => format!("volumetric K={voxels_per_radius}"),
+        Method::Volumetric => {
+            let mut s = format!("volumetric K={voxels_per_radius}");
+            if variant.layout != SlicemapLayout::default() {
+                s += &format!(" {}", variant.layout.name());
+            }
+            if variant.ao_scale != 1.0 {
+                s += " half";
+            }
+            s
+        }
         Method::Ssao(p) => format!("ssao N={}", p.samples),
         Method::Gtao(p) if p.denoise_passes > 0 => {
             format!("gtao {}x{} denoised", p.slices, p.steps)
@@ -205,10 +265,16 @@ fn parameters(method: &Method, voxels_per_radius: f64) -> String {
     }
 }
 
-/// The curve a configuration belongs to: the method's name, GTAO with its denoiser apart.
-fn series(method: &Method) -> &'static str {
+/// The curve a configuration belongs to: the method's name, GTAO with its denoiser apart, the
+/// volumetric method at half resolution and in other layouts apart.
+fn series(method: &Method, variant: Variant) -> &'static str {
     match method {
         Method::Gtao(p) if p.denoise_passes > 0 => "gtao+denoise",
+        Method::Volumetric if variant.ao_scale != 1.0 => "volumetric half",
+        Method::Volumetric if variant.layout == SlicemapLayout::Bytes => "volumetric bytes",
+        Method::Volumetric if variant.layout != SlicemapLayout::default() => {
+            "volumetric other layout"
+        }
         m => m.name(),
     }
 }
@@ -239,10 +305,10 @@ pub struct ReportData {
 /// Whether (method, K) is the method's default (K = 4, `SsaoParams::default`,
 /// `GtaoParams::default` with and without its denoiser): the configurations the side-by-side
 /// figure shows.
-fn is_shown(method: &Method, k: f64) -> bool {
+fn is_shown(method: &Method, k: f64, variant: Variant) -> bool {
     let gtao = GtaoParams::default();
     match method {
-        Method::Volumetric => k == DEFAULT_VOXELS_PER_RADIUS,
+        Method::Volumetric => k == DEFAULT_VOXELS_PER_RADIUS && variant == Variant::default(),
         Method::Ssao(p) => *p == SsaoParams::default(),
         Method::Gtao(p) => (p.slices, p.steps) == (gtao.slices, gtao.steps),
     }
@@ -288,15 +354,21 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
             refs.push(bar.suspend(|| references(&scene, &camera, size, size, radius, &options))?);
         }
         let mut shown = Vec::new();
-        for (method, k, size) in &configurations {
-            bar.set_message(format!("{name}: {}", parameters(method, *k)));
+        for (method, k, size, variant) in &configurations {
+            bar.set_message(format!("{name}: {}", parameters(method, *k, *variant)));
             let settings = Settings {
                 radius,
                 voxels_per_radius: *k,
                 width: *size,
                 height: *size,
             };
-            let mut renderer = SlicemapAo::with_method(ctx, &scene, settings, *method)?;
+            let options = HostOptions {
+                layout: variant.layout,
+                ao_scale: variant.ao_scale,
+                ..HostOptions::default()
+            };
+            let mut renderer =
+                SlicemapAo::with_method_and_options(ctx, &scene, settings, *method, options)?;
             let (ao, timings) = renderer.measure(&camera, plan.frames)?;
             let r = &refs[plan.sizes.iter().position(|s| s == size).unwrap_or(0)];
             let (Some(vs_exact), Some(vs_ray_traced)) = (
@@ -312,13 +384,14 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
                 method: *method,
                 voxels_per_radius: *k,
                 size: *size,
+                variant: *variant,
                 timings,
                 pixels: r.silhouette.iter().filter(|s| !**s).count(),
                 vs_exact,
                 vs_ray_traced,
             });
-            if *size == plan.sizes[0] && is_shown(method, *k) {
-                shown.push((parameters(method, *k), ao));
+            if *size == plan.sizes[0] && is_shown(method, *k, *variant) {
+                shown.push((parameters(method, *k, *variant), ao));
             }
             bar.inc(1);
         }
@@ -415,7 +488,7 @@ pub fn write(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
 }
 
 /// Header line of report.csv: the column names, in the order each row writes them.
-pub const CSV_HEADER: &str = "scene,method,parameters,width,height,voxels_per_radius,voxelize_ms,repack_ms,gbuffer_ms,ao_ms,denoise_ms,method_ms,pixels,exact_mae,exact_rmse,exact_p99,exact_bias,rt_mae,rt_rmse,rt_p99,rt_bias";
+pub const CSV_HEADER: &str = "scene,method,parameters,width,height,voxels_per_radius,voxelize_ms,repack_ms,gbuffer_ms,ao_ms,denoise_ms,method_ms,pixels,exact_mae,exact_rmse,exact_p99,exact_bias,rt_mae,rt_rmse,rt_p99,rt_bias,layout,ao_scale,upsample_ms";
 
 impl Row {
     /// voxelize, repack, gbuffer, ao, denoise and method milliseconds: the timing columns.
@@ -454,16 +527,19 @@ fn csv(data: &ReportData) -> String {
             .collect();
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{:.4}",
             r.scene,
             r.method.name(),
-            parameters(&r.method, r.voxels_per_radius),
+            parameters(&r.method, r.voxels_per_radius, r.variant),
             r.size,
             r.size,
             r.voxels_per_radius,
             timings.join(","),
             r.pixels,
-            errors.join(",")
+            errors.join(","),
+            r.variant.layout.name(),
+            r.variant.ao_scale,
+            r.timings.ms(Pass::Upsample)
         );
     }
     s
@@ -493,7 +569,7 @@ fn means(data: &ReportData) -> Vec<Mean> {
             }
             None => out.push(Mean {
                 label,
-                method: series(&r.method),
+                method: series(&r.method, r.variant),
                 size: r.size,
                 ms: r.method_ms() / scenes,
                 exact: r.vs_exact.mae / scenes,
@@ -610,13 +686,18 @@ fn findings(data: &ReportData) -> String {
     let best = |scene: &str, method: &str, error: fn(&Row) -> f64| {
         data.rows
             .iter()
-            .filter(|r| r.scene == scene && r.method.name() == method && r.size == main)
+            .filter(|r| {
+                r.scene == scene
+                    && r.method.name() == method
+                    && r.size == main
+                    && r.is_default_variant()
+            })
             .min_by(|a, b| error(a).total_cmp(&error(b)))
     };
     let vol: Vec<&Row> = data
         .rows
         .iter()
-        .filter(|r| r.method.name() == "volumetric" && r.size == main)
+        .filter(|r| r.method.name() == "volumetric" && r.size == main && r.is_default_variant())
         .collect();
     let means = means(data);
     let lowest = |m: &str| {
@@ -727,11 +808,11 @@ fn findings(data: &ReportData) -> String {
                 s,
                 "- {scene}: lowest MAE against the ray-traced reference per method: volumetric {:.4} ({}), SSAO {:.4} ({}), GTAO {:.4} ({}); mean bias of those: {:+.4}, {:+.4}, {:+.4}.",
                 v.vs_ray_traced.mae,
-                parameters(&v.method, v.voxels_per_radius),
+                parameters(&v.method, v.voxels_per_radius, v.variant),
                 o.vs_ray_traced.mae,
-                parameters(&o.method, o.voxels_per_radius),
+                parameters(&o.method, o.voxels_per_radius, o.variant),
                 g.vs_ray_traced.mae,
-                parameters(&g.method, g.voxels_per_radius),
+                parameters(&g.method, g.voxels_per_radius, g.variant),
                 v.vs_ray_traced.bias,
                 o.vs_ray_traced.bias,
                 g.vs_ray_traced.bias
@@ -820,6 +901,10 @@ fn plot(data: &ReportData) -> Result<(u32, u32, Vec<u8>)> {
             RGBColor(20, 150, 60),
             RGBColor(120, 60, 180),
             RGBColor(230, 140, 0),
+            RGBColor(0, 170, 190),
+            RGBColor(140, 90, 40),
+            RGBColor(220, 80, 170),
+            RGBColor(90, 90, 90),
         ];
         for (panel, (title, error)) in panels.iter().zip([
             (
