@@ -7,6 +7,7 @@ use common::validated;
 use slicemap_ao::tooling::host::gbuffer::GBufferLayout;
 use slicemap_ao::tooling::host::HostOptions;
 use slicemap_ao::tooling::reference::ao::{references, ReferenceOptions};
+use slicemap_ao::tooling::report::error_stats;
 use slicemap_ao::tooling::{Camera, Scene, Settings, SlicemapAo};
 use slicemap_ao::Motion;
 
@@ -72,18 +73,9 @@ fn orthographic_depth_and_ao_match_the_references() {
     assert_eq!(coverage_differs, 0);
 
     // AO: the perspective test's bounds (tests/references.rs), for the same reasons.
-    let mut errors: Vec<f64> = ao
-        .iter()
-        .zip(&refs.exact)
-        .zip(&refs.silhouette)
-        .filter(|(_, s)| !**s)
-        .map(|((g, e), _)| *g as f64 - e)
-        .collect();
-    let n = errors.len();
-    let bias = errors.iter().sum::<f64>() / n as f64;
-    let mae = errors.iter().map(|e| e.abs()).sum::<f64>() / n as f64;
-    errors.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
-    let p99 = errors[(n * 99) / 100].abs();
+    let stats = error_stats(&ao, &refs.exact, &refs.silhouette).expect("pixels to count");
+    let n = refs.silhouette.iter().filter(|s| !**s).count();
+    let (mae, p99, bias) = (stats.mae, stats.p99, stats.bias);
     eprintln!(
         "ortho volumetric K = 4 vs exact: {n} pixels, MAE {mae:.4}, p99 {p99:.4}, bias {bias:+.4}"
     );
