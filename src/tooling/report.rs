@@ -642,17 +642,16 @@ fn markdown(data: &ReportData) -> String {
             s,
             "![{scene}]({scene}.png)\n\nTop row: exact reference, ray-traced reference, then {shown} at {main}x{main}; middle row: signed error against the exact reference; bottom row: against the ray-traced reference (red: too dark, blue: too bright, full colour at 0.5; grey: silhouettes, not counted).\n"
         );
-        let _ = writeln!(s, "| configuration | voxelize | repack | gbuffer | ao | denoise | method ms | MAE exact | RMSE exact | p99 exact | bias exact | MAE rt | RMSE rt | p99 rt | bias rt |");
+        let _ = writeln!(s, "| configuration | voxelize | repack | gbuffer | ao | upsample | denoise | method ms | MAE exact | RMSE exact | p99 exact | bias exact | MAE rt | RMSE rt | p99 rt | bias rt |");
         let _ = writeln!(
             s,
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
         );
         for r in data.rows.iter().filter(|r| &r.scene == scene) {
-            let timings: Vec<String> = r
-                .timing_columns()
-                .iter()
-                .map(|v| format!("{v:.2}"))
-                .collect();
+            let mut columns = r.timing_columns().to_vec();
+            // After the AO column: the upsample (0 at full resolution).
+            columns.insert(4, r.timings.ms(Pass::Upsample));
+            let timings: Vec<String> = columns.iter().map(|v| format!("{v:.2}")).collect();
             // Biases (the 4th of each reference's four) keep their sign.
             let errors: Vec<String> = r
                 .error_columns()
