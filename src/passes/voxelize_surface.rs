@@ -78,7 +78,9 @@ pub fn voxelization(open: bool, signed_thickness: f64, grid: &SliceGrid) -> Voxe
 /// shell), the one whose counter-clockwise normal has a positive component along it. Its
 /// components are rationally independent (1, sqrt 2, sqrt 3, normalized), so that no plate
 /// with a simple normal (an axis, a diagonal) is edge-on to it and rounding cannot pick both
-/// faces or neither. Must match `MID_SURFACE_LEAN` in `glsl/voxelize_surface.vert`.
+/// faces or neither. Must match `MID_SURFACE_LEAN` in `glsl/voxelize_surface.vert`, digit for
+/// digit (hence the literal, not `FRAC_1_SQRT_2`).
+#[allow(clippy::approx_constant)]
 pub const MID_SURFACE_LEAN: [f64; 3] = [0.408_248_29, 0.577_350_27, 0.707_106_78];
 
 /// Whether a face with counter-clockwise (unnormalized) normal `normal` belongs to the
