@@ -350,11 +350,18 @@ impl ColumnField {
     /// The empty fraction of the ball (centre `c`, radius `r`): over every column whose line
     /// passes within r of c, the chord's length outside the solids over the chord's length.
     pub fn ball_empty_fraction(&self, c: DVec3, r: f64) -> f64 {
+        self.ball_filled(c, r).empty_fraction()
+    }
+
+    /// What fills the ball (centre `c`, radius `r`), column by column: the chords' total
+    /// length, the filled length and the filled part's first moment about `c`.
+    pub fn ball_filled(&self, c: DVec3, r: f64) -> BallFill {
         let cu = (c[self.across[0]] - self.origin.x) / self.spacing;
         let cv = (c[self.across[1]] - self.origin.y) / self.spacing;
         let rc = r / self.spacing;
         let ca = c[self.axis] - self.start;
         let (mut filled, mut total) = (0.0, 0.0);
+        let mut moment = DVec3::ZERO;
         for i in (cu - rc).ceil() as i64..=(cu + rc).floor() as i64 {
             let du = (i as f64 - cu) * self.spacing;
             for j in (cv - rc).ceil() as i64..=(cv + rc).floor() as i64 {
@@ -371,15 +378,58 @@ impl ColumnField {
                 let (lo, hi) = (ca - h, ca + h);
                 let column = &self.intervals[j as usize * self.dims[0] + i as usize];
                 for iv in column {
-                    filled += (hi.min(iv[1]) - lo.max(iv[0])).max(0.0);
+                    let (a, b) = (lo.max(iv[0]), hi.min(iv[1]));
+                    if b > a {
+                        filled += b - a;
+                        moment[self.across[0]] += du * (b - a);
+                        moment[self.across[1]] += dv * (b - a);
+                        // The overlap [a, b] about ca.
+                        moment[self.axis] += (b - a) * (0.5 * (a + b) - ca);
+                    }
                 }
             }
         }
-        if total > 0.0 {
-            1.0 - filled / total
+        BallFill {
+            total,
+            filled,
+            moment,
+        }
+    }
+}
+
+/// What fills a ball, measured along columns ([`ColumnField::ball_filled`]): lengths summed
+/// over the columns (a volume over the column spacing squared).
+#[derive(Debug, Clone, Copy)]
+pub struct BallFill {
+    /// The chords' total length.
+    pub total: f64,
+    /// Their length inside the solids.
+    pub filled: f64,
+    /// The filled part's first moment about the ball's centre (world axes).
+    pub moment: DVec3,
+}
+
+impl BallFill {
+    /// The empty fraction, 1 for a ball no column crosses.
+    pub fn empty_fraction(&self) -> f64 {
+        if self.total > 0.0 {
+            1.0 - self.filled / self.total
         } else {
             1.0
         }
+    }
+
+    /// The bent normal for a ball of radius `r` tangent at the shaded point with unit normal
+    /// `n` (centre p + r n): the unit vector from p to the centroid of the empty part. The
+    /// ball's own moment about its centre is zero, so the empty part's is minus the filled
+    /// part's: (empty length) (centroid - p) = (empty length) r n - moment. `n` where nothing
+    /// is filled, and where (almost) nothing is empty.
+    pub fn bent_normal(&self, n: DVec3, r: f64) -> DVec3 {
+        let empty = self.total - self.filled;
+        if empty <= 1.0e-4 * self.total {
+            return n;
+        }
+        (empty * r * n - self.moment).try_normalize().unwrap_or(n)
     }
 }
 
@@ -418,6 +468,9 @@ pub struct References {
     pub surface: Vec<Option<SurfacePoint>>,
     /// Per pixel, the exact volumetric AO: empty fraction of the tangent sphere, in [0, 1].
     pub exact: Vec<f64>,
+    /// Per pixel, the exact bent normal of the same ball (see [`BallFill::bent_normal`]); zero
+    /// where no geometry is seen.
+    pub bent_normals: Vec<DVec3>,
     /// Per pixel, the ray-traced AO: cosine-weighted visibility within
     /// `max_distance_in_r` x R, in [0, 1].
     pub ray_traced: Vec<f64>,
@@ -471,15 +524,16 @@ pub fn references(
     let field = ColumnField::new(&tracer, &bounds, 2.0 * radius + spacing, spacing);
     let pixels = surface.len() as u64;
     let bar = progress_bar(options.progress, pixels, "exact volumetric");
-    let exact = surface
+    let (exact, bent_normals) = surface
         .par_iter()
         .map(|s| {
             bar.inc(1);
-            s.map_or(1.0, |s| {
-                field.ball_empty_fraction(s.position + s.normal * radius, radius)
+            s.map_or((1.0, DVec3::ZERO), |s| {
+                let fill = field.ball_filled(s.position + s.normal * radius, radius);
+                (fill.empty_fraction(), fill.bent_normal(s.normal, radius))
             })
         })
-        .collect();
+        .unzip();
     bar.finish_and_clear();
     let bar = progress_bar(options.progress, pixels, "ray-traced");
     let max_distance = options.max_distance_in_r * radius;
@@ -500,6 +554,7 @@ pub fn references(
         height,
         surface,
         exact,
+        bent_normals,
         ray_traced,
         silhouette,
     })
