@@ -33,10 +33,19 @@ const VARIANTS: &[(&str, &str, &[u32])] = &[
     ("ao_bytes.frag", "COUNT_LOADS", &[0, 1]),
 ];
 
-/// One glslc run: a shader, an optional define, the constant it becomes.
+/// (constant, file, defines): one more SPIR-V module of a shader with several defines. The AO
+/// shader with bent normals is a module of its own, so that hosts that do not ask for them run
+/// the very module they ran before (no second output, no dead code).
+const COMBINED: &[(&str, &str, &[(&str, u32)])] = &[(
+    "AO_FRAG_BENT_NORMALS",
+    "ao.frag",
+    &[("COUNT_LOADS", 0), ("BENT_NORMALS", 1)],
+)];
+
+/// One glslc run: a shader, its defines, the constant it becomes.
 struct Job {
     path: PathBuf,
-    define: Option<(&'static str, u32)>,
+    defines: Vec<(&'static str, u32)>,
     const_name: String,
 }
 
@@ -100,17 +109,24 @@ fn main() {
                 for (v, const_name) in values.iter().zip(&names) {
                     jobs.push(Job {
                         path: path.clone(),
-                        define: Some((name, *v)),
+                        defines: vec![(*name, *v)],
                         const_name: const_name.clone(),
                     });
                 }
                 arrays.push((base, names));
             }
             None => jobs.push(Job {
-                path,
-                define: None,
+                path: path.clone(),
+                defines: Vec::new(),
                 const_name: base,
             }),
+        }
+        for (const_name, _, defines) in COMBINED.iter().filter(|c| c.1 == file) {
+            jobs.push(Job {
+                path: path.clone(),
+                defines: defines.to_vec(),
+                const_name: const_name.to_string(),
+            });
         }
     }
 
@@ -170,7 +186,7 @@ fn compile(compiler: &Path, glsl: &Path, job: &Job, out: &Path) -> Result<(), St
     if let Some(dir) = job.path.parent() {
         cmd.arg("-I").arg(dir);
     }
-    if let Some((name, value)) = job.define {
+    for (name, value) in &job.defines {
         cmd.arg(format!("-D{name}={value}"));
     }
     cmd.arg("-o").arg(&spv).arg(&job.path);

@@ -1,6 +1,11 @@
 #version 460
+#extension GL_GOOGLE_include_directive : require
 // COUNT_LOADS (0 or 1, defined by build.rs): the instrumented variant, which counts slicemap
-// loads into `counter`.
+// loads into `counter`. BENT_NORMALS (defined as 1 by build.rs for a module of its own): the
+// variant that also writes the bent normal (see below) to colour attachment 1.
+#ifndef BENT_NORMALS
+#define BENT_NORMALS 0
+#endif
 // Volumetric ambient occlusion from the brick slicemap (Cox and Kautz; volumetric AO after
 // Szirmay-Kalos et al. 2010): the empty fraction of the tangent sphere of radius R whose
 // centre sits R (plus a half-voxel offset, see below) above the shaded point along its normal.
@@ -24,6 +29,14 @@
 // along the normal keeps them out of it (an open plane of any orientation gives exactly 1) and
 // leaves room for depth-reconstruction error; surfaces the sphere should touch are unchanged
 // when they are perpendicular to the shaded surface (the wall profile).
+//
+// Bent normals: the unit vector from the point the lifted sphere touches, c - R n, to the
+// centroid of the sphere's empty part. The sphere's own first moment about c is zero, so the
+// empty part's is minus the filled part's: each column adds its filled overlap times its (u, v)
+// offset from c, and along w the filled voxels' moments about c.w (the sum of their indices
+// from per-bit-plane popcounts, less the parts of the end voxels outside the chord). With E the
+// empty length summed, E (centroid - (c - R n)) = E R n - (filled moment): n where nothing is
+// filled, and n where (almost) nothing is empty. Written in world space.
 
 layout(set = 0, binding = 0) uniform sampler2D depth_image;
 layout(set = 0, binding = 1) uniform sampler2D normal_image;
@@ -70,15 +83,49 @@ layout(constant_id = 10) const int REACH = 4;
 // Half-resolution AO (2): each pixel of the target stands for a 2x2 block of the depth image,
 // represented by its nearest sample; the output is (AO, u, v, w) for the upsample.
 layout(constant_id = 12) const int SCALE = 1;
+// The bent normal's output encoding: 0 xyz (float formats), 2 octahedral (two channels).
+layout(constant_id = 13) const uint BENT_ENCODING = 0u;
+// The world axis (0 x, 1 y, 2 z) of the slicemap's w; u and v are the next two, cyclically.
+layout(constant_id = 14) const uint DEPTH_AXIS = 1u;
+// Multi-bounce (see multi_bounce.glsl): the albedo, or negative for none. Applied here at full
+// resolution; at half resolution the upsample applies it to its output.
+layout(constant_id = 15) const float ALBEDO = -1.0;
 
 // The position the half-resolution output gives for a pixel that sees no geometry: far from
 // any surface, so that the upsample never takes it.
 const float NO_SURFACE = -1.0e30;
 
+#include "multi_bounce.glsl"
+
 const int WORDS = (WINDOWS * WINDOW_BITS + 31) / 32;
 const int LAYER_STEP = WINDOW_BITS / WINDOW_STRIDE;
 
 layout(location = 0) out vec4 out_ao;
+#if BENT_NORMALS
+layout(location = 1) out vec4 out_bent;
+
+// Grid (u, v, w) directions to world (x, y, z).
+vec3 world_from_grid(vec3 g) {
+    vec3 world;
+    world[(DEPTH_AXIS + 1u) % 3u] = g.x;
+    world[(DEPTH_AXIS + 2u) % 3u] = g.y;
+    world[DEPTH_AXIS] = g.z;
+    return world;
+}
+
+// The bent-normal attachment's value for a unit world vector.
+vec4 encode_bent(vec3 b) {
+    if (BENT_ENCODING == 2u) {
+        // Octahedral (Cigolle et al. 2014), signed.
+        vec2 e = b.xy / (abs(b.x) + abs(b.y) + abs(b.z));
+        if (b.z < 0.0) {
+            e = (1.0 - abs(e.yx)) * vec2(e.x >= 0.0 ? 1.0 : -1.0, e.y >= 0.0 ? 1.0 : -1.0);
+        }
+        return vec4(e, 0.0, 0.0);
+    }
+    return vec4(b, 0.0);
+}
+#endif
 
 vec3 decode_normal(vec4 t) {
     if (ENCODING == 1u) {
@@ -99,17 +146,42 @@ float bit_at(uint words[WORDS], int bit) {
     return float((words[bit >> 5] >> uint(bit & 31)) & 1u);
 }
 
-// Filled slices r0 .. r1 (inclusive, 0 <= r0 <= r1 < 32 * WORDS) of a column's window words.
+// Word q of a column's window words with only slices r0 .. r1 (inclusive, 0 <= r0 <= r1 <
+// 32 * WORDS) kept.
+uint kept_word(uint words[WORDS], int q, int r0, int r1) {
+    int lo = clamp(r0 - 32 * q, 0, 32), hi = clamp(r1 + 1 - 32 * q, 0, 32);
+    uint below_hi = hi >= 32 ? 0xffffffffu : ((1u << uint(hi)) - 1u);
+    uint below_lo = lo >= 32 ? 0xffffffffu : ((1u << uint(lo)) - 1u);
+    return words[q] & below_hi & ~below_lo;
+}
+
+// Filled slices r0 .. r1 of a column's window words.
 int count_bits(uint words[WORDS], int r0, int r1) {
     int count = 0;
     for (int q = 0; q < WORDS; ++q) {
-        int lo = clamp(r0 - 32 * q, 0, 32), hi = clamp(r1 + 1 - 32 * q, 0, 32);
-        uint below_hi = hi >= 32 ? 0xffffffffu : ((1u << uint(hi)) - 1u);
-        uint below_lo = lo >= 32 ? 0xffffffffu : ((1u << uint(lo)) - 1u);
-        count += bitCount(words[q] & below_hi & ~below_lo);
+        count += bitCount(kept_word(words, q, r0, r1));
     }
     return count;
 }
+
+#if BENT_NORMALS
+// The sum of the indices of a word's set bits: bit j of each index, counted per bit plane.
+int index_sum(uint bits) {
+    return bitCount(bits & 0xaaaaaaaau) + 2 * bitCount(bits & 0xccccccccu)
+        + 4 * bitCount(bits & 0xf0f0f0f0u) + 8 * bitCount(bits & 0xff00ff00u)
+        + 16 * bitCount(bits & 0xffff0000u);
+}
+
+// The sum of the indices of the filled slices r0 .. r1 of a column's window words.
+int filled_index_sum(uint words[WORDS], int r0, int r1) {
+    int sum = 0;
+    for (int q = 0; q < WORDS; ++q) {
+        uint kept = kept_word(words, q, r0, r1);
+        sum += index_sum(kept) + 32 * q * bitCount(kept);
+    }
+    return sum;
+}
+#endif
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
@@ -132,6 +204,9 @@ void main() {
     // The cleared depth: this pixel sees no geometry and does no AO work.
     if (depth == pc.far_depth) {
         out_ao = vec4(1.0, NO_SURFACE, NO_SURFACE, NO_SURFACE);
+#if BENT_NORMALS
+        out_bent = vec4(0.0);
+#endif
         return;
     }
     vec2 ndc = (vec2(sp) + 0.5) / vec2(depth_size) * 2.0 - 1.0;
@@ -143,6 +218,9 @@ void main() {
     // A NaN or zero normal, a depth that unprojects to infinity: nothing to sample.
     if (any(isnan(c)) || any(isinf(c))) {
         out_ao = vec4(1.0, p);
+#if BENT_NORMALS
+        out_bent = vec4(0.0);
+#endif
         return;
     }
 
@@ -151,6 +229,10 @@ void main() {
     uint loads = 0u;
     float occupied = 0.0;
     float total = 0.0;
+#if BENT_NORMALS
+    // The filled part's first moment about c, in voxels (u, v, w).
+    vec3 filled_moment = vec3(0.0);
+#endif
     // A sphere wholly outside the grid sees only empty space. (This also keeps the integer
     // conversions below within range for centres far from the grid.)
     bool outside = any(lessThan(c.xy + R, vec2(0.0))) || any(greaterThan(c.xy - R, vec2(columns)))
@@ -219,16 +301,35 @@ void main() {
                         float f0 = w0 - k0, f1 = w1 - k1;
                         float b0, b1;
                         int count;
+                        int index_total = 0;
                         if (WORDS == 1) {
                             uint bits = words[0];
-                            count = bitCount(bits & (0xffffffffu >> uint(31 - r1)) & (0xffffffffu << uint(r0)));
+                            uint kept = bits & (0xffffffffu >> uint(31 - r1)) & (0xffffffffu << uint(r0));
+                            count = bitCount(kept);
                             b0 = float((bits >> uint(r0)) & 1u);
                             b1 = float((bits >> uint(r1)) & 1u);
+#if BENT_NORMALS
+                            index_total = index_sum(kept);
+#endif
                         } else {
                             count = count_bits(words, r0, r1);
                             b0 = bit_at(words, r0);
                             b1 = bit_at(words, r1);
+#if BENT_NORMALS
+                            index_total = filled_index_sum(words, r0, r1);
+#endif
                         }
+#if BENT_NORMALS
+                        {
+                            // Voxel k spans [k, k + 1]: its moment about cw is k + 0.5 - cw;
+                            // the end voxels lose [k0, w0] and [w1, k1 + 1].
+                            float filled = float(count) - f0 * b0 - (1.0 - f1) * b1;
+                            float moment_w = float(index_total) + (0.5 - cw) * float(count)
+                                - f0 * b0 * (0.5 * (k0 + w0) - cw)
+                                - (1.0 - f1) * b1 * (0.5 * (w1 + k1 + 1.0) - cw);
+                            filled_moment += vec3(du * filled, dv * filled, moment_w);
+                        }
+#endif
                         // The end voxels count only their overlap with the chord.
                         occupied += float(count) - f0 * b0 - (1.0 - f1) * b1;
                     }
@@ -250,5 +351,19 @@ void main() {
     }
 #endif
     float ao = total > 0.0 ? clamp(1.0 - occupied / total, 0.0, 1.0) : 1.0;
+#if BENT_NORMALS
+    {
+        // The empty length, in the moments' units (voxels: columns are one voxel apart).
+        float empty = total - occupied;
+        vec3 b = outside ? n : empty * R * n - filled_moment;
+        // (Almost) nothing empty, or no direction: the normal.
+        bool degenerate = !outside && empty <= 1.0e-4 * total || dot(b, b) <= 0.0;
+        b = degenerate ? n : normalize(b);
+        out_bent = encode_bent(normalize(world_from_grid(b)));
+    }
+#endif
+    if (ALBEDO >= 0.0 && SCALE == 1) {
+        ao = multi_bounce(ao, ALBEDO);
+    }
     out_ao = vec4(ao, p);
 }

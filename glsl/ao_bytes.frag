@@ -1,4 +1,5 @@
 #version 460
+#extension GL_GOOGLE_include_directive : require
 // COUNT_LOADS (0 or 1, defined by build.rs): the instrumented variant, which counts slicemap
 // loads into `counter`.
 // The reference path: volumetric ambient occlusion from the bytes slicemap (one R8 texel per
@@ -58,6 +59,10 @@ layout(constant_id = 2) const float OFFSET = 0.50390625;
 // The normal image's encoding: 0 xyz signed, 1 xyz unorm (n * 0.5 + 0.5), 2 octahedral. A
 // specialization constant, so that the decoding the host does not use is compiled out.
 layout(constant_id = 0) const uint ENCODING = 0u;
+// Multi-bounce (see multi_bounce.glsl): the albedo, or negative for none.
+layout(constant_id = 15) const float ALBEDO = -1.0;
+
+#include "multi_bounce.glsl"
 
 layout(location = 0) out float out_ao;
 
@@ -160,5 +165,6 @@ void main() {
         counter.per_pixel[px.y * textureSize(depth_image, 0).x + px.x] = vec4(c, float(loads + 1u));
     }
 #endif
-    out_ao = total > 0.0 ? clamp(1.0 - occupied / total, 0.0, 1.0) : 1.0;
+    float ao = total > 0.0 ? clamp(1.0 - occupied / total, 0.0, 1.0) : 1.0;
+    out_ao = ALBEDO >= 0.0 ? multi_bounce(ao, ALBEDO) : ao;
 }

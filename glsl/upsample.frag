@@ -1,4 +1,5 @@
 #version 460
+#extension GL_GOOGLE_include_directive : require
 // Half-resolution AO to full resolution, depth- and normal-aware (src/passes/upsample.rs).
 //
 // Each half-resolution sample holds (AO, its shaded point in voxels): the AO pass shaded the
@@ -20,6 +21,11 @@ layout(push_constant) uniform Push {
 } pc;
 
 layout(constant_id = 0) const uint ENCODING = 0u;
+// Multi-bounce (see multi_bounce.glsl), applied to the upsampled AO: the albedo, or negative
+// for none.
+layout(constant_id = 1) const float ALBEDO = -1.0;
+
+#include "multi_bounce.glsl"
 
 // Distance from the pixel's tangent plane, in voxels, at which a sample's weight reaches 0.
 const float PLANE_TOLERANCE = 1.0;
@@ -80,5 +86,6 @@ void main() {
         }
     }
     // 1 - (weighted occlusion): exactly 1 where every sample is 1.
-    out_ao = weight > 1.0e-3 ? 1.0 - occlusion / weight : nearest_ao;
+    float ao = weight > 1.0e-3 ? 1.0 - occlusion / weight : nearest_ao;
+    out_ao = ALBEDO >= 0.0 ? multi_bounce(ao, ALBEDO) : ao;
 }

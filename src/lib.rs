@@ -74,6 +74,8 @@
 //!         layout: Default::default(),
 //!         ao_scale: 1.0,
 //!         count_loads: false,
+//!         bent_normal_format: None,
+//!         albedo: None,
 //!     },
 //! )?;
 //! // A unit cube in the host's vertex buffer (position first, 32-byte vertices), read in place.

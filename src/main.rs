@@ -150,6 +150,15 @@ struct RenderArgs {
     /// texel loads per shaded pixel (the timed frames stay uninstrumented).
     #[arg(long)]
     count_loads: bool,
+    /// Also write the bent normals (world space, unit vector to the centroid of the tangent
+    /// sphere's empty part) to this 16-bit RGB PNG, channel = (b * 0.5 + 0.5) * 65535,
+    /// background (0, 0, 0). Volumetric method, brick layout, --ao-scale 1.
+    #[arg(long, value_name = "FILE.png")]
+    bent_normals: Option<PathBuf>,
+    /// Multi-bounce (Jimenez et al. 2016): brighten the AO for surfaces of this albedo, 0 to 1.
+    /// Volumetric method.
+    #[arg(long, value_name = "A", allow_hyphen_values = true)]
+    albedo: Option<f32>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -395,25 +404,56 @@ fn render(args: &RenderArgs) -> Result<i32> {
     let method = args.method();
     method.validate()?;
     check_output_path(&args.out)?;
+    if let Some(path) = &args.bent_normals {
+        check_output_path(path)?;
+        if !method.uses_slicemap() {
+            bail!("--bent-normals needs --method volumetric");
+        }
+        if args.count_loads {
+            bail!("--bent-normals and --count-loads: the instrumented variant writes no bent normals; run them apart");
+        }
+    }
+    if let Some(albedo) = args.albedo {
+        if !method.uses_slicemap() {
+            bail!("--albedo needs --method volumetric");
+        }
+        if !(0.0..=1.0).contains(&albedo) {
+            bail!("--albedo must be in [0, 1], got {albedo}");
+        }
+    }
     let (ctx, log) = c.context()?;
     let device = ctx.device_name();
     let count = args.count_loads && method.uses_slicemap();
-    let options = c.host_options(count)?;
-    let (ao, timings, grid, loads, memory) = {
+    let options = HostOptions {
+        bent_normal_format: args
+            .bent_normals
+            .as_ref()
+            .map(|_| ash::vk::Format::R16G16B16A16_SFLOAT),
+        albedo: args.albedo,
+        ..c.host_options(count)?
+    };
+    let (ao, bent, timings, grid, loads, memory) = {
         let mut renderer =
             SlicemapAo::with_method_and_options(&ctx, &scene, settings, method, options)?;
         let (ao, timings) = renderer.measure(&camera, args.frames)?;
+        let bent = match &args.bent_normals {
+            Some(_) => Some(renderer.read_bent_normals()?),
+            None => None,
+        };
         let loads = if count {
             Some(renderer.count_loads(&camera)?.0.per_pixel())
         } else {
             None
         };
         let memory = renderer.module().slicemap_bytes();
-        (ao, timings, renderer.grid, loads, memory)
+        (ao, bent, timings, renderer.grid, loads, memory)
     };
     let surfaces = scene.surface_names(&grid);
     drop(ctx);
     slicemap_ao::tooling::png::write_ao(&args.out, settings.width, settings.height, &ao)?;
+    if let (Some(path), Some(bent)) = (&args.bent_normals, &bent) {
+        slicemap_ao::tooling::png::write_bent_normals(path, settings.width, settings.height, bent)?;
+    }
     if !c.json {
         println!("{} ({})", c.summary(&device, &grid), method.name());
         if !surfaces.is_empty() {
@@ -442,6 +482,9 @@ fn render(args: &RenderArgs) -> Result<i32> {
         println!("{json}");
     } else {
         println!("wrote {}", args.out.display());
+        if let Some(path) = &args.bent_normals {
+            println!("wrote {}", path.display());
+        }
     }
     Ok(code)
 }

@@ -436,3 +436,81 @@ fn quick_report_writes_every_file_with_finite_numbers() {
         .collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 }
+
+#[test]
+fn bent_normals_are_a_16_bit_rgb_png_and_bad_options_are_refused() {
+    let (out, bent) = (tmp("bent-ao.png"), tmp("bent.png"));
+    let plain = tmp("plain-ao.png");
+    let common = ["render", "--size", "48x32", "--frames", "1", "--validate"];
+    let o = run(&[
+        &common[..],
+        &[
+            "--out",
+            out.to_str().unwrap(),
+            "--bent-normals",
+            bent.to_str().unwrap(),
+        ],
+    ]
+    .concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(&[&common[..], &["--out", plain.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The AO file is the same with and without bent normals.
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&plain).unwrap());
+    let img = image::open(&bent).unwrap();
+    assert_eq!(img.color(), image::ColorType::Rgb16);
+    let ao = image::open(&out).unwrap().to_luma16();
+    let rgb = img.to_rgb16();
+    let (mut background, mut unit) = (0, 0);
+    for (a, p) in ao.pixels().zip(rgb.pixels()) {
+        if p.0 == [0, 0, 0] {
+            background += 1;
+            // Background pixels see no geometry: AO 1.
+            assert_eq!(a.0[0], 65535);
+            continue;
+        }
+        let b = p.0.map(|c| c as f64 / 65535.0 * 2.0 - 1.0);
+        let length = (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+        assert!((length - 1.0).abs() < 1e-3, "{:?}: length {length}", p.0);
+        unit += 1;
+    }
+    assert!(background > 0 && unit > 0, "{background} {unit}");
+    assert!(
+        !std::fs::read_dir(bent.parent().unwrap()).unwrap().any(|e| e
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .contains(".tmp"))
+    );
+
+    for (args, expected) in [
+        (&["--albedo", "1.5"][..], "--albedo must be in [0, 1]"),
+        (&["--albedo", "-0.1"][..], "--albedo must be in [0, 1]"),
+        (
+            &["--albedo", "0.5", "--method", "gtao"][..],
+            "--albedo needs",
+        ),
+        (
+            &[
+                "--bent-normals",
+                bent.to_str().unwrap(),
+                "--ao-scale",
+                "0.5",
+            ][..],
+            "full resolution",
+        ),
+        (
+            &["--bent-normals", bent.to_str().unwrap(), "--method", "ssao"][..],
+            "--bent-normals needs",
+        ),
+        (
+            &["--bent-normals", bent.to_str().unwrap(), "--count-loads"][..],
+            "--count-loads",
+        ),
+    ] {
+        let o = run(&[&common[..], &["--out", out.to_str().unwrap()], args].concat());
+        assert!(!o.status.success(), "{args:?}");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    }
+}

@@ -150,6 +150,8 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
             layout: Default::default(),
             ao_scale: 1.0,
             count_loads: false,
+            bent_normal_format: None,
+            albedo: None,
         };
         let mut module = AoModule::new(ctx, &desc).unwrap();
         let (_vb, _ib, descs) = host_mesh_buffers(ctx, &scene);
@@ -199,6 +201,8 @@ fn bad_host_input_is_an_error_not_a_panic() {
             layout: Default::default(),
             ao_scale: 1.0,
             count_loads: false,
+            bent_normal_format: None,
+            albedo: None,
         };
         let mut module = AoModule::new(ctx, &desc).unwrap();
         let mesh = MeshRef {

@@ -205,6 +205,8 @@ fn run_frames(
             layout: Default::default(),
             ao_scale: 1.0,
             count_loads: false,
+            bent_normal_format: None,
+            albedo: None,
         },
     )?;
     let geometry = SceneGeometry::new(&ctx, &scene)?;

@@ -37,6 +37,18 @@ pub struct ModuleDesc {
     /// ([`AoModule::record_ao_counting_loads`](super::AoModule::record_ao_counting_loads)):
     /// 16 bytes a pixel of host-visible memory.
     pub count_loads: bool,
+    /// Also write each pixel's bent normal (the unit world-space vector from the shaded point to
+    /// the centroid of the tangent sphere's empty part) into a per-slot image of this format:
+    /// one of [`BENT_NORMAL_FORMATS`](crate::passes::ao::BENT_NORMAL_FORMATS) (RGBA16F, RGBA32F
+    /// xyz; RG16F octahedral); see [`AoModule::bent_normal_image`](super::AoModule::bent_normal_image).
+    /// Brick layouts at `ao_scale` 1 only, not with `count_loads`. `None`: nothing is created
+    /// and the AO pass runs the shader it runs without the option.
+    pub bent_normal_format: Option<vk::Format>,
+    /// Apply the multi-bounce fit of Jimenez et al. 2016 (the GTAO paper) for this albedo, in
+    /// [0, 1], to the AO output: AO' = max(x, ((a x + b) x + c) x) with a, b, c linear in the
+    /// albedo (see `glsl/multi_bounce.glsl`). 0 leaves the AO as it is (up to 1e-5), 1
+    /// brightens it most; 0 and 1 AO stay 0 and 1. `None`: plain AO.
+    pub albedo: Option<f32>,
 }
 
 /// Whether an object is cached in the static slabs or voxelized every frame.

@@ -23,6 +23,9 @@ pub(super) struct FrameSlot {
     /// The AO pass's target at half resolution (the upsample's input).
     pub(super) half: Option<Image>,
     pub(super) half_access: Access,
+    /// The bent normals, when the module writes them.
+    pub(super) bent: Option<Image>,
+    pub(super) bent_access: Access,
     pub(super) timestamps: TimestampPool,
 }
 
@@ -216,6 +219,20 @@ impl AoModule {
                 true,
             ));
         }
+        let bent_target = match &s.bent {
+            Some(bent) if !count => {
+                // The bent normals are overwritten after their last reader (e.g. a readback).
+                images.push(barrier::image(
+                    bent.image,
+                    bent.range(),
+                    s.bent_access,
+                    Access::ColorAttachmentWrite,
+                    true,
+                ));
+                Some(bent.view)
+            }
+            _ => None,
+        };
         if let Some(half) = &s.half {
             // The half-resolution AO is overwritten after the last upsample read it.
             images.push(barrier::image(
@@ -235,8 +252,15 @@ impl AoModule {
             self.ao
                 .record_counting_loads(cmd, slot, &self.grid, inputs, slicemap, ao_target)?;
         } else {
-            self.ao
-                .record(cmd, slot, &self.grid, inputs, slicemap, ao_target)?;
+            self.ao.record(
+                cmd,
+                slot,
+                &self.grid,
+                inputs,
+                slicemap,
+                ao_target,
+                bent_target,
+            )?;
         }
         s.timestamps.end(cmd, Pass::Ao as u32);
         if let (Some(half), Some(upsample)) = (&s.half, &mut self.upsample) {
@@ -263,6 +287,37 @@ impl AoModule {
         if target.is_none() {
             self.slots[slot].ao_access = Access::ColorAttachmentWrite;
         }
+        if bent_target.is_some() {
+            self.slots[slot].bent_access = Access::ColorAttachmentWrite;
+        }
+        Ok(())
+    }
+
+    /// The slot's bent-normal image ([`ModuleDesc::bent_normal_format`](super::ModuleDesc::bent_normal_format)),
+    /// `None` when the module writes none. After [`Self::record_ao`] it holds colour-attachment
+    /// writes (COLOR_ATTACHMENT_OUTPUT, COLOR_ATTACHMENT_WRITE) in COLOR_ATTACHMENT_OPTIMAL;
+    /// frames recorded with [`Self::record_ao_counting_loads`] leave it as it was.
+    pub fn bent_normal_image(&self, slot: usize) -> Result<Option<&Image>> {
+        Ok(self.slot(slot)?.bent.as_ref())
+    }
+
+    /// Records a copy of the slot's bent-normal image into `buffer` (texels of the module's
+    /// bent-normal format, rows top first).
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when the module writes no bent normals.
+    pub fn record_bent_normal_readback(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        buffer: &Buffer,
+    ) -> Result<()> {
+        let s = self.slot(slot)?;
+        let bent = s.bent.as_ref().ok_or_else(|| {
+            Error::InvalidArgument("the module was built without bent normals".into())
+        })?;
+        let access = bent.record_copy_to_buffer(cmd, s.bent_access, buffer);
+        self.slots[slot].bent_access = access;
         Ok(())
     }
 

@@ -142,6 +142,24 @@ impl AoModule {
                 )))
             }
         };
+        let ao_desc = AoPassDesc {
+            extent: vk::Extent2D {
+                width: desc.width,
+                height: desc.height,
+            },
+            format: desc.output_format,
+            slots: desc.frames_in_flight,
+            voxels_per_radius: desc.voxels_per_radius as f32,
+            layout: desc.layout,
+            scale,
+            count_loads: desc.count_loads,
+            bent_normal_format: desc.bent_normal_format,
+            // Set once the grid is fitted.
+            depth_axis: 0,
+            albedo: desc.albedo,
+        };
+        // Checked before any image is made (the pass checks again).
+        AoPass::check_options(&ao_desc)?;
         let grid = SliceGrid::fit(
             &desc.bounds,
             desc.radius,
@@ -154,13 +172,8 @@ impl AoModule {
             height: desc.height,
         };
         let ao_desc = AoPassDesc {
-            extent,
-            format: desc.output_format,
-            slots: desc.frames_in_flight,
-            voxels_per_radius: desc.voxels_per_radius as f32,
-            layout: desc.layout,
-            scale,
-            count_loads: desc.count_loads,
+            depth_axis: grid.depth_axis,
+            ..ao_desc
         };
         if desc.count_loads {
             let f = unsafe {
@@ -233,6 +246,24 @@ impl AoModule {
                     None
                 },
                 half_access: Access::Nothing,
+                bent: match desc.bent_normal_format {
+                    Some(format) => Some(Image::new(
+                        ctx,
+                        &ImageDesc {
+                            name: &format!("bent normals slot {slot}"),
+                            format,
+                            extent,
+                            layers: 1,
+                            usage: vk::ImageUsageFlags::COLOR_ATTACHMENT
+                                | vk::ImageUsageFlags::TRANSFER_SRC
+                                | vk::ImageUsageFlags::SAMPLED,
+                            array: false,
+                            layer_views: false,
+                        },
+                    )?),
+                    None => None,
+                },
+                bent_access: Access::Nothing,
                 timestamps: TimestampPool::new(
                     ctx,
                     &format!("slicemap-ao timestamps slot {slot}"),
@@ -250,6 +281,7 @@ impl AoModule {
                 extent,
                 desc.output_format,
                 desc.frames_in_flight,
+                desc.albedo,
             )?)
         } else {
             None
@@ -322,10 +354,16 @@ fn check_memory(ctx: &Context, grid: &SliceGrid, desc: &ModuleDesc, host_bytes: 
         0
     };
     let counter = if desc.count_loads { pixels * 16 } else { 0 };
+    let bent = if desc.bent_normal_format.is_some() {
+        pixels * 16 * slots
+    } else {
+        0
+    };
     let need = texels * grid.attachments() as u64 * 16 * slab_sets
         + desc.layout.bytes(grid) * slots
         + (pixels * 2 + half) * slots
         + counter
+        + bent
         + host_bytes;
     let props = unsafe {
         ctx.instance

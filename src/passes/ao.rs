@@ -10,6 +10,10 @@
 //!
 //! An instrumented variant (a specialization constant) counts the slicemap loads per pixel
 //! into a host-visible buffer ([`AoPass::load_count`]).
+//!
+//! Optional outputs: the bent normal (a second colour attachment, written by a shader module
+//! of its own so that passes without it run the module they ran before; brick layouts at full
+//! resolution only), and the multi-bounce fit applied to the AO (`glsl/multi_bounce.glsl`).
 
 use super::repack::SlicemapLayout;
 use crate::error::{Error, Result};
@@ -27,6 +31,46 @@ use std::sync::Arc;
 
 /// Output formats the AO pass writes.
 pub const AO_FORMATS: [vk::Format; 2] = [vk::Format::R8_UNORM, vk::Format::R16_UNORM];
+
+/// Formats of the optional bent-normal output: RGBA16F and RGBA32F hold the unit world-space
+/// vector in xyz (w = 0; 0 everywhere for pixels that see no geometry), RG16F its octahedral
+/// encoding (Cigolle et al. 2014, signed, as [`NormalEncoding::Octahedral`] reads it).
+pub const BENT_NORMAL_FORMATS: [vk::Format; 3] = [
+    vk::Format::R16G16B16A16_SFLOAT,
+    vk::Format::R32G32B32A32_SFLOAT,
+    vk::Format::R16G16_SFLOAT,
+];
+
+/// The shader's encoding constant for a bent-normal format: 2 (octahedral) for two channels.
+fn bent_encoding(format: vk::Format) -> u32 {
+    if format == vk::Format::R16G16_SFLOAT {
+        2
+    } else {
+        0
+    }
+}
+
+/// Checks a multi-bounce albedo: finite, in [0, 1].
+///
+/// # Errors
+/// [`Error::InvalidArgument`] otherwise.
+pub fn check_albedo(albedo: f32) -> Result<()> {
+    if !(0.0..=1.0).contains(&albedo) {
+        return Err(Error::InvalidArgument(format!(
+            "the multi-bounce albedo must be in [0, 1], got {albedo}"
+        )));
+    }
+    Ok(())
+}
+
+/// The multi-bounce fit of Jimenez et al. 2016 (the GTAO paper) for AO `x` and albedo `albedo`,
+/// as `glsl/multi_bounce.glsl` computes it (in f32): what the GPU applies, for checks.
+pub fn multi_bounce(x: f32, albedo: f32) -> f32 {
+    let a = 2.0404 * albedo - 0.3324;
+    let b = -4.7951 * albedo + 0.6417;
+    let c = 2.7552 * albedo + 0.6903;
+    x.max(((x * a + b) * x + c) * x)
+}
 
 /// Format of the half-resolution AO: (AO, u, v, w of the shaded point in voxels).
 pub const HALF_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
@@ -300,6 +344,13 @@ pub struct AoPassDesc {
     /// Room in the load counter for the instrumented variant's per-pixel record; without it
     /// the counter is 16 bytes and [`AoPass::record_counting_loads`] is an error.
     pub count_loads: bool,
+    /// Also write the bent normal, in this format (one of [`BENT_NORMAL_FORMATS`]): brick
+    /// layouts, full resolution, not with `count_loads`.
+    pub bent_normal_format: Option<vk::Format>,
+    /// The world axis of the grid's w (the bent normals' mapping to world space).
+    pub depth_axis: usize,
+    /// Apply the multi-bounce fit with this albedo (in [0, 1]) to the AO.
+    pub albedo: Option<f32>,
 }
 
 /// The views, slicemap buffer and layouts a slot's descriptor set was last written with: a set
@@ -351,6 +402,7 @@ impl AoPass {
                 desc.layout.name()
             )));
         }
+        Self::check_options(desc)?;
         let slots = desc.slots.max(1);
         let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
         let sets = DescriptorSet::with_count(
@@ -396,6 +448,41 @@ impl AoPass {
         Ok(this)
     }
 
+    /// The optional outputs' checks (bent normals, albedo).
+    pub(crate) fn check_options(desc: &AoPassDesc) -> Result<()> {
+        if let Some(albedo) = desc.albedo {
+            check_albedo(albedo)?;
+        }
+        let Some(format) = desc.bent_normal_format else {
+            return Ok(());
+        };
+        if !BENT_NORMAL_FORMATS.contains(&format) {
+            return Err(Error::InvalidArgument(format!(
+                "bent-normal format {format:?} is not one of {BENT_NORMAL_FORMATS:?}"
+            )));
+        }
+        let refused = if desc.layout.brick().is_none() {
+            Some(format!(
+                "the {} layout (the reference path): use a brick layout",
+                desc.layout.name()
+            ))
+        } else if desc.scale != 1 {
+            Some("half resolution: bent normals need full resolution (AO scale 1)".into())
+        } else if desc.count_loads {
+            Some("the instrumented load-counting variant".into())
+        } else if desc.depth_axis > 2 {
+            Some(format!("depth axis {}", desc.depth_axis))
+        } else {
+            None
+        };
+        match refused {
+            Some(why) => Err(Error::InvalidArgument(format!(
+                "bent normals are not written with {why}"
+            ))),
+            None => Ok(()),
+        }
+    }
+
     /// The size the pass renders at: the host's images, or half of them rounded up.
     pub fn output_size(desc: &AoPassDesc) -> (u32, u32) {
         (
@@ -412,6 +499,8 @@ impl AoPass {
     fn pipeline_for(&mut self, encoding: NormalEncoding, count: bool) -> Result<&Pipeline> {
         let d = self.desc;
         let format = if d.scale == 2 { HALF_FORMAT } else { d.format };
+        let bent = d.bent_normal_format.filter(|_| !count);
+        let formats: Vec<vk::Format> = std::iter::once(format).chain(bent).collect();
         let shape = LoopShape::new(d.voxels_per_radius, d.layout);
         let b = d.layout.brick();
         let constants = [
@@ -429,11 +518,15 @@ impl AoPass {
             // Constant 11 is unused: the instrumented shader is its own module.
             0,
             d.scale,
+            bent.map_or(0, bent_encoding),
+            d.depth_axis as u32,
+            d.albedo.unwrap_or(-1.0).to_bits(),
         ];
         let (ctx, layout) = (&self.ctx, self.sets.layout);
-        let fragment = match b {
-            Some(_) => shaders::AO_FRAG[count as usize],
-            None => shaders::AO_BYTES_FRAG[count as usize],
+        let fragment = match (b, bent) {
+            (Some(_), Some(_)) => shaders::AO_FRAG_BENT_NORMALS,
+            (Some(_), None) => shaders::AO_FRAG[count as usize],
+            (None, _) => shaders::AO_BYTES_FRAG[count as usize],
         };
         self.pipelines.get_or_create((encoding, count), || {
             Pipeline::graphics_specialized(
@@ -442,7 +535,7 @@ impl AoPass {
                     name: if count { "ao counting loads" } else { "ao" },
                     vertex: shaders::AO_VERT,
                     fragment,
-                    color_formats: &[format],
+                    color_formats: &formats,
                     set_layouts: &[layout],
                     push_constant_size: std::mem::size_of::<AoPush>() as u32,
                     ..Default::default()
@@ -459,7 +552,10 @@ impl AoPass {
     /// visible to fragment-shader reads; the slicemap's writes visible to fragment-shader
     /// storage reads; `target` writable as
     /// a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The slot's previous frame must have
-    /// completed (its descriptor set may be rewritten).
+    /// completed (its descriptor set may be rewritten). `bent_target`: the bent-normal image (of
+    /// [`AoPassDesc::bent_normal_format`], same size and state as `target`), given exactly when
+    /// the pass was built with bent normals.
+    #[allow(clippy::too_many_arguments)]
     pub fn record(
         &mut self,
         cmd: vk::CommandBuffer,
@@ -468,8 +564,15 @@ impl AoPass {
         inputs: &AoInputs,
         slicemap: vk::Buffer,
         target: vk::ImageView,
+        bent_target: Option<vk::ImageView>,
     ) -> Result<()> {
-        self.record_variant(cmd, slot, grid, inputs, slicemap, target, false)
+        if bent_target.is_some() != self.desc.bent_normal_format.is_some() {
+            return Err(Error::InvalidArgument(
+                "a bent-normal target is given exactly when the AO pass writes bent normals".into(),
+            ));
+        }
+        let targets: Vec<vk::ImageView> = std::iter::once(target).chain(bent_target).collect();
+        self.record_variant(cmd, slot, grid, inputs, slicemap, &targets, false)
     }
 
     /// Like [`Self::record`] with the instrumented variant: the counter is cleared first and
@@ -517,7 +620,7 @@ impl AoPass {
                 Access::FragmentStorageReadWrite,
             )],
         );
-        self.record_variant(cmd, slot, grid, inputs, slicemap, target, true)?;
+        self.record_variant(cmd, slot, grid, inputs, slicemap, &[target], true)?;
         barrier::record(
             d,
             cmd,
@@ -576,7 +679,7 @@ impl AoPass {
         grid: &SliceGrid,
         inputs: &AoInputs,
         slicemap: vk::Buffer,
-        target: vk::ImageView,
+        targets: &[vk::ImageView],
         count: bool,
     ) -> Result<()> {
         let written = self
@@ -608,7 +711,7 @@ impl AoPass {
         };
         let set = self.sets.sets[slot];
         let pipeline = self.pipeline_for(inputs.normal_encoding, count)?;
-        pipeline.draw_fullscreen(cmd, target, extent, &[set], &push);
+        pipeline.draw_fullscreen_targets(cmd, targets, extent, &[set], &push);
         Ok(())
     }
 }

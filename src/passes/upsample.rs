@@ -22,6 +22,8 @@ pub struct UpsamplePass {
     ctx: Arc<Context>,
     extent: vk::Extent2D,
     format: vk::Format,
+    /// The multi-bounce albedo applied to the output, if any.
+    albedo: Option<f32>,
     /// One pipeline per normal encoding.
     pipelines: PipelineSet<NormalEncoding>,
     sets: DescriptorSet,
@@ -30,16 +32,21 @@ pub struct UpsamplePass {
 
 impl UpsamplePass {
     /// The pass for full-resolution targets of `extent` and `format` (one of [`AO_FORMATS`]),
-    /// with `slots` descriptor sets.
+    /// with `slots` descriptor sets, applying the multi-bounce fit with `albedo` when given.
     ///
     /// # Errors
-    /// [`Error::InvalidArgument`] for another format; [`Error::Vulkan`] when creation fails.
+    /// [`Error::InvalidArgument`] for another format or an albedo outside [0, 1];
+    /// [`Error::Vulkan`] when creation fails.
     pub fn new(
         ctx: &Arc<Context>,
         extent: vk::Extent2D,
         format: vk::Format,
         slots: usize,
+        albedo: Option<f32>,
     ) -> Result<Self> {
+        if let Some(albedo) = albedo {
+            super::ao::check_albedo(albedo)?;
+        }
         if !AO_FORMATS.contains(&format) {
             return Err(Error::InvalidArgument(format!(
                 "AO output format {format:?} is not one of {AO_FORMATS:?}"
@@ -57,6 +64,7 @@ impl UpsamplePass {
             ctx: ctx.clone(),
             extent,
             format,
+            albedo,
             pipelines: PipelineSet::default(),
             sets,
             written: (0..slots).map(|_| Cell::new(None)).collect(),
@@ -67,6 +75,7 @@ impl UpsamplePass {
 
     fn pipeline_for(&mut self, encoding: NormalEncoding) -> Result<&Pipeline> {
         let (ctx, format, layout) = (&self.ctx, self.format, self.sets.layout);
+        let albedo = self.albedo.unwrap_or(-1.0).to_bits();
         self.pipelines.get_or_create(encoding, || {
             Pipeline::graphics_specialized(
                 ctx,
@@ -79,7 +88,7 @@ impl UpsamplePass {
                     push_constant_size: std::mem::size_of::<SurfacePush>() as u32,
                     ..Default::default()
                 },
-                &[encoding.constant()],
+                &[encoding.constant(), albedo],
             )
         })
     }

@@ -338,12 +338,29 @@ impl Pipeline {
         sets: &[vk::DescriptorSet],
         push: &T,
     ) {
+        self.draw_fullscreen_targets(cmd, &[target], extent, sets, push)
+    }
+
+    /// Like [`Self::draw_fullscreen`] into colour attachments 0, 1, ... = `targets`.
+    pub fn draw_fullscreen_targets<T: Copy>(
+        &self,
+        cmd: vk::CommandBuffer,
+        targets: &[vk::ImageView],
+        extent: vk::Extent2D,
+        sets: &[vk::DescriptorSet],
+        push: &T,
+    ) {
         let d = &self.ctx.device;
-        let color = [vk::RenderingAttachmentInfo::default()
-            .image_view(target)
-            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-            .load_op(vk::AttachmentLoadOp::DONT_CARE)
-            .store_op(vk::AttachmentStoreOp::STORE)];
+        let color: Vec<_> = targets
+            .iter()
+            .map(|&target| {
+                vk::RenderingAttachmentInfo::default()
+                    .image_view(target)
+                    .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+                    .load_op(vk::AttachmentLoadOp::DONT_CARE)
+                    .store_op(vk::AttachmentStoreOp::STORE)
+            })
+            .collect();
         let info = vk::RenderingInfo::default()
             .render_area(vk::Rect2D {
                 offset: vk::Offset2D::default(),

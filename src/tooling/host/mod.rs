@@ -65,6 +65,11 @@ pub struct HostOptions {
     pub ao_scale: f32,
     /// Make room for [`SlicemapAo::count_loads`].
     pub count_loads: bool,
+    /// The module also writes bent normals in this format (RGBA32F, RGBA16F or RG16F), read
+    /// back with each frame ([`SlicemapAo::read_bent_normals`]).
+    pub bent_normal_format: Option<vk::Format>,
+    /// The module's multi-bounce albedo.
+    pub albedo: Option<f32>,
 }
 
 impl Default for HostOptions {
@@ -76,6 +81,8 @@ impl Default for HostOptions {
             layout: SlicemapLayout::default(),
             ao_scale: 1.0,
             count_loads: false,
+            bent_normal_format: None,
+            albedo: None,
         }
     }
 }
@@ -90,6 +97,8 @@ pub struct SlicemapAo {
     geometry: SceneGeometry,
     gbuffer_timestamps: TimestampPool,
     readback: Buffer,
+    /// The bent normals' readback, when the module writes them.
+    bent_readback: Option<Buffer>,
     submit: OneShot,
     /// Module id and current world-from-object transform of each scene object.
     objects: Vec<(ObjectId, DMat4)>,
@@ -196,6 +205,8 @@ impl SlicemapAo {
             layout: options.layout,
             ao_scale: options.ao_scale,
             count_loads: options.count_loads,
+            bent_normal_format: options.bent_normal_format,
+            albedo: options.albedo,
         };
         // The G-buffer (depth and normals, at most 16 bytes a pixel), the readbacks and the host
         // target count against the device's memory too.
@@ -248,6 +259,16 @@ impl SlicemapAo {
             vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuToCpu,
         )?;
+        let bent_readback = match options.bent_normal_format {
+            Some(_) => Some(Buffer::new(
+                ctx,
+                "bent normal readback",
+                settings.width as u64 * settings.height as u64 * 16,
+                vk::BufferUsageFlags::TRANSFER_DST,
+                MemoryLocation::GpuToCpu,
+            )?),
+            None => None,
+        };
         let submit = OneShot::new(ctx, "slicemap-ao frame")?;
         Ok(Self {
             screen_space,
@@ -256,6 +277,7 @@ impl SlicemapAo {
             geometry,
             gbuffer_timestamps,
             readback,
+            bent_readback,
             submit,
             objects,
             depth_readback: None,
@@ -491,6 +513,9 @@ impl SlicemapAo {
     }
 
     fn record_ao_readback(&mut self, cmd: vk::CommandBuffer) -> Result<()> {
+        if let (Some(buffer), false) = (&self.bent_readback, self.counting_loads) {
+            self.module.record_bent_normal_readback(cmd, 0, buffer)?;
+        }
         match &self.host_target {
             Some(t) => {
                 self.target_access =
@@ -512,6 +537,37 @@ impl SlicemapAo {
                 .map(|c| u16::from_ne_bytes([c[0], c[1]]) as f32 / 65535.0)
                 .collect()
         })
+    }
+
+    /// The last rendered frame's bent normals (world space, row 0 at the top; (0, 0, 0) where
+    /// no geometry is seen, except with the octahedral format, which cannot say so), decoded
+    /// from the module's format.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] without [`HostOptions::bent_normal_format`].
+    pub fn read_bent_normals(&self) -> Result<Vec<[f32; 3]>> {
+        let (Some(buffer), Some(format)) = (&self.bent_readback, self.options.bent_normal_format)
+        else {
+            return Err(Error::InvalidArgument(
+                "the renderer was built without bent normals".into(),
+            ));
+        };
+        let n = (self.settings.width * self.settings.height) as usize;
+        let data = buffer.mapped()?;
+        let f32_at =
+            |i: usize| f32::from_ne_bytes([data[i], data[i + 1], data[i + 2], data[i + 3]]);
+        let f16_at = |i: usize| f16_to_f32(u16::from_ne_bytes([data[i], data[i + 1]]));
+        Ok((0..n)
+            .map(|i| match format {
+                vk::Format::R32G32B32A32_SFLOAT => {
+                    [f32_at(16 * i), f32_at(16 * i + 4), f32_at(16 * i + 8)]
+                }
+                vk::Format::R16G16B16A16_SFLOAT => {
+                    [f16_at(8 * i), f16_at(8 * i + 2), f16_at(8 * i + 4)]
+                }
+                _ => octahedral_decode(f16_at(4 * i), f16_at(4 * i + 2)),
+            })
+            .collect())
     }
 
     /// Voxelizes and repacks only, waits, and reads the repacked slicemap back (tests compare
@@ -549,5 +605,27 @@ impl SlicemapAo {
         recorded?;
         self.submit.submit_and_wait()?;
         Ok((self.module.load_count()?, self.module.load_records()?))
+    }
+}
+
+/// The unit vector of a signed octahedral encoding (Cigolle et al. 2014), as the shaders decode
+/// it.
+pub fn octahedral_decode(x: f32, y: f32) -> [f32; 3] {
+    let mut n = glam::Vec3::new(x, y, 1.0 - x.abs() - y.abs());
+    let f = (-n.z).max(0.0);
+    n.x += if n.x >= 0.0 { -f } else { f };
+    n.y += if n.y >= 0.0 { -f } else { f };
+    n.normalize_or_zero().to_array()
+}
+
+/// An IEEE half-precision value's f32.
+fn f16_to_f32(h: u16) -> f32 {
+    let sign = if h & 0x8000 != 0 { -1.0 } else { 1.0 };
+    let (e, m) = ((h >> 10) & 0x1f, (h & 0x3ff) as f32);
+    sign * match e {
+        0 => m * 2f32.powi(-24),
+        31 if m == 0.0 => f32::INFINITY,
+        31 => f32::NAN,
+        _ => (1.0 + m / 1024.0) * 2f32.powi(e as i32 - 15),
     }
 }

@@ -1,0 +1,11 @@
+// Multi-bounce AO (Jimenez et al. 2016, "Practical Real-Time Strategies for Accurate Indirect
+// Occlusion", the GTAO paper): the light that reaches a point after bouncing off surfaces of
+// albedo A, as a cubic fit in the AO x. max(x, ...) keeps it from darkening (the fit dips
+// below x by up to about 1e-5 with A = 0). x = 0 gives 0 for every A; x = 1 gives
+// 0.9996 + 0.0005 A, so max(x, .) keeps 1 for every A in [0, 1] up to 1e-4 (A = 1: 1.0001).
+float multi_bounce(float x, float albedo) {
+    float a = 2.0404 * albedo - 0.3324;
+    float b = -4.7951 * albedo + 0.6417;
+    float c = 2.7552 * albedo + 0.6903;
+    return max(x, ((x * a + b) * x + c) * x);
+}
