@@ -10,7 +10,7 @@ use crate::tooling::baselines::gtao::GtaoParams;
 use crate::tooling::baselines::ssao::SsaoParams;
 use crate::tooling::baselines::Method;
 use crate::tooling::camera::Camera;
-use crate::tooling::host::{Settings, SlicemapAo, WARM_UP_FRAMES};
+use crate::tooling::host::{HostOptions, Settings, SlicemapAo, WARM_UP_FRAMES};
 use crate::tooling::reference::ao::{references, ReferenceOptions, References};
 use crate::tooling::scene::Scene;
 use crate::vk::Context;
@@ -153,6 +153,59 @@ pub fn error_stats(values: &[f32], reference: &[f64], skip: &[bool]) -> Option<E
     })
 }
 
+/// The exact reference's AO below which a pixel counts toward the bent normals' error: pixels
+/// with some occlusion (elsewhere the bent normal is the normal by definition).
+pub const BENT_NORMAL_AO_BELOW: f64 = 0.97;
+
+/// Angle between bent normals and the exact reference's, in degrees.
+#[derive(Debug, Clone, Copy)]
+pub struct AngleStats {
+    /// Pixels counted.
+    pub pixels: usize,
+    /// Mean angle.
+    pub mean: f64,
+    /// 95th percentile.
+    pub p95: f64,
+}
+
+/// The angle of `bent` (per pixel, world space) to the exact reference's bent normals over the
+/// pixels that are not silhouettes and whose exact AO is below [`BENT_NORMAL_AO_BELOW`]; `None`
+/// when no pixel counts.
+pub fn bent_normal_error(bent: &[[f32; 3]], refs: &References) -> Option<AngleStats> {
+    let mut angles: Vec<f64> = bent
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !refs.silhouette[*i] && refs.exact[*i] < BENT_NORMAL_AO_BELOW)
+        .map(|(i, b)| {
+            let b = glam::DVec3::new(b[0] as f64, b[1] as f64, b[2] as f64).normalize_or_zero();
+            b.dot(refs.bent_normals[i])
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees()
+        })
+        .collect();
+    if angles.is_empty() {
+        return None;
+    }
+    angles.sort_by(f64::total_cmp);
+    Some(AngleStats {
+        pixels: angles.len(),
+        mean: angles.iter().sum::<f64>() / angles.len() as f64,
+        p95: angles[((angles.len() - 1) as f64 * 0.95).round() as usize],
+    })
+}
+
+/// The bent normals of the volumetric method at K = 4 on one scene at the main size.
+#[derive(Debug, Clone, Copy)]
+struct BentNormalRow {
+    /// Against the exact reference's bent normals (`None`: no pixel counted).
+    bent: Option<AngleStats>,
+    /// The plain normal against them (what a renderer without bent normals uses).
+    plain: Option<AngleStats>,
+    /// The AO pass's GPU time with bent normals and without, the same run, alternating, ms.
+    ao_ms: (f64, f64),
+}
+
 /// One configuration on one scene.
 #[derive(Debug, Clone)]
 pub struct Row {
@@ -221,6 +274,7 @@ struct SceneImages {
     /// The exact reference scored against the ray-traced one: how far apart the two are.
     reference_gap: ErrorStats,
     methods: Vec<(String, Vec<f32>)>,
+    bent_normals: BentNormalRow,
 }
 
 /// Everything a report measured.
@@ -323,6 +377,8 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
             bar.inc(1);
         }
         let main = refs.swap_remove(0);
+        bar.set_message(format!("{name}: bent normals"));
+        let bent_normals = bent_normal_row(ctx, &scene, &camera, &main, plan.frames)?;
         let exact: Vec<f32> = main.exact.iter().map(|v| *v as f32).collect();
         let reference_gap = error_stats(&exact, &main.ray_traced, &main.silhouette)
             .ok_or_else(|| Error::InvalidArgument(format!("scene {name}: no pixel counted")))?;
@@ -332,6 +388,7 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
             references: main,
             reference_gap,
             methods: shown,
+            bent_normals,
         });
     }
     bar.finish_and_clear();
@@ -341,6 +398,53 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
         device: ctx.device_name(),
         seconds: start.elapsed().as_secs_f64(),
         images,
+    })
+}
+
+/// Renders `refs`' view with the volumetric method at K = 4, with bent normals (RGBA16F) and
+/// without, alternating frame by frame, and scores the bent normals and the plain normals.
+fn bent_normal_row(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    camera: &Camera,
+    refs: &References,
+    frames: u32,
+) -> Result<BentNormalRow> {
+    let settings = Settings {
+        radius: scene.defaults.radius,
+        voxels_per_radius: DEFAULT_VOXELS_PER_RADIUS,
+        width: refs.width,
+        height: refs.height,
+    };
+    let with = HostOptions {
+        bent_normal_format: Some(ash::vk::Format::R16G16B16A16_SFLOAT),
+        ..HostOptions::default()
+    };
+    let motion = |_| crate::module::Motion::Dynamic;
+    let mut bent = SlicemapAo::with_options(ctx, scene, settings, motion, with)?;
+    let mut plain = SlicemapAo::with_options(ctx, scene, settings, motion, HostOptions::default())?;
+    let (mut with_ms, mut without_ms) = (Vec::new(), Vec::new());
+    for frame in 0..WARM_UP_FRAMES + frames.max(1) {
+        let a = bent.render(camera)?.1.ms(Pass::Ao);
+        let b = plain.render(camera)?.1.ms(Pass::Ao);
+        if frame >= WARM_UP_FRAMES {
+            with_ms.push(a);
+            without_ms.push(b);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let normals: Vec<[f32; 3]> = refs
+        .surface
+        .iter()
+        .map(|s| s.map_or([0.0; 3], |s| s.normal.as_vec3().to_array()))
+        .collect();
+    Ok(BentNormalRow {
+        bent: bent_normal_error(&bent.read_bent_normals()?, refs),
+        plain: bent_normal_error(&normals, refs),
+        ao_ms: (median(&mut with_ms), median(&mut without_ms)),
     })
 }
 
@@ -598,6 +702,22 @@ fn markdown(data: &ReportData) -> String {
                 errors.join(" | ")
             );
         }
+        let b = &images.bent_normals;
+        let angles = match (b.bent, b.plain) {
+            (Some(bent), Some(plain)) => format!(
+                "angle to the exact reference's over {} pixels with exact AO below {BENT_NORMAL_AO_BELOW}: mean {:.2}, p95 {:.2} degrees (the plain normal: mean {:.2}, p95 {:.2})",
+                bent.pixels, bent.mean, bent.p95, plain.mean, plain.p95
+            ),
+            _ => format!("no pixel with exact AO below {BENT_NORMAL_AO_BELOW} to score"),
+        };
+        let _ = writeln!(
+            s,
+            "\nBent normals (volumetric, K = 4, RGBA16F): {angles}; AO pass {:.2} ms with them, {:.2} ms without ({:+.0}%; medians of {} frames, alternating).",
+            b.ao_ms.0,
+            b.ao_ms.1,
+            100.0 * (b.ao_ms.0 / b.ao_ms.1 - 1.0),
+            plan.frames
+        );
         s.push('\n');
     }
     s
