@@ -33,10 +33,13 @@ const VARIANTS: &[(&str, &str, &[u32])] = &[
     ("ao_bytes.frag", "COUNT_LOADS", &[0, 1]),
 ];
 
+/// Preprocessor defines: (macro name, value).
+type Defines = &'static [(&'static str, u32)];
+
 /// (constant, file, defines): one more SPIR-V module of a shader with several defines. The AO
 /// shader with bent normals is a module of its own, so that hosts that do not ask for them run
 /// the very module they ran before (no second output, no dead code).
-const COMBINED: &[(&str, &str, &[(&str, u32)])] = &[(
+const COMBINED: &[(&str, &str, Defines)] = &[(
     "AO_FRAG_BENT_NORMALS",
     "ao.frag",
     &[("COUNT_LOADS", 0), ("BENT_NORMALS", 1)],

@@ -230,8 +230,11 @@ void main() {
     float occupied = 0.0;
     float total = 0.0;
 #if BENT_NORMALS
-    // The filled part's first moment about c, in voxels (u, v, w).
+    // The filled part's first moment about c, in voxels (u, v, w): (u, v), and w's parts.
     vec3 filled_moment = vec3(0.0);
+    vec2 filled_uv = vec2(0.0);
+    ivec2 index_and_count = ivec2(0);
+    float end_moment = 0.0;
 #endif
     // A sphere wholly outside the grid sees only empty space. (This also keeps the integer
     // conversions below within range for centres far from the grid.)
@@ -321,13 +324,16 @@ void main() {
                         }
 #if BENT_NORMALS
                         {
-                            // Voxel k spans [k, k + 1]: its moment about cw is k + 0.5 - cw;
-                            // the end voxels lose [k0, w0] and [w1, k1 + 1].
-                            float filled = float(count) - f0 * b0 - (1.0 - f1) * b1;
-                            float moment_w = float(index_total) + (0.5 - cw) * float(count)
-                                - f0 * b0 * (0.5 * (k0 + w0) - cw)
-                                - (1.0 - f1) * b1 * (0.5 * (w1 + k1 + 1.0) - cw);
-                            filled_moment += vec3(du * filled, dv * filled, moment_w);
+                            // Voxel k spans [k, k + 1]: its moment about cw is k + 0.5 - cw
+                            // (the index sums and counts are summed here, the 0.5 - cw applied
+                            // once per pixel); the end voxels lose [k0, w0], of moment
+                            // -f0 (h + f0 / 2), and [w1, k1 + 1], of moment (1 - f1) (h + (1 -
+                            // f1) / 2).
+                            float g0 = f0 * b0, g1 = (1.0 - f1) * b1;
+                            float filled = float(count) - g0 - g1;
+                            filled_uv += vec2(du, dv) * filled;
+                            index_and_count += ivec2(index_total, count);
+                            end_moment += half_chord * (g0 - g1) + 0.5 * (f0 * g0 - (1.0 - f1) * g1);
                         }
 #endif
                         // The end voxels count only their overlap with the chord.
@@ -338,6 +344,10 @@ void main() {
         }
         // The chords' lengths: twice the half chords summed above.
         total *= 2.0;
+#if BENT_NORMALS
+        float moment_w = float(index_and_count.x) + (0.5 - cw) * float(index_and_count.y) + end_moment;
+        filled_moment = vec3(filled_uv, moment_w);
+#endif
     } else {
         // Every column within R counts toward the sphere's volume; none is filled.
         total = 1.0;

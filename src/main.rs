@@ -54,6 +54,9 @@ struct CompareArgs {
     /// always timed, at full and half resolution).
     #[arg(long, value_delimiter = ',')]
     layouts: Vec<String>,
+    /// Also time the --layout one at full resolution with bent normals (RGBA16F).
+    #[arg(long)]
+    bent_normals: bool,
 }
 
 #[derive(clap::Args)]
@@ -578,6 +581,13 @@ fn compare(args: &CompareArgs) -> Result<i32> {
     if chosen.layout.brick().is_some() {
         configs.push(volumetric(HostOptions {
             ao_scale: 0.5,
+            ..chosen
+        }));
+    }
+    if args.bent_normals {
+        configs.push(volumetric(HostOptions {
+            ao_scale: 1.0,
+            bent_normal_format: Some(ash::vk::Format::R16G16B16A16_SFLOAT),
             ..chosen
         }));
     }

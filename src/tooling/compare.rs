@@ -22,14 +22,20 @@ pub struct Config {
 }
 
 impl Config {
-    /// "volumetric bricks4x2", "volumetric bricks4x2 half", "gtao 3x3", ...
+    /// "volumetric bricks4x2", "volumetric bricks4x2 half", "volumetric bricks4x2 bent",
+    /// "gtao 3x3", ...
     pub fn label(&self) -> String {
         match self.method {
             Method::Volumetric => format!(
-                "volumetric {}{}",
+                "volumetric {}{}{}",
                 self.options.layout.name(),
                 if self.options.ao_scale == 0.5 {
                     " half"
+                } else {
+                    ""
+                },
+                if self.options.bent_normal_format.is_some() {
+                    " bent"
                 } else {
                     ""
                 }
@@ -114,16 +120,18 @@ pub fn run(
     let mut renderers = Vec::new();
     let mut measured = Vec::new();
     for c in configs {
-        let volumetric = c.method.uses_slicemap();
+        // Loads are counted for the volumetric method, except with bent normals (the
+        // instrumented variant writes none; their loads are the plain pass's).
+        let count = c.method.uses_slicemap() && c.options.bent_normal_format.is_none();
         let options = HostOptions {
-            count_loads: volumetric,
+            count_loads: count,
             ..c.options
         };
         let mut r = SlicemapAo::with_method_and_options(ctx, scene, settings, c.method, options)?;
         for _ in 0..WARM_UP_FRAMES {
             r.render(camera)?;
         }
-        let loads_per_pixel = if volumetric {
+        let loads_per_pixel = if count {
             Some(r.count_loads(camera)?.0.per_pixel())
         } else {
             None
