@@ -1,8 +1,9 @@
 // Multi-bounce AO (Jimenez et al. 2016, "Practical Real-Time Strategies for Accurate Indirect
 // Occlusion", the GTAO paper): the light that reaches a point after bouncing off surfaces of
-// albedo A, as a cubic fit in the AO x. max(x, ...) keeps it from darkening (the fit dips
-// below x by up to about 1e-5 with A = 0). x = 0 gives 0 for every A; x = 1 gives
-// 0.9996 + 0.0005 A, so max(x, .) keeps 1 for every A in [0, 1] up to 1e-4 (A = 1: 1.0001).
+// albedo A, as a cubic fit in the AO x. max(x, .) keeps it from darkening: with A = 0 the cubic
+// lies up to 0.044 below x and at most 1.3e-6 above it, so A = 0 leaves the AO as it is. x = 0
+// gives 0 for every A; x = 1 gives 0.9996 + 0.0005 A, so 1 stays 1 (1.0001 at A = 1, which a
+// UNORM output clamps).
 float multi_bounce(float x, float albedo) {
     float a = 2.0404 * albedo - 0.3324;
     float b = -4.7951 * albedo + 0.6417;

@@ -262,7 +262,7 @@ fn multi_bounce_end_points_on_the_cpu() {
         // A = 0: the fit never darkens and adds at most 1e-5.
         let zero = multi_bounce(x, 0.0);
         assert!(zero >= x && zero - x < 1e-5, "x = {x}: {zero}");
-        // A = 1 brightens most: 1 - (1 - x)^2 or more for x in (0, 1).
+        // A = 1 brightens at least as much as A = 0.5, and stays within 2e-4 of 1.
         let one = multi_bounce(x, 1.0);
         assert!(
             one >= multi_bounce(x, 0.5) && one <= 1.0 + 2e-4,
