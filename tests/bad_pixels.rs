@@ -142,6 +142,8 @@ fn pixels_without_a_finite_sphere_read_one_and_the_frame_completes() {
                 layout: Default::default(),
                 ao_scale: 1.0,
                 count_loads: false,
+                bent_normal_format: None,
+                albedo: None,
             },
         )
         .unwrap();
