@@ -35,15 +35,17 @@
 //!
 //! # In an engine
 //!
-//! The host creates its own device, with the features in [`vk::REQUIRED_FEATURES`], and hands
-//! it in; each frame it records [`AoModule::record_frame`] into its command buffer after its
-//! G-buffer pass, and reads [`AoModule::timings`] a frame later, once it has waited for that
-//! slot's fence.
+//! The host creates its own device, with the features and extension in
+//! [`vk::REQUIRED_FEATURES`], and hands it in, saying what it enabled; each frame, once it has
+//! waited for the slot's fence, it opens the frame with [`AoModule::begin_frame`], records
+//! [`AoModule::record_frame`] into its command buffer after its G-buffer pass, submits, and
+//! tells the module with [`AoModule::frame_submitted`]; it reads [`AoModule::timings`] a frame
+//! later.
 //!
 //! ```no_run
 //! use ash::vk;
 //! use glam::{DMat4, DVec3};
-//! use slicemap_ao::vk::{Context, HostDevice};
+//! use slicemap_ao::vk::{Context, EnabledFeatures, HostDevice};
 //! use slicemap_ao::{
 //!     Aabb, AoInputs, AoModule, MeshRef, ModuleDesc, Motion, NormalEncoding, NormalSpace,
 //!     ObjectDesc, Pass,
@@ -59,8 +61,11 @@
 //! #     view: DMat4,
 //! #     projection: DMat4,
 //! # ) -> slicemap_ao::Result<()> {
-//! // The host keeps ownership of its instance, device and allocator.
-//! let ctx = Context::from_host(host)?;
+//! // The host keeps ownership of its instance, device and allocator, and says what it
+//! // enabled (`host.enabled`: at least `EnabledFeatures::REQUIRED`).
+//! debug_assert!(host.enabled.missing().is_empty());
+//! // SAFETY: the host's objects are valid, described truthfully, and outlive the module.
+//! let ctx = unsafe { Context::from_host(host)? };
 //! let mut module = AoModule::new(
 //!     &ctx,
 //!     &ModuleDesc {
@@ -77,7 +82,9 @@
 //!     },
 //! )?;
 //! // A unit cube in the host's vertex buffer (position first, 32-byte vertices), read in place.
-//! let cube = module.add_object(ObjectDesc {
+//! // SAFETY: the buffer is the device's, a VERTEX_BUFFER of `vertex_count` vertices, alive
+//! // until the object is removed and its frames completed.
+//! let cube = unsafe { module.add_object(ObjectDesc {
 //!     name: "cube".into(),
 //!     mesh: MeshRef {
 //!         vertex_buffer,
@@ -94,7 +101,7 @@
 //!     motion: Motion::Dynamic,
 //!     surface: false,
 //!     thin_solid_thickness: None,
-//! })?;
+//! })? };
 //! for frame in 0..100u32 {
 //!     let slot = frame as usize % 2;
 //!     // Here the host has waited for this slot's previous submission (its fence): the
@@ -118,9 +125,15 @@
 //!         projection,
 //!         reversed_z: true,
 //!     };
-//!     module.record_frame(cmds[slot], slot, &inputs)?;
+//!     // SAFETY: cmds[slot] is recording, its slot's previous submission completed, and the
+//!     // G-buffer views live until this frame completes.
+//!     unsafe {
+//!         module.begin_frame(cmds[slot], slot)?;
+//!         module.record_frame(cmds[slot], slot, &inputs)?;
+//!     }
 //!     // module.ao_image(slot) now holds colour-attachment writes in COLOR_ATTACHMENT_OPTIMAL:
-//!     // the host adds its barrier before sampling it, ends cmds[slot] and submits it.
+//!     // the host adds its barrier before sampling it, ends cmds[slot] and submits it; then:
+//!     module.frame_submitted(slot)?;
 //! }
 //! # Ok(())
 //! # }

@@ -114,9 +114,9 @@ fn host_mesh_buffers(
     )
     .unwrap();
     for d in &mut descs {
-        d.mesh.vertex_buffer = vb.buffer;
+        d.mesh.vertex_buffer = vb.handle();
         d.mesh.indices = Some(IndexRef {
-            buffer: ib.buffer,
+            buffer: ib.handle(),
             offset: 0,
             index_type: vk::IndexType::UINT32,
         });
@@ -154,7 +154,8 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
         let mut module = AoModule::new(ctx, &desc).unwrap();
         let (_vb, _ib, descs) = host_mesh_buffers(ctx, &scene);
         for d in descs {
-            module.add_object(d).unwrap();
+            // SAFETY: the buffers (`_vb`, `_ib`) outlive the module's frames.
+            unsafe { module.add_object(d).unwrap() };
         }
         let readback = Buffer::new(
             ctx,
@@ -164,13 +165,17 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
             MemoryLocation::GpuToCpu,
         )
         .unwrap();
-        let submit = OneShot::new(ctx, "module test").unwrap();
+        let mut submit = OneShot::new(ctx, "module test").unwrap();
         let cmd = submit.begin().unwrap();
-        module.begin_frame(cmd, 0).unwrap();
-        module.record_voxelize(cmd, 0).unwrap();
-        module.record_repack(cmd, 0).unwrap();
-        module.record_slicemap_readback(cmd, &readback).unwrap();
+        // SAFETY: `cmd` was just begun; submitted and waited for below.
+        unsafe {
+            module.begin_frame(cmd, 0).unwrap();
+            module.record_voxelize(cmd, 0).unwrap();
+            module.record_repack(cmd, 0).unwrap();
+            module.record_slicemap_readback(cmd, &readback).unwrap();
+        }
         submit.submit_and_wait().unwrap();
+        module.frame_submitted(0).unwrap();
         assert!(
             readback.mapped().unwrap() == &expected.bytes[..],
             "host-layout meshes voxelize differently"
@@ -181,6 +186,12 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
         assert!(t.get(Pass::Ao).is_none() && t.get(Pass::GBuffer).is_none());
         drop(submit);
     });
+}
+
+/// Adds an object whose buffers are never read: no frame is recorded while it is in the module.
+fn add(module: &mut AoModule, desc: ObjectDesc) -> slicemap_ao::Result<slicemap_ao::ObjectId> {
+    // SAFETY: every object added through here is removed (or refused) before any frame.
+    unsafe { module.add_object(desc) }
 }
 
 #[test]
@@ -221,18 +232,22 @@ fn bad_host_input_is_an_error_not_a_panic() {
             thin_solid_thickness: None,
         };
         assert!(
-            module.add_object(object.clone()).is_err(),
+            add(&mut module, object.clone()).is_err(),
             "4 vertices is not a triangle list"
         );
-        let submit = OneShot::new(ctx, "bad input").unwrap();
+        let mut submit = OneShot::new(ctx, "bad input").unwrap();
         let cmd = submit.begin().unwrap();
-        assert!(module.begin_frame(cmd, 2).is_err(), "slot out of range");
+        // SAFETY: `cmd` was just begun.
+        assert!(
+            unsafe { module.begin_frame(cmd, 2) }.is_err(),
+            "slot out of range"
+        );
         let bad_format = ObjectDesc {
             mesh: MeshRef { count: 3, ..mesh },
             ..object.clone()
         };
         assert!(
-            module.add_object(bad_format).is_err(),
+            add(&mut module, bad_format).is_err(),
             "unsupported position format"
         );
         let mesh = MeshRef {
@@ -245,7 +260,7 @@ fn bad_host_input_is_an_error_not_a_panic() {
             world_from_object: DMat4::from_translation(DVec3::NAN),
             ..object.clone()
         };
-        assert!(module.add_object(nan).is_err(), "non-finite transform");
+        assert!(add(&mut module, nan).is_err(), "non-finite transform");
         let thin = |surface, thickness| ObjectDesc {
             mesh,
             surface,
@@ -253,14 +268,14 @@ fn bad_host_input_is_an_error_not_a_panic() {
             ..object.clone()
         };
         assert!(
-            module.add_object(thin(false, 0.01)).is_err(),
+            add(&mut module, thin(false, 0.01)).is_err(),
             "a thin-solid thickness without surface"
         );
         assert!(
-            module.add_object(thin(true, f64::NAN)).is_err(),
+            add(&mut module, thin(true, f64::NAN)).is_err(),
             "a non-finite thin-solid thickness"
         );
-        let id = module.add_object(ObjectDesc { mesh, ..object }).unwrap();
+        let id = add(&mut module, ObjectDesc { mesh, ..object }).unwrap();
         assert!(module
             .set_transform(id, DMat4::from_scale(DVec3::splat(f64::INFINITY)))
             .is_err());

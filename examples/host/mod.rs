@@ -13,7 +13,7 @@ use slicemap_ao::tooling::host::geometry::SceneGeometry;
 use slicemap_ao::tooling::scene::Scene;
 use slicemap_ao::vk::resources::Buffer;
 use slicemap_ao::vk::validation::{messenger_create_info, ValidationLog};
-use slicemap_ao::vk::{create_allocator, create_device, Context, HostDevice};
+use slicemap_ao::vk::{create_allocator, create_device, Context, EnabledFeatures, HostDevice};
 use slicemap_ao::{Error, Result};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -46,6 +46,8 @@ struct HostVulkan {
     device: ash::Device,
     queue: vk::Queue,
     queue_family: u32,
+    /// What `create_device` enabled, for `HostDevice::enabled`.
+    enabled: EnabledFeatures,
     allocator: Option<Arc<Mutex<Allocator>>>,
 }
 
@@ -117,9 +119,8 @@ fn create_host_vulkan(validate: bool, log: Option<&Arc<ValidationLog>>) -> Resul
             })
             .ok_or_else(|| Error::Unsupported("no graphics queue".into()))? as u32;
     // A real engine checks the features slicemap-ao needs (slicemap_ao::vk::REQUIRED_FEATURES)
-    // are supported, and enables them with its own.
-    let _supported = unsafe { instance.get_physical_device_features(physical_device) };
-    let device = create_device(&instance, physical_device, queue_family)?;
+    // are supported, enables them with its own, and remembers what it enabled.
+    let (device, enabled) = create_device(&instance, physical_device, queue_family)?;
     let queue = unsafe { device.get_device_queue(queue_family, 0) };
     let allocator = create_allocator(&instance, &device, physical_device)?;
     Ok(HostVulkan {
@@ -130,6 +131,7 @@ fn create_host_vulkan(validate: bool, log: Option<&Arc<ValidationLog>>) -> Resul
         device,
         queue,
         queue_family,
+        enabled,
         allocator: Some(Arc::new(Mutex::new(allocator))),
     })
 }
@@ -165,18 +167,25 @@ fn run_frames(
     config: &HostConfig,
     _log: Option<Arc<ValidationLog>>,
 ) -> Result<HostReport> {
-    let ctx = Context::from_host(HostDevice {
-        entry: host.entry.clone(),
-        instance: host.instance.clone(),
-        physical_device: host.physical_device,
-        device: host.device.clone(),
-        queue_family: host.queue_family,
-        allocator: host
-            .allocator
-            .clone()
-            .expect("alive until the host is dropped"),
-        debug_utils: config.validate,
-    })?;
+    // SAFETY: the host's objects belong together, are described as created (instance 1.3,
+    // `enabled` from `create_device`), and outlive everything of the module (`run` drops the
+    // host last).
+    let ctx = unsafe {
+        Context::from_host(HostDevice {
+            entry: host.entry.clone(),
+            instance: host.instance.clone(),
+            instance_api_version: vk::API_VERSION_1_3,
+            physical_device: host.physical_device,
+            device: host.device.clone(),
+            enabled: host.enabled,
+            queue_family: host.queue_family,
+            allocator: host
+                .allocator
+                .clone()
+                .expect("alive until the host is dropped"),
+            debug_utils: config.validate,
+        })?
+    };
     let scene = Scene::builtin("default")?;
     let d = scene.defaults;
     let camera = d.camera();
@@ -216,7 +225,8 @@ fn run_frames(
             Motion::Static
         };
         let desc = geometry.object_desc(i, motion, module.grid());
-        ids.push(module.add_object(desc)?);
+        // SAFETY: the geometry's buffers live until after the module (dropped in reverse order).
+        ids.push(unsafe { module.add_object(desc)? });
     }
     let rest = geometry.rest_transforms();
 
@@ -327,9 +337,13 @@ fn run_frames(
                 )
                 .map_err(vk_err("vkBeginCommandBuffer"))?;
             }
-            module.begin_frame(cmd, slot)?;
-            module.record_voxelize(cmd, slot)?;
-            module.record_repack(cmd, slot)?;
+            // SAFETY: `cmd` is recording and the slot's previous submission was waited for; the
+            // frame goes to this host's one queue.
+            unsafe {
+                module.begin_frame(cmd, slot)?;
+                module.record_voxelize(cmd, slot)?;
+                module.record_repack(cmd, slot)?;
+            }
 
             // The host's G-buffer pass (reversed Z, infinite far plane), with its barriers: its
             // writes are visible to the module's AO pass, which samples them.
@@ -338,10 +352,12 @@ fn run_frames(
             let inputs =
                 fr.gbuffer
                     .record_for_ao(cmd, &geometry, &transforms, camera.view(), projection);
-            module.record_ao(cmd, slot, &inputs, None)?;
+            // SAFETY: the slot's G-buffer views live in `frames`, in the state `inputs` names.
+            unsafe { module.record_ao(cmd, slot, &inputs, None)? };
             if let Some((every, _)) = &config.png {
                 if f % every == 0 {
-                    module.record_ao_readback(cmd, slot, &fr.readback)?;
+                    // SAFETY: inside the open frame; the readback lives in `frames`.
+                    unsafe { module.record_ao_readback(cmd, slot, &fr.readback)? };
                     fr.pending_png = Some(f);
                 }
             }
@@ -354,6 +370,7 @@ fn run_frames(
                     .map_err(vk_err("vkQueueSubmit2"))?;
             }
             fr.submitted = true;
+            module.frame_submitted(slot)?;
         }
         Ok(())
     })();

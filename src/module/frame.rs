@@ -1,9 +1,9 @@
 //! Recording a frame: voxelize, repack and AO into the host's command buffer, with the barriers
-//! between them and a timestamp pair around each.
+//! between them and a timestamp pair around each; the frame's lifecycle (begun, submitted).
 
 #[cfg(test)]
 use super::SkipBarrier;
-use super::{AoModule, Motion, Pass, PassTimings};
+use super::{AoModule, Motion, OpenFrame, Pass, PassTimings};
 use crate::error::{Error, Result};
 use crate::passes::ao::{AoInputs, LoadCount};
 use crate::passes::repack::RepackSources;
@@ -12,80 +12,184 @@ use crate::vk::resources::{Buffer, Image};
 use crate::vk::timestamps::TimestampPool;
 use ash::vk;
 
-/// One frame slot's own resources and the last access to each.
+/// One frame slot's own resources (their last accesses are in `Tracked`).
 pub(super) struct FrameSlot {
     pub(super) slabs: Image,
-    pub(super) slabs_access: Access,
     pub(super) slicemap: Buffer,
-    pub(super) slicemap_access: Access,
     pub(super) ao: Image,
-    pub(super) ao_access: Access,
     /// The AO pass's target at half resolution (the upsample's input).
     pub(super) half: Option<Image>,
-    pub(super) half_access: Access,
     pub(super) timestamps: TimestampPool,
 }
 
 impl AoModule {
-    /// Records everything for one frame into `cmd`: [`Self::begin_frame`], voxelize, repack and
-    /// AO (see [`Self::record_ao`] for the inputs' expected state).
-    pub fn record_frame(
+    /// Records everything for one frame into `cmd` after [`Self::begin_frame`]: voxelize,
+    /// repack and AO (see [`Self::record_ao`] for the inputs' expected state).
+    ///
+    /// # Errors
+    /// As the three calls.
+    ///
+    /// # Safety
+    /// As [`Self::record_voxelize`] and [`Self::record_ao`].
+    pub unsafe fn record_frame(
         &mut self,
         cmd: vk::CommandBuffer,
         slot: usize,
         inputs: &AoInputs,
     ) -> Result<()> {
-        self.begin_frame(cmd, slot)?;
-        self.record_voxelize(cmd, slot)?;
-        self.record_repack(cmd, slot)?;
-        self.record_ao(cmd, slot, inputs, None)
+        unsafe {
+            self.record_voxelize(cmd, slot)?;
+            self.record_repack(cmd, slot)?;
+            self.record_ao(cmd, slot, inputs, None)
+        }
     }
 
-    /// Resets the slot's timestamp queries, so that passes not recorded this frame read as
-    /// unavailable. The host must have read the slot's previous timings before (they are
-    /// available once its previous submission completed).
-    pub fn begin_frame(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
-        self.slot(slot)?.timestamps.reset(cmd);
+    /// Opens a frame in `slot`, recorded into `cmd`: resets the slot's timestamp queries (so
+    /// that passes not recorded this frame read as unavailable), destroys retired objects no
+    /// frame can use any more, and starts from the state the last submitted frame left (a
+    /// frame opened before and never marked submitted is discarded).
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for a slot out of range.
+    ///
+    /// # Safety
+    /// `cmd` is a primary command buffer of the context's device, from a pool of its queue
+    /// family, in the recording state and outside any render pass instance. The slot's previous
+    /// submission, if any, has completed (the host waited for it), and the host has read the
+    /// slot's previous timings if it wants them.
+    pub unsafe fn begin_frame(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
+        self.slot(slot)?;
+        self.in_flight[slot] = false;
+        for r in &mut self.retired {
+            r.pending[slot] = false;
+        }
+        self.retired.retain(|r| r.pending.iter().any(|p| *p));
+        self.live = self.committed.clone();
+        self.open = Some(OpenFrame {
+            slot,
+            cmd,
+            timed: 0,
+        });
+        self.gpu.slots[slot].timestamps.reset(cmd);
         Ok(())
     }
 
-    /// Voxelizes the dynamic objects into the slot's slabs, and the static ones into the cached
-    /// slabs when they changed. Touches only the module's own images.
-    pub fn record_voxelize(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
-        self.slot(slot)?;
-        let statics = self.static_dirty.then(|| self.draws(Motion::Static));
-        let dynamics = self.draws(Motion::Dynamic);
-        if let Some(s) = &statics {
-            self.voxelize.prepare(s, &self.static_slabs)?;
+    /// Says that the open frame of `slot` was submitted: the state it leaves (static cache
+    /// built, tracked accesses, latest slicemap) becomes the module's, and the slot is in
+    /// flight until the host begins it again.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when no frame is open in `slot`.
+    pub fn frame_submitted(&mut self, slot: usize) -> Result<()> {
+        match self.open {
+            Some(open) if open.slot == slot => {
+                self.committed = self.live.clone();
+                self.in_flight[slot] = true;
+                self.open = None;
+                Ok(())
+            }
+            _ => Err(Error::InvalidArgument(format!(
+                "frame_submitted({slot}) without a frame open in slot {slot} (begin_frame first)"
+            ))),
         }
-        self.voxelize.prepare(&dynamics, &self.slots[slot].slabs)?;
+    }
+
+    /// The slot of the frame opened by [`Self::begin_frame`] and not yet marked submitted.
+    pub fn open_slot(&self) -> Option<usize> {
+        self.open.map(|o| o.slot)
+    }
+
+    /// Whether to time `pass` now: the first time it is recorded in the open frame.
+    fn first_record_of(&mut self, pass: Pass) -> bool {
+        let bit = 1 << pass as u32;
+        match &mut self.open {
+            Some(open) if open.timed & bit == 0 => {
+                open.timed |= bit;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// The open frame must be `slot`'s (any slot: `None`) and recorded into `cmd`.
+    fn check_open(&self, cmd: vk::CommandBuffer, slot: Option<usize>) -> Result<usize> {
+        match self.open {
+            Some(open) if open.cmd == cmd && slot.is_none_or(|s| s == open.slot) => Ok(open.slot),
+            Some(open) => Err(Error::InvalidArgument(format!(
+                "the open frame is slot {} in another command buffer or slot: record into the command buffer and slot given to begin_frame",
+                open.slot
+            ))),
+            None => Err(Error::InvalidArgument(
+                "no frame open: call begin_frame before recording".into(),
+            )),
+        }
+    }
+
+    /// Voxelizes the dynamic objects into the slot's slabs, and the static ones into the cached
+    /// slabs when they changed. Touches only the module's own images and reads the objects'
+    /// buffers.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer.
+    ///
+    /// # Safety
+    /// `cmd` is the command buffer given to [`Self::begin_frame`], still recording, outside any
+    /// render pass instance; if submitted, it goes to a queue of the context's queue family,
+    /// after the frames recorded before it, and the objects' buffers stay alive and unchanged
+    /// until it completes.
+    pub unsafe fn record_voxelize(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
+        self.check_open(cmd, Some(slot))?;
+        let generation = self.static_generation;
+        let rebuild = self.live.static_built != Some(generation);
+        let statics = rebuild.then(|| self.draws(Motion::Static));
+        let dynamics = self.draws(Motion::Dynamic);
+        let timed = self.first_record_of(Pass::Voxelize);
+        let g = &mut self.gpu;
+        if let Some(s) = &statics {
+            g.voxelize.prepare(s, &g.static_slabs)?;
+        }
+        g.voxelize.prepare(&dynamics, &g.slots[slot].slabs)?;
 
         let _label = self.ctx.label(cmd, "slicemap-ao voxelize");
-        let s = &self.slots[slot];
-        s.timestamps.begin(cmd, Pass::Voxelize as u32);
+        let s = &g.slots[slot];
+        if timed {
+            s.timestamps.begin(cmd, Pass::Voxelize as u32);
+        }
         if let Some(statics) = statics {
             let _label = self.ctx.label(cmd, "static objects");
-            self.static_access =
-                self.voxelize
-                    .record(cmd, &statics, &self.static_slabs, self.static_access)?;
-            self.static_count = statics.len();
-            self.static_dirty = false;
+            self.live.static_access =
+                g.voxelize
+                    .record(cmd, &statics, &g.static_slabs, self.live.static_access)?;
+            self.live.static_count = statics.len();
+            self.live.static_built = Some(generation);
         }
         let access = {
             let _label = self.ctx.label(cmd, "dynamic objects");
-            self.voxelize
-                .record(cmd, &dynamics, &s.slabs, s.slabs_access)?
+            g.voxelize
+                .record(cmd, &dynamics, &s.slabs, self.live.slots[slot].slabs)?
         };
-        s.timestamps.end(cmd, Pass::Voxelize as u32);
-        self.slots[slot].slabs_access = access;
+        if timed {
+            s.timestamps.end(cmd, Pass::Voxelize as u32);
+        }
+        self.live.slots[slot].slabs = access;
         Ok(())
     }
 
     /// Repacks the union of the slot's slabs and the static slabs into the slot's slicemap, which
     /// the next [`Self::record_ao`] (of any slot) reads.
-    pub fn record_repack(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer.
+    ///
+    /// # Safety
+    /// As [`Self::record_voxelize`].
+    pub unsafe fn record_repack(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
+        self.check_open(cmd, Some(slot))?;
+        let timed = self.first_record_of(Pass::Repack);
         let d = &self.ctx.device;
-        let s = self.slot(slot)?;
+        let g = &self.gpu;
+        let s = &g.slots[slot];
+        let a = self.live.slots[slot];
         let _label = self.ctx.label(cmd, "slicemap-ao repack");
         barrier::record(
             d,
@@ -93,44 +197,50 @@ impl AoModule {
             &[
                 // Voxel writes (raster or merge) complete before repack reads the slabs.
                 barrier::image(
-                    s.slabs.image,
+                    s.slabs.handle(),
                     s.slabs.range(),
-                    s.slabs_access,
+                    a.slabs,
                     Access::ComputeStorageRead,
                     false,
                 ),
                 barrier::image(
-                    self.static_slabs.image,
-                    self.static_slabs.range(),
-                    self.static_access,
+                    g.static_slabs.handle(),
+                    g.static_slabs.range(),
+                    self.live.static_access,
                     Access::ComputeStorageRead,
                     false,
                 ),
             ],
             // The slicemap is overwritten only after its last readers (an earlier AO pass).
             &[barrier::buffer(
-                s.slicemap.buffer,
-                s.slicemap_access,
+                s.slicemap.handle(),
+                a.slicemap,
                 Access::ComputeStorageWrite,
             )],
         );
-        s.timestamps.begin(cmd, Pass::Repack as u32);
+        if timed {
+            s.timestamps.begin(cmd, Pass::Repack as u32);
+        }
         let sources = RepackSources {
             frame: true,
-            statics: self.static_count > 0,
+            statics: self.live.static_count > 0,
         };
-        self.repack.record(cmd, slot, sources);
-        s.timestamps.end(cmd, Pass::Repack as u32);
-        let s = &mut self.slots[slot];
-        s.slabs_access = Access::ComputeStorageRead;
-        s.slicemap_access = Access::ComputeStorageWrite;
-        self.static_access = Access::ComputeStorageRead;
-        self.latest_slicemap = Some(slot);
+        g.repack.record(cmd, slot, sources);
+        if timed {
+            s.timestamps.end(cmd, Pass::Repack as u32);
+        }
+        let a = &mut self.live.slots[slot];
+        a.slabs = Access::ComputeStorageRead;
+        a.slicemap = Access::ComputeStorageWrite;
+        self.live.static_access = Access::ComputeStorageRead;
+        self.live.latest_slicemap = Some(slot);
         Ok(())
     }
 
-    /// Records the AO of one frame from the host's depth and normal images and the latest
-    /// repacked slicemap (at half resolution: the AO pass, then the upsample).
+    /// Records the AO of one view from the host's depth and normal images and the latest
+    /// repacked slicemap (at half resolution: the AO pass, then the upsample). May be recorded
+    /// several times in one frame (several views, each into its own target); the timings are
+    /// those of the first.
     ///
     /// On entry the host's depth and normal images must be in the layouts `inputs` names, with
     /// their writes made visible to FRAGMENT_SHADER reads (SHADER_SAMPLED_READ) by the host's
@@ -139,7 +249,18 @@ impl AoModule {
     /// COLOR_ATTACHMENT_OPTIMAL with earlier accesses ordered before COLOR_ATTACHMENT_OUTPUT.
     /// On exit the target holds colour-attachment writes (COLOR_ATTACHMENT_OUTPUT,
     /// COLOR_ATTACHMENT_WRITE) in COLOR_ATTACHMENT_OPTIMAL, and the host's images are as they were.
-    pub fn record_ao(
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer, before
+    /// any repack, or for a view-projection matrix that is not invertible (NaN or infinite
+    /// entries included).
+    ///
+    /// # Safety
+    /// As [`Self::record_voxelize`]; and `inputs.depth`, `inputs.normal` and `target` are
+    /// valid views of the context's device, of images in the layouts and states described
+    /// above, whose formats match `inputs` (and for `target` the module's output format and
+    /// size), alive until the command buffer completes.
+    pub unsafe fn record_ao(
         &mut self,
         cmd: vk::CommandBuffer,
         slot: usize,
@@ -153,7 +274,13 @@ impl AoModule {
     /// texel loads: once the frame has completed, [`Self::load_count`] holds them (one counter
     /// for the module: at most one counting frame in flight). For profiling, not every frame;
     /// needs [`ModuleDesc::count_loads`](super::ModuleDesc::count_loads).
-    pub fn record_ao_counting_loads(
+    ///
+    /// # Errors
+    /// As [`Self::record_ao`]; and without `count_loads`.
+    ///
+    /// # Safety
+    /// As [`Self::record_ao`].
+    pub unsafe fn record_ao_counting_loads(
         &mut self,
         cmd: vk::CommandBuffer,
         slot: usize,
@@ -166,14 +293,14 @@ impl AoModule {
     /// The loads the last counting frame made ([`Self::record_ao_counting_loads`]); read after
     /// it completed.
     pub fn load_count(&self) -> Result<LoadCount> {
-        self.ao.load_count()
+        self.gpu.ao.load_count()
     }
 
     /// The last counting frame's record per AO-pass pixel: the sphere's centre in voxels and
     /// 1 + its loads (zeros where nothing was sampled), to check against
     /// [`analytic_loads`](crate::passes::ao::analytic_loads).
     pub fn load_records(&self) -> Result<Vec<[f32; 4]>> {
-        self.ao.load_records()
+        self.gpu.ao.load_records()
     }
 
     fn record_ao_variant(
@@ -184,34 +311,40 @@ impl AoModule {
         target: Option<vk::ImageView>,
         count: bool,
     ) -> Result<()> {
-        self.slot(slot)?;
-        let source = self.latest_slicemap.ok_or_else(|| {
+        self.check_open(cmd, Some(slot))?;
+        let source = self.live.latest_slicemap.ok_or_else(|| {
             Error::InvalidArgument("record_ao before any record_repack: no slicemap yet".into())
         })?;
+        let timed = self.first_record_of(Pass::Ao);
         let d = &self.ctx.device;
         let _label = self.ctx.label(cmd, "slicemap-ao ao");
         let mut images = Vec::new();
         let mut buffers = Vec::new();
-        let src = &self.slots[source];
+        let g = &mut self.gpu;
+        let src = &g.slots[source];
         #[cfg(test)]
         let skipped = self.skip_barrier == Some(SkipBarrier::RepackToAo);
         #[cfg(not(test))]
         let skipped = false;
-        if src.slicemap_access != Access::FragmentStorageRead && !skipped {
+        let src_access = self.live.slots[source].slicemap;
+        if src_access != Access::FragmentStorageRead && !skipped {
             // Repack's writes complete before AO loads them.
             buffers.push(barrier::buffer(
-                src.slicemap.buffer,
-                src.slicemap_access,
+                src.slicemap.handle(),
+                src_access,
                 Access::FragmentStorageRead,
             ));
         }
-        let s = &self.slots[slot];
+        let slicemap = src.slicemap.handle();
+        let s = &g.slots[slot];
+        let a = self.live.slots[slot];
         if target.is_none() {
-            // The slot's AO image is overwritten after its last reader (e.g. a readback).
+            // The slot's AO image is overwritten after its last reader or writer (a readback,
+            // or this frame's AO of another view).
             images.push(barrier::image(
-                s.ao.image,
+                s.ao.handle(),
                 s.ao.range(),
-                s.ao_access,
+                a.ao,
                 Access::ColorAttachmentWrite,
                 true,
             ));
@@ -219,34 +352,35 @@ impl AoModule {
         if let Some(half) = &s.half {
             // The half-resolution AO is overwritten after the last upsample read it.
             images.push(barrier::image(
-                half.image,
+                half.handle(),
                 half.range(),
-                s.half_access,
+                a.half,
                 Access::ColorAttachmentWrite,
                 true,
             ));
         }
         barrier::record(d, cmd, &images, &buffers);
-        let output = target.unwrap_or(s.ao.view);
-        let ao_target = s.half.as_ref().map_or(output, |h| h.view);
-        let slicemap = src.slicemap.buffer;
-        s.timestamps.begin(cmd, Pass::Ao as u32);
-        if count {
-            self.ao
-                .record_counting_loads(cmd, slot, &self.grid, inputs, slicemap, ao_target)?;
-        } else {
-            self.ao
-                .record(cmd, slot, &self.grid, inputs, slicemap, ao_target)?;
+        let output = target.unwrap_or(s.ao.view());
+        let ao_target = s.half.as_ref().map_or(output, |h| h.view());
+        if timed {
+            s.timestamps.begin(cmd, Pass::Ao as u32);
         }
-        s.timestamps.end(cmd, Pass::Ao as u32);
-        if let (Some(half), Some(upsample)) = (&s.half, &mut self.upsample) {
+        if count {
+            g.ao.record_counting_loads(cmd, slot, &g.grid, inputs, slicemap, ao_target)?;
+        } else {
+            g.ao.record(cmd, slot, &g.grid, inputs, slicemap, ao_target)?;
+        }
+        if timed {
+            s.timestamps.end(cmd, Pass::Ao as u32);
+        }
+        if let (Some(half), Some(upsample)) = (&s.half, &mut g.upsample) {
             let _label = self.ctx.label(cmd, "slicemap-ao upsample");
             barrier::record(
                 d,
                 cmd,
                 // The half-resolution AO is written before the upsample samples it.
                 &[barrier::image(
-                    half.image,
+                    half.handle(),
                     half.range(),
                     Access::ColorAttachmentWrite,
                     Access::FragmentSampledRead,
@@ -254,14 +388,18 @@ impl AoModule {
                 )],
                 &[],
             );
-            s.timestamps.begin(cmd, Pass::Upsample as u32);
-            upsample.record(cmd, slot, &self.grid, inputs, half.view, output)?;
-            s.timestamps.end(cmd, Pass::Upsample as u32);
-            self.slots[slot].half_access = Access::FragmentSampledRead;
+            if timed {
+                s.timestamps.begin(cmd, Pass::Upsample as u32);
+            }
+            upsample.record(cmd, slot, &g.grid, inputs, half.view(), output)?;
+            if timed {
+                s.timestamps.end(cmd, Pass::Upsample as u32);
+            }
+            self.live.slots[slot].half = Access::FragmentSampledRead;
         }
-        self.slots[source].slicemap_access = Access::FragmentStorageRead;
+        self.live.slots[source].slicemap = Access::FragmentStorageRead;
         if target.is_none() {
-            self.slots[slot].ao_access = Access::ColorAttachmentWrite;
+            self.live.slots[slot].ao = Access::ColorAttachmentWrite;
         }
         Ok(())
     }
@@ -284,33 +422,62 @@ impl AoModule {
         Ok(t)
     }
 
-    /// Records a copy of the slot's AO image into `buffer` (R8 or R16 texels, rows top first).
-    pub fn record_ao_readback(
+    /// Records a copy of the slot's AO image into `buffer` (R8 or R16 texels, rows top first),
+    /// in the open frame.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer, or
+    /// for a buffer smaller than the image or without TRANSFER_DST usage.
+    ///
+    /// # Safety
+    /// As [`Self::record_voxelize`].
+    pub unsafe fn record_ao_readback(
         &mut self,
         cmd: vk::CommandBuffer,
         slot: usize,
         buffer: &Buffer,
     ) -> Result<()> {
+        self.check_open(cmd, Some(slot))?;
         let s = self.slot(slot)?;
-        let access = s.ao.record_copy_to_buffer(cmd, s.ao_access, buffer);
-        self.slots[slot].ao_access = access;
+        let need = s.ao.byte_size();
+        if buffer.size() < need || !buffer.usage().contains(vk::BufferUsageFlags::TRANSFER_DST) {
+            return Err(Error::InvalidArgument(format!(
+                "AO readback needs a TRANSFER_DST buffer of at least {need} bytes, got {} bytes with {:?}",
+                buffer.size(),
+                buffer.usage()
+            )));
+        }
+        let access =
+            s.ao.record_copy_to_buffer(cmd, self.live.slots[slot].ao, buffer);
+        self.live.slots[slot].ao = access;
         Ok(())
     }
 
     /// Records a copy of the latest repacked slicemap into `buffer` (layer after layer, rows of
     /// texels; [`SlicemapBits`](crate::passes::repack::SlicemapBits) decodes it), for checks and
-    /// debugging.
-    pub fn record_slicemap_readback(
+    /// debugging, in the open frame.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] without an open frame in `cmd` or before any repack; what
+    /// [`Buffer::record_copy_to`] returns.
+    ///
+    /// # Safety
+    /// As [`Self::record_voxelize`].
+    pub unsafe fn record_slicemap_readback(
         &mut self,
         cmd: vk::CommandBuffer,
         buffer: &Buffer,
     ) -> Result<()> {
+        self.check_open(cmd, None)?;
         let slot = self
+            .live
             .latest_slicemap
             .ok_or_else(|| Error::InvalidArgument("no slicemap yet: record_repack first".into()))?;
-        let s = &self.slots[slot];
-        let access = s.slicemap.record_copy_to(cmd, s.slicemap_access, buffer)?;
-        self.slots[slot].slicemap_access = access;
+        let s = &self.gpu.slots[slot];
+        let access = s
+            .slicemap
+            .record_copy_to(cmd, self.live.slots[slot].slicemap, buffer)?;
+        self.live.slots[slot].slicemap = access;
         Ok(())
     }
 }

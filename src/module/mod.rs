@@ -4,10 +4,25 @@
 //!
 //! # Frames in flight
 //! Per-frame resources live in `frames_in_flight` slots: the frame's slabs (moving objects),
-//! the repacked bytes, the AO image and a timestamp query pool. The host records frame N+1
-//! into another slot while frame N executes; before recording into a slot again it must have
-//! waited for that slot's previous submission (as it does for its own per-frame resources).
-//! All slots are used on one queue: barriers order accesses across frames in submission order.
+//! the repacked slicemap, the AO image and a timestamp query pool. The host records frame N+1
+//! into another slot while frame N executes. All slots are used on one queue: barriers order
+//! accesses across frames in submission order.
+//!
+//! # The frame lifecycle: how the module learns what the GPU did
+//! The module never waits; the host tells it two things.
+//! - [`AoModule::begin_frame`]`(cmd, slot)` opens a frame and says that the slot's previous
+//!   submission has **completed** (the host waited for its fence, as for its own per-frame
+//!   resources). That is how the module learns which frames are done: objects it retired (on
+//!   [`AoModule::resize`] or [`AoModule::set_radius`]) are destroyed once every slot that was
+//!   in flight or open when they were retired has been begun again.
+//! - [`AoModule::frame_submitted`]`(slot)` says that the open frame was **submitted**. Only
+//!   then does the state the frame leaves behind (the static cache marked built, the tracked
+//!   layouts and accesses, the latest slicemap) become the module's: a frame recorded and
+//!   thrown away (swapchain out of date) is simply never marked submitted, and the next
+//!   `begin_frame` starts again from the last submitted frame.
+//!
+//! One frame is open at a time; every `record_*` needs the open frame's slot and command
+//! buffer and is an error otherwise.
 //!
 //! # Static and dynamic objects
 //! Static objects are voxelized once into cached slabs, again only when one of them is added,
@@ -15,16 +30,17 @@
 //! repack takes the union of both.
 //!
 //! # Recording a frame
-//! [`AoModule::record_frame`] records everything. A host may instead record
-//! [`AoModule::begin_frame`] and then any of [`AoModule::record_voxelize`],
-//! [`AoModule::record_repack`], [`AoModule::record_ao`] (for instance only the AO, reusing
-//! the last frame's voxels). Each is recorded outside any render pass instance.
+//! [`AoModule::record_frame`] records everything after `begin_frame`. A host may instead
+//! record any of [`AoModule::record_voxelize`], [`AoModule::record_repack`],
+//! [`AoModule::record_ao`] (for instance only the AO, reusing the last frame's voxels, or the
+//! AO of two views into two targets). Each is recorded outside any render pass instance.
 //!
-//! Nothing is submitted or waited on while recording. What a frame is the first to need is
-//! created then: a pipeline for a new vertex position format or normal encoding, a descriptor
-//! set for a new surface vertex buffer, and the overlap merge stage the first time objects
-//! overlap (its scratch slab image is the one GPU allocation recording can make). A host that
-//! wants no such first-use cost mid-game records one frame of its scene at load time.
+//! Nothing is submitted or waited on while recording, and every pipeline exists from
+//! [`AoModule::new`] on (for every vertex position format and normal encoding; through the
+//! host's pipeline cache with [`AoModule::with_pipeline_cache`]); descriptors are pushed into
+//! the command buffer (VK_KHR_push_descriptor), so nothing is cached by the host's handle
+//! values. The one object recording can create is the overlap merge stage, with its scratch
+//! slab image, the first time objects overlap (counted in the memory check from the start).
 
 use crate::error::{Error, Result};
 use crate::grid::{GridLimits, SliceGrid};
@@ -37,6 +53,7 @@ use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
 use ash::vk;
+use std::any::Any;
 use std::sync::Arc;
 
 mod desc;
@@ -52,13 +69,46 @@ use objects::Object;
 
 /// The engine-facing AO module: builds the slicemap from the host's meshes and the AO image from
 /// the host's G-buffer, recording into command buffers the host owns and submits (see the
-/// [module docs](self) for frames in flight and partial recording).
+/// [module docs](self) for the frame lifecycle and partial recording).
 ///
-/// Everything it creates (images, pipelines, descriptor sets, query pools) is allocated from the
-/// [`Context`]'s device and allocator and freed on drop; the host must have waited for every
-/// submission that uses the module before dropping it.
+/// Everything it creates (images, buffers, pipelines, query pools) is allocated from the
+/// [`Context`]'s device and allocator and freed on drop: the host must have waited for every
+/// submission that uses the module (each slot's fence, or `vkDeviceWaitIdle`) before dropping
+/// it. The module cannot wait itself: it has no fence, and waiting for the device idle would
+/// race with the host's other queues.
 pub struct AoModule {
-    // Passes and images first: they hold the context and are destroyed before it.
+    // GPU objects first: they hold the context and are destroyed before it.
+    gpu: Gpu,
+    /// Objects replaced by `resize` or `set_radius`, kept until the frames that may use them
+    /// completed.
+    retired: Vec<Retired>,
+    /// Accesses and caches as recorded so far, the open frame included.
+    live: Tracked,
+    /// The same as the last submitted frame left them: what `begin_frame` starts from.
+    committed: Tracked,
+    /// The frame between `begin_frame` and `frame_submitted`.
+    open: Option<OpenFrame>,
+    /// Per slot: a frame was submitted that the host has not yet said completed.
+    in_flight: Vec<bool>,
+    /// Bumped when a static object is added, moved or removed.
+    static_generation: u64,
+    objects: Vec<(ObjectId, Object)>,
+    next_id: u64,
+    desc: ModuleDesc,
+    /// The host's images counted in the memory check.
+    host_bytes: u64,
+    /// The host's pipeline cache (null: none), used whenever pipelines are created.
+    cache: vk::PipelineCache,
+    /// A barrier left out on purpose by a test, to prove that synchronization validation sees
+    /// the hazard.
+    #[cfg(test)]
+    pub(crate) skip_barrier: Option<SkipBarrier>,
+    ctx: Arc<Context>,
+}
+
+/// The GPU objects that depend on the module's description: rebuilt whole by
+/// [`AoModule::resize`] and [`AoModule::set_radius`].
+struct Gpu {
     voxelize: VoxelizePass,
     repack: RepackPass,
     ao: AoPass,
@@ -66,20 +116,64 @@ pub struct AoModule {
     upsample: Option<UpsamplePass>,
     slots: Vec<FrameSlot>,
     static_slabs: Image,
+    grid: SliceGrid,
+}
+
+/// What outlives a frame and must follow only submitted frames.
+#[derive(Debug, Clone, PartialEq)]
+struct Tracked {
     static_access: Access,
-    static_dirty: bool,
+    /// The static generation the static slabs hold (`None`: not built).
+    static_built: Option<u64>,
     static_count: usize,
     /// The slot whose slicemap was repacked last: what the AO pass reads.
     latest_slicemap: Option<usize>,
-    objects: Vec<(ObjectId, Object)>,
-    next_id: u64,
-    grid: SliceGrid,
-    desc: ModuleDesc,
-    /// A barrier left out on purpose by a test, to prove that synchronization validation sees
-    /// the hazard.
-    #[cfg(test)]
-    pub(crate) skip_barrier: Option<SkipBarrier>,
-    ctx: Arc<Context>,
+    slots: Vec<SlotAccess>,
+}
+
+/// The last access to each of one slot's resources.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SlotAccess {
+    slabs: Access,
+    slicemap: Access,
+    ao: Access,
+    half: Access,
+}
+
+impl Tracked {
+    /// Nothing built, nothing accessed.
+    fn new(slots: usize) -> Self {
+        let nothing = SlotAccess {
+            slabs: Access::Nothing,
+            slicemap: Access::Nothing,
+            ao: Access::Nothing,
+            half: Access::Nothing,
+        };
+        Self {
+            static_access: Access::Nothing,
+            static_built: None,
+            static_count: 0,
+            latest_slicemap: None,
+            slots: vec![nothing; slots],
+        }
+    }
+}
+
+/// The frame being recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct OpenFrame {
+    slot: usize,
+    cmd: vk::CommandBuffer,
+    /// Bit `Pass as u32`: the pass's timestamps were written this frame (a query is written
+    /// once between resets, so a pass recorded again, as for a second view, is not re-timed).
+    timed: u32,
+}
+
+/// GPU objects no longer used by new frames, waiting for the slots that may still use them.
+struct Retired {
+    /// Per slot: still to be begun again (its last frame may read the objects).
+    pending: Vec<bool>,
+    _objects: Box<dyn Any>,
 }
 
 /// A barrier that a test may leave out on purpose, to prove that synchronization validation
@@ -102,7 +196,25 @@ impl AoModule {
     /// slices or too large a raster, or when its images would take more than 80% of the largest
     /// device-local heap; [`Error::Vulkan`] or [`Error::Memory`] when creating an object fails.
     pub fn new(ctx: &Arc<Context>, desc: &ModuleDesc) -> Result<Self> {
-        Self::with_host_memory(ctx, desc, 0)
+        Self::build(ctx, desc, 0, vk::PipelineCache::null())
+    }
+
+    /// Like [`Self::new`], creating every pipeline (now and on [`Self::resize`] or
+    /// [`Self::set_radius`]) through the host's pipeline cache.
+    ///
+    /// # Errors
+    /// As [`Self::new`].
+    ///
+    /// # Safety
+    /// `cache` is a pipeline cache of the context's device (or null) that stays alive while
+    /// the module does, and that no other thread uses during this call, [`Self::resize`] or
+    /// [`Self::set_radius`] (Vulkan's external synchronisation of the cache).
+    pub unsafe fn with_pipeline_cache(
+        ctx: &Arc<Context>,
+        desc: &ModuleDesc,
+        cache: vk::PipelineCache,
+    ) -> Result<Self> {
+        Self::build(ctx, desc, 0, cache)
     }
 
     /// Like [`Self::new`], counting `host_bytes` more of the host's own images (its G-buffer)
@@ -111,6 +223,99 @@ impl AoModule {
         ctx: &Arc<Context>,
         desc: &ModuleDesc,
         host_bytes: u64,
+    ) -> Result<Self> {
+        Self::build(ctx, desc, host_bytes, vk::PipelineCache::null())
+    }
+
+    fn build(
+        ctx: &Arc<Context>,
+        desc: &ModuleDesc,
+        host_bytes: u64,
+        cache: vk::PipelineCache,
+    ) -> Result<Self> {
+        let gpu = Gpu::new(ctx, desc, host_bytes, cache)?;
+        let slots = desc.frames_in_flight;
+        Ok(Self {
+            gpu,
+            retired: Vec::new(),
+            live: Tracked::new(slots),
+            committed: Tracked::new(slots),
+            open: None,
+            in_flight: vec![false; slots],
+            static_generation: 0,
+            objects: Vec::new(),
+            next_id: 0,
+            desc: *desc,
+            host_bytes,
+            cache,
+            #[cfg(test)]
+            skip_barrier: None,
+            ctx: ctx.clone(),
+        })
+    }
+
+    /// Changes the image size (of the host's depth and normal images and the AO output),
+    /// keeping the objects. The module's GPU objects are rebuilt (the static objects are
+    /// voxelized again by the next frame); the old ones are destroyed once the frames that may
+    /// use them have completed (see the [module docs](self)). An open frame is discarded: its
+    /// state is not committed (its command buffer, if the host still submits it, stays valid).
+    ///
+    /// # Errors
+    /// As [`Self::new`] for the new size; the module is unchanged on error.
+    pub fn resize(&mut self, width: u32, height: u32) -> Result<()> {
+        let desc = ModuleDesc {
+            width,
+            height,
+            ..self.desc
+        };
+        self.rebuild(&desc)
+    }
+
+    /// Changes the tangent-sphere radius R and the voxels per R, rebuilding the grid (over the
+    /// same bounds) and keeping the objects; otherwise as [`Self::resize`].
+    ///
+    /// # Errors
+    /// As [`Self::new`] for the new grid; the module is unchanged on error.
+    pub fn set_radius(&mut self, radius: f64, voxels_per_radius: f64) -> Result<()> {
+        let desc = ModuleDesc {
+            radius,
+            voxels_per_radius,
+            ..self.desc
+        };
+        self.rebuild(&desc)
+    }
+
+    fn rebuild(&mut self, desc: &ModuleDesc) -> Result<()> {
+        let gpu = Gpu::new(&self.ctx, desc, self.host_bytes, self.cache)?;
+        let old = std::mem::replace(&mut self.gpu, gpu);
+        let mut pending = self.in_flight.clone();
+        if let Some(open) = self.open.take() {
+            pending[open.slot] = true;
+        }
+        if pending.iter().any(|p| *p) {
+            self.retired.push(Retired {
+                pending,
+                _objects: Box::new(old),
+            });
+        }
+        self.desc = *desc;
+        self.live = Tracked::new(desc.frames_in_flight);
+        self.committed = self.live.clone();
+        Ok(())
+    }
+
+    /// How many replaced GPU object sets are still waiting for their frames to complete.
+    pub fn retired_count(&self) -> usize {
+        self.retired.len()
+    }
+}
+
+impl Gpu {
+    fn new(
+        ctx: &Arc<Context>,
+        desc: &ModuleDesc,
+        host_bytes: u64,
+        cache: vk::PipelineCache,
     ) -> Result<Self> {
         let limits = ctx.limits();
         let max_raster = limits
@@ -162,16 +367,10 @@ impl AoModule {
             scale,
             count_loads: desc.count_loads,
         };
-        if desc.count_loads {
-            let f = unsafe {
-                ctx.instance
-                    .get_physical_device_features(ctx.physical_device)
-            };
-            if f.fragment_stores_and_atomics != vk::TRUE {
-                return Err(Error::Unsupported(
-                    "counting loads needs fragmentStoresAndAtomics".into(),
-                ));
-            }
+        if desc.count_loads && !ctx.enabled_features().fragment_stores_and_atomics {
+            return Err(Error::Unsupported(
+                "counting loads needs fragmentStoresAndAtomics enabled on the device".into(),
+            ));
         }
         // Checked before any image is made (the pass itself checks again).
         if scale == 2 && desc.layout.brick().is_none() {
@@ -189,14 +388,12 @@ impl AoModule {
                     &grid,
                     &format!("slicemap slabs slot {slot}"),
                 )?,
-                slabs_access: Access::Nothing,
                 slicemap: RepackPass::create_output(
                     ctx,
                     &grid,
                     desc.layout,
                     &format!("slicemap slot {slot}"),
                 )?,
-                slicemap_access: Access::Nothing,
                 ao: Image::new(
                     ctx,
                     &ImageDesc {
@@ -211,7 +408,6 @@ impl AoModule {
                         layer_views: false,
                     },
                 )?,
-                ao_access: Access::Nothing,
                 half: if scale == 2 {
                     Some(Image::new(
                         ctx,
@@ -232,7 +428,6 @@ impl AoModule {
                 } else {
                     None
                 },
-                half_access: Access::Nothing,
                 timestamps: TimestampPool::new(
                     ctx,
                     &format!("slicemap-ao timestamps slot {slot}"),
@@ -243,18 +438,19 @@ impl AoModule {
         let static_slabs = VoxelizePass::create_slabs(ctx, &grid, "slicemap static slabs")?;
         let pairs: Vec<(&Image, &Buffer)> = slots.iter().map(|s| (&s.slabs, &s.slicemap)).collect();
         let repack = RepackPass::new(ctx, &grid, desc.layout, &static_slabs, &pairs)?;
-        let ao = AoPass::new(ctx, &ao_desc)?;
+        let ao = AoPass::new(ctx, &ao_desc, cache)?;
         let upsample = if scale == 2 {
             Some(UpsamplePass::new(
                 ctx,
                 extent,
                 desc.output_format,
                 desc.frames_in_flight,
+                cache,
             )?)
         } else {
             None
         };
-        let voxelize = VoxelizePass::new(ctx, &grid)?;
+        let voxelize = VoxelizePass::new(ctx, &grid, cache)?;
         Ok(Self {
             voxelize,
             repack,
@@ -262,23 +458,15 @@ impl AoModule {
             upsample,
             slots,
             static_slabs,
-            static_access: Access::Nothing,
-            static_dirty: false,
-            static_count: 0,
-            latest_slicemap: None,
-            objects: Vec::new(),
-            next_id: 0,
             grid,
-            desc: *desc,
-            #[cfg(test)]
-            skip_barrier: None,
-            ctx: ctx.clone(),
         })
     }
+}
 
+impl AoModule {
     /// The voxel grid fitted to [`ModuleDesc::bounds`].
     pub fn grid(&self) -> &SliceGrid {
-        &self.grid
+        &self.gpu.grid
     }
 
     /// The description the module was built with.
@@ -289,9 +477,10 @@ impl AoModule {
     /// Bytes of GPU memory the slicemap takes: every slab image (per slot, static, the overlap
     /// scratch when objects overlap) and every repacked image.
     pub fn slicemap_bytes(&self) -> u64 {
-        let slabs = self.grid.slab_bytes();
-        let sets = self.slots.len() as u64 + 1 + self.voxelize.has_scratch() as u64;
-        slabs * sets + self.desc.layout.bytes(&self.grid) * self.slots.len() as u64
+        let g = &self.gpu;
+        let slabs = g.grid.slab_bytes();
+        let sets = g.slots.len() as u64 + 1 + g.voxelize.has_scratch() as u64;
+        slabs * sets + self.desc.layout.bytes(&g.grid) * g.slots.len() as u64
     }
 
     /// The context the module records with.
@@ -300,10 +489,10 @@ impl AoModule {
     }
 
     fn slot(&self, slot: usize) -> Result<&FrameSlot> {
-        self.slots.get(slot).ok_or_else(|| {
+        self.gpu.slots.get(slot).ok_or_else(|| {
             Error::InvalidArgument(format!(
                 "frame slot {slot} out of range (frames in flight: {})",
-                self.slots.len()
+                self.gpu.slots.len()
             ))
         })
     }

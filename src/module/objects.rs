@@ -5,6 +5,7 @@ use crate::bounds::{overlap_layers, Aabb};
 use crate::error::{Error, Result};
 use crate::passes::voxelize::{VoxelDraw, POSITION_FORMATS};
 use crate::passes::voxelize_surface::check_surface_mesh;
+use ash::vk;
 use glam::DMat4;
 
 pub(super) struct Object {
@@ -18,9 +19,17 @@ impl AoModule {
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] when the mesh's count is not a multiple of 3, its position format
-    /// is not one of [`POSITION_FORMATS`], or the transform or bounds are not finite. The buffers
-    /// themselves are not checked.
-    pub fn add_object(&mut self, desc: ObjectDesc) -> Result<ObjectId> {
+    /// is not one of [`POSITION_FORMATS`], its vertex stride is smaller than a position (0
+    /// included), its index type is not UINT16 or UINT32 or its index offset not aligned to
+    /// it, or the transform, bounds or thin-solid thickness are not finite. The buffers
+    /// themselves cannot be seen from here (see Safety).
+    ///
+    /// # Safety
+    /// `desc.mesh`'s buffers are buffers of the context's device, with VERTEX_BUFFER usage (and
+    /// INDEX_BUFFER for the indices; STORAGE_BUFFER too for a surface mesh), large enough for
+    /// every vertex and index the mesh reads, and stay alive and unchanged in layout until the
+    /// object is removed and every frame recorded with it has completed.
+    pub unsafe fn add_object(&mut self, desc: ObjectDesc) -> Result<ObjectId> {
         if desc.mesh.count % 3 != 0 {
             return Err(Error::InvalidArgument(format!(
                 "object '{}': {} vertices or indices is not a triangle list",
@@ -32,6 +41,36 @@ impl AoModule {
                 "object '{}': vertex position format {:?} is not one of {POSITION_FORMATS:?}",
                 desc.name, desc.mesh.position_format
             )));
+        }
+        let m = &desc.mesh;
+        let position_bytes = match m.position_format {
+            vk::Format::R16G16B16A16_SFLOAT => 8,
+            vk::Format::R32G32B32_SFLOAT => 12,
+            _ => 16,
+        };
+        if m.vertex_stride < position_bytes {
+            return Err(Error::InvalidArgument(format!(
+                "object '{}': vertex stride {} is smaller than a {:?} position ({position_bytes} bytes)",
+                desc.name, m.vertex_stride, m.position_format
+            )));
+        }
+        if let Some(ix) = m.indices {
+            let size = match ix.index_type {
+                vk::IndexType::UINT16 => 2,
+                vk::IndexType::UINT32 => 4,
+                other => {
+                    return Err(Error::InvalidArgument(format!(
+                        "object '{}': index type {other:?} is not UINT16 or UINT32",
+                        desc.name
+                    )))
+                }
+            };
+            if ix.offset % size != 0 {
+                return Err(Error::InvalidArgument(format!(
+                    "object '{}': index offset {} is not a multiple of the index size {size}",
+                    desc.name, ix.offset
+                )));
+            }
         }
         if desc.surface {
             check_surface_mesh(&desc.name, &desc.mesh)?;
@@ -49,7 +88,9 @@ impl AoModule {
         }
         let id = ObjectId(self.next_id);
         self.next_id += 1;
-        self.static_dirty |= desc.motion == Motion::Static;
+        if desc.motion == Motion::Static {
+            self.static_generation += 1;
+        }
         let world_bounds = desc.bounds.transformed(&desc.world_from_object);
         self.objects.push((id, Object { desc, world_bounds }));
         Ok(id)
@@ -69,8 +110,9 @@ impl AoModule {
         let o = self.object_mut(id)?;
         o.desc.world_from_object = world_from_object;
         o.world_bounds = o.desc.bounds.transformed(&world_from_object);
-        let is_static = o.desc.motion == Motion::Static;
-        self.static_dirty |= is_static;
+        if o.desc.motion == Motion::Static {
+            self.static_generation += 1;
+        }
         Ok(())
     }
 
@@ -86,7 +128,9 @@ impl AoModule {
             .position(|(k, _)| *k == id)
             .ok_or_else(|| Error::InvalidArgument(format!("no object {id:?}")))?;
         let (_, o) = self.objects.remove(i);
-        self.static_dirty |= o.desc.motion == Motion::Static;
+        if o.desc.motion == Motion::Static {
+            self.static_generation += 1;
+        }
         Ok(())
     }
 
@@ -117,7 +161,7 @@ impl AoModule {
             .iter()
             .map(|o| VoxelDraw {
                 mesh: o.desc.mesh,
-                voxel_from_object: self.grid.voxel_from_world() * o.desc.world_from_object,
+                voxel_from_object: self.gpu.grid.voxel_from_world() * o.desc.world_from_object,
                 layer: if o.desc.surface {
                     0
                 } else {

@@ -16,13 +16,12 @@ use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
-use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
+use crate::vk::pipeline::{Descriptor, GraphicsDesc, Pipeline, PipelineSet, PushDescriptorLayout};
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
 use ash::vk;
 use glam::{DMat3, DMat4};
 use gpu_allocator::MemoryLocation;
-use std::cell::Cell;
 use std::sync::Arc;
 
 /// Output formats the AO pass writes.
@@ -88,7 +87,7 @@ pub struct AoInputs {
 /// The push block of the AO and upsample passes: how to get a pixel's point and normal in
 /// voxel coordinates from the host's depth and normal images.
 #[repr(C)]
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct SurfacePush {
     voxel_from_ndc: [f32; 16],
     grid_from_normal: [[f32; 4]; 3],
@@ -127,6 +126,13 @@ impl SurfacePush {
 }
 
 impl NormalEncoding {
+    /// Every encoding: [`AoModule::new`](crate::AoModule::new) creates a pipeline for each.
+    pub const ALL: [NormalEncoding; 3] = [
+        NormalEncoding::Xyz,
+        NormalEncoding::XyzUnorm,
+        NormalEncoding::Octahedral,
+    ];
+
     /// The shaders' specialization constant for the encoding.
     pub(crate) fn constant(self) -> u32 {
         match self {
@@ -302,42 +308,39 @@ pub struct AoPassDesc {
     pub count_loads: bool,
 }
 
-/// The views, slicemap buffer and layouts a slot's descriptor set was last written with: a set
-/// is rewritten only when the host hands in others.
-type Written = Cell<Option<([vk::ImageView; 2], vk::Buffer, [vk::ImageLayout; 2])>>;
-
 /// The AO pass's push block: the surface reconstruction, then the slicemap's size in texels
 /// (along u, v) and layers.
 #[repr(C)]
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct AoPush {
     surface: SurfacePush,
     extent: [i32; 3],
 }
 
 /// The AO pass: one full-screen triangle per frame writing the AO of each pixel (see the
-/// [module docs](self)). Keeps one descriptor set per frame slot and the load counter.
+/// [module docs](self)). Its descriptors are pushed with each draw (nothing cached by handle:
+/// a host may hand in new views with old handle values); it keeps the load counter.
 pub struct AoPass {
     ctx: Arc<Context>,
     desc: AoPassDesc,
-    /// One pipeline per (normal encoding, instrumented), created when first used.
+    /// One pipeline per (normal encoding, instrumented), all created by [`Self::prepare`].
     pipelines: PipelineSet<(NormalEncoding, bool)>,
-    /// One set per frame slot.
-    sets: DescriptorSet,
-    written: Vec<Written>,
+    /// Depth, normal, slicemap, load counter.
+    descriptors: PushDescriptorLayout,
     /// Totals and per-pixel records of the instrumented variant (host-visible).
     counter: Buffer,
     counter_access: Access,
 }
 
 impl AoPass {
-    /// Creates the pass (and its default pipeline).
+    /// Creates the pass and every pipeline it can use, through the host's pipeline `cache`
+    /// (`vk::PipelineCache::null()` for none).
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] when `format` is not one of [`AO_FORMATS`], the scale is not 1
     /// or 2, or half resolution is asked of the bytes layout; [`Error::Vulkan`] or
     /// [`Error::Memory`] when creating an object fails.
-    pub fn new(ctx: &Arc<Context>, desc: &AoPassDesc) -> Result<Self> {
+    pub fn new(ctx: &Arc<Context>, desc: &AoPassDesc, cache: vk::PipelineCache) -> Result<Self> {
         if !AO_FORMATS.contains(&desc.format) {
             return Err(Error::InvalidArgument(format!(
                 "AO output format {:?} is not one of {AO_FORMATS:?}",
@@ -353,9 +356,9 @@ impl AoPass {
         }
         let slots = desc.slots.max(1);
         let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
-        let sets = DescriptorSet::with_count(
+        let descriptors = PushDescriptorLayout::new(
             ctx,
-            "ao slot",
+            "ao",
             vk::ShaderStageFlags::FRAGMENT,
             &[
                 sampled,
@@ -363,7 +366,6 @@ impl AoPass {
                 vk::DescriptorType::STORAGE_BUFFER,
                 vk::DescriptorType::STORAGE_BUFFER,
             ],
-            slots as u32,
         )?;
         let (w, h) = Self::output_size(desc);
         let counter_size = 16
@@ -379,21 +381,28 @@ impl AoPass {
             vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuToCpu,
         )?;
-        for slot in 0..slots {
-            sets.write_storage_buffer_at(slot, 3, counter.buffer);
-        }
-        let written = (0..slots).map(|_| Cell::new(None)).collect();
         let mut this = Self {
             ctx: ctx.clone(),
             desc: AoPassDesc { slots, ..*desc },
             pipelines: PipelineSet::default(),
-            sets,
-            written,
+            descriptors,
             counter,
             counter_access: Access::Nothing,
         };
-        this.pipeline_for(NormalEncoding::Xyz, false)?;
+        this.prepare(cache)?;
         Ok(this)
+    }
+
+    /// Creates every pipeline the frame path can ask for (each normal encoding, and the
+    /// instrumented variant with `count_loads`), through `cache` (null for none).
+    fn prepare(&mut self, cache: vk::PipelineCache) -> Result<()> {
+        for encoding in NormalEncoding::ALL {
+            self.pipeline_for(encoding, false, cache)?;
+            if self.desc.count_loads {
+                self.pipeline_for(encoding, true, cache)?;
+            }
+        }
+        Ok(())
     }
 
     /// The size the pass renders at: the host's images, or half of them rounded up.
@@ -409,7 +418,12 @@ impl AoPass {
         &self.desc
     }
 
-    fn pipeline_for(&mut self, encoding: NormalEncoding, count: bool) -> Result<&Pipeline> {
+    fn pipeline_for(
+        &mut self,
+        encoding: NormalEncoding,
+        count: bool,
+        cache: vk::PipelineCache,
+    ) -> Result<&Pipeline> {
         let d = self.desc;
         let format = if d.scale == 2 { HALF_FORMAT } else { d.format };
         let shape = LoopShape::new(d.voxels_per_radius, d.layout);
@@ -430,7 +444,7 @@ impl AoPass {
             0,
             d.scale,
         ];
-        let (ctx, layout) = (&self.ctx, self.sets.layout);
+        let (ctx, layout) = (&self.ctx, self.descriptors.layout());
         let fragment = match b {
             Some(_) => shaders::AO_FRAG[count as usize],
             None => shaders::AO_BYTES_FRAG[count as usize],
@@ -445,6 +459,7 @@ impl AoPass {
                     color_formats: &[format],
                     set_layouts: &[layout],
                     push_constant_size: std::mem::size_of::<AoPush>() as u32,
+                    cache,
                     ..Default::default()
                 },
                 &constants,
@@ -458,8 +473,8 @@ impl AoPass {
     /// Expects the depth and normal images in the layouts `inputs` gives, their writes made
     /// visible to fragment-shader reads; the slicemap's writes visible to fragment-shader
     /// storage reads; `target` writable as
-    /// a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The slot's previous frame must have
-    /// completed (its descriptor set may be rewritten).
+    /// a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The descriptors are pushed into `cmd`:
+    /// any number of records per slot and frame.
     pub fn record(
         &mut self,
         cmd: vk::CommandBuffer,
@@ -492,7 +507,7 @@ impl AoPass {
         }
         let ctx = self.ctx.clone();
         let d = &ctx.device;
-        let c = self.counter.buffer;
+        let c = self.counter.handle();
         barrier::record(
             d,
             cmd,
@@ -579,23 +594,17 @@ impl AoPass {
         target: vk::ImageView,
         count: bool,
     ) -> Result<()> {
-        let written = self
-            .written
-            .get(slot)
-            .ok_or_else(|| Error::InvalidArgument(format!("frame slot {slot} out of range")))?;
-        let key = (
-            [inputs.depth, inputs.normal],
-            slicemap,
-            [inputs.depth_layout, inputs.normal_layout],
-        );
-        if written.get() != Some(key) {
-            let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
-            let set = &self.sets;
-            set.write_image_at(slot, 0, sampled, inputs.depth, inputs.depth_layout);
-            set.write_image_at(slot, 1, sampled, inputs.normal, inputs.normal_layout);
-            set.write_storage_buffer_at(slot, 2, slicemap);
-            written.set(Some(key));
+        if slot >= self.desc.slots {
+            return Err(Error::InvalidArgument(format!(
+                "frame slot {slot} out of range"
+            )));
         }
+        let descriptors = [
+            Descriptor::SampledImage(inputs.depth, inputs.depth_layout),
+            Descriptor::SampledImage(inputs.normal, inputs.normal_layout),
+            Descriptor::StorageBuffer(slicemap),
+            Descriptor::StorageBuffer(self.counter.handle()),
+        ];
         let (u, v, layers) = self.desc.layout.extent(grid);
         let push = AoPush {
             surface: SurfacePush::new(grid, inputs)?,
@@ -606,9 +615,11 @@ impl AoPass {
             width: w,
             height: h,
         };
-        let set = self.sets.sets[slot];
-        let pipeline = self.pipeline_for(inputs.normal_encoding, count)?;
-        pipeline.draw_fullscreen(cmd, target, extent, &[set], &push);
+        let pipeline = self
+            .pipelines
+            .get((inputs.normal_encoding, count))
+            .ok_or_else(|| Error::InvalidArgument("AO pipeline not prepared".into()))?;
+        pipeline.draw_fullscreen_with(cmd, target, extent, &[], &descriptors, &push);
         Ok(())
     }
 }

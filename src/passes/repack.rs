@@ -133,7 +133,7 @@ impl SlicemapLayout {
 }
 
 #[repr(C)]
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Push {
     slices: i32,
     sources: u32,
@@ -212,18 +212,18 @@ impl RepackPass {
         let mut sets = Vec::new();
         let image = vk::DescriptorType::STORAGE_IMAGE;
         for (slot, (slabs, output)) in pairs.iter().enumerate() {
-            let set = DescriptorSet::new(
+            let mut set = DescriptorSet::new(
                 ctx,
                 &format!("repack slot {slot}"),
                 vk::ShaderStageFlags::COMPUTE,
                 &[image, vk::DescriptorType::STORAGE_BUFFER, image],
             )?;
-            set.write_image(0, image, slabs.view, vk::ImageLayout::GENERAL);
-            set.write_storage_buffer(1, output.buffer);
-            set.write_image(2, image, static_slabs.view, vk::ImageLayout::GENERAL);
+            set.write_image(0, image, slabs.view(), vk::ImageLayout::GENERAL);
+            set.write_storage_buffer(1, output.handle());
+            set.write_image(2, image, static_slabs.view(), vk::ImageLayout::GENERAL);
             sets.push(set);
         }
-        let set_layout = sets.first().map(|s| s.layout).unwrap_or_default();
+        let set_layout = sets.first().map(|s| s.layout()).unwrap_or_default();
         let b = layout.shape();
         let pipeline = Pipeline::compute_specialized(
             ctx,
@@ -267,7 +267,7 @@ impl RepackPass {
     /// slot's output writable by compute (the caller's barriers); leaves the output with
     /// pending compute writes.
     pub fn record(&self, cmd: vk::CommandBuffer, slot: usize, sources: RepackSources) {
-        self.pipeline.bind(cmd, &[self.sets[slot].set]);
+        self.pipeline.bind(cmd, &[self.sets[slot].set()]);
         let (bw, bh, layers) = self.layout.extent(&self.grid);
         let push = Push {
             slices: self.grid.slices() as i32,

@@ -7,30 +7,28 @@ use super::ao::{AoInputs, NormalEncoding, SurfacePush, AO_FORMATS};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
-use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
+use crate::vk::pipeline::{Descriptor, GraphicsDesc, Pipeline, PipelineSet, PushDescriptorLayout};
 use crate::vk::Context;
 use ash::vk;
-use std::cell::Cell;
 use std::sync::Arc;
 
-/// The views and layouts a slot's descriptor set was last written with.
-type Written = Cell<Option<([vk::ImageView; 3], [vk::ImageLayout; 2])>>;
-
-/// The upsample pass: one full-screen triangle per frame at full resolution, one descriptor set
-/// per frame slot.
+/// The upsample pass: one full-screen triangle per frame at full resolution, its descriptors
+/// pushed with each draw.
 pub struct UpsamplePass {
     ctx: Arc<Context>,
     extent: vk::Extent2D,
     format: vk::Format,
-    /// One pipeline per normal encoding.
+    slots: usize,
+    /// One pipeline per normal encoding, all created by `new`.
     pipelines: PipelineSet<NormalEncoding>,
-    sets: DescriptorSet,
-    written: Vec<Written>,
+    /// Depth, normal, half-resolution AO.
+    descriptors: PushDescriptorLayout,
 }
 
 impl UpsamplePass {
     /// The pass for full-resolution targets of `extent` and `format` (one of [`AO_FORMATS`]),
-    /// with `slots` descriptor sets.
+    /// recorded into `slots` frame slots, with a pipeline for every normal encoding created
+    /// through `cache` (null for none).
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] for another format; [`Error::Vulkan`] when creation fails.
@@ -39,34 +37,39 @@ impl UpsamplePass {
         extent: vk::Extent2D,
         format: vk::Format,
         slots: usize,
+        cache: vk::PipelineCache,
     ) -> Result<Self> {
         if !AO_FORMATS.contains(&format) {
             return Err(Error::InvalidArgument(format!(
                 "AO output format {format:?} is not one of {AO_FORMATS:?}"
             )));
         }
-        let slots = slots.max(1);
-        let sets = DescriptorSet::with_count(
+        let descriptors = PushDescriptorLayout::new(
             ctx,
-            "upsample slot",
+            "upsample",
             vk::ShaderStageFlags::FRAGMENT,
             &[vk::DescriptorType::COMBINED_IMAGE_SAMPLER; 3],
-            slots as u32,
         )?;
         let mut this = Self {
             ctx: ctx.clone(),
             extent,
             format,
+            slots: slots.max(1),
             pipelines: PipelineSet::default(),
-            sets,
-            written: (0..slots).map(|_| Cell::new(None)).collect(),
+            descriptors,
         };
-        this.pipeline_for(NormalEncoding::Xyz)?;
+        for encoding in NormalEncoding::ALL {
+            this.pipeline_for(encoding, cache)?;
+        }
         Ok(this)
     }
 
-    fn pipeline_for(&mut self, encoding: NormalEncoding) -> Result<&Pipeline> {
-        let (ctx, format, layout) = (&self.ctx, self.format, self.sets.layout);
+    fn pipeline_for(
+        &mut self,
+        encoding: NormalEncoding,
+        cache: vk::PipelineCache,
+    ) -> Result<&Pipeline> {
+        let (ctx, format, layout) = (&self.ctx, self.format, self.descriptors.layout());
         self.pipelines.get_or_create(encoding, || {
             Pipeline::graphics_specialized(
                 ctx,
@@ -77,6 +80,7 @@ impl UpsamplePass {
                     color_formats: &[format],
                     set_layouts: &[layout],
                     push_constant_size: std::mem::size_of::<SurfacePush>() as u32,
+                    cache,
                     ..Default::default()
                 },
                 &[encoding.constant()],
@@ -96,32 +100,22 @@ impl UpsamplePass {
         half: vk::ImageView,
         target: vk::ImageView,
     ) -> Result<()> {
-        let written = self
-            .written
-            .get(slot)
-            .ok_or_else(|| Error::InvalidArgument(format!("frame slot {slot} out of range")))?;
-        let key = (
-            [inputs.depth, inputs.normal, half],
-            [inputs.depth_layout, inputs.normal_layout],
-        );
-        if written.get() != Some(key) {
-            let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
-            let set = &self.sets;
-            set.write_image_at(slot, 0, sampled, inputs.depth, inputs.depth_layout);
-            set.write_image_at(slot, 1, sampled, inputs.normal, inputs.normal_layout);
-            set.write_image_at(
-                slot,
-                2,
-                sampled,
-                half,
-                vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-            );
-            written.set(Some(key));
+        if slot >= self.slots {
+            return Err(Error::InvalidArgument(format!(
+                "frame slot {slot} out of range"
+            )));
         }
+        let descriptors = [
+            Descriptor::SampledImage(inputs.depth, inputs.depth_layout),
+            Descriptor::SampledImage(inputs.normal, inputs.normal_layout),
+            Descriptor::SampledImage(half, vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL),
+        ];
         let push = SurfacePush::new(grid, inputs)?;
-        let (set, extent) = (self.sets.sets[slot], self.extent);
-        let pipeline = self.pipeline_for(inputs.normal_encoding)?;
-        pipeline.draw_fullscreen(cmd, target, extent, &[set], &push);
+        let pipeline = self
+            .pipelines
+            .get(inputs.normal_encoding)
+            .ok_or_else(|| Error::InvalidArgument("upsample pipeline not prepared".into()))?;
+        pipeline.draw_fullscreen_with(cmd, target, self.extent, &[], &descriptors, &push);
         Ok(())
     }
 }

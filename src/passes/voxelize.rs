@@ -107,7 +107,7 @@ pub struct VoxelDraw {
 }
 
 #[repr(C)]
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Push {
     voxel_from_local: [f32; 16],
     raster: [f32; 2],
@@ -126,7 +126,7 @@ impl MergeStage {
     fn set_for(&self, target: &Image) -> Option<&DescriptorSet> {
         self.sets
             .iter()
-            .find(|(i, _)| *i == target.image)
+            .find(|(i, _)| *i == target.handle())
             .map(|(_, s)| s)
     }
 }
@@ -139,24 +139,27 @@ pub struct VoxelizePass {
     /// One pipeline per position format, created when first needed.
     pipelines: PipelineSet<vk::Format>,
     merge: Option<MergeStage>,
-    /// Open meshes, OR-ed in after layer 0's solids; only when the scene has some.
-    surfaces: Option<SurfaceVoxelizer>,
+    /// Open meshes, OR-ed in after layer 0's solids.
+    surfaces: SurfaceVoxelizer,
 }
 
 impl VoxelizePass {
-    /// Creates the pass for `grid`, with the pipeline for R32G32B32_SFLOAT positions.
+    /// Creates the pass for `grid`, with a solid pipeline for every format of
+    /// [`POSITION_FORMATS`] and the surface voxelizer's, through `cache` (null for none).
     ///
     /// # Errors
-    /// [`Error::Vulkan`] when creating the pipeline fails.
-    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid) -> Result<Self> {
+    /// [`Error::Vulkan`] when creating a pipeline fails.
+    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid, cache: vk::PipelineCache) -> Result<Self> {
         let mut this = Self {
             ctx: ctx.clone(),
             grid: *grid,
             pipelines: PipelineSet::default(),
             merge: None,
-            surfaces: None,
+            surfaces: SurfaceVoxelizer::new(ctx, grid, cache)?,
         };
-        this.pipeline_for(vk::Format::R32G32B32_SFLOAT)?;
+        for format in POSITION_FORMATS {
+            this.pipeline_for(format, cache)?;
+        }
         Ok(this)
     }
 
@@ -185,25 +188,17 @@ impl VoxelizePass {
         )
     }
 
-    /// Creates, outside any recording that depends on it, what `draws` will need: pipelines for
-    /// their position formats, and the merge stage with a set for `target` when there are
-    /// several overlap layers.
+    /// Creates, outside any recording that depends on it, what `draws` will need beyond the
+    /// pipelines: the merge stage with a set for `target` when there are several overlap
+    /// layers (the module's own slab images only).
     pub fn prepare(&mut self, draws: &[VoxelDraw], target: &Image) -> Result<()> {
-        if draws.iter().any(|d| d.surface) {
-            self.surfaces
-                .get_or_insert_with(|| SurfaceVoxelizer::new(&self.ctx, &self.grid))
-                .prepare(draws)?;
-        }
-        for d in draws.iter().filter(|d| !d.surface) {
-            self.pipeline_for(d.mesh.position_format)?;
-        }
         if draws.iter().any(|d| d.layer > 0)
             && self
                 .merge
                 .as_ref()
                 .is_none_or(|m| m.set_for(target).is_none())
         {
-            let set = DescriptorSet::new(
+            let mut set = DescriptorSet::new(
                 &self.ctx,
                 "voxelize merge",
                 vk::ShaderStageFlags::COMPUTE,
@@ -219,7 +214,7 @@ impl VoxelizePass {
                         &self.ctx,
                         "voxelize merge",
                         shaders::VOXELIZE_MERGE_COMP,
-                        &[set.layout],
+                        &[set.layout()],
                         0,
                     )?;
                     empty.insert(MergeStage {
@@ -230,14 +225,14 @@ impl VoxelizePass {
                 }
             };
             let storage = vk::DescriptorType::STORAGE_IMAGE;
-            set.write_image(0, storage, target.view, vk::ImageLayout::GENERAL);
-            set.write_image(1, storage, merge.scratch.view, vk::ImageLayout::GENERAL);
-            merge.sets.push((target.image, set));
+            set.write_image(0, storage, target.view(), vk::ImageLayout::GENERAL);
+            set.write_image(1, storage, merge.scratch.view(), vk::ImageLayout::GENERAL);
+            merge.sets.push((target.handle(), set));
         }
         Ok(())
     }
 
-    fn pipeline_for(&mut self, format: vk::Format) -> Result<&Pipeline> {
+    fn pipeline_for(&mut self, format: vk::Format, cache: vk::PipelineCache) -> Result<&Pipeline> {
         if !POSITION_FORMATS.contains(&format) {
             return Err(Error::InvalidArgument(format!(
                 "vertex position format {format:?} is not one of {POSITION_FORMATS:?}"
@@ -267,6 +262,7 @@ impl VoxelizePass {
                     set_layouts: &[],
                     push_constant_size: std::mem::size_of::<Push>() as u32,
                     dynamic_vertex_stride: true,
+                    cache,
                     ..Default::default()
                 },
             )
@@ -293,7 +289,7 @@ impl VoxelizePass {
             d,
             cmd,
             &[barrier::image(
-                target.image,
+                target.handle(),
                 target.range(),
                 prev,
                 Access::ColorAttachmentWrite,
@@ -321,7 +317,7 @@ impl VoxelizePass {
                 d,
                 cmd,
                 &[barrier::image(
-                    scratch.image,
+                    scratch.handle(),
                     scratch.range(),
                     Access::ComputeStorageRead,
                     Access::ColorAttachmentWrite,
@@ -336,7 +332,7 @@ impl VoxelizePass {
                 &[
                     // The layer's XOR fill is complete before the merge reads it.
                     barrier::image(
-                        scratch.image,
+                        scratch.handle(),
                         scratch.range(),
                         Access::ColorAttachmentWrite,
                         Access::ComputeStorageRead,
@@ -344,7 +340,7 @@ impl VoxelizePass {
                     ),
                     // Earlier layers (raster or merge writes) are complete before the OR.
                     barrier::image(
-                        target.image,
+                        target.handle(),
                         target.range(),
                         target_access,
                         Access::ComputeStorageReadWrite,
@@ -354,7 +350,7 @@ impl VoxelizePass {
                 &[],
             );
             let _label = self.ctx.label(cmd, &format!("merge overlap layer {layer}"));
-            merge.pipeline.bind(cmd, &[set.set]);
+            merge.pipeline.bind(cmd, &[set.set()]);
             let (w, h) = self.grid.raster();
             unsafe { d.cmd_dispatch(cmd, w.div_ceil(8), h.div_ceil(8), self.grid.attachments()) };
             target_access = Access::ComputeStorageReadWrite;
@@ -381,7 +377,7 @@ impl VoxelizePass {
             height: h,
         };
         let attachments: Vec<_> = target
-            .layer_views
+            .layer_views()
             .iter()
             .map(|&view| {
                 vk::RenderingAttachmentInfo::default()
@@ -407,7 +403,10 @@ impl VoxelizePass {
         for draw in draws.iter().filter(|o| o.layer == layer && !o.surface) {
             let m = &draw.mesh;
             let pipeline = self.pipelines.get(m.position_format).ok_or_else(|| {
-                Error::InvalidArgument("VoxelizePass::prepare was not called".into())
+                Error::InvalidArgument(format!(
+                    "vertex position format {:?} is not one of {POSITION_FORMATS:?}",
+                    m.position_format
+                ))
             })?;
             if bound != Some(m.position_format) {
                 pipeline.bind(cmd, &[]);
@@ -429,8 +428,8 @@ impl VoxelizePass {
                 }
             }
         }
-        if let (0, Some(surfaces)) = (layer, &self.surfaces) {
-            surfaces.record(cmd, draws)?;
+        if layer == 0 {
+            self.surfaces.record(cmd, draws)?;
         }
         unsafe { d.cmd_end_rendering(cmd) };
         Ok(())

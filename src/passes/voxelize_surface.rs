@@ -17,7 +17,7 @@ use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::passes::voxelize::{MeshRef, VoxelDraw, SLAB_FORMAT};
 use crate::shaders;
-use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
+use crate::vk::pipeline::{Descriptor, GraphicsDesc, Pipeline, PipelineSet, PushDescriptorLayout};
 use crate::vk::Context;
 use ash::vk;
 use std::sync::Arc;
@@ -116,10 +116,7 @@ pub fn dither_threshold(i: u32, j: u32, first: i32) -> f64 {
 
 /// Checks that `mesh` can be voxelized as a surface (see the module docs).
 pub fn check_surface_mesh(name: &str, mesh: &MeshRef) -> Result<()> {
-    let float_positions = matches!(
-        mesh.position_format,
-        vk::Format::R32G32B32_SFLOAT | vk::Format::R32G32B32A32_SFLOAT
-    );
+    let float_positions = SURFACE_POSITION_FORMATS.contains(&mesh.position_format);
     if mesh.indices.is_some()
         || !float_positions
         || mesh.vertex_offset % 4 != 0
@@ -136,7 +133,7 @@ pub fn check_surface_mesh(name: &str, mesh: &MeshRef) -> Result<()> {
 const BOX_HALVES: u32 = 2;
 
 #[repr(C)]
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Push {
     voxel_from_local: [f32; 16],
     raster: [f32; 2],
@@ -151,53 +148,48 @@ struct Push {
     thickness_voxels: f32,
 }
 
-/// The surface pipelines (one per position format) and the storage-buffer descriptor sets of
-/// the vertex buffers surfaces are read from, all created on demand by [`Self::prepare`].
+/// Position formats a surface mesh may have (the vertex shader reads floats from a storage
+/// buffer).
+pub const SURFACE_POSITION_FORMATS: [vk::Format; 2] = [
+    vk::Format::R32G32B32_SFLOAT,
+    vk::Format::R32G32B32A32_SFLOAT,
+];
+
+/// The surface pipelines (one per position format, all created by [`Self::new`]); each draw
+/// pushes its vertex buffer as the storage-buffer descriptor, so nothing is kept per buffer.
 pub struct SurfaceVoxelizer {
     ctx: Arc<Context>,
     grid: SliceGrid,
-    /// One pipeline per position format, created when first needed.
+    /// One pipeline per format of [`SURFACE_POSITION_FORMATS`].
     pipelines: PipelineSet<vk::Format>,
-    /// One storage-buffer set per vertex buffer the surfaces are read from.
-    sets: Vec<(vk::Buffer, DescriptorSet)>,
+    /// Binding 0: the vertex buffer, read as floats. Kept alive with the pipelines built on
+    /// it.
+    _descriptors: PushDescriptorLayout,
 }
 
 impl SurfaceVoxelizer {
-    /// An empty voxelizer for `grid`: nothing is created until [`Self::prepare`].
-    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid) -> Self {
-        Self {
-            ctx: ctx.clone(),
-            grid: *grid,
-            pipelines: PipelineSet::default(),
-            sets: Vec::new(),
-        }
-    }
-
-    /// Creates the pipelines and descriptor sets the surface draws among `draws` need.
-    pub fn prepare(&mut self, draws: &[VoxelDraw]) -> Result<()> {
-        for d in draws.iter().filter(|d| d.surface) {
-            let m = &d.mesh;
-            if !self.sets.iter().any(|(b, _)| *b == m.vertex_buffer) {
-                let stage = vk::ShaderStageFlags::VERTEX;
-                let set = DescriptorSet::new(
-                    &self.ctx,
-                    "voxelize surfaces",
-                    stage,
-                    &[vk::DescriptorType::STORAGE_BUFFER],
-                )?;
-                set.write_storage_buffer(0, m.vertex_buffer);
-                self.sets.push((m.vertex_buffer, set));
-            }
-            let (ctx, n) = (&self.ctx, self.grid.attachments());
-            let formats = vec![SLAB_FORMAT; n as usize];
+    /// The voxelizer for `grid`, with its pipelines created through `cache` (null for none).
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`] when creation fails.
+    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid, cache: vk::PipelineCache) -> Result<Self> {
+        let descriptors = PushDescriptorLayout::new(
+            ctx,
+            "voxelize surfaces",
+            vk::ShaderStageFlags::VERTEX,
+            &[vk::DescriptorType::STORAGE_BUFFER],
+        )?;
+        let mut pipelines = PipelineSet::default();
+        let n = grid.attachments();
+        let formats = vec![SLAB_FORMAT; n as usize];
+        for format in SURFACE_POSITION_FORMATS {
             let attribute = vk::VertexInputAttributeDescription {
                 location: 0,
                 binding: 0,
-                format: m.position_format,
+                format,
                 offset: 0,
             };
-            let layout = self.sets[0].1.layout;
-            self.pipelines.get_or_create(m.position_format, || {
+            pipelines.get_or_create(format, || {
                 Pipeline::graphics(
                     ctx,
                     &GraphicsDesc {
@@ -208,38 +200,39 @@ impl SurfaceVoxelizer {
                         attributes: &[attribute],
                         color_formats: &formats,
                         logic_op: Some(vk::LogicOp::OR),
-                        // Identically defined set layouts: one pipeline serves every buffer's set.
-                        set_layouts: &[layout],
+                        set_layouts: &[descriptors.layout()],
                         push_constant_size: std::mem::size_of::<Push>() as u32,
                         dynamic_vertex_stride: true,
+                        cache,
                         ..Default::default()
                     },
                 )
             })?;
         }
-        Ok(())
+        Ok(Self {
+            ctx: ctx.clone(),
+            grid: *grid,
+            pipelines,
+            _descriptors: descriptors,
+        })
     }
 
-    /// Records the surface draws among `draws`; must run inside the rendering of the slabs
-    /// (viewport set), after the XOR draws, and after [`Self::prepare`] with the same draws.
+    /// Records the surface draws among `draws` (checked by
+    /// [`check_surface_mesh`]); must run inside the rendering of the slabs (viewport set), after
+    /// the XOR draws.
     pub fn record(&self, cmd: vk::CommandBuffer, draws: &[VoxelDraw]) -> Result<()> {
         let d = &self.ctx.device;
         let (w, h) = self.grid.raster();
-        let unprepared =
-            || Error::InvalidArgument("SurfaceVoxelizer::prepare was not called".into());
         for draw in draws.iter().filter(|d| d.surface) {
             let m = &draw.mesh;
-            let pipeline = self
-                .pipelines
-                .get(m.position_format)
-                .ok_or_else(unprepared)?;
-            let set = &self
-                .sets
-                .iter()
-                .find(|(b, _)| *b == m.vertex_buffer)
-                .ok_or_else(unprepared)?
-                .1;
-            pipeline.bind(cmd, &[set.set]);
+            let pipeline = self.pipelines.get(m.position_format).ok_or_else(|| {
+                Error::InvalidArgument(format!(
+                    "surface position format {:?} is not one of {SURFACE_POSITION_FORMATS:?}",
+                    m.position_format
+                ))
+            })?;
+            pipeline.bind(cmd, &[]);
+            pipeline.push_descriptors(cmd, &[Descriptor::StorageBuffer(m.vertex_buffer)]);
             let t = draw.thin_solid_thickness.unwrap_or(0.0);
             let push = Push {
                 voxel_from_local: draw.voxel_from_object.as_mat4().to_cols_array(),

@@ -6,12 +6,13 @@ use crate::error::{Result, VkContext};
 use ash::vk;
 use std::sync::Arc;
 
-/// A reusable single command buffer: [`Self::begin`], record, [`Self::submit_and_wait`].
+/// A reusable single command buffer: [`Self::begin`], record, [`Self::submit_and_wait`]. Both
+/// take `&mut self`: the pool and the queue need external synchronisation, which the borrow
+/// gives.
 pub struct OneShot {
     ctx: Arc<Context>,
     pool: vk::CommandPool,
-    /// The command buffer, also returned by [`Self::begin`].
-    pub cmd: vk::CommandBuffer,
+    cmd: vk::CommandBuffer,
     fence: vk::Fence,
 }
 
@@ -45,8 +46,13 @@ impl OneShot {
         Ok(this)
     }
 
+    /// The command buffer (also returned by [`Self::begin`]).
+    pub fn cmd(&self) -> vk::CommandBuffer {
+        self.cmd
+    }
+
     /// Resets the pool and begins the command buffer.
-    pub fn begin(&self) -> Result<vk::CommandBuffer> {
+    pub fn begin(&mut self) -> Result<vk::CommandBuffer> {
         let d = &self.ctx.device;
         unsafe {
             d.reset_command_pool(self.pool, vk::CommandPoolResetFlags::empty())
@@ -60,7 +66,7 @@ impl OneShot {
     }
 
     /// Ends the command buffer begun by [`Self::begin`], submits it and waits for completion.
-    pub fn submit_and_wait(&self) -> Result<()> {
+    pub fn submit_and_wait(&mut self) -> Result<()> {
         let d = &self.ctx.device;
         unsafe {
             d.end_command_buffer(self.cmd).vk("vkEndCommandBuffer")?;

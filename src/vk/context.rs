@@ -44,6 +44,9 @@ pub struct Context {
     pub(crate) debug_device: Option<ash::ext::debug_utils::Device>,
     messenger: vk::DebugUtilsMessengerEXT,
     validation: Option<Arc<ValidationLog>>,
+    /// VK_KHR_push_descriptor's entry points: the image-space passes push their descriptors.
+    pub(crate) push_descriptor: ash::khr::push_descriptor::Device,
+    enabled: EnabledFeatures,
 }
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
@@ -145,13 +148,14 @@ impl Context {
         let properties = unsafe { instance.get_physical_device_properties(physical_device) };
         check_features(&instance, physical_device)?;
 
-        let device = create_device(&instance, physical_device, queue_family)?;
+        let (device, enabled) = create_device(&instance, physical_device, queue_family)?;
         partial.device = Some(device.clone());
         let queue = unsafe { device.get_device_queue(queue_family, 0) };
 
         let allocator = create_allocator(&instance, &device, physical_device)?;
         let debug_device =
             debug_utils.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
+        let push_descriptor = ash::khr::push_descriptor::Device::new(&instance, &device);
         partial.disarm();
 
         let ctx = Arc::new(Self {
@@ -168,6 +172,8 @@ impl Context {
             debug_device,
             messenger,
             validation,
+            push_descriptor,
+            enabled,
         });
         Ok(ctx)
     }
@@ -176,6 +182,11 @@ impl Context {
     /// outlives the context, so that messages from its destruction (leaks) can be read after.
     pub fn validation(&self) -> Option<Arc<ValidationLog>> {
         self.validation.clone()
+    }
+
+    /// What the device was created with, as far as the module cares.
+    pub fn enabled_features(&self) -> &EnabledFeatures {
+        &self.enabled
     }
 
     /// The physical device's limits.
@@ -221,19 +232,27 @@ impl Drop for Context {
 
 /// A host engine's Vulkan objects, borrowed by [`Context::from_host`].
 ///
-/// The device must be Vulkan 1.3 with these features enabled: `logicOp`,
-/// `shaderStorageImageExtendedFormats` (1.0), `hostQueryReset` (1.2), `dynamicRendering`,
-/// `synchronization2` and `maintenance4` (1.3); and a queue of `queue_family` must support
-/// graphics, compute and timestamps. [`REQUIRED_FEATURES`] lists them by name.
+/// The device must be Vulkan 1.3 (instance and device) with these enabled: the features
+/// `logicOp`, `shaderStorageImageExtendedFormats` (1.0), `hostQueryReset` (1.2),
+/// `dynamicRendering`, `synchronization2` and `maintenance4` (1.3), and the device extension
+/// VK_KHR_push_descriptor; and a queue of `queue_family` must support graphics, compute and
+/// timestamps. [`REQUIRED_FEATURES`] lists them by name, [`EnabledFeatures::REQUIRED`] as the
+/// value to pass. Vulkan cannot be asked what a device was created with, so the host says it
+/// (`instance_api_version`, `enabled`).
 pub struct HostDevice {
     /// The host's Vulkan entry points.
     pub entry: ash::Entry,
-    /// The host's instance (Vulkan 1.3).
+    /// The host's instance.
     pub instance: ash::Instance,
+    /// `VkApplicationInfo::apiVersion` the host created `instance` with (at least 1.3: with
+    /// less, 1.3 entry points are not there).
+    pub instance_api_version: u32,
     /// The physical device of `device`.
     pub physical_device: vk::PhysicalDevice,
-    /// The host's device, created with the features listed above.
+    /// The host's device.
     pub device: ash::Device,
+    /// What the host enabled in `vkCreateDevice`.
+    pub enabled: EnabledFeatures,
     /// The family of the queue the host submits the module's work on (graphics, compute and
     /// timestamps).
     pub queue_family: u32,
@@ -244,7 +263,63 @@ pub struct HostDevice {
     pub debug_utils: bool,
 }
 
-/// Device features the module needs, by their Vulkan names.
+/// The device features and extension the module reads, as a host enabled them at
+/// `vkCreateDevice` (see [`HostDevice`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EnabledFeatures {
+    /// `logicOp` (Vulkan 1.0).
+    pub logic_op: bool,
+    /// `shaderStorageImageExtendedFormats` (Vulkan 1.0).
+    pub shader_storage_image_extended_formats: bool,
+    /// `hostQueryReset` (Vulkan 1.2).
+    pub host_query_reset: bool,
+    /// `dynamicRendering` (Vulkan 1.3).
+    pub dynamic_rendering: bool,
+    /// `synchronization2` (Vulkan 1.3).
+    pub synchronization2: bool,
+    /// `maintenance4` (Vulkan 1.3).
+    pub maintenance4: bool,
+    /// The device extension VK_KHR_push_descriptor.
+    pub push_descriptor: bool,
+    /// `fragmentStoresAndAtomics` (optional: only
+    /// [`ModuleDesc::count_loads`](crate::ModuleDesc::count_loads) needs it).
+    pub fragment_stores_and_atomics: bool,
+}
+
+impl EnabledFeatures {
+    /// Everything the module needs, without the optional `fragmentStoresAndAtomics`.
+    pub const REQUIRED: Self = Self {
+        logic_op: true,
+        shader_storage_image_extended_formats: true,
+        host_query_reset: true,
+        dynamic_rendering: true,
+        synchronization2: true,
+        maintenance4: true,
+        push_descriptor: true,
+        fragment_stores_and_atomics: false,
+    };
+
+    /// The names of the required features and extension this leaves out.
+    pub fn missing(&self) -> Vec<&'static str> {
+        let have = [
+            self.logic_op,
+            self.shader_storage_image_extended_formats,
+            self.host_query_reset,
+            self.dynamic_rendering,
+            self.synchronization2,
+            self.maintenance4,
+            self.push_descriptor,
+        ];
+        REQUIRED_FEATURES
+            .iter()
+            .zip(have)
+            .filter(|(_, ok)| !ok)
+            .map(|(name, _)| *name)
+            .collect()
+    }
+}
+
+/// Device features (and the one extension) the module needs, by their Vulkan names.
 pub const REQUIRED_FEATURES: &[&str] = &[
     "logicOp",
     "shaderStorageImageExtendedFormats",
@@ -252,12 +327,34 @@ pub const REQUIRED_FEATURES: &[&str] = &[
     "dynamicRendering",
     "synchronization2",
     "maintenance4",
+    "VK_KHR_push_descriptor",
 ];
 
 impl Context {
-    /// Wraps a host engine's instance, device and allocator. Nothing is created but the debug
-    /// utils function table; dropping the context destroys nothing of the host's.
-    pub fn from_host(host: HostDevice) -> Result<Arc<Self>> {
+    /// Wraps a host engine's instance, device and allocator. Nothing is created but function
+    /// tables; dropping the context destroys nothing of the host's.
+    ///
+    /// # Errors
+    /// [`Error::Unsupported`] when the instance's API version, the physical device's or what
+    /// the host enabled falls short of [`HostDevice`]'s list, or the queue family cannot do
+    /// graphics, compute and timestamps; [`Error::InvalidArgument`] for a queue family that
+    /// does not exist.
+    ///
+    /// # Safety
+    /// The caller promises that `host.instance`, `host.physical_device` and `host.device` are
+    /// valid and belong together (the device created on that physical device of that
+    /// instance, with a queue of `queue_family`), that `instance_api_version` and `enabled` are
+    /// what the instance and device were created with, that the allocator was created for
+    /// that device, and that the instance, device and allocator stay alive until every clone of
+    /// the returned context, and everything created from it, has been dropped.
+    pub unsafe fn from_host(host: HostDevice) -> Result<Arc<Self>> {
+        if host.instance_api_version < vk::API_VERSION_1_3 {
+            return Err(Error::Unsupported(format!(
+                "the host's instance was created for Vulkan {}.{}: the module needs 1.3",
+                vk::api_version_major(host.instance_api_version),
+                vk::api_version_minor(host.instance_api_version)
+            )));
+        }
         let props = unsafe {
             host.instance
                 .get_physical_device_properties(host.physical_device)
@@ -266,6 +363,13 @@ impl Context {
             return Err(Error::Unsupported(
                 "the host's device is not Vulkan 1.3".into(),
             ));
+        }
+        let missing = host.enabled.missing();
+        if !missing.is_empty() {
+            return Err(Error::Unsupported(format!(
+                "the host's device was created without {}",
+                missing.join(", ")
+            )));
         }
         check_features(&host.instance, host.physical_device)?;
         let families = unsafe {
@@ -289,6 +393,7 @@ impl Context {
         let debug_device = host
             .debug_utils
             .then(|| ash::ext::debug_utils::Device::new(&host.instance, &host.device));
+        let push_descriptor = ash::khr::push_descriptor::Device::new(&host.instance, &host.device);
         Ok(Arc::new(Self {
             entry: host.entry,
             instance: host.instance,
@@ -303,19 +408,38 @@ impl Context {
             debug_device,
             messenger: vk::DebugUtilsMessengerEXT::null(),
             validation: None,
+            push_descriptor,
+            enabled: host.enabled,
         }))
     }
 }
 
-/// Creates a device on `physical_device` with one queue of `queue_family` and the features the
-/// module needs ([`REQUIRED_FEATURES`]), and `fragmentStoresAndAtomics` where the device has it
-/// (for [`ModuleDesc::count_loads`](crate::ModuleDesc::count_loads)): for hosts that create
-/// their device for it.
+/// Creates a device on `physical_device` with one queue of `queue_family` and the features and
+/// extension the module needs ([`REQUIRED_FEATURES`]), and `fragmentStoresAndAtomics` where the
+/// device has it (for [`ModuleDesc::count_loads`](crate::ModuleDesc::count_loads)): for hosts
+/// that create their device for it. Returns the device and what it enabled (for
+/// [`HostDevice::enabled`]).
+///
+/// # Errors
+/// [`Error::Unsupported`] when the device lacks VK_KHR_push_descriptor; [`Error::Vulkan`] when
+/// creation fails.
 pub fn create_device(
     instance: &ash::Instance,
     physical_device: vk::PhysicalDevice,
     queue_family: u32,
-) -> Result<ash::Device> {
+) -> Result<(ash::Device, EnabledFeatures)> {
+    let extensions = unsafe { instance.enumerate_device_extension_properties(physical_device) }
+        .vk("vkEnumerateDeviceExtensionProperties")?;
+    let push_descriptor = ash::khr::push_descriptor::NAME;
+    if !extensions
+        .iter()
+        .any(|e| e.extension_name_as_c_str() == Ok(push_descriptor))
+    {
+        return Err(Error::Unsupported(
+            "the device lacks VK_KHR_push_descriptor (the AO passes push their descriptors)".into(),
+        ));
+    }
+    let extension_names = [push_descriptor.as_ptr()];
     let priorities = [1.0f32];
     let queue_info = [vk::DeviceQueueCreateInfo::default()
         .queue_family_index(queue_family)
@@ -334,10 +458,17 @@ pub fn create_device(
         .maintenance4(true);
     let device_info = vk::DeviceCreateInfo::default()
         .queue_create_infos(&queue_info)
+        .enabled_extension_names(&extension_names)
         .enabled_features(&features10)
         .push_next(&mut features12)
         .push_next(&mut features13);
-    unsafe { instance.create_device(physical_device, &device_info, None) }.vk("vkCreateDevice")
+    let device = unsafe { instance.create_device(physical_device, &device_info, None) }
+        .vk("vkCreateDevice")?;
+    let enabled = EnabledFeatures {
+        fragment_stores_and_atomics: supported.fragment_stores_and_atomics == vk::TRUE,
+        ..EnabledFeatures::REQUIRED
+    };
+    Ok((device, enabled))
 }
 
 /// A gpu-allocator for `device`, as the module uses it (no buffer device address).

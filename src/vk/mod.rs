@@ -11,6 +11,7 @@ pub mod timestamps;
 pub mod validation;
 
 pub use context::{
-    create_allocator, create_device, Context, ContextDesc, HostDevice, REQUIRED_FEATURES,
+    create_allocator, create_device, Context, ContextDesc, EnabledFeatures, HostDevice,
+    REQUIRED_FEATURES,
 };
 pub use debug::Label;

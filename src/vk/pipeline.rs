@@ -3,6 +3,7 @@
 use super::Context;
 use crate::error::{Error, Result, VkContext};
 use ash::vk;
+use bytemuck::Pod;
 use std::sync::Arc;
 
 fn shader_module(ctx: &Context, name: &str, spv: &[u8]) -> Result<vk::ShaderModule> {
@@ -49,13 +50,13 @@ impl Specialization {
 /// A pipeline and its layout.
 pub struct Pipeline {
     ctx: Arc<Context>,
-    /// The pipeline handle.
-    pub pipeline: vk::Pipeline,
-    /// Its layout: the given set layouts and, with push constants, one range from offset 0.
-    pub layout: vk::PipelineLayout,
+    pipeline: vk::Pipeline,
+    /// The given set layouts and, with push constants, one range from offset 0.
+    layout: vk::PipelineLayout,
     /// GRAPHICS or COMPUTE.
-    pub bind_point: vk::PipelineBindPoint,
+    bind_point: vk::PipelineBindPoint,
     push_stages: vk::ShaderStageFlags,
+    push_size: u32,
 }
 
 /// What differs between the crate's graphics pipelines.
@@ -85,6 +86,8 @@ pub struct GraphicsDesc<'a> {
     pub dynamic_vertex_stride: bool,
     /// Depth test (with `depth_format`): GREATER for reversed Z, LESS otherwise.
     pub depth_compare: vk::CompareOp,
+    /// The host's pipeline cache to create through (null: none).
+    pub cache: vk::PipelineCache,
 }
 
 impl Default for GraphicsDesc<'_> {
@@ -103,12 +106,13 @@ impl Default for GraphicsDesc<'_> {
             push_constant_size: 0,
             dynamic_vertex_stride: false,
             depth_compare: vk::CompareOp::GREATER,
+            cache: vk::PipelineCache::null(),
         }
     }
 }
 
 impl Pipeline {
-    fn layout(
+    fn create_layout(
         ctx: &Context,
         name: &str,
         set_layouts: &[vk::DescriptorSetLayout],
@@ -155,13 +159,14 @@ impl Pipeline {
         constants: &[u32],
     ) -> Result<Self> {
         let stages = vk::ShaderStageFlags::COMPUTE;
-        let layout = Self::layout(ctx, name, set_layouts, push_size, stages)?;
+        let layout = Self::create_layout(ctx, name, set_layouts, push_size, stages)?;
         let mut this = Self {
             ctx: ctx.clone(),
             pipeline: vk::Pipeline::null(),
             layout,
             bind_point: vk::PipelineBindPoint::COMPUTE,
             push_stages: stages,
+            push_size,
         };
         let module = shader_module(ctx, name, spv)?;
         let specialization = Specialization::new(constants);
@@ -202,7 +207,7 @@ impl Pipeline {
         fragment_constants: &[u32],
     ) -> Result<Self> {
         let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
-        let layout = Self::layout(
+        let layout = Self::create_layout(
             ctx,
             desc.name,
             desc.set_layouts,
@@ -215,6 +220,7 @@ impl Pipeline {
             layout,
             bind_point: vk::PipelineBindPoint::GRAPHICS,
             push_stages: stages,
+            push_size: desc.push_constant_size,
         };
         let vs = shader_module(ctx, &format!("{} vertex", desc.name), desc.vertex)?;
         let fs = match shader_module(ctx, &format!("{} fragment", desc.name), desc.fragment) {
@@ -305,7 +311,7 @@ impl Pipeline {
             .layout(layout)];
         let r = unsafe {
             ctx.device
-                .create_graphics_pipelines(vk::PipelineCache::null(), &info, None)
+                .create_graphics_pipelines(desc.cache, &info, None)
         };
         unsafe {
             ctx.device.destroy_shader_module(vs, None);
@@ -330,12 +336,26 @@ impl Pipeline {
     /// Draws one full-screen triangle with this pipeline into `target` of size `extent`
     /// (colour attachment 0, in COLOR_ATTACHMENT_OPTIMAL, old contents not loaded): an
     /// image-space pass's whole recording.
-    pub fn draw_fullscreen<T: Copy>(
+    pub fn draw_fullscreen<T: Pod>(
         &self,
         cmd: vk::CommandBuffer,
         target: vk::ImageView,
         extent: vk::Extent2D,
         sets: &[vk::DescriptorSet],
+        push: &T,
+    ) {
+        self.draw_fullscreen_with(cmd, target, extent, sets, &[], push);
+    }
+
+    /// Like [`Self::draw_fullscreen`], also pushing `descriptors` as set 0 (a layout of
+    /// [`PushDescriptorLayout`]) after binding, in place of bound sets.
+    pub fn draw_fullscreen_with<T: Pod>(
+        &self,
+        cmd: vk::CommandBuffer,
+        target: vk::ImageView,
+        extent: vk::Extent2D,
+        sets: &[vk::DescriptorSet],
+        descriptors: &[Descriptor],
         push: &T,
     ) {
         let d = &self.ctx.device;
@@ -354,6 +374,9 @@ impl Pipeline {
         unsafe { d.cmd_begin_rendering(cmd, &info) };
         set_viewport(d, cmd, extent);
         self.bind(cmd, sets);
+        if !descriptors.is_empty() {
+            self.push_descriptors(cmd, descriptors);
+        }
         self.push(cmd, push);
         unsafe {
             d.cmd_draw(cmd, 3, 1, 0, 0);
@@ -361,17 +384,205 @@ impl Pipeline {
         }
     }
 
-    /// Pushes a `#[repr(C)]` value as the push-constant block.
-    pub fn push<T: Copy>(&self, cmd: vk::CommandBuffer, value: &T) {
-        // SAFETY: T is plain data (Copy, repr(C) at the call sites); viewed as bytes only.
-        let bytes = unsafe {
-            std::slice::from_raw_parts(value as *const T as *const u8, std::mem::size_of::<T>())
-        };
+    /// Pushes `value` as the push-constant block: a [`Pod`] type (no padding, every byte
+    /// initialised) of at most the layout's push-constant size.
+    pub fn push<T: Pod>(&self, cmd: vk::CommandBuffer, value: &T) {
+        let bytes = bytemuck::bytes_of(value);
+        debug_assert!(
+            bytes.len() as u32 <= self.push_size,
+            "push block larger than its range"
+        );
+        // The range is clamped to the layout's: a larger block could not be recorded validly.
+        let bytes = &bytes[..bytes.len().min(self.push_size as usize)];
         unsafe {
             self.ctx
                 .device
                 .cmd_push_constants(cmd, self.layout, self.push_stages, 0, bytes)
         };
+    }
+
+    /// Pushes `descriptors` (binding i = `descriptors[i]`) as set 0 of this pipeline's layout,
+    /// whose set 0 must be a [`PushDescriptorLayout`] of the same types: nothing is cached,
+    /// every draw records the views and buffers it reads.
+    pub fn push_descriptors(&self, cmd: vk::CommandBuffer, descriptors: &[Descriptor]) {
+        let images: Vec<[vk::DescriptorImageInfo; 1]> = descriptors
+            .iter()
+            .map(|d| match *d {
+                Descriptor::SampledImage(view, layout) => [vk::DescriptorImageInfo {
+                    sampler: vk::Sampler::null(),
+                    image_view: view,
+                    image_layout: layout,
+                }],
+                Descriptor::StorageBuffer(_) => [vk::DescriptorImageInfo::default()],
+            })
+            .collect();
+        let buffers: Vec<[vk::DescriptorBufferInfo; 1]> = descriptors
+            .iter()
+            .map(|d| match *d {
+                Descriptor::StorageBuffer(buffer) => [vk::DescriptorBufferInfo {
+                    buffer,
+                    offset: 0,
+                    range: vk::WHOLE_SIZE,
+                }],
+                Descriptor::SampledImage(..) => [vk::DescriptorBufferInfo::default()],
+            })
+            .collect();
+        let writes: Vec<vk::WriteDescriptorSet> = descriptors
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                let w = vk::WriteDescriptorSet::default().dst_binding(i as u32);
+                match d {
+                    Descriptor::SampledImage(..) => w
+                        .descriptor_type(vk::DescriptorType::COMBINED_IMAGE_SAMPLER)
+                        .image_info(&images[i]),
+                    Descriptor::StorageBuffer(_) => w
+                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                        .buffer_info(&buffers[i]),
+                }
+            })
+            .collect();
+        unsafe {
+            self.ctx.push_descriptor.cmd_push_descriptor_set(
+                cmd,
+                self.bind_point,
+                self.layout,
+                0,
+                &writes,
+            )
+        };
+    }
+
+    /// The pipeline's handle (owned: destroyed with `self`).
+    pub fn handle(&self) -> vk::Pipeline {
+        self.pipeline
+    }
+
+    /// The pipeline's layout (owned: destroyed with `self`).
+    pub fn layout(&self) -> vk::PipelineLayout {
+        self.layout
+    }
+}
+
+/// One binding's resource for [`Pipeline::push_descriptors`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Descriptor {
+    /// A combined image sampler (the layout's immutable sampler) of a view seen in a layout.
+    SampledImage(vk::ImageView, vk::ImageLayout),
+    /// The whole of a storage buffer.
+    StorageBuffer(vk::Buffer),
+}
+
+/// A descriptor set layout for push descriptors (VK_KHR_push_descriptor): binding i of type
+/// `types[i]`, combined image samplers with one immutable nearest, clamped sampler. No pool and
+/// no sets: each draw pushes what it reads ([`Pipeline::push_descriptors`]).
+pub struct PushDescriptorLayout {
+    ctx: Arc<Context>,
+    layout: vk::DescriptorSetLayout,
+    sampler: vk::Sampler,
+}
+
+impl PushDescriptorLayout {
+    /// The layout, visible to `stage`.
+    ///
+    /// # Errors
+    /// [`Error::Vulkan`] when creation fails.
+    pub fn new(
+        ctx: &Arc<Context>,
+        name: &str,
+        stage: vk::ShaderStageFlags,
+        types: &[vk::DescriptorType],
+    ) -> Result<Self> {
+        let (layout, sampler) = create_set_layout(
+            ctx,
+            name,
+            stage,
+            types,
+            vk::DescriptorSetLayoutCreateFlags::PUSH_DESCRIPTOR_KHR,
+        )?;
+        Ok(Self {
+            ctx: ctx.clone(),
+            layout,
+            sampler,
+        })
+    }
+
+    /// The set layout (owned: destroyed with `self`), for [`GraphicsDesc::set_layouts`].
+    pub fn layout(&self) -> vk::DescriptorSetLayout {
+        self.layout
+    }
+}
+
+impl Drop for PushDescriptorLayout {
+    fn drop(&mut self) {
+        unsafe {
+            self.ctx
+                .device
+                .destroy_descriptor_set_layout(self.layout, None);
+            if self.sampler != vk::Sampler::null() {
+                self.ctx.device.destroy_sampler(self.sampler, None);
+            }
+        }
+    }
+}
+
+/// A set layout whose binding i has type `types[i]`, and the immutable sampler of its combined
+/// image samplers (null without any). On error nothing is left behind.
+fn create_set_layout(
+    ctx: &Context,
+    name: &str,
+    stage: vk::ShaderStageFlags,
+    types: &[vk::DescriptorType],
+    flags: vk::DescriptorSetLayoutCreateFlags,
+) -> Result<(vk::DescriptorSetLayout, vk::Sampler)> {
+    let d = &ctx.device;
+    let mut sampler = vk::Sampler::null();
+    if types.contains(&vk::DescriptorType::COMBINED_IMAGE_SAMPLER) {
+        let info = vk::SamplerCreateInfo::default()
+            .mag_filter(vk::Filter::NEAREST)
+            .min_filter(vk::Filter::NEAREST)
+            .address_mode_u(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+            .address_mode_v(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+            .address_mode_w(vk::SamplerAddressMode::CLAMP_TO_EDGE);
+        sampler = unsafe { d.create_sampler(&info, None) }.vk("vkCreateSampler")?;
+        ctx.name(sampler, &format!("{name} sampler"));
+    }
+    let samplers = [sampler];
+    let bindings: Vec<_> = types
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let b = vk::DescriptorSetLayoutBinding::default()
+                .binding(i as u32)
+                .descriptor_type(*t)
+                .descriptor_count(1)
+                .stage_flags(stage);
+            if *t == vk::DescriptorType::COMBINED_IMAGE_SAMPLER {
+                b.immutable_samplers(&samplers)
+            } else {
+                b
+            }
+        })
+        .collect();
+    let layout = unsafe {
+        d.create_descriptor_set_layout(
+            &vk::DescriptorSetLayoutCreateInfo::default()
+                .flags(flags)
+                .bindings(&bindings),
+            None,
+        )
+    };
+    match layout {
+        Ok(layout) => {
+            ctx.name(layout, &format!("{name} set layout"));
+            Ok((layout, sampler))
+        }
+        Err(e) => {
+            if sampler != vk::Sampler::null() {
+                unsafe { d.destroy_sampler(sampler, None) };
+            }
+            Err(e).vk("vkCreateDescriptorSetLayout")
+        }
     }
 }
 
@@ -429,17 +640,15 @@ impl<K: Copy + PartialEq> PipelineSet<K> {
     }
 }
 
-/// Descriptor sets of one layout, with their own pool: `set` is the first; a pass that keeps
-/// one set per frame slot allocates several (`with_count`), all compatible with one pipeline.
+/// Descriptor sets of one layout, with their own pool: [`Self::set`] is the first; a pass that
+/// keeps one set per frame slot allocates several (`with_count`), all compatible with one
+/// pipeline. Writing takes `&mut self`: a set must not be updated while another thread records
+/// it (and, as for any descriptor set, not while a submitted command buffer may read it).
 pub struct DescriptorSet {
     ctx: Arc<Context>,
-    /// The sets' layout.
-    pub layout: vk::DescriptorSetLayout,
+    layout: vk::DescriptorSetLayout,
     pool: vk::DescriptorPool,
-    /// The first set (`sets[0]`).
-    pub set: vk::DescriptorSet,
-    /// Every set, all of `layout`.
-    pub sets: Vec<vk::DescriptorSet>,
+    sets: Vec<vk::DescriptorSet>,
     sampler: vk::Sampler,
 }
 
@@ -465,49 +674,21 @@ impl DescriptorSet {
     ) -> Result<Self> {
         let d = &ctx.device;
         let count = count.max(1);
+        let (layout, sampler) = create_set_layout(
+            ctx,
+            name,
+            stage,
+            types,
+            vk::DescriptorSetLayoutCreateFlags::empty(),
+        )?;
+        // From here the struct owns what exists, so an early return frees it in Drop.
         let mut this = Self {
             ctx: ctx.clone(),
-            layout: vk::DescriptorSetLayout::null(),
+            layout,
             pool: vk::DescriptorPool::null(),
-            set: vk::DescriptorSet::null(),
             sets: Vec::new(),
-            sampler: vk::Sampler::null(),
+            sampler,
         };
-        if types.contains(&vk::DescriptorType::COMBINED_IMAGE_SAMPLER) {
-            let info = vk::SamplerCreateInfo::default()
-                .mag_filter(vk::Filter::NEAREST)
-                .min_filter(vk::Filter::NEAREST)
-                .address_mode_u(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                .address_mode_v(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                .address_mode_w(vk::SamplerAddressMode::CLAMP_TO_EDGE);
-            this.sampler = unsafe { d.create_sampler(&info, None) }.vk("vkCreateSampler")?;
-            ctx.name(this.sampler, &format!("{name} sampler"));
-        }
-        let samplers = [this.sampler];
-        let bindings: Vec<_> = types
-            .iter()
-            .enumerate()
-            .map(|(i, t)| {
-                let b = vk::DescriptorSetLayoutBinding::default()
-                    .binding(i as u32)
-                    .descriptor_type(*t)
-                    .descriptor_count(1)
-                    .stage_flags(stage);
-                if *t == vk::DescriptorType::COMBINED_IMAGE_SAMPLER {
-                    b.immutable_samplers(&samplers)
-                } else {
-                    b
-                }
-            })
-            .collect();
-        this.layout = unsafe {
-            d.create_descriptor_set_layout(
-                &vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings),
-                None,
-            )
-        }
-        .vk("vkCreateDescriptorSetLayout")?;
-        ctx.name(this.layout, &format!("{name} set layout"));
         let sizes: Vec<_> = types
             .iter()
             .map(|t| vk::DescriptorPoolSize {
@@ -534,7 +715,6 @@ impl DescriptorSet {
             )
         }
         .vk("vkAllocateDescriptorSets")?;
-        this.set = this.sets[0];
         for (i, set) in this.sets.iter().enumerate() {
             ctx.name(
                 *set,
@@ -548,10 +728,25 @@ impl DescriptorSet {
         Ok(this)
     }
 
+    /// The sets' layout (owned: destroyed with `self`).
+    pub fn layout(&self) -> vk::DescriptorSetLayout {
+        self.layout
+    }
+
+    /// The first set.
+    pub fn set(&self) -> vk::DescriptorSet {
+        self.sets[0]
+    }
+
+    /// Set `index` (of [`Self::with_count`]'s count), if there is one.
+    pub fn set_at(&self, index: usize) -> Option<vk::DescriptorSet> {
+        self.sets.get(index).copied()
+    }
+
     /// Points binding `binding` (of type `ty`) of the first set at `view`, which shaders will
     /// see in `layout`.
     pub fn write_image(
-        &self,
+        &mut self,
         binding: u32,
         ty: vk::DescriptorType,
         view: vk::ImageView,
@@ -562,7 +757,7 @@ impl DescriptorSet {
 
     /// Like [`Self::write_image`], for set `index`.
     pub fn write_image_at(
-        &self,
+        &mut self,
         index: usize,
         binding: u32,
         ty: vk::DescriptorType,
@@ -583,12 +778,12 @@ impl DescriptorSet {
     }
 
     /// Points binding `binding` (a storage buffer) of the first set at the whole of `buffer`.
-    pub fn write_storage_buffer(&self, binding: u32, buffer: vk::Buffer) {
+    pub fn write_storage_buffer(&mut self, binding: u32, buffer: vk::Buffer) {
         self.write_storage_buffer_at(0, binding, buffer);
     }
 
     /// Like [`Self::write_storage_buffer`], for set `index`.
-    pub fn write_storage_buffer_at(&self, index: usize, binding: u32, buffer: vk::Buffer) {
+    pub fn write_storage_buffer_at(&mut self, index: usize, binding: u32, buffer: vk::Buffer) {
         let info = [vk::DescriptorBufferInfo {
             buffer,
             offset: 0,

@@ -28,22 +28,21 @@ fn allocate(
 
 /// A 2D image (or 2D array) with one view of the whole image and, for arrays used as
 /// attachments, one view per layer.
+///
+/// Its handles are read through accessors: the image owns them and destroys them on drop, so
+/// none can be replaced from outside.
 pub struct Image {
     ctx: Arc<Context>,
-    /// The image handle.
-    pub image: vk::Image,
-    /// Format of the image and of its views.
-    pub format: vk::Format,
-    /// Size in pixels.
-    pub extent: vk::Extent2D,
-    /// Array layers.
-    pub layers: u32,
+    image: vk::Image,
+    format: vk::Format,
+    extent: vk::Extent2D,
+    layers: u32,
     /// DEPTH for D32_SFLOAT and D16_UNORM, COLOR otherwise.
-    pub aspect: vk::ImageAspectFlags,
+    aspect: vk::ImageAspectFlags,
     /// The whole image: `TYPE_2D_ARRAY` when created with `array`, else `TYPE_2D`.
-    pub view: vk::ImageView,
+    view: vk::ImageView,
     /// One `TYPE_2D` view per layer, when `layer_views` was asked for.
-    pub layer_views: Vec<vk::ImageView>,
+    layer_views: Vec<vk::ImageView>,
     allocation: Option<Allocation>,
 }
 
@@ -144,6 +143,54 @@ impl Image {
         unsafe { self.ctx.device.create_image_view(&info, None) }.vk("vkCreateImageView")
     }
 
+    /// The image handle (owned: destroyed with `self`).
+    pub fn handle(&self) -> vk::Image {
+        self.image
+    }
+
+    /// The view of the whole image: `TYPE_2D_ARRAY` when created with `array`, else `TYPE_2D`.
+    pub fn view(&self) -> vk::ImageView {
+        self.view
+    }
+
+    /// One `TYPE_2D` view per layer, when created with `layer_views` (else empty).
+    pub fn layer_views(&self) -> &[vk::ImageView] {
+        &self.layer_views
+    }
+
+    /// Format of the image and of its views.
+    pub fn format(&self) -> vk::Format {
+        self.format
+    }
+
+    /// Size in pixels.
+    pub fn extent(&self) -> vk::Extent2D {
+        self.extent
+    }
+
+    /// Array layers.
+    pub fn layers(&self) -> u32 {
+        self.layers
+    }
+
+    /// DEPTH for D32_SFLOAT and D16_UNORM, COLOR otherwise.
+    pub fn aspect(&self) -> vk::ImageAspectFlags {
+        self.aspect
+    }
+
+    /// Bytes of every layer tightly packed (what [`Self::record_copy_to_buffer`] writes).
+    pub fn byte_size(&self) -> vk::DeviceSize {
+        let texel = match self.format {
+            vk::Format::R8_UNORM | vk::Format::R8_UINT => 1,
+            vk::Format::R16_UNORM | vk::Format::D16_UNORM | vk::Format::R16_SFLOAT => 2,
+            vk::Format::R32_SFLOAT | vk::Format::D32_SFLOAT | vk::Format::R32_UINT => 4,
+            vk::Format::R8G8B8A8_UNORM | vk::Format::R16G16_SNORM | vk::Format::R16G16_SFLOAT => 4,
+            vk::Format::R16G16B16A16_SFLOAT => 8,
+            _ => 16,
+        };
+        texel * self.extent.width as u64 * self.extent.height as u64 * self.layers as u64
+    }
+
     /// Every layer of the only mip level.
     pub fn range(&self) -> vk::ImageSubresourceRange {
         self.range_of(0, self.layers)
@@ -238,13 +285,14 @@ impl Drop for Image {
     }
 }
 
-/// A buffer with its memory; host-visible ones are persistently mapped.
+/// A buffer with its memory; host-visible ones are persistently mapped. Its handle is read
+/// through [`Buffer::handle`]: the buffer owns it and destroys it on drop.
 pub struct Buffer {
     ctx: Arc<Context>,
-    /// The buffer handle.
-    pub buffer: vk::Buffer,
+    buffer: vk::Buffer,
     /// Size in bytes as asked for (the buffer itself is at least 1 byte).
-    pub size: vk::DeviceSize,
+    size: vk::DeviceSize,
+    usage: vk::BufferUsageFlags,
     allocation: Option<Allocation>,
 }
 
@@ -271,6 +319,7 @@ impl Buffer {
             ctx: ctx.clone(),
             buffer,
             size,
+            usage,
             allocation: None,
         };
         ctx.name(buffer, name);
@@ -298,6 +347,21 @@ impl Buffer {
         )?;
         b.mapped_mut()?[..data.len()].copy_from_slice(data);
         Ok(b)
+    }
+
+    /// The buffer handle (owned: destroyed with `self`).
+    pub fn handle(&self) -> vk::Buffer {
+        self.buffer
+    }
+
+    /// Size in bytes as asked for (the buffer itself is at least 1 byte).
+    pub fn size(&self) -> vk::DeviceSize {
+        self.size
+    }
+
+    /// The usage the buffer was created with.
+    pub fn usage(&self) -> vk::BufferUsageFlags {
+        self.usage
     }
 
     /// The buffer's `size` bytes, for a host-visible buffer. Read only what a completed submission

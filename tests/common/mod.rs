@@ -1,6 +1,8 @@
 //! Shared by the integration tests: a validated lavapipe context whose log must stay empty.
 #![allow(dead_code)]
 
+pub mod rig;
+
 use glam::{DMat3, DVec3, DVec4};
 use slicemap_ao::tooling::reference::voxels as reference;
 use slicemap_ao::tooling::scene::{Object, Scene, SceneDefaults};

@@ -40,7 +40,7 @@ impl GtaoDenoise {
                 &ImageDesc {
                     name,
                     format,
-                    extent: gbuffer.0.extent,
+                    extent: gbuffer.0.extent(),
                     layers: 1,
                     usage: vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
                     array: false,
@@ -77,7 +77,7 @@ impl GtaoDenoise {
     }
 
     fn transition(&mut self, cmd: vk::CommandBuffer, next: Access, discard: bool) {
-        let b = |i: &Image| barrier::image(i.image, i.range(), self.access, next, discard);
+        let b = |i: &Image| barrier::image(i.handle(), i.range(), self.access, next, discard);
         barrier::record(&self.ctx.device, cmd, &[b(&self.raw), b(&self.edges)], &[]);
         self.access = next;
     }

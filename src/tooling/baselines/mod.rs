@@ -74,7 +74,7 @@ pub(crate) fn check_range(name: &str, value: u32, max: u32) -> Result<()> {
 pub const SCREEN_SPACE_RADIUS_IN_R: f64 = 2.0;
 
 #[repr(C)]
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Push {
     view_from_world: [[f32; 4]; 3],
     /// x and y scales to NDC (perspective: f / aspect, f at view distance 1; orthographic:
@@ -109,10 +109,10 @@ impl ScreenSpacePass {
             .chain(inputs.iter().copied())
             .collect();
         let types = vec![sampled; images.len()];
-        let set = DescriptorSet::new(ctx, name, vk::ShaderStageFlags::FRAGMENT, &types)?;
+        let mut set = DescriptorSet::new(ctx, name, vk::ShaderStageFlags::FRAGMENT, &types)?;
         let layout = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
         for (binding, image) in images.iter().enumerate() {
-            set.write_image(binding as u32, sampled, image.view, layout);
+            set.write_image(binding as u32, sampled, image.view(), layout);
         }
         let pipeline = Pipeline::graphics_specialized(
             ctx,
@@ -125,7 +125,7 @@ impl ScreenSpacePass {
                 color_formats: &[format],
                 depth_format: None,
                 logic_op: None,
-                set_layouts: &[set.layout],
+                set_layouts: &[set.layout()],
                 push_constant_size: std::mem::size_of::<Push>() as u32,
                 ..Default::default()
             },
@@ -150,7 +150,7 @@ impl ScreenSpacePass {
             let v = view.row(r);
             [v.x as f32, v.y as f32, v.z as f32, 0.0]
         };
-        let aspect = target.extent.width as f64 / target.extent.height as f64;
+        let aspect = target.extent().width as f64 / target.extent().height as f64;
         // The projection's own x and y scales: the G-buffer's matrix, read back.
         let projection = camera.projection_for(aspect, bounds, true);
         let (sx, sy) = (projection.x_axis.x, -projection.y_axis.y);
@@ -164,8 +164,13 @@ impl ScreenSpacePass {
             projection: [sx as f32, sy as f32, near as f32, radius as f32],
             depth_model,
         };
-        self.pipeline
-            .draw_fullscreen(cmd, target.view, target.extent, &[self.set.set], &push);
+        self.pipeline.draw_fullscreen(
+            cmd,
+            target.view(),
+            target.extent(),
+            &[self.set.set()],
+            &push,
+        );
     }
 }
 

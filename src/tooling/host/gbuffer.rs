@@ -49,7 +49,7 @@ impl Default for GBufferLayout {
 }
 
 #[repr(C)]
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Push {
     clip_from_local: [f32; 16],
     /// xyz: the camera in the object's frame (perspective) or the direction toward it
@@ -174,14 +174,14 @@ impl GBufferPass {
             &[
                 // Depth and normals are rewritten after their last readers (the last AO pass).
                 barrier::image(
-                    depth.image,
+                    depth.handle(),
                     depth.range(),
                     self.depth_access,
                     Access::DepthAttachmentWrite,
                     true,
                 ),
                 barrier::image(
-                    normal.image,
+                    normal.handle(),
                     normal.range(),
                     self.normal_access,
                     Access::ColorAttachmentWrite,
@@ -198,14 +198,14 @@ impl GBufferPass {
             &[
                 // The depth and normal writes complete before the AO pass samples them.
                 barrier::image(
-                    depth.image,
+                    depth.handle(),
                     depth.range(),
                     Access::DepthAttachmentWrite,
                     sampled,
                     false,
                 ),
                 barrier::image(
-                    normal.image,
+                    normal.handle(),
                     normal.range(),
                     Access::ColorAttachmentWrite,
                     sampled,
@@ -217,9 +217,9 @@ impl GBufferPass {
         self.depth_access = sampled;
         self.normal_access = sampled;
         AoInputs {
-            depth: depth.view,
+            depth: depth.view(),
             depth_layout: sampled.layout(),
-            normal: normal.view,
+            normal: normal.view(),
             normal_layout: sampled.layout(),
             normal_encoding: self.layout.normal_encoding,
             normal_space: self.layout.normal_space,
@@ -250,7 +250,7 @@ impl GBufferPass {
     ) {
         let d = &self.ctx.device;
         let color = [vk::RenderingAttachmentInfo::default()
-            .image_view(self.normal.view)
+            .image_view(self.normal.view())
             .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
             .load_op(vk::AttachmentLoadOp::CLEAR)
             .store_op(vk::AttachmentStoreOp::STORE)
@@ -260,7 +260,7 @@ impl GBufferPass {
         // The far value marks pixels that see no geometry: 0 with reversed Z.
         let far = if self.layout.reversed_z { 0.0 } else { 1.0 };
         let depth = vk::RenderingAttachmentInfo::default()
-            .image_view(self.depth.view)
+            .image_view(self.depth.view())
             .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
             .load_op(vk::AttachmentLoadOp::CLEAR)
             .store_op(vk::AttachmentStoreOp::STORE)

@@ -120,7 +120,7 @@ impl SceneGeometry {
         ObjectDesc {
             name: o.name.clone(),
             mesh: MeshRef {
-                vertex_buffer: self.vertices.buffer,
+                vertex_buffer: self.vertices.handle(),
                 vertex_offset: 0,
                 vertex_stride: VERTEX_STRIDE,
                 position_format: vk::Format::R32G32B32_SFLOAT,
@@ -150,7 +150,7 @@ impl SceneGeometry {
 
     /// Binds the vertex stream to binding 0.
     pub fn bind(&self, device: &ash::Device, cmd: vk::CommandBuffer) {
-        unsafe { device.cmd_bind_vertex_buffers(cmd, 0, &[self.vertices.buffer], &[0]) };
+        unsafe { device.cmd_bind_vertex_buffers(cmd, 0, &[self.vertices.handle()], &[0]) };
     }
 
     /// The position attribute: location 0, R32G32B32_SFLOAT at offset 0.

@@ -83,6 +83,9 @@ impl Default for HostOptions {
 /// A standalone renderer for one scene: one frame slot, an R16_UNORM (or, with [`HostOptions`],
 /// R8_UNORM) AO image, and a submit that waits after every frame. For the CLI, tests and measurements; engines use [`AoModule`].
 pub struct SlicemapAo {
+    /// First, so that it is dropped first: its drop waits for the device, before any image a
+    /// submitted frame used is destroyed.
+    submit: OneShot,
     /// The baseline's pass, when `method` is a screen-space one.
     screen_space: Option<ScreenSpace>,
     module: AoModule,
@@ -90,7 +93,6 @@ pub struct SlicemapAo {
     geometry: SceneGeometry,
     gbuffer_timestamps: TimestampPool,
     readback: Buffer,
-    submit: OneShot,
     /// Module id and current world-from-object transform of each scene object.
     objects: Vec<(ObjectId, DMat4)>,
     depth_readback: Option<Buffer>,
@@ -206,7 +208,9 @@ impl SlicemapAo {
         for i in 0..geometry.objects.len() {
             let desc = geometry.object_desc(i, motion(i), module.grid());
             let world_from_object = desc.world_from_object;
-            objects.push((module.add_object(desc)?, world_from_object));
+            // SAFETY: the geometry's buffers are of this device, with the usages the scene's
+            // meshes need, and live in `self.geometry` as long as the module.
+            objects.push((unsafe { module.add_object(desc)? }, world_from_object));
         }
         let extent = vk::Extent2D {
             width: settings.width,
@@ -232,7 +236,7 @@ impl SlicemapAo {
                 ctx,
                 &method,
                 (&gbuffer.depth, &gbuffer.normal),
-                target.format,
+                target.format(),
             )?,
             None => None,
         };
@@ -326,9 +330,13 @@ impl SlicemapAo {
             {
                 self.module.skip_barrier = self.skip_barrier;
             }
-            self.module.begin_frame(cmd, 0)?;
-            self.module.record_voxelize(cmd, 0)?;
-            self.module.record_repack(cmd, 0)?;
+            // SAFETY: `cmd` is recording (the caller's), one slot whose previous frame this
+            // host waited for; submitted (by `submit_frame`) to the context's queue.
+            unsafe {
+                self.module.begin_frame(cmd, 0)?;
+                self.module.record_voxelize(cmd, 0)?;
+                self.module.record_repack(cmd, 0)?;
+            }
         }
 
         let inputs = {
@@ -345,7 +353,7 @@ impl SlicemapAo {
         if let Some(t) = &self.host_target {
             // The host's target is rewritten after its last reader (a readback).
             let b = barrier::image(
-                t.image,
+                t.handle(),
                 t.range(),
                 self.target_access,
                 Access::ColorAttachmentWrite,
@@ -379,12 +387,16 @@ impl SlicemapAo {
                 Ok(())
             }
             _ => {
-                let target = self.host_target.as_ref().map(|t| t.view);
-                if self.counting_loads {
-                    self.module
-                        .record_ao_counting_loads(cmd, 0, &inputs, target)
-                } else {
-                    self.module.record_ao(cmd, 0, &inputs, target)
+                let target = self.host_target.as_ref().map(|t| t.view());
+                // SAFETY: the G-buffer's views and the host target (the module's format and
+                // size) live in `self`, in the states `inputs` and the barrier above give.
+                unsafe {
+                    if self.counting_loads {
+                        self.module
+                            .record_ao_counting_loads(cmd, 0, &inputs, target)
+                    } else {
+                        self.module.record_ao(cmd, 0, &inputs, target)
+                    }
                 }
             }
         }
@@ -445,7 +457,7 @@ impl SlicemapAo {
         let cmd = self.submit.begin()?;
         self.record(cmd, camera)?;
         self.record_ao_readback(cmd)?;
-        self.submit.submit_and_wait()?;
+        self.submit_frame()?;
         Ok((self.read_ao()?, self.timings()?))
     }
 
@@ -479,7 +491,7 @@ impl SlicemapAo {
         self.record(cmd, camera)?;
         self.record_ao_readback(cmd)?;
         self.gbuffer.record_depth_readback(cmd, &depth_buffer);
-        self.submit.submit_and_wait()?;
+        self.submit_frame()?;
         let depth = depth_buffer
             .mapped()?
             .chunks_exact(4)
@@ -490,6 +502,15 @@ impl SlicemapAo {
         Ok((ao, depth, timings))
     }
 
+    /// Submits the recorded frame and waits; tells the module its frame was submitted.
+    fn submit_frame(&mut self) -> Result<()> {
+        self.submit.submit_and_wait()?;
+        match self.module.open_slot() {
+            Some(slot) => self.module.frame_submitted(slot),
+            None => Ok(()),
+        }
+    }
+
     fn record_ao_readback(&mut self, cmd: vk::CommandBuffer) -> Result<()> {
         match &self.host_target {
             Some(t) => {
@@ -497,7 +518,8 @@ impl SlicemapAo {
                     t.record_copy_to_buffer(cmd, self.target_access, &self.readback);
                 Ok(())
             }
-            None => self.module.record_ao_readback(cmd, 0, &self.readback),
+            // SAFETY: inside the frame `record` opened in `cmd`.
+            None => unsafe { self.module.record_ao_readback(cmd, 0, &self.readback) },
         }
     }
 
@@ -518,11 +540,14 @@ impl SlicemapAo {
     /// it with the CPU voxelizer).
     pub fn voxelize_and_read(&mut self) -> Result<SlicemapBits> {
         let cmd = self.submit.begin()?;
-        self.module.begin_frame(cmd, 0)?;
-        self.module.record_voxelize(cmd, 0)?;
-        self.module.record_repack(cmd, 0)?;
-        self.module.record_slicemap_readback(cmd, &self.readback)?;
-        self.submit.submit_and_wait()?;
+        // SAFETY: `cmd` was just begun; the previous frame was waited for.
+        unsafe {
+            self.module.begin_frame(cmd, 0)?;
+            self.module.record_voxelize(cmd, 0)?;
+            self.module.record_repack(cmd, 0)?;
+            self.module.record_slicemap_readback(cmd, &self.readback)?;
+        }
+        self.submit_frame()?;
         let layout = self.options.layout;
         let n = layout.bytes(&self.grid) as usize;
         Ok(SlicemapBits {
@@ -547,7 +572,7 @@ impl SlicemapAo {
         let recorded = self.record(cmd, camera);
         self.counting_loads = false;
         recorded?;
-        self.submit.submit_and_wait()?;
+        self.submit_frame()?;
         Ok((self.module.load_count()?, self.module.load_records()?))
     }
 }
