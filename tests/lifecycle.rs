@@ -58,7 +58,8 @@ fn a_frame_recorded_and_thrown_away_loses_nothing() {
 }
 
 #[test]
-fn resize_keeps_the_objects_and_retires_the_old_images_until_their_frame_completed() {
+fn resize_keeps_the_objects_and_the_static_cache_and_retires_the_old_images_until_their_frames_completed(
+) {
     validated(|ctx| {
         let small = module_desc(&scene(), 32, 24, 2);
         let large = module_desc(&scene(), 48, 40, 2);
@@ -66,8 +67,13 @@ fn resize_keeps_the_objects_and_retires_the_old_images_until_their_frame_complet
         let mut rig = Rig::new(ctx, &scene(), &small);
         rig.frame(0);
         rig.frame(1);
+        assert!(rig.module.static_cache_current());
         rig.module.resize(48, 40).unwrap();
-        // Slots 0 and 1 were submitted and not yet begun again: the old objects wait.
+        assert!(
+            rig.module.static_cache_current(),
+            "resize keeps the static cache"
+        );
+        // Slots 0 and 1 were submitted and not yet begun again: the old images wait.
         assert_eq!(rig.module.retired_count(), 1);
         rig.gbuffer = Rig::gbuffer(ctx, &large);
         rig.readback = Rig::readback(ctx, &large);
@@ -96,6 +102,10 @@ fn changing_r_rebuilds_the_grid_and_keeps_the_objects() {
         rig.module
             .set_radius(wider.radius, wider.voxels_per_radius)
             .unwrap();
+        assert!(
+            !rig.module.static_cache_current(),
+            "a new grid needs voxelizing"
+        );
         assert_eq!(rig.module.grid().dims, {
             let m = slicemap_ao::AoModule::new(ctx, &wider).unwrap();
             m.grid().dims
@@ -207,5 +217,35 @@ fn a_module_dropped_after_its_frames_completed_leaves_nothing_behind() {
         drop(submit);
         drop(module);
         drop((gbuffer, readback, geometry));
+    });
+}
+
+#[test]
+fn pipelines_created_through_a_host_cache_give_the_same_frame() {
+    // lavapipe keeps no data in pipeline caches (32 header bytes before and after), so what
+    // can be checked here is that every creation through the host's cache is valid (the layer
+    // checks each) and the module's output is unchanged.
+    validated(|ctx| {
+        let d = &ctx.device;
+        let info = ash::vk::PipelineCacheCreateInfo::default();
+        // SAFETY: the test context's device; destroyed below after the module.
+        let cache = unsafe { d.create_pipeline_cache(&info, None) }.unwrap();
+        let desc = module_desc(&scene(), 32, 24, 1);
+        let expected = fresh(ctx, &desc);
+        let mut rig = Rig::new(ctx, &scene(), &desc);
+        // SAFETY: the cache is the device's, alive until after the module, used by no one else.
+        let cached = unsafe { slicemap_ao::AoModule::with_pipeline_cache(ctx, &desc, cache) };
+        rig.module = cached.unwrap();
+        for i in 0..rig.geometry.objects.len() {
+            let o = rig
+                .geometry
+                .object_desc(i, slicemap_ao::Motion::Static, rig.module.grid());
+            // SAFETY: the geometry's buffers outlive the module.
+            unsafe { rig.module.add_object(o).unwrap() };
+        }
+        rig.module.resize(32, 24).unwrap();
+        assert_eq!(max_diff(&rig.frame(0), &expected), 0.0);
+        drop(rig);
+        unsafe { d.destroy_pipeline_cache(cache, None) };
     });
 }

@@ -12,13 +12,11 @@ use crate::vk::resources::{Buffer, Image};
 use crate::vk::timestamps::TimestampPool;
 use ash::vk;
 
-/// One frame slot's own resources (their last accesses are in `Tracked`).
+/// One frame slot's own grid-sized resources (their last accesses are in `Tracked`; the AO
+/// images are in `Screen`).
 pub(super) struct FrameSlot {
     pub(super) slabs: Image,
     pub(super) slicemap: Buffer,
-    pub(super) ao: Image,
-    /// The AO pass's target at half resolution (the upsample's input).
-    pub(super) half: Option<Image>,
     pub(super) timestamps: TimestampPool,
 }
 
@@ -293,14 +291,14 @@ impl AoModule {
     /// The loads the last counting frame made ([`Self::record_ao_counting_loads`]); read after
     /// it completed.
     pub fn load_count(&self) -> Result<LoadCount> {
-        self.gpu.ao.load_count()
+        self.gpu.screen.ao.load_count()
     }
 
     /// The last counting frame's record per AO-pass pixel: the sphere's centre in voxels and
     /// 1 + its loads (zeros where nothing was sampled), to check against
     /// [`analytic_loads`](crate::passes::ao::analytic_loads).
     pub fn load_records(&self) -> Result<Vec<[f32; 4]>> {
-        self.gpu.ao.load_records()
+        self.gpu.screen.ao.load_records()
     }
 
     fn record_ao_variant(
@@ -318,7 +316,7 @@ impl AoModule {
         let timed = self.first_record_of(Pass::Ao);
         let d = &self.ctx.device;
         let _label = self.ctx.label(cmd, "slicemap-ao ao");
-        let mut images = Vec::new();
+        let mut barriers = Vec::new();
         let mut buffers = Vec::new();
         let g = &mut self.gpu;
         let src = &g.slots[source];
@@ -337,21 +335,22 @@ impl AoModule {
         }
         let slicemap = src.slicemap.handle();
         let s = &g.slots[slot];
+        let images = &g.screen.images[slot];
         let a = self.live.slots[slot];
         if target.is_none() {
             // The slot's AO image is overwritten after its last reader or writer (a readback,
             // or this frame's AO of another view).
-            images.push(barrier::image(
-                s.ao.handle(),
-                s.ao.range(),
+            barriers.push(barrier::image(
+                images.ao.handle(),
+                images.ao.range(),
                 a.ao,
                 Access::ColorAttachmentWrite,
                 true,
             ));
         }
-        if let Some(half) = &s.half {
+        if let Some(half) = &images.half {
             // The half-resolution AO is overwritten after the last upsample read it.
-            images.push(barrier::image(
+            barriers.push(barrier::image(
                 half.handle(),
                 half.range(),
                 a.half,
@@ -359,21 +358,25 @@ impl AoModule {
                 true,
             ));
         }
-        barrier::record(d, cmd, &images, &buffers);
-        let output = target.unwrap_or(s.ao.view());
-        let ao_target = s.half.as_ref().map_or(output, |h| h.view());
+        barrier::record(d, cmd, &barriers, &buffers);
+        let output = target.unwrap_or(images.ao.view());
+        let ao_target = images.half.as_ref().map_or(output, |h| h.view());
         if timed {
             s.timestamps.begin(cmd, Pass::Ao as u32);
         }
         if count {
-            g.ao.record_counting_loads(cmd, slot, &g.grid, inputs, slicemap, ao_target)?;
+            g.screen
+                .ao
+                .record_counting_loads(cmd, slot, &g.grid, inputs, slicemap, ao_target)?;
         } else {
-            g.ao.record(cmd, slot, &g.grid, inputs, slicemap, ao_target)?;
+            g.screen
+                .ao
+                .record(cmd, slot, &g.grid, inputs, slicemap, ao_target)?;
         }
         if timed {
             s.timestamps.end(cmd, Pass::Ao as u32);
         }
-        if let (Some(half), Some(upsample)) = (&s.half, &mut g.upsample) {
+        if let (Some(half), Some(upsample)) = (&images.half, &mut g.screen.upsample) {
             let _label = self.ctx.label(cmd, "slicemap-ao upsample");
             barrier::record(
                 d,
@@ -406,7 +409,8 @@ impl AoModule {
 
     /// The slot's AO image (the module's output format); see [`Self::record_ao`] for its state.
     pub fn ao_image(&self, slot: usize) -> Result<&Image> {
-        Ok(&self.slot(slot)?.ao)
+        self.slot(slot)?;
+        Ok(&self.gpu.screen.images[slot].ao)
     }
 
     /// Timings of the slot's last frame, without waiting: read them once the host knows that
@@ -438,8 +442,8 @@ impl AoModule {
         buffer: &Buffer,
     ) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
-        let s = self.slot(slot)?;
-        let need = s.ao.byte_size();
+        let ao = &self.gpu.screen.images[slot].ao;
+        let need = ao.byte_size();
         if buffer.size() < need || !buffer.usage().contains(vk::BufferUsageFlags::TRANSFER_DST) {
             return Err(Error::InvalidArgument(format!(
                 "AO readback needs a TRANSFER_DST buffer of at least {need} bytes, got {} bytes with {:?}",
@@ -447,8 +451,7 @@ impl AoModule {
                 buffer.usage()
             )));
         }
-        let access =
-            s.ao.record_copy_to_buffer(cmd, self.live.slots[slot].ao, buffer);
+        let access = ao.record_copy_to_buffer(cmd, self.live.slots[slot].ao, buffer);
         self.live.slots[slot].ao = access;
         Ok(())
     }

@@ -107,16 +107,30 @@ pub struct AoModule {
 }
 
 /// The GPU objects that depend on the module's description: rebuilt whole by
-/// [`AoModule::resize`] and [`AoModule::set_radius`].
+/// [`AoModule::set_radius`], their [`Screen`] alone by [`AoModule::resize`].
 struct Gpu {
     voxelize: VoxelizePass,
     repack: RepackPass,
-    ao: AoPass,
-    /// At half resolution: the pass from the slots' half images to the output.
-    upsample: Option<UpsamplePass>,
+    /// What depends on the image size: rebuilt alone by [`AoModule::resize`].
+    screen: Screen,
     slots: Vec<FrameSlot>,
     static_slabs: Image,
     grid: SliceGrid,
+}
+
+/// The GPU objects that depend on the image size.
+struct Screen {
+    ao: AoPass,
+    /// At half resolution: the pass from the slots' half images to the output.
+    upsample: Option<UpsamplePass>,
+    /// Per slot.
+    images: Vec<SlotImages>,
+}
+
+/// One slot's AO image and, at half resolution, the AO pass's target (the upsample's input).
+struct SlotImages {
+    ao: Image,
+    half: Option<Image>,
 }
 
 /// What outlives a frame and must follow only submitted frames.
@@ -218,7 +232,8 @@ impl AoModule {
     }
 
     /// Like [`Self::new`], counting `host_bytes` more of the host's own images (its G-buffer)
-    /// in the check that everything fits the device's memory.
+    /// in the check that everything fits the device's memory (the standalone host's).
+    #[cfg(feature = "tooling")]
     pub(crate) fn with_host_memory(
         ctx: &Arc<Context>,
         desc: &ModuleDesc,
@@ -255,8 +270,8 @@ impl AoModule {
     }
 
     /// Changes the image size (of the host's depth and normal images and the AO output),
-    /// keeping the objects. The module's GPU objects are rebuilt (the static objects are
-    /// voxelized again by the next frame); the old ones are destroyed once the frames that may
+    /// keeping the objects, the grid and the static cache: only the AO and upsample passes and
+    /// the slots' AO images are rebuilt. The old ones are destroyed once the frames that may
     /// use them have completed (see the [module docs](self)). An open frame is discarded: its
     /// state is not committed (its command buffer, if the host still submits it, stays valid).
     ///
@@ -268,7 +283,22 @@ impl AoModule {
             height,
             ..self.desc
         };
-        self.rebuild(&desc)
+        let scale = check_desc(&self.ctx, &desc)?;
+        check_memory(&self.ctx, &self.gpu.grid, &desc, self.host_bytes)?;
+        let screen = Screen::new(&self.ctx, &desc, scale, self.cache)?;
+        let old = std::mem::replace(&mut self.gpu.screen, screen);
+        self.retire(Box::new(old));
+        self.desc = desc;
+        // The new images have seen nothing; everything else is as the last submitted frame
+        // left it.
+        self.live = self.committed.clone();
+        for t in [&mut self.live, &mut self.committed] {
+            for a in &mut t.slots {
+                a.ao = Access::Nothing;
+                a.half = Access::Nothing;
+            }
+        }
+        Ok(())
     }
 
     /// Changes the tangent-sphere radius R and the voxels per R, rebuilding the grid (over the
@@ -288,6 +318,16 @@ impl AoModule {
     fn rebuild(&mut self, desc: &ModuleDesc) -> Result<()> {
         let gpu = Gpu::new(&self.ctx, desc, self.host_bytes, self.cache)?;
         let old = std::mem::replace(&mut self.gpu, gpu);
+        self.retire(Box::new(old));
+        self.desc = *desc;
+        self.live = Tracked::new(desc.frames_in_flight);
+        self.committed = self.live.clone();
+        Ok(())
+    }
+
+    /// Keeps `objects` until every slot in flight or open now has been begun again (then no
+    /// frame can use them); destroys them now when there is none. Discards the open frame.
+    fn retire(&mut self, objects: Box<dyn Any>) {
         let mut pending = self.in_flight.clone();
         if let Some(open) = self.open.take() {
             pending[open.slot] = true;
@@ -295,13 +335,15 @@ impl AoModule {
         if pending.iter().any(|p| *p) {
             self.retired.push(Retired {
                 pending,
-                _objects: Box::new(old),
+                _objects: objects,
             });
         }
-        self.desc = *desc;
-        self.live = Tracked::new(desc.frames_in_flight);
-        self.committed = self.live.clone();
-        Ok(())
+    }
+
+    /// Whether the static slabs hold the static objects as they are now (as of the last
+    /// submitted frame, or the open one): a diagnostic for hosts and tests.
+    pub fn static_cache_current(&self) -> bool {
+        self.live.static_built == Some(self.static_generation)
     }
 
     /// How many replaced GPU object sets are still waiting for their frames to complete.
@@ -317,36 +359,8 @@ impl Gpu {
         host_bytes: u64,
         cache: vk::PipelineCache,
     ) -> Result<Self> {
-        let limits = ctx.limits();
-        let max_raster = limits
-            .max_image_dimension2_d
-            .min(limits.max_framebuffer_width)
-            .min(limits.max_framebuffer_height);
-        if desc.width == 0
-            || desc.height == 0
-            || desc.width > max_raster
-            || desc.height > max_raster
-        {
-            return Err(Error::InvalidArgument(format!(
-                "image size {}x{} must be between 1x1 and {max_raster}x{max_raster} on this device",
-                desc.width, desc.height
-            )));
-        }
-        if desc.frames_in_flight == 0 || desc.frames_in_flight > 8 {
-            return Err(Error::InvalidArgument(format!(
-                "frames in flight must be 1 to 8, got {}",
-                desc.frames_in_flight
-            )));
-        }
-        let scale = match desc.ao_scale {
-            1.0 => 1,
-            0.5 => 2,
-            other => {
-                return Err(Error::InvalidArgument(format!(
-                    "AO scale must be 1 or 0.5, got {other}"
-                )))
-            }
-        };
+        let scale = check_desc(ctx, desc)?;
+        let max_raster = max_raster(ctx);
         let grid = SliceGrid::fit(
             &desc.bounds,
             desc.radius,
@@ -354,32 +368,6 @@ impl Gpu {
             GridLimits { max_raster },
         )?;
         check_memory(ctx, &grid, desc, host_bytes)?;
-        let extent = vk::Extent2D {
-            width: desc.width,
-            height: desc.height,
-        };
-        let ao_desc = AoPassDesc {
-            extent,
-            format: desc.output_format,
-            slots: desc.frames_in_flight,
-            voxels_per_radius: desc.voxels_per_radius as f32,
-            layout: desc.layout,
-            scale,
-            count_loads: desc.count_loads,
-        };
-        if desc.count_loads && !ctx.enabled_features().fragment_stores_and_atomics {
-            return Err(Error::Unsupported(
-                "counting loads needs fragmentStoresAndAtomics enabled on the device".into(),
-            ));
-        }
-        // Checked before any image is made (the pass itself checks again).
-        if scale == 2 && desc.layout.brick().is_none() {
-            return Err(Error::InvalidArgument(format!(
-                "AO scale 0.5 needs a brick layout, not {}",
-                desc.layout.name()
-            )));
-        }
-        let (half_w, half_h) = AoPass::output_size(&ao_desc);
         let mut slots = Vec::new();
         for slot in 0..desc.frames_in_flight {
             slots.push(FrameSlot {
@@ -394,6 +382,54 @@ impl Gpu {
                     desc.layout,
                     &format!("slicemap slot {slot}"),
                 )?,
+                timestamps: TimestampPool::new(
+                    ctx,
+                    &format!("slicemap-ao timestamps slot {slot}"),
+                    Pass::COUNT as u32,
+                )?,
+            });
+        }
+        let static_slabs = VoxelizePass::create_slabs(ctx, &grid, "slicemap static slabs")?;
+        let pairs: Vec<(&Image, &Buffer)> = slots.iter().map(|s| (&s.slabs, &s.slicemap)).collect();
+        let repack = RepackPass::new(ctx, &grid, desc.layout, &static_slabs, &pairs, cache)?;
+        let screen = Screen::new(ctx, desc, scale, cache)?;
+        let voxelize = VoxelizePass::new(ctx, &grid, cache)?;
+        Ok(Self {
+            voxelize,
+            repack,
+            screen,
+            slots,
+            static_slabs,
+            grid,
+        })
+    }
+}
+
+impl Screen {
+    /// The AO pass (and upsample at `scale` 2) and every slot's images for `desc`'s size.
+    fn new(
+        ctx: &Arc<Context>,
+        desc: &ModuleDesc,
+        scale: u32,
+        cache: vk::PipelineCache,
+    ) -> Result<Self> {
+        let extent = vk::Extent2D {
+            width: desc.width,
+            height: desc.height,
+        };
+        let ao_desc = AoPassDesc {
+            extent,
+            format: desc.output_format,
+            slots: desc.frames_in_flight,
+            voxels_per_radius: desc.voxels_per_radius as f32,
+            layout: desc.layout,
+            scale,
+            count_loads: desc.count_loads,
+        };
+        let (half_w, half_h) = AoPass::output_size(&ao_desc);
+        let mut images = Vec::new();
+        for slot in 0..desc.frames_in_flight {
+            images.push(SlotImages {
                 ao: Image::new(
                     ctx,
                     &ImageDesc {
@@ -428,16 +464,8 @@ impl Gpu {
                 } else {
                     None
                 },
-                timestamps: TimestampPool::new(
-                    ctx,
-                    &format!("slicemap-ao timestamps slot {slot}"),
-                    Pass::COUNT as u32,
-                )?,
             });
         }
-        let static_slabs = VoxelizePass::create_slabs(ctx, &grid, "slicemap static slabs")?;
-        let pairs: Vec<(&Image, &Buffer)> = slots.iter().map(|s| (&s.slabs, &s.slicemap)).collect();
-        let repack = RepackPass::new(ctx, &grid, desc.layout, &static_slabs, &pairs)?;
         let ao = AoPass::new(ctx, &ao_desc, cache)?;
         let upsample = if scale == 2 {
             Some(UpsamplePass::new(
@@ -450,17 +478,60 @@ impl Gpu {
         } else {
             None
         };
-        let voxelize = VoxelizePass::new(ctx, &grid, cache)?;
         Ok(Self {
-            voxelize,
-            repack,
             ao,
             upsample,
-            slots,
-            static_slabs,
-            grid,
+            images,
         })
     }
+}
+
+/// The largest image side the device can render.
+fn max_raster(ctx: &Context) -> u32 {
+    let limits = ctx.limits();
+    limits
+        .max_image_dimension2_d
+        .min(limits.max_framebuffer_width)
+        .min(limits.max_framebuffer_height)
+}
+
+/// Checks what the description asks of the device; returns the AO pass's scale (1 or 2).
+fn check_desc(ctx: &Context, desc: &ModuleDesc) -> Result<u32> {
+    let max_raster = max_raster(ctx);
+    if desc.width == 0 || desc.height == 0 || desc.width > max_raster || desc.height > max_raster {
+        return Err(Error::InvalidArgument(format!(
+            "image size {}x{} must be between 1x1 and {max_raster}x{max_raster} on this device",
+            desc.width, desc.height
+        )));
+    }
+    if desc.frames_in_flight == 0 || desc.frames_in_flight > 8 {
+        return Err(Error::InvalidArgument(format!(
+            "frames in flight must be 1 to 8, got {}",
+            desc.frames_in_flight
+        )));
+    }
+    let scale = match desc.ao_scale {
+        1.0 => 1,
+        0.5 => 2,
+        other => {
+            return Err(Error::InvalidArgument(format!(
+                "AO scale must be 1 or 0.5, got {other}"
+            )))
+        }
+    };
+    if desc.count_loads && !ctx.enabled_features().fragment_stores_and_atomics {
+        return Err(Error::Unsupported(
+            "counting loads needs fragmentStoresAndAtomics enabled on the device".into(),
+        ));
+    }
+    // Checked before any image is made (the pass itself checks again).
+    if scale == 2 && desc.layout.brick().is_none() {
+        return Err(Error::InvalidArgument(format!(
+            "AO scale 0.5 needs a brick layout, not {}",
+            desc.layout.name()
+        )));
+    }
+    Ok(scale)
 }
 
 impl AoModule {

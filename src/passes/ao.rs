@@ -295,7 +295,7 @@ pub struct AoPassDesc {
     pub extent: vk::Extent2D,
     /// Format of the full-resolution output: one of [`AO_FORMATS`].
     pub format: vk::Format,
-    /// Descriptor sets, one per frame slot (at least one).
+    /// Frame slots the pass is recorded for (at least one; a slot out of range is an error).
     pub slots: usize,
     /// R in voxels.
     pub voxels_per_radius: f32,

@@ -198,7 +198,8 @@ pub struct RepackPass {
 
 impl RepackPass {
     /// `pairs`: the (frame slabs, repacked output) of each frame slot, in slot order; outputs
-    /// from [`Self::create_output`] with the same layout.
+    /// from [`Self::create_output`] with the same layout. The pipeline is created through
+    /// `cache` (null: none).
     ///
     /// # Errors
     /// [`Error::Vulkan`] when creating an object fails.
@@ -208,6 +209,7 @@ impl RepackPass {
         layout: SlicemapLayout,
         static_slabs: &Image,
         pairs: &[(&Image, &Buffer)],
+        cache: vk::PipelineCache,
     ) -> Result<Self> {
         let mut sets = Vec::new();
         let image = vk::DescriptorType::STORAGE_IMAGE;
@@ -225,13 +227,14 @@ impl RepackPass {
         }
         let set_layout = sets.first().map(|s| s.layout()).unwrap_or_default();
         let b = layout.shape();
-        let pipeline = Pipeline::compute_specialized(
+        let pipeline = Pipeline::compute_cached(
             ctx,
             "repack",
             shaders::REPACK_COMP,
             &[set_layout],
             std::mem::size_of::<Push>() as u32,
             &[b.x, b.y, b.bits, b.stride],
+            cache,
         )?;
         Ok(Self {
             ctx: ctx.clone(),

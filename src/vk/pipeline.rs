@@ -158,6 +158,27 @@ impl Pipeline {
         push_size: u32,
         constants: &[u32],
     ) -> Result<Self> {
+        Self::compute_cached(
+            ctx,
+            name,
+            spv,
+            set_layouts,
+            push_size,
+            constants,
+            vk::PipelineCache::null(),
+        )
+    }
+
+    /// Like [`Self::compute_specialized`], created through `cache` (null: none).
+    pub fn compute_cached(
+        ctx: &Arc<Context>,
+        name: &str,
+        spv: &[u8],
+        set_layouts: &[vk::DescriptorSetLayout],
+        push_size: u32,
+        constants: &[u32],
+        cache: vk::PipelineCache,
+    ) -> Result<Self> {
         let stages = vk::ShaderStageFlags::COMPUTE;
         let layout = Self::create_layout(ctx, name, set_layouts, push_size, stages)?;
         let mut this = Self {
@@ -179,10 +200,7 @@ impl Pipeline {
         let info = [vk::ComputePipelineCreateInfo::default()
             .stage(stage)
             .layout(layout)];
-        let r = unsafe {
-            ctx.device
-                .create_compute_pipelines(vk::PipelineCache::null(), &info, None)
-        };
+        let r = unsafe { ctx.device.create_compute_pipelines(cache, &info, None) };
         unsafe { ctx.device.destroy_shader_module(module, None) };
         this.pipeline = r.map_err(|(_, e)| e).vk("vkCreateComputePipelines")?[0];
         ctx.name(this.pipeline, name);
