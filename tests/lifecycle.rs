@@ -5,6 +5,7 @@
 
 mod common;
 
+use ash::vk;
 use common::rig::{max_diff, module_desc, target_writable, unorm16, Rig};
 use common::validated;
 use glam::DVec3;
@@ -116,26 +117,105 @@ fn changing_r_rebuilds_the_grid_and_keeps_the_objects() {
     });
 }
 
+/// A host's own 2D view of `image` (what an engine makes of its G-buffer images).
+fn host_view(
+    ctx: &slicemap_ao::vk::Context,
+    image: &slicemap_ao::vk::resources::Image,
+) -> vk::ImageView {
+    let info = vk::ImageViewCreateInfo::default()
+        .image(image.handle())
+        .view_type(vk::ImageViewType::TYPE_2D)
+        .format(image.format())
+        .subresource_range(image.range());
+    // SAFETY: a view of a live image of the test's device; destroyed by the test.
+    unsafe { ctx.device.create_image_view(&info, None) }.unwrap()
+}
+
+/// One frame whose AO reads the host's views `(depth, normal)` of `gbuffer` drawn from `camera`.
+fn frame_with_views(
+    rig: &mut Rig,
+    gbuffer: &mut slicemap_ao::tooling::host::gbuffer::GBufferPass,
+    camera: &slicemap_ao::tooling::Camera,
+    (depth, normal): (vk::ImageView, vk::ImageView),
+) -> Vec<f32> {
+    let cmd = rig.submit.begin().unwrap();
+    let projection = rig.projection();
+    let inputs = gbuffer.record_for_ao(
+        cmd,
+        &rig.geometry,
+        &rig.transforms,
+        camera.view(),
+        projection,
+    );
+    let inputs = slicemap_ao::AoInputs {
+        depth,
+        normal,
+        ..inputs
+    };
+    // SAFETY: `cmd` was just begun; the views live until the wait below.
+    unsafe {
+        rig.module.begin_frame(cmd, 0).unwrap();
+        rig.module.record_frame(cmd, 0, &inputs).unwrap();
+        rig.module
+            .record_ao_readback(cmd, 0, &rig.readback)
+            .unwrap();
+    }
+    rig.submit.submit_and_wait().unwrap();
+    rig.module.frame_submitted(0).unwrap();
+    unorm16(&rig.readback)
+}
+
+/// The host destroys its G-buffer views and makes new ones of other images (drawn from a moved
+/// camera): the frame must equal a fresh module's. Returns whether the new views came back with
+/// the old handle values (in any order).
+fn recreated_views_case(ctx: &std::sync::Arc<slicemap_ao::vk::Context>) -> bool {
+    let desc = module_desc(&scene(), 40, 32, 1);
+    let mut rig = Rig::new(ctx, &scene(), &desc);
+    let first_camera = rig.camera;
+    let mut second_camera = rig.camera;
+    second_camera.eye += DVec3::new(0.7, 0.3, -0.4);
+    let mut first = Rig::gbuffer(ctx, &desc);
+    let mut second = Rig::gbuffer(ctx, &desc);
+    let old = (host_view(ctx, &first.depth), host_view(ctx, &first.normal));
+    frame_with_views(&mut rig, &mut first, &first_camera, old);
+    // SAFETY: the frame that used them was waited for.
+    unsafe {
+        ctx.device.destroy_image_view(old.0, None);
+        ctx.device.destroy_image_view(old.1, None);
+    }
+    let new = (
+        host_view(ctx, &second.depth),
+        host_view(ctx, &second.normal),
+    );
+    let reused = [new.0, new.1].iter().all(|v| *v == old.0 || *v == old.1);
+    let ao = frame_with_views(&mut rig, &mut second, &second_camera, new);
+    // SAFETY: waited for.
+    unsafe {
+        ctx.device.destroy_image_view(new.0, None);
+        ctx.device.destroy_image_view(new.1, None);
+    }
+    let mut fresh_rig = Rig::new(ctx, &scene(), &desc);
+    fresh_rig.camera = second_camera;
+    let expected = fresh_rig.frame(0);
+    assert_shows_something(&expected);
+    assert_eq!(max_diff(&ao, &expected), 0.0);
+    drop((first, second));
+    reused
+}
+
 #[test]
 fn recreated_gbuffer_views_are_read_afresh() {
-    validated(|ctx| {
-        let desc = module_desc(&scene(), 40, 32, 1);
-        let mut rig = Rig::new(ctx, &scene(), &desc);
-        rig.frame(0);
-        let old = (rig.gbuffer.depth.view(), rig.gbuffer.normal.view());
-        // The host recreates its G-buffer (as on a resize to the same size) and moves the
-        // camera: the new views may come back with the old handle values.
-        rig.gbuffer = Rig::gbuffer(ctx, &desc);
-        let new = (rig.gbuffer.depth.view(), rig.gbuffer.normal.view());
-        println!("views reused: {}", old == new);
-        rig.camera.eye += DVec3::new(0.7, 0.3, -0.4);
-        let ao = rig.frame(0);
-        let mut fresh_rig = Rig::new(ctx, &scene(), &desc);
-        fresh_rig.camera = rig.camera;
-        let expected = fresh_rig.frame(0);
-        assert_shows_something(&expected);
-        assert_eq!(max_diff(&ao, &expected), 0.0);
-    });
+    // The validation layer wraps handles in unique ids, so no value comes back here; the
+    // unvalidated case below is where lavapipe reuses them.
+    let reused = validated(recreated_views_case);
+    println!("handle values reused under validation: {reused}");
+}
+
+#[test]
+fn recreated_gbuffer_views_with_reused_handle_values_are_read_afresh() {
+    let ctx = slicemap_ao::vk::Context::new(&Default::default()).unwrap();
+    let reused = recreated_views_case(&ctx);
+    println!("handle values reused without the layer: {reused}");
 }
 
 #[test]
