@@ -329,3 +329,11 @@ fn pipelines_created_through_a_host_cache_give_the_same_frame() {
         unsafe { d.destroy_pipeline_cache(cache, None) };
     });
 }
+
+#[test]
+fn the_module_can_move_to_and_be_shared_with_other_threads() {
+    // No Cell and no raw pointer in the module: an engine may record from a worker thread.
+    fn send_and_sync<T: Send + Sync>() {}
+    send_and_sync::<slicemap_ao::AoModule>();
+    send_and_sync::<slicemap_ao::vk::Context>();
+}

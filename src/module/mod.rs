@@ -53,7 +53,6 @@ use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
 use ash::vk;
-use std::any::Any;
 use std::sync::Arc;
 
 mod desc;
@@ -187,7 +186,7 @@ struct OpenFrame {
 struct Retired {
     /// Per slot: still to be begun again (its last frame may read the objects).
     pending: Vec<bool>,
-    _objects: Box<dyn Any>,
+    _objects: Box<dyn Send + Sync>,
 }
 
 /// A barrier that a test may leave out on purpose, to prove that synchronization validation
@@ -327,7 +326,7 @@ impl AoModule {
 
     /// Keeps `objects` until every slot in flight or open now has been begun again (then no
     /// frame can use them); destroys them now when there is none. Discards the open frame.
-    fn retire(&mut self, objects: Box<dyn Any>) {
+    fn retire(&mut self, objects: Box<dyn Send + Sync>) {
         let mut pending = self.in_flight.clone();
         if let Some(open) = self.open.take() {
             pending[open.slot] = true;
