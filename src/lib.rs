@@ -165,5 +165,5 @@ pub use bounds::Aabb;
 pub use error::{Error, Result};
 pub use grid::SliceGrid;
 pub use module::{AoModule, ModuleDesc, Motion, ObjectDesc, ObjectId, Pass, PassTimings};
-pub use passes::ao::{AoInputs, NormalEncoding, NormalSpace};
+pub use passes::ao::{AoInputs, AoTarget, NormalEncoding, NormalSpace};
 pub use passes::voxelize::{IndexRef, MeshRef};

@@ -1,5 +1,6 @@
 //! Hostile host input: what the CPU can see is a clear `Err` (recording outside a frame, bad
-//! strides and index types, non-finite transforms and matrices, short or wrong readback
+//! strides and index types, non-finite transforms and matrices, a host target of the wrong
+//! format, size or usage, short or wrong readback
 //! buffers, a Vulkan 1.2 instance or missing features); what only the GPU sees (NaN and zero
 //! normals, NaN and infinite depth, the wrong `reversed_z`) still finishes every pixel, with a
 //! completed frame clean under synchronization validation.
@@ -15,7 +16,7 @@ use slicemap_ao::tooling::Scene;
 use slicemap_ao::vk::barrier::{self, Access};
 use slicemap_ao::vk::resources::{Buffer, Image, ImageDesc};
 use slicemap_ao::vk::{create_allocator, Context, EnabledFeatures, HostDevice};
-use slicemap_ao::{AoInputs, AoModule, Error, MeshRef, NormalEncoding, NormalSpace};
+use slicemap_ao::{AoInputs, AoModule, AoTarget, Error, MeshRef, NormalEncoding, NormalSpace};
 use std::sync::{Arc, Mutex};
 
 fn scene() -> Scene {
@@ -119,6 +120,7 @@ fn non_finite_transforms_and_matrices_are_refused() {
             .module
             .set_transform(id, DMat4::from_scale(DVec3::splat(f64::NAN)))
             .is_err());
+        let host_target = rig.target();
         let cmd = rig.submit.begin().unwrap();
         let projection = rig.projection();
         let view = rig.camera.view();
@@ -140,6 +142,31 @@ fn non_finite_transforms_and_matrices_are_refused() {
             rig.module.record_repack(cmd, 0).unwrap();
             assert!(rig.module.record_ao(cmd, 0, &nan_view, None).is_err());
             assert!(rig.module.record_ao(cmd, 0, &singular, None).is_err());
+            // A host target of another format or size, or without COLOR_ATTACHMENT usage.
+            let target = AoTarget::of(&host_target);
+            for bad in [
+                AoTarget {
+                    format: vk::Format::R8_UNORM,
+                    ..target
+                },
+                AoTarget {
+                    extent: vk::Extent2D {
+                        width: 17,
+                        height: 16,
+                    },
+                    ..target
+                },
+                AoTarget {
+                    usage: vk::ImageUsageFlags::SAMPLED,
+                    ..target
+                },
+            ] {
+                let e = rig.module.record_ao(cmd, 0, &inputs, Some(&bad));
+                assert!(
+                    matches!(e, Err(Error::InvalidArgument(_))),
+                    "{bad:?}: {e:?}"
+                );
+            }
             rig.module.record_ao(cmd, 0, &inputs, None).unwrap();
         }
         rig.submit.submit_and_wait().unwrap();

@@ -11,6 +11,7 @@ use common::validated;
 use glam::DVec3;
 use slicemap_ao::tooling::Scene;
 use slicemap_ao::vk::barrier::Access;
+use slicemap_ao::AoTarget;
 
 fn scene() -> Scene {
     Scene::builtin("default").unwrap()
@@ -258,7 +259,7 @@ fn two_views_in_one_slot() {
             rig.module.record_voxelize(cmd, 0).unwrap();
             rig.module.record_repack(cmd, 0).unwrap();
             rig.module
-                .record_ao(cmd, 0, &first, Some(target.view()))
+                .record_ao(cmd, 0, &first, Some(&AoTarget::of(&target)))
                 .unwrap();
             rig.module.record_ao(cmd, 0, &second, None).unwrap();
             rig.module

@@ -5,7 +5,7 @@
 use super::SkipBarrier;
 use super::{AoModule, Motion, OpenFrame, Pass, PassTimings};
 use crate::error::{Error, Result};
-use crate::passes::ao::{AoInputs, LoadCount};
+use crate::passes::ao::{AoInputs, AoTarget, LoadCount};
 use crate::passes::repack::RepackSources;
 use crate::vk::barrier::{self, Access};
 use crate::vk::resources::{Buffer, Image};
@@ -243,15 +243,17 @@ impl AoModule {
     /// On entry the host's depth and normal images must be in the layouts `inputs` names, with
     /// their writes made visible to FRAGMENT_SHADER reads (SHADER_SAMPLED_READ) by the host's
     /// barrier. `target`: `None` writes the slot's own AO image ([`Self::ao_image`]); a host
-    /// image view (of the module's output format and size, COLOR_ATTACHMENT usage) must be in
-    /// COLOR_ATTACHMENT_OPTIMAL with earlier accesses ordered before COLOR_ATTACHMENT_OUTPUT.
+    /// image ([`AoTarget`]: the module's output format and size, COLOR_ATTACHMENT usage, checked)
+    /// must be in COLOR_ATTACHMENT_OPTIMAL with earlier accesses ordered before
+    /// COLOR_ATTACHMENT_OUTPUT.
     /// On exit the target holds colour-attachment writes (COLOR_ATTACHMENT_OUTPUT,
     /// COLOR_ATTACHMENT_WRITE) in COLOR_ATTACHMENT_OPTIMAL, and the host's images are as they were.
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer, before
-    /// any repack, or for a view-projection matrix that is not invertible (NaN or infinite
-    /// entries included).
+    /// any repack, for a view-projection matrix that is not invertible (NaN or infinite
+    /// entries included), or for a target of another format, size, or without COLOR_ATTACHMENT
+    /// usage.
     ///
     /// # Safety
     /// As [`Self::record_voxelize`]; and `inputs.depth`, `inputs.normal` and `target` are
@@ -263,7 +265,7 @@ impl AoModule {
         cmd: vk::CommandBuffer,
         slot: usize,
         inputs: &AoInputs,
-        target: Option<vk::ImageView>,
+        target: Option<&AoTarget>,
     ) -> Result<()> {
         self.record_ao_variant(cmd, slot, inputs, target, false)
     }
@@ -283,7 +285,7 @@ impl AoModule {
         cmd: vk::CommandBuffer,
         slot: usize,
         inputs: &AoInputs,
-        target: Option<vk::ImageView>,
+        target: Option<&AoTarget>,
     ) -> Result<()> {
         self.record_ao_variant(cmd, slot, inputs, target, true)
     }
@@ -306,10 +308,19 @@ impl AoModule {
         cmd: vk::CommandBuffer,
         slot: usize,
         inputs: &AoInputs,
-        target: Option<vk::ImageView>,
+        target: Option<&AoTarget>,
         count: bool,
     ) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
+        if let Some(t) = target {
+            let d = &self.desc;
+            let extent = vk::Extent2D {
+                width: d.width,
+                height: d.height,
+            };
+            t.check(d.output_format, extent)?;
+        }
+        let target = target.map(|t| t.view);
         let source = self.live.latest_slicemap.ok_or_else(|| {
             Error::InvalidArgument("record_ao before any record_repack: no slicemap yet".into())
         })?;

@@ -101,6 +101,58 @@ pub enum NormalSpace {
     View,
 }
 
+/// A host's image to write the AO into instead of the module's own: its view, described so
+/// that the module can check it (Vulkan cannot be asked what a view was created with).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AoTarget {
+    /// A 2D colour view of the image (one layer, one mip level).
+    pub view: vk::ImageView,
+    /// The image's format: the module's output format.
+    pub format: vk::Format,
+    /// The image's size: the module's image size.
+    pub extent: vk::Extent2D,
+    /// The image's usage: must contain COLOR_ATTACHMENT.
+    pub usage: vk::ImageUsageFlags,
+}
+
+impl AoTarget {
+    /// The target for one of this crate's images (its whole view).
+    pub fn of(image: &crate::vk::resources::Image) -> Self {
+        Self {
+            view: image.view(),
+            format: image.format(),
+            extent: image.extent(),
+            usage: image.usage(),
+        }
+    }
+
+    /// Checks the target against the output the module writes: `format` and `extent`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] naming what differs.
+    pub fn check(&self, format: vk::Format, extent: vk::Extent2D) -> Result<()> {
+        if self.format != format {
+            return Err(Error::InvalidArgument(format!(
+                "AO target format {:?}, the module writes {format:?}",
+                self.format
+            )));
+        }
+        if self.extent != extent {
+            return Err(Error::InvalidArgument(format!(
+                "AO target size {}x{}, the module writes {}x{}",
+                self.extent.width, self.extent.height, extent.width, extent.height
+            )));
+        }
+        if !self.usage.contains(vk::ImageUsageFlags::COLOR_ATTACHMENT) {
+            return Err(Error::InvalidArgument(format!(
+                "AO target usage {:?} lacks COLOR_ATTACHMENT",
+                self.usage
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// One frame's inputs, all the host's.
 #[derive(Debug, Clone, Copy)]
 pub struct AoInputs {

@@ -37,6 +37,7 @@ pub struct Image {
     format: vk::Format,
     extent: vk::Extent2D,
     layers: u32,
+    usage: vk::ImageUsageFlags,
     /// DEPTH for D32_SFLOAT and D16_UNORM, COLOR otherwise.
     aspect: vk::ImageAspectFlags,
     /// The whole image: `TYPE_2D_ARRAY` when created with `array`, else `TYPE_2D`.
@@ -100,6 +101,7 @@ impl Image {
             format: desc.format,
             extent: desc.extent,
             layers: desc.layers,
+            usage: desc.usage,
             aspect,
             view: vk::ImageView::null(),
             layer_views: Vec::new(),
@@ -171,6 +173,11 @@ impl Image {
     /// Array layers.
     pub fn layers(&self) -> u32 {
         self.layers
+    }
+
+    /// The usage the image was created with.
+    pub fn usage(&self) -> vk::ImageUsageFlags {
+        self.usage
     }
 
     /// DEPTH for D32_SFLOAT and D16_UNORM, COLOR otherwise.

@@ -8,8 +8,8 @@ use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::module::{AoModule, ModuleDesc, Motion, ObjectId, Pass, PassTimings};
-use crate::passes::ao::LoadCount;
 use crate::passes::ao::AO_FORMATS;
+use crate::passes::ao::{AoTarget, LoadCount};
 use crate::passes::repack::{SlicemapBits, SlicemapLayout};
 use crate::tooling::baselines::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
 use crate::tooling::camera::Camera;
@@ -409,15 +409,15 @@ impl SlicemapAo {
                 Ok(())
             }
             _ => {
-                let target = self.host_target.as_ref().map(|t| t.view());
+                let target = self.host_target.as_ref().map(AoTarget::of);
                 // SAFETY: the G-buffer's views and the host target (the module's format and
                 // size) live in `self`, in the states `inputs` and the barrier above give.
                 unsafe {
                     if self.counting_loads {
                         self.module
-                            .record_ao_counting_loads(cmd, 0, &inputs, target)
+                            .record_ao_counting_loads(cmd, 0, &inputs, target.as_ref())
                     } else {
-                        self.module.record_ao(cmd, 0, &inputs, target)
+                        self.module.record_ao(cmd, 0, &inputs, target.as_ref())
                     }
                 }
             }
