@@ -7,7 +7,9 @@
 // instance h is corner 3h + c of t's box. This vertex's own corner comes in as an attribute;
 // the triangle's three corners are pulled from the same vertex buffer bound as storage (float
 // positions at the mesh's offset and stride), so that the fragment shader sees the whole
-// triangle. Non-indexed triangle lists only.
+// triangle. Indexed meshes are drawn unindexed, one vertex per index: all three corners are
+// then pulled through the index buffer, also bound as storage (the attribute, bound with
+// stride 0, is ignored).
 //
 // A thin solid's dithered mid-surface (src/passes/voxelize_surface.rs, `Voxelization`): only
 // the faces whose counter-clockwise normal leans towards MID_SURFACE_LEAN are drawn, each moved
@@ -20,6 +22,12 @@ layout(std430, set = 0, binding = 0) readonly buffer Vertices {
     float vertex_data[];
 };
 
+// The mesh's index buffer (16- or 32-bit indices in 32-bit words); the vertex buffer again
+// when the mesh is not indexed (then never read).
+layout(std430, set = 0, binding = 1) readonly buffer Indices {
+    uint index_data[];
+};
+
 layout(push_constant) uniform Push {
     mat4 voxel_from_local; // object space -> (u, v, w) voxel coordinates
     vec2 raster;           // raster size in voxels (u, v)
@@ -29,6 +37,9 @@ layout(push_constant) uniform Push {
     uint thin_solid;       // 1: a thin solid's dithered mid-surface; 0: every face as is
     float mid_surface_shift; // along the face's counter-clockwise unit normal, object units
     float thickness_voxels;  // the thin solid's thickness in voxels
+    uint index_bits;       // 0: not indexed; 16 or 32: the index size
+    uint first_index;      // the mesh's first index, counting from the buffer's start
+    int base_vertex;       // added to each index
 } pc;
 
 layout(location = 0) flat out vec3 corner_a;
@@ -50,6 +61,15 @@ vec3 local_corner(uint vertex) {
     return vec3(vertex_data[o], vertex_data[o + 1], vertex_data[o + 2]);
 }
 
+// The vertex of the mesh's `i`-th index.
+uint indexed_vertex(uint i) {
+    uint at = pc.first_index + i;
+    uint index = pc.index_bits == 16u
+        ? (index_data[at >> 1] >> (16u * (at & 1u))) & 0xffffu
+        : index_data[at];
+    return uint(int(index) + pc.base_vertex);
+}
+
 vec3 to_voxels(vec3 local) {
     return (pc.voxel_from_local * vec4(local, 1.0)).xyz;
 }
@@ -58,9 +78,17 @@ void main() {
     uint local_index = uint(gl_VertexIndex) - pc.first_vertex;
     uint first = pc.first_vertex + local_index / 3u * 3u;
     uint own = local_index % 3u;
-    vec3 la = own == 0u ? local_position : local_corner(first);
-    vec3 lb = own == 1u ? local_position : local_corner(first + 1u);
-    vec3 lc = own == 2u ? local_position : local_corner(first + 2u);
+    vec3 la, lb, lc;
+    if (pc.index_bits == 0u) {
+        la = own == 0u ? local_position : local_corner(first);
+        lb = own == 1u ? local_position : local_corner(first + 1u);
+        lc = own == 2u ? local_position : local_corner(first + 2u);
+    } else {
+        uint t = local_index / 3u * 3u;
+        la = local_corner(indexed_vertex(t));
+        lb = local_corner(indexed_vertex(t + 1u));
+        lc = local_corner(indexed_vertex(t + 2u));
+    }
     if (pc.thin_solid != 0u) {
         vec3 n = cross(lb - la, lc - la);
         float len = length(n);

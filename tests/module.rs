@@ -8,6 +8,7 @@ use glam::{DMat4, DVec3};
 use gpu_allocator::MemoryLocation;
 use slicemap_ao::module::{AoModule, ModuleDesc, Motion, ObjectDesc, Pass};
 use slicemap_ao::passes::voxelize::{IndexRef, MeshRef};
+use slicemap_ao::passes::voxelize_surface::Voxelization;
 use slicemap_ao::tooling::scene::Scene;
 use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
 use slicemap_ao::vk::commands::OneShot;
@@ -58,14 +59,18 @@ fn cached_statics_give_the_same_slicemap_and_ao_as_voxelizing_everything() {
     });
 }
 
-/// The scene's meshes as a host engine might keep them: indexed, 32-bit indices, positions as
-/// RGBA32F with 32-byte vertices (position then 16 bytes of other attributes).
+/// The scene's meshes as a host engine might keep them: indexed (`index_type`), positions as
+/// RGBA32F with 32-byte vertices (position then 16 bytes of other attributes), each object
+/// voxelized as the scene's rule says on `grid` (open meshes and thin solids as surfaces, read
+/// through the index buffer bound as storage).
 fn host_mesh_buffers(
     ctx: &std::sync::Arc<slicemap_ao::vk::Context>,
     scene: &Scene,
+    grid: &slicemap_ao::SliceGrid,
+    index_type: vk::IndexType,
 ) -> (Buffer, Buffer, Vec<ObjectDesc>) {
     let (mut vertices, mut indices, mut descs) = (Vec::<f32>::new(), Vec::<u32>::new(), Vec::new());
-    for o in &scene.objects {
+    for (i, o) in scene.objects.iter().enumerate() {
         let origin = o.bounds().centre();
         let base = (vertices.len() / 8) as i32;
         let first = indices.len() as u32;
@@ -76,6 +81,11 @@ fn host_mesh_buffers(
         }
         indices.extend(o.triangles.iter().flatten());
         let b = o.bounds();
+        let (surface, thin_solid_thickness) = match scene.voxelization(i, grid) {
+            Voxelization::Solid => (false, None),
+            Voxelization::Surface => (true, None),
+            Voxelization::ThinSolid { thickness } => (true, Some(thickness)),
+        };
         descs.push(ObjectDesc {
             name: o.name.clone(),
             mesh: MeshRef {
@@ -94,23 +104,30 @@ fn host_mesh_buffers(
                 max: b.max - origin,
             },
             motion: Motion::Static,
-            surface: false,
-            thin_solid_thickness: None,
+            surface,
+            thin_solid_thickness,
         });
     }
-    let bytes = |v: &[u8]| v.to_vec();
+    let index_bytes: Vec<u8> = match index_type {
+        vk::IndexType::UINT16 => indices
+            .iter()
+            .flat_map(|i| u16::try_from(*i).expect("16-bit indices").to_ne_bytes())
+            .collect(),
+        _ => bytemuck_u32(&indices).to_vec(),
+    };
+    let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
     let vb = Buffer::with_data(
         ctx,
         "host vertices",
-        &bytes(bytemuck_f32(&vertices)),
-        vk::BufferUsageFlags::VERTEX_BUFFER,
+        bytemuck_f32(&vertices),
+        vk::BufferUsageFlags::VERTEX_BUFFER | storage,
     )
     .unwrap();
     let ib = Buffer::with_data(
         ctx,
         "host indices",
-        &bytes(bytemuck_u32(&indices)),
-        vk::BufferUsageFlags::INDEX_BUFFER,
+        &index_bytes,
+        vk::BufferUsageFlags::INDEX_BUFFER | storage,
     )
     .unwrap();
     for d in &mut descs {
@@ -118,7 +135,7 @@ fn host_mesh_buffers(
         d.mesh.indices = Some(IndexRef {
             buffer: ib.handle(),
             offset: 0,
-            index_type: vk::IndexType::UINT32,
+            index_type,
         });
     }
     (vb, ib, descs)
@@ -134,60 +151,104 @@ fn bytemuck_u32(v: &[u32]) -> &[u8] {
 
 #[test]
 fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
-    let scene = Scene::builtin("default").unwrap();
-    validated(|ctx| {
-        let mut reference = SlicemapAo::new(ctx, &scene, settings(&scene)).unwrap();
-        let expected = reference.voxelize_and_read().unwrap();
-        let s = settings(&scene);
-        let desc = ModuleDesc {
-            bounds: scene.bounds(),
-            radius: s.radius,
-            voxels_per_radius: s.voxels_per_radius,
-            width: s.width,
-            height: s.height,
-            output_format: vk::Format::R8_UNORM,
-            frames_in_flight: 1,
-            layout: Default::default(),
-            ao_scale: 1.0,
-            count_loads: false,
-            bent_normal_format: None,
-            albedo: None,
+    // Solids, open quads, thin solids (surfaces through the index buffer), 16- and 32-bit.
+    let cases = [
+        ("default", vk::IndexType::UINT32),
+        ("open quads", vk::IndexType::UINT16),
+        ("thin-plates", vk::IndexType::UINT32),
+        ("thin-plates", vk::IndexType::UINT16),
+    ];
+    for (name, index_type) in cases {
+        let scene = match name {
+            // Two open quads (one tilted) and a block: surfaces beside a solid.
+            "open quads" => common::scene(
+                vec![
+                    common::open_quad(
+                        "floor",
+                        [
+                            DVec3::new(-2.0, 0.0, -2.0),
+                            DVec3::new(2.0, 0.0, -2.0),
+                            DVec3::new(2.0, 0.0, 2.0),
+                            DVec3::new(-2.0, 0.0, 2.0),
+                        ],
+                    ),
+                    common::open_quad(
+                        "ramp",
+                        [
+                            DVec3::new(-1.0, 0.2, -1.0),
+                            DVec3::new(1.0, 0.9, -1.0),
+                            DVec3::new(1.0, 0.9, 1.0),
+                            DVec3::new(-1.0, 0.2, 1.0),
+                        ],
+                    ),
+                    slicemap_ao::tooling::scene::cuboid(
+                        "block",
+                        DVec3::new(0.5, 0.0, 0.5),
+                        DVec3::new(1.5, 0.8, 1.5),
+                    ),
+                ],
+                0.5,
+            ),
+            name => Scene::builtin(name).unwrap(),
         };
-        let mut module = AoModule::new(ctx, &desc).unwrap();
-        let (_vb, _ib, descs) = host_mesh_buffers(ctx, &scene);
-        for d in descs {
-            // SAFETY: the buffers (`_vb`, `_ib`) outlive the module's frames.
-            unsafe { module.add_object(d).unwrap() };
-        }
-        let readback = Buffer::new(
-            ctx,
-            "bytes",
-            expected.bytes.len() as u64,
-            vk::BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::GpuToCpu,
-        )
-        .unwrap();
-        let mut submit = OneShot::new(ctx, "module test").unwrap();
-        let cmd = submit.begin().unwrap();
-        // SAFETY: `cmd` was just begun; submitted and waited for below.
-        unsafe {
-            module.begin_frame(cmd, 0).unwrap();
-            module.record_voxelize(cmd, 0).unwrap();
-            module.record_repack(cmd, 0).unwrap();
-            module.record_slicemap_readback(cmd, &readback).unwrap();
-        }
-        submit.submit_and_wait().unwrap();
-        module.frame_submitted(0).unwrap();
-        assert!(
-            readback.mapped().unwrap() == &expected.bytes[..],
-            "host-layout meshes voxelize differently"
-        );
-        // Only voxelize and repack were recorded: the AO pass reads as not recorded.
-        let t = module.timings(0).unwrap();
-        assert!(t.get(Pass::Voxelize).is_some() && t.get(Pass::Repack).is_some());
-        assert!(t.get(Pass::Ao).is_none() && t.get(Pass::GBuffer).is_none());
-        drop(submit);
-    });
+        validated(|ctx| {
+            let mut reference = SlicemapAo::new(ctx, &scene, settings(&scene)).unwrap();
+            let expected = reference.voxelize_and_read().unwrap();
+            let s = settings(&scene);
+            let desc = ModuleDesc {
+                bounds: scene.bounds(),
+                radius: s.radius,
+                voxels_per_radius: s.voxels_per_radius,
+                width: s.width,
+                height: s.height,
+                output_format: vk::Format::R8_UNORM,
+                frames_in_flight: 1,
+                layout: Default::default(),
+                ao_scale: 1.0,
+                count_loads: false,
+                bent_normal_format: None,
+                albedo: None,
+            };
+            let mut module = AoModule::new(ctx, &desc).unwrap();
+            let (_vb, _ib, descs) = host_mesh_buffers(ctx, &scene, &reference.grid, index_type);
+            assert!(
+                name == "default" || descs.iter().any(|d| d.surface),
+                "{name} has surfaces"
+            );
+            for d in descs {
+                // SAFETY: the buffers (`_vb`, `_ib`) outlive the module's frames.
+                unsafe { module.add_object(d).unwrap() };
+            }
+            let readback = Buffer::new(
+                ctx,
+                "bytes",
+                expected.bytes.len() as u64,
+                vk::BufferUsageFlags::TRANSFER_DST,
+                MemoryLocation::GpuToCpu,
+            )
+            .unwrap();
+            let mut submit = OneShot::new(ctx, "module test").unwrap();
+            let cmd = submit.begin().unwrap();
+            // SAFETY: `cmd` was just begun; submitted and waited for below.
+            unsafe {
+                module.begin_frame(cmd, 0).unwrap();
+                module.record_voxelize(cmd, 0).unwrap();
+                module.record_repack(cmd, 0).unwrap();
+                module.record_slicemap_readback(cmd, &readback).unwrap();
+            }
+            submit.submit_and_wait().unwrap();
+            module.frame_submitted(0).unwrap();
+            assert!(
+                readback.mapped().unwrap() == &expected.bytes[..],
+                "{name}, {index_type:?}: host-layout meshes voxelize differently"
+            );
+            // Only voxelize and repack were recorded: the AO pass reads as not recorded.
+            let t = module.timings(0).unwrap();
+            assert!(t.get(Pass::Voxelize).is_some() && t.get(Pass::Repack).is_some());
+            assert!(t.get(Pass::Ao).is_none() && t.get(Pass::GBuffer).is_none());
+            drop(submit);
+        });
+    }
 }
 
 /// Adds an object whose buffers are never read: no frame is recorded while it is in the module.

@@ -77,8 +77,9 @@ pub struct ObjectDesc {
     pub motion: Motion,
     /// Voxelize as a surface (the voxels its triangles meet, OR-ed) rather than as a closed
     /// solid (XOR fill): for open meshes, and solids thinner than a voxel. Surface meshes must
-    /// be non-indexed with R32G32B32(A32)_SFLOAT positions, in a buffer that also has
-    /// STORAGE_BUFFER usage (see [`crate::passes::voxelize_surface`]).
+    /// have R32G32B32(A32)_SFLOAT positions, in a buffer that also has STORAGE_BUFFER usage (and
+    /// an index buffer, if any, with STORAGE_BUFFER usage too; see
+    /// [`crate::passes::voxelize_surface`]).
     pub surface: bool,
     /// With `surface`: the object is a closed solid thinner than a voxel, of this mean
     /// thickness in object units (negative for a mesh wound clockwise seen from outside),

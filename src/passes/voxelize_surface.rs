@@ -10,8 +10,9 @@
 //! or render pass.
 //!
 //! The vertex shader reads each triangle's corners from the mesh's vertex buffer bound as a
-//! storage buffer: surface meshes are non-indexed, with R32G32B32_SFLOAT or R32G32B32A32_SFLOAT
-//! positions at a 4-byte-aligned offset and stride, in a buffer with STORAGE_BUFFER usage.
+//! storage buffer: surface meshes have R32G32B32_SFLOAT or R32G32B32A32_SFLOAT positions at a
+//! 4-byte-aligned offset and stride, in a buffer with STORAGE_BUFFER usage; indexed ones (16- or
+//! 32-bit) read their indices from the index buffer bound as storage too (STORAGE_BUFFER usage).
 
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
@@ -119,14 +120,27 @@ pub fn dither_threshold(i: u32, j: u32, first: i32) -> f64 {
 /// Checks that `mesh` can be voxelized as a surface (see the module docs).
 pub fn check_surface_mesh(name: &str, mesh: &MeshRef) -> Result<()> {
     let float_positions = SURFACE_POSITION_FORMATS.contains(&mesh.position_format);
-    if mesh.indices.is_some()
-        || !float_positions
-        || mesh.vertex_offset % 4 != 0
-        || mesh.vertex_stride % 4 != 0
-    {
+    if !float_positions || mesh.vertex_offset % 4 != 0 || mesh.vertex_stride % 4 != 0 {
         return Err(Error::InvalidArgument(format!(
-            "surface object '{name}': open meshes must be non-indexed, with R32G32B32(A32)_SFLOAT positions at a 4-byte-aligned offset and stride"
+            "surface object '{name}': open meshes need R32G32B32(A32)_SFLOAT positions at a 4-byte-aligned offset and stride"
         )));
+    }
+    if let Some(ix) = mesh.indices {
+        let size = match ix.index_type {
+            vk::IndexType::UINT16 => 2,
+            vk::IndexType::UINT32 => 4,
+            other => {
+                return Err(Error::InvalidArgument(format!(
+                    "surface object '{name}': index type {other:?} is not UINT16 or UINT32"
+                )))
+            }
+        };
+        if ix.offset % size != 0 {
+            return Err(Error::InvalidArgument(format!(
+                "surface object '{name}': index offset {} is not a multiple of the index size",
+                ix.offset
+            )));
+        }
     }
     Ok(())
 }
@@ -148,6 +162,12 @@ struct Push {
     mid_surface_shift: f32,
     /// The thin solid's thickness in voxels.
     thickness_voxels: f32,
+    /// 0: not indexed; 16 or 32: the index size.
+    index_bits: u32,
+    /// The mesh's first index, counting from the index buffer's start.
+    first_index: u32,
+    /// Added to each index.
+    base_vertex: i32,
 }
 
 /// Position formats a surface mesh may have (the vertex shader reads floats from a storage
@@ -164,8 +184,8 @@ pub struct SurfaceVoxelizer {
     grid: SliceGrid,
     /// One pipeline per format of [`SURFACE_POSITION_FORMATS`].
     pipelines: PipelineSet<vk::Format>,
-    /// Binding 0: the vertex buffer, read as floats. Kept alive with the pipelines built on
-    /// it.
+    /// Binding 0: the vertex buffer, read as floats; binding 1: the index buffer (the vertex
+    /// buffer again for unindexed meshes). Kept alive with the pipelines built on it.
     _descriptors: PushDescriptorLayout,
 }
 
@@ -179,7 +199,7 @@ impl SurfaceVoxelizer {
             ctx,
             "voxelize surfaces",
             vk::ShaderStageFlags::VERTEX,
-            &[vk::DescriptorType::STORAGE_BUFFER],
+            &[vk::DescriptorType::STORAGE_BUFFER; 2],
         )?;
         let mut pipelines = PipelineSet::default();
         let n = grid.attachments();
@@ -234,12 +254,29 @@ impl SurfaceVoxelizer {
                 ))
             })?;
             pipeline.bind(cmd, &[]);
-            pipeline.push_descriptors(cmd, &[Descriptor::StorageBuffer(m.vertex_buffer)]);
+            let (index_buffer, index_bits, first_index) = match m.indices {
+                Some(ix) => {
+                    let (bits, size) = match ix.index_type {
+                        vk::IndexType::UINT16 => (16, 2),
+                        _ => (32, 4),
+                    };
+                    (ix.buffer, bits, (ix.offset / size) as u32 + m.first)
+                }
+                None => (m.vertex_buffer, 0, 0),
+            };
+            pipeline.push_descriptors(
+                cmd,
+                &[
+                    Descriptor::StorageBuffer(m.vertex_buffer),
+                    Descriptor::StorageBuffer(index_buffer),
+                ],
+            );
             let t = draw.thin_solid_thickness.unwrap_or(0.0);
             let push = Push {
                 voxel_from_local: draw.voxel_from_object.as_mat4().to_cols_array(),
                 raster: [w as f32, h as f32],
-                first_vertex: m.first,
+                // Indexed meshes are drawn from vertex 0, one vertex per index.
+                first_vertex: if m.indices.is_some() { 0 } else { m.first },
                 offset_floats: (m.vertex_offset / 4) as u32,
                 stride_floats: m.vertex_stride / 4,
                 thin_solid: draw.thin_solid_thickness.is_some() as u32,
@@ -247,11 +284,30 @@ impl SurfaceVoxelizer {
                 // The transform is a similarity: its scale is any axis's length.
                 thickness_voxels: (t.abs() * draw.voxel_from_object.x_axis.truncate().length())
                     as f32,
+                index_bits,
+                first_index,
+                base_vertex: m.base_vertex,
             };
             pipeline.push(cmd, &push);
-            m.bind_vertices(d, cmd);
-            unsafe {
-                d.cmd_draw(cmd, m.count, BOX_HALVES, m.first, 0);
+            if m.indices.is_some() {
+                // One vertex per index, from 0; the corners come through the index buffer, and
+                // the attribute (stride 0: vertex 0, always in range) is ignored.
+                unsafe {
+                    d.cmd_bind_vertex_buffers2(
+                        cmd,
+                        0,
+                        &[m.vertex_buffer],
+                        &[m.vertex_offset],
+                        None,
+                        Some(&[0]),
+                    );
+                    d.cmd_draw(cmd, m.count, BOX_HALVES, 0, 0);
+                }
+            } else {
+                m.bind_vertices(d, cmd);
+                unsafe {
+                    d.cmd_draw(cmd, m.count, BOX_HALVES, m.first, 0);
+                }
             }
         }
         Ok(())
