@@ -39,8 +39,9 @@
 //! [`AoModule::new`] on (for every vertex position format and normal encoding; through the
 //! host's pipeline cache with [`AoModule::with_pipeline_cache`]); descriptors are pushed into
 //! the command buffer (VK_KHR_push_descriptor), so nothing is cached by the host's handle
-//! values. The one object recording can create is the overlap merge stage, with its scratch
-//! slab image, the first time objects overlap (counted in the memory check from the start).
+//! values. The one object recording can create is the overlap scratch slab image (and its
+//! descriptor sets), the first time objects overlap (counted in the memory check from the
+//! start); the merge's pipeline exists from the start like the others.
 
 use crate::error::{Error, Result};
 use crate::grid::{GridLimits, SliceGrid};

@@ -114,10 +114,15 @@ struct Push {
 }
 
 /// The second and later overlap layers: XOR-filled into `scratch`, then OR-ed into the target.
-/// Created the first time a frame has more than one layer.
+/// The pipeline is made with the pass; the scratch image and the targets' sets the first time
+/// a frame has more than one layer.
 struct MergeStage {
-    scratch: Image,
+    /// Created the first time objects overlap: the one allocation a frame can make.
+    scratch: Option<Image>,
+    /// Created with the pass, like every other pipeline.
     pipeline: Pipeline,
+    /// The layout the pipeline was made with (every target's set has the same one).
+    _layout: DescriptorSet,
     /// One descriptor set per target slab image (static slabs, per-frame slabs).
     sets: Vec<(vk::Image, DescriptorSet)>,
 }
@@ -138,7 +143,7 @@ pub struct VoxelizePass {
     grid: SliceGrid,
     /// One pipeline per position format, created when first needed.
     pipelines: PipelineSet<vk::Format>,
-    merge: Option<MergeStage>,
+    merge: MergeStage,
     /// Open meshes, OR-ed in after layer 0's solids.
     surfaces: SurfaceVoxelizer,
 }
@@ -150,11 +155,31 @@ impl VoxelizePass {
     /// # Errors
     /// [`Error::Vulkan`] when creating a pipeline fails.
     pub fn new(ctx: &Arc<Context>, grid: &SliceGrid, cache: vk::PipelineCache) -> Result<Self> {
+        let layout = DescriptorSet::new(
+            ctx,
+            "voxelize merge layout",
+            vk::ShaderStageFlags::COMPUTE,
+            &[vk::DescriptorType::STORAGE_IMAGE; 2],
+        )?;
+        let pipeline = Pipeline::compute_cached(
+            ctx,
+            "voxelize merge",
+            shaders::VOXELIZE_MERGE_COMP,
+            &[layout.layout()],
+            0,
+            &[],
+            cache,
+        )?;
         let mut this = Self {
             ctx: ctx.clone(),
             grid: *grid,
             pipelines: PipelineSet::default(),
-            merge: None,
+            merge: MergeStage {
+                scratch: None,
+                pipeline,
+                _layout: layout,
+                sets: Vec::new(),
+            },
             surfaces: SurfaceVoxelizer::new(ctx, grid, cache)?,
         };
         for format in POSITION_FORMATS {
@@ -165,7 +190,7 @@ impl VoxelizePass {
 
     /// Whether the overlap scratch slab image exists (objects overlapped in some frame).
     pub fn has_scratch(&self) -> bool {
-        self.merge.is_some()
+        self.merge.scratch.is_some()
     }
 
     /// A slab image for this grid (the voxelizer's target and the repack's source).
@@ -192,42 +217,26 @@ impl VoxelizePass {
     /// pipelines: the merge stage with a set for `target` when there are several overlap
     /// layers (the module's own slab images only).
     pub fn prepare(&mut self, draws: &[VoxelDraw], target: &Image) -> Result<()> {
-        if draws.iter().any(|d| d.layer > 0)
-            && self
-                .merge
-                .as_ref()
-                .is_none_or(|m| m.set_for(target).is_none())
-        {
+        if draws.iter().any(|d| d.layer > 0) && self.merge.set_for(target).is_none() {
+            // Every target's set has the merge layout's bindings, so one pipeline serves all.
             let mut set = DescriptorSet::new(
                 &self.ctx,
                 "voxelize merge",
                 vk::ShaderStageFlags::COMPUTE,
                 &[vk::DescriptorType::STORAGE_IMAGE; 2],
             )?;
-            let merge = match &mut self.merge {
-                Some(merge) => merge,
-                empty @ None => {
-                    let scratch =
-                        Self::create_slabs(&self.ctx, &self.grid, "slicemap overlap scratch")?;
-                    // Every target's set has an identical layout, so one pipeline serves them all.
-                    let pipeline = Pipeline::compute(
-                        &self.ctx,
-                        "voxelize merge",
-                        shaders::VOXELIZE_MERGE_COMP,
-                        &[set.layout()],
-                        0,
-                    )?;
-                    empty.insert(MergeStage {
-                        scratch,
-                        pipeline,
-                        sets: Vec::new(),
-                    })
-                }
+            let scratch = match &mut self.merge.scratch {
+                Some(scratch) => scratch,
+                empty @ None => empty.insert(Self::create_slabs(
+                    &self.ctx,
+                    &self.grid,
+                    "slicemap overlap scratch",
+                )?),
             };
             let storage = vk::DescriptorType::STORAGE_IMAGE;
             set.write_image(0, storage, target.view(), vk::ImageLayout::GENERAL);
-            set.write_image(1, storage, merge.scratch.view(), vk::ImageLayout::GENERAL);
-            merge.sets.push((target.handle(), set));
+            set.write_image(1, storage, scratch.view(), vk::ImageLayout::GENERAL);
+            self.merge.sets.push((target.handle(), set));
         }
         Ok(())
     }
@@ -302,8 +311,9 @@ impl VoxelizePass {
         if layers == 1 {
             return Ok(Access::ColorAttachmentWrite);
         }
-        let merge = self
-            .merge
+        let merge = &self.merge;
+        let scratch = merge
+            .scratch
             .as_ref()
             .ok_or_else(|| Error::InvalidArgument("VoxelizePass::prepare was not called".into()))?;
         let set = merge.set_for(target).ok_or_else(|| {
@@ -311,7 +321,6 @@ impl VoxelizePass {
         })?;
         let mut target_access = Access::ColorAttachmentWrite;
         for layer in 1..layers {
-            let scratch = &merge.scratch;
             // The scratch is overwritten: wait for the previous merge's reads of it.
             barrier::record(
                 d,
