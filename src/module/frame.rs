@@ -470,14 +470,7 @@ impl AoModule {
         let bent = self.gpu.screen.images[slot].bent.as_ref().ok_or_else(|| {
             Error::InvalidArgument("the module was built without bent normals".into())
         })?;
-        let need = bent.byte_size();
-        if buffer.size() < need || !buffer.usage().contains(vk::BufferUsageFlags::TRANSFER_DST) {
-            return Err(Error::InvalidArgument(format!(
-                "bent-normal readback needs a TRANSFER_DST buffer of at least {need} bytes, got {} bytes with {:?}",
-                buffer.size(),
-                buffer.usage()
-            )));
-        }
+        check_readback("bent-normal", bent, buffer)?;
         let access = bent.record_copy_to_buffer(cmd, self.live.slots[slot].bent, buffer);
         self.live.slots[slot].bent = access;
         Ok(())
@@ -513,14 +506,7 @@ impl AoModule {
     ) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
         let ao = &self.gpu.screen.images[slot].ao;
-        let need = ao.byte_size();
-        if buffer.size() < need || !buffer.usage().contains(vk::BufferUsageFlags::TRANSFER_DST) {
-            return Err(Error::InvalidArgument(format!(
-                "AO readback needs a TRANSFER_DST buffer of at least {need} bytes, got {} bytes with {:?}",
-                buffer.size(),
-                buffer.usage()
-            )));
-        }
+        check_readback("AO", ao, buffer)?;
         let access = ao.record_copy_to_buffer(cmd, self.live.slots[slot].ao, buffer);
         self.live.slots[slot].ao = access;
         Ok(())
@@ -553,4 +539,17 @@ impl AoModule {
         self.live.slots[slot].slicemap = access;
         Ok(())
     }
+}
+
+/// A readback of `image` into `buffer` needs TRANSFER_DST usage and room for every texel.
+fn check_readback(what: &str, image: &Image, buffer: &Buffer) -> Result<()> {
+    let need = image.byte_size();
+    if buffer.size() < need || !buffer.usage().contains(vk::BufferUsageFlags::TRANSFER_DST) {
+        return Err(Error::InvalidArgument(format!(
+            "{what} readback needs a TRANSFER_DST buffer of at least {need} bytes, got {} bytes with {:?}",
+            buffer.size(),
+            buffer.usage()
+        )));
+    }
+    Ok(())
 }
