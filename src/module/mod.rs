@@ -450,34 +450,27 @@ impl Screen {
             images.push(SlotImages {
                 ao: Image::new(
                     ctx,
-                    &ImageDesc {
-                        name: &format!("ambient occlusion slot {slot}"),
-                        format: desc.output_format,
+                    &ImageDesc::single(
+                        &format!("ambient occlusion slot {slot}"),
+                        desc.output_format,
                         extent,
-                        layers: 1,
-                        usage: vk::ImageUsageFlags::COLOR_ATTACHMENT
+                        vk::ImageUsageFlags::COLOR_ATTACHMENT
                             | vk::ImageUsageFlags::TRANSFER_SRC
                             | vk::ImageUsageFlags::SAMPLED,
-                        array: false,
-                        layer_views: false,
-                    },
+                    ),
                 )?,
                 half: if scale == 2 {
                     Some(Image::new(
                         ctx,
-                        &ImageDesc {
-                            name: &format!("half-resolution ambient occlusion slot {slot}"),
-                            format: HALF_FORMAT,
-                            extent: vk::Extent2D {
+                        &ImageDesc::single(
+                            &format!("half-resolution ambient occlusion slot {slot}"),
+                            HALF_FORMAT,
+                            vk::Extent2D {
                                 width: half_w,
                                 height: half_h,
                             },
-                            layers: 1,
-                            usage: vk::ImageUsageFlags::COLOR_ATTACHMENT
-                                | vk::ImageUsageFlags::SAMPLED,
-                            array: false,
-                            layer_views: false,
-                        },
+                            vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
+                        ),
                     )?)
                 } else {
                     None
@@ -485,17 +478,14 @@ impl Screen {
                 bent: match desc.bent_normal_format {
                     Some(format) => Some(Image::new(
                         ctx,
-                        &ImageDesc {
-                            name: &format!("bent normals slot {slot}"),
+                        &ImageDesc::single(
+                            &format!("bent normals slot {slot}"),
                             format,
                             extent,
-                            layers: 1,
-                            usage: vk::ImageUsageFlags::COLOR_ATTACHMENT
+                            vk::ImageUsageFlags::COLOR_ATTACHMENT
                                 | vk::ImageUsageFlags::TRANSFER_SRC
                                 | vk::ImageUsageFlags::SAMPLED,
-                            array: false,
-                            layer_views: false,
-                        },
+                        ),
                     )?),
                     None => None,
                 },

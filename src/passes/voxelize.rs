@@ -14,7 +14,7 @@ use crate::grid::SliceGrid;
 use crate::passes::voxelize_surface::SurfaceVoxelizer;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
-use crate::vk::pipeline::{set_viewport, DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
+use crate::vk::pipeline::{begin_rendering, DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
@@ -399,15 +399,7 @@ impl VoxelizePass {
                     })
             })
             .collect();
-        let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D::default(),
-                extent,
-            })
-            .layer_count(1)
-            .color_attachments(&attachments);
-        unsafe { d.cmd_begin_rendering(cmd, &info) };
-        set_viewport(d, cmd, extent);
+        begin_rendering(d, cmd, extent, &attachments, None);
         let mut bound: Option<vk::Format> = None;
         for draw in draws.iter().filter(|o| o.layer == layer && !o.surface) {
             let m = &draw.mesh;

@@ -388,15 +388,7 @@ impl Pipeline {
                     .store_op(vk::AttachmentStoreOp::STORE)
             })
             .collect();
-        let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D::default(),
-                extent,
-            })
-            .layer_count(1)
-            .color_attachments(&color);
-        unsafe { d.cmd_begin_rendering(cmd, &info) };
-        set_viewport(d, cmd, extent);
+        begin_rendering(d, cmd, extent, &color, None);
         self.bind(cmd, sets);
         if !descriptors.is_empty() {
             self.push_descriptors(cmd, descriptors);
@@ -834,6 +826,29 @@ impl Drop for DescriptorSet {
             }
         }
     }
+}
+
+/// Begins dynamic rendering over the whole of `extent` into `colors` (and `depth`), one layer,
+/// with the viewport and scissor set to it: every pass's rendering starts here.
+pub fn begin_rendering(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    extent: vk::Extent2D,
+    colors: &[vk::RenderingAttachmentInfo],
+    depth: Option<&vk::RenderingAttachmentInfo>,
+) {
+    let mut info = vk::RenderingInfo::default()
+        .render_area(vk::Rect2D {
+            offset: vk::Offset2D::default(),
+            extent,
+        })
+        .layer_count(1)
+        .color_attachments(colors);
+    if let Some(depth) = depth {
+        info = info.depth_attachment(depth);
+    }
+    unsafe { device.cmd_begin_rendering(cmd, &info) };
+    set_viewport(device, cmd, extent);
 }
 
 /// Sets the viewport and scissor to the whole of `extent` (both are dynamic state).

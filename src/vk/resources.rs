@@ -66,6 +66,26 @@ pub struct ImageDesc<'a> {
     pub layer_views: bool,
 }
 
+impl<'a> ImageDesc<'a> {
+    /// One layer viewed as a plain 2D image: a render target or a sampled input.
+    pub fn single(
+        name: &'a str,
+        format: vk::Format,
+        extent: vk::Extent2D,
+        usage: vk::ImageUsageFlags,
+    ) -> Self {
+        Self {
+            name,
+            format,
+            extent,
+            layers: 1,
+            usage,
+            array: false,
+            layer_views: false,
+        }
+    }
+}
+
 impl Image {
     /// Creates the image in device-local memory from the context's allocator, with its views.
     ///

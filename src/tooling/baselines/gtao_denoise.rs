@@ -37,15 +37,12 @@ impl GtaoDenoise {
         let image = |name, format| {
             Image::new(
                 ctx,
-                &ImageDesc {
+                &ImageDesc::single(
                     name,
                     format,
-                    extent: gbuffer.0.extent(),
-                    layers: 1,
-                    usage: vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
-                    array: false,
-                    layer_views: false,
-                },
+                    gbuffer.0.extent(),
+                    vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
+                ),
             )
         };
         let raw = image("gtao raw AO", format)?;

@@ -7,7 +7,7 @@ use crate::passes::ao::{AoInputs, NormalEncoding, NormalSpace};
 use crate::shaders;
 use crate::tooling::host::geometry::{SceneGeometry, VERTEX_STRIDE};
 use crate::vk::barrier::{self, Access};
-use crate::vk::pipeline::{set_viewport, GraphicsDesc, Pipeline};
+use crate::vk::pipeline::{begin_rendering, GraphicsDesc, Pipeline};
 use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
@@ -101,15 +101,7 @@ impl GBufferPass {
         let image = |name, format, usage| {
             Image::new(
                 ctx,
-                &ImageDesc {
-                    name,
-                    format,
-                    extent,
-                    layers: 1,
-                    usage: usage | vk::ImageUsageFlags::SAMPLED,
-                    array: false,
-                    layer_views: false,
-                },
+                &ImageDesc::single(name, format, extent, usage | vk::ImageUsageFlags::SAMPLED),
             )
         };
         let depth = image(
@@ -270,16 +262,7 @@ impl GBufferPass {
                     stencil: 0,
                 },
             });
-        let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D::default(),
-                extent: self.extent,
-            })
-            .layer_count(1)
-            .color_attachments(&color)
-            .depth_attachment(&depth);
-        unsafe { d.cmd_begin_rendering(cmd, &info) };
-        set_viewport(d, cmd, self.extent);
+        begin_rendering(d, cmd, self.extent, &color, Some(&depth));
         self.pipeline.bind(cmd, &[]);
         geometry.bind(d, cmd);
         // The camera as a homogeneous point: the eye, or for an orthographic (affine)

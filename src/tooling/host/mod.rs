@@ -229,15 +229,12 @@ impl SlicemapAo {
         };
         let gbuffer = GBufferPass::with_layout(ctx, extent, options.gbuffer)?;
         let host_target = if options.host_target {
-            let desc = ImageDesc {
-                name: "host AO target",
-                format: options.output_format,
+            let desc = ImageDesc::single(
+                "host AO target",
+                options.output_format,
                 extent,
-                layers: 1,
-                usage: vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
-                array: false,
-                layer_views: false,
-            };
+                vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
+            );
             Some(Image::new(ctx, &desc)?)
         } else {
             None
