@@ -62,6 +62,8 @@ mod objects;
 mod timings;
 
 pub use desc::{ModuleDesc, Motion, ObjectDesc, ObjectId};
+#[cfg(feature = "tooling")]
+pub(crate) use timings::median;
 pub use timings::{Pass, PassTimings};
 
 use frame::FrameSlot;

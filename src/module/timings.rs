@@ -83,15 +83,21 @@ impl PassTimings {
         let frames: Vec<&PassTimings> = frames.into_iter().collect();
         let mut out = frames.last().map(|f| **f).unwrap_or_default();
         for (i, m) in out.millis.iter_mut().enumerate() {
-            let mut v: Vec<f64> = frames.iter().filter_map(|f| f.millis[i]).collect();
-            v.sort_by(f64::total_cmp);
-            *m = match v.len() {
-                0 => None,
-                n if n % 2 == 1 => Some(v[n / 2]),
-                n => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
-            };
+            let v: Vec<f64> = frames.iter().filter_map(|f| f.millis[i]).collect();
+            *m = median(&v);
         }
         out
+    }
+}
+
+/// The median of `values` (the mean of the middle two for an even count); `None` for none.
+pub(crate) fn median(values: &[f64]) -> Option<f64> {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => None,
+        n if n % 2 == 1 => Some(v[n / 2]),
+        n => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
     }
 }
 

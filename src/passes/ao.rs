@@ -252,15 +252,10 @@ pub struct LoopShape {
 }
 
 impl LoopShape {
-    /// The shape for a tangent sphere of `radius` voxels over `layout` (bytes: one column a
-    /// texel, 8 slices).
+    /// The shape for a tangent sphere of `radius` voxels over `layout`'s storage (the bytes
+    /// layout's own loop, in `glsl/ao_bytes.frag`, does not use it).
     pub fn new(radius: f32, layout: SlicemapLayout) -> Self {
-        let b = layout.brick().unwrap_or(super::repack::BrickShape {
-            x: 1,
-            y: 1,
-            bits: 8,
-            stride: 8,
-        });
+        let b = layout.shape();
         let reach = (radius as f64 + 0.5).ceil() as i32 - 1;
         let bricks_along = |n: u32| (n as i32 - 1 + 2 * reach) / n as i32 + 1;
         let windows = ((b.stride as f64 + 2.0 * radius as f64) / b.bits as f64).ceil() as i32;
@@ -568,15 +563,15 @@ impl AoPass {
         let bent = d.bent_normal_format.filter(|_| !count);
         let formats: Vec<vk::Format> = std::iter::once(format).chain(bent).collect();
         let shape = LoopShape::new(d.voxels_per_radius, d.layout);
-        let b = d.layout.brick();
+        let (b, storage) = (d.layout.brick(), d.layout.shape());
         let constants = [
             encoding.constant(),
             d.voxels_per_radius.to_bits(),
             SURFACE_OFFSET_VOXELS.to_bits(),
-            b.map_or(1, |b| b.x),
-            b.map_or(1, |b| b.y),
-            b.map_or(8, |b| b.bits),
-            b.map_or(8, |b| b.stride),
+            storage.x,
+            storage.y,
+            storage.bits,
+            storage.stride,
             shape.windows as u32,
             shape.bricks.0 as u32,
             shape.bricks.1 as u32,

@@ -4,7 +4,7 @@
 //! their ratios much less).
 
 use crate::error::Result;
-use crate::module::Pass;
+use crate::module::{self, Pass};
 use crate::tooling::baselines::gtao::GtaoParams;
 use crate::tooling::baselines::ssao::SsaoParams;
 use crate::tooling::host::{HostOptions, Settings, SlicemapAo, WARM_UP_FRAMES};
@@ -75,13 +75,7 @@ pub struct Measured {
 }
 
 fn median(v: &[f64]) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => 0.0,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
+    module::median(v).unwrap_or(0.0)
 }
 
 impl Measured {

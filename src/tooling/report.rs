@@ -505,10 +505,7 @@ fn bent_normal_row(
             without_ms.push(b);
         }
     }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
+    let median = |v: &mut Vec<f64>| crate::module::median(v).unwrap_or(0.0);
     let normals: Vec<[f32; 3]> = refs
         .surface
         .iter()
