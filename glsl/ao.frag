@@ -91,6 +91,25 @@ layout(constant_id = 14) const uint DEPTH_AXIS = 1u;
 // resolution; at half resolution the upsample applies it to its output.
 layout(constant_id = 15) const float ALBEDO = -1.0;
 
+// Cascades (src/cascade.rs): this draw's level (-1: a single grid, none of what follows) and
+// how many levels there are. Each level's draw adds its AO weighted by its share of the pixel
+// to the target (additive blending, cleared to 0): with a_j in [0, 1] rising from 0 at level
+// j's window border (less the sphere) to 1 a band further in, level l's share is
+// a_l * prod_{j < l} (1 - a_j), and the last level also adds prod_j (1 - a_j) times 1 (no level
+// holds the sphere: unoccluded). Every a_j is continuous in the shaded point, so the blend is:
+// across a border AO moves from one level's to the next's at most |dp| / band.
+layout(constant_id = 16) const int CASCADE_LEVEL = -1;
+layout(constant_id = 17) const int CASCADE_LEVELS = 0;
+struct CascadeLevel {
+    vec4 from_level0; // level j's window voxels from level 0's: p_j = p_0 * w + xyz
+    vec4 extent_band; // the window's voxels along u, v, w; the band, in its voxels
+    ivec4 wrap;       // xy: storage brick of the window's first brick; z: axes (1 u, 2 v, 4 w)
+                      // along which the window holds the whole scene (no border there)
+};
+layout(set = 0, binding = 4, std430) readonly buffer Cascade {
+    CascadeLevel level[6];
+} cascade;
+
 // The position the half-resolution output gives for a pixel that sees no geometry: far from
 // any surface, so that the upsample never takes it.
 const float NO_SURFACE = -1.0e30;
@@ -204,6 +223,9 @@ void main() {
     // The cleared depth: this pixel sees no geometry and does no AO work.
     if (depth == pc.far_depth) {
         out_ao = vec4(1.0, NO_SURFACE, NO_SURFACE, NO_SURFACE);
+        if (CASCADE_LEVEL > 0) {
+            out_ao = vec4(0.0); // level 0 wrote the 1
+        }
 #if BENT_NORMALS
         out_bent = vec4(0.0);
 #endif
@@ -218,10 +240,46 @@ void main() {
     // A NaN or zero normal, a depth that unprojects to infinity: nothing to sample.
     if (any(isnan(c)) || any(isinf(c))) {
         out_ao = vec4(1.0, p);
+        if (CASCADE_LEVEL >= 0) {
+            out_ao = vec4(CASCADE_LEVEL == 0 ? 1.0 : 0.0);
+        }
 #if BENT_NORMALS
         out_bent = vec4(0.0);
 #endif
         return;
+    }
+
+    // This level's share of the pixel, and (the last level) the share no level holds.
+    float cascade_weight = 1.0;
+    float cascade_rest = 0.0;
+    if (CASCADE_LEVEL >= 0) {
+        vec4 own = cascade.level[CASCADE_LEVEL].from_level0;
+        vec3 p0 = (p - own.xyz) / own.w;
+        float outside = 1.0; // prod_{j < l} (1 - a_j)
+        float a_own = 0.0;
+        for (int j = 0; j <= CASCADE_LEVEL; ++j) {
+            CascadeLevel lj = cascade.level[j];
+            float scale = lj.from_level0.w / own.w; // this level's voxels to level j's
+            vec3 pj = p0 * lj.from_level0.w + lj.from_level0.xyz;
+            float rj = R * scale;
+            vec3 cj = pj + (rj + OFFSET) * n;
+            // Voxels from the sphere (and one more) to the window's border, per axis.
+            vec3 room = min(cj, lj.extent_band.xyz - cj) - rj - 1.0;
+            bvec3 whole = bvec3((lj.wrap.z & 1) != 0, (lj.wrap.z & 2) != 0, (lj.wrap.z & 4) != 0);
+            room = mix(room, vec3(1.0e30), whole);
+            float a = clamp(min(min(room.x, room.y), room.z) / lj.extent_band.w, 0.0, 1.0);
+            if (j < CASCADE_LEVEL) {
+                outside *= 1.0 - a;
+            } else {
+                a_own = a;
+            }
+        }
+        cascade_weight = a_own * outside;
+        cascade_rest = CASCADE_LEVEL == CASCADE_LEVELS - 1 ? (1.0 - a_own) * outside : 0.0;
+        if (cascade_weight <= 0.0) {
+            out_ao = vec4(cascade_rest);
+            return;
+        }
     }
 
     ivec3 size = ivec3(pc.bricks_u, pc.bricks_v, pc.layers);
@@ -268,7 +326,13 @@ void main() {
                     // Layers beyond the sphere's top, below 0 or past the grid hold nothing.
                     bool needed = float(m * WINDOW_BITS) <= cw + R;
                     if (in_grid && needed && layer >= 0 && layer < size.z) {
-                        texels[m] = slicemap.bricks[(layer * size.y + brick.y) * size.x + brick.x];
+                        // A cascade level's storage is toroidal, whole bricks wrapping.
+                        ivec2 stored = brick;
+                        if (CASCADE_LEVEL >= 0) {
+                            stored += cascade.level[CASCADE_LEVEL].wrap.xy;
+                            stored -= size.xy * ivec2(greaterThanEqual(stored, size.xy));
+                        }
+                        texels[m] = slicemap.bricks[(layer * size.y + stored.y) * size.x + stored.x];
                         loads += 1u;
                     }
                 }
@@ -376,4 +440,7 @@ void main() {
         ao = multi_bounce(ao, ALBEDO);
     }
     out_ao = vec4(ao, p);
+    if (CASCADE_LEVEL >= 0) {
+        out_ao = vec4(cascade_weight * ao + cascade_rest);
+    }
 }

@@ -70,6 +70,44 @@ impl SliceGrid {
         voxels_per_radius: f64,
         limits: GridLimits,
     ) -> Result<Self> {
+        let lattice = Self::lattice(bounds, radius, voxels_per_radius)?;
+        let (dims, depth_axis) = (lattice.dims, lattice.depth_axis);
+        let extent = bounds.max - bounds.min;
+        if dims[depth_axis] > MAX_SLICES {
+            // dims = ceil(e K / R + 2K) <= MAX_SLICES  <=>  R >= e K / (MAX_SLICES - 2K).
+            let k = voxels_per_radius;
+            // Fewest slices on the thinnest axis, and a raster within the limit on the others
+            // (else the suggestion would fail again, on the raster).
+            let r_min = (extent.min_element() * k / (MAX_SLICES as f64 - 2.0 * k))
+                .max(extent.max_element() * k / (limits.max_raster as f64 - 2.0 * k));
+            return Err(Error::Grid(format!(
+                "radius {radius} needs {} slices along every axis, more than {MAX_SLICES}; the smallest radius that fits is {}",
+                dims[depth_axis],
+                round_up_3(r_min)
+            )));
+        }
+        let grid = lattice;
+        let (w, h) = grid.raster();
+        if w.max(h) > limits.max_raster {
+            let e = extent[grid.axes()[if w >= h { 0 } else { 1 }]];
+            let k = voxels_per_radius;
+            let r_min = e * k / (limits.max_raster as f64 - 2.0 * k);
+            return Err(Error::Grid(format!(
+                "radius {radius} needs a {w}x{h} voxel raster, more than the device's {}; the smallest radius that fits is {}",
+                limits.max_raster,
+                round_up_3(r_min)
+            )));
+        }
+        Ok(grid)
+    }
+
+    /// The grid [`Self::fit`] would fit, without the device's limits: its dims may be any size
+    /// (saturated at `u32::MAX`). Cascades anchor their lattice at its origin, so that their
+    /// finest level voxelizes the voxels the single grid would.
+    ///
+    /// # Errors
+    /// As [`Self::fit`] for a bad radius, voxels per radius or bounds.
+    pub fn lattice(bounds: &Aabb, radius: f64, voxels_per_radius: f64) -> Result<Self> {
         if !(radius.is_finite() && radius > 0.0) {
             return Err(Error::InvalidArgument(format!(
                 "radius must be a positive number, got {radius}"
@@ -105,40 +143,15 @@ impl SliceGrid {
             .into_iter()
             .min_by_key(|&a| dims[a])
             .unwrap_or(2);
-        if dims[depth_axis] > MAX_SLICES {
-            // dims = ceil(e K / R + 2K) <= MAX_SLICES  <=>  R >= e K / (MAX_SLICES - 2K).
-            let k = voxels_per_radius;
-            // Fewest slices on the thinnest axis, and a raster within the limit on the others
-            // (else the suggestion would fail again, on the raster).
-            let r_min = (extent.min_element() * k / (MAX_SLICES as f64 - 2.0 * k))
-                .max(extent.max_element() * k / (limits.max_raster as f64 - 2.0 * k));
-            return Err(Error::Grid(format!(
-                "radius {radius} needs {} slices along every axis, more than {MAX_SLICES}; the smallest radius that fits is {}",
-                dims[depth_axis],
-                round_up_3(r_min)
-            )));
-        }
-        let grid = Self {
-            origin: DVec3::ZERO,
-            voxel,
-            dims,
-            depth_axis,
-        };
-        let (w, h) = grid.raster();
-        if w.max(h) > limits.max_raster {
-            let e = extent[grid.axes()[if w >= h { 0 } else { 1 }]];
-            let k = voxels_per_radius;
-            let r_min = e * k / (limits.max_raster as f64 - 2.0 * k);
-            return Err(Error::Grid(format!(
-                "radius {radius} needs a {w}x{h} voxel raster, more than the device's {}; the smallest radius that fits is {}",
-                limits.max_raster,
-                round_up_3(r_min)
-            )));
-        }
         // Centre the grid on the box, so that the padding is the same on both sides.
         let size = DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64) * voxel;
         let origin = (bounds.min + bounds.max) * 0.5 - size * 0.5;
-        Ok(Self { origin, ..grid })
+        Ok(Self {
+            origin,
+            voxel,
+            dims,
+            depth_axis,
+        })
     }
 
     /// World axes of (u, v, w).

@@ -81,6 +81,7 @@
 //!         count_loads: false,
 //!         bent_normal_format: None,
 //!         albedo: None,
+//!         cascade: Default::default(),
 //!     },
 //! )?;
 //! // A unit cube in the host's vertex buffer (position first, 32-byte vertices), read in place.
@@ -149,6 +150,7 @@
 #![warn(missing_docs)]
 
 pub mod bounds;
+pub mod cascade;
 pub mod error;
 pub mod grid;
 pub mod module;

@@ -3,6 +3,7 @@
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use glam::DVec3;
+use slicemap_ao::cascade::CascadeDesc;
 use slicemap_ao::passes::repack::SlicemapLayout;
 use slicemap_ao::tooling::animation::{self, AnimationDesc};
 use slicemap_ao::tooling::baselines::gtao::GtaoParams;
@@ -113,6 +114,14 @@ struct SceneArgs {
     /// bricks2x2, bricks4x4, or bytes (the first layout, kept as the reference).
     #[arg(long, default_value = "bricks4x2")]
     layout: String,
+    /// GPU memory for all slicemap images and buffers, MiB: a scene whose single grid fits
+    /// keeps it; a larger one gets camera-centred cascade levels that fit (the grid follows
+    /// --eye).
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u64).range(1..=1048576))]
+    grid_budget_mib: u64,
+    /// Force a cascade of this many levels (1 to 6), even for a scene that fits one grid.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=6))]
+    levels: Option<u32>,
     /// Run under VK_LAYER_KHRONOS_validation with synchronization validation; any message
     /// fails the run (exit code 3).
     #[arg(long)]
@@ -200,9 +209,14 @@ struct AnimateArgs {
     /// Radius of its circular path, world units (default: a tenth of the scene's diagonal).
     #[arg(long, allow_hyphen_values = true)]
     path_radius: Option<f64>,
-    /// Frames of the comparison run with every object voxelized every frame.
+    /// Frames of the comparison run with every object voxelized every frame (with
+    /// --camera-step: frames voxelizing every level from scratch, for "full_voxelize_ms").
     #[arg(long, default_value_t = 10)]
     uncached_frames: u32,
+    /// Move the eye and target by DX,DY,DZ every frame instead of moving an object; the scene
+    /// stays static (the cascade levels scroll).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, value_name = "DX,DY,DZ")]
+    camera_step: Option<DVec3>,
 }
 
 fn parse_vec3(s: &str) -> Result<DVec3, String> {
@@ -318,6 +332,10 @@ impl SceneArgs {
             layout: SlicemapLayout::from_name(&self.layout)?,
             ao_scale: self.ao_scale,
             count_loads,
+            cascade: CascadeDesc {
+                budget_bytes: self.grid_budget_mib << 20,
+                levels: self.levels,
+            },
             ..HostOptions::default()
         })
     }
@@ -355,7 +373,23 @@ fn passes_json(t: &PassTimings) -> serde_json::Value {
         .into()
 }
 
-fn grid_json(grid: &SliceGrid, layout: &str, memory_bytes: u64) -> serde_json::Value {
+/// The `"grid"` object: level 0's grid (the single grid) at the top, as before cascades, and
+/// every level (one entry for a single grid).
+fn grid_json(levels: &[SliceGrid], layout: &str, memory_bytes: u64) -> serde_json::Value {
+    let level = |g: &SliceGrid| {
+        serde_json::json!({
+            "dims": g.dims,
+            "voxel": g.voxel,
+            "origin": g.origin.to_array(),
+            "depth_axis": g.depth_axis_name(),
+        })
+    };
+    let grid = levels.first().copied().unwrap_or(SliceGrid {
+        origin: glam::DVec3::ZERO,
+        voxel: 0.0,
+        dims: [0; 3],
+        depth_axis: 0,
+    });
     serde_json::json!({
         "dims": grid.dims,
         "voxel": grid.voxel,
@@ -363,6 +397,7 @@ fn grid_json(grid: &SliceGrid, layout: &str, memory_bytes: u64) -> serde_json::V
         "attachments": grid.attachments(),
         "layout": layout,
         "memory_bytes": memory_bytes,
+        "levels": levels.iter().map(level).collect::<Vec<_>>(),
     })
 }
 
@@ -449,8 +484,17 @@ fn render(args: &RenderArgs) -> Result<i32> {
             None
         };
         let memory = renderer.module().slicemap_bytes();
-        (ao, bent, timings, renderer.grid, loads, memory)
+        (
+            ao,
+            bent,
+            timings,
+            renderer.module().level_grids(),
+            loads,
+            memory,
+        )
     };
+    let levels = grid;
+    let grid = levels[0];
     let surfaces = scene.surface_names(&grid);
     drop(ctx);
     slicemap_ao::tooling::png::write_ao(&args.out, settings.width, settings.height, &ao)?;
@@ -459,6 +503,18 @@ fn render(args: &RenderArgs) -> Result<i32> {
     }
     if !c.json {
         println!("{} ({})", c.summary(&device, &grid), method.name());
+        if levels.len() > 1 {
+            println!(
+                "  {} cascade levels of {}x{}x{} voxels, voxels {:.4} to {:.4}; slicemap memory {:.1} MiB",
+                levels.len(),
+                grid.dims[0],
+                grid.dims[1],
+                grid.dims[2],
+                grid.voxel,
+                levels[levels.len() - 1].voxel,
+                memory as f64 / (1u64 << 20) as f64
+            );
+        }
         if !surfaces.is_empty() {
             println!(
                 "voxelized as surfaces (open or thinner than a voxel, not filled): {}",
@@ -478,7 +534,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
     }
     let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate);
     if c.json {
-        let mut json = serde_json::json!({ "method": method.name(), "passes": passes_json(&timings), "grid": grid_json(&grid, options.layout.name(), memory), "validation": validation, "surfaces": surfaces });
+        let mut json = serde_json::json!({ "method": method.name(), "passes": passes_json(&timings), "grid": grid_json(&levels, options.layout.name(), memory), "validation": validation, "surfaces": surfaces });
         if let Some(l) = loads {
             json["ao_loads_per_pixel"] = l.into();
         }
@@ -505,6 +561,7 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
         moving,
         path_radius,
         uncached_frames: args.uncached_frames,
+        camera_step: args.camera_step,
         options: c.host_options(false)?,
     };
     let (ctx, log) = c.context()?;
@@ -518,10 +575,17 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
         .map(|u| 1.0 - report.voxelize_cached / u);
     if !c.json {
         println!("{}", c.summary(&device, &grid));
-        println!(
-            "object {moving} ('{}') moves on a circle of radius {path_radius:.3}; {} frames",
-            scene.objects[moving].name, args.frames
-        );
+        match args.camera_step {
+            Some(step) => println!(
+                "the camera moves by {step} a frame through the static scene; {} frames, {} level(s)",
+                args.frames,
+                report.levels.len()
+            ),
+            None => println!(
+                "object {moving} ('{}') moves on a circle of radius {path_radius:.3}; {} frames",
+                scene.objects[moving].name, args.frames
+            ),
+        }
         for p in Pass::ALL {
             println!("  {:<9} {:8.3} ms (median)", p.name(), median.ms(p));
         }
@@ -535,6 +599,13 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
                 report.voxelize_cached,
                 scene.objects.len(),
                 100.0 * s
+            );
+        }
+        if let Some(full) = report.full_voxelize_ms {
+            println!(
+                "  voxelize  {:.3} ms per frame (median) against {full:.3} ms voxelizing every level from scratch: {:.2}x",
+                report.voxelize_cached,
+                report.voxelize_cached / full
             );
         }
         println!(
@@ -557,7 +628,9 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
                     "saving": saving,
                 },
                 "memory": { "rss_start_kib": report.rss_start_kib, "rss_end_kib": report.rss_end_kib },
-                "grid": grid_json(&grid, desc.options.layout.name(), report.memory_bytes),
+                "grid": grid_json(&report.levels, desc.options.layout.name(), report.memory_bytes),
+                "full_voxelize_ms": report.full_voxelize_ms,
+                "camera_step": args.camera_step.map(|s| s.to_array()),
                 "validation": validation,
             })
         );

@@ -208,6 +208,7 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
                 count_loads: false,
                 bent_normal_format: None,
                 albedo: None,
+                cascade: Default::default(),
             };
             let mut module = AoModule::new(ctx, &desc).unwrap();
             let (_vb, _ib, descs) = host_mesh_buffers(ctx, &scene, &reference.grid, index_type);
@@ -275,6 +276,7 @@ fn bad_host_input_is_an_error_not_a_panic() {
             count_loads: false,
             bent_normal_format: None,
             albedo: None,
+            cascade: Default::default(),
         };
         let mut module = AoModule::new(ctx, &desc).unwrap();
         let mesh = MeshRef {

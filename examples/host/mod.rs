@@ -216,6 +216,7 @@ fn run_frames(
             count_loads: false,
             bent_normal_format: None,
             albedo: None,
+            cascade: Default::default(),
         },
     )?;
     let geometry = SceneGeometry::new(&ctx, &scene)?;

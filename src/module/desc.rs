@@ -1,6 +1,7 @@
 //! What a host describes: the module (grid, image, frames in flight) and its objects.
 
 use crate::bounds::Aabb;
+use crate::cascade::CascadeDesc;
 use crate::passes::repack::SlicemapLayout;
 use crate::passes::voxelize::MeshRef;
 use ash::vk;
@@ -49,6 +50,10 @@ pub struct ModuleDesc {
     /// albedo (see `glsl/multi_bounce.glsl`). 0 leaves the AO as it is (up to 1.3e-6), 1
     /// brightens it most; AO 0 and 1 stay 0 and 1. `None`: plain AO.
     pub albedo: Option<f32>,
+    /// The slicemap's memory budget and level count: a single grid over `bounds` when it fits,
+    /// camera-centred cascade levels otherwise (see [`crate::cascade`]). Cascades run the AO
+    /// pass at full resolution, without bent normals or the load counter.
+    pub cascade: CascadeDesc,
 }
 
 /// Whether an object is cached in the static slabs or voxelized every frame.

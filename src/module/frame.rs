@@ -1,23 +1,77 @@
 //! Recording a frame: voxelize, repack and AO into the host's command buffer, with the barriers
 //! between them and a timestamp pair around each; the frame's lifecycle (begun, submitted).
 
+use super::objects::PlacedDraw;
 #[cfg(test)]
 use super::SkipBarrier;
 use super::{AoModule, Motion, OpenFrame, Pass, PassTimings};
+use crate::bounds::Aabb;
+use crate::cascade::{Cascade, ColumnRect, Placement};
 use crate::error::{Error, Result};
-use crate::passes::ao::{AoInputs, AoTarget, LoadCount};
+use crate::passes::ao::{AoInputs, AoTarget, CascadeLevelView, LoadCount};
 use crate::passes::repack::RepackSources;
+use crate::passes::voxelize::VoxelRegion;
 use crate::vk::barrier::{self, Access};
 use crate::vk::resources::{Buffer, Image};
-use crate::vk::timestamps::TimestampPool;
 use ash::vk;
+use glam::DVec3;
 
-/// One frame slot's own grid-sized resources (their last accesses are in `Tracked`; the AO
+/// One frame slot's own resources at one level (their last accesses are in `Tracked`; the AO
 /// images are in `Screen`).
-pub(super) struct FrameSlot {
+pub(super) struct LevelSlot {
     pub(super) slabs: Image,
     pub(super) slicemap: Buffer,
-    pub(super) timestamps: TimestampPool,
+}
+
+/// The voxelizer's regions for `rects` of `level`'s window at `placement`: each rectangle's
+/// storage pieces with the draws whose world boxes reach them (all draws for a single grid).
+fn regions(
+    cascade: &Cascade,
+    level: u32,
+    placement: Placement,
+    rects: &[ColumnRect],
+    draws: &[PlacedDraw],
+) -> Vec<VoxelRegion> {
+    let window = cascade.window_box(level, placement);
+    let voxel = cascade.voxel(level);
+    let grid = cascade.window(level, placement);
+    let [ua, va, _] = grid.axes();
+    let mut out = Vec::new();
+    for rect in rects {
+        for piece in cascade.pieces(level, placement, *rect) {
+            // The piece's world box (its columns, the window's slices), a voxel wider.
+            let mut b = window;
+            for (i, a) in [ua, va].into_iter().enumerate() {
+                b.min[a] = grid.origin[a] + (rect.min[i] - placement.start[i]) as f64 * voxel;
+                b.max[a] = grid.origin[a] + (rect.max[i] - placement.start[i]) as f64 * voxel;
+            }
+            let reach = Aabb {
+                min: b.min - DVec3::splat(voxel),
+                max: b.max + DVec3::splat(voxel),
+            };
+            let piece_draws = draws
+                .iter()
+                .filter(|d| {
+                    !cascade.scrolls()
+                        || d.world_bounds.overlaps(&reach)
+                        || flat_inside(&d.world_bounds, &reach)
+                })
+                .map(|d| d.into_region(&piece.voxel_from_world))
+                .collect();
+            out.push(VoxelRegion {
+                offset: piece.offset,
+                extent: piece.extent,
+                draws: piece_draws,
+            });
+        }
+    }
+    // Pieces of one rectangle are disjoint; of two band rectangles too.
+    out
+}
+
+/// A flat box (a plane's, of zero thickness) touching `reach`: `overlaps` needs volume.
+fn flat_inside(b: &Aabb, reach: &Aabb) -> bool {
+    b.min.cmple(reach.max).all() && reach.min.cmple(b.max).all()
 }
 
 impl AoModule {
@@ -35,6 +89,11 @@ impl AoModule {
         slot: usize,
         inputs: &AoInputs,
     ) -> Result<()> {
+        // The camera the cascade levels centre on: the view's origin.
+        let eye = inputs.view.inverse().transform_point3(DVec3::ZERO);
+        if eye.is_finite() {
+            self.camera = Some(eye);
+        }
         unsafe {
             self.record_voxelize(cmd, slot)?;
             self.record_repack(cmd, slot)?;
@@ -56,7 +115,7 @@ impl AoModule {
     /// submission, if any, has completed (the host waited for it), and the host has read the
     /// slot's previous timings if it wants them.
     pub unsafe fn begin_frame(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
-        self.slot(slot)?;
+        self.check_slot(slot)?;
         self.in_flight[slot] = false;
         for r in &mut self.retired {
             r.pending[slot] = false;
@@ -68,7 +127,7 @@ impl AoModule {
             cmd,
             timed: 0,
         });
-        self.gpu.slots[slot].timestamps.reset(cmd);
+        self.gpu.timestamps[slot].reset(cmd);
         Ok(())
     }
 
@@ -124,8 +183,9 @@ impl AoModule {
     }
 
     /// Voxelizes the dynamic objects into the slot's slabs, and the static ones into the cached
-    /// slabs when they changed. Touches only the module's own images and reads the objects'
-    /// buffers.
+    /// slabs when they changed, at every level; cascade levels first follow the camera
+    /// ([`Self::set_camera_position`]), their static slabs voxelizing only the columns a move
+    /// uncovered. Touches only the module's own images and reads the objects' buffers.
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer.
@@ -138,99 +198,161 @@ impl AoModule {
     pub unsafe fn record_voxelize(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
         let generation = self.static_generation;
-        let rebuild = self.live.static_built != Some(generation);
-        let statics = rebuild.then(|| self.draws(Motion::Static));
-        let dynamics = self.draws(Motion::Dynamic);
-        let timed = self.first_record_of(Pass::Voxelize);
-        let g = &mut self.gpu;
-        if let Some(s) = &statics {
-            g.voxelize.prepare(s, &g.static_slabs)?;
+        if self
+            .static_draws
+            .as_ref()
+            .is_none_or(|(g, _)| *g != generation)
+        {
+            self.static_draws = Some((generation, self.placed_draws(Motion::Static)));
         }
-        g.voxelize.prepare(&dynamics, &g.slots[slot].slabs)?;
+        let dynamics = self.placed_draws(Motion::Dynamic);
+        let timed = self.first_record_of(Pass::Voxelize);
+        let camera = self.camera.unwrap_or_else(|| self.desc.bounds.centre());
+        let statics = self.static_draws.as_ref().map_or(&[][..], |(_, d)| &d[..]);
+        let static_count = statics.len();
+        let g = &mut self.gpu;
+        let cascade = &g.cascade;
+        // What each level voxelizes this frame, decided before anything is recorded.
+        let mut plans = Vec::new();
+        for (l, tracked) in self.live.levels.iter().enumerate() {
+            let level = l as u32;
+            let previous = tracked.static_built.map(|(_, p)| p);
+            let placement = cascade.place(level, camera, previous);
+            let static_rects = match tracked.static_built {
+                Some((built, p)) if built == generation => cascade.band(p, placement),
+                _ => vec![cascade.columns(placement)],
+            };
+            let static_regions = (!static_rects.is_empty())
+                .then(|| regions(cascade, level, placement, &static_rects, statics));
+            let whole = [cascade.columns(placement)];
+            let dynamic_regions = regions(cascade, level, placement, &whole, &dynamics);
+            // A single grid voxelizes its slot's slabs every frame, as it always has; a cascade
+            // level only when dynamic objects reach it.
+            let any_dynamic = dynamic_regions.iter().any(|r| !r.draws.is_empty());
+            let voxelize_dynamic = !cascade.scrolls() || any_dynamic || tracked.dynamic[slot];
+            plans.push((
+                placement,
+                static_regions,
+                voxelize_dynamic.then_some(dynamic_regions),
+                any_dynamic,
+            ));
+        }
+        for (level, plan) in g.levels.iter_mut().zip(&plans) {
+            if let Some(s) = &plan.1 {
+                level.voxelize.prepare(s, &level.static_slabs)?;
+            }
+            if let Some(d) = &plan.2 {
+                level.voxelize.prepare(d, &level.slots[slot].slabs)?;
+            }
+        }
 
         let _label = self.ctx.label(cmd, "slicemap-ao voxelize");
-        let s = &g.slots[slot];
+        let timestamps = &g.timestamps[slot];
         if timed {
-            s.timestamps.begin(cmd, Pass::Voxelize as u32);
+            timestamps.begin(cmd, Pass::Voxelize as u32);
         }
-        if let Some(statics) = statics {
-            let _label = self.ctx.label(cmd, "static objects");
-            self.live.static_access =
-                g.voxelize
-                    .record(cmd, &statics, &g.static_slabs, self.live.static_access)?;
-            self.live.static_count = statics.len();
-            self.live.static_built = Some(generation);
+        for (l, (level, (placement, static_regions, dynamic_regions, any_dynamic))) in
+            g.levels.iter().zip(plans).enumerate()
+        {
+            let tracked = &mut self.live.levels[l];
+            if let Some(regions) = static_regions {
+                let _label = self.ctx.label(cmd, "static objects");
+                tracked.static_access = level.voxelize.record(
+                    cmd,
+                    &regions,
+                    &level.static_slabs,
+                    tracked.static_access,
+                )?;
+                tracked.static_count = static_count;
+                tracked.static_built = Some((generation, placement));
+            }
+            if let Some(regions) = dynamic_regions {
+                let _label = self.ctx.label(cmd, "dynamic objects");
+                tracked.slabs[slot] = level.voxelize.record(
+                    cmd,
+                    &regions,
+                    &level.slots[slot].slabs,
+                    tracked.slabs[slot],
+                )?;
+                tracked.dynamic[slot] = any_dynamic;
+            }
+            tracked.placement[slot] = Some(placement);
         }
-        let access = {
-            let _label = self.ctx.label(cmd, "dynamic objects");
-            g.voxelize
-                .record(cmd, &dynamics, &s.slabs, self.live.slots[slot].slabs)?
-        };
         if timed {
-            s.timestamps.end(cmd, Pass::Voxelize as u32);
+            timestamps.end(cmd, Pass::Voxelize as u32);
         }
-        self.live.slots[slot].slabs = access;
+        if let Some(p) = self.live.levels[0].placement[slot] {
+            g.grid = g.cascade.window(0, p);
+        }
         Ok(())
     }
 
-    /// Repacks the union of the slot's slabs and the static slabs into the slot's slicemap, which
-    /// the next [`Self::record_ao`] (of any slot) reads.
+    /// Repacks the union of the slot's slabs and the static slabs into the slot's slicemap, at
+    /// every level, which the next [`Self::record_ao`] (of any slot) reads.
     ///
     /// # Errors
-    /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer.
+    /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer, or
+    /// before this slot's first [`Self::record_voxelize`].
     ///
     /// # Safety
     /// As [`Self::record_voxelize`].
     pub unsafe fn record_repack(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
+        if self.live.levels[0].placement[slot].is_none() {
+            return Err(Error::InvalidArgument(
+                "record_repack before this slot's first record_voxelize".into(),
+            ));
+        }
         let timed = self.first_record_of(Pass::Repack);
         let d = &self.ctx.device;
         let g = &self.gpu;
-        let s = &g.slots[slot];
-        let a = self.live.slots[slot];
         let _label = self.ctx.label(cmd, "slicemap-ao repack");
-        barrier::record(
-            d,
-            cmd,
-            &[
-                // Voxel writes (raster or merge) complete before repack reads the slabs.
-                barrier::image(
-                    s.slabs.handle(),
-                    s.slabs.range(),
-                    a.slabs,
-                    Access::ComputeStorageRead,
-                    false,
-                ),
-                barrier::image(
-                    g.static_slabs.handle(),
-                    g.static_slabs.range(),
-                    self.live.static_access,
-                    Access::ComputeStorageRead,
-                    false,
-                ),
-            ],
+        let mut images = Vec::new();
+        let mut buffers = Vec::new();
+        for (level, t) in g.levels.iter().zip(&self.live.levels) {
+            let s = &level.slots[slot];
+            // Voxel writes (raster or merge) complete before repack reads the slabs.
+            images.push(barrier::image(
+                s.slabs.handle(),
+                s.slabs.range(),
+                t.slabs[slot],
+                Access::ComputeStorageRead,
+                false,
+            ));
+            images.push(barrier::image(
+                level.static_slabs.handle(),
+                level.static_slabs.range(),
+                t.static_access,
+                Access::ComputeStorageRead,
+                false,
+            ));
             // The slicemap is overwritten only after its last readers (an earlier AO pass).
-            &[barrier::buffer(
+            buffers.push(barrier::buffer(
                 s.slicemap.handle(),
-                a.slicemap,
+                t.slicemap[slot],
                 Access::ComputeStorageWrite,
-            )],
-        );
-        if timed {
-            s.timestamps.begin(cmd, Pass::Repack as u32);
+            ));
         }
-        let sources = RepackSources {
-            frame: true,
-            statics: self.live.static_count > 0,
-        };
-        g.repack.record(cmd, slot, sources);
+        barrier::record(d, cmd, &images, &buffers);
+        let timestamps = &g.timestamps[slot];
         if timed {
-            s.timestamps.end(cmd, Pass::Repack as u32);
+            timestamps.begin(cmd, Pass::Repack as u32);
         }
-        let a = &mut self.live.slots[slot];
-        a.slabs = Access::ComputeStorageRead;
-        a.slicemap = Access::ComputeStorageWrite;
-        self.live.static_access = Access::ComputeStorageRead;
+        for (level, t) in g.levels.iter().zip(&self.live.levels) {
+            let sources = RepackSources {
+                frame: !g.cascade.scrolls() || t.dynamic[slot],
+                statics: t.static_count > 0,
+            };
+            level.repack.record(cmd, slot, sources);
+        }
+        if timed {
+            timestamps.end(cmd, Pass::Repack as u32);
+        }
+        for t in &mut self.live.levels {
+            t.slabs[slot] = Access::ComputeStorageRead;
+            t.slicemap[slot] = Access::ComputeStorageWrite;
+            t.static_access = Access::ComputeStorageRead;
+        }
         self.live.latest_slicemap = Some(slot);
         Ok(())
     }
@@ -330,22 +452,21 @@ impl AoModule {
         let mut barriers = Vec::new();
         let mut buffers = Vec::new();
         let g = &mut self.gpu;
-        let src = &g.slots[source];
         #[cfg(test)]
         let skipped = self.skip_barrier == Some(SkipBarrier::RepackToAo);
         #[cfg(not(test))]
         let skipped = false;
-        let src_access = self.live.slots[source].slicemap;
-        if src_access != Access::FragmentStorageRead && !skipped {
-            // Repack's writes complete before AO loads them.
-            buffers.push(barrier::buffer(
-                src.slicemap.handle(),
-                src_access,
-                Access::FragmentStorageRead,
-            ));
+        for (level, t) in g.levels.iter().zip(&self.live.levels) {
+            let src_access = t.slicemap[source];
+            if src_access != Access::FragmentStorageRead && !skipped {
+                // Repack's writes complete before AO loads them.
+                buffers.push(barrier::buffer(
+                    level.slots[source].slicemap.handle(),
+                    src_access,
+                    Access::FragmentStorageRead,
+                ));
+            }
         }
-        let slicemap = src.slicemap.handle();
-        let s = &g.slots[slot];
         let images = &g.screen.images[slot];
         let a = self.live.slots[slot];
         if target.is_none() {
@@ -386,20 +507,53 @@ impl AoModule {
         barrier::record(d, cmd, &barriers, &buffers);
         let output = target.unwrap_or(images.ao.view());
         let ao_target = images.half.as_ref().map_or(output, |h| h.view());
+        let timestamps = &g.timestamps[slot];
         if timed {
-            s.timestamps.begin(cmd, Pass::Ao as u32);
+            timestamps.begin(cmd, Pass::Ao as u32);
         }
-        if count {
+        let cascade = &g.cascade;
+        let views: Vec<CascadeLevelView> = g
+            .levels
+            .iter()
+            .zip(&self.live.levels)
+            .enumerate()
+            .map(|(l, (level, t))| {
+                let placement = t.placement[source].unwrap_or(Placement { start: [0; 3] });
+                CascadeLevelView {
+                    grid: cascade.window(l as u32, placement),
+                    slicemap: level.slots[source].slicemap.handle(),
+                    storage_offset: cascade.storage_offset(placement),
+                    whole_axes: cascade.whole_axes(l as u32, placement),
+                }
+            })
+            .collect();
+        let band = cascade.blend_band_voxels();
+        if cascade.scrolls() {
             g.screen
                 .ao
-                .record_counting_loads(cmd, slot, &g.grid, inputs, slicemap, ao_target)?;
+                .record_cascade(cmd, slot, &views, band, inputs, ao_target)?;
+        } else if count {
+            g.screen.ao.record_counting_loads(
+                cmd,
+                slot,
+                &views[0].grid,
+                inputs,
+                views[0].slicemap,
+                ao_target,
+            )?;
         } else {
-            g.screen
-                .ao
-                .record(cmd, slot, &g.grid, inputs, slicemap, ao_target, bent_target)?;
+            g.screen.ao.record(
+                cmd,
+                slot,
+                &views[0].grid,
+                inputs,
+                views[0].slicemap,
+                ao_target,
+                bent_target,
+            )?;
         }
         if timed {
-            s.timestamps.end(cmd, Pass::Ao as u32);
+            timestamps.end(cmd, Pass::Ao as u32);
         }
         if let (Some(half), Some(upsample)) = (&images.half, &mut g.screen.upsample) {
             let _label = self.ctx.label(cmd, "slicemap-ao upsample");
@@ -417,15 +571,17 @@ impl AoModule {
                 &[],
             );
             if timed {
-                s.timestamps.begin(cmd, Pass::Upsample as u32);
+                timestamps.begin(cmd, Pass::Upsample as u32);
             }
-            upsample.record(cmd, slot, &g.grid, inputs, half.view(), output)?;
+            upsample.record(cmd, slot, &views[0].grid, inputs, half.view(), output)?;
             if timed {
-                s.timestamps.end(cmd, Pass::Upsample as u32);
+                timestamps.end(cmd, Pass::Upsample as u32);
             }
             self.live.slots[slot].half = Access::FragmentSampledRead;
         }
-        self.live.slots[source].slicemap = Access::FragmentStorageRead;
+        for t in &mut self.live.levels {
+            t.slicemap[source] = Access::FragmentStorageRead;
+        }
         if target.is_none() {
             self.live.slots[slot].ao = Access::ColorAttachmentWrite;
         }
@@ -437,7 +593,7 @@ impl AoModule {
 
     /// The slot's AO image (the module's output format); see [`Self::record_ao`] for its state.
     pub fn ao_image(&self, slot: usize) -> Result<&Image> {
-        self.slot(slot)?;
+        self.check_slot(slot)?;
         Ok(&self.gpu.screen.images[slot].ao)
     }
 
@@ -446,7 +602,7 @@ impl AoModule {
     /// writes (COLOR_ATTACHMENT_OUTPUT, COLOR_ATTACHMENT_WRITE) in COLOR_ATTACHMENT_OPTIMAL;
     /// frames recorded with [`Self::record_ao_counting_loads`] leave it as it was.
     pub fn bent_normal_image(&self, slot: usize) -> Result<Option<&Image>> {
-        self.slot(slot)?;
+        self.check_slot(slot)?;
         Ok(self.gpu.screen.images[slot].bent.as_ref())
     }
 
@@ -479,7 +635,8 @@ impl AoModule {
     /// Timings of the slot's last frame, without waiting: read them once the host knows that
     /// frame completed (a frame later), before recording into the slot again.
     pub fn timings(&self, slot: usize) -> Result<PassTimings> {
-        let pool = &self.slot(slot)?.timestamps;
+        self.check_slot(slot)?;
+        let pool = &self.gpu.timestamps[slot];
         let ticks = pool.ticks()?;
         let mut t = PassTimings::default();
         for (i, tick) in ticks.iter().enumerate().take(Pass::COUNT) {
@@ -514,7 +671,8 @@ impl AoModule {
 
     /// Records a copy of the latest repacked slicemap into `buffer` (layer after layer, rows of
     /// texels; [`SlicemapBits`](crate::passes::repack::SlicemapBits) decodes it), for checks and
-    /// debugging, in the open frame.
+    /// debugging, in the open frame: level 0's for a cascade (see
+    /// [`Self::record_level_slicemap_readback`]).
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] without an open frame in `cmd` or before any repack; what
@@ -527,16 +685,37 @@ impl AoModule {
         cmd: vk::CommandBuffer,
         buffer: &Buffer,
     ) -> Result<()> {
+        unsafe { self.record_level_slicemap_readback(cmd, 0, buffer) }
+    }
+
+    /// Like [`Self::record_slicemap_readback`] for one cascade level. A level's storage is
+    /// toroidal: lattice column g is at column g mod n (see [`crate::cascade`]).
+    ///
+    /// # Errors
+    /// As [`Self::record_slicemap_readback`]; and for a level out of range.
+    ///
+    /// # Safety
+    /// As [`Self::record_voxelize`].
+    pub unsafe fn record_level_slicemap_readback(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        level: usize,
+        buffer: &Buffer,
+    ) -> Result<()> {
         self.check_open(cmd, None)?;
         let slot = self
             .live
             .latest_slicemap
             .ok_or_else(|| Error::InvalidArgument("no slicemap yet: record_repack first".into()))?;
-        let s = &self.gpu.slots[slot];
-        let access = s
-            .slicemap
-            .record_copy_to(cmd, self.live.slots[slot].slicemap, buffer)?;
-        self.live.slots[slot].slicemap = access;
+        let l = self.gpu.levels.get(level).ok_or_else(|| {
+            Error::InvalidArgument(format!(
+                "level {level} out of range ({} levels)",
+                self.gpu.levels.len()
+            ))
+        })?;
+        let s = &l.slots[slot];
+        let t = &mut self.live.levels[level];
+        t.slicemap[slot] = s.slicemap.record_copy_to(cmd, t.slicemap[slot], buffer)?;
         Ok(())
     }
 }

@@ -43,6 +43,7 @@
 //! descriptor sets), the first time objects overlap (counted in the memory check from the
 //! start); the merge's pipeline exists from the start like the others.
 
+use crate::cascade::{level_bytes, Cascade, Placement};
 use crate::error::{Error, Result};
 use crate::grid::{GridLimits, SliceGrid};
 use crate::passes::ao::{AoPass, AoPassDesc, HALF_FORMAT};
@@ -66,8 +67,8 @@ pub use desc::{ModuleDesc, Motion, ObjectDesc, ObjectId};
 pub(crate) use timings::median;
 pub use timings::{Pass, PassTimings};
 
-use frame::FrameSlot;
-use objects::Object;
+use frame::LevelSlot;
+use objects::{Object, PlacedDraw};
 
 /// The engine-facing AO module: builds the slicemap from the host's meshes and the AO image from
 /// the host's G-buffer, recording into command buffers the host owns and submits (see the
@@ -94,6 +95,12 @@ pub struct AoModule {
     in_flight: Vec<bool>,
     /// Bumped when a static object is added, moved or removed.
     static_generation: u64,
+    /// The static objects' draws (transforms not yet composed with a level's) and the
+    /// generation they were made for: overlap layers are computed once per change.
+    static_draws: Option<(u64, Vec<PlacedDraw>)>,
+    /// Where the camera is (world): the cascade levels centre on it. `None`: the scene's
+    /// centre.
+    camera: Option<glam::DVec3>,
     objects: Vec<(ObjectId, Object)>,
     next_id: u64,
     desc: ModuleDesc,
@@ -111,13 +118,23 @@ pub struct AoModule {
 /// The GPU objects that depend on the module's description: rebuilt whole by
 /// [`AoModule::set_radius`], their [`Screen`] alone by [`AoModule::resize`].
 struct Gpu {
-    voxelize: VoxelizePass,
-    repack: RepackPass,
+    /// The levels' sizes and placements (one fixed level for a single grid).
+    cascade: Cascade,
+    levels: Vec<Level>,
     /// What depends on the image size: rebuilt alone by [`AoModule::resize`].
     screen: Screen,
-    slots: Vec<FrameSlot>,
-    static_slabs: Image,
+    /// Per slot: the passes' timestamp pairs.
+    timestamps: Vec<TimestampPool>,
+    /// Level 0's window as of the latest voxelization (the single grid: the grid).
     grid: SliceGrid,
+}
+
+/// One slicemap level: its passes, per-slot slabs and repacked slicemap, and its static slabs.
+struct Level {
+    voxelize: VoxelizePass,
+    repack: RepackPass,
+    slots: Vec<LevelSlot>,
+    static_slabs: Image,
 }
 
 /// The GPU objects that depend on the image size.
@@ -140,20 +157,30 @@ struct SlotImages {
 /// What outlives a frame and must follow only submitted frames.
 #[derive(Debug, Clone, PartialEq)]
 struct Tracked {
-    static_access: Access,
-    /// The static generation the static slabs hold (`None`: not built).
-    static_built: Option<u64>,
-    static_count: usize,
-    /// The slot whose slicemap was repacked last: what the AO pass reads.
+    levels: Vec<LevelTracked>,
+    /// The slot whose slicemaps were repacked last: what the AO pass reads.
     latest_slicemap: Option<usize>,
-    slots: Vec<SlotAccess>,
+    slots: Vec<ScreenAccess>,
 }
 
-/// The last access to each of one slot's resources.
+/// One level's cache state and the last access to its images.
+#[derive(Debug, Clone, PartialEq)]
+struct LevelTracked {
+    static_access: Access,
+    /// The static generation and the placement the static slabs hold (`None`: not built).
+    static_built: Option<(u64, Placement)>,
+    static_count: usize,
+    /// Per slot: the last access to its slabs and to its slicemap, whether its slabs hold
+    /// dynamic objects, and the placement its slicemap was repacked at.
+    slabs: Vec<Access>,
+    slicemap: Vec<Access>,
+    dynamic: Vec<bool>,
+    placement: Vec<Option<Placement>>,
+}
+
+/// The last access to each of one slot's screen images.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct SlotAccess {
-    slabs: Access,
-    slicemap: Access,
+struct ScreenAccess {
     ao: Access,
     half: Access,
     bent: Access,
@@ -161,18 +188,23 @@ struct SlotAccess {
 
 impl Tracked {
     /// Nothing built, nothing accessed.
-    fn new(slots: usize) -> Self {
-        let nothing = SlotAccess {
-            slabs: Access::Nothing,
-            slicemap: Access::Nothing,
+    fn new(slots: usize, levels: usize) -> Self {
+        let level = LevelTracked {
+            static_access: Access::Nothing,
+            static_built: None,
+            static_count: 0,
+            slabs: vec![Access::Nothing; slots],
+            slicemap: vec![Access::Nothing; slots],
+            dynamic: vec![false; slots],
+            placement: vec![None; slots],
+        };
+        let nothing = ScreenAccess {
             ao: Access::Nothing,
             half: Access::Nothing,
             bent: Access::Nothing,
         };
         Self {
-            static_access: Access::Nothing,
-            static_built: None,
-            static_count: 0,
+            levels: vec![level; levels],
             latest_slicemap: None,
             slots: vec![nothing; slots],
         }
@@ -256,14 +288,17 @@ impl AoModule {
     ) -> Result<Self> {
         let gpu = Gpu::new(ctx, desc, host_bytes, cache)?;
         let slots = desc.frames_in_flight;
+        let levels = gpu.levels.len();
         Ok(Self {
             gpu,
             retired: Vec::new(),
-            live: Tracked::new(slots),
-            committed: Tracked::new(slots),
+            live: Tracked::new(slots, levels),
+            committed: Tracked::new(slots, levels),
             open: None,
             in_flight: vec![false; slots],
             static_generation: 0,
+            static_draws: None,
+            camera: None,
             objects: Vec::new(),
             next_id: 0,
             desc: *desc,
@@ -290,14 +325,8 @@ impl AoModule {
             ..self.desc
         };
         let scale = check_desc(&self.ctx, &desc)?;
-        check_memory(&self.ctx, &self.gpu.grid, &desc, self.host_bytes)?;
-        let screen = Screen::new(
-            &self.ctx,
-            &desc,
-            scale,
-            self.gpu.grid.depth_axis,
-            self.cache,
-        )?;
+        check_memory(&self.ctx, &self.gpu.cascade, &desc, self.host_bytes)?;
+        let screen = Screen::new(&self.ctx, &desc, scale, &self.gpu.cascade, self.cache)?;
         let old = std::mem::replace(&mut self.gpu.screen, screen);
         self.retire(Box::new(old));
         self.desc = desc;
@@ -333,7 +362,7 @@ impl AoModule {
         let old = std::mem::replace(&mut self.gpu, gpu);
         self.retire(Box::new(old));
         self.desc = *desc;
-        self.live = Tracked::new(desc.frames_in_flight);
+        self.live = Tracked::new(desc.frames_in_flight, self.gpu.levels.len());
         self.committed = self.live.clone();
         Ok(())
     }
@@ -354,9 +383,35 @@ impl AoModule {
     }
 
     /// Whether the static slabs hold the static objects as they are now (as of the last
-    /// submitted frame, or the open one): a diagnostic for hosts and tests.
+    /// submitted frame, or the open one), at every level: a diagnostic for hosts and tests.
     pub fn static_cache_current(&self) -> bool {
-        self.live.static_built == Some(self.static_generation)
+        self.live.levels.iter().all(|l| {
+            l.static_built
+                .is_some_and(|(g, _)| g == self.static_generation)
+        })
+    }
+
+    /// Makes the next [`Self::record_voxelize`] voxelize every static object again, at every
+    /// level, from scratch: after a host changed a static mesh's buffer contents in place, or
+    /// to measure a full voxelization.
+    pub fn invalidate_static_cache(&mut self) {
+        self.static_generation += 1;
+    }
+
+    /// Sets where the camera is (world), for the cascade levels to centre on from the next
+    /// [`Self::record_voxelize`] on; [`Self::record_frame`] sets it from its inputs' view
+    /// matrix. A single grid ignores it.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for a position that is not finite.
+    pub fn set_camera_position(&mut self, position: glam::DVec3) -> Result<()> {
+        if !position.is_finite() {
+            return Err(Error::InvalidArgument(format!(
+                "camera position must be finite, got {position}"
+            )));
+        }
+        self.camera = Some(position);
+        Ok(())
     }
 
     /// How many replaced GPU object sets are still waiting for their frames to complete.
@@ -374,58 +429,82 @@ impl Gpu {
     ) -> Result<Self> {
         let scale = check_desc(ctx, desc)?;
         let max_raster = max_raster(ctx);
-        let grid = SliceGrid::fit(
+        let cascade = Cascade::plan(
             &desc.bounds,
             desc.radius,
             desc.voxels_per_radius,
+            &desc.cascade,
+            desc.frames_in_flight,
+            desc.layout,
             GridLimits { max_raster },
         )?;
-        check_memory(ctx, &grid, desc, host_bytes)?;
-        let mut slots = Vec::new();
-        for slot in 0..desc.frames_in_flight {
-            slots.push(FrameSlot {
-                slabs: VoxelizePass::create_slabs(
-                    ctx,
-                    &grid,
-                    &format!("slicemap slabs slot {slot}"),
-                )?,
-                slicemap: RepackPass::create_output(
-                    ctx,
-                    &grid,
-                    desc.layout,
-                    &format!("slicemap slot {slot}"),
-                )?,
-                timestamps: TimestampPool::new(
-                    ctx,
-                    &format!("slicemap-ao timestamps slot {slot}"),
-                    Pass::COUNT as u32,
-                )?,
+        check_memory(ctx, &cascade, desc, host_bytes)?;
+        let mut levels = Vec::new();
+        for level in 0..cascade.levels() {
+            let grid = cascade.level_shape(level);
+            let name = |what: &str| {
+                if cascade.levels() == 1 {
+                    format!("slicemap {what}")
+                } else {
+                    format!("slicemap level {level} {what}")
+                }
+            };
+            let mut slots = Vec::new();
+            for slot in 0..desc.frames_in_flight {
+                slots.push(LevelSlot {
+                    slabs: VoxelizePass::create_slabs(
+                        ctx,
+                        &grid,
+                        &name(&format!("slabs slot {slot}")),
+                    )?,
+                    slicemap: RepackPass::create_output(
+                        ctx,
+                        &grid,
+                        desc.layout,
+                        &name(&format!("slot {slot}")),
+                    )?,
+                });
+            }
+            let static_slabs = VoxelizePass::create_slabs(ctx, &grid, &name("static slabs"))?;
+            let pairs: Vec<(&Image, &Buffer)> =
+                slots.iter().map(|s| (&s.slabs, &s.slicemap)).collect();
+            let repack = RepackPass::new(ctx, &grid, desc.layout, &static_slabs, &pairs, cache)?;
+            let voxelize = VoxelizePass::new(ctx, &grid, cache)?;
+            levels.push(Level {
+                voxelize,
+                repack,
+                slots,
+                static_slabs,
             });
         }
-        let static_slabs = VoxelizePass::create_slabs(ctx, &grid, "slicemap static slabs")?;
-        let pairs: Vec<(&Image, &Buffer)> = slots.iter().map(|s| (&s.slabs, &s.slicemap)).collect();
-        let repack = RepackPass::new(ctx, &grid, desc.layout, &static_slabs, &pairs, cache)?;
-        let screen = Screen::new(ctx, desc, scale, grid.depth_axis, cache)?;
-        let voxelize = VoxelizePass::new(ctx, &grid, cache)?;
+        let mut timestamps = Vec::new();
+        for slot in 0..desc.frames_in_flight {
+            timestamps.push(TimestampPool::new(
+                ctx,
+                &format!("slicemap-ao timestamps slot {slot}"),
+                Pass::COUNT as u32,
+            )?);
+        }
+        let screen = Screen::new(ctx, desc, scale, &cascade, cache)?;
+        let grid = cascade.window(0, cascade.place(0, desc.bounds.centre(), None));
         Ok(Self {
-            voxelize,
-            repack,
+            cascade,
+            levels,
             screen,
-            slots,
-            static_slabs,
+            timestamps,
             grid,
         })
     }
 }
 
 impl Screen {
-    /// The AO pass (and upsample at `scale` 2) and every slot's images for `desc`'s size, over a
-    /// grid whose depth is world axis `depth_axis` (for the bent normals).
+    /// The AO pass (and upsample at `scale` 2) and every slot's images for `desc`'s size, over
+    /// `cascade`'s levels.
     fn new(
         ctx: &Arc<Context>,
         desc: &ModuleDesc,
         scale: u32,
-        depth_axis: usize,
+        cascade: &Cascade,
         cache: vk::PipelineCache,
     ) -> Result<Self> {
         let extent = vk::Extent2D {
@@ -441,8 +520,13 @@ impl Screen {
             scale,
             count_loads: desc.count_loads,
             bent_normal_format: desc.bent_normal_format,
-            depth_axis,
+            depth_axis: cascade.level_shape(0).depth_axis,
             albedo: desc.albedo,
+            cascade_levels: if cascade.scrolls() {
+                cascade.levels()
+            } else {
+                0
+            },
         };
         // Checked before any image is made (the pass checks again).
         AoPass::check_options(&ao_desc)?;
@@ -573,13 +657,40 @@ impl AoModule {
         &self.desc
     }
 
-    /// Bytes of GPU memory the slicemap takes: every slab image (per slot, static, the overlap
-    /// scratch when objects overlap) and every repacked image.
+    /// Bytes of GPU memory the slicemap takes: every level's slab images (per slot, static,
+    /// the overlap scratch when objects overlap) and repacked slicemaps.
     pub fn slicemap_bytes(&self) -> u64 {
         let g = &self.gpu;
-        let slabs = g.grid.slab_bytes();
-        let sets = g.slots.len() as u64 + 1 + g.voxelize.has_scratch() as u64;
-        slabs * sets + self.desc.layout.bytes(&g.grid) * g.slots.len() as u64
+        g.levels
+            .iter()
+            .enumerate()
+            .map(|(l, level)| {
+                let grid = g.cascade.level_shape(l as u32);
+                let sets = level.slots.len() as u64 + 1 + level.voxelize.has_scratch() as u64;
+                grid.slab_bytes() * sets + self.desc.layout.bytes(&grid) * level.slots.len() as u64
+            })
+            .sum()
+    }
+
+    /// The levels' sizes and placement rules (one fixed level for a single grid).
+    pub fn cascade(&self) -> &Cascade {
+        &self.gpu.cascade
+    }
+
+    /// Each level's window as of the latest voxelization (before any: centred on the scene):
+    /// one entry, the grid, for a single grid.
+    pub fn level_grids(&self) -> Vec<SliceGrid> {
+        let c = &self.gpu.cascade;
+        (0..c.levels())
+            .map(|l| {
+                let placed = self
+                    .live
+                    .latest_slicemap
+                    .and_then(|slot| self.live.levels[l as usize].placement[slot]);
+                let p = placed.unwrap_or_else(|| c.place(l, self.desc.bounds.centre(), None));
+                c.window(l, p)
+            })
+            .collect()
     }
 
     /// The context the module records with.
@@ -587,22 +698,26 @@ impl AoModule {
         &self.ctx
     }
 
-    fn slot(&self, slot: usize) -> Result<&FrameSlot> {
-        self.gpu.slots.get(slot).ok_or_else(|| {
-            Error::InvalidArgument(format!(
+    fn check_slot(&self, slot: usize) -> Result<()> {
+        if slot < self.gpu.timestamps.len() {
+            Ok(())
+        } else {
+            Err(Error::InvalidArgument(format!(
                 "frame slot {slot} out of range (frames in flight: {})",
-                self.gpu.slots.len()
-            ))
-        })
+                self.gpu.timestamps.len()
+            )))
+        }
     }
 }
 
 /// Fails early, with a clear message, when the grid's images would not fit the device.
-fn check_memory(ctx: &Context, grid: &SliceGrid, desc: &ModuleDesc, host_bytes: u64) -> Result<()> {
-    let (w, h) = grid.raster();
-    let texels = w as u64 * h as u64;
+fn check_memory(
+    ctx: &Context,
+    cascade: &Cascade,
+    desc: &ModuleDesc,
+    host_bytes: u64,
+) -> Result<()> {
     let slots = desc.frames_in_flight as u64;
-    let slab_sets = slots + 2; // per slot, static, overlap scratch
     let pixels = desc.width as u64 * desc.height as u64;
     let half = if desc.ao_scale == 0.5 {
         pixels / 4 * 16
@@ -615,12 +730,11 @@ fn check_memory(ctx: &Context, grid: &SliceGrid, desc: &ModuleDesc, host_bytes: 
     } else {
         0
     };
-    let need = texels * grid.attachments() as u64 * 16 * slab_sets
-        + desc.layout.bytes(grid) * slots
-        + (pixels * 2 + half) * slots
-        + counter
-        + bent
-        + host_bytes;
+    let grid = cascade.level_shape(0);
+    let slicemap: u64 = (0..cascade.levels())
+        .map(|l| level_bytes(&cascade.level_shape(l), desc.frames_in_flight, desc.layout))
+        .sum();
+    let need = slicemap + (pixels * 2 + half) * slots + counter + bent + host_bytes;
     let props = unsafe {
         ctx.instance
             .get_physical_device_memory_properties(ctx.physical_device)
@@ -634,10 +748,15 @@ fn check_memory(ctx: &Context, grid: &SliceGrid, desc: &ModuleDesc, host_bytes: 
         .unwrap_or(0);
     if need > heap / 10 * 8 {
         return Err(Error::Grid(format!(
-            "the grid ({}x{}x{} voxels) and images need {} MiB, more than 80% of the device's {} MiB heap; use a larger radius or a smaller image",
+            "the grid ({}x{}x{} voxels{}) and images need {} MiB, more than 80% of the device's {} MiB heap; use a larger radius or a smaller image",
             grid.dims[0],
             grid.dims[1],
             grid.dims[2],
+            if cascade.levels() > 1 {
+                format!(", {} levels", cascade.levels())
+            } else {
+                String::new()
+            },
             need >> 20,
             heap >> 20
         )));

@@ -142,8 +142,9 @@ impl AoModule {
             .ok_or_else(|| Error::InvalidArgument(format!("no object {id:?}")))
     }
 
-    /// The voxelizer's draws for the objects of one motion class, with their overlap layers.
-    pub(super) fn draws(&self, motion: Motion) -> Vec<VoxelDraw> {
+    /// The objects of one motion class as draws in world space (their transforms still to be
+    /// composed with a level's), with their overlap layers and world boxes.
+    pub(super) fn placed_draws(&self, motion: Motion) -> Vec<PlacedDraw> {
         let objects: Vec<&Object> = self
             .objects
             .iter()
@@ -159,17 +160,37 @@ impl AoModule {
         let mut solid_layers = overlap_layers(&solid_boxes).into_iter();
         objects
             .iter()
-            .map(|o| VoxelDraw {
-                mesh: o.desc.mesh,
-                voxel_from_object: self.gpu.grid.voxel_from_world() * o.desc.world_from_object,
-                layer: if o.desc.surface {
-                    0
-                } else {
-                    solid_layers.next().unwrap_or(0)
+            .map(|o| PlacedDraw {
+                world_bounds: o.world_bounds,
+                draw: VoxelDraw {
+                    mesh: o.desc.mesh,
+                    voxel_from_object: o.desc.world_from_object,
+                    layer: if o.desc.surface {
+                        0
+                    } else {
+                        solid_layers.next().unwrap_or(0)
+                    },
+                    surface: o.desc.surface,
+                    thin_solid_thickness: o.desc.thin_solid_thickness,
                 },
-                surface: o.desc.surface,
-                thin_solid_thickness: o.desc.thin_solid_thickness,
             })
             .collect()
+    }
+}
+
+/// An object's draw with `voxel_from_object` still world from object, and its world box.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct PlacedDraw {
+    pub(super) world_bounds: Aabb,
+    pub(super) draw: VoxelDraw,
+}
+
+impl PlacedDraw {
+    /// The draw into a region whose voxel coordinates are `voxel_from_world`.
+    pub(super) fn into_region(&self, voxel_from_world: &DMat4) -> VoxelDraw {
+        VoxelDraw {
+            voxel_from_object: *voxel_from_world * self.draw.voxel_from_object,
+            ..self.draw
+        }
     }
 }

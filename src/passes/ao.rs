@@ -16,11 +16,14 @@
 //! resolution only), and the multi-bounce fit applied to the AO (`glsl/multi_bounce.glsl`).
 
 use super::repack::SlicemapLayout;
+use crate::cascade::MAX_LEVELS;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
-use crate::vk::pipeline::{Descriptor, GraphicsDesc, Pipeline, PipelineSet, PushDescriptorLayout};
+use crate::vk::pipeline::{
+    begin_rendering, Descriptor, GraphicsDesc, Pipeline, PipelineSet, PushDescriptorLayout,
+};
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
 use ash::vk;
@@ -404,6 +407,33 @@ pub struct AoPassDesc {
     pub depth_axis: usize,
     /// Apply the multi-bounce fit with this albedo (in [0, 1]) to the AO.
     pub albedo: Option<f32>,
+    /// Camera-centred cascade levels the pass blends ([`AoPass::record_cascade`]); 0 for a
+    /// single grid. `voxels_per_radius` is level 0's, halved at each level.
+    pub cascade_levels: u32,
+}
+
+/// One cascade level as the AO pass reads it: its window (in voxel coordinates before the
+/// toroidal wrap), its repacked slicemap and where the window's first column is stored.
+#[derive(Debug, Clone, Copy)]
+pub struct CascadeLevelView {
+    /// The level's window (see [`crate::cascade::Cascade::window`]).
+    pub grid: SliceGrid,
+    /// The level's repacked slicemap (toroidal storage).
+    pub slicemap: vk::Buffer,
+    /// Storage column of the window's first column, along u and v (multiples of the brick).
+    pub storage_offset: [u32; 2],
+    /// Axes (bit 0 u, 1 v, 2 w) along which the window holds the whole scene: no border.
+    pub whole_axes: u32,
+}
+
+/// One level of the cascade block (`glsl/ao.frag`): p_j = p_0 * s + t from level 0's window
+/// voxels; the window's size and the blend band, in its voxels; its first brick in storage.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct CascadeLevelBlock {
+    from_level0: [f32; 4],
+    extent_band: [f32; 4],
+    wrap: [i32; 4],
 }
 
 /// The AO pass's push block: the surface reconstruction, then the slicemap's size in texels
@@ -421,13 +451,16 @@ struct AoPush {
 pub struct AoPass {
     ctx: Arc<Context>,
     desc: AoPassDesc,
-    /// One pipeline per (normal encoding, instrumented), all created by [`Self::prepare`].
-    pipelines: PipelineSet<(NormalEncoding, bool)>,
+    /// One pipeline per (normal encoding, instrumented, cascade level), all created by
+    /// [`Self::prepare`].
+    pipelines: PipelineSet<(NormalEncoding, bool, u32)>,
     /// Depth, normal, slicemap, load counter.
     descriptors: PushDescriptorLayout,
     /// Totals and per-pixel records of the instrumented variant (host-visible).
     counter: Buffer,
     counter_access: Access,
+    /// Per slot, with cascades: the levels' block, written when recorded (host-visible).
+    cascade_blocks: Vec<Buffer>,
 }
 
 impl AoPass {
@@ -464,6 +497,7 @@ impl AoPass {
                 sampled,
                 vk::DescriptorType::STORAGE_BUFFER,
                 vk::DescriptorType::STORAGE_BUFFER,
+                vk::DescriptorType::STORAGE_BUFFER,
             ],
         )?;
         let (w, h) = Self::output_size(desc);
@@ -480,6 +514,18 @@ impl AoPass {
             vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuToCpu,
         )?;
+        let mut cascade_blocks = Vec::new();
+        if desc.cascade_levels > 0 {
+            for slot in 0..slots {
+                cascade_blocks.push(Buffer::new(
+                    ctx,
+                    &format!("ao cascade levels slot {slot}"),
+                    (std::mem::size_of::<CascadeLevelBlock>() * MAX_LEVELS as usize) as u64,
+                    vk::BufferUsageFlags::STORAGE_BUFFER,
+                    MemoryLocation::CpuToGpu,
+                )?);
+            }
+        }
         let mut this = Self {
             ctx: ctx.clone(),
             desc: AoPassDesc { slots, ..*desc },
@@ -487,6 +533,7 @@ impl AoPass {
             descriptors,
             counter,
             counter_access: Access::Nothing,
+            cascade_blocks,
         };
         this.prepare(cache)?;
         Ok(this)
@@ -496,6 +543,33 @@ impl AoPass {
     pub(crate) fn check_options(desc: &AoPassDesc) -> Result<()> {
         if let Some(albedo) = desc.albedo {
             check_albedo(albedo)?;
+        }
+        if desc.cascade_levels > MAX_LEVELS {
+            return Err(Error::InvalidArgument(format!(
+                "at most {MAX_LEVELS} cascade levels, got {}",
+                desc.cascade_levels
+            )));
+        }
+        if desc.cascade_levels > 0 {
+            let refused = if desc.layout.brick().is_none() {
+                Some(format!(
+                    "the {} layout: use a brick layout",
+                    desc.layout.name()
+                ))
+            } else if desc.scale != 1 {
+                Some("AO scale 0.5".to_string())
+            } else if desc.count_loads {
+                Some("the load counter".to_string())
+            } else if desc.bent_normal_format.is_some() {
+                Some("bent normals".to_string())
+            } else {
+                None
+            };
+            if let Some(why) = refused {
+                return Err(Error::InvalidArgument(format!(
+                    "cascaded slicemaps (a scene larger than one grid within the budget) do not support {why} yet"
+                )));
+            }
         }
         let Some(format) = desc.bent_normal_format else {
             return Ok(());
@@ -531,9 +605,15 @@ impl AoPass {
     /// instrumented variant with `count_loads`), through `cache` (null for none).
     fn prepare(&mut self, cache: vk::PipelineCache) -> Result<()> {
         for encoding in NormalEncoding::ALL {
-            self.pipeline_for(encoding, false, cache)?;
+            if self.desc.cascade_levels > 0 {
+                for level in 0..self.desc.cascade_levels {
+                    self.pipeline_for(encoding, false, level, cache)?;
+                }
+                continue;
+            }
+            self.pipeline_for(encoding, false, 0, cache)?;
             if self.desc.count_loads {
-                self.pipeline_for(encoding, true, cache)?;
+                self.pipeline_for(encoding, true, 0, cache)?;
             }
         }
         Ok(())
@@ -556,17 +636,21 @@ impl AoPass {
         &mut self,
         encoding: NormalEncoding,
         count: bool,
+        level: u32,
         cache: vk::PipelineCache,
     ) -> Result<&Pipeline> {
         let d = self.desc;
         let format = if d.scale == 2 { HALF_FORMAT } else { d.format };
         let bent = d.bent_normal_format.filter(|_| !count);
         let formats: Vec<vk::Format> = std::iter::once(format).chain(bent).collect();
-        let shape = LoopShape::new(d.voxels_per_radius, d.layout);
+        let cascade = d.cascade_levels > 0;
+        // Level l's voxels are 2^l times level 0's: R in its voxels halves at each level.
+        let radius = d.voxels_per_radius / (1u32 << level) as f32;
+        let shape = LoopShape::new(radius, d.layout);
         let (b, storage) = (d.layout.brick(), d.layout.shape());
         let constants = [
             encoding.constant(),
-            d.voxels_per_radius.to_bits(),
+            radius.to_bits(),
             SURFACE_OFFSET_VOXELS.to_bits(),
             storage.x,
             storage.y,
@@ -582,6 +666,8 @@ impl AoPass {
             bent.map_or(0, bent_encoding),
             d.depth_axis as u32,
             d.albedo.unwrap_or(-1.0).to_bits(),
+            if cascade { level } else { u32::MAX },
+            d.cascade_levels,
         ];
         let (ctx, layout) = (&self.ctx, self.descriptors.layout());
         let fragment = match (b, bent) {
@@ -589,7 +675,7 @@ impl AoPass {
             (Some(_), None) => shaders::AO_FRAG[count as usize],
             (None, _) => shaders::AO_BYTES_FRAG[count as usize],
         };
-        self.pipelines.get_or_create((encoding, count), || {
+        self.pipelines.get_or_create((encoding, count, level), || {
             Pipeline::graphics_specialized(
                 ctx,
                 &GraphicsDesc {
@@ -597,6 +683,7 @@ impl AoPass {
                     vertex: shaders::AO_VERT,
                     fragment,
                     color_formats: &formats,
+                    additive_blend: cascade,
                     set_layouts: &[layout],
                     push_constant_size: std::mem::size_of::<AoPush>() as u32,
                     cache,
@@ -754,6 +841,8 @@ impl AoPass {
             Descriptor::SampledImage(inputs.normal, inputs.normal_layout),
             Descriptor::StorageBuffer(slicemap),
             Descriptor::StorageBuffer(self.counter.handle()),
+            // Not read without cascades: any storage buffer.
+            Descriptor::StorageBuffer(self.counter.handle()),
         ];
         let (u, v, layers) = self.desc.layout.extent(grid);
         let push = AoPush {
@@ -767,9 +856,99 @@ impl AoPass {
         };
         let pipeline = self
             .pipelines
-            .get((inputs.normal_encoding, count))
+            .get((inputs.normal_encoding, count, 0))
             .ok_or_else(|| Error::InvalidArgument("AO pipeline not prepared".into()))?;
         pipeline.draw_fullscreen_with(cmd, targets, extent, &[], &descriptors, &push);
+        Ok(())
+    }
+
+    /// Records the AO of one frame from cascade `levels` (finest first) into `target`: one
+    /// rendering, the target cleared to 0, then one full-screen draw per level adding its
+    /// AO weighted by its share of each pixel, and the share no level holds as 1 (see
+    /// `glsl/ao.frag`, "Cascades"). `band`: voxels (of each level) over which a level hands
+    /// over to the next. Expects what [`Self::record`] expects, for every level's slicemap.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_cascade(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        levels: &[CascadeLevelView],
+        band: f32,
+        inputs: &AoInputs,
+        target: vk::ImageView,
+    ) -> Result<()> {
+        if slot >= self.desc.slots || levels.len() != self.desc.cascade_levels as usize {
+            return Err(Error::InvalidArgument(format!(
+                "cascade AO of slot {slot} with {} levels: the pass has {} slots and {} levels",
+                levels.len(),
+                self.desc.slots,
+                self.desc.cascade_levels
+            )));
+        }
+        let level0 = levels[0].grid;
+        let storage = self.desc.layout.shape();
+        let blocks: Vec<CascadeLevelBlock> = levels
+            .iter()
+            .map(|l| {
+                let g = &l.grid;
+                let s = level0.voxel / g.voxel;
+                let t = g.permute(level0.origin - g.origin) / g.voxel;
+                let [u, v, w] = g.axes();
+                CascadeLevelBlock {
+                    from_level0: [t.x as f32, t.y as f32, t.z as f32, s as f32],
+                    extent_band: [g.dims[u] as f32, g.dims[v] as f32, g.dims[w] as f32, band],
+                    wrap: [
+                        (l.storage_offset[0] / storage.x) as i32,
+                        (l.storage_offset[1] / storage.y) as i32,
+                        l.whole_axes as i32,
+                        0,
+                    ],
+                }
+            })
+            .collect();
+        // The slot's previous frame has completed (the module's begin_frame contract): the
+        // block is free to write; every record of a frame writes the same levels. The submit
+        // makes host writes to coherent memory visible.
+        let bytes: &[u8] = bytemuck::cast_slice(&blocks);
+        let block = &mut self.cascade_blocks[slot];
+        block.mapped_mut()?[..bytes.len()].copy_from_slice(bytes);
+        let block = block.handle();
+        let d = &self.ctx.device;
+        let extent = self.desc.extent;
+        let color = [vk::RenderingAttachmentInfo::default()
+            .image_view(target)
+            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+            .load_op(vk::AttachmentLoadOp::CLEAR)
+            .clear_value(vk::ClearValue {
+                color: vk::ClearColorValue { float32: [0.0; 4] },
+            })
+            .store_op(vk::AttachmentStoreOp::STORE)];
+        begin_rendering(d, cmd, extent, &color, None);
+        for (l, level) in levels.iter().enumerate() {
+            let pipeline = self
+                .pipelines
+                .get((inputs.normal_encoding, false, l as u32))
+                .ok_or_else(|| Error::InvalidArgument("AO pipeline not prepared".into()))?;
+            let (u, v, layers) = self.desc.layout.extent(&level.grid);
+            let push = AoPush {
+                surface: SurfacePush::new(&level.grid, inputs)?,
+                extent: [u as i32, v as i32, layers as i32],
+            };
+            pipeline.bind(cmd, &[]);
+            pipeline.push_descriptors(
+                cmd,
+                &[
+                    Descriptor::SampledImage(inputs.depth, inputs.depth_layout),
+                    Descriptor::SampledImage(inputs.normal, inputs.normal_layout),
+                    Descriptor::StorageBuffer(level.slicemap),
+                    Descriptor::StorageBuffer(self.counter.handle()),
+                    Descriptor::StorageBuffer(block),
+                ],
+            );
+            pipeline.push(cmd, &push);
+            unsafe { d.cmd_draw(cmd, 3, 1, 0, 0) };
+        }
+        unsafe { d.cmd_end_rendering(cmd) };
         Ok(())
     }
 }

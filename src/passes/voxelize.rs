@@ -14,7 +14,7 @@ use crate::grid::SliceGrid;
 use crate::passes::voxelize_surface::SurfaceVoxelizer;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
-use crate::vk::pipeline::{begin_rendering, DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
+use crate::vk::pipeline::{begin_rendering_in, DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
@@ -106,6 +106,42 @@ pub struct VoxelDraw {
     pub thin_solid_thickness: Option<f64>,
 }
 
+/// A rectangle of the slab images and the draws that fill it: the whole raster for a grid
+/// voxelized at once, a scrolled band or one tile of a cascade level's toroidal storage (see
+/// [`crate::cascade`]). Each draw's transform maps into the raster's coordinates.
+#[derive(Debug, Clone)]
+pub struct VoxelRegion {
+    /// First texel (u, v) of the rectangle.
+    pub offset: [u32; 2],
+    /// Texels along u and v.
+    pub extent: [u32; 2],
+    /// The objects drawn into it.
+    pub draws: Vec<VoxelDraw>,
+}
+
+impl VoxelRegion {
+    fn rect(&self) -> vk::Rect2D {
+        vk::Rect2D {
+            offset: vk::Offset2D {
+                x: self.offset[0] as i32,
+                y: self.offset[1] as i32,
+            },
+            extent: vk::Extent2D {
+                width: self.extent[0],
+                height: self.extent[1],
+            },
+        }
+    }
+}
+
+/// The merge's push block: the rectangle it ORs.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct MergePush {
+    offset: [i32; 2],
+    extent: [i32; 2],
+}
+
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Push {
@@ -166,7 +202,7 @@ impl VoxelizePass {
             "voxelize merge",
             shaders::VOXELIZE_MERGE_COMP,
             &[layout.layout()],
-            0,
+            std::mem::size_of::<MergePush>() as u32,
             &[],
             cache,
         )?;
@@ -216,8 +252,9 @@ impl VoxelizePass {
     /// Creates, outside any recording that depends on it, what `draws` will need beyond the
     /// pipelines: the merge stage with a set for `target` when there are several overlap
     /// layers (the module's own slab images only).
-    pub fn prepare(&mut self, draws: &[VoxelDraw], target: &Image) -> Result<()> {
-        if draws.iter().any(|d| d.layer > 0) && self.merge.set_for(target).is_none() {
+    pub fn prepare(&mut self, regions: &[VoxelRegion], target: &Image) -> Result<()> {
+        let overlaps = regions.iter().flat_map(|r| &r.draws).any(|d| d.layer > 0);
+        if overlaps && self.merge.set_for(target).is_none() {
             // Every target's set has the merge layout's bindings, so one pipeline serves all.
             let mut set = DescriptorSet::new(
                 &self.ctx,
@@ -278,22 +315,27 @@ impl VoxelizePass {
         })
     }
 
-    /// Records the voxelization of `draws` into `target` (after [`Self::prepare`] with the
-    /// same draws and target).
+    /// Records the voxelization of `regions` into `target` (after [`Self::prepare`] with the
+    /// same regions and target): each region's rectangle is cleared and filled with its draws;
+    /// texels outside every region keep their contents (all of them are discarded when one
+    /// region covers the whole raster).
     ///
     /// On entry, `prev` is the last access to `target` that must finish before it is
-    /// overwritten (a previous frame's repack read, or `Access::Nothing`); its old contents are
-    /// discarded, and with no draws it is only cleared. Returns the access the target was left
-    /// in (layout and pending writes), for the next pass's barrier.
+    /// overwritten (a previous frame's repack read, or `Access::Nothing`). Returns the access
+    /// the target was left in (layout and pending writes), for the next pass's barrier.
     pub fn record(
         &self,
         cmd: vk::CommandBuffer,
-        draws: &[VoxelDraw],
+        regions: &[VoxelRegion],
         target: &Image,
         prev: Access,
     ) -> Result<Access> {
         let d = &self.ctx.device;
-        // Orders this frame's slab writes after the previous reader; discards old contents.
+        let (w, h) = self.grid.raster();
+        let whole =
+            regions.len() == 1 && regions[0].offset == [0, 0] && regions[0].extent == [w, h];
+        // Orders this frame's slab writes after the previous reader (and writer: a band keeps
+        // the rest); discards old contents when everything is redrawn.
         barrier::record(
             d,
             cmd,
@@ -302,12 +344,19 @@ impl VoxelizePass {
                 target.range(),
                 prev,
                 Access::ColorAttachmentWrite,
-                true,
+                whole,
             )],
             &[],
         );
-        self.rasterize(cmd, draws, target, 0)?;
-        let layers = draws.iter().map(|d| d.layer + 1).max().unwrap_or(1);
+        for region in regions {
+            self.rasterize(cmd, region, target, 0)?;
+        }
+        let layers = regions
+            .iter()
+            .flat_map(|r| &r.draws)
+            .map(|d| d.layer + 1)
+            .max()
+            .unwrap_or(1);
         if layers == 1 {
             return Ok(Access::ColorAttachmentWrite);
         }
@@ -334,7 +383,9 @@ impl VoxelizePass {
                 )],
                 &[],
             );
-            self.rasterize(cmd, draws, scratch, layer)?;
+            for region in regions {
+                self.rasterize(cmd, region, scratch, layer)?;
+            }
             barrier::record(
                 d,
                 cmd,
@@ -360,19 +411,33 @@ impl VoxelizePass {
             );
             let _label = self.ctx.label(cmd, &format!("merge overlap layer {layer}"));
             merge.pipeline.bind(cmd, &[set.set()]);
-            let (w, h) = self.grid.raster();
-            unsafe { d.cmd_dispatch(cmd, w.div_ceil(8), h.div_ceil(8), self.grid.attachments()) };
+            for region in regions {
+                // Regions do not overlap: their ORs touch disjoint texels.
+                let push = MergePush {
+                    offset: [region.offset[0] as i32, region.offset[1] as i32],
+                    extent: [region.extent[0] as i32, region.extent[1] as i32],
+                };
+                merge.pipeline.push(cmd, &push);
+                unsafe {
+                    d.cmd_dispatch(
+                        cmd,
+                        region.extent[0].div_ceil(8),
+                        region.extent[1].div_ceil(8),
+                        self.grid.attachments(),
+                    )
+                };
+            }
             target_access = Access::ComputeStorageReadWrite;
         }
         Ok(target_access)
     }
 
-    /// XOR-rasterizes the solids of one overlap layer into `target`, cleared first; layer 0
-    /// then ORs in the surfaces.
+    /// XOR-rasterizes the solids of one overlap layer into `region` of `target`, cleared
+    /// first; layer 0 then ORs in the surfaces.
     fn rasterize(
         &self,
         cmd: vk::CommandBuffer,
-        draws: &[VoxelDraw],
+        region: &VoxelRegion,
         target: &Image,
         layer: u32,
     ) -> Result<()> {
@@ -399,9 +464,13 @@ impl VoxelizePass {
                     })
             })
             .collect();
-        begin_rendering(d, cmd, extent, &attachments, None);
+        begin_rendering_in(d, cmd, extent, region.rect(), &attachments, None);
         let mut bound: Option<vk::Format> = None;
-        for draw in draws.iter().filter(|o| o.layer == layer && !o.surface) {
+        for draw in region
+            .draws
+            .iter()
+            .filter(|o| o.layer == layer && !o.surface)
+        {
             let m = &draw.mesh;
             let pipeline = self.pipelines.get(m.position_format).ok_or_else(|| {
                 Error::InvalidArgument(format!(
@@ -430,7 +499,7 @@ impl VoxelizePass {
             }
         }
         if layer == 0 {
-            self.surfaces.record(cmd, draws)?;
+            self.surfaces.record(cmd, &region.draws)?;
         }
         unsafe { d.cmd_end_rendering(cmd) };
         Ok(())

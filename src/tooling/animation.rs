@@ -1,5 +1,7 @@
-//! Animated runs: one object moves along a path while the rest stay, frame after frame, with
-//! per-frame timings, the flicker figure, and the saving that caching static objects brings.
+//! Animated runs: one object moves along a path while the rest stay, or the camera moves
+//! through a static scene (the cascade levels scrolling), frame after frame, with per-frame
+//! timings, the flicker figure, and the saving that caching static objects (and voxelizing
+//! only the columns a scroll uncovers) brings.
 
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
@@ -23,8 +25,12 @@ pub struct AnimationDesc {
     pub moving: usize,
     /// Radius of the horizontal circle it moves along, world units: one turn over the run.
     pub path_radius: f64,
-    /// Frames of the comparison run where every object is voxelized every frame (0: none).
+    /// Frames of the comparison run where every object is voxelized every frame (0: none); with
+    /// a camera step, frames where every level is voxelized from scratch.
     pub uncached_frames: u32,
+    /// Instead of moving an object: the scene stays static and the eye and target move by this
+    /// step every frame.
+    pub camera_step: Option<DVec3>,
     /// The module's layout and AO scale.
     pub options: HostOptions,
 }
@@ -32,8 +38,13 @@ pub struct AnimationDesc {
 /// What [`run`] measured.
 #[derive(Debug, Clone)]
 pub struct AnimationReport {
-    /// The grid the run used.
+    /// The grid the run used (level 0's window at the end, for a cascade).
     pub grid: SliceGrid,
+    /// Every level's window at the end (one entry for a single grid).
+    pub levels: Vec<SliceGrid>,
+    /// With a camera step: the median voxelize milliseconds, in the same run, of frames that
+    /// voxelize every level from scratch (the static cache invalidated before each).
+    pub full_voxelize_ms: Option<f64>,
     /// GPU memory of the slicemap ([`crate::AoModule::slicemap_bytes`]).
     pub memory_bytes: u64,
     /// Pass timings of each timed, cached frame.
@@ -88,8 +99,76 @@ pub fn flicker(prev_ao: &[f32], prev_depth: &[f32], ao: &[f32], depth: &[f32]) -
     (n > 0).then(|| sum / n as f64)
 }
 
+/// Mean absolute AO change between two frames of a moving camera over the pixels that see the
+/// same surface point in both: each pixel's point (from its depth, through `world_from_clip`)
+/// projected into the previous frame (`prev_clip_from_world`), taken where the previous
+/// frame's nearest pixel sees a point within `tolerance` of it. `None` if there are none.
+#[allow(clippy::too_many_arguments)]
+pub fn reprojected_flicker(
+    prev_ao: &[f32],
+    prev_depth: &[f32],
+    prev_clip_from_world: &glam::DMat4,
+    prev_world_from_clip: &glam::DMat4,
+    ao: &[f32],
+    depth: &[f32],
+    world_from_clip: &glam::DMat4,
+    size: (u32, u32),
+    tolerance: f64,
+) -> Option<f64> {
+    let (w, h) = (size.0 as usize, size.1 as usize);
+    let point = |m: &glam::DMat4, x: usize, y: usize, d: f32| {
+        let ndc = DVec3::new(
+            (x as f64 + 0.5) / w as f64 * 2.0 - 1.0,
+            (y as f64 + 0.5) / h as f64 * 2.0 - 1.0,
+            d as f64,
+        );
+        m.project_point3(ndc)
+    };
+    let (mut sum, mut n) = (0.0, 0usize);
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if i >= depth.len() || depth[i] <= 0.0 {
+                continue;
+            }
+            let p = point(world_from_clip, x, y, depth[i]);
+            let q = prev_clip_from_world.project_point3(p);
+            let (px, py) = ((q.x + 1.0) * 0.5 * w as f64, (q.y + 1.0) * 0.5 * h as f64);
+            if !(px >= 0.0 && py >= 0.0 && px < w as f64 && py < h as f64) {
+                continue;
+            }
+            let j = py as usize * w + px as usize;
+            if j >= prev_depth.len() || prev_depth[j] <= 0.0 {
+                continue;
+            }
+            let prev_point = point(
+                prev_world_from_clip,
+                px as usize,
+                py as usize,
+                prev_depth[j],
+            );
+            if (prev_point - p).length() <= tolerance {
+                sum += (ao[i] - prev_ao[j]).abs() as f64;
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// The camera of frame `frame` of a run whose eye and target move by `step` every frame.
+pub fn stepped_camera(camera: &Camera, step: DVec3, frame: u32) -> Camera {
+    let offset = step * frame as f64;
+    Camera {
+        eye: camera.eye + offset,
+        target: camera.target + offset,
+        ..*camera
+    }
+}
+
 /// Runs the animation: `desc.frames` timed frames with static objects cached, then
-/// `desc.uncached_frames` with every object dynamic, for the comparison.
+/// `desc.uncached_frames` with every object dynamic, for the comparison; with a camera step,
+/// the camera moves through the static scene instead (see [`run_camera`]).
 pub fn run(
     ctx: &Arc<Context>,
     scene: &Scene,
@@ -97,6 +176,9 @@ pub fn run(
     settings: Settings,
     desc: &AnimationDesc,
 ) -> Result<AnimationReport> {
+    if let Some(step) = desc.camera_step {
+        return run_camera(ctx, scene, camera, settings, desc, step);
+    }
     if desc.moving >= scene.objects.len() {
         return Err(Error::InvalidArgument(format!(
             "moving object {} out of range: the scene has {} objects",
@@ -118,6 +200,8 @@ pub fn run(
     }
     let mut report = AnimationReport {
         grid: r.grid,
+        levels: r.module().level_grids(),
+        full_voxelize_ms: None,
         memory_bytes: r.module().slicemap_bytes(),
         frames: Vec::new(),
         flicker: Vec::new(),
@@ -154,6 +238,80 @@ pub fn run(
             }
         }
         report.voxelize_uncached = Some(PassTimings::median(&frames).ms(Pass::Voxelize));
+    }
+    Ok(report)
+}
+
+/// The camera run: every object static, the eye and target moving by `step` every frame, the
+/// flicker over reprojected pixels; then `desc.uncached_frames` frames with the static cache
+/// invalidated before each, for the median full voxelization of every level.
+fn run_camera(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    camera: &Camera,
+    settings: Settings,
+    desc: &AnimationDesc,
+    step: DVec3,
+) -> Result<AnimationReport> {
+    if !step.is_finite() {
+        return Err(Error::InvalidArgument(format!(
+            "camera step must be finite, got {step}"
+        )));
+    }
+    let mut r = SlicemapAo::with_options(ctx, scene, settings, |_| Motion::Static, desc.options)?;
+    for f in 0..WARM_UP_FRAMES {
+        r.render(&stepped_camera(camera, step, f))?;
+    }
+    let mut report = AnimationReport {
+        grid: r.grid,
+        levels: Vec::new(),
+        full_voxelize_ms: None,
+        memory_bytes: r.module().slicemap_bytes(),
+        frames: Vec::new(),
+        flicker: Vec::new(),
+        voxelize_cached: 0.0,
+        voxelize_uncached: None,
+        rss_start_kib: rss_kib(),
+        rss_end_kib: 0,
+    };
+    // The same surface point: within 2% of R (a pixel's point moves with its footprint).
+    let tolerance = 0.02 * settings.radius;
+    let mut prev: Option<(Vec<f32>, Vec<f32>, Camera)> = None;
+    for f in WARM_UP_FRAMES..WARM_UP_FRAMES + desc.frames {
+        let cam = stepped_camera(camera, step, f);
+        let (ao, depth, timings) = r.render_with_depth(&cam)?;
+        if let Some((pa, pd, pc)) = &prev {
+            let x = reprojected_flicker(
+                pa,
+                pd,
+                &r.clip_from_world(pc),
+                &r.world_from_clip(pc),
+                &ao,
+                &depth,
+                &r.world_from_clip(&cam),
+                (settings.width, settings.height),
+                tolerance,
+            );
+            if let Some(x) = x {
+                report.flicker.push(x);
+            }
+        }
+        report.frames.push(timings);
+        prev = Some((ao, depth, cam));
+    }
+    report.rss_end_kib = rss_kib();
+    report.voxelize_cached = report.median().ms(Pass::Voxelize);
+    report.levels = r.module().level_grids();
+    report.grid = report.levels[0];
+    if desc.uncached_frames > 0 {
+        let mut full = Vec::new();
+        let last = WARM_UP_FRAMES + desc.frames;
+        for f in last..last + desc.uncached_frames {
+            r.invalidate_static_cache();
+            let (_, t) = r.render(&stepped_camera(camera, step, f))?;
+            full.push(t);
+        }
+        report.full_voxelize_ms = Some(PassTimings::median(&full).ms(Pass::Voxelize));
     }
     Ok(report)
 }

@@ -77,6 +77,9 @@ pub struct GraphicsDesc<'a> {
     pub depth_format: Option<vk::Format>,
     /// Logic op applied to every colour attachment (the voxelizer's XOR); `None` writes.
     pub logic_op: Option<vk::LogicOp>,
+    /// Add each fragment's colour to the attachment's (ONE, ONE): the cascade AO's levels,
+    /// each weighted by its share of the pixel, summed in one rendering.
+    pub additive_blend: bool,
     /// Descriptor set layouts, set 0 first.
     pub set_layouts: &'a [vk::DescriptorSetLayout],
     /// Bytes of push constants visible to both stages; 0 for none.
@@ -102,6 +105,7 @@ impl Default for GraphicsDesc<'_> {
             color_formats: &[],
             depth_format: None,
             logic_op: None,
+            additive_blend: false,
             set_layouts: &[],
             push_constant_size: 0,
             dynamic_vertex_stride: false,
@@ -299,8 +303,16 @@ impl Pipeline {
             .color_formats
             .iter()
             .map(|_| {
+                let add = vk::BlendFactor::ONE;
                 vk::PipelineColorBlendAttachmentState::default()
                     .color_write_mask(vk::ColorComponentFlags::RGBA)
+                    .blend_enable(desc.additive_blend)
+                    .src_color_blend_factor(add)
+                    .dst_color_blend_factor(add)
+                    .color_blend_op(vk::BlendOp::ADD)
+                    .src_alpha_blend_factor(add)
+                    .dst_alpha_blend_factor(add)
+                    .alpha_blend_op(vk::BlendOp::ADD)
             })
             .collect();
         let blend = vk::PipelineColorBlendStateCreateInfo::default()
@@ -837,11 +849,25 @@ pub fn begin_rendering(
     colors: &[vk::RenderingAttachmentInfo],
     depth: Option<&vk::RenderingAttachmentInfo>,
 ) {
+    let whole = vk::Rect2D {
+        offset: vk::Offset2D::default(),
+        extent,
+    };
+    begin_rendering_in(device, cmd, extent, whole, colors, depth);
+}
+
+/// Like [`begin_rendering`] over `area` only (load and store ops, and the scissor), with the
+/// viewport still the whole of `extent`: a part of the attachments is redrawn, the rest kept.
+pub fn begin_rendering_in(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    extent: vk::Extent2D,
+    area: vk::Rect2D,
+    colors: &[vk::RenderingAttachmentInfo],
+    depth: Option<&vk::RenderingAttachmentInfo>,
+) {
     let mut info = vk::RenderingInfo::default()
-        .render_area(vk::Rect2D {
-            offset: vk::Offset2D::default(),
-            extent,
-        })
+        .render_area(area)
         .layer_count(1)
         .color_attachments(colors);
     if let Some(depth) = depth {
@@ -849,6 +875,7 @@ pub fn begin_rendering(
     }
     unsafe { device.cmd_begin_rendering(cmd, &info) };
     set_viewport(device, cmd, extent);
+    unsafe { device.cmd_set_scissor(cmd, 0, &[area]) };
 }
 
 /// Sets the viewport and scissor to the whole of `extent` (both are dynamic state).

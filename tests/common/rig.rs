@@ -29,6 +29,7 @@ pub fn module_desc(scene: &Scene, width: u32, height: u32, slots: usize) -> Modu
         count_loads: false,
         bent_normal_format: None,
         albedo: None,
+        cascade: Default::default(),
     }
 }
 

@@ -5,6 +5,7 @@
 //! Per frame, in order: voxelize, repack (the module), G-buffer (this host), AO (the module).
 
 use crate::bounds::Aabb;
+use crate::cascade::CascadeDesc;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::module::{AoModule, ModuleDesc, Motion, ObjectId, Pass, PassTimings};
@@ -70,6 +71,8 @@ pub struct HostOptions {
     pub bent_normal_format: Option<vk::Format>,
     /// The module's multi-bounce albedo.
     pub albedo: Option<f32>,
+    /// The module's slicemap budget and level count.
+    pub cascade: CascadeDesc,
 }
 
 impl Default for HostOptions {
@@ -83,6 +86,7 @@ impl Default for HostOptions {
             count_loads: false,
             bent_normal_format: None,
             albedo: None,
+            cascade: CascadeDesc::default(),
         }
     }
 }
@@ -209,6 +213,7 @@ impl SlicemapAo {
             count_loads: options.count_loads,
             bent_normal_format: options.bent_normal_format,
             albedo: options.albedo,
+            cascade: options.cascade,
         };
         // The G-buffer (depth and normals, at most 16 bytes a pixel), the readbacks and the host
         // target count against the device's memory too.
@@ -306,6 +311,12 @@ impl SlicemapAo {
         &self.module
     }
 
+    /// Makes the next frame voxelize every static object at every level from scratch (see
+    /// [`AoModule::invalidate_static_cache`]).
+    pub fn invalidate_static_cache(&mut self) {
+        self.module.invalidate_static_cache();
+    }
+
     /// Moves object `index` of the scene by `offset` from where the scene has it (the G-buffer
     /// and the voxelizer both follow).
     pub fn move_object(&mut self, index: usize, offset: DVec3) -> Result<()> {
@@ -351,6 +362,7 @@ impl SlicemapAo {
             }
             // SAFETY: `cmd` is recording (the caller's), one slot whose previous frame this
             // host waited for; submitted (by `submit_frame`) to the context's queue.
+            self.module.set_camera_position(camera.eye)?;
             unsafe {
                 self.module.begin_frame(cmd, 0)?;
                 self.module.record_voxelize(cmd, 0)?;

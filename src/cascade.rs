@@ -1,0 +1,616 @@
+//! Camera-centred cascades of slicemap levels for scenes one grid cannot hold (issue 11).
+//!
+//! A [`Cascade`] is a stack of levels of the same dimensions, the voxel of level l being
+//! (R / K) 2^l, all on one lattice anchored where the single grid of the scene would start, so
+//! that level 0 voxelizes exactly the voxels the single grid would. Each level is a window of
+//! that lattice ([`Placement`]) that follows the camera along u and v in steps of
+//! [`SCROLL_STEP`] voxels.
+//!
+//! # Toroidal storage
+//! Lattice column g of a level is stored at column g mod n of its images (n the level's raster
+//! size), so that a window that moves keeps every column it still covers where it is: only the
+//! newly uncovered band is voxelized ([`Cascade::band`]). A rectangle of lattice columns maps to
+//! at most four rectangles of storage ([`Cascade::pieces`]), each drawn with its own transform,
+//! the lattice origin of its tile: the same column always gets the same transform, so a band
+//! voxelized after a scroll is bit-identical to the same columns voxelized from scratch.
+//! Windows start on multiples of [`SCROLL_STEP`] (and n is one too), so every brick of the
+//! repacked layout holds whole lattice bricks and the AO pass wraps brick indices only.
+//!
+//! # The depth axis
+//! The scene's thinnest axis (up, for a level on the ground) is every level's depth `w`: the
+//! usual motion, across the ground, scrolls along u and v only; the XOR fill along w is
+//! unaffected. A level whose slices cover the scene's whole w extent never moves along w; one
+//! that does not is centred on the camera along w and re-centred, a full re-voxelization of that
+//! level, when the camera leaves the middle half of its slices.
+//!
+//! # Sizing
+//! All slicemap memory (every slot's slabs and repacked slicemap, the static slabs and the
+//! overlap scratch, of every level) stays within [`CascadeDesc::budget_bytes`].
+
+use crate::bounds::Aabb;
+use crate::error::{Error, Result};
+use crate::grid::{GridLimits, SliceGrid, MAX_SLICES};
+use crate::passes::repack::SlicemapLayout;
+use glam::{DMat4, DVec3};
+
+/// Windows move, and rasters are sized, in steps of this many voxels (a multiple of every brick
+/// layout's columns).
+pub const SCROLL_STEP: i64 = 8;
+/// Most levels a cascade may have (the AO pass's cascade block holds this many).
+pub const MAX_LEVELS: u32 = 6;
+/// Slices a cascade level has at most: more slices buy vertical reach with raster size.
+const MAX_CASCADE_SLICES: u32 = 256;
+/// The finest voxels per R a cascade's coarsest level may have: below it the sphere is a
+/// fraction of a voxel.
+const MIN_LEVEL_VOXELS_PER_RADIUS: f64 = 0.5;
+
+/// How the module sizes its slicemap (see the [module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CascadeDesc {
+    /// GPU memory for all slicemap images and buffers, bytes (default 64 MiB). A scene whose
+    /// single grid fits keeps it; a larger one gets camera-centred levels within it.
+    pub budget_bytes: u64,
+    /// Force a cascade of this many levels (1 to [`MAX_LEVELS`]), even for a scene that fits
+    /// one grid; `None`: a single grid when it fits, else as many levels as cover the scene
+    /// (while the coarsest keeps at least half a voxel per R).
+    pub levels: Option<u32>,
+}
+
+impl Default for CascadeDesc {
+    fn default() -> Self {
+        Self {
+            budget_bytes: 64 << 20,
+            levels: None,
+        }
+    }
+}
+
+/// Where a level's window lies: the lattice index (along u, v, w) of its first voxel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Placement {
+    /// Lattice index of the window's corner, along u, v and w.
+    pub start: [i64; 3],
+}
+
+/// A rectangle of one level's lattice columns, along u and v: `[min, max)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ColumnRect {
+    /// First column along u and v.
+    pub min: [i64; 2],
+    /// One past the last column along u and v.
+    pub max: [i64; 2],
+}
+
+impl ColumnRect {
+    fn is_empty(&self) -> bool {
+        self.min[0] >= self.max[0] || self.min[1] >= self.max[1]
+    }
+}
+
+/// A rectangle of storage and the transform that draws its lattice columns there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Piece {
+    /// Storage columns: offset and size in the level's raster.
+    pub offset: [u32; 2],
+    /// Storage columns along u and v.
+    pub extent: [u32; 2],
+    /// World to the storage's (u, v, w) voxel coordinates, in f64.
+    pub voxel_from_world: DMat4,
+}
+
+/// The levels of a scene's slicemap: one fixed grid, or camera-centred cascades (see the
+/// [module docs](self)).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cascade {
+    /// World position of lattice index (0, 0, 0) (u, v, w mapped to world axes by
+    /// `depth_axis`).
+    anchor: DVec3,
+    depth_axis: usize,
+    /// Voxel edge of level 0; level l's is `voxel0 * 2^l`.
+    voxel0: f64,
+    /// Raster (u, v) and slices of every level.
+    dims: [u32; 3],
+    levels: u32,
+    /// The scene's box padded by R: the range windows are kept within.
+    scene: Aabb,
+    /// True for cascades; false for the single fixed grid.
+    scrolls: bool,
+}
+
+impl Cascade {
+    /// The levels for a scene of `bounds` at `radius` and `voxels_per_radius` within `desc`'s
+    /// budget, with `slots` frame slots and `layout`'s repacked slicemap: the single grid of
+    /// [`SliceGrid::fit`] when it fits the budget (and no level count is forced), else
+    /// camera-centred levels.
+    ///
+    /// # Errors
+    /// What [`SliceGrid::fit`] returns for bad arguments; [`Error::InvalidArgument`] for a level
+    /// count outside 1 to [`MAX_LEVELS`]; [`Error::Grid`] when not even one level fits the
+    /// budget (naming the smallest budget that works).
+    pub fn plan(
+        bounds: &Aabb,
+        radius: f64,
+        voxels_per_radius: f64,
+        desc: &CascadeDesc,
+        slots: usize,
+        layout: SlicemapLayout,
+        limits: GridLimits,
+    ) -> Result<Self> {
+        if let Some(l) = desc.levels {
+            if !(1..=MAX_LEVELS).contains(&l) {
+                return Err(Error::InvalidArgument(format!(
+                    "levels must be 1 to {MAX_LEVELS}, got {l}"
+                )));
+            }
+        }
+        let lattice = SliceGrid::lattice(bounds, radius, voxels_per_radius)?;
+        let scene = Aabb {
+            min: bounds.min - DVec3::splat(radius),
+            max: bounds.max + DVec3::splat(radius),
+        };
+        if desc.levels.is_none() {
+            if let Ok(grid) = SliceGrid::fit(bounds, radius, voxels_per_radius, limits) {
+                if level_bytes(&grid, slots, layout) <= desc.budget_bytes {
+                    let [u, v, w] = grid.axes();
+                    return Ok(Self {
+                        anchor: grid.origin,
+                        depth_axis: grid.depth_axis,
+                        voxel0: grid.voxel,
+                        dims: [grid.dims[u], grid.dims[v], grid.dims[w]],
+                        levels: 1,
+                        scene,
+                        scrolls: false,
+                    });
+                }
+            }
+        }
+        let voxel0 = lattice.voxel;
+        let [ua, va, wa] = lattice.axes();
+        let extent = scene.max - scene.min;
+        let cover = |a: usize, voxel: f64| (extent[a] / voxel).ceil().max(1.0) as u32;
+        // Slices: the scene's w extent at level 0, within the cap.
+        let slices = round_up(cover(wa, voxel0), 16).min(MAX_CASCADE_SLICES);
+        let max_levels = (voxels_per_radius / MIN_LEVEL_VOXELS_PER_RADIUS)
+            .log2()
+            .floor()
+            .max(0.0) as u32
+            + 1;
+        let max_levels = max_levels.min(MAX_LEVELS);
+        // The raster level 0 needs to hold the whole scene: more is never useful.
+        let full = round_up(cover(ua, voxel0).max(cover(va, voxel0)), SCROLL_STEP as u32);
+        let smallest = smallest_raster(voxels_per_radius);
+        let raster_for = |levels: u32| -> u32 {
+            // The largest multiple of the step whose levels fit the budget.
+            let mut n = limits.max_raster / SCROLL_STEP as u32 * SCROLL_STEP as u32;
+            n = n.min(full.max(smallest));
+            while n >= smallest {
+                let g = level_grid(voxel0, [n, n, slices], lattice.depth_axis);
+                if level_bytes(&g, slots, layout) * levels as u64 <= desc.budget_bytes {
+                    return n;
+                }
+                n -= SCROLL_STEP as u32;
+            }
+            0
+        };
+        let levels = match desc.levels {
+            Some(l) => l,
+            None => {
+                // As many as cover the scene, within the cap.
+                let mut l = 1;
+                while l < max_levels {
+                    let n = raster_for(l);
+                    let reach = n as f64 * voxel0 * (1u64 << (l - 1)) as f64;
+                    if n == 0 || reach >= extent[ua].max(extent[va]) {
+                        break;
+                    }
+                    l += 1;
+                }
+                l
+            }
+        };
+        let n = raster_for(levels);
+        if n == 0 {
+            let g = level_grid(voxel0, [smallest, smallest, slices], lattice.depth_axis);
+            let need = level_bytes(&g, slots, layout) * levels as u64;
+            return Err(Error::Grid(format!(
+                "a slicemap budget of {} MiB cannot hold {levels} level(s) of {smallest}x{smallest}x{slices} voxels at voxel {voxel0}; the smallest budget that works is {} MiB (or use a larger radius)",
+                desc.budget_bytes as f64 / (1u64 << 20) as f64,
+                need.div_ceil(1 << 20)
+            )));
+        }
+        Ok(Self {
+            anchor: lattice.origin,
+            depth_axis: lattice.depth_axis,
+            voxel0,
+            dims: [n, n, slices],
+            levels,
+            scene,
+            scrolls: true,
+        })
+    }
+
+    /// Number of levels (1 for a single grid).
+    pub fn levels(&self) -> u32 {
+        self.levels
+    }
+
+    /// True for camera-centred cascades, false for the single fixed grid.
+    pub fn scrolls(&self) -> bool {
+        self.scrolls
+    }
+
+    /// Voxel edge of `level`.
+    pub fn voxel(&self, level: u32) -> f64 {
+        self.voxel0 * (1u64 << level) as f64
+    }
+
+    /// The world axes of (u, v, w).
+    fn axes(&self) -> [usize; 3] {
+        let w = self.depth_axis;
+        [(w + 1) % 3, (w + 2) % 3, w]
+    }
+
+    /// Raster (u, v) and slices of each level.
+    pub fn dims(&self) -> [u32; 3] {
+        self.dims
+    }
+
+    /// A grid of one level's dimensions (at its origin): what the passes are built for.
+    pub fn level_shape(&self, level: u32) -> SliceGrid {
+        let mut grid = level_grid(self.voxel(level), self.dims, self.depth_axis);
+        grid.origin = self.anchor;
+        grid
+    }
+
+    /// Where `level`'s window lies with the camera at `camera` (world), given where it lay
+    /// (`previous`, for the hysteresis along w). A single grid never moves.
+    pub fn place(&self, level: u32, camera: DVec3, previous: Option<Placement>) -> Placement {
+        if !self.scrolls {
+            return Placement { start: [0; 3] };
+        }
+        let voxel = self.voxel(level);
+        let axes = self.axes();
+        let mut start = [0i64; 3];
+        for (i, &a) in axes.iter().enumerate() {
+            let n = self.dims[i] as i64;
+            let step = if i == 2 { 1 } else { SCROLL_STEP };
+            let to_index = |x: f64| (x - self.anchor[a]) / voxel;
+            let lo = floor_to(to_index(self.scene.min[a]).floor() as i64, step);
+            let hi = ceil_to(to_index(self.scene.max[a]).ceil() as i64, step);
+            start[i] = if hi - lo <= n {
+                // The whole scene fits along this axis: centre the window on it, fixed.
+                lo - floor_to((n - (hi - lo)) / 2, step)
+            } else {
+                let cam = to_index(camera[a]);
+                let centred = if cam.is_finite() {
+                    (cam - n as f64 / 2.0).round() as i64
+                } else {
+                    lo
+                };
+                let wanted = if i == 2 {
+                    // Along w: keep the window while the camera is in its middle half.
+                    match previous {
+                        Some(p)
+                            if (cam - (p.start[2] as f64 + n as f64 / 2.0)).abs()
+                                <= n as f64 / 4.0 =>
+                        {
+                            p.start[2]
+                        }
+                        _ => centred,
+                    }
+                } else {
+                    floor_to(centred + step / 2, step)
+                };
+                wanted.clamp(lo, hi - n)
+            };
+        }
+        Placement { start }
+    }
+
+    /// `level`'s window at `placement` as a grid: world origin of its first voxel, voxel and
+    /// dims (window coordinates, before the toroidal wrap).
+    pub fn window(&self, level: u32, placement: Placement) -> SliceGrid {
+        let voxel = self.voxel(level);
+        let mut grid = self.level_shape(level);
+        for (i, a) in self.axes().into_iter().enumerate() {
+            grid.origin[a] = self.anchor[a] + placement.start[i] as f64 * voxel;
+        }
+        grid
+    }
+
+    /// The lattice columns of `level`'s whole window at `placement`.
+    pub fn columns(&self, placement: Placement) -> ColumnRect {
+        let s = placement.start;
+        ColumnRect {
+            min: [s[0], s[1]],
+            max: [s[0] + self.dims[0] as i64, s[1] + self.dims[1] as i64],
+        }
+    }
+
+    /// The columns `now` covers that `before` did not (up to two rectangles), or the whole
+    /// window when the windows differ along w or share no column.
+    pub fn band(&self, before: Placement, now: Placement) -> Vec<ColumnRect> {
+        let (a, b) = (self.columns(before), self.columns(now));
+        let disjoint = (0..2).any(|i| a.max[i] <= b.min[i] || b.max[i] <= a.min[i]);
+        if before.start[2] != now.start[2] || disjoint {
+            return vec![b];
+        }
+        if before == now {
+            return Vec::new();
+        }
+        // The part of b outside a along u (whole height of b), then along v (within a's u).
+        let mut rects = Vec::new();
+        let (u0, u1) = (b.min[0].max(a.min[0]), b.max[0].min(a.max[0]));
+        for r in [
+            ColumnRect {
+                min: b.min,
+                max: [u0, b.max[1]],
+            },
+            ColumnRect {
+                min: [u1, b.min[1]],
+                max: b.max,
+            },
+            ColumnRect {
+                min: [u0, b.min[1]],
+                max: [u1, b.min[1].max(a.min[1])],
+            },
+            ColumnRect {
+                min: [u0, b.max[1].min(a.max[1])],
+                max: [u1, b.max[1]],
+            },
+        ] {
+            if !r.is_empty() {
+                rects.push(r);
+            }
+        }
+        rects
+    }
+
+    /// The storage rectangles of `rect` (columns of `level`'s window at `placement`), each with
+    /// the transform of its tile (see the [module docs](self)).
+    pub fn pieces(&self, level: u32, placement: Placement, rect: ColumnRect) -> Vec<Piece> {
+        let voxel = self.voxel(level);
+        let axes = self.axes();
+        let n = [self.dims[0] as i64, self.dims[1] as i64];
+        // Split each axis where the lattice index crosses a multiple of n.
+        let split = |i: usize| -> Vec<(i64, i64)> {
+            let mut parts = Vec::new();
+            let mut g = rect.min[i];
+            while g < rect.max[i] {
+                let end = ((g.div_euclid(n[i]) + 1) * n[i]).min(rect.max[i]);
+                parts.push((g, end));
+                g = end;
+            }
+            parts
+        };
+        let mut pieces = Vec::new();
+        for &(u0, u1) in &split(0) {
+            for &(v0, v1) in &split(1) {
+                let mut origin = self.anchor;
+                origin[axes[0]] += (u0.div_euclid(n[0]) * n[0]) as f64 * voxel;
+                origin[axes[1]] += (v0.div_euclid(n[1]) * n[1]) as f64 * voxel;
+                origin[axes[2]] += placement.start[2] as f64 * voxel;
+                let tile = SliceGrid {
+                    origin,
+                    ..self.level_shape(level)
+                };
+                pieces.push(Piece {
+                    offset: [u0.rem_euclid(n[0]) as u32, v0.rem_euclid(n[1]) as u32],
+                    extent: [(u1 - u0) as u32, (v1 - v0) as u32],
+                    voxel_from_world: tile.voxel_from_world(),
+                });
+            }
+        }
+        pieces
+    }
+
+    /// The world box of `level`'s window at `placement`.
+    pub fn window_box(&self, level: u32, placement: Placement) -> Aabb {
+        let g = self.window(level, placement);
+        let size = DVec3::new(g.dims[0] as f64, g.dims[1] as f64, g.dims[2] as f64) * g.voxel;
+        Aabb {
+            min: g.origin,
+            max: g.origin + size,
+        }
+    }
+
+    /// Where storage brick 0 of `level`'s window at `placement` starts: the window's first
+    /// column modulo the raster, along u and v.
+    pub fn storage_offset(&self, placement: Placement) -> [u32; 2] {
+        [
+            placement.start[0].rem_euclid(self.dims[0] as i64) as u32,
+            placement.start[1].rem_euclid(self.dims[1] as i64) as u32,
+        ]
+    }
+
+    /// The axes (bit 0 u, 1 v, 2 w) along which `level`'s window at `placement` holds the
+    /// whole scene padded by R: the AO pass needs no border there.
+    pub fn whole_axes(&self, level: u32, placement: Placement) -> u32 {
+        let b = self.window_box(level, placement);
+        let mut mask = 0;
+        for (i, a) in self.axes().into_iter().enumerate() {
+            if b.min[a] <= self.scene.min[a] && b.max[a] >= self.scene.max[a] {
+                mask |= 1 << i;
+            }
+        }
+        mask
+    }
+
+    /// Width of the band, in voxels of each level, over which a level hands over to the next.
+    pub fn blend_band_voxels(&self) -> f32 {
+        (self.dims[0].min(self.dims[1]) / 8).max(2) as f32
+    }
+}
+
+/// Bytes of slicemap memory one level of `grid`'s shape takes with `slots` frame slots: a slab
+/// image per slot, the static slabs and the overlap scratch; a repacked slicemap per slot.
+pub fn level_bytes(grid: &SliceGrid, slots: usize, layout: SlicemapLayout) -> u64 {
+    grid.slab_bytes() * (slots as u64 + 2) + layout.bytes(grid) * slots as u64
+}
+
+/// A grid of `uvw` (raster u, v and slices) voxels of `voxel`, at the origin.
+fn level_grid(voxel: f64, uvw: [u32; 3], depth_axis: usize) -> SliceGrid {
+    let mut grid = SliceGrid {
+        origin: DVec3::ZERO,
+        voxel,
+        dims: [0; 3],
+        depth_axis,
+    };
+    for (i, a) in grid.axes().into_iter().enumerate() {
+        grid.dims[a] = uvw[i];
+    }
+    grid.dims[depth_axis] = grid.dims[depth_axis].min(MAX_SLICES);
+    grid
+}
+
+/// The smallest raster a cascade level may have: room for the sphere's reach from the shaded
+/// point (2R + 1 voxels) and the blend band on each side, in steps.
+fn smallest_raster(voxels_per_radius: f64) -> u32 {
+    let reach = (2.0 * voxels_per_radius + 1.0).ceil() as u32;
+    round_up(4 * reach + 16, SCROLL_STEP as u32)
+}
+
+fn round_up(x: u32, step: u32) -> u32 {
+    x.div_ceil(step) * step
+}
+
+fn floor_to(x: i64, step: i64) -> i64 {
+    x.div_euclid(step) * step
+}
+
+fn ceil_to(x: i64, step: i64) -> i64 {
+    -floor_to(-x, step)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn city() -> Aabb {
+        Aabb {
+            min: DVec3::new(-1000.0, -2.0, -1000.0),
+            max: DVec3::new(1000.0, 60.0, 1000.0),
+        }
+    }
+
+    fn plan(bounds: &Aabb, desc: CascadeDesc) -> Result<Cascade> {
+        Cascade::plan(
+            bounds,
+            0.5,
+            4.0,
+            &desc,
+            1,
+            SlicemapLayout::default(),
+            GridLimits::default(),
+        )
+    }
+
+    #[test]
+    fn a_small_scene_keeps_its_single_grid() {
+        let room = Aabb {
+            min: DVec3::new(-10.0, 0.0, -10.0),
+            max: DVec3::new(10.0, 3.0, 10.0),
+        };
+        let c = plan(&room, CascadeDesc::default()).unwrap();
+        assert!(!c.scrolls());
+        let grid = SliceGrid::fit(&room, 0.5, 4.0, GridLimits::default()).unwrap();
+        assert_eq!(c.window(0, c.place(0, DVec3::ZERO, None)), grid);
+        let pieces = c.pieces(
+            0,
+            c.place(0, DVec3::ZERO, None),
+            c.columns(c.place(0, DVec3::ZERO, None)),
+        );
+        assert_eq!(pieces.len(), 1);
+        assert_eq!(pieces[0].voxel_from_world, grid.voxel_from_world());
+    }
+
+    #[test]
+    fn a_city_gets_levels_within_the_budget() {
+        let desc = CascadeDesc::default();
+        let c = plan(&city(), desc).unwrap();
+        assert!(c.scrolls());
+        assert!(c.levels() >= 2, "{c:?}");
+        let bytes =
+            level_bytes(&c.level_shape(0), 1, SlicemapLayout::default()) * c.levels() as u64;
+        assert!(bytes <= desc.budget_bytes, "{bytes}");
+        assert_eq!(c.dims()[0] % SCROLL_STEP as u32, 0);
+    }
+
+    #[test]
+    fn too_small_a_budget_names_one_that_works() {
+        let desc = CascadeDesc {
+            budget_bytes: 1 << 16,
+            levels: None,
+        };
+        let err = plan(&city(), desc).unwrap_err().to_string();
+        assert!(err.contains("smallest budget that works is"), "{err}");
+        let mib: u64 = err
+            .split("works is ")
+            .nth(1)
+            .and_then(|s| s.split(' ').next())
+            .and_then(|s| s.parse().ok())
+            .unwrap();
+        let ok = CascadeDesc {
+            budget_bytes: mib << 20,
+            levels: Some(1),
+        };
+        assert!(plan(&city(), ok).is_ok());
+    }
+
+    #[test]
+    fn windows_follow_the_camera_in_steps_and_bands_cover_the_new_columns() {
+        let c = plan(&city(), CascadeDesc::default()).unwrap();
+        let a = c.place(0, DVec3::new(10.0, 1.7, 3.0), None);
+        let b = c.place(0, DVec3::new(13.3, 1.7, 1.1), Some(a));
+        for p in [a, b] {
+            assert_eq!(p.start[0] % SCROLL_STEP, 0);
+            assert_eq!(p.start[1] % SCROLL_STEP, 0);
+        }
+        assert_ne!(a, b);
+        let bands = c.band(a, b);
+        let (ra, rb) = (c.columns(a), c.columns(b));
+        let inside = |r: &ColumnRect, u: i64, v: i64| {
+            u >= r.min[0] && u < r.max[0] && v >= r.min[1] && v < r.max[1]
+        };
+        // Every column of b is in a or in exactly one band rectangle, and no band column is in a.
+        for u in (rb.min[0]..rb.max[0]).step_by(3) {
+            for v in (rb.min[1]..rb.max[1]).step_by(3) {
+                let n = bands.iter().filter(|r| inside(r, u, v)).count();
+                assert_eq!(n, if inside(&ra, u, v) { 0 } else { 1 }, "({u}, {v})");
+            }
+        }
+    }
+
+    #[test]
+    fn pieces_tile_storage_without_overlap() {
+        let c = plan(&city(), CascadeDesc::default()).unwrap();
+        let p = c.place(1, DVec3::new(123.0, 1.7, -77.0), None);
+        let pieces = c.pieces(1, p, c.columns(p));
+        let n = c.dims();
+        let area: u64 = pieces
+            .iter()
+            .map(|q| q.extent[0] as u64 * q.extent[1] as u64)
+            .sum();
+        assert_eq!(area, n[0] as u64 * n[1] as u64);
+        for q in &pieces {
+            assert!(q.offset[0] + q.extent[0] <= n[0] && q.offset[1] + q.extent[1] <= n[1]);
+        }
+        // A world point in the window lands in its own storage column.
+        let window = c.window(1, p);
+        let x = window.origin + DVec3::new(3.5, 4.25, 5.5) * window.voxel;
+        let g = window.voxel_from_world().transform_point3(x);
+        let off = c.storage_offset(p);
+        let want = [(g.x as u32 + off[0]) % n[0], (g.y as u32 + off[1]) % n[1]];
+        let hits: Vec<_> = pieces
+            .iter()
+            .filter_map(|q| {
+                let s = q.voxel_from_world.transform_point3(x);
+                let inside = (0..2).all(|i| {
+                    s[i] >= q.offset[i] as f64 && s[i] < (q.offset[i] + q.extent[i]) as f64
+                });
+                inside.then_some([s.x as u32, s.y as u32])
+            })
+            .collect();
+        assert_eq!(hits, vec![want]);
+    }
+}
