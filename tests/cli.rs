@@ -125,12 +125,6 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
     std::fs::write(&text, "This is a note, not a mesh.\nIt has two lines.\n").unwrap();
     let empty = tmp("empty.obj");
     std::fs::write(&empty, "").unwrap();
-    let wide = tmp("wide.obj");
-    std::fs::write(
-        &wide,
-        "o plane\nv -50 0 -50\nv 50 0 -50\nv 50 0 50\nv -50 0 50\nf 1 2 3 4\n",
-    )
-    .unwrap();
     let directory = tmp("a-directory.obj");
     std::fs::create_dir_all(&directory).unwrap();
     let points_only = tmp("points.obj");
@@ -153,11 +147,12 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         vec!["--radius", "0"],
         vec!["--radius", "-1"],
         vec!["--radius", "nan"],
-        vec!["--radius", "0.0001"], // over 1024 slices
-        vec!["--scene", "builtin:plane", "--radius", "0.004"], // over memory: 8008x508x8008
         vec!["--radius", "inf"],
-        // 8 slices, but a 40008 x 40008 raster: over the device's image limit.
-        vec!["--scene", wide.to_str().unwrap(), "--radius", "0.01"],
+        // No single grid, and not even one cascade level within the budget.
+        vec!["--grid-budget-mib", "1", "--voxels-per-radius", "64"],
+        vec!["--grid-budget-mib", "0"],
+        vec!["--levels", "7"],
+        vec!["--levels", "0"],
         vec!["--eye", "1,nan,2"],
         vec!["--eye", "1,2"],
         vec!["--fovy", "180"],
@@ -204,6 +199,52 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         );
         assert!(!err.contains("panicked"), "{case:?} panicked: {err}");
         assert!(!out.exists(), "{case:?} wrote an output file");
+    }
+}
+
+/// What one grid cannot hold (over 1024 slices, over memory, over the device's raster) renders
+/// with camera-centred cascade levels within the default 64 MiB budget.
+#[test]
+fn render_accepts_a_scene_of_any_size() {
+    let wide = tmp("wide.obj");
+    std::fs::write(
+        &wide,
+        "o plane\nv -50 0 -50\nv 50 0 -50\nv 50 0 50\nv -50 0 50\nf 1 2 3 4\n",
+    )
+    .unwrap();
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["--radius", "0.0001"],                            // over 1024 slices
+        vec!["--scene", "builtin:plane", "--radius", "0.004"], // over memory: 8008x508x8008
+        // 8 slices, but a 40008 x 40008 raster: over the device's image limit.
+        vec!["--scene", wide.to_str().unwrap(), "--radius", "0.01"],
+    ];
+    for case in cases {
+        let out = tmp("any-size.png");
+        let mut args = vec!["render", "--frames", "1", "--size", "16x16", "--json"];
+        args.extend(&case);
+        args.extend(["--out", out.to_str().unwrap()]);
+        let o = run(&args);
+        assert!(
+            o.status.success(),
+            "{case:?} failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let grid = &json["grid"];
+        let levels = grid["levels"].as_array().unwrap();
+        assert!(levels.len() > 1, "{case:?}: {grid}");
+        for l in levels {
+            assert_eq!(l["dims"], levels[0]["dims"], "{case:?}: levels of one size");
+            assert_eq!(l["origin"].as_array().unwrap().len(), 3);
+            assert!(["x", "y", "z"].contains(&l["depth_axis"].as_str().unwrap()));
+        }
+        let voxels: Vec<f64> = levels
+            .iter()
+            .map(|l| l["voxel"].as_f64().unwrap())
+            .collect();
+        assert!(voxels.windows(2).all(|v| v[1] == 2.0 * v[0]), "{voxels:?}");
+        assert!(grid["memory_bytes"].as_u64().unwrap() <= 64 << 20);
+        assert!(out.exists());
     }
 }
 

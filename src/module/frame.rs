@@ -56,7 +56,7 @@ fn regions(
                         || d.world_bounds.overlaps(&reach)
                         || flat_inside(&d.world_bounds, &reach)
                 })
-                .map(|d| d.into_region(&piece.voxel_from_world))
+                .map(|d| d.in_region(&piece.voxel_from_world))
                 .collect();
             out.push(VoxelRegion {
                 offset: piece.offset,

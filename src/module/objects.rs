@@ -187,7 +187,7 @@ pub(super) struct PlacedDraw {
 
 impl PlacedDraw {
     /// The draw into a region whose voxel coordinates are `voxel_from_world`.
-    pub(super) fn into_region(&self, voxel_from_world: &DMat4) -> VoxelDraw {
+    pub(super) fn in_region(&self, voxel_from_world: &DMat4) -> VoxelDraw {
         VoxelDraw {
             voxel_from_object: *voxel_from_world * self.draw.voxel_from_object,
             ..self.draw

@@ -1,0 +1,284 @@
+//! Cascades (issue 11): the cascaded result against the single grid, scrolling against
+//! voxelizing from scratch, continuity across a level border, and the budget's error.
+
+mod common;
+
+use ash::vk;
+use common::rig::{module_desc, Rig};
+use common::{open_quad, scene, validated};
+use glam::DVec3;
+use gpu_allocator::MemoryLocation;
+use slicemap_ao::cascade::CascadeDesc;
+use slicemap_ao::tooling::scene::{cuboid, Scene};
+use slicemap_ao::tooling::Camera;
+use slicemap_ao::vk::resources::Buffer;
+use slicemap_ao::{AoModule, Error, ModuleDesc};
+
+/// A cascade forced onto a scene one grid holds: level 0 covers all of it, so every pixel is
+/// level 0's, and level 0 is the single grid's lattice: the same AO.
+#[test]
+fn a_cascade_equals_the_single_grid_inside_level_0() {
+    let scene = Scene::builtin("default").unwrap();
+    let single = module_desc(&scene, 64, 64, 1);
+    let cascaded = ModuleDesc {
+        cascade: CascadeDesc {
+            levels: Some(2),
+            ..Default::default()
+        },
+        ..single
+    };
+    let (a, b, levels) = validated(|ctx| {
+        let a = Rig::new(ctx, &scene, &single).frame(0);
+        let mut rig = Rig::new(ctx, &scene, &cascaded);
+        let b = rig.frame(0);
+        (a, b, rig.module.level_grids())
+    });
+    assert_eq!(levels.len(), 2);
+    assert_eq!(levels[0].voxel * 2.0, levels[1].voxel);
+    let worst = common::rig::max_diff(&a, &b);
+    // The same voxels; the sphere centres differ by the f32 rounding of another origin.
+    assert!(
+        worst <= 2e-3,
+        "cascaded AO differs from the single grid's by {worst}"
+    );
+    assert!(a.iter().any(|v| *v < 0.9), "the scene shows occlusion");
+}
+
+/// Boxes that overlap (the OR merge), an open quad (the surface voxelizer) and a thin plate
+/// (the dithered mid-surface), spread over 30 units so that a small budget makes levels
+/// scroll.
+fn spread_scene() -> Scene {
+    let mut objects = vec![cuboid(
+        "ground",
+        DVec3::new(-15.0, -1.0, -15.0),
+        DVec3::new(15.0, 0.0, 15.0),
+    )];
+    for i in 0..6 {
+        let x = -12.0 + 4.3 * i as f64;
+        objects.push(cuboid(
+            &format!("block {i}"),
+            DVec3::new(x, -0.3, -2.0 + 0.7 * i as f64),
+            DVec3::new(x + 1.6, 1.0 + 0.3 * i as f64, -0.4 + 0.7 * i as f64),
+        ));
+        // Overlapping the block: a second overlap layer.
+        objects.push(cuboid(
+            &format!("post {i}"),
+            DVec3::new(x + 1.0, -0.5, -1.0 + 0.7 * i as f64),
+            DVec3::new(x + 2.1, 2.0, 0.1 + 0.7 * i as f64),
+        ));
+    }
+    objects.push(open_quad(
+        "awning",
+        [
+            DVec3::new(-3.0, 1.5, 3.0),
+            DVec3::new(4.0, 1.5, 3.0),
+            DVec3::new(4.0, 1.9, 5.0),
+            DVec3::new(-3.0, 1.9, 5.0),
+        ],
+    ));
+    objects.push(cuboid(
+        "plate",
+        DVec3::new(6.0, 0.5, 4.0),
+        DVec3::new(9.0, 0.53, 7.0),
+    ));
+    scene(objects, 0.5)
+}
+
+fn small_cascade(scene: &Scene) -> ModuleDesc {
+    ModuleDesc {
+        cascade: CascadeDesc {
+            budget_bytes: 1 << 20,
+            levels: Some(2),
+        },
+        ..module_desc(scene, 32, 32, 1)
+    }
+}
+
+fn moved(camera: &Camera, offset: DVec3) -> Camera {
+    Camera {
+        eye: camera.eye + offset,
+        target: camera.target + offset,
+        ..*camera
+    }
+}
+
+/// Every level's slicemap storage, read back.
+fn read_levels(rig: &mut Rig) -> Vec<Vec<u8>> {
+    let desc = *rig.module.desc();
+    let cascade = rig.module.cascade().clone();
+    (0..cascade.levels())
+        .map(|l| {
+            let bytes = desc.layout.bytes(&cascade.level_shape(l));
+            let usage = vk::BufferUsageFlags::TRANSFER_DST;
+            let buffer =
+                Buffer::new(&rig.ctx, "level", bytes, usage, MemoryLocation::GpuToCpu).unwrap();
+            let cmd = rig.submit.begin().unwrap();
+            // SAFETY: `cmd` was just begun and the last frame waited for; the buffer lives
+            // until after the wait.
+            unsafe {
+                rig.module.begin_frame(cmd, 0).unwrap();
+                rig.module
+                    .record_level_slicemap_readback(cmd, l as usize, &buffer)
+                    .unwrap();
+            }
+            rig.submit.submit_and_wait().unwrap();
+            rig.module.frame_submitted(0).unwrap();
+            buffer.mapped().unwrap().to_vec()
+        })
+        .collect()
+}
+
+/// The static slabs scrolled by a move and topped up with the uncovered band hold exactly
+/// what voxelizing the moved levels from scratch gives.
+#[test]
+fn a_scrolled_level_is_bit_identical_to_one_voxelized_from_scratch() {
+    let scene = spread_scene();
+    let desc = small_cascade(&scene);
+    let start = Camera {
+        eye: DVec3::new(-4.0, 6.0, -6.0),
+        target: DVec3::new(-4.0, 0.0, 0.0),
+        up: DVec3::Y,
+        fovy_degrees: 60.0,
+        ortho_height: None,
+    };
+    // Along u and v both, by a few voxels and by more than a step, at either level.
+    let offsets = [
+        DVec3::new(1.3, 0.0, 0.45),
+        DVec3::new(3.1, 0.0, -2.2),
+        DVec3::new(-0.7, 0.0, 5.0),
+    ];
+    let (scrolled, fresh, moves) = validated(|ctx| {
+        let mut rig = Rig::new(ctx, &scene, &desc);
+        assert!(
+            rig.module.cascade().scrolls(),
+            "the budget forces scrolling"
+        );
+        rig.camera = start;
+        rig.frame(0);
+        let mut moves = 0;
+        let mut before = rig.module.level_grids();
+        let mut at = start;
+        for o in offsets {
+            at = moved(&at, o);
+            rig.camera = at;
+            rig.frame(0);
+            let now = rig.module.level_grids();
+            moves += now.iter().zip(&before).filter(|(a, b)| a != b).count();
+            before = now;
+        }
+        assert!(rig.module.static_cache_current());
+        let scrolled = read_levels(&mut rig);
+        let mut again = Rig::new(ctx, &scene, &desc);
+        again.camera = at;
+        again.frame(0);
+        assert_eq!(again.module.level_grids(), rig.module.level_grids());
+        (scrolled, read_levels(&mut again), moves)
+    });
+    assert!(moves >= 3, "the levels moved {moves} times");
+    for (l, (a, b)) in scrolled.iter().zip(&fresh).enumerate() {
+        let differing = a.iter().zip(b).filter(|(x, y)| x != y).count();
+        assert_eq!(differing, 0, "level {l}: {differing} bytes differ");
+        assert!(a.iter().any(|x| *x != 0), "level {l} holds voxels");
+    }
+}
+
+/// A wall along x seen from above crosses level 0's border and level 1's outer border: the
+/// darkest pixel of each image column (the crease at the wall's foot) changes from column to
+/// column by no more than the single grid's own variation plus the blend's bound, the column
+/// step over the narrowest band. A hard switch between levels (or to "unoccluded" past the
+/// last level) jumps by the levels' AO difference instead.
+#[test]
+fn ao_is_continuous_across_level_borders() {
+    let scene = scene(
+        vec![
+            cuboid(
+                "ground",
+                DVec3::new(-20.0, -1.0, -4.0),
+                DVec3::new(20.0, 0.0, 4.0),
+            ),
+            cuboid(
+                "wall",
+                DVec3::new(-20.0, 0.0, 0.0),
+                DVec3::new(20.0, 2.0, 0.5),
+            ),
+        ],
+        0.5,
+    );
+    let (w, h) = (256u32, 24u32);
+    let camera = Camera {
+        eye: DVec3::new(0.0, 14.0, -0.6),
+        target: DVec3::new(0.0, 0.0, -0.6),
+        up: DVec3::Z,
+        fovy_degrees: 12.0,
+        ortho_height: None,
+    };
+    let single = module_desc(&scene, w, h, 1);
+    let cascaded = ModuleDesc {
+        cascade: CascadeDesc {
+            budget_bytes: 1 << 20,
+            levels: Some(2),
+        },
+        ..single
+    };
+    let (a, b, band_world, levels) = validated(|ctx| {
+        let mut rig = Rig::new(ctx, &scene, &single);
+        rig.camera = camera;
+        let a = rig.frame(0);
+        let mut rig = Rig::new(ctx, &scene, &cascaded);
+        rig.camera = camera;
+        let b = rig.frame(0);
+        let c = rig.module.cascade();
+        let band = c.blend_band_voxels() as f64 * c.voxel(0);
+        (a, b, band, rig.module.level_grids())
+    });
+    // The view is 14 * tan(6 deg) * 2 * aspect wide: well past level 1's window.
+    let view_width = 2.0 * 14.0 * (6.0f64).to_radians().tan() * w as f64 / h as f64;
+    let level1_width = levels[1].voxel * levels[1].dims[0] as f64;
+    assert!(view_width > level1_width, "{view_width} {level1_width}");
+    let step = view_width / w as f64;
+    let darkest = |ao: &[f32]| -> Vec<f32> {
+        (0..w as usize)
+            .map(|i| {
+                (0..h as usize)
+                    .map(|j| ao[j * w as usize + i])
+                    .fold(1.0, f32::min)
+            })
+            .collect()
+    };
+    let jumps = |m: &[f32]| {
+        m.windows(2)
+            .map(|p| (p[1] - p[0]).abs())
+            .fold(0.0, f32::max)
+    };
+    let (ma, mb) = (darkest(&a), darkest(&b));
+    let bound = jumps(&ma) as f64 + step / band_world + 0.01;
+    let worst = jumps(&mb) as f64;
+    assert!(
+        worst <= bound,
+        "a jump of {worst} between neighbouring columns, more than {bound}"
+    );
+    // The crease is dark at the centre and reads 1 (no level holds it) at the image's ends:
+    // the blend had something to do.
+    let (centre, end) = (mb[w as usize / 2], mb[0].min(mb[w as usize - 1]));
+    assert!(centre < 0.8 && end > 0.99, "centre {centre}, ends {end}");
+}
+
+/// A budget too small for one level of the requested R and K names the smallest that works.
+#[test]
+fn a_budget_too_small_names_the_smallest_that_works() {
+    let scene = spread_scene();
+    let desc = ModuleDesc {
+        cascade: CascadeDesc {
+            budget_bytes: 4 << 10,
+            levels: None,
+        },
+        ..module_desc(&scene, 16, 16, 1)
+    };
+    validated(|ctx| match AoModule::new(ctx, &desc) {
+        Err(Error::Grid(m)) => {
+            assert!(m.contains("smallest budget that works is"), "{m}")
+        }
+        Err(e) => panic!("unexpected error {e}"),
+        Ok(_) => panic!("a 4 KiB budget was accepted"),
+    });
+}
