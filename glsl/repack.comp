@@ -25,6 +25,8 @@ layout(push_constant) uniform Push {
     int bricks_u;
     int bricks_v;
     int layers;
+    ivec2 first_brick; // the bricks repacked: first_brick .. first_brick + brick_count - 1
+    ivec2 brick_count; // (all of them, or a cascade level's newly voxelized band)
 } pc;
 
 layout(constant_id = 0) const int BRICK_X = 4;
@@ -47,10 +49,12 @@ uvec4 slab_texel(ivec3 p) {
 }
 
 void main() {
-    ivec3 id = ivec3(gl_GlobalInvocationID);
+    ivec3 invocation = ivec3(gl_GlobalInvocationID);
+    ivec3 id = ivec3(invocation.xy + pc.first_brick, invocation.z);
     ivec3 out_size = ivec3(pc.bricks_u, pc.bricks_v, pc.layers);
     ivec3 slab_size = imageSize(frame_slabs);
-    if (any(greaterThanEqual(id.xy, out_size.xy))) {
+    if (any(greaterThanEqual(invocation.xy, pc.brick_count))
+        || any(greaterThanEqual(id.xy, out_size.xy))) {
         return;
     }
     int attachment = id.z;

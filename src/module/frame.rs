@@ -333,17 +333,50 @@ impl AoModule {
                 Access::ComputeStorageWrite,
             ));
         }
-        barrier::record(d, cmd, &images, &buffers);
         let timestamps = &g.timestamps[slot];
+        // Begun before the barrier: lavapipe resolves a timestamp with the next batch it
+        // flushes, and a barrier flushes; after it, the begin would be resolved only once the
+        // dispatches (which run at once) are done, and the pass would read about 0 ms.
         if timed {
             timestamps.begin(cmd, Pass::Repack as u32);
         }
-        for (level, t) in g.levels.iter().zip(&self.live.levels) {
+        barrier::record(d, cmd, &images, &buffers);
+        for (l, (level, t)) in g.levels.iter().zip(&mut self.live.levels).enumerate() {
             let sources = RepackSources {
                 frame: !g.cascade.scrolls() || t.dynamic[slot],
                 statics: t.static_count > 0,
             };
-            level.repack.record(cmd, slot, sources);
+            // A cascade level whose slicemap holds its static slabs as they were before a
+            // scroll, with nothing dynamic then or now: only the uncovered band changed.
+            let band = match (t.repacked[slot], t.static_built) {
+                (Some((g0, p0)), Some((g1, p1)))
+                    if g.cascade.scrolls() && g0 == g1 && !t.dynamic[slot] =>
+                {
+                    Some(
+                        g.cascade
+                            .band(p0, p1)
+                            .into_iter()
+                            .flat_map(|r| g.cascade.pieces(l as u32, p1, r))
+                            .collect::<Vec<_>>(),
+                    )
+                }
+                _ => None,
+            };
+            match band {
+                Some(pieces) => {
+                    for piece in pieces {
+                        level
+                            .repack
+                            .record_columns(cmd, slot, sources, piece.offset, piece.extent);
+                    }
+                }
+                None => level.repack.record(cmd, slot, sources),
+            }
+            t.repacked[slot] = if g.cascade.scrolls() && !t.dynamic[slot] {
+                t.static_built
+            } else {
+                None
+            };
         }
         if timed {
             timestamps.end(cmd, Pass::Repack as u32);

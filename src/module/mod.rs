@@ -176,6 +176,10 @@ struct LevelTracked {
     slicemap: Vec<Access>,
     dynamic: Vec<bool>,
     placement: Vec<Option<Placement>>,
+    /// Per slot, for a cascade level: the static generation and placement its slicemap holds
+    /// the static slabs of, with no dynamic object (`None`: anything else), so that a scroll
+    /// repacks only the uncovered band.
+    repacked: Vec<Option<(u64, Placement)>>,
 }
 
 /// The last access to each of one slot's screen images.
@@ -197,6 +201,7 @@ impl Tracked {
             slicemap: vec![Access::Nothing; slots],
             dynamic: vec![false; slots],
             placement: vec![None; slots],
+            repacked: vec![None; slots],
         };
         let nothing = ScreenAccess {
             ao: Access::Nothing,

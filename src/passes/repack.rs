@@ -140,6 +140,10 @@ struct Push {
     bricks_u: i32,
     bricks_v: i32,
     layers: i32,
+    /// std430 aligns the ivec2 that follows to 8 bytes.
+    _pad: i32,
+    first_brick: [i32; 2],
+    brick_count: [i32; 2],
 }
 
 /// Which slab images hold anything this frame.
@@ -270,22 +274,45 @@ impl RepackPass {
     /// slot's output writable by compute (the caller's barriers); leaves the output with
     /// pending compute writes.
     pub fn record(&self, cmd: vk::CommandBuffer, slot: usize, sources: RepackSources) {
+        let (w, h) = self.grid.raster();
+        self.record_columns(cmd, slot, sources, [0, 0], [w, h]);
+    }
+
+    /// Like [`Self::record`] for the columns `offset` .. `offset + extent` only (whole bricks:
+    /// multiples of the layout's brick; a cascade level's band), the rest of the output kept.
+    pub fn record_columns(
+        &self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        sources: RepackSources,
+        offset: [u32; 2],
+        extent: [u32; 2],
+    ) {
         self.pipeline.bind(cmd, &[self.sets[slot].set()]);
         let (bw, bh, layers) = self.layout.extent(&self.grid);
+        let s = self.layout.shape();
+        let first = [offset[0] / s.x, offset[1] / s.y];
+        let count = [
+            (offset[0] + extent[0]).div_ceil(s.x) - first[0],
+            (offset[1] + extent[1]).div_ceil(s.y) - first[1],
+        ];
         let push = Push {
             slices: self.grid.slices() as i32,
             sources: sources.frame as u32 | (sources.statics as u32) << 1,
             bricks_u: bw as i32,
             bricks_v: bh as i32,
             layers: layers as i32,
+            _pad: 0,
+            first_brick: [first[0] as i32, first[1] as i32],
+            brick_count: [count[0] as i32, count[1] as i32],
         };
         self.pipeline.push(cmd, &push);
         // One invocation per brick and slab attachment.
         unsafe {
             self.ctx.device.cmd_dispatch(
                 cmd,
-                bw.div_ceil(8),
-                bh.div_ceil(8),
+                count[0].div_ceil(8),
+                count[1].div_ceil(8),
                 self.grid.attachments(),
             )
         };
