@@ -285,19 +285,25 @@ fn hash01(seed: u32, k: u32) -> f64 {
     v as f64 / 4294967296.0
 }
 
-/// The solids' inside along columns of a fine grid: the exact volumetric reference's data.
-pub struct ColumnField {
+/// Where the exact reference's columns lie: lines along one world axis, `spacing` apart on a
+/// jittered square lattice over a padded scene box. [`ColumnField`] traces every column of it;
+/// the sparse reference (`super::sparse`) traces only those its pixels' balls cross. Both
+/// integrate a ball with [`Self::ball_filled`], so that on the same lattice they agree exactly.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ColumnLattice {
     /// World axis the columns run along, and the two that index them.
     axis: usize,
     across: [usize; 2],
     /// World position (along `across`) of column (0, 0)'s line.
     origin: DVec2,
     spacing: f64,
+    /// Columns along `across`; columns beyond them lie outside the padded box and are empty.
     dims: [usize; 2],
     /// World coordinate along `axis` where every column starts; the intervals are distances
     /// from there.
     start: f64,
-    intervals: Vec<Vec<[f64; 2]>>,
+    /// Every column's length from `start`: through the padded box and one spacing beyond.
+    length: f64,
 }
 
 /// Columns sit a little off the half-integer positions of the grid: built-in meshes have
@@ -305,63 +311,123 @@ pub struct ColumnField {
 /// its triangles at once (or neither).
 const COLUMN_JITTER: [f64; 2] = [0.5137, 0.5291];
 
-impl ColumnField {
-    /// Columns `spacing` apart over `bounds` padded by `margin`, along the world axis that needs
-    /// the fewest columns.
-    pub fn new(tracer: &Tracer, bounds: &Aabb, margin: f64, spacing: f64) -> Self {
+impl ColumnLattice {
+    /// Columns `spacing` apart along world `axis` (0, 1 or 2 for x, y, z) over `bounds` padded
+    /// by `margin`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for an axis over 2, a spacing or margin that is not finite and
+    /// positive (margin: not negative), or a box that is not valid.
+    pub fn along(axis: usize, bounds: &Aabb, margin: f64, spacing: f64) -> Result<Self> {
+        if axis > 2 {
+            return Err(Error::InvalidArgument(format!(
+                "column axis must be 0, 1 or 2, got {axis}"
+            )));
+        }
+        if !(spacing.is_finite() && spacing > 0.0 && margin.is_finite() && margin >= 0.0) {
+            return Err(Error::InvalidArgument(format!(
+                "column spacing must be positive and the margin not negative, got {spacing} and \
+                 {margin}"
+            )));
+        }
+        if !bounds.is_valid() {
+            return Err(Error::Scene(format!(
+                "the scene's box is not a finite box: {bounds:?}"
+            )));
+        }
+        Ok(Self::unchecked(axis, bounds, margin, spacing))
+    }
+
+    /// The lattice [`ColumnField::new`] uses: along the world axis that needs the fewest
+    /// columns (the box's longest, so each column is long and there are few of them).
+    ///
+    /// # Errors
+    /// As [`Self::along`].
+    pub fn fewest_columns(bounds: &Aabb, margin: f64, spacing: f64) -> Result<Self> {
+        Self::along(
+            Self::fewest_columns_axis(bounds, margin, spacing),
+            bounds,
+            margin,
+            spacing,
+        )
+    }
+
+    fn fewest_columns_axis(bounds: &Aabb, margin: f64, spacing: f64) -> usize {
+        (0..3)
+            .min_by_key(|&a| {
+                let l = Self::unchecked(a, bounds, margin, spacing);
+                l.dims[0] * l.dims[1]
+            })
+            .unwrap_or(1)
+    }
+
+    fn unchecked(axis: usize, bounds: &Aabb, margin: f64, spacing: f64) -> Self {
         let extent = bounds.max - bounds.min + DVec3::splat(2.0 * margin);
         let count = |a: usize| (extent[a] / spacing).ceil() as usize + 1;
-        let axis = (0..3)
-            .min_by_key(|&a| count((a + 1) % 3) * count((a + 2) % 3))
-            .unwrap_or(1);
         let across = [(axis + 1) % 3, (axis + 2) % 3];
         let low = bounds.min - DVec3::splat(margin);
-        let origin = DVec2::new(
-            low[across[0]] + COLUMN_JITTER[0] * spacing,
-            low[across[1]] + COLUMN_JITTER[1] * spacing,
-        );
-        let dims = [count(across[0]), count(across[1])];
-        let start = low[axis] - spacing;
-        let length = extent[axis] + 2.0 * spacing;
-        let mut direction = DVec3::ZERO;
-        direction[axis] = 1.0;
-        let intervals = (0..dims[0] * dims[1])
-            .into_par_iter()
-            .map(|index| {
-                let (i, j) = (index % dims[0], index / dims[0]);
-                let mut o = DVec3::ZERO;
-                o[axis] = start;
-                o[across[0]] = origin.x + i as f64 * spacing;
-                o[across[1]] = origin.y + j as f64 * spacing;
-                tracer.inside_intervals(o, direction, length)
-            })
-            .collect();
         Self {
             axis,
             across,
-            origin,
+            origin: DVec2::new(
+                low[across[0]] + COLUMN_JITTER[0] * spacing,
+                low[across[1]] + COLUMN_JITTER[1] * spacing,
+            ),
             spacing,
-            dims,
-            start,
-            intervals,
+            dims: [count(across[0]), count(across[1])],
+            start: low[axis] - spacing,
+            length: extent[axis] + 2.0 * spacing,
         }
     }
 
-    /// The empty fraction of the ball (centre `c`, radius `r`): over every column whose line
-    /// passes within r of c, the chord's length outside the solids over the chord's length.
-    pub fn ball_empty_fraction(&self, c: DVec3, r: f64) -> f64 {
-        self.ball_filled(c, r).empty_fraction()
+    /// The world axis the columns run along.
+    pub fn axis(&self) -> usize {
+        self.axis
     }
 
-    /// What fills the ball (centre `c`, radius `r`), column by column: the chords' total
-    /// length, the filled length and the filled part's first moment about `c`.
-    pub fn ball_filled(&self, c: DVec3, r: f64) -> BallFill {
+    /// The distance between neighbouring columns.
+    pub fn spacing(&self) -> f64 {
+        self.spacing
+    }
+
+    /// How many columns the padded box holds along the two axes across the columns.
+    pub fn dims(&self) -> [usize; 2] {
+        self.dims
+    }
+
+    /// Whether column (i, j) lies inside the padded box (only those can meet a solid).
+    pub fn contains(&self, i: i64, j: i64) -> bool {
+        i >= 0 && j >= 0 && (i as usize) < self.dims[0] && (j as usize) < self.dims[1]
+    }
+
+    /// The solids' inside along column (i, j): sorted disjoint intervals of distance from the
+    /// column's start (see [`Tracer::inside_intervals`]).
+    pub fn trace(&self, tracer: &Tracer, i: usize, j: usize) -> Vec<[f64; 2]> {
+        let mut o = DVec3::ZERO;
+        o[self.axis] = self.start;
+        o[self.across[0]] = self.origin.x + i as f64 * self.spacing;
+        o[self.across[1]] = self.origin.y + j as f64 * self.spacing;
+        let mut direction = DVec3::ZERO;
+        direction[self.axis] = 1.0;
+        tracer.inside_intervals(o, direction, self.length)
+    }
+
+    /// Calls `visit(i, j)` for every column inside the padded box whose line passes within `r`
+    /// of `c`: exactly the columns [`Self::ball_filled`] asks `column` for.
+    pub fn for_ball_columns(&self, c: DVec3, r: f64, mut visit: impl FnMut(usize, usize)) {
+        self.ball_chords(c, r, |i, j, _, _, _| {
+            if self.contains(i, j) {
+                visit(i as usize, j as usize);
+            }
+        });
+    }
+
+    /// Every column whose line passes within `r` of `c`, in a fixed order: (i, j), its offsets
+    /// (du, dv) from `c` across the columns and its chord's half length h.
+    fn ball_chords(&self, c: DVec3, r: f64, mut chord: impl FnMut(i64, i64, f64, f64, f64)) {
         let cu = (c[self.across[0]] - self.origin.x) / self.spacing;
         let cv = (c[self.across[1]] - self.origin.y) / self.spacing;
         let rc = r / self.spacing;
-        let ca = c[self.axis] - self.start;
-        let (mut filled, mut total) = (0.0, 0.0);
-        let mut moment = DVec3::ZERO;
         for i in (cu - rc).ceil() as i64..=(cu + rc).floor() as i64 {
             let du = (i as f64 - cu) * self.spacing;
             for j in (cv - rc).ceil() as i64..=(cv + rc).floor() as i64 {
@@ -370,30 +436,95 @@ impl ColumnField {
                 if d2 >= r * r {
                     continue;
                 }
-                let h = (r * r - d2).sqrt();
-                total += 2.0 * h;
-                if i < 0 || j < 0 || i as usize >= self.dims[0] || j as usize >= self.dims[1] {
-                    continue; // Beyond the padded box: empty.
-                }
-                let (lo, hi) = (ca - h, ca + h);
-                let column = &self.intervals[j as usize * self.dims[0] + i as usize];
-                for iv in column {
-                    let (a, b) = (lo.max(iv[0]), hi.min(iv[1]));
-                    if b > a {
-                        filled += b - a;
-                        moment[self.across[0]] += du * (b - a);
-                        moment[self.across[1]] += dv * (b - a);
-                        // The overlap [a, b] about ca.
-                        moment[self.axis] += (b - a) * (0.5 * (a + b) - ca);
-                    }
-                }
+                chord(i, j, du, dv, (r * r - d2).sqrt());
             }
         }
+    }
+
+    /// What fills the ball (centre `c`, radius `r`), column by column: the chords' total
+    /// length, the filled length and the filled part's first moment about `c`. `column(i, j)`
+    /// gives the intervals of a column inside the padded box (as [`Self::trace`] does);
+    /// columns beyond it are empty.
+    pub fn ball_filled<'a>(
+        &self,
+        c: DVec3,
+        r: f64,
+        column: impl Fn(usize, usize) -> &'a [[f64; 2]],
+    ) -> BallFill {
+        let ca = c[self.axis] - self.start;
+        let (mut filled, mut total) = (0.0, 0.0);
+        let mut moment = DVec3::ZERO;
+        self.ball_chords(c, r, |i, j, du, dv, h| {
+            total += 2.0 * h;
+            if !self.contains(i, j) {
+                return; // Beyond the padded box: empty.
+            }
+            let (lo, hi) = (ca - h, ca + h);
+            for iv in column(i as usize, j as usize) {
+                let (a, b) = (lo.max(iv[0]), hi.min(iv[1]));
+                if b > a {
+                    filled += b - a;
+                    moment[self.across[0]] += du * (b - a);
+                    moment[self.across[1]] += dv * (b - a);
+                    // The overlap [a, b] about ca.
+                    moment[self.axis] += (b - a) * (0.5 * (a + b) - ca);
+                }
+            }
+        });
         BallFill {
             total,
             filled,
             moment,
         }
+    }
+}
+
+/// The solids' inside along every column of a [`ColumnLattice`]: the exact volumetric
+/// reference's data for a scene small enough to trace whole.
+pub struct ColumnField {
+    lattice: ColumnLattice,
+    intervals: Vec<Vec<[f64; 2]>>,
+}
+
+impl ColumnField {
+    /// Columns `spacing` apart over `bounds` padded by `margin`, along the world axis that needs
+    /// the fewest columns (the lattice of [`ColumnLattice::fewest_columns`], unchecked: the
+    /// caller passes a scene's box and a positive spacing).
+    pub fn new(tracer: &Tracer, bounds: &Aabb, margin: f64, spacing: f64) -> Self {
+        let axis = ColumnLattice::fewest_columns_axis(bounds, margin, spacing);
+        Self::on(
+            tracer,
+            ColumnLattice::unchecked(axis, bounds, margin, spacing),
+        )
+    }
+
+    /// Every column of `lattice`, traced in parallel.
+    pub fn on(tracer: &Tracer, lattice: ColumnLattice) -> Self {
+        let [n0, n1] = lattice.dims;
+        let intervals = (0..n0 * n1)
+            .into_par_iter()
+            .map(|index| lattice.trace(tracer, index % n0, index / n0))
+            .collect();
+        Self { lattice, intervals }
+    }
+
+    /// The lattice the columns lie on.
+    pub fn lattice(&self) -> &ColumnLattice {
+        &self.lattice
+    }
+
+    /// The empty fraction of the ball (centre `c`, radius `r`): over every column whose line
+    /// passes within r of c, the chord's length outside the solids over the chord's length.
+    pub fn ball_empty_fraction(&self, c: DVec3, r: f64) -> f64 {
+        self.ball_filled(c, r).empty_fraction()
+    }
+
+    /// What fills the ball (centre `c`, radius `r`), column by column (see
+    /// [`ColumnLattice::ball_filled`]).
+    pub fn ball_filled(&self, c: DVec3, r: f64) -> BallFill {
+        let n0 = self.lattice.dims[0];
+        self.lattice
+            .ball_filled(c, r, |i, j| &self.intervals[j * n0 + i])
     }
 }
 
