@@ -8,6 +8,7 @@ use crate::passes::voxelize_surface::{voxelization, Voxelization};
 use glam::DVec3;
 use std::path::Path;
 
+pub mod city;
 pub(crate) mod closed;
 pub mod gltf;
 
@@ -153,7 +154,7 @@ impl ThinRule {
 }
 
 /// Names accepted by `builtin:NAME`.
-pub const BUILTIN_SCENES: &[&str] = &["default", "plane", "wall", "many"];
+pub const BUILTIN_SCENES: &[&str] = &["default", "plane", "wall", "many", "city2km"];
 
 impl Scene {
     /// Builds a scene from objects, checks it, and derives defaults from its box.
@@ -398,6 +399,8 @@ impl Scene {
                 };
                 (objects, defaults)
             }
+            // Issue 11's open world: a 2 km x 2 km city at R = 0.5 (see [`city`]).
+            "city2km" => (city::objects(), city::STREET_VIEW),
             _ => match report_scene(name) {
                 Some(scene) => scene,
                 None => return Err(unknown()),
