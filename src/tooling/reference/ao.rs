@@ -403,13 +403,19 @@ impl ColumnLattice {
     /// The solids' inside along column (i, j): sorted disjoint intervals of distance from the
     /// column's start (see [`Tracer::inside_intervals`]).
     pub fn trace(&self, tracer: &Tracer, i: usize, j: usize) -> Vec<[f64; 2]> {
+        let mut direction = DVec3::ZERO;
+        direction[self.axis] = 1.0;
+        tracer.inside_intervals(self.column_start(i, j), direction, self.length)
+    }
+
+    /// Where column (i, j) starts: its intervals are distances from this point along the
+    /// column's axis (+1).
+    pub fn column_start(&self, i: usize, j: usize) -> DVec3 {
         let mut o = DVec3::ZERO;
         o[self.axis] = self.start;
         o[self.across[0]] = self.origin.x + i as f64 * self.spacing;
         o[self.across[1]] = self.origin.y + j as f64 * self.spacing;
-        let mut direction = DVec3::ZERO;
-        direction[self.axis] = 1.0;
-        tracer.inside_intervals(o, direction, self.length)
+        o
     }
 
     /// Calls `visit(i, j)` for every column inside the padded box whose line passes within `r`
