@@ -104,6 +104,7 @@
 //!     motion: Motion::Dynamic,
 //!     surface: false,
 //!     thin_solid_thickness: None,
+//!     mean_thickness: None,
 //! })? };
 //! for frame in 0..100u32 {
 //!     let slot = frame as usize % 2;

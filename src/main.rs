@@ -10,6 +10,8 @@ use slicemap_ao::tooling::baselines::gtao::GtaoParams;
 use slicemap_ao::tooling::baselines::ssao::SsaoParams;
 use slicemap_ao::tooling::compare;
 use slicemap_ao::tooling::host::HostOptions;
+use slicemap_ao::tooling::open_world;
+use slicemap_ao::tooling::reference::sparse::SparseOptions;
 use slicemap_ao::tooling::report::{self, ReportPlan};
 use slicemap_ao::tooling::{Camera, Method, Scene, Settings, SlicemapAo};
 use slicemap_ao::vk::validation::ValidationLog;
@@ -42,6 +44,22 @@ enum Command {
     /// The AO pass's cost against GTAO 3x3 and SSAO 16 in one run: every configuration on one
     /// context, frame by frame in turn; medians of per-round ratios to GTAO.
     Compare(CompareArgs),
+    /// Score one view of a large scene (e.g. builtin:city2km) for the volumetric method and
+    /// the screen-space baselines against the sparse exact reference: E = sum |AO - ref| /
+    /// sum (1 - ref) over the image and within 20 R, and the darkening beyond 200 R.
+    OpenWorld(OpenWorldArgs),
+}
+
+#[derive(clap::Args)]
+struct OpenWorldArgs {
+    #[command(flatten)]
+    common: SceneArgs,
+    /// Timed frames per method after two warm-up frames (medians).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    frames: u32,
+    /// Columns per R of the sparse exact reference.
+    #[arg(long, default_value_t = 16.0)]
+    columns_per_radius: f64,
 }
 
 #[derive(clap::Args)]
@@ -281,6 +299,7 @@ fn main() {
         Command::Animate(args) => animate(&args),
         Command::Report(args) => report(&args),
         Command::Compare(args) => compare(&args),
+        Command::OpenWorld(args) => open_world(&args),
     };
     let code = match result {
         Ok(code) => code,
@@ -634,6 +653,108 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
                 "validation": validation,
             })
         );
+    }
+    Ok(code)
+}
+
+fn open_world(args: &OpenWorldArgs) -> Result<i32> {
+    let c = &args.common;
+    let (scene, camera, settings) = c.resolve()?;
+    if !(args.columns_per_radius.is_finite() && (1.0..=64.0).contains(&args.columns_per_radius)) {
+        bail!(
+            "--columns-per-radius must be between 1 and 64, got {}",
+            args.columns_per_radius
+        );
+    }
+    let methods = [
+        Method::Volumetric,
+        Method::Gtao(GtaoParams::default()),
+        Method::Ssao(SsaoParams::default()),
+    ];
+    let reference = SparseOptions {
+        columns_per_radius: args.columns_per_radius,
+        progress: !c.json,
+        ..SparseOptions::default()
+    };
+    let (ctx, log) = c.context()?;
+    let device = ctx.device_name();
+    let rows = open_world::evaluate(
+        &ctx,
+        &scene,
+        &camera,
+        settings,
+        &methods,
+        c.host_options(false)?,
+        args.frames,
+        &reference,
+    )?;
+    drop(ctx);
+    let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate);
+    let layout = c.host_options(false)?.layout;
+    if c.json {
+        let rows: Vec<serde_json::Value> = rows
+            .iter()
+            .map(|r| {
+                let e = &r.error;
+                let mut row = serde_json::json!({
+                    "method": r.method,
+                    "e_image": e.e_image,
+                    "e_near": e.e_near,
+                    "far_darkening": e.far_darkening,
+                    "pixels": e.pixels,
+                    "near_pixels": e.near_pixels,
+                    "far_unoccluded_pixels": e.far_unoccluded_pixels,
+                    "method_ms": r.method_ms(),
+                    "passes": passes_json(&r.timings),
+                });
+                if !r.levels.is_empty() {
+                    row["grid"] = grid_json(&r.levels, layout.name(), r.memory_bytes);
+                }
+                row
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({ "eye": camera.eye.to_array(), "columns_per_radius": args.columns_per_radius, "rows": rows, "validation": validation })
+        );
+    } else {
+        println!(
+            "{} on {device}: {}x{} pixels, eye {}, R {}; exact reference at {} columns per R",
+            c.scene,
+            settings.width,
+            settings.height,
+            camera.eye,
+            settings.radius,
+            args.columns_per_radius
+        );
+        println!("  method       E image   E <20R   1-AO >200R   ms (method)   slicemap");
+        for r in &rows {
+            let e = &r.error;
+            let memory = if r.levels.is_empty() {
+                "-".to_string()
+            } else {
+                format!(
+                    "{} level(s), {:.1} MiB",
+                    r.levels.len(),
+                    r.memory_bytes as f64 / (1u64 << 20) as f64
+                )
+            };
+            println!(
+                "  {:<10} {:>9.4} {:>8.4} {:>12.5} {:>13.2}   {memory}",
+                r.method,
+                e.e_image,
+                e.e_near,
+                e.far_darkening,
+                r.method_ms()
+            );
+        }
+        if let Some(r) = rows.first() {
+            let e = &r.error;
+            println!(
+                "  pixels: {} scored, {} within 20 R, {} beyond 200 R and unoccluded",
+                e.pixels, e.near_pixels, e.far_unoccluded_pixels
+            );
+        }
     }
     Ok(code)
 }

@@ -106,6 +106,7 @@ fn host_mesh_buffers(
             motion: Motion::Static,
             surface,
             thin_solid_thickness,
+            mean_thickness: None,
         });
     }
     let index_bytes: Vec<u8> = match index_type {
@@ -297,6 +298,7 @@ fn bad_host_input_is_an_error_not_a_panic() {
             motion: Motion::Dynamic,
             surface: false,
             thin_solid_thickness: None,
+            mean_thickness: None,
         };
         assert!(
             add(&mut module, object.clone()).is_err(),
@@ -332,6 +334,7 @@ fn bad_host_input_is_an_error_not_a_panic() {
             mesh,
             surface,
             thin_solid_thickness: Some(thickness),
+            mean_thickness: None,
             ..object.clone()
         };
         assert!(

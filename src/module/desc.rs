@@ -92,6 +92,13 @@ pub struct ObjectDesc {
     /// volume on average (see `voxelize_surface::voxelization`, which decides it, and
     /// `Voxelization::ThinSolid`). Needs a transform without shear or non-uniform scale.
     pub thin_solid_thickness: Option<f64>,
+    /// For a closed solid (not `surface`): its signed mean thickness, as for
+    /// `thin_solid_thickness`, when its mesh can also be drawn as a surface (what `surface`
+    /// needs). Cascade levels whose voxel is larger than its thickness then voxelize it as its
+    /// dithered mid-surface, as a single grid of that voxel would, instead of by parity, which
+    /// drops it or makes it a whole voxel thick there (a kerb, a sidewalk, a fence seen from
+    /// afar). `None`: `surface` and `thin_solid_thickness` decide at every level.
+    pub mean_thickness: Option<f64>,
 }
 
 /// Handle of an object in one [`AoModule`](super::AoModule), returned by

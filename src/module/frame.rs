@@ -56,7 +56,7 @@ fn regions(
                         || d.world_bounds.overlaps(&reach)
                         || flat_inside(&d.world_bounds, &reach)
                 })
-                .map(|d| d.in_region(&piece.voxel_from_world))
+                .map(|d| d.in_region(&piece.voxel_from_world, voxel))
                 .collect();
             out.push(VoxelRegion {
                 offset: piece.offset,
@@ -89,11 +89,8 @@ impl AoModule {
         slot: usize,
         inputs: &AoInputs,
     ) -> Result<()> {
-        // The camera the cascade levels centre on: the view's origin.
-        let eye = inputs.view.inverse().transform_point3(DVec3::ZERO);
-        if eye.is_finite() {
-            self.camera = Some(eye);
-        }
+        // The camera the cascade levels follow: the view's origin and direction.
+        self.set_camera_view(&inputs.view, &inputs.projection)?;
         unsafe {
             self.record_voxelize(cmd, slot)?;
             self.record_repack(cmd, slot)?;
@@ -208,6 +205,7 @@ impl AoModule {
         let dynamics = self.placed_draws(Motion::Dynamic);
         let timed = self.first_record_of(Pass::Voxelize);
         let camera = self.camera.unwrap_or_else(|| self.desc.bounds.centre());
+        let ahead = self.camera_ahead;
         let statics = self.static_draws.as_ref().map_or(&[][..], |(_, d)| &d[..]);
         let static_count = statics.len();
         let g = &mut self.gpu;
@@ -217,7 +215,10 @@ impl AoModule {
         for (l, tracked) in self.live.levels.iter().enumerate() {
             let level = l as u32;
             let previous = tracked.static_built.map(|(_, p)| p);
-            let placement = cascade.place(level, camera, previous);
+            // Windows lead the camera by a share of their size along the view (see
+            // `AoModule::set_camera_view`).
+            let lead = ahead * cascade.dims()[0] as f64 * cascade.voxel(level);
+            let placement = cascade.place(level, camera + lead, previous);
             let static_rects = match tracked.static_built {
                 Some((built, p)) if built == generation => cascade.band(p, placement),
                 _ => vec![cascade.columns(placement)],

@@ -101,6 +101,9 @@ pub struct AoModule {
     /// Where the camera is (world): the cascade levels centre on it. `None`: the scene's
     /// centre.
     camera: Option<glam::DVec3>,
+    /// How far the cascade windows lead the camera, in window sizes, along the view's
+    /// direction across the depth axis (zero: centred on the camera).
+    camera_ahead: glam::DVec3,
     objects: Vec<(ObjectId, Object)>,
     next_id: u64,
     desc: ModuleDesc,
@@ -304,6 +307,7 @@ impl AoModule {
             static_generation: 0,
             static_draws: None,
             camera: None,
+            camera_ahead: glam::DVec3::ZERO,
             objects: Vec::new(),
             next_id: 0,
             desc: *desc,
@@ -416,6 +420,44 @@ impl AoModule {
             )));
         }
         self.camera = Some(position);
+        self.camera_ahead = glam::DVec3::ZERO;
+        Ok(())
+    }
+
+    /// Sets the camera from its view and projection matrices (as [`AoInputs`](crate::AoInputs)
+    /// has them), for the cascade levels to follow from the next [`Self::record_voxelize`] on;
+    /// [`Self::record_frame`] calls it with its inputs. The windows are centred on the eye,
+    /// then moved ahead along the view's direction across the depth axis by the share of
+    /// their size that makes the frustum leave a window through its front and its sides at
+    /// the same distance (0.5 / tan(half the horizontal field of view) - 0.5, at most 0.4: a
+    /// 60 degree view leads by 0.37), so that what the camera sees stays in finer levels
+    /// longer. Turning the camera then moves the windows: a quarter turn at 60 degrees
+    /// voxelizes about half of each window again. Orthographic views, and views along the
+    /// depth axis (looking straight down), are centred. A single grid ignores it.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for a view that is not invertible.
+    pub fn set_camera_view(&mut self, view: &glam::DMat4, projection: &glam::DMat4) -> Result<()> {
+        let world_from_view = view.inverse();
+        let eye = world_from_view.transform_point3(glam::DVec3::ZERO);
+        let forward = world_from_view.transform_vector3(glam::DVec3::NEG_Z);
+        if !(eye.is_finite() && forward.is_finite()) {
+            return Err(Error::InvalidArgument(
+                "the view matrix is not invertible".into(),
+            ));
+        }
+        let mut across = forward;
+        across[self.gpu.cascade.level_shape(0).depth_axis] = 0.0;
+        // A perspective projection has w = -z (row 3 = (0, 0, -1, 0)); its x scale is
+        // 1 / tan(half the horizontal field of view).
+        let perspective = projection.w_axis.w == 0.0;
+        let lead = if perspective && across.length() > 0.25 * forward.length() {
+            (0.5 * projection.x_axis.x.abs() - 0.5).clamp(0.0, 0.4)
+        } else {
+            0.0
+        };
+        self.camera = Some(eye);
+        self.camera_ahead = across.normalize_or_zero() * lead;
         Ok(())
     }
 

@@ -72,7 +72,7 @@ impl AoModule {
                 )));
             }
         }
-        if desc.surface {
+        if desc.surface || desc.mean_thickness.is_some() {
             check_surface_mesh(&desc.name, &desc.mesh)?;
         }
         if !desc.world_from_object.is_finite()
@@ -80,6 +80,7 @@ impl AoModule {
             || desc
                 .thin_solid_thickness
                 .is_some_and(|t| !t.is_finite() || !desc.surface)
+            || desc.mean_thickness.is_some_and(|t| !t.is_finite())
         {
             return Err(Error::InvalidArgument(format!(
                 "object '{}': transform, bounds and thin-solid thickness must be finite (the thickness only with surface)",
@@ -162,6 +163,7 @@ impl AoModule {
             .iter()
             .map(|o| PlacedDraw {
                 world_bounds: o.world_bounds,
+                mean_thickness: o.desc.mean_thickness.filter(|_| !o.desc.surface),
                 draw: VoxelDraw {
                     mesh: o.desc.mesh,
                     voxel_from_object: o.desc.world_from_object,
@@ -182,15 +184,29 @@ impl AoModule {
 #[derive(Debug, Clone, Copy)]
 pub(super) struct PlacedDraw {
     pub(super) world_bounds: Aabb,
+    /// A solid's mean thickness: thinner than a level's voxel, it is drawn there as a thin
+    /// solid ([`ObjectDesc::mean_thickness`](super::ObjectDesc::mean_thickness)).
+    pub(super) mean_thickness: Option<f64>,
     pub(super) draw: VoxelDraw,
 }
 
 impl PlacedDraw {
-    /// The draw into a region whose voxel coordinates are `voxel_from_world`.
-    pub(super) fn in_region(&self, voxel_from_world: &DMat4) -> VoxelDraw {
-        VoxelDraw {
+    /// The draw into a region whose voxel coordinates are `voxel_from_world`, on a level of
+    /// voxels `voxel` wide.
+    pub(super) fn in_region(&self, voxel_from_world: &DMat4, voxel: f64) -> VoxelDraw {
+        let draw = VoxelDraw {
             voxel_from_object: *voxel_from_world * self.draw.voxel_from_object,
             ..self.draw
+        };
+        match self.mean_thickness {
+            // The rule of `voxelize_surface::voxelization` on this level's voxel.
+            Some(t) if t.abs() < voxel => VoxelDraw {
+                surface: true,
+                thin_solid_thickness: Some(t),
+                layer: 0,
+                ..draw
+            },
+            _ => draw,
         }
     }
 }

@@ -28,6 +28,7 @@ pub mod baselines;
 pub mod camera;
 pub mod compare;
 pub mod host;
+pub mod open_world;
 pub mod png;
 pub mod reference;
 pub mod report;

@@ -137,6 +137,10 @@ impl SceneGeometry {
                 Voxelization::ThinSolid { thickness } => Some(thickness),
                 _ => None,
             },
+            // Coarser cascade levels follow the same rule as a grid of their voxel would
+            // (the product's rule only: a measured alternative applies at every level).
+            mean_thickness: (!o.open && self.thin_rule == ThinRule::default())
+                .then_some(o.signed_thickness),
         }
     }
 

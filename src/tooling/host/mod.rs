@@ -362,7 +362,8 @@ impl SlicemapAo {
             }
             // SAFETY: `cmd` is recording (the caller's), one slot whose previous frame this
             // host waited for; submitted (by `submit_frame`) to the context's queue.
-            self.module.set_camera_position(camera.eye)?;
+            self.module
+                .set_camera_view(&camera.view(), &self.projection(camera))?;
             unsafe {
                 self.module.begin_frame(cmd, 0)?;
                 self.module.record_voxelize(cmd, 0)?;

@@ -1,0 +1,105 @@
+//! Issue 11's open-world measurement: one view of a large scene rendered with the volumetric
+//! method (cascaded when the scene needs it) and the screen-space baselines, each scored with
+//! [`open_world_error`] against the sparse exact reference ([`sparse_exact_with`]).
+
+use crate::error::Result;
+use crate::module::{Pass, PassTimings};
+use crate::tooling::camera::Camera;
+use crate::tooling::host::{HostOptions, Settings, SlicemapAo, WARM_UP_FRAMES};
+use crate::tooling::reference::sparse::{
+    open_world_error, sparse_exact_with, OpenWorldError, SparseOptions,
+};
+use crate::tooling::scene::Scene;
+use crate::tooling::Method;
+use crate::vk::Context;
+use crate::SliceGrid;
+use std::sync::Arc;
+
+/// One method's result on one view.
+#[derive(Debug, Clone)]
+pub struct OpenWorldRow {
+    /// The method ("volumetric", "gtao", "ssao").
+    pub method: &'static str,
+    /// The errors against the exact volumetric reference.
+    pub error: OpenWorldError,
+    /// Median per-pass timings over the timed frames.
+    pub timings: PassTimings,
+    /// Slicemap GPU memory (0 for screen-space methods).
+    pub memory_bytes: u64,
+    /// The slicemap levels' windows (empty for screen-space methods).
+    pub levels: Vec<SliceGrid>,
+}
+
+impl OpenWorldRow {
+    /// The method's own passes, ms: voxelize, repack and AO for the volumetric method; the AO
+    /// pass and its denoiser for a screen-space one (the G-buffer is the host's).
+    pub fn method_ms(&self) -> f64 {
+        [
+            Pass::Voxelize,
+            Pass::Repack,
+            Pass::Ao,
+            Pass::Upsample,
+            Pass::Denoise,
+        ]
+        .iter()
+        .map(|p| self.timings.ms(*p))
+        .sum()
+    }
+}
+
+/// Renders `camera`'s view of `scene` with each of `methods` (`frames` timed frames after the
+/// warm-up; the volumetric method with `options`) and scores each against the sparse exact
+/// reference computed once with `reference`.
+///
+/// # Errors
+/// What rendering or the reference returns.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate(
+    ctx: &Arc<Context>,
+    scene: &Scene,
+    camera: &Camera,
+    settings: Settings,
+    methods: &[Method],
+    options: HostOptions,
+    frames: u32,
+    reference: &SparseOptions,
+) -> Result<Vec<OpenWorldRow>> {
+    let exact = sparse_exact_with(
+        scene,
+        camera,
+        settings.width,
+        settings.height,
+        settings.radius,
+        reference,
+    )?;
+    let mut rows = Vec::new();
+    for method in methods {
+        let mut r = SlicemapAo::with_method_and_options(ctx, scene, settings, *method, options)?;
+        let mut timed = Vec::new();
+        let mut ao = Vec::new();
+        for f in 0..WARM_UP_FRAMES + frames.max(1) {
+            let (a, t) = r.render(camera)?;
+            if f >= WARM_UP_FRAMES {
+                timed.push(t);
+                ao = a;
+            }
+        }
+        let volumetric = method.uses_slicemap();
+        rows.push(OpenWorldRow {
+            method: method.name(),
+            error: open_world_error(&ao, &exact, camera.eye, settings.radius),
+            timings: PassTimings::median(&timed),
+            memory_bytes: if volumetric {
+                r.module().slicemap_bytes()
+            } else {
+                0
+            },
+            levels: if volumetric {
+                r.module().level_grids()
+            } else {
+                Vec::new()
+            },
+        });
+    }
+    Ok(rows)
+}
