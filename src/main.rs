@@ -608,8 +608,13 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
         for p in Pass::ALL {
             println!("  {:<9} {:8.3} ms (median)", p.name(), median.ms(p));
         }
+        let flicker_pixels = if args.camera_step.is_some() {
+            "that see the same surface point (reprojected, within 0.02 R)"
+        } else {
+            "whose surface did not move"
+        };
         println!(
-            "  flicker   {:.5} mean |dAO| per frame over pixels whose surface did not move",
+            "  flicker   {:.5} mean |dAO| per frame over pixels {flicker_pixels}",
             report.mean_flicker()
         );
         if let (Some(u), Some(s)) = (report.voxelize_uncached, saving) {
@@ -621,8 +626,11 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
             );
         }
         if let Some(full) = report.full_voxelize_ms {
+            let times: Vec<f64> = report.frames.iter().map(|t| t.ms(Pass::Voxelize)).collect();
+            let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
+            let worst = times.iter().cloned().fold(0.0, f64::max);
             println!(
-                "  voxelize  {:.3} ms per frame (median) against {full:.3} ms voxelizing every level from scratch: {:.2}x",
+                "  voxelize  {:.3} ms per frame (median; mean {mean:.3}, worst {worst:.3}) against {full:.3} ms voxelizing every level from scratch: {:.3}x",
                 report.voxelize_cached,
                 report.voxelize_cached / full
             );

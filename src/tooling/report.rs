@@ -12,7 +12,9 @@ use crate::tooling::baselines::ssao::SsaoParams;
 use crate::tooling::baselines::Method;
 use crate::tooling::camera::Camera;
 use crate::tooling::host::{HostOptions, Settings, SlicemapAo, WARM_UP_FRAMES};
+use crate::tooling::open_world::OpenWorldRow;
 use crate::tooling::reference::ao::{references, ReferenceOptions, References};
+use crate::tooling::reference::sparse::SparseOptions;
 use crate::tooling::scene::Scene;
 use crate::vk::Context;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -56,6 +58,9 @@ pub struct ReportPlan {
     pub frames: u32,
     /// How the CPU references are computed (their progress flag is set by [`run`]).
     pub references: ReferenceOptions,
+    /// Square size of the open-world rows (issue 11): `builtin:city2km` from the street and
+    /// from 40 up, every method scored against the sparse exact reference; `None`: none.
+    pub open_world_size: Option<u32>,
 }
 
 impl ReportPlan {
@@ -72,6 +77,7 @@ impl ReportPlan {
             layouts: vec![SlicemapLayout::Bricks2x2, SlicemapLayout::Bytes],
             frames: 7,
             references: ReferenceOptions::default(),
+            open_world_size: Some(512),
         }
     }
 
@@ -92,6 +98,7 @@ impl ReportPlan {
                 rays: 64,
                 ..ReferenceOptions::default()
             },
+            open_world_size: Some(64),
         }
     }
 
@@ -353,6 +360,8 @@ pub struct ReportData {
     pub device: String,
     /// Wall-clock seconds the whole run took, references included.
     pub seconds: f64,
+    /// The open-world rows per view (see [`ReportPlan::open_world_size`]).
+    pub open_world: Vec<(String, Vec<OpenWorldRow>)>,
     images: Vec<SceneImages>,
 }
 
@@ -465,13 +474,63 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
         });
     }
     bar.finish_and_clear();
+    let open_world = match plan.open_world_size {
+        Some(size) => open_world_rows(ctx, size, plan.frames, progress)?,
+        None => Vec::new(),
+    };
     Ok(ReportData {
         plan: plan.clone(),
         rows,
         device: ctx.device_name(),
         seconds: start.elapsed().as_secs_f64(),
+        open_world,
         images,
     })
+}
+
+/// `builtin:city2km` at `size` from its two views, every default method scored against the
+/// sparse exact reference.
+fn open_world_rows(
+    ctx: &Arc<Context>,
+    size: u32,
+    frames: u32,
+    progress: bool,
+) -> Result<Vec<(String, Vec<OpenWorldRow>)>> {
+    let scene = Scene::builtin("city2km")?;
+    let views = [
+        ("street level", crate::tooling::scene::city::STREET_VIEW),
+        ("40 units up", crate::tooling::scene::city::RAISED_VIEW),
+    ];
+    let methods = [
+        Method::Volumetric,
+        Method::Gtao(GtaoParams::default()),
+        Method::Ssao(SsaoParams::default()),
+    ];
+    let mut out = Vec::new();
+    for (name, view) in views {
+        let settings = Settings {
+            radius: view.radius,
+            voxels_per_radius: DEFAULT_VOXELS_PER_RADIUS,
+            width: size,
+            height: size,
+        };
+        let reference = SparseOptions {
+            progress,
+            ..SparseOptions::default()
+        };
+        let rows = crate::tooling::open_world::evaluate(
+            ctx,
+            &scene,
+            &view.camera(),
+            settings,
+            &methods,
+            HostOptions::default(),
+            frames,
+            &reference,
+        )?;
+        out.push((name.to_string(), rows));
+    }
+    Ok(out)
 }
 
 /// Renders `refs`' view with the volumetric method at K = 4, with bent normals (RGBA16F) and
@@ -716,6 +775,46 @@ pub fn pareto_summary(data: &ReportData) -> String {
     s
 }
 
+/// The open-world table: E over the image and within 20 R, darkening beyond 200 R, cost.
+fn open_world_markdown(data: &ReportData) -> String {
+    let mut s = String::new();
+    if data.open_world.is_empty() {
+        return s;
+    }
+    let size = data.plan.open_world_size.unwrap_or(0);
+    let _ = writeln!(
+        s,
+        "\n## Open world: builtin:city2km at {size}x{size}, R = 0.5\n\nE = sum |AO - ref| / sum (1 - ref) over non-silhouette pixels against the sparse exact reference (16 columns per R); NaN where no pixel of the set is occluded. Goals (issue 11): E <= 0.5 over the image, <= 0.35 within 20 R, below GTAO's; 1 - AO <= 0.005 beyond 200 R where the reference is 1; slicemap within 64 MiB.\n\n| view | method | E image | E within 20 R | 1 - AO beyond 200 R | method ms | slicemap |\n|---|---|---|---|---|---|---|"
+    );
+    for (view, rows) in &data.open_world {
+        for r in rows {
+            let e = &r.error;
+            let memory = if r.levels.is_empty() {
+                "-".to_string()
+            } else {
+                format!(
+                    "{} levels of {}x{}x{}, {:.1} MiB",
+                    r.levels.len(),
+                    r.levels[0].dims[0],
+                    r.levels[0].dims[1],
+                    r.levels[0].dims[2],
+                    r.memory_bytes as f64 / (1u64 << 20) as f64
+                )
+            };
+            let _ = writeln!(
+                s,
+                "| {view} | {} | {:.3} | {:.3} | {:.5} | {:.1} | {memory} |",
+                r.method,
+                e.e_image,
+                e.e_near,
+                e.far_darkening,
+                r.method_ms()
+            );
+        }
+    }
+    s
+}
+
 fn markdown(data: &ReportData) -> String {
     let plan = &data.plan;
     let mut s = String::new();
@@ -734,6 +833,7 @@ fn markdown(data: &ReportData) -> String {
     );
     s.push_str(&pareto_summary(data));
     s.push_str(&findings(data));
+    s.push_str(&open_world_markdown(data));
     let main = plan.sizes[0];
     for (scene, images) in plan.scenes.iter().zip(&data.images) {
         let shown: Vec<&str> = images.methods.iter().map(|m| m.0.as_str()).collect();
