@@ -96,7 +96,7 @@ struct ReportArgs {
 struct SceneArgs {
     /// An OBJ file (each `o` a closed solid or a surface), a glTF file (.gltf or .glb: each
     /// triangle primitive of the default scene an object) or builtin:NAME (default, plane,
-    /// wall, many).
+    /// wall, many, city2km).
     #[arg(long, default_value = "builtin:default")]
     scene: String,
     /// Camera position, X,Y,Z (default: the scene's).

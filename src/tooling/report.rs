@@ -784,7 +784,7 @@ fn open_world_markdown(data: &ReportData) -> String {
     let size = data.plan.open_world_size.unwrap_or(0);
     let _ = writeln!(
         s,
-        "\n## Open world: builtin:city2km at {size}x{size}, R = 0.5\n\nE = sum |AO - ref| / sum (1 - ref) over non-silhouette pixels against the sparse exact reference (16 columns per R); NaN where no pixel of the set is occluded. Goals (issue 11): E <= 0.5 over the image, <= 0.35 within 20 R, below GTAO's; 1 - AO <= 0.005 beyond 200 R where the reference is 1; slicemap within 64 MiB.\n\n| view | method | E image | E within 20 R | 1 - AO beyond 200 R | method ms | slicemap |\n|---|---|---|---|---|---|---|"
+        "\n## Open world: builtin:city2km at {size}x{size}, R = 0.5\n\nE = sum |AO - ref| / sum (1 - ref) over non-silhouette pixels against the sparse exact reference (16 columns per R); - where no pixel of the set is occluded. Goals (issue 11): E <= 0.5 over the image, <= 0.35 within 20 R, below GTAO's; 1 - AO <= 0.005 beyond 200 R where the reference is 1; slicemap within 64 MiB.\n\n| view | method | E image | E within 20 R | 1 - AO beyond 200 R | method ms | slicemap |\n|---|---|---|---|---|---|---|"
     );
     for (view, rows) in &data.open_world {
         for r in rows {
@@ -801,13 +801,21 @@ fn open_world_markdown(data: &ReportData) -> String {
                     r.memory_bytes as f64 / (1u64 << 20) as f64
                 )
             };
+            // NaN: no pixel of that set is occluded (or none is counted).
+            let value = |x: f64, digits: usize| {
+                if x.is_finite() {
+                    format!("{x:.digits$}")
+                } else {
+                    "-".to_string()
+                }
+            };
             let _ = writeln!(
                 s,
-                "| {view} | {} | {:.3} | {:.3} | {:.5} | {:.1} | {memory} |",
+                "| {view} | {} | {} | {} | {} | {:.1} | {memory} |",
                 r.method,
-                e.e_image,
-                e.e_near,
-                e.far_darkening,
+                value(e.e_image, 3),
+                value(e.e_near, 3),
+                value(e.far_darkening, 5),
                 r.method_ms()
             );
         }
