@@ -64,6 +64,23 @@ pub struct AnimationReport {
 }
 
 impl AnimationReport {
+    /// The report of a run on `r` after its warm-up: its grid and memory, the resident set
+    /// now, nothing timed yet.
+    fn started(r: &SlicemapAo) -> Self {
+        Self {
+            grid: r.grid,
+            levels: r.module().level_grids(),
+            full_voxelize_ms: None,
+            memory_bytes: r.module().slicemap_bytes(),
+            frames: Vec::new(),
+            flicker: Vec::new(),
+            voxelize_cached: 0.0,
+            voxelize_uncached: None,
+            rss_start_kib: rss_kib(),
+            rss_end_kib: 0,
+        }
+    }
+
     /// Mean of [`Self::flicker`] over the frame pairs; 0 when there are none.
     pub fn mean_flicker(&self) -> f64 {
         if self.flicker.is_empty() {
@@ -198,18 +215,7 @@ pub fn run(
         r.move_object(desc.moving, path_offset(desc, f))?;
         r.render(camera)?;
     }
-    let mut report = AnimationReport {
-        grid: r.grid,
-        levels: r.module().level_grids(),
-        full_voxelize_ms: None,
-        memory_bytes: r.module().slicemap_bytes(),
-        frames: Vec::new(),
-        flicker: Vec::new(),
-        voxelize_cached: 0.0,
-        voxelize_uncached: None,
-        rss_start_kib: rss_kib(),
-        rss_end_kib: 0,
-    };
+    let mut report = AnimationReport::started(&r);
     let mut prev: Option<(Vec<f32>, Vec<f32>)> = None;
     for f in 0..desc.frames {
         r.move_object(desc.moving, path_offset(desc, f))?;
@@ -262,18 +268,7 @@ fn run_camera(
     for f in 0..WARM_UP_FRAMES {
         r.render(&stepped_camera(camera, step, f))?;
     }
-    let mut report = AnimationReport {
-        grid: r.grid,
-        levels: Vec::new(),
-        full_voxelize_ms: None,
-        memory_bytes: r.module().slicemap_bytes(),
-        frames: Vec::new(),
-        flicker: Vec::new(),
-        voxelize_cached: 0.0,
-        voxelize_uncached: None,
-        rss_start_kib: rss_kib(),
-        rss_end_kib: 0,
-    };
+    let mut report = AnimationReport::started(&r);
     // The same surface point: within 2% of R (a pixel's point moves with its footprint).
     let tolerance = 0.02 * settings.radius;
     let mut prev: Option<(Vec<f32>, Vec<f32>, Camera)> = None;

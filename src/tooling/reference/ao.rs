@@ -616,7 +616,8 @@ pub struct References {
     pub silhouette: Vec<bool>,
 }
 
-fn progress_bar(show: bool, len: u64, what: &str) -> ProgressBar {
+/// A progress bar on stderr for `len` steps of `what`, hidden unless `show`.
+pub(crate) fn progress_bar(show: bool, len: u64, what: &str) -> ProgressBar {
     if !show {
         return ProgressBar::hidden();
     }

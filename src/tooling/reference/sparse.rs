@@ -9,12 +9,11 @@
 //! same lattice the two agree exactly; the sparse one runs its columns along the scene box's
 //! thinnest axis by default (y for a city: short columns, each crossing a few objects).
 
-use super::ao::{silhouette_mask, ColumnLattice, SurfacePoint, Tracer};
+use super::ao::{progress_bar, silhouette_mask, ColumnLattice, SurfacePoint, Tracer};
 use crate::error::{Error, Result};
 use crate::tooling::camera::Camera;
 use crate::tooling::scene::Scene;
 use glam::DVec3;
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::cell::Cell;
 use std::collections::HashMap;
@@ -126,18 +125,6 @@ impl Tile {
         let k = (self.mask & ((1u64 << bit) - 1)).count_ones() as usize;
         &self.intervals[self.offsets[k] as usize..self.offsets[k + 1] as usize]
     }
-}
-
-fn progress_bar(show: bool, len: u64, what: &str) -> ProgressBar {
-    if !show {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(len);
-    if let Ok(style) = ProgressStyle::with_template("{msg:>18} [{bar:40}] {pos}/{len} {eta}") {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar.set_message(what.to_string());
-    bar
 }
 
 /// The exact volumetric AO of `scene` seen by `camera` at `width` x `height`, tangent sphere
