@@ -241,7 +241,7 @@ void main() {
     if (any(isnan(c)) || any(isinf(c))) {
         out_ao = vec4(1.0, p);
         if (CASCADE_LEVEL >= 0) {
-            out_ao = vec4(CASCADE_LEVEL == 0 ? 1.0 : 0.0);
+            out_ao = CASCADE_LEVEL == 0 ? vec4(1.0, p) : vec4(0.0);
         }
 #if BENT_NORMALS
         out_bent = vec4(0.0);
@@ -252,9 +252,13 @@ void main() {
     // This level's share of the pixel, and (the last level) the share no level holds.
     float cascade_weight = 1.0;
     float cascade_rest = 0.0;
+    // At half resolution every level writes the shaded point in level 0's voxels, weighted
+    // like its AO, so that the levels' sum is the point the upsample compares against.
+    vec3 cascade_p0 = p;
     if (CASCADE_LEVEL >= 0) {
         vec4 own = cascade.level[CASCADE_LEVEL].from_level0;
         vec3 p0 = (p - own.xyz) / own.w;
+        cascade_p0 = p0;
         float outside = 1.0; // prod_{j < l} (1 - a_j)
         float a_own = 0.0;
         for (int j = 0; j <= CASCADE_LEVEL; ++j) {
@@ -277,7 +281,7 @@ void main() {
         cascade_weight = a_own * outside;
         cascade_rest = CASCADE_LEVEL == CASCADE_LEVELS - 1 ? (1.0 - a_own) * outside : 0.0;
         if (cascade_weight <= 0.0) {
-            out_ao = vec4(cascade_rest);
+            out_ao = vec4(cascade_rest, cascade_rest * p0);
             return;
         }
     }
@@ -441,6 +445,6 @@ void main() {
     }
     out_ao = vec4(ao, p);
     if (CASCADE_LEVEL >= 0) {
-        out_ao = vec4(cascade_weight * ao + cascade_rest);
+        out_ao = vec4(cascade_weight * ao + cascade_rest, (cascade_weight + cascade_rest) * cascade_p0);
     }
 }

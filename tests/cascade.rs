@@ -282,3 +282,58 @@ fn a_budget_too_small_names_the_smallest_that_works() {
         Ok(_) => panic!("a 4 KiB budget was accepted"),
     });
 }
+
+/// Half resolution over cascades: every level writes level 0's point, weighted like its AO, so
+/// the upsample sees one point per sample; the image stays close to the full-resolution one
+/// and an open plane still reads exactly 1.
+#[test]
+fn half_resolution_over_cascades_follows_full_resolution() {
+    let scene = spread_scene();
+    let full = ModuleDesc {
+        width: 64,
+        height: 64,
+        ..small_cascade(&scene)
+    };
+    let half = ModuleDesc {
+        ao_scale: 0.5,
+        ..full
+    };
+    let plane = common::scene(
+        vec![cuboid(
+            "ground",
+            DVec3::new(-15.0, -1.0, -15.0),
+            DVec3::new(15.0, 0.0, 15.0),
+        )],
+        0.5,
+    );
+    let camera = Camera {
+        eye: DVec3::new(-4.0, 6.0, -6.0),
+        target: DVec3::new(-4.0, 0.0, 0.0),
+        up: DVec3::Y,
+        fovy_degrees: 60.0,
+        ortho_height: None,
+    };
+    let (a, b, flat) = validated(|ctx| {
+        let frame = |scene: &Scene, desc: &ModuleDesc| {
+            let mut rig = Rig::new(ctx, scene, desc);
+            assert!(rig.module.cascade().scrolls());
+            rig.camera = camera;
+            rig.frame(0)
+        };
+        let a = frame(&scene, &full);
+        let b = frame(&scene, &half);
+        let flat = frame(
+            &plane,
+            &ModuleDesc {
+                bounds: plane.bounds(),
+                ..half
+            },
+        );
+        (a, b, flat)
+    });
+    let mean = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;
+    assert!(mean < 0.02, "half resolution differs by {mean} on average");
+    assert!(a.iter().any(|v| *v < 0.8), "the scene shows occlusion");
+    let darkest = flat.iter().cloned().fold(1.0, f32::min);
+    assert_eq!(darkest, 1.0, "an open plane reads {darkest}");
+}

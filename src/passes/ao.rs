@@ -486,6 +486,24 @@ impl AoPass {
             )));
         }
         Self::check_options(desc)?;
+        if desc.cascade_levels > 0 {
+            // The levels are summed by blending into the target.
+            let format = if desc.scale == 2 {
+                HALF_FORMAT
+            } else {
+                desc.format
+            };
+            let props = unsafe {
+                ctx.instance
+                    .get_physical_device_format_properties(ctx.physical_device, format)
+            };
+            let blend = vk::FormatFeatureFlags::COLOR_ATTACHMENT_BLEND;
+            if !props.optimal_tiling_features.contains(blend) {
+                return Err(Error::Unsupported(format!(
+                    "cascaded AO blends its levels into {format:?}, which this device cannot blend"
+                )));
+            }
+        }
         let slots = desc.slots.max(1);
         let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
         let descriptors = PushDescriptorLayout::new(
@@ -556,8 +574,6 @@ impl AoPass {
                     "the {} layout: use a brick layout",
                     desc.layout.name()
                 ))
-            } else if desc.scale != 1 {
-                Some("AO scale 0.5".to_string())
             } else if desc.count_loads {
                 Some("the load counter".to_string())
             } else if desc.bent_normal_format.is_some() {
@@ -914,7 +930,8 @@ impl AoPass {
         block.mapped_mut()?[..bytes.len()].copy_from_slice(bytes);
         let block = block.handle();
         let d = &self.ctx.device;
-        let extent = self.desc.extent;
+        let (width, height) = Self::output_size(&self.desc);
+        let extent = vk::Extent2D { width, height };
         let color = [vk::RenderingAttachmentInfo::default()
             .image_view(target)
             .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
