@@ -1,9 +1,10 @@
 //! Issue 11's open-world measurement: one view of a large scene rendered with the volumetric
 //! method (cascaded when the scene needs it) and the screen-space baselines, each scored with
-//! [`open_world_error`] against the sparse exact reference ([`sparse_exact_with`]).
+//! [`open_world_error`] against the sparse exact reference ([`sparse_exact_with`]). The scene's
+//! objects are static for the volumetric method (cached, as a level's are).
 
 use crate::error::Result;
-use crate::module::{Pass, PassTimings};
+use crate::module::{Motion, Pass, PassTimings};
 use crate::tooling::camera::Camera;
 use crate::tooling::host::{HostOptions, Settings, SlicemapAo, WARM_UP_FRAMES};
 use crate::tooling::reference::sparse::{
@@ -74,7 +75,13 @@ pub fn evaluate(
     )?;
     let mut rows = Vec::new();
     for method in methods {
-        let mut r = SlicemapAo::with_method_and_options(ctx, scene, settings, *method, options)?;
+        // A level is static: its objects are cached, so the timed frames of a still camera
+        // show the AO pass's cost (a moving camera's voxelization: `animate --camera-step`).
+        let mut r = if method.uses_slicemap() {
+            SlicemapAo::with_options(ctx, scene, settings, |_| Motion::Static, options)?
+        } else {
+            SlicemapAo::with_method_and_options(ctx, scene, settings, *method, options)?
+        };
         let mut timed = Vec::new();
         let mut ao = Vec::new();
         for f in 0..WARM_UP_FRAMES + frames.max(1) {
