@@ -612,3 +612,37 @@ fn bent_normals_are_a_16_bit_rgb_png_and_bad_options_are_refused() {
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
     }
 }
+
+/// `animate --camera-step`: the scene static, the camera moving; the JSON has every level and
+/// the median full voxelization beside the per-frame times.
+#[test]
+fn animate_with_a_camera_step_reports_the_full_voxelization() {
+    let o = run(&[
+        "animate",
+        "--size",
+        "32x32",
+        "--frames",
+        "4",
+        "--uncached-frames",
+        "2",
+        "--levels",
+        "2",
+        "--grid-budget-mib",
+        "1",
+        "--camera-step",
+        "0.4,0,-0.3",
+        "--json",
+    ]);
+    assert!(
+        o.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(json["frames"].as_array().unwrap().len(), 4);
+    assert_eq!(json["grid"]["levels"].as_array().unwrap().len(), 2);
+    let full = json["full_voxelize_ms"].as_f64().unwrap();
+    assert!(full > 0.0, "{json}");
+    let flicker = json["flicker"]["mean"].as_f64().unwrap();
+    assert!((0.0..0.1).contains(&flicker), "{flicker}");
+}
