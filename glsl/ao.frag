@@ -249,6 +249,11 @@ void main() {
         return;
     }
 
+#if COUNT_LOADS
+    if (CASCADE_LEVEL == 0) {
+        atomicAdd(counter.totals[1], 1u);
+    }
+#endif
     // This level's share of the pixel, and (the last level) the share no level holds.
     float cascade_weight = 1.0;
     float cascade_rest = 0.0;
@@ -423,9 +428,13 @@ void main() {
 #if COUNT_LOADS
     {
         atomicAdd(counter.totals[0], loads);
-        atomicAdd(counter.totals[1], 1u);
-        int width = (depth_size.x + SCALE - 1) / SCALE;
-        counter.per_pixel[px.y * width + px.x] = vec4(c, float(loads + 1u));
+        // A cascade's pixels are counted once, by level 0, and have no per-pixel record (the
+        // levels' draws may not write one location in order).
+        if (CASCADE_LEVEL < 0) {
+            atomicAdd(counter.totals[1], 1u);
+            int width = (depth_size.x + SCALE - 1) / SCALE;
+            counter.per_pixel[px.y * width + px.x] = vec4(c, float(loads + 1u));
+        }
     }
 #endif
     float ao = total > 0.0 ? clamp(1.0 - occupied / total, 0.0, 1.0) : 1.0;

@@ -337,3 +337,48 @@ fn half_resolution_over_cascades_follows_full_resolution() {
     let darkest = flat.iter().cloned().fold(1.0, f32::min);
     assert_eq!(darkest, 1.0, "an open plane reads {darkest}");
 }
+
+/// The load counter over cascades: every level's loads, each pixel counted once; a coarser
+/// level reads fewer, so the mean stays within the single grid's bound.
+#[test]
+fn the_load_counter_counts_every_level() {
+    let scene = spread_scene();
+    let desc = ModuleDesc {
+        count_loads: true,
+        ..small_cascade(&scene)
+    };
+    let loads = validated(|ctx| {
+        if !ctx.enabled_features().fragment_stores_and_atomics {
+            return None;
+        }
+        let mut r = slicemap_ao::tooling::SlicemapAo::with_options(
+            ctx,
+            &scene,
+            slicemap_ao::tooling::Settings {
+                radius: 0.5,
+                voxels_per_radius: 4.0,
+                width: 32,
+                height: 32,
+            },
+            |_| slicemap_ao::Motion::Static,
+            slicemap_ao::tooling::host::HostOptions {
+                count_loads: true,
+                cascade: desc.cascade,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(r.module().cascade().scrolls());
+        let camera = scene.defaults.camera();
+        r.render(&camera).unwrap();
+        Some(r.count_loads(&camera).unwrap().0)
+    });
+    if let Some(l) = loads {
+        assert!(l.pixels > 0);
+        let per_pixel = l.per_pixel();
+        assert!(
+            (1.0..=24.0).contains(&per_pixel),
+            "{per_pixel} loads per pixel"
+        );
+    }
+}

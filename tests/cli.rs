@@ -633,11 +633,7 @@ fn animate_with_a_camera_step_reports_the_full_voxelization() {
         "0.4,0,-0.3",
         "--json",
     ]);
-    assert!(
-        o.status.success(),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(json["frames"].as_array().unwrap().len(), 4);
     assert_eq!(json["grid"]["levels"].as_array().unwrap().len(), 2);

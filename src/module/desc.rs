@@ -52,7 +52,7 @@ pub struct ModuleDesc {
     pub albedo: Option<f32>,
     /// The slicemap's memory budget and level count: a single grid over `bounds` when it fits,
     /// camera-centred cascade levels otherwise (see [`crate::cascade`]). Cascades write no
-    /// bent normals and have no load counter (yet).
+    /// bent normals (yet).
     pub cascade: CascadeDesc,
 }
 

@@ -562,7 +562,11 @@ impl AoModule {
             })
             .collect();
         let band = cascade.blend_band_voxels();
-        if cascade.scrolls() {
+        if cascade.scrolls() && count {
+            g.screen
+                .ao
+                .record_cascade_counting_loads(cmd, slot, &views, band, inputs, ao_target)?;
+        } else if cascade.scrolls() {
             g.screen
                 .ao
                 .record_cascade(cmd, slot, &views, band, inputs, ao_target)?;

@@ -574,8 +574,6 @@ impl AoPass {
                     "the {} layout: use a brick layout",
                     desc.layout.name()
                 ))
-            } else if desc.count_loads {
-                Some("the load counter".to_string())
             } else if desc.bent_normal_format.is_some() {
                 Some("bent normals".to_string())
             } else {
@@ -624,6 +622,9 @@ impl AoPass {
             if self.desc.cascade_levels > 0 {
                 for level in 0..self.desc.cascade_levels {
                     self.pipeline_for(encoding, false, level, cache)?;
+                    if self.desc.count_loads {
+                        self.pipeline_for(encoding, true, level, cache)?;
+                    }
                 }
                 continue;
             }
@@ -753,6 +754,18 @@ impl AoPass {
         slicemap: vk::Buffer,
         target: vk::ImageView,
     ) -> Result<()> {
+        self.counting(cmd, |pass| {
+            pass.record_variant(cmd, slot, grid, inputs, slicemap, &[target], true)
+        })
+    }
+
+    /// Records `record` (an instrumented AO draw) between the counter's clear and the barrier
+    /// that makes its counts available to the host.
+    fn counting(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        record: impl FnOnce(&mut Self) -> Result<()>,
+    ) -> Result<()> {
         if !self.desc.count_loads {
             return Err(Error::InvalidArgument(
                 "counting loads needs a module created with count_loads".into(),
@@ -785,7 +798,7 @@ impl AoPass {
                 Access::FragmentStorageReadWrite,
             )],
         );
-        self.record_variant(cmd, slot, grid, inputs, slicemap, &[target], true)?;
+        record(self)?;
         barrier::record(
             d,
             cmd,
@@ -893,6 +906,37 @@ impl AoPass {
         inputs: &AoInputs,
         target: vk::ImageView,
     ) -> Result<()> {
+        self.record_cascade_variant(cmd, slot, levels, band, inputs, target, false)
+    }
+
+    /// Like [`Self::record_cascade`] with the instrumented variant: the counter holds the
+    /// loads of every level and the pixels sampled (no per-pixel records) once it completes.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_cascade_counting_loads(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        levels: &[CascadeLevelView],
+        band: f32,
+        inputs: &AoInputs,
+        target: vk::ImageView,
+    ) -> Result<()> {
+        self.counting(cmd, |pass| {
+            pass.record_cascade_variant(cmd, slot, levels, band, inputs, target, true)
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn record_cascade_variant(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        levels: &[CascadeLevelView],
+        band: f32,
+        inputs: &AoInputs,
+        target: vk::ImageView,
+        count: bool,
+    ) -> Result<()> {
         if slot >= self.desc.slots || levels.len() != self.desc.cascade_levels as usize {
             return Err(Error::InvalidArgument(format!(
                 "cascade AO of slot {slot} with {} levels: the pass has {} slots and {} levels",
@@ -944,7 +988,7 @@ impl AoPass {
         for (l, level) in levels.iter().enumerate() {
             let pipeline = self
                 .pipelines
-                .get((inputs.normal_encoding, false, l as u32))
+                .get((inputs.normal_encoding, count, l as u32))
                 .ok_or_else(|| Error::InvalidArgument("AO pipeline not prepared".into()))?;
             let (u, v, layers) = self.desc.layout.extent(&level.grid);
             let push = AoPush {
