@@ -24,6 +24,12 @@
 //! One frame is open at a time; every `record_*` needs the open frame's slot and command
 //! buffer and is an error otherwise.
 //!
+//! # Cascades
+//! A scene whose single grid does not fit [`ModuleDesc::cascade`]'s budget gets camera-following
+//! levels ([`crate::cascade`]): every per-level resource (passes, slabs, slicemaps, static
+//! slabs) exists once per level, the AO pass blends the levels, and the camera comes from
+//! [`AoModule::set_camera_view`] (which [`AoModule::record_frame`] calls with its inputs).
+//!
 //! # Static and dynamic objects
 //! Static objects are voxelized once into cached slabs, again only when one of them is added,
 //! moved or removed; dynamic objects are voxelized every frame into the slot's slabs. The
