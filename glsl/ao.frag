@@ -287,6 +287,9 @@ void main() {
         cascade_rest = CASCADE_LEVEL == CASCADE_LEVELS - 1 ? (1.0 - a_own) * outside : 0.0;
         if (cascade_weight <= 0.0) {
             out_ao = vec4(cascade_rest, cascade_rest * p0);
+#if BENT_NORMALS
+            out_bent = vec4(cascade_rest * normalize(world_from_grid(n)), 0.0);
+#endif
             return;
         }
     }
@@ -447,6 +450,12 @@ void main() {
         bool degenerate = !outside && empty <= 1.0e-4 * total || dot(b, b) <= 0.0;
         b = degenerate ? n : normalize(b);
         out_bent = encode_bent(normalize(world_from_grid(b)));
+        if (CASCADE_LEVEL >= 0) {
+            // Weighted like the AO; the share no level holds is the normal's. xyz only: a
+            // vector blended across a band is renormalized by its reader.
+            out_bent = vec4(cascade_weight * normalize(world_from_grid(b))
+                                + cascade_rest * normalize(world_from_grid(n)), 0.0);
+        }
     }
 #endif
     if (ALBEDO >= 0.0 && SCALE == 1) {

@@ -382,3 +382,54 @@ fn the_load_counter_counts_every_level() {
         );
     }
 }
+
+/// Bent normals over cascades: on an open plane every level's bent normal is the plane's
+/// normal, and so is their blend.
+#[test]
+fn bent_normals_over_cascades_are_the_normal_on_an_open_plane() {
+    let plane = common::scene(
+        vec![cuboid(
+            "ground",
+            DVec3::new(-15.0, -1.0, -15.0),
+            DVec3::new(15.0, 0.0, 15.0),
+        )],
+        0.5,
+    );
+    let bent = validated(|ctx| {
+        let mut r = slicemap_ao::tooling::SlicemapAo::with_options(
+            ctx,
+            &plane,
+            slicemap_ao::tooling::Settings {
+                radius: 0.5,
+                voxels_per_radius: 4.0,
+                width: 32,
+                height: 32,
+            },
+            |_| slicemap_ao::Motion::Static,
+            slicemap_ao::tooling::host::HostOptions {
+                bent_normal_format: Some(vk::Format::R32G32B32A32_SFLOAT),
+                cascade: small_cascade(&plane).cascade,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(r.module().cascade().scrolls());
+        let camera = Camera {
+            eye: DVec3::new(-4.0, 3.0, -6.0),
+            target: DVec3::new(0.0, 0.0, 4.0),
+            up: DVec3::Y,
+            fovy_degrees: 60.0,
+            ortho_height: None,
+        };
+        r.render(&camera).unwrap();
+        r.read_bent_normals().unwrap()
+    });
+    let seen: Vec<&[f32; 3]> = bent.iter().filter(|b| b[1] != 0.0).collect();
+    assert!(seen.len() > 100, "{} pixels see the plane", seen.len());
+    for b in seen {
+        assert!(
+            b[0].abs() < 1e-3 && (b[1] - 1.0).abs() < 1e-3 && b[2].abs() < 1e-3,
+            "{b:?}"
+        );
+    }
+}

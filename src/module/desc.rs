@@ -51,8 +51,8 @@ pub struct ModuleDesc {
     /// brightens it most; AO 0 and 1 stay 0 and 1. `None`: plain AO.
     pub albedo: Option<f32>,
     /// The slicemap's memory budget and level count: a single grid over `bounds` when it fits,
-    /// camera-centred cascade levels otherwise (see [`crate::cascade`]). Cascades write no
-    /// bent normals (yet).
+    /// camera-centred cascade levels otherwise (see [`crate::cascade`]). Cascades write bent
+    /// normals only in xyz formats (blended across bands: renormalize).
     pub cascade: CascadeDesc,
 }
 

@@ -569,7 +569,7 @@ impl AoModule {
         } else if cascade.scrolls() {
             g.screen
                 .ao
-                .record_cascade(cmd, slot, &views, band, inputs, ao_target)?;
+                .record_cascade(cmd, slot, &views, band, inputs, ao_target, bent_target)?;
         } else if count {
             g.screen.ao.record_counting_loads(
                 cmd,

@@ -493,15 +493,17 @@ impl AoPass {
             } else {
                 desc.format
             };
-            let props = unsafe {
-                ctx.instance
-                    .get_physical_device_format_properties(ctx.physical_device, format)
-            };
-            let blend = vk::FormatFeatureFlags::COLOR_ATTACHMENT_BLEND;
-            if !props.optimal_tiling_features.contains(blend) {
-                return Err(Error::Unsupported(format!(
-                    "cascaded AO blends its levels into {format:?}, which this device cannot blend"
-                )));
+            for format in std::iter::once(format).chain(desc.bent_normal_format) {
+                let props = unsafe {
+                    ctx.instance
+                        .get_physical_device_format_properties(ctx.physical_device, format)
+                };
+                let blend = vk::FormatFeatureFlags::COLOR_ATTACHMENT_BLEND;
+                if !props.optimal_tiling_features.contains(blend) {
+                    return Err(Error::Unsupported(format!(
+                        "cascaded AO blends its levels into {format:?}, which this device cannot blend"
+                    )));
+                }
             }
         }
         let slots = desc.slots.max(1);
@@ -574,8 +576,11 @@ impl AoPass {
                     "the {} layout: use a brick layout",
                     desc.layout.name()
                 ))
-            } else if desc.bent_normal_format.is_some() {
-                Some("bent normals".to_string())
+            } else if desc
+                .bent_normal_format
+                .is_some_and(|f| bent_encoding(f) != 0)
+            {
+                Some("octahedral bent normals (blended levels need xyz)".to_string())
             } else {
                 None
             };
@@ -905,8 +910,15 @@ impl AoPass {
         band: f32,
         inputs: &AoInputs,
         target: vk::ImageView,
+        bent_target: Option<vk::ImageView>,
     ) -> Result<()> {
-        self.record_cascade_variant(cmd, slot, levels, band, inputs, target, false)
+        if bent_target.is_some() != self.desc.bent_normal_format.is_some() {
+            return Err(Error::InvalidArgument(
+                "a bent-normal target is given exactly when the AO pass writes bent normals".into(),
+            ));
+        }
+        let targets: Vec<vk::ImageView> = std::iter::once(target).chain(bent_target).collect();
+        self.record_cascade_variant(cmd, slot, levels, band, inputs, &targets, false)
     }
 
     /// Like [`Self::record_cascade`] with the instrumented variant: the counter holds the
@@ -922,7 +934,7 @@ impl AoPass {
         target: vk::ImageView,
     ) -> Result<()> {
         self.counting(cmd, |pass| {
-            pass.record_cascade_variant(cmd, slot, levels, band, inputs, target, true)
+            pass.record_cascade_variant(cmd, slot, levels, band, inputs, &[target], true)
         })
     }
 
@@ -934,7 +946,7 @@ impl AoPass {
         levels: &[CascadeLevelView],
         band: f32,
         inputs: &AoInputs,
-        target: vk::ImageView,
+        targets: &[vk::ImageView],
         count: bool,
     ) -> Result<()> {
         if slot >= self.desc.slots || levels.len() != self.desc.cascade_levels as usize {
@@ -976,14 +988,19 @@ impl AoPass {
         let d = &self.ctx.device;
         let (width, height) = Self::output_size(&self.desc);
         let extent = vk::Extent2D { width, height };
-        let color = [vk::RenderingAttachmentInfo::default()
-            .image_view(target)
-            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-            .load_op(vk::AttachmentLoadOp::CLEAR)
-            .clear_value(vk::ClearValue {
-                color: vk::ClearColorValue { float32: [0.0; 4] },
+        let color: Vec<_> = targets
+            .iter()
+            .map(|&view| {
+                vk::RenderingAttachmentInfo::default()
+                    .image_view(view)
+                    .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+                    .load_op(vk::AttachmentLoadOp::CLEAR)
+                    .clear_value(vk::ClearValue {
+                        color: vk::ClearColorValue { float32: [0.0; 4] },
+                    })
+                    .store_op(vk::AttachmentStoreOp::STORE)
             })
-            .store_op(vk::AttachmentStoreOp::STORE)];
+            .collect();
         begin_rendering(d, cmd, extent, &color, None);
         for (l, level) in levels.iter().enumerate() {
             let pipeline = self

@@ -586,6 +586,7 @@ impl SlicemapAo {
             ));
         };
         let n = (self.settings.width * self.settings.height) as usize;
+        let cascaded = self.module.cascade().scrolls();
         let data = buffer.mapped()?;
         let f32_at =
             |i: usize| f32::from_ne_bytes([data[i], data[i + 1], data[i + 2], data[i + 3]]);
@@ -599,6 +600,15 @@ impl SlicemapAo {
                     [f16_at(8 * i), f16_at(8 * i + 2), f16_at(8 * i + 4)]
                 }
                 _ => octahedral_decode(f16_at(4 * i), f16_at(4 * i + 2)),
+            })
+            // Cascade levels blend their unit vectors across a band: renormalized here.
+            .map(|b| {
+                let v = glam::Vec3::from(b);
+                if cascaded && v.length_squared() > 0.0 {
+                    v.normalize().to_array()
+                } else {
+                    b
+                }
             })
             .collect())
     }
