@@ -433,3 +433,95 @@ fn bent_normals_over_cascades_are_the_normal_on_an_open_plane() {
         );
     }
 }
+
+/// Two frame slots, the camera walking: each slot's slicemap catches up with the static slabs
+/// its own way (its band since its last repack), under synchronization validation; the last
+/// frame's AO equals that of a module that starts at the last camera.
+#[test]
+fn two_slots_scrolling_agree_with_a_fresh_module() {
+    let scene = spread_scene();
+    let desc = ModuleDesc {
+        frames_in_flight: 2,
+        ..small_cascade(&scene)
+    };
+    let start = Camera {
+        eye: DVec3::new(-6.0, 4.0, -6.0),
+        target: DVec3::new(-6.0, 0.0, 2.0),
+        up: DVec3::Y,
+        fovy_degrees: 60.0,
+        ortho_height: None,
+    };
+    let (walked, fresh) = validated(|ctx| {
+        let mut rig = Rig::new(ctx, &scene, &desc);
+        let mut at = start;
+        let mut last = Vec::new();
+        for f in 0..9 {
+            at = moved(&at, DVec3::new(0.9, 0.0, 0.35));
+            rig.camera = at;
+            last = rig.frame(f % 2);
+        }
+        let mut again = Rig::new(ctx, &scene, &desc);
+        again.camera = at;
+        let fresh = again.frame(0);
+        (last, fresh)
+    });
+    let worst = common::rig::max_diff(&walked, &fresh);
+    assert!(worst == 0.0, "the walked module's AO differs by {worst}");
+    assert!(walked.iter().any(|v| *v < 0.9), "the view shows occlusion");
+}
+
+/// A dynamic object moving while the camera walks: voxelized into every level it reaches each
+/// frame, in union with the scrolled static slabs; the last frame equals a fresh module's.
+#[test]
+fn a_moving_object_over_scrolling_levels_agrees_with_a_fresh_module() {
+    let scene = spread_scene();
+    let moving = 2; // a post, overlapping its block: the merge runs on dynamic slabs too
+    let settings = slicemap_ao::tooling::Settings {
+        radius: 0.5,
+        voxels_per_radius: 4.0,
+        width: 32,
+        height: 32,
+    };
+    let options = slicemap_ao::tooling::host::HostOptions {
+        cascade: small_cascade(&scene).cascade,
+        ..Default::default()
+    };
+    let motion = |i: usize| {
+        if i == moving {
+            slicemap_ao::Motion::Dynamic
+        } else {
+            slicemap_ao::Motion::Static
+        }
+    };
+    let start = Camera {
+        eye: DVec3::new(-9.0, 4.0, -7.0),
+        target: DVec3::new(-9.0, 0.0, 0.0),
+        up: DVec3::Y,
+        fovy_degrees: 60.0,
+        ortho_height: None,
+    };
+    let (walked, fresh) = validated(|ctx| {
+        let mut r =
+            slicemap_ao::tooling::SlicemapAo::with_options(ctx, &scene, settings, motion, options)
+                .unwrap();
+        assert!(r.module().cascade().scrolls());
+        let mut at = start;
+        let mut offset = DVec3::ZERO;
+        let mut last = Vec::new();
+        for _ in 0..6 {
+            at = moved(&at, DVec3::new(1.1, 0.0, 0.2));
+            offset += DVec3::new(0.7, 0.0, 0.1);
+            r.move_object(moving, offset).unwrap();
+            last = r.render(&at).unwrap().0;
+        }
+        let mut again =
+            slicemap_ao::tooling::SlicemapAo::with_options(ctx, &scene, settings, motion, options)
+                .unwrap();
+        again.move_object(moving, offset).unwrap();
+        let fresh = again.render(&at).unwrap().0;
+        (last, fresh)
+    });
+    let worst = common::rig::max_diff(&walked, &fresh);
+    assert!(worst == 0.0, "the walked module's AO differs by {worst}");
+    assert!(walked.iter().any(|v| *v < 0.9), "the view shows occlusion");
+}
