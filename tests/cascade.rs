@@ -525,3 +525,25 @@ fn a_moving_object_over_scrolling_levels_agrees_with_a_fresh_module() {
     assert!(worst == 0.0, "the walked module's AO differs by {worst}");
     assert!(walked.iter().any(|v| *v < 0.9), "the view shows occlusion");
 }
+
+/// Resizing and changing R keep a cascaded module working (the levels rebuilt with R).
+#[test]
+fn a_cascaded_module_resizes_and_changes_its_radius() {
+    let scene = spread_scene();
+    let desc = small_cascade(&scene);
+    validated(|ctx| {
+        let mut rig = Rig::new(ctx, &scene, &desc);
+        rig.frame(0);
+        rig.module.resize(24, 24).unwrap();
+        rig.gbuffer = Rig::gbuffer(ctx, rig.module.desc());
+        rig.readback = Rig::readback(ctx, rig.module.desc());
+        let a = rig.frame(0);
+        assert_eq!(a.len(), 24 * 24);
+        rig.module.set_radius(0.6, 4.0).unwrap();
+        assert!(rig.module.cascade().scrolls());
+        assert_eq!(rig.module.cascade().voxel(0), 0.15);
+        let b = rig.frame(0);
+        assert!(b.iter().all(|v| (0.0..=1.0).contains(v)));
+        assert_ne!(a, b, "R changed the AO");
+    });
+}
