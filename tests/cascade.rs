@@ -9,10 +9,11 @@ use common::{open_quad, scene, validated};
 use glam::DVec3;
 use gpu_allocator::MemoryLocation;
 use slicemap_ao::cascade::CascadeDesc;
+use slicemap_ao::tooling::host::HostOptions;
 use slicemap_ao::tooling::scene::{cuboid, Scene};
-use slicemap_ao::tooling::Camera;
+use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
 use slicemap_ao::vk::resources::Buffer;
-use slicemap_ao::{AoModule, Error, ModuleDesc};
+use slicemap_ao::{AoModule, Error, ModuleDesc, Motion};
 
 /// A cascade forced onto a scene one grid holds: level 0 covers all of it, so every pixel is
 /// level 0's, and level 0 is the single grid's lattice: the same AO.
@@ -94,6 +95,47 @@ fn small_cascade(scene: &Scene) -> ModuleDesc {
     }
 }
 
+/// The standalone host at 32 x 32 over `scene`'s small cascade, objects moving as `motion`
+/// says, with `options` (its cascade replaced by the small one).
+fn standalone(
+    ctx: &std::sync::Arc<slicemap_ao::vk::Context>,
+    scene: &Scene,
+    motion: impl Fn(usize) -> Motion,
+    options: HostOptions,
+) -> SlicemapAo {
+    let settings = Settings {
+        radius: 0.5,
+        voxels_per_radius: 4.0,
+        width: 32,
+        height: 32,
+    };
+    let options = HostOptions {
+        cascade: small_cascade(scene).cascade,
+        ..options
+    };
+    let r = SlicemapAo::with_options(ctx, scene, settings, motion, options).unwrap();
+    assert!(r.module().cascade().scrolls());
+    r
+}
+
+/// The walked module's last frame equals the fresh module's exactly, and shows occlusion.
+fn assert_same_as_fresh(walked: &[f32], fresh: &[f32]) {
+    let worst = common::rig::max_diff(walked, fresh);
+    assert!(worst == 0.0, "the walked module's AO differs by {worst}");
+    assert!(walked.iter().any(|v| *v < 0.9), "the view shows occlusion");
+}
+
+/// A 60 degree perspective camera from `eye` to `target`, y up.
+fn looking(eye: DVec3, target: DVec3) -> Camera {
+    Camera {
+        eye,
+        target,
+        up: DVec3::Y,
+        fovy_degrees: 60.0,
+        ortho_height: None,
+    }
+}
+
 fn moved(camera: &Camera, offset: DVec3) -> Camera {
     Camera {
         eye: camera.eye + offset,
@@ -134,13 +176,7 @@ fn read_levels(rig: &mut Rig) -> Vec<Vec<u8>> {
 fn a_scrolled_level_is_bit_identical_to_one_voxelized_from_scratch() {
     let scene = spread_scene();
     let desc = small_cascade(&scene);
-    let start = Camera {
-        eye: DVec3::new(-4.0, 6.0, -6.0),
-        target: DVec3::new(-4.0, 0.0, 0.0),
-        up: DVec3::Y,
-        fovy_degrees: 60.0,
-        ortho_height: None,
-    };
+    let start = looking(DVec3::new(-4.0, 6.0, -6.0), DVec3::new(-4.0, 0.0, 0.0));
     // Along u and v both, by a few voxels and by more than a step, at either level.
     let offsets = [
         DVec3::new(1.3, 0.0, 0.45),
@@ -306,13 +342,7 @@ fn half_resolution_over_cascades_follows_full_resolution() {
         )],
         0.5,
     );
-    let camera = Camera {
-        eye: DVec3::new(-4.0, 6.0, -6.0),
-        target: DVec3::new(-4.0, 0.0, 0.0),
-        up: DVec3::Y,
-        fovy_degrees: 60.0,
-        ortho_height: None,
-    };
+    let camera = looking(DVec3::new(-4.0, 6.0, -6.0), DVec3::new(-4.0, 0.0, 0.0));
     let (a, b, flat) = validated(|ctx| {
         let frame = |scene: &Scene, desc: &ModuleDesc| {
             let mut rig = Rig::new(ctx, scene, desc);
@@ -343,32 +373,15 @@ fn half_resolution_over_cascades_follows_full_resolution() {
 #[test]
 fn the_load_counter_counts_every_level() {
     let scene = spread_scene();
-    let desc = ModuleDesc {
-        count_loads: true,
-        ..small_cascade(&scene)
-    };
     let loads = validated(|ctx| {
         if !ctx.enabled_features().fragment_stores_and_atomics {
             return None;
         }
-        let mut r = slicemap_ao::tooling::SlicemapAo::with_options(
-            ctx,
-            &scene,
-            slicemap_ao::tooling::Settings {
-                radius: 0.5,
-                voxels_per_radius: 4.0,
-                width: 32,
-                height: 32,
-            },
-            |_| slicemap_ao::Motion::Static,
-            slicemap_ao::tooling::host::HostOptions {
-                count_loads: true,
-                cascade: desc.cascade,
-                ..Default::default()
-            },
-        )
-        .unwrap();
-        assert!(r.module().cascade().scrolls());
+        let options = HostOptions {
+            count_loads: true,
+            ..Default::default()
+        };
+        let mut r = standalone(ctx, &scene, |_| Motion::Static, options);
         let camera = scene.defaults.camera();
         r.render(&camera).unwrap();
         Some(r.count_loads(&camera).unwrap().0)
@@ -396,31 +409,12 @@ fn bent_normals_over_cascades_are_the_normal_on_an_open_plane() {
         0.5,
     );
     let bent = validated(|ctx| {
-        let mut r = slicemap_ao::tooling::SlicemapAo::with_options(
-            ctx,
-            &plane,
-            slicemap_ao::tooling::Settings {
-                radius: 0.5,
-                voxels_per_radius: 4.0,
-                width: 32,
-                height: 32,
-            },
-            |_| slicemap_ao::Motion::Static,
-            slicemap_ao::tooling::host::HostOptions {
-                bent_normal_format: Some(vk::Format::R32G32B32A32_SFLOAT),
-                cascade: small_cascade(&plane).cascade,
-                ..Default::default()
-            },
-        )
-        .unwrap();
-        assert!(r.module().cascade().scrolls());
-        let camera = Camera {
-            eye: DVec3::new(-4.0, 3.0, -6.0),
-            target: DVec3::new(0.0, 0.0, 4.0),
-            up: DVec3::Y,
-            fovy_degrees: 60.0,
-            ortho_height: None,
+        let options = HostOptions {
+            bent_normal_format: Some(vk::Format::R32G32B32A32_SFLOAT),
+            ..Default::default()
         };
+        let mut r = standalone(ctx, &plane, |_| Motion::Static, options);
+        let camera = looking(DVec3::new(-4.0, 3.0, -6.0), DVec3::new(0.0, 0.0, 4.0));
         r.render(&camera).unwrap();
         r.read_bent_normals().unwrap()
     });
@@ -444,13 +438,7 @@ fn two_slots_scrolling_agree_with_a_fresh_module() {
         frames_in_flight: 2,
         ..small_cascade(&scene)
     };
-    let start = Camera {
-        eye: DVec3::new(-6.0, 4.0, -6.0),
-        target: DVec3::new(-6.0, 0.0, 2.0),
-        up: DVec3::Y,
-        fovy_degrees: 60.0,
-        ortho_height: None,
-    };
+    let start = looking(DVec3::new(-6.0, 4.0, -6.0), DVec3::new(-6.0, 0.0, 2.0));
     let (walked, fresh) = validated(|ctx| {
         let mut rig = Rig::new(ctx, &scene, &desc);
         let mut at = start;
@@ -465,9 +453,7 @@ fn two_slots_scrolling_agree_with_a_fresh_module() {
         let fresh = again.frame(0);
         (last, fresh)
     });
-    let worst = common::rig::max_diff(&walked, &fresh);
-    assert!(worst == 0.0, "the walked module's AO differs by {worst}");
-    assert!(walked.iter().any(|v| *v < 0.9), "the view shows occlusion");
+    assert_same_as_fresh(&walked, &fresh);
 }
 
 /// A dynamic object moving while the camera walks: voxelized into every level it reaches each
@@ -476,35 +462,16 @@ fn two_slots_scrolling_agree_with_a_fresh_module() {
 fn a_moving_object_over_scrolling_levels_agrees_with_a_fresh_module() {
     let scene = spread_scene();
     let moving = 2; // a post, overlapping its block: the merge runs on dynamic slabs too
-    let settings = slicemap_ao::tooling::Settings {
-        radius: 0.5,
-        voxels_per_radius: 4.0,
-        width: 32,
-        height: 32,
-    };
-    let options = slicemap_ao::tooling::host::HostOptions {
-        cascade: small_cascade(&scene).cascade,
-        ..Default::default()
-    };
     let motion = |i: usize| {
         if i == moving {
-            slicemap_ao::Motion::Dynamic
+            Motion::Dynamic
         } else {
-            slicemap_ao::Motion::Static
+            Motion::Static
         }
     };
-    let start = Camera {
-        eye: DVec3::new(-9.0, 4.0, -7.0),
-        target: DVec3::new(-9.0, 0.0, 0.0),
-        up: DVec3::Y,
-        fovy_degrees: 60.0,
-        ortho_height: None,
-    };
+    let start = looking(DVec3::new(-9.0, 4.0, -7.0), DVec3::new(-9.0, 0.0, 0.0));
     let (walked, fresh) = validated(|ctx| {
-        let mut r =
-            slicemap_ao::tooling::SlicemapAo::with_options(ctx, &scene, settings, motion, options)
-                .unwrap();
-        assert!(r.module().cascade().scrolls());
+        let mut r = standalone(ctx, &scene, motion, HostOptions::default());
         let mut at = start;
         let mut offset = DVec3::ZERO;
         let mut last = Vec::new();
@@ -514,16 +481,12 @@ fn a_moving_object_over_scrolling_levels_agrees_with_a_fresh_module() {
             r.move_object(moving, offset).unwrap();
             last = r.render(&at).unwrap().0;
         }
-        let mut again =
-            slicemap_ao::tooling::SlicemapAo::with_options(ctx, &scene, settings, motion, options)
-                .unwrap();
+        let mut again = standalone(ctx, &scene, motion, HostOptions::default());
         again.move_object(moving, offset).unwrap();
         let fresh = again.render(&at).unwrap().0;
         (last, fresh)
     });
-    let worst = common::rig::max_diff(&walked, &fresh);
-    assert!(worst == 0.0, "the walked module's AO differs by {worst}");
-    assert!(walked.iter().any(|v| *v < 0.9), "the view shows occlusion");
+    assert_same_as_fresh(&walked, &fresh);
 }
 
 /// Resizing and changing R keep a cascaded module working (the levels rebuilt with R).

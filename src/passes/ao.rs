@@ -22,7 +22,8 @@ use crate::grid::SliceGrid;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{
-    begin_rendering, Descriptor, GraphicsDesc, Pipeline, PipelineSet, PushDescriptorLayout,
+    begin_rendering, cleared_attachment, Descriptor, GraphicsDesc, Pipeline, PipelineSet,
+    PushDescriptorLayout,
 };
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
@@ -737,13 +738,23 @@ impl AoPass {
         target: vk::ImageView,
         bent_target: Option<vk::ImageView>,
     ) -> Result<()> {
+        let targets = self.targets(target, bent_target)?;
+        self.record_variant(cmd, slot, grid, inputs, slicemap, &targets, false)
+    }
+
+    /// The colour attachments: the AO target, then the bent normals', given exactly when the
+    /// pass writes them.
+    fn targets(
+        &self,
+        target: vk::ImageView,
+        bent_target: Option<vk::ImageView>,
+    ) -> Result<Vec<vk::ImageView>> {
         if bent_target.is_some() != self.desc.bent_normal_format.is_some() {
             return Err(Error::InvalidArgument(
                 "a bent-normal target is given exactly when the AO pass writes bent normals".into(),
             ));
         }
-        let targets: Vec<vk::ImageView> = std::iter::once(target).chain(bent_target).collect();
-        self.record_variant(cmd, slot, grid, inputs, slicemap, &targets, false)
+        Ok(std::iter::once(target).chain(bent_target).collect())
     }
 
     /// Like [`Self::record`] with the instrumented variant: the counter is cleared first and
@@ -912,12 +923,7 @@ impl AoPass {
         target: vk::ImageView,
         bent_target: Option<vk::ImageView>,
     ) -> Result<()> {
-        if bent_target.is_some() != self.desc.bent_normal_format.is_some() {
-            return Err(Error::InvalidArgument(
-                "a bent-normal target is given exactly when the AO pass writes bent normals".into(),
-            ));
-        }
-        let targets: Vec<vk::ImageView> = std::iter::once(target).chain(bent_target).collect();
+        let targets = self.targets(target, bent_target)?;
         self.record_cascade_variant(cmd, slot, levels, band, inputs, &targets, false)
     }
 
@@ -988,19 +994,8 @@ impl AoPass {
         let d = &self.ctx.device;
         let (width, height) = Self::output_size(&self.desc);
         let extent = vk::Extent2D { width, height };
-        let color: Vec<_> = targets
-            .iter()
-            .map(|&view| {
-                vk::RenderingAttachmentInfo::default()
-                    .image_view(view)
-                    .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-                    .load_op(vk::AttachmentLoadOp::CLEAR)
-                    .clear_value(vk::ClearValue {
-                        color: vk::ClearColorValue { float32: [0.0; 4] },
-                    })
-                    .store_op(vk::AttachmentStoreOp::STORE)
-            })
-            .collect();
+        // Cleared to 0: the levels' shares are added to it.
+        let color: Vec<_> = targets.iter().map(|&v| cleared_attachment(v)).collect();
         begin_rendering(d, cmd, extent, &color, None);
         for (l, level) in levels.iter().enumerate() {
             let pipeline = self

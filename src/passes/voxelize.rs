@@ -14,7 +14,9 @@ use crate::grid::SliceGrid;
 use crate::passes::voxelize_surface::SurfaceVoxelizer;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
-use crate::vk::pipeline::{begin_rendering_in, DescriptorSet, GraphicsDesc, Pipeline, PipelineSet};
+use crate::vk::pipeline::{
+    begin_rendering_in, cleared_attachment, DescriptorSet, GraphicsDesc, Pipeline, PipelineSet,
+};
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
@@ -453,16 +455,7 @@ impl VoxelizePass {
         let attachments: Vec<_> = target
             .layer_views()
             .iter()
-            .map(|&view| {
-                vk::RenderingAttachmentInfo::default()
-                    .image_view(view)
-                    .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-                    .load_op(vk::AttachmentLoadOp::CLEAR)
-                    .store_op(vk::AttachmentStoreOp::STORE)
-                    .clear_value(vk::ClearValue {
-                        color: vk::ClearColorValue { uint32: [0; 4] },
-                    })
-            })
+            .map(|&v| cleared_attachment(v))
             .collect();
         begin_rendering_in(d, cmd, extent, region.rect(), &attachments, None);
         let mut bound: Option<vk::Format> = None;

@@ -878,6 +878,19 @@ pub fn begin_rendering_in(
     unsafe { device.cmd_set_scissor(cmd, 0, &[area]) };
 }
 
+/// A colour attachment of `view` in COLOR_ATTACHMENT_OPTIMAL, cleared to zero (every
+/// format's zero: the bits are the same for UINT and float clears) and stored.
+pub fn cleared_attachment(view: vk::ImageView) -> vk::RenderingAttachmentInfo<'static> {
+    vk::RenderingAttachmentInfo::default()
+        .image_view(view)
+        .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+        .load_op(vk::AttachmentLoadOp::CLEAR)
+        .store_op(vk::AttachmentStoreOp::STORE)
+        .clear_value(vk::ClearValue {
+            color: vk::ClearColorValue { uint32: [0; 4] },
+        })
+}
+
 /// Sets the viewport and scissor to the whole of `extent` (both are dynamic state).
 pub fn set_viewport(device: &ash::Device, cmd: vk::CommandBuffer, extent: vk::Extent2D) {
     let viewport = vk::Viewport {

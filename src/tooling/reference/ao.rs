@@ -629,16 +629,8 @@ pub(crate) fn progress_bar(show: bool, len: u64, what: &str) -> ProgressBar {
     bar
 }
 
-/// Computes both references for `scene` seen by `camera` at `width` x `height`, with tangent
-/// sphere radius `radius`.
-pub fn references(
-    scene: &Scene,
-    camera: &Camera,
-    width: u32,
-    height: u32,
-    radius: f64,
-    options: &ReferenceOptions,
-) -> Result<References> {
+/// A reference's view: a valid camera, an image of at least one pixel, a finite positive R.
+pub(crate) fn check_view(camera: &Camera, width: u32, height: u32, radius: f64) -> Result<()> {
     camera.validate()?;
     if !(radius.is_finite() && radius > 0.0) {
         return Err(Error::InvalidArgument(format!(
@@ -650,6 +642,20 @@ pub fn references(
             "image size must be at least 1x1, got {width}x{height}"
         )));
     }
+    Ok(())
+}
+
+/// Computes both references for `scene` seen by `camera` at `width` x `height`, with tangent
+/// sphere radius `radius`.
+pub fn references(
+    scene: &Scene,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    radius: f64,
+    options: &ReferenceOptions,
+) -> Result<References> {
+    check_view(camera, width, height, radius)?;
     if !(options.columns_per_radius >= 1.0 && options.rays >= 1) {
         return Err(Error::InvalidArgument(
             "references need at least one column per radius and one ray per pixel".into(),

@@ -9,7 +9,7 @@
 //! same lattice the two agree exactly; the sparse one runs its columns along the scene box's
 //! thinnest axis by default (y for a city: short columns, each crossing a few objects).
 
-use super::ao::{progress_bar, silhouette_mask, ColumnLattice, SurfacePoint, Tracer};
+use super::ao::{check_view, progress_bar, silhouette_mask, ColumnLattice, SurfacePoint, Tracer};
 use crate::error::{Error, Result};
 use crate::tooling::camera::Camera;
 use crate::tooling::scene::Scene;
@@ -163,17 +163,7 @@ pub fn sparse_exact_with(
     radius: f64,
     options: &SparseOptions,
 ) -> Result<SparseReference> {
-    camera.validate()?;
-    if !(radius.is_finite() && radius > 0.0) {
-        return Err(Error::InvalidArgument(format!(
-            "radius must be a positive number, got {radius}"
-        )));
-    }
-    if width == 0 || height == 0 {
-        return Err(Error::InvalidArgument(format!(
-            "image size must be at least 1x1, got {width}x{height}"
-        )));
-    }
+    check_view(camera, width, height, radius)?;
     let cpr = options.columns_per_radius;
     if !(cpr.is_finite() && cpr >= 1.0) {
         return Err(Error::InvalidArgument(format!(
