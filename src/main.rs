@@ -235,6 +235,10 @@ struct AnimateArgs {
     /// stays static (the cascade levels scroll).
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, value_name = "DX,DY,DZ")]
     camera_step: Option<DVec3>,
+    /// Turn the camera by DEGREES a frame about its up direction (with or without
+    /// --camera-step); the scene stays static.
+    #[arg(long, value_name = "DEGREES", allow_hyphen_values = true)]
+    camera_turn: Option<f64>,
 }
 
 fn parse_vec3(s: &str) -> Result<DVec3, String> {
@@ -581,6 +585,7 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
         path_radius,
         uncached_frames: args.uncached_frames,
         camera_step: args.camera_step,
+        camera_turn_degrees: args.camera_turn,
         options: c.host_options(false)?,
     };
     let (ctx, log) = c.context()?;
@@ -594,21 +599,25 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
         .map(|u| 1.0 - report.voxelize_cached / u);
     if !c.json {
         println!("{}", c.summary(&device, &grid));
-        match args.camera_step {
-            Some(step) => println!(
-                "the camera moves by {step} a frame through the static scene; {} frames, {} level(s)",
+        let camera_moves = args.camera_step.is_some() || args.camera_turn.is_some();
+        if camera_moves {
+            println!(
+                "the camera moves by {} and turns by {} degrees a frame through the static scene; {} frames, {} level(s)",
+                args.camera_step.unwrap_or(DVec3::ZERO),
+                args.camera_turn.unwrap_or(0.0),
                 args.frames,
                 report.levels.len()
-            ),
-            None => println!(
+            );
+        } else {
+            println!(
                 "object {moving} ('{}') moves on a circle of radius {path_radius:.3}; {} frames",
                 scene.objects[moving].name, args.frames
-            ),
+            );
         }
         for p in Pass::ALL {
             println!("  {:<9} {:8.3} ms (median)", p.name(), median.ms(p));
         }
-        let flicker_pixels = if args.camera_step.is_some() {
+        let flicker_pixels = if camera_moves {
             "that see the same surface point (reprojected, within 0.02 R)"
         } else {
             "whose surface did not move"
@@ -658,6 +667,7 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
                 "grid": grid_json(&report.levels, desc.options.layout.name(), report.memory_bytes),
                 "full_voxelize_ms": report.full_voxelize_ms,
                 "camera_step": args.camera_step.map(|s| s.to_array()),
+                "camera_turn_degrees": args.camera_turn,
                 "validation": validation,
             })
         );

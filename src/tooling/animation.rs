@@ -31,6 +31,9 @@ pub struct AnimationDesc {
     /// Instead of moving an object: the scene stays static and the eye and target move by this
     /// step every frame.
     pub camera_step: Option<DVec3>,
+    /// With or without a step: the camera also turns by this many degrees a frame about its
+    /// up direction (through the eye), the scene static.
+    pub camera_turn_degrees: Option<f64>,
     /// The module's layout and AO scale.
     pub options: HostOptions,
 }
@@ -173,12 +176,26 @@ pub fn reprojected_flicker(
     (n > 0).then(|| sum / n as f64)
 }
 
-/// The camera of frame `frame` of a run whose eye and target move by `step` every frame.
-pub fn stepped_camera(camera: &Camera, step: DVec3, frame: u32) -> Camera {
-    let offset = step * frame as f64;
+/// How the camera of a camera run moves every frame.
+#[derive(Debug, Clone, Copy)]
+pub struct CameraMotion {
+    /// The eye and target move by this.
+    pub step: DVec3,
+    /// The view direction turns by this many degrees about the up direction.
+    pub turn_degrees: f64,
+}
+
+/// The camera of frame `frame` of a run whose camera moves by `motion` every frame.
+pub fn stepped_camera(camera: &Camera, motion: CameraMotion, frame: u32) -> Camera {
+    let offset = motion.step * frame as f64;
+    let turn = glam::DQuat::from_axis_angle(
+        camera.up.normalize_or_zero(),
+        (motion.turn_degrees * frame as f64).to_radians(),
+    );
+    let eye = camera.eye + offset;
     Camera {
-        eye: camera.eye + offset,
-        target: camera.target + offset,
+        eye,
+        target: eye + turn * (camera.target - camera.eye),
         ..*camera
     }
 }
@@ -193,8 +210,12 @@ pub fn run(
     settings: Settings,
     desc: &AnimationDesc,
 ) -> Result<AnimationReport> {
-    if let Some(step) = desc.camera_step {
-        return run_camera(ctx, scene, camera, settings, desc, step);
+    if desc.camera_step.is_some() || desc.camera_turn_degrees.is_some() {
+        let motion = CameraMotion {
+            step: desc.camera_step.unwrap_or(DVec3::ZERO),
+            turn_degrees: desc.camera_turn_degrees.unwrap_or(0.0),
+        };
+        return run_camera(ctx, scene, camera, settings, desc, motion);
     }
     if desc.moving >= scene.objects.len() {
         return Err(Error::InvalidArgument(format!(
@@ -248,7 +269,7 @@ pub fn run(
     Ok(report)
 }
 
-/// The camera run: every object static, the eye and target moving by `step` every frame, the
+/// The camera run: every object static, the camera moving by `step` every frame, the
 /// flicker over reprojected pixels; then `desc.uncached_frames` frames with the static cache
 /// invalidated before each, for the median full voxelization of every level.
 fn run_camera(
@@ -257,11 +278,12 @@ fn run_camera(
     camera: &Camera,
     settings: Settings,
     desc: &AnimationDesc,
-    step: DVec3,
+    step: CameraMotion,
 ) -> Result<AnimationReport> {
-    if !step.is_finite() {
+    if !(step.step.is_finite() && step.turn_degrees.is_finite()) {
         return Err(Error::InvalidArgument(format!(
-            "camera step must be finite, got {step}"
+            "camera step and turn must be finite, got {} and {}",
+            step.step, step.turn_degrees
         )));
     }
     let mut r = SlicemapAo::with_options(ctx, scene, settings, |_| Motion::Static, desc.options)?;
