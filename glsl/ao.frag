@@ -191,6 +191,18 @@ int index_sum(uint bits) {
         + 16 * bitCount(bits & 0xffff0000u);
 }
 
+// With one 16-bit window a column (one window layer read), two columns share each 32-bit word
+// of a brick's texel: the index sums (within each column's window) of a whole brick's kept bits
+// take four popcounts a word instead of five a column. Measured on builtin:default at 512 x 512:
+// the bent-normal pass from 1.89x to 1.82-1.87x GTAO 3x3 (two runs each), the sums unchanged.
+const bool BATCH_INDEX_SUMS = WINDOWS == 1 && WINDOW_BITS == 16;
+
+// The sum, over the 16-bit halves of `bits`, of the indices of their set bits within the half.
+int index_sum16(uint bits) {
+    return bitCount(bits & 0xaaaaaaaau) + 2 * bitCount(bits & 0xccccccccu)
+        + 4 * bitCount(bits & 0xf0f0f0f0u) + 8 * bitCount(bits & 0xff00ff00u);
+}
+
 // The sum of the indices of the filled slices r0 .. r1 of a column's window words.
 int filled_index_sum(uint words[WORDS], int r0, int r1) {
     int sum = 0;
@@ -331,6 +343,10 @@ void main() {
                     continue;
                 }
                 uvec4 texels[WINDOWS];
+#if BENT_NORMALS
+                // The brick's kept bits, each column's where its window is in the texel.
+                uvec4 brick_kept = uvec4(0u);
+#endif
                 bool in_grid = all(greaterThanEqual(brick, ivec2(0))) && all(lessThan(brick, size.xy));
                 for (int m = 0; m < WINDOWS; ++m) {
                     int layer = layer0 + m * LAYER_STEP;
@@ -388,7 +404,11 @@ void main() {
                             b0 = float((bits >> uint(r0)) & 1u);
                             b1 = float((bits >> uint(r1)) & 1u);
 #if BENT_NORMALS
-                            index_total = index_sum(kept);
+                            if (BATCH_INDEX_SUMS) {
+                                brick_kept[bit >> 5] |= kept << uint(bit & 31);
+                            } else {
+                                index_total = index_sum(kept);
+                            }
 #endif
                         } else {
                             count = count_bits(words, r0, r1);
@@ -416,6 +436,12 @@ void main() {
                         occupied += float(count) - f0 * b0 - (1.0 - f1) * b1;
                     }
                 }
+#if BENT_NORMALS
+                if (BATCH_INDEX_SUMS) {
+                    index_and_count.x += index_sum16(brick_kept.x) + index_sum16(brick_kept.y)
+                        + index_sum16(brick_kept.z) + index_sum16(brick_kept.w);
+                }
+#endif
             }
         }
         // The chords' lengths: twice the half chords summed above.

@@ -93,12 +93,13 @@ fn the_ao_image_is_bit_identical_with_and_without_bent_normals() {
 
 #[test]
 fn bent_normals_match_the_exact_reference_and_beat_the_plain_normal() {
-    for name in ["default", "room"] {
+    // K = 4 reads one window layer (the brick-wide index sums), K = 8 two (per column).
+    for (name, k) in [("default", 4.0), ("room", 4.0), ("default", 8.0)] {
         let scene = Scene::builtin(name).unwrap();
         let camera = Camera::of_scene(&scene);
         let (ao, bent) = validated(|ctx| {
             let options = bent_options(vk::Format::R16G16B16A16_SFLOAT);
-            render(ctx, &scene, &camera, settings(&scene, 4.0), options)
+            render(ctx, &scene, &camera, settings(&scene, k), options)
         });
         let bent = bent.unwrap();
         let options = ReferenceOptions {
@@ -315,4 +316,40 @@ fn multi_bounce_on_the_gpu_output_is_the_fit_of_the_plain_ao() {
             }
         }
     });
+}
+
+/// The 4 x 2 bricks (16-bit windows: one window layer at K = 4, summed a brick at a time; two at
+/// K = 8, per column) and the 2 x 2 bricks (32-bit windows, per column) hold the same voxels:
+/// their bent normals agree up to the order of the float sums.
+#[test]
+fn bent_normals_agree_across_brick_layouts() {
+    let scene = Scene::builtin("default").unwrap();
+    let camera = Camera::of_scene(&scene);
+    for k in [4.0, 8.0] {
+        let (a, b) = validated(|ctx| {
+            let of = |layout| {
+                let options = HostOptions {
+                    layout,
+                    ..bent_options(vk::Format::R32G32B32A32_SFLOAT)
+                };
+                render(ctx, &scene, &camera, settings(&scene, k), options)
+                    .1
+                    .unwrap()
+            };
+            (
+                of(slicemap_ao::passes::repack::SlicemapLayout::Bricks4x2),
+                of(slicemap_ao::passes::repack::SlicemapLayout::Bricks2x2),
+            )
+        });
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| angle_degrees(*x, *y))
+            .filter(|d| d.is_finite())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 0.05,
+            "K = {k}: the layouts' bent normals differ by {worst} degrees"
+        );
+    }
 }
