@@ -44,6 +44,12 @@ impl Aabb {
         self.min.cmplt(o.max).all() && o.min.cmplt(self.max).all()
     }
 
+    /// True when the closed boxes share a point: touching faces and flat boxes (a plane's)
+    /// count, unlike [`Self::overlaps`].
+    pub fn meets(&self, o: &Aabb) -> bool {
+        self.min.cmple(o.max).all() && o.min.cmple(self.max).all()
+    }
+
     /// The box's centre.
     pub fn centre(&self) -> DVec3 {
         (self.min + self.max) * 0.5

@@ -90,6 +90,8 @@ impl ColumnRect {
 /// A rectangle of storage and the transform that draws its lattice columns there.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Piece {
+    /// The lattice columns the piece holds.
+    pub columns: ColumnRect,
     /// Storage columns: offset and size in the level's raster.
     pub offset: [u32; 2],
     /// Storage columns along u and v.
@@ -395,6 +397,10 @@ impl Cascade {
                     ..self.level_shape(level)
                 };
                 pieces.push(Piece {
+                    columns: ColumnRect {
+                        min: [u0, v0],
+                        max: [u1, v1],
+                    },
                     offset: [u0.rem_euclid(n[0]) as u32, v0.rem_euclid(n[1]) as u32],
                     extent: [(u1 - u0) as u32, (v1 - v0) as u32],
                     voxel_from_world: tile.voxel_from_world(),

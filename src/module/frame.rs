@@ -5,7 +5,6 @@ use super::objects::PlacedDraw;
 #[cfg(test)]
 use super::SkipBarrier;
 use super::{AoModule, Motion, OpenFrame, Pass, PassTimings};
-use crate::bounds::Aabb;
 use crate::cascade::{Cascade, ColumnRect, Placement};
 use crate::error::{Error, Result};
 use crate::passes::ao::{AoInputs, AoTarget, CascadeLevelView, LoadCount};
@@ -32,7 +31,6 @@ fn regions(
     rects: &[ColumnRect],
     draws: &[PlacedDraw],
 ) -> Vec<VoxelRegion> {
-    let window = cascade.window_box(level, placement);
     let voxel = cascade.voxel(level);
     let grid = cascade.window(level, placement);
     let [ua, va, _] = grid.axes();
@@ -40,22 +38,17 @@ fn regions(
     for rect in rects {
         for piece in cascade.pieces(level, placement, *rect) {
             // The piece's world box (its columns, the window's slices), a voxel wider.
-            let mut b = window;
+            let mut reach = cascade.window_box(level, placement);
             for (i, a) in [ua, va].into_iter().enumerate() {
-                b.min[a] = grid.origin[a] + (rect.min[i] - placement.start[i]) as f64 * voxel;
-                b.max[a] = grid.origin[a] + (rect.max[i] - placement.start[i]) as f64 * voxel;
+                let from = |g: i64| grid.origin[a] + (g - placement.start[i]) as f64 * voxel;
+                reach.min[a] = from(piece.columns.min[i]);
+                reach.max[a] = from(piece.columns.max[i]);
             }
-            let reach = Aabb {
-                min: b.min - DVec3::splat(voxel),
-                max: b.max + DVec3::splat(voxel),
-            };
+            reach.min -= DVec3::splat(voxel);
+            reach.max += DVec3::splat(voxel);
             let piece_draws = draws
                 .iter()
-                .filter(|d| {
-                    !cascade.scrolls()
-                        || d.world_bounds.overlaps(&reach)
-                        || flat_inside(&d.world_bounds, &reach)
-                })
+                .filter(|d| !cascade.scrolls() || d.world_bounds.meets(&reach))
                 .map(|d| d.in_region(&piece.voxel_from_world, voxel))
                 .collect();
             out.push(VoxelRegion {
@@ -67,11 +60,6 @@ fn regions(
     }
     // Pieces of one rectangle are disjoint; of two band rectangles too.
     out
-}
-
-/// A flat box (a plane's, of zero thickness) touching `reach`: `overlaps` needs volume.
-fn flat_inside(b: &Aabb, reach: &Aabb) -> bool {
-    b.min.cmple(reach.max).all() && reach.min.cmple(b.max).all()
 }
 
 impl AoModule {
