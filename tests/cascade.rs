@@ -510,3 +510,32 @@ fn a_cascaded_module_resizes_and_changes_its_radius() {
         assert_ne!(a, b, "R changed the AO");
     });
 }
+
+/// A singular projection is refused before the cascade AO's rendering begins: the same command
+/// buffer then records a good AO and submits cleanly under validation.
+#[test]
+fn a_singular_projection_leaves_the_cascade_frame_recordable() {
+    let scene = spread_scene();
+    let desc = small_cascade(&scene);
+    validated(|ctx| {
+        let mut rig = Rig::new(ctx, &scene, &desc);
+        assert!(rig.module.cascade().scrolls());
+        let cmd = rig.submit.begin().unwrap();
+        let mut gbuffer = Rig::gbuffer(ctx, &desc);
+        let inputs = rig.inputs(cmd, &mut gbuffer, &rig.camera.clone());
+        let singular = slicemap_ao::AoInputs {
+            projection: glam::DMat4::ZERO,
+            ..inputs
+        };
+        // SAFETY: `cmd` was just begun; the G-buffer lives until the wait below.
+        unsafe {
+            rig.module.begin_frame(cmd, 0).unwrap();
+            rig.module.record_voxelize(cmd, 0).unwrap();
+            rig.module.record_repack(cmd, 0).unwrap();
+            assert!(rig.module.record_ao(cmd, 0, &singular, None).is_err());
+            rig.module.record_ao(cmd, 0, &inputs, None).unwrap();
+        }
+        rig.submit.submit_and_wait().unwrap();
+        rig.module.frame_submitted(0).unwrap();
+    });
+}

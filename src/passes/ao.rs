@@ -881,30 +881,53 @@ impl AoPass {
                 "frame slot {slot} out of range"
             )));
         }
-        let descriptors = [
-            Descriptor::SampledImage(inputs.depth, inputs.depth_layout),
-            Descriptor::SampledImage(inputs.normal, inputs.normal_layout),
-            Descriptor::StorageBuffer(slicemap),
-            Descriptor::StorageBuffer(self.counter.handle()),
-            // Not read without cascades: any storage buffer.
-            Descriptor::StorageBuffer(self.counter.handle()),
-        ];
-        let (u, v, layers) = self.desc.layout.extent(grid);
-        let push = AoPush {
-            surface: SurfacePush::new(grid, inputs)?,
-            extent: [u as i32, v as i32, layers as i32],
-        };
+        // Binding 4 is not read without cascades: any storage buffer.
+        let descriptors = self.descriptors(inputs, slicemap, self.counter.handle());
+        let push = self.push_block(grid, inputs)?;
         let (w, h) = Self::output_size(&self.desc);
         let extent = vk::Extent2D {
             width: w,
             height: h,
         };
-        let pipeline = self
-            .pipelines
-            .get((inputs.normal_encoding, count, 0))
-            .ok_or_else(|| Error::InvalidArgument("AO pipeline not prepared".into()))?;
+        let pipeline = self.pipeline(inputs, count, 0)?;
         pipeline.draw_fullscreen_with(cmd, targets, extent, &[], &descriptors, &push);
         Ok(())
+    }
+
+    /// The pipeline prepared for `inputs`' normal encoding, the instrumented variant or not, and
+    /// cascade level `level` (0 for a single grid).
+    fn pipeline(&self, inputs: &AoInputs, count: bool, level: u32) -> Result<&Pipeline> {
+        self.pipelines
+            .get((inputs.normal_encoding, count, level))
+            .ok_or_else(|| Error::InvalidArgument("AO pipeline not prepared".into()))
+    }
+
+    /// The push block for a draw over `grid` (a single grid or a cascade level's window).
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when the view-projection matrix is not invertible.
+    fn push_block(&self, grid: &SliceGrid, inputs: &AoInputs) -> Result<AoPush> {
+        let (u, v, layers) = self.desc.layout.extent(grid);
+        Ok(AoPush {
+            surface: SurfacePush::new(grid, inputs)?,
+            extent: [u as i32, v as i32, layers as i32],
+        })
+    }
+
+    /// Depth, normal, `slicemap`, the load counter and the cascade block `cascade`.
+    fn descriptors(
+        &self,
+        inputs: &AoInputs,
+        slicemap: vk::Buffer,
+        cascade: vk::Buffer,
+    ) -> [Descriptor; 5] {
+        [
+            Descriptor::SampledImage(inputs.depth, inputs.depth_layout),
+            Descriptor::SampledImage(inputs.normal, inputs.normal_layout),
+            Descriptor::StorageBuffer(slicemap),
+            Descriptor::StorageBuffer(self.counter.handle()),
+            Descriptor::StorageBuffer(cascade),
+        ]
     }
 
     /// Records the AO of one frame from cascade `levels` (finest first) into `target`: one
@@ -991,34 +1014,28 @@ impl AoPass {
         let block = &mut self.cascade_blocks[slot];
         block.mapped_mut()?[..bytes.len()].copy_from_slice(bytes);
         let block = block.handle();
+        // Everything that can fail, before the rendering begins.
+        let draws = levels
+            .iter()
+            .enumerate()
+            .map(|(l, level)| {
+                Ok((
+                    self.pipeline(inputs, count, l as u32)?,
+                    self.push_block(&level.grid, inputs)?,
+                    self.descriptors(inputs, level.slicemap, block),
+                ))
+            })
+            .collect::<Result<Vec<_>>>()?;
         let d = &self.ctx.device;
         let (width, height) = Self::output_size(&self.desc);
         let extent = vk::Extent2D { width, height };
         // Cleared to 0: the levels' shares are added to it.
         let color: Vec<_> = targets.iter().map(|&v| cleared_attachment(v)).collect();
         begin_rendering(d, cmd, extent, &color, None);
-        for (l, level) in levels.iter().enumerate() {
-            let pipeline = self
-                .pipelines
-                .get((inputs.normal_encoding, count, l as u32))
-                .ok_or_else(|| Error::InvalidArgument("AO pipeline not prepared".into()))?;
-            let (u, v, layers) = self.desc.layout.extent(&level.grid);
-            let push = AoPush {
-                surface: SurfacePush::new(&level.grid, inputs)?,
-                extent: [u as i32, v as i32, layers as i32],
-            };
+        for (pipeline, push, descriptors) in &draws {
             pipeline.bind(cmd, &[]);
-            pipeline.push_descriptors(
-                cmd,
-                &[
-                    Descriptor::SampledImage(inputs.depth, inputs.depth_layout),
-                    Descriptor::SampledImage(inputs.normal, inputs.normal_layout),
-                    Descriptor::StorageBuffer(level.slicemap),
-                    Descriptor::StorageBuffer(self.counter.handle()),
-                    Descriptor::StorageBuffer(block),
-                ],
-            );
-            pipeline.push(cmd, &push);
+            pipeline.push_descriptors(cmd, descriptors);
+            pipeline.push(cmd, push);
             unsafe { d.cmd_draw(cmd, 3, 1, 0, 0) };
         }
         unsafe { d.cmd_end_rendering(cmd) };
