@@ -31,6 +31,9 @@ const VARIANTS: &[(&str, &str, &[u32])] = &[
     // dead: the instrumented AO shaders are modules of their own.
     ("ao.frag", "COUNT_LOADS", &[0, 1]),
     ("ao_bytes.frag", "COUNT_LOADS", &[0, 1]),
+    // Storage images are written through a format qualifier (r8 or r16), so that hosts need
+    // not enable shaderStorageImageWriteWithoutFormat.
+    ("upsample.comp", "R16", &[0, 1]),
 ];
 
 /// Preprocessor defines: (macro name, value).
@@ -201,8 +204,9 @@ fn compile(compiler: &Path, glsl: &Path, job: &Job, out: &Path) -> Result<(), St
     })?;
     if !output.status.success() {
         return Err(format!(
-            "shader {} failed to compile:\n{}{}",
+            "shader {} failed to compile ({}):\n{}{}",
             job.path.display(),
+            output.status,
             String::from_utf8_lossy(&output.stderr),
             String::from_utf8_lossy(&output.stdout)
         ));

@@ -1,5 +1,6 @@
 #version 460
 #extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
 // COUNT_LOADS (0 or 1, defined by build.rs): the instrumented variant, which counts slicemap
 // loads into `counter`. BENT_NORMALS (defined as 1 by build.rs for a module of its own): the
 // variant that also writes the bent normal (see below) to colour attachment 1.
@@ -40,9 +41,9 @@
 
 layout(set = 0, binding = 0) uniform sampler2D depth_image;
 layout(set = 0, binding = 1) uniform sampler2D normal_image;
-layout(set = 0, binding = 2, std430) readonly buffer Slicemap {
-    uvec4 bricks[]; // (layer * bricks_v + brick.y) * bricks_u + brick.x
-} slicemap;
+// The repacked slicemap's RGBA32UI texels, texel (layer * bricks_v + brick.y) * bricks_u +
+// brick.x (a uniform texel buffer: see "The AO pass's cost" in the README).
+layout(set = 0, binding = 2) uniform usamplerBuffer slicemap;
 // Only written with COUNT_LOADS: [0] slicemap loads, [1] pixels sampled; per pixel the sphere's
 // centre and 1 + its loads, (c.u, c.v, c.w, 1 + loads) (left as the host cleared it, 0, for
 // pixels that see no geometry or have no finite centre).
@@ -118,6 +119,22 @@ const float NO_SURFACE = -1.0e30;
 
 const int WORDS = (WINDOWS * WINDOW_BITS + 31) / 32;
 const int LAYER_STEP = WINDOW_BITS / WINDOW_STRIDE;
+const uint WINDOW_MASK = 0xffffffffu >> uint(32 - WINDOW_BITS);
+
+// The row loop (one window a column): every brick is fetched first, then the columns visited
+// row by row, each row only over the columns some centre in floor(c)'s cell can reach (69
+// columns at R = 4 voxels against 120 in the bricks' loop, every one of which runs on
+// lavapipe, which masks rather than branches). A row of a brick is BRICK_ROW_WORDS words; a
+// row across the bricks, ROW_WORDS; the columns floor(c.u) - REACH .. + REACH (SPAN), shifted
+// to start at bit 0, SPAN_WORDS.
+// (No && or ?: here: glslang 2023.2 emits them as code outside any function.)
+const bool ROW_LOOP = ((WINDOWS - 1) | ((BRICK_X * WINDOW_BITS) % 32)) == 0;
+const int SPAN = 2 * REACH + 1;
+// (At least 1, for layouts the row loop does not take.)
+const int BRICK_ROW_WORDS = (BRICK_X * WINDOW_BITS + 31) / 32;
+const int ROW_WORDS = BRICKS_U * BRICK_ROW_WORDS;
+const int SPAN_WORDS = (SPAN * WINDOW_BITS + 31) / 32;
+const int MAX_WORD_SHIFT = ((BRICK_X - 1) * WINDOW_BITS) >> 5;
 
 layout(location = 0) out vec4 out_ao;
 #if BENT_NORMALS
@@ -184,23 +201,19 @@ int count_bits(uint words[WORDS], int r0, int r1) {
 }
 
 #if BENT_NORMALS
-// The sum of the indices of a word's set bits: bit j of each index, counted per bit plane.
-int index_sum(uint bits) {
-    return bitCount(bits & 0xaaaaaaaau) + 2 * bitCount(bits & 0xccccccccu)
-        + 4 * bitCount(bits & 0xf0f0f0f0u) + 8 * bitCount(bits & 0xff00ff00u)
-        + 16 * bitCount(bits & 0xffff0000u);
-}
-
-// With one 16-bit window a column (one window layer read), two columns share each 32-bit word
-// of a brick's texel: the index sums (within each column's window) of a whole brick's kept bits
-// take four popcounts a word instead of five a column. Measured on builtin:default at 512 x 512:
-// the bent-normal pass from 1.89x to 1.82-1.87x GTAO 3x3 (two runs each), the sums unchanged.
-const bool BATCH_INDEX_SUMS = WINDOWS == 1 && WINDOW_BITS == 16;
-
-// The sum, over the 16-bit halves of `bits`, of the indices of their set bits within the half.
-int index_sum16(uint bits) {
-    return bitCount(bits & 0xaaaaaaaau) + 2 * bitCount(bits & 0xccccccccu)
-        + 4 * bitCount(bits & 0xf0f0f0f0u) + 8 * bitCount(bits & 0xff00ff00u);
+// The sum, over the WINDOW_BITS-wide fields of `bits`, of the indices of their set bits within
+// the field: bit p of each index, counted per bit plane. With one window a column the
+// columns' kept bits are gathered into whole words (a brick's texel, a row) and summed
+// a word at a time: 5, 4 or 3 popcounts a word instead of 5 a column. Measured on
+// builtin:default at 512 x 512 (16-bit windows, per brick): the bent-normal pass from 1.89x to
+// 1.82-1.87x GTAO 3x3 (two runs each), the sums unchanged.
+int field_index_sum(uint bits) {
+    int sum = bitCount(bits & 0xaaaaaaaau);
+    if (WINDOW_BITS > 2) sum += 2 * bitCount(bits & 0xccccccccu);
+    if (WINDOW_BITS > 4) sum += 4 * bitCount(bits & 0xf0f0f0f0u);
+    if (WINDOW_BITS > 8) sum += 8 * bitCount(bits & 0xff00ff00u);
+    if (WINDOW_BITS > 16) sum += 16 * bitCount(bits & 0xffff0000u);
+    return sum;
 }
 
 // The sum of the indices of the filled slices r0 .. r1 of a column's window words.
@@ -208,11 +221,125 @@ int filled_index_sum(uint words[WORDS], int r0, int r1) {
     int sum = 0;
     for (int q = 0; q < WORDS; ++q) {
         uint kept = kept_word(words, q, r0, r1);
-        sum += index_sum(kept) + 32 * q * bitCount(kept);
+        sum += bitCount(kept & 0xaaaaaaaau) + 2 * bitCount(kept & 0xccccccccu)
+            + 4 * bitCount(kept & 0xf0f0f0f0u) + 8 * bitCount(kept & 0xff00ff00u)
+            + 16 * bitCount(kept & 0xffff0000u) + 32 * q * bitCount(kept);
     }
     return sum;
 }
 #endif
+
+// What the columns add up to: half chords (the sphere's volume), their filled parts, and with
+// bent normals the filled part's moments.
+struct ColumnSums {
+    float total;
+    float occupied;
+#if BENT_NORMALS
+    vec2 filled_uv;
+    ivec2 index_and_count; // with one window a column the index sums are the caller's
+    float end_moment;
+#endif
+};
+
+ColumnSums no_columns() {
+    ColumnSums s;
+    s.total = 0.0;
+    s.occupied = 0.0;
+#if BENT_NORMALS
+    s.filled_uv = vec2(0.0);
+    s.index_and_count = ivec2(0);
+    s.end_moment = 0.0;
+#endif
+    return s;
+}
+
+// Adds to `s` the column (du, dv) from the sphere's centre (in voxels), whose slices from the
+// windows' first one are `words`, the centre at cw along them. Returns, with one window a
+// column, the slices its chord keeps (the caller sums their indices in batches), else 0.
+uint add_column(uint words[WORDS], float du, float dv, float cw, inout ColumnSums s) {
+    float h2 = RADIUS * RADIUS - du * du - dv * dv;
+    uint kept = 0u;
+    // (One return, at the end: SPIRV-Tools 2023.2 miscompiles early returns from inlined
+    // functions in loops.)
+    if (h2 > 0.0) {
+    float half_chord = sqrt(h2);
+    s.total += half_chord;
+    float w0 = cw - half_chord, w1 = cw + half_chord;
+    // w >= 0: truncation is floor, and w - floor(w) the fraction.
+    float k0 = floor(w0), k1 = floor(w1);
+    int r0 = int(k0), r1 = int(k1);
+    float f0 = w0 - k0, f1 = w1 - k1;
+    float b0, b1;
+    int count;
+    int index_total = 0;
+    if (WORDS == 1) {
+        uint bits = words[0];
+        kept = bits & (0xffffffffu >> uint(31 - r1)) & (0xffffffffu << uint(r0));
+        count = bitCount(kept);
+        b0 = float((bits >> uint(r0)) & 1u);
+        b1 = float((bits >> uint(r1)) & 1u);
+    } else {
+        count = count_bits(words, r0, r1);
+        b0 = bit_at(words, r0);
+        b1 = bit_at(words, r1);
+    }
+#if BENT_NORMALS
+    if (WINDOWS > 1) {
+        index_total = filled_index_sum(words, r0, r1);
+    }
+#endif
+#if BENT_NORMALS
+    {
+        // Voxel k spans [k, k + 1]: its moment about cw is k + 0.5 - cw (the index sums and
+        // counts are summed here, the 0.5 - cw applied once per pixel); the end voxels lose
+        // [k0, w0], of moment -f0 (h + f0 / 2), and [w1, k1 + 1], of moment (1 - f1) (h + (1 -
+        // f1) / 2).
+        float g0 = f0 * b0, g1 = (1.0 - f1) * b1;
+        float filled = float(count) - g0 - g1;
+        s.filled_uv += vec2(du, dv) * filled;
+        s.index_and_count += ivec2(index_total, count);
+        s.end_moment += half_chord * (g0 - g1) + 0.5 * (f0 * g0 - (1.0 - f1) * g1);
+    }
+#endif
+    // The end voxels count only their overlap with the chord.
+    s.occupied += float(count) - f0 * b0 - (1.0 - f1) * b1;
+    }
+    return WINDOWS == 1 ? kept : 0u;
+}
+
+// Whether any column of `brick` lies within R of c (its column centre nearest c does).
+bool brick_reaches(ivec2 brick, ivec2 cell, vec2 c) {
+    ivec2 first = brick * ivec2(BRICK_X, BRICK_Y);
+    vec2 nearest = clamp(vec2(cell) + 0.5, vec2(first) + 0.5,
+                         vec2(first + ivec2(BRICK_X, BRICK_Y)) - 0.5);
+    vec2 dn = nearest - c;
+    return dot(dn, dn) < RADIUS * RADIUS;
+}
+
+// Window layer `layer` of `brick` (0 outside the grid: below layer 0, past its last layer, or
+// past its bricks), counted in `loads` when fetched.
+uvec4 fetch_window(ivec2 brick, int layer, ivec3 size, inout uint loads) {
+    bool in_grid = all(greaterThanEqual(brick, ivec2(0))) && all(lessThan(brick, size.xy));
+    uvec4 texel = uvec4(0u);
+    if (in_grid && layer >= 0 && layer < size.z) {
+        // A cascade level's storage is toroidal, whole bricks wrapping.
+        ivec2 stored = brick;
+        if (CASCADE_LEVEL >= 0) {
+            stored += cascade.level[CASCADE_LEVEL].wrap.xy;
+            stored -= size.xy * ivec2(greaterThanEqual(stored, size.xy));
+        }
+        loads += 1u;
+        texel = texelFetch(slicemap, (layer * size.y + stored.y) * size.x + stored.x);
+    }
+    return texel;
+}
+
+// The largest |i| of a column offset i from floor(c.u) that can lie within R of c on row
+// offset j from floor(c.v), whatever c's fraction: |i| - 1/2 < sqrt(R^2 - (|j| - 1/2)^2).
+int row_reach(int j) {
+    float dv = max(float(abs(j)) - 0.5, 0.0);
+    return int(ceil(sqrt(max(RADIUS * RADIUS - dv * dv, 0.0)) + 0.5)) - 1;
+}
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
@@ -309,14 +436,10 @@ void main() {
     ivec3 size = ivec3(pc.bricks_u, pc.bricks_v, pc.layers);
     ivec2 columns = size.xy * ivec2(BRICK_X, BRICK_Y);
     uint loads = 0u;
-    float occupied = 0.0;
-    float total = 0.0;
+    ColumnSums sums = no_columns();
 #if BENT_NORMALS
-    // The filled part's first moment about c, in voxels (u, v, w): (u, v), and w's parts.
+    // The filled part's first moment about c, in voxels (u, v, w).
     vec3 filled_moment = vec3(0.0);
-    vec2 filled_uv = vec2(0.0);
-    ivec2 index_and_count = ivec2(0);
-    float end_moment = 0.0;
 #endif
     // A sphere wholly outside the grid sees only empty space. (This also keeps the integer
     // conversions below within range for centres far from the grid.)
@@ -331,128 +454,132 @@ void main() {
                          float(WINDOWS * WINDOW_BITS) - R - 1.0 / 64.0);
         ivec2 cell = ivec2(floor(c.xy));
         ivec2 brick0 = (cell - REACH) >> ivec2(findLSB(BRICK_X), findLSB(BRICK_Y));
-        for (int by = 0; by < BRICKS_V; ++by) {
-            for (int bx = 0; bx < BRICKS_U; ++bx) {
-                ivec2 brick = brick0 + ivec2(bx, by);
-                ivec2 first = brick * ivec2(BRICK_X, BRICK_Y);
-                // The brick's column centre nearest to c: is any column of it within R?
-                vec2 nearest = clamp(vec2(cell) + 0.5, vec2(first) + 0.5,
-                                     vec2(first + ivec2(BRICK_X, BRICK_Y)) - 0.5);
-                vec2 dn = nearest - c.xy;
-                if (dot(dn, dn) >= R * R) {
-                    continue;
-                }
-                uvec4 texels[WINDOWS];
-#if BENT_NORMALS
-                // The brick's kept bits, each column's where its window is in the texel.
-                uvec4 brick_kept = uvec4(0u);
-#endif
-                bool in_grid = all(greaterThanEqual(brick, ivec2(0))) && all(lessThan(brick, size.xy));
-                for (int m = 0; m < WINDOWS; ++m) {
-                    int layer = layer0 + m * LAYER_STEP;
-                    texels[m] = uvec4(0u);
-                    // Layers beyond the sphere's top, below 0 or past the grid hold nothing.
-                    bool needed = float(m * WINDOW_BITS) <= cw + R;
-                    if (in_grid && needed && layer >= 0 && layer < size.z) {
-                        // A cascade level's storage is toroidal, whole bricks wrapping.
-                        ivec2 stored = brick;
-                        if (CASCADE_LEVEL >= 0) {
-                            stored += cascade.level[CASCADE_LEVEL].wrap.xy;
-                            stored -= size.xy * ivec2(greaterThanEqual(stored, size.xy));
-                        }
-                        texels[m] = slicemap.bricks[(layer * size.y + stored.y) * size.x + stored.x];
-                        loads += 1u;
+        if (ROW_LOOP) {
+            // Every brick first (one window each), then the columns row by row.
+            uvec4 bricks[BRICKS_V][BRICKS_U];
+            [[unroll]] for (int by = 0; by < BRICKS_V; ++by) {
+                [[unroll]] for (int bx = 0; bx < BRICKS_U; ++bx) {
+                    ivec2 brick = brick0 + ivec2(bx, by);
+                    bricks[by][bx] = uvec4(0u);
+                    if (brick_reaches(brick, cell, c.xy)) {
+                        bricks[by][bx] = fetch_window(brick, layer0, size, loads);
                     }
                 }
-                vec2 d0 = vec2(first) + 0.5 - c.xy;
-                for (int jj = 0; jj < BRICK_Y; ++jj) {
-                    float dv = d0.y + float(jj);
-                    for (int ii = 0; ii < BRICK_X; ++ii) {
-                        float du = d0.x + float(ii);
-                        float h2 = R * R - du * du - dv * dv;
-                        if (h2 <= 0.0) {
-                            continue;
-                        }
-                        float half_chord = sqrt(h2);
-                        total += half_chord;
-                        // The column's slices from the pixel's first window on.
-                        int bit = (ii + jj * BRICK_X) * WINDOW_BITS;
-                        uint words[WORDS];
-                        for (int q = 0; q < WORDS; ++q) {
-                            words[q] = 0u;
-                        }
-                        for (int m = 0; m < WINDOWS; ++m) {
-                            uint window = texels[m][bit >> 5] >> uint(bit & 31);
-                            if (WINDOW_BITS < 32) {
-                                window &= (1u << uint(WINDOW_BITS)) - 1u;
+            }
+            // Where column floor(c) - REACH sits in the first bricks.
+            ivec2 align = cell - REACH - brick0 * ivec2(BRICK_X, BRICK_Y);
+            int shift_bits = align.x * WINDOW_BITS;
+            int word_shift = shift_bits >> 5;
+            uint bit_shift = uint(shift_bits & 31);
+            vec2 d0 = vec2(cell - REACH) + 0.5 - c.xy;
+            [[unroll]] for (int j = 0; j < SPAN; ++j) {
+                // Row floor(c.v) - REACH + j across the bricks (brick row (align.y + j) /
+                // BRICK_Y, row (align.y + j) % BRICK_Y of it), shifted so that its column
+                // floor(c.u) - REACH comes first: word m takes the row's words m + word_shift
+                // and the next.
+                uint aligned[SPAN_WORDS];
+                [[unroll]] for (int m = 0; m < SPAN_WORDS; ++m) {
+                    uint lo = 0u, hi = 0u;
+                    [[unroll]] for (int t = 0; t < BRICK_Y; ++t) {
+                        int by = (t + j) / BRICK_Y, r = (t + j) % BRICK_Y;
+                        [[unroll]] for (int k = 0; k <= MAX_WORD_SHIFT; ++k) {
+                            if (align.y == t && word_shift == k) {
+                                int q0 = min(m + k, ROW_WORDS - 1), q1 = min(m + k + 1, ROW_WORDS - 1);
+                                lo = bricks[by][q0 / BRICK_ROW_WORDS][r * BRICK_ROW_WORDS + q0 % BRICK_ROW_WORDS];
+                                hi = bricks[by][q1 / BRICK_ROW_WORDS][r * BRICK_ROW_WORDS + q1 % BRICK_ROW_WORDS];
                             }
-                            int at = m * WINDOW_BITS;
-                            words[at >> 5] |= window << uint(at & 31);
                         }
-                        float w0 = cw - half_chord, w1 = cw + half_chord;
-                        // w >= 0: truncation is floor, and w - floor(w) the fraction.
-                        float k0 = floor(w0), k1 = floor(w1);
-                        int r0 = int(k0), r1 = int(k1);
-                        float f0 = w0 - k0, f1 = w1 - k1;
-                        float b0, b1;
-                        int count;
-                        int index_total = 0;
-                        if (WORDS == 1) {
-                            uint bits = words[0];
-                            uint kept = bits & (0xffffffffu >> uint(31 - r1)) & (0xffffffffu << uint(r0));
-                            count = bitCount(kept);
-                            b0 = float((bits >> uint(r0)) & 1u);
-                            b1 = float((bits >> uint(r1)) & 1u);
-#if BENT_NORMALS
-                            if (BATCH_INDEX_SUMS) {
-                                brick_kept[bit >> 5] |= kept << uint(bit & 31);
-                            } else {
-                                index_total = index_sum(kept);
-                            }
-#endif
-                        } else {
-                            count = count_bits(words, r0, r1);
-                            b0 = bit_at(words, r0);
-                            b1 = bit_at(words, r1);
-#if BENT_NORMALS
-                            index_total = filled_index_sum(words, r0, r1);
-#endif
-                        }
-#if BENT_NORMALS
-                        {
-                            // Voxel k spans [k, k + 1]: its moment about cw is k + 0.5 - cw
-                            // (the index sums and counts are summed here, the 0.5 - cw applied
-                            // once per pixel); the end voxels lose [k0, w0], of moment
-                            // -f0 (h + f0 / 2), and [w1, k1 + 1], of moment (1 - f1) (h + (1 -
-                            // f1) / 2).
-                            float g0 = f0 * b0, g1 = (1.0 - f1) * b1;
-                            float filled = float(count) - g0 - g1;
-                            filled_uv += vec2(du, dv) * filled;
-                            index_and_count += ivec2(index_total, count);
-                            end_moment += half_chord * (g0 - g1) + 0.5 * (f0 * g0 - (1.0 - f1) * g1);
-                        }
-#endif
-                        // The end voxels count only their overlap with the chord.
-                        occupied += float(count) - f0 * b0 - (1.0 - f1) * b1;
                     }
+                    aligned[m] = bit_shift == 0u ? lo : (lo >> bit_shift) | (hi << (32u - bit_shift));
                 }
 #if BENT_NORMALS
-                if (BATCH_INDEX_SUMS) {
-                    index_and_count.x += index_sum16(brick_kept.x) + index_sum16(brick_kept.y)
-                        + index_sum16(brick_kept.z) + index_sum16(brick_kept.w);
+                uint row_kept[SPAN_WORDS];
+                [[unroll]] for (int m = 0; m < SPAN_WORDS; ++m) {
+                    row_kept[m] = 0u;
+                }
+#endif
+                float dv = d0.y + float(j);
+                [[unroll]] for (int i = 0; i < SPAN; ++i) {
+                    // Columns no sphere centre of this cell reaches (known at compile time).
+                    if (abs(i - REACH) > row_reach(j - REACH)) {
+                        continue;
+                    }
+                    int bit = i * WINDOW_BITS;
+                    // (Filled in a loop: SPIRV-Tools 2023.2's copy-propagate-arrays crashes on a
+                    // lone store to this spec-constant-sized array.)
+                    uint words[WORDS];
+                    [[unroll]] for (int q = 0; q < WORDS; ++q) {
+                        words[q] = q == 0 ? (aligned[bit >> 5] >> uint(bit & 31)) & WINDOW_MASK : 0u;
+                    }
+                    uint kept = add_column(words, d0.x + float(i), dv, cw, sums);
+#if BENT_NORMALS
+                    row_kept[bit >> 5] |= kept << uint(bit & 31);
+#endif
+                }
+#if BENT_NORMALS
+                [[unroll]] for (int m = 0; m < SPAN_WORDS; ++m) {
+                    sums.index_and_count.x += field_index_sum(row_kept[m]);
                 }
 #endif
             }
+        } else {
+            [[unroll]] for (int by = 0; by < BRICKS_V; ++by) {
+                [[unroll]] for (int bx = 0; bx < BRICKS_U; ++bx) {
+                    ivec2 brick = brick0 + ivec2(bx, by);
+                    if (!brick_reaches(brick, cell, c.xy)) {
+                        continue;
+                    }
+                    uvec4 texels[WINDOWS];
+                    [[unroll]] for (int m = 0; m < WINDOWS; ++m) {
+                        texels[m] = uvec4(0u);
+                        // Layers beyond the sphere's top hold nothing it reaches.
+                        if (float(m * WINDOW_BITS) <= cw + R) {
+                            texels[m] = fetch_window(brick, layer0 + m * LAYER_STEP, size, loads);
+                        }
+                    }
+#if BENT_NORMALS
+                    // The brick's kept bits, each column's where its window is in the texel.
+                    uvec4 brick_kept = uvec4(0u);
+#endif
+                    vec2 d0 = vec2(brick * ivec2(BRICK_X, BRICK_Y)) + 0.5 - c.xy;
+                    [[unroll]] for (int jj = 0; jj < BRICK_Y; ++jj) {
+                        [[unroll]] for (int ii = 0; ii < BRICK_X; ++ii) {
+                            // The column's slices from the pixel's first window on.
+                            int bit = (ii + jj * BRICK_X) * WINDOW_BITS;
+                            uint words[WORDS];
+                            [[unroll]] for (int q = 0; q < WORDS; ++q) {
+                                words[q] = 0u;
+                            }
+                            [[unroll]] for (int m = 0; m < WINDOWS; ++m) {
+                                uint window = (texels[m][bit >> 5] >> uint(bit & 31)) & WINDOW_MASK;
+                                int at = m * WINDOW_BITS;
+                                words[at >> 5] |= window << uint(at & 31);
+                            }
+                            uint kept = add_column(words, d0.x + float(ii), d0.y + float(jj), cw, sums);
+#if BENT_NORMALS
+                            brick_kept[bit >> 5] |= kept << uint(bit & 31);
+#endif
+                        }
+                    }
+#if BENT_NORMALS
+                    if (WINDOWS == 1) {
+                        sums.index_and_count.x += field_index_sum(brick_kept.x) + field_index_sum(brick_kept.y)
+                            + field_index_sum(brick_kept.z) + field_index_sum(brick_kept.w);
+                    }
+#endif
+                }
+            }
         }
         // The chords' lengths: twice the half chords summed above.
-        total *= 2.0;
+        sums.total *= 2.0;
 #if BENT_NORMALS
-        float moment_w = float(index_and_count.x) + (0.5 - cw) * float(index_and_count.y) + end_moment;
-        filled_moment = vec3(filled_uv, moment_w);
+        float moment_w = float(sums.index_and_count.x) + (0.5 - cw) * float(sums.index_and_count.y)
+            + sums.end_moment;
+        filled_moment = vec3(sums.filled_uv, moment_w);
 #endif
     } else {
         // Every column within R counts toward the sphere's volume; none is filled.
-        total = 1.0;
+        sums.total = 1.0;
     }
 #if COUNT_LOADS
     {
@@ -466,14 +593,14 @@ void main() {
         }
     }
 #endif
-    float ao = total > 0.0 ? clamp(1.0 - occupied / total, 0.0, 1.0) : 1.0;
+    float ao = sums.total > 0.0 ? clamp(1.0 - sums.occupied / sums.total, 0.0, 1.0) : 1.0;
 #if BENT_NORMALS
     {
         // The empty length, in the moments' units (voxels: columns are one voxel apart).
-        float empty = total - occupied;
+        float empty = sums.total - sums.occupied;
         vec3 b = outside ? n : empty * R * n - filled_moment;
         // (Almost) nothing empty, or no direction: the normal.
-        bool degenerate = !outside && empty <= 1.0e-4 * total || dot(b, b) <= 0.0;
+        bool degenerate = !outside && empty <= 1.0e-4 * sums.total || dot(b, b) <= 0.0;
         b = degenerate ? n : normalize(b);
         out_bent = encode_bent(normalize(world_from_grid(b)));
         if (CASCADE_LEVEL >= 0) {

@@ -26,9 +26,8 @@
 layout(set = 0, binding = 0) uniform sampler2D depth_image;
 layout(set = 0, binding = 1) uniform sampler2D normal_image;
 // The bytes layout's storage: 128-bit texels of 16 columns along u, one byte (8 slices) each.
-layout(set = 0, binding = 2, std430) readonly buffer Slicemap {
-    uvec4 texels[]; // (layer * rows + j) * texels_u + i / 16
-} slicemap;
+// texel (layer * rows + j) * texels_u + i / 16, a uniform texel buffer.
+layout(set = 0, binding = 2) uniform usamplerBuffer slicemap;
 
 #if COUNT_LOADS
 layout(set = 0, binding = 3, std430) buffer LoadCounter {
@@ -48,7 +47,7 @@ layout(push_constant) uniform Push {
 
 // Byte `layer` of column (i, j): slices 8 * layer .. 8 * layer + 7.
 uint slice_byte(int i, int j, int layer) {
-    uvec4 t = slicemap.texels[(layer * pc.rows + j) * pc.texels_u + (i >> 4)];
+    uvec4 t = texelFetch(slicemap, (layer * pc.rows + j) * pc.texels_u + (i >> 4));
     int bit = (i & 15) * 8;
     return (t[bit >> 5] >> uint(bit & 31)) & 0xffu;
 }

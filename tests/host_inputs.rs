@@ -120,3 +120,21 @@ fn host_conventions_give_the_reference_ao() {
         );
     }
 }
+
+/// At half resolution the upsample (a compute pass) writes the host's own target as a storage
+/// image between two barriers of the module's: the same AO, bit for bit, as into the module's
+/// own image, under synchronization validation.
+#[test]
+fn half_resolution_writes_the_hosts_target_like_its_own() {
+    let half = HostOptions {
+        ao_scale: 0.5,
+        ..Default::default()
+    };
+    let own = render(half);
+    let host = render(HostOptions {
+        host_target: true,
+        ..half
+    });
+    assert!(own.iter().any(|a| *a < 0.8) && own.contains(&1.0));
+    assert_eq!(own, host);
+}

@@ -1,6 +1,6 @@
 //! Hostile host input: what the CPU can see is a clear `Err` (recording outside a frame, bad
 //! strides and index types, non-finite transforms and matrices, a host target of the wrong
-//! format, size or usage, short or wrong readback
+//! format, size or usage (STORAGE at half resolution), short or wrong readback
 //! buffers, a Vulkan 1.2 instance or missing features); what only the GPU sees (NaN and zero
 //! normals, NaN and infinite depth, the wrong `reversed_z`) still finishes every pixel, with a
 //! completed frame clean under synchronization validation.
@@ -167,6 +167,43 @@ fn non_finite_transforms_and_matrices_are_refused() {
                     "{bad:?}: {e:?}"
                 );
             }
+            rig.module.record_ao(cmd, 0, &inputs, None).unwrap();
+        }
+        rig.submit.submit_and_wait().unwrap();
+        rig.module.frame_submitted(0).unwrap();
+    });
+}
+
+/// At half resolution the upsample writes the target from a compute pass: a host target
+/// without STORAGE usage is refused before anything is recorded; the module's own image works.
+#[test]
+fn half_resolution_refuses_a_target_without_storage_usage() {
+    validated(|ctx| {
+        let desc = slicemap_ao::ModuleDesc {
+            ao_scale: 0.5,
+            ..module_desc(&scene(), 16, 16, 1)
+        };
+        let mut rig = Rig::new(ctx, &scene(), &desc);
+        // COLOR_ATTACHMENT | TRANSFER_SRC: enough at full resolution, not here.
+        let host_target = rig.target();
+        let cmd = rig.submit.begin().unwrap();
+        let projection = rig.projection();
+        let view = rig.camera.view();
+        let inputs =
+            rig.gbuffer
+                .record_for_ao(cmd, &rig.geometry, &rig.transforms, view, projection);
+        // SAFETY: `cmd` was just begun; the G-buffer lives in the rig.
+        unsafe {
+            rig.module.begin_frame(cmd, 0).unwrap();
+            rig.module.record_voxelize(cmd, 0).unwrap();
+            rig.module.record_repack(cmd, 0).unwrap();
+            let e = rig
+                .module
+                .record_ao(cmd, 0, &inputs, Some(&AoTarget::of(&host_target)));
+            assert!(
+                matches!(&e, Err(Error::InvalidArgument(m)) if m.contains("STORAGE")),
+                "{e:?}"
+            );
             rig.module.record_ao(cmd, 0, &inputs, None).unwrap();
         }
         rig.submit.submit_and_wait().unwrap();

@@ -456,14 +456,20 @@ impl AoModule {
         count: bool,
     ) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
+        let half_resolution = self.gpu.screen.upsample.is_some();
         if let Some(t) = target {
             let d = &self.desc;
             let extent = vk::Extent2D {
                 width: d.width,
                 height: d.height,
             };
-            t.check(d.output_format, extent)?;
+            let mut usage = vk::ImageUsageFlags::COLOR_ATTACHMENT;
+            if half_resolution {
+                usage |= vk::ImageUsageFlags::STORAGE;
+            }
+            t.check(d.output_format, extent, usage)?;
         }
+        let host_target = target;
         let target = target.map(|t| t.view);
         let source = self.live.latest_slicemap.ok_or_else(|| {
             Error::InvalidArgument("record_ao before any record_repack: no slicemap yet".into())
@@ -480,25 +486,37 @@ impl AoModule {
         let skipped = false;
         for (level, t) in g.levels.iter().zip(&self.live.levels) {
             let src_access = t.slicemap[source];
-            if src_access != Access::FragmentStorageRead && !skipped {
-                // Repack's writes complete before AO loads them.
+            if src_access != Access::FragmentSampledRead && !skipped {
+                // Repack's writes complete before AO fetches them (texel-buffer reads).
                 buffers.push(barrier::buffer(
                     level.slots[source].slicemap.handle(),
                     src_access,
-                    Access::FragmentStorageRead,
+                    Access::FragmentSampledRead,
                 ));
             }
         }
         let images = &g.screen.images[slot];
         let a = self.live.slots[slot];
-        if target.is_none() {
-            // The slot's AO image is overwritten after its last reader or writer (a readback,
-            // or this frame's AO of another view).
+        // What writes the output: the AO pass, or at half resolution the upsample (compute).
+        let output_write = if half_resolution {
+            Access::ComputeStorageWrite
+        } else {
+            Access::ColorAttachmentWrite
+        };
+        // The output image, its subresource and its state: the slot's own, or the host's
+        // (handed in as a colour attachment).
+        let (output_image, output_range, output_before) = match host_target {
+            Some(t) => (t.image, t.range, Access::ColorAttachmentWrite),
+            None => (images.ao.handle(), images.ao.range(), a.ao),
+        };
+        if target.is_none() || half_resolution {
+            // The output is overwritten after its last reader or writer (a readback, this
+            // frame's AO of another view, the host's earlier colour-attachment accesses).
             barriers.push(barrier::image(
-                images.ao.handle(),
-                images.ao.range(),
-                a.ao,
-                Access::ColorAttachmentWrite,
+                output_image,
+                output_range,
+                output_before,
+                output_write,
                 true,
             ));
         }
@@ -543,7 +561,7 @@ impl AoModule {
                 let placement = t.placement[source].unwrap_or(Placement { start: [0; 3] });
                 CascadeLevelView {
                     grid: cascade.window(l as u32, placement),
-                    slicemap: level.slots[source].slicemap.handle(),
+                    slicemap: level.slots[source].slicemap.texel_view(),
                     storage_offset: cascade.storage_offset(placement),
                     whole_axes: cascade.whole_axes(l as u32, placement),
                 }
@@ -583,15 +601,22 @@ impl AoModule {
         }
         if let (Some(half), Some(upsample)) = (&images.half, &mut g.screen.upsample) {
             let _label = self.ctx.label(cmd, "slicemap-ao upsample");
-            barrier::record(
+            barrier::record_with_memory(
                 d,
                 cmd,
+                // The host's depth and normal images, visible to the AO pass by the host's
+                // barrier, are read by the upsample after it: made visible to compute reads
+                // too (they stay in the host's layouts).
+                &[barrier::memory(
+                    Access::FragmentSampledRead,
+                    Access::ComputeSampledRead,
+                )],
                 // The half-resolution AO is written before the upsample samples it.
                 &[barrier::image(
                     half.handle(),
                     half.range(),
                     Access::ColorAttachmentWrite,
-                    Access::FragmentSampledRead,
+                    Access::ComputeSampledRead,
                     false,
                 )],
                 &[],
@@ -603,10 +628,24 @@ impl AoModule {
             if timed {
                 timestamps.end(cmd, Pass::Upsample as u32);
             }
-            self.live.slots[slot].half = Access::FragmentSampledRead;
+            barrier::record(
+                d,
+                cmd,
+                // The output leaves as the AO pass leaves it at full resolution: written as a
+                // colour attachment (the upsample's writes ordered before that stage).
+                &[barrier::image(
+                    output_image,
+                    output_range,
+                    Access::ComputeStorageWrite,
+                    Access::ColorAttachmentWrite,
+                    false,
+                )],
+                &[],
+            );
+            self.live.slots[slot].half = Access::ComputeSampledRead;
         }
         for t in &mut self.live.levels {
-            t.slicemap[source] = Access::FragmentStorageRead;
+            t.slicemap[source] = Access::FragmentSampledRead;
         }
         if target.is_none() {
             self.live.slots[slot].ao = Access::ColorAttachmentWrite;

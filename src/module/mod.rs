@@ -584,6 +584,13 @@ impl Screen {
         // Checked before any image is made (the pass checks again).
         AoPass::check_options(&ao_desc)?;
         let (half_w, half_h) = AoPass::output_size(&ao_desc);
+        let mut output_usage = vk::ImageUsageFlags::COLOR_ATTACHMENT
+            | vk::ImageUsageFlags::TRANSFER_SRC
+            | vk::ImageUsageFlags::SAMPLED;
+        if scale == 2 {
+            // The upsample writes it from a compute pass.
+            output_usage |= vk::ImageUsageFlags::STORAGE;
+        }
         let mut images = Vec::new();
         for slot in 0..desc.frames_in_flight {
             images.push(SlotImages {
@@ -593,9 +600,7 @@ impl Screen {
                         &format!("ambient occlusion slot {slot}"),
                         desc.output_format,
                         extent,
-                        vk::ImageUsageFlags::COLOR_ATTACHMENT
-                            | vk::ImageUsageFlags::TRANSFER_SRC
-                            | vk::ImageUsageFlags::SAMPLED,
+                        output_usage,
                     ),
                 )?,
                 half: if scale == 2 {

@@ -105,17 +105,24 @@ pub enum NormalSpace {
     View,
 }
 
-/// A host's image to write the AO into instead of the module's own: its view, described so
-/// that the module can check it (Vulkan cannot be asked what a view was created with).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A host's image to write the AO into instead of the module's own: the image, its view and
+/// the view's subresource, described so that the module can check it (Vulkan cannot be asked
+/// what a view was created with) and, at half resolution, move it between the upsample's
+/// storage writes and the colour-attachment state the host hands it in and gets it back in.
+#[derive(Debug, Clone, Copy)]
 pub struct AoTarget {
-    /// A 2D colour view of the image (one layer, one mip level).
+    /// The image.
+    pub image: vk::Image,
+    /// A 2D colour view of the image (one layer, one mip level)...
     pub view: vk::ImageView,
+    /// ...of this subresource of it.
+    pub range: vk::ImageSubresourceRange,
     /// The image's format: the module's output format.
     pub format: vk::Format,
     /// The image's size: the module's image size.
     pub extent: vk::Extent2D,
-    /// The image's usage: must contain COLOR_ATTACHMENT.
+    /// The image's usage: must contain COLOR_ATTACHMENT, and STORAGE for a module at half
+    /// resolution (its upsample is a compute pass).
     pub usage: vk::ImageUsageFlags,
 }
 
@@ -123,18 +130,26 @@ impl AoTarget {
     /// The target for one of this crate's images (its whole view).
     pub fn of(image: &crate::vk::resources::Image) -> Self {
         Self {
+            image: image.handle(),
             view: image.view(),
+            range: image.range(),
             format: image.format(),
             extent: image.extent(),
             usage: image.usage(),
         }
     }
 
-    /// Checks the target against the output the module writes: `format` and `extent`.
+    /// Checks the target against the output the module writes: `format` and `extent`, with
+    /// `usage` (COLOR_ATTACHMENT, and STORAGE at half resolution).
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] naming what differs.
-    pub fn check(&self, format: vk::Format, extent: vk::Extent2D) -> Result<()> {
+    pub fn check(
+        &self,
+        format: vk::Format,
+        extent: vk::Extent2D,
+        usage: vk::ImageUsageFlags,
+    ) -> Result<()> {
         if self.format != format {
             return Err(Error::InvalidArgument(format!(
                 "AO target format {:?}, the module writes {format:?}",
@@ -147,10 +162,17 @@ impl AoTarget {
                 self.extent.width, self.extent.height, extent.width, extent.height
             )));
         }
-        if !self.usage.contains(vk::ImageUsageFlags::COLOR_ATTACHMENT) {
+        if !self.usage.contains(usage) {
             return Err(Error::InvalidArgument(format!(
-                "AO target usage {:?} lacks COLOR_ATTACHMENT",
-                self.usage
+                "AO target usage {:?} lacks {:?}",
+                self.usage,
+                usage & !self.usage
+            )));
+        }
+        if self.range.level_count != 1 || self.range.layer_count != 1 {
+            return Err(Error::InvalidArgument(format!(
+                "AO target view covers {} mip levels and {} layers, not one of each",
+                self.range.level_count, self.range.layer_count
             )));
         }
         Ok(())
@@ -420,7 +442,7 @@ pub struct CascadeLevelView {
     /// The level's window (see [`crate::cascade::Cascade::window`]).
     pub grid: SliceGrid,
     /// The level's repacked slicemap (toroidal storage).
-    pub slicemap: vk::Buffer,
+    pub slicemap: vk::BufferView,
     /// Storage column of the window's first column, along u and v (multiples of the brick).
     pub storage_offset: [u32; 2],
     /// Axes (bit 0 u, 1 v, 2 w) along which the window holds the whole scene: no border.
@@ -516,7 +538,7 @@ impl AoPass {
             &[
                 sampled,
                 sampled,
-                vk::DescriptorType::STORAGE_BUFFER,
+                vk::DescriptorType::UNIFORM_TEXEL_BUFFER,
                 vk::DescriptorType::STORAGE_BUFFER,
                 vk::DescriptorType::STORAGE_BUFFER,
             ],
@@ -722,8 +744,8 @@ impl AoPass {
     ///
     /// Expects the depth and normal images in the layouts `inputs` gives, their writes made
     /// visible to fragment-shader reads; the slicemap's writes visible to fragment-shader
-    /// storage reads; `target` writable as
-    /// a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The descriptors are pushed into `cmd`:
+    /// texel-buffer reads ([`crate::vk::barrier::Access::FragmentSampledRead`]), `slicemap`
+    /// its texel view; `target` writable as a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The descriptors are pushed into `cmd`:
     /// any number of records per slot and frame. `bent_target`: the bent-normal image (of
     /// [`AoPassDesc::bent_normal_format`], same size and state as `target`), given exactly when
     /// the pass was built with bent normals.
@@ -734,7 +756,7 @@ impl AoPass {
         slot: usize,
         grid: &SliceGrid,
         inputs: &AoInputs,
-        slicemap: vk::Buffer,
+        slicemap: vk::BufferView,
         target: vk::ImageView,
         bent_target: Option<vk::ImageView>,
     ) -> Result<()> {
@@ -767,7 +789,7 @@ impl AoPass {
         slot: usize,
         grid: &SliceGrid,
         inputs: &AoInputs,
-        slicemap: vk::Buffer,
+        slicemap: vk::BufferView,
         target: vk::ImageView,
     ) -> Result<()> {
         self.counting(cmd, |pass| {
@@ -872,7 +894,7 @@ impl AoPass {
         slot: usize,
         grid: &SliceGrid,
         inputs: &AoInputs,
-        slicemap: vk::Buffer,
+        slicemap: vk::BufferView,
         targets: &[vk::ImageView],
         count: bool,
     ) -> Result<()> {
@@ -918,13 +940,13 @@ impl AoPass {
     fn descriptors(
         &self,
         inputs: &AoInputs,
-        slicemap: vk::Buffer,
+        slicemap: vk::BufferView,
         cascade: vk::Buffer,
     ) -> [Descriptor; 5] {
         [
             Descriptor::SampledImage(inputs.depth, inputs.depth_layout),
             Descriptor::SampledImage(inputs.normal, inputs.normal_layout),
-            Descriptor::StorageBuffer(slicemap),
+            Descriptor::UniformTexelBuffer(slicemap),
             Descriptor::StorageBuffer(self.counter.handle()),
             Descriptor::StorageBuffer(cascade),
         ]

@@ -250,10 +250,12 @@ impl RepackPass {
     }
 
     /// A repacked slicemap of `layout` for this grid ([`SlicemapLayout::bytes`]): a
-    /// device-local storage buffer, also a transfer source for readbacks; its contents are
-    /// undefined until the first repack.
+    /// device-local buffer that the repack writes as a storage buffer and the AO pass reads
+    /// through its RGBA32UI texel view ([`Buffer::texel_view`]), also a transfer source for
+    /// readbacks; its contents are undefined until the first repack.
     ///
     /// # Errors
+    /// [`Error::InvalidArgument`] when its texels exceed the device's maxTexelBufferElements;
     /// [`Error::Vulkan`] or [`Error::Memory`] when creating it fails.
     pub fn create_output(
         ctx: &Arc<Context>,
@@ -261,13 +263,17 @@ impl RepackPass {
         layout: SlicemapLayout,
         name: &str,
     ) -> Result<Buffer> {
-        Buffer::new(
+        let mut buffer = Buffer::new(
             ctx,
             name,
             layout.bytes(grid),
-            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
+            vk::BufferUsageFlags::STORAGE_BUFFER
+                | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER
+                | vk::BufferUsageFlags::TRANSFER_SRC,
             MemoryLocation::GpuOnly,
-        )
+        )?;
+        buffer.create_texel_view(vk::Format::R32G32B32A32_UINT, 16)?;
+        Ok(buffer)
     }
 
     /// Expects the slot's slabs and the static slabs readable by compute in GENERAL, and the

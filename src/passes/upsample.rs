@@ -1,19 +1,23 @@
 //! `UpsamplePass`: half-resolution AO ([`super::ao::HALF_FORMAT`]: AO and the shaded point of
 //! each 2x2 block's nearest sample) to the full-resolution output, weighting the four samples
 //! around each pixel by how close their points lie to the pixel's tangent plane, so that AO does
-//! not bleed across silhouettes (see `glsl/upsample.frag`).
+//! not bleed across silhouettes (see `glsl/upsample.comp`). A compute pass, one invocation per
+//! 2x2 output pixels: it writes its target as a storage image.
 
 use super::ao::{AoInputs, NormalEncoding, SurfacePush, AO_FORMATS};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
-use crate::vk::pipeline::{Descriptor, GraphicsDesc, Pipeline, PipelineSet, PushDescriptorLayout};
+use crate::vk::pipeline::{Descriptor, Pipeline, PipelineSet, PushDescriptorLayout};
 use crate::vk::Context;
 use ash::vk;
 use std::sync::Arc;
 
-/// The upsample pass: one full-screen triangle per frame at full resolution, its descriptors
-/// pushed with each draw.
+/// Invocations of a workgroup along x and y (`glsl/upsample.comp`).
+const GROUP: u32 = 8;
+
+/// The upsample pass: one dispatch per frame over the full-resolution target, its descriptors
+/// pushed with each dispatch.
 pub struct UpsamplePass {
     ctx: Arc<Context>,
     extent: vk::Extent2D,
@@ -23,7 +27,7 @@ pub struct UpsamplePass {
     slots: usize,
     /// One pipeline per normal encoding, all created by `new`.
     pipelines: PipelineSet<NormalEncoding>,
-    /// Depth, normal, half-resolution AO.
+    /// Depth, normal, half-resolution AO, the target (storage image).
     descriptors: PushDescriptorLayout,
 }
 
@@ -34,6 +38,7 @@ impl UpsamplePass {
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] for another format or an albedo outside [0, 1];
+    /// [`Error::Unsupported`] when the device cannot use `format` as a storage image;
     /// [`Error::Vulkan`] when creation fails.
     pub fn new(
         ctx: &Arc<Context>,
@@ -51,11 +56,22 @@ impl UpsamplePass {
                 "AO output format {format:?} is not one of {AO_FORMATS:?}"
             )));
         }
+        let features = unsafe {
+            ctx.instance
+                .get_physical_device_format_properties(ctx.physical_device, format)
+        }
+        .optimal_tiling_features;
+        if !features.contains(vk::FormatFeatureFlags::STORAGE_IMAGE) {
+            return Err(Error::Unsupported(format!(
+                "half-resolution AO writes {format:?} as a storage image, which this device cannot"
+            )));
+        }
+        let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
         let descriptors = PushDescriptorLayout::new(
             ctx,
             "upsample",
-            vk::ShaderStageFlags::FRAGMENT,
-            &[vk::DescriptorType::COMBINED_IMAGE_SAMPLER; 3],
+            vk::ShaderStageFlags::COMPUTE,
+            &[sampled, sampled, sampled, vk::DescriptorType::STORAGE_IMAGE],
         )?;
         let mut this = Self {
             ctx: ctx.clone(),
@@ -77,29 +93,26 @@ impl UpsamplePass {
         encoding: NormalEncoding,
         cache: vk::PipelineCache,
     ) -> Result<&Pipeline> {
-        let (ctx, format, layout) = (&self.ctx, self.format, self.descriptors.layout());
+        let (ctx, layout) = (&self.ctx, self.descriptors.layout());
+        let spv = shaders::UPSAMPLE_COMP[usize::from(self.format == vk::Format::R16_UNORM)];
         let albedo = self.albedo.unwrap_or(-1.0).to_bits();
         self.pipelines.get_or_create(encoding, || {
-            Pipeline::graphics_specialized(
+            Pipeline::compute_cached(
                 ctx,
-                &GraphicsDesc {
-                    name: "ao upsample",
-                    vertex: shaders::AO_VERT,
-                    fragment: shaders::UPSAMPLE_FRAG,
-                    color_formats: &[format],
-                    set_layouts: &[layout],
-                    push_constant_size: std::mem::size_of::<SurfacePush>() as u32,
-                    cache,
-                    ..Default::default()
-                },
+                "ao upsample",
+                spv,
+                &[layout],
+                std::mem::size_of::<SurfacePush>() as u32,
                 &[encoding.constant(), albedo],
+                cache,
             )
         })
     }
 
-    /// Records the upsample of `half` (the AO pass's half-resolution output, sampled in
-    /// SHADER_READ_ONLY_OPTIMAL after the caller's barrier) into `target` (full resolution,
-    /// COLOR_ATTACHMENT_OPTIMAL); the host's images as for the AO pass.
+    /// Records the upsample of `half` (the AO pass's half-resolution output, sampled by the
+    /// compute stage in SHADER_READ_ONLY_OPTIMAL after the caller's barrier) into `target`
+    /// (full resolution, a storage image in GENERAL, writable by the compute stage); the host's
+    /// images as for the AO pass, their writes also visible to compute-shader reads.
     pub fn record(
         &mut self,
         cmd: vk::CommandBuffer,
@@ -118,13 +131,26 @@ impl UpsamplePass {
             Descriptor::SampledImage(inputs.depth, inputs.depth_layout),
             Descriptor::SampledImage(inputs.normal, inputs.normal_layout),
             Descriptor::SampledImage(half, vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL),
+            Descriptor::StorageImage(target),
         ];
         let push = SurfacePush::new(grid, inputs)?;
         let pipeline = self
             .pipelines
             .get(inputs.normal_encoding)
             .ok_or_else(|| Error::InvalidArgument("upsample pipeline not prepared".into()))?;
-        pipeline.draw_fullscreen_with(cmd, &[target], self.extent, &[], &descriptors, &push);
+        pipeline.bind(cmd, &[]);
+        pipeline.push_descriptors(cmd, &descriptors);
+        pipeline.push(cmd, &push);
+        // Invocation q + 1 writes pixels 2q + 1 .. 2q + 2, q = -1 .. half size - 1.
+        let groups = |full: u32| (full.div_ceil(2) + 1).div_ceil(GROUP);
+        unsafe {
+            self.ctx.device.cmd_dispatch(
+                cmd,
+                groups(self.extent.width),
+                groups(self.extent.height),
+                1,
+            )
+        };
         Ok(())
     }
 }

@@ -21,10 +21,11 @@ pub enum Access {
     ComputeStorageReadWrite,
     /// Storage buffer or image read and written (atomics) by a fragment shader (layout GENERAL).
     FragmentStorageReadWrite,
-    /// Storage buffer read by a fragment shader (the repacked slicemap).
-    FragmentStorageRead,
-    /// Sampled (texelFetch) in a fragment shader, layout SHADER_READ_ONLY_OPTIMAL.
+    /// Sampled (texelFetch) in a fragment shader, layout SHADER_READ_ONLY_OPTIMAL; for a buffer,
+    /// read as a uniform texel buffer (the repacked slicemap).
     FragmentSampledRead,
+    /// Sampled in a compute shader, layout SHADER_READ_ONLY_OPTIMAL.
+    ComputeSampledRead,
     /// Sampled in a fragment shader while the image stays in GENERAL (the R8 slicemap, which
     /// a compute pass writes every frame).
     FragmentSampledReadGeneral,
@@ -46,11 +47,11 @@ impl Access {
             Access::DepthAttachmentWrite => S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
             Access::ComputeStorageRead
             | Access::ComputeStorageWrite
-            | Access::ComputeStorageReadWrite => S::COMPUTE_SHADER,
+            | Access::ComputeStorageReadWrite
+            | Access::ComputeSampledRead => S::COMPUTE_SHADER,
             Access::FragmentSampledRead
             | Access::FragmentSampledReadGeneral
-            | Access::FragmentStorageReadWrite
-            | Access::FragmentStorageRead => S::FRAGMENT_SHADER,
+            | Access::FragmentStorageReadWrite => S::FRAGMENT_SHADER,
             Access::TransferRead | Access::TransferWrite => S::COPY,
             Access::HostRead => S::HOST,
         }
@@ -66,13 +67,15 @@ impl Access {
             Access::DepthAttachmentWrite => {
                 A::DEPTH_STENCIL_ATTACHMENT_READ | A::DEPTH_STENCIL_ATTACHMENT_WRITE
             }
-            Access::ComputeStorageRead | Access::FragmentStorageRead => A::SHADER_STORAGE_READ,
+            Access::ComputeStorageRead => A::SHADER_STORAGE_READ,
             Access::ComputeStorageWrite => A::SHADER_STORAGE_WRITE,
             Access::ComputeStorageReadWrite | Access::FragmentStorageReadWrite => {
                 A::SHADER_STORAGE_READ | A::SHADER_STORAGE_WRITE
             }
             // Best practices: SHADER_READ, not SHADER_SAMPLED_READ, with SHADER_READ_ONLY_OPTIMAL.
-            Access::FragmentSampledRead | Access::FragmentSampledReadGeneral => A::SHADER_READ,
+            Access::FragmentSampledRead
+            | Access::FragmentSampledReadGeneral
+            | Access::ComputeSampledRead => A::SHADER_READ,
             Access::TransferRead => A::TRANSFER_READ,
             Access::TransferWrite => A::TRANSFER_WRITE,
             Access::HostRead => A::HOST_READ,
@@ -91,9 +94,8 @@ impl Access {
             | Access::ComputeStorageWrite
             | Access::ComputeStorageReadWrite
             | Access::FragmentStorageReadWrite
-            | Access::FragmentStorageRead
             | Access::FragmentSampledReadGeneral => L::GENERAL,
-            Access::FragmentSampledRead => L::SHADER_READ_ONLY_OPTIMAL,
+            Access::FragmentSampledRead | Access::ComputeSampledRead => L::SHADER_READ_ONLY_OPTIMAL,
             Access::TransferRead => L::TRANSFER_SRC_OPTIMAL,
             Access::TransferWrite => L::TRANSFER_DST_OPTIMAL,
         }
@@ -165,6 +167,21 @@ pub fn buffer(buffer: vk::Buffer, prev: Access, next: Access) -> vk::BufferMemor
         .size(vk::WHOLE_SIZE)
 }
 
+/// A global memory barrier from `prev` to `next`: for resources another owner keeps in their
+/// layout (the host's images), whose writes an earlier barrier made available.
+pub fn memory(prev: Access, next: Access) -> vk::MemoryBarrier2<'static> {
+    let src_access = if prev.writes() {
+        prev.access()
+    } else {
+        vk::AccessFlags2::NONE
+    };
+    vk::MemoryBarrier2::default()
+        .src_stage_mask(prev.stage())
+        .src_access_mask(src_access)
+        .dst_stage_mask(next.stage())
+        .dst_access_mask(next.access())
+}
+
 /// Records one `vkCmdPipelineBarrier2` with the given barriers.
 pub fn record(
     device: &ash::Device,
@@ -172,10 +189,22 @@ pub fn record(
     images: &[vk::ImageMemoryBarrier2],
     buffers: &[vk::BufferMemoryBarrier2],
 ) {
-    if images.is_empty() && buffers.is_empty() {
+    record_with_memory(device, cmd, &[], images, buffers);
+}
+
+/// Like [`record`], with global memory barriers too.
+pub fn record_with_memory(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    memory: &[vk::MemoryBarrier2],
+    images: &[vk::ImageMemoryBarrier2],
+    buffers: &[vk::BufferMemoryBarrier2],
+) {
+    if memory.is_empty() && images.is_empty() && buffers.is_empty() {
         return;
     }
     let dep = vk::DependencyInfo::default()
+        .memory_barriers(memory)
         .image_memory_barriers(images)
         .buffer_memory_barriers(buffers);
     unsafe { device.cmd_pipeline_barrier2(cmd, &dep) };

@@ -441,7 +441,14 @@ impl Pipeline {
                     image_view: view,
                     image_layout: layout,
                 }],
-                Descriptor::StorageBuffer(_) => [vk::DescriptorImageInfo::default()],
+                Descriptor::StorageImage(view) => [vk::DescriptorImageInfo {
+                    sampler: vk::Sampler::null(),
+                    image_view: view,
+                    image_layout: vk::ImageLayout::GENERAL,
+                }],
+                Descriptor::StorageBuffer(_) | Descriptor::UniformTexelBuffer(_) => {
+                    [vk::DescriptorImageInfo::default()]
+                }
             })
             .collect();
         let buffers: Vec<[vk::DescriptorBufferInfo; 1]> = descriptors
@@ -452,7 +459,16 @@ impl Pipeline {
                     offset: 0,
                     range: vk::WHOLE_SIZE,
                 }],
-                Descriptor::SampledImage(..) => [vk::DescriptorBufferInfo::default()],
+                Descriptor::SampledImage(..)
+                | Descriptor::UniformTexelBuffer(_)
+                | Descriptor::StorageImage(_) => [vk::DescriptorBufferInfo::default()],
+            })
+            .collect();
+        let texel_views: Vec<[vk::BufferView; 1]> = descriptors
+            .iter()
+            .map(|d| match *d {
+                Descriptor::UniformTexelBuffer(view) => [view],
+                _ => [vk::BufferView::null()],
             })
             .collect();
         let writes: Vec<vk::WriteDescriptorSet> = descriptors
@@ -461,8 +477,14 @@ impl Pipeline {
             .map(|(i, d)| {
                 let w = vk::WriteDescriptorSet::default().dst_binding(i as u32);
                 match d {
+                    Descriptor::UniformTexelBuffer(_) => w
+                        .descriptor_type(vk::DescriptorType::UNIFORM_TEXEL_BUFFER)
+                        .texel_buffer_view(&texel_views[i]),
                     Descriptor::SampledImage(..) => w
                         .descriptor_type(vk::DescriptorType::COMBINED_IMAGE_SAMPLER)
+                        .image_info(&images[i]),
+                    Descriptor::StorageImage(_) => w
+                        .descriptor_type(vk::DescriptorType::STORAGE_IMAGE)
                         .image_info(&images[i]),
                     Descriptor::StorageBuffer(_) => w
                         .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
@@ -499,6 +521,10 @@ pub enum Descriptor {
     SampledImage(vk::ImageView, vk::ImageLayout),
     /// The whole of a storage buffer.
     StorageBuffer(vk::Buffer),
+    /// A uniform texel buffer's view.
+    UniformTexelBuffer(vk::BufferView),
+    /// A storage image view, in GENERAL.
+    StorageImage(vk::ImageView),
 }
 
 /// A descriptor set layout for push descriptors (VK_KHR_push_descriptor): binding i of type

@@ -321,6 +321,8 @@ pub struct Buffer {
     size: vk::DeviceSize,
     usage: vk::BufferUsageFlags,
     allocation: Option<Allocation>,
+    /// A view of the whole buffer as a texel buffer, made by [`Buffer::create_texel_view`].
+    texel_view: vk::BufferView,
 }
 
 impl Buffer {
@@ -348,6 +350,7 @@ impl Buffer {
             size,
             usage,
             allocation: None,
+            texel_view: vk::BufferView::null(),
         };
         ctx.name(buffer, name);
         let req = unsafe { d.get_buffer_memory_requirements(buffer) };
@@ -379,6 +382,45 @@ impl Buffer {
     /// The buffer handle (owned: destroyed with `self`).
     pub fn handle(&self) -> vk::Buffer {
         self.buffer
+    }
+
+    /// Makes the view of the whole buffer as texels of `format` ([`Self::texel_view`]), for a
+    /// buffer created with a texel-buffer usage. Its size must be a whole number of texels, no
+    /// more than the device's maxTexelBufferElements.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when the buffer already has a view, or its size is not a
+    /// whole number of texels or exceeds the device's limit; [`Error::Vulkan`] when creation
+    /// fails.
+    pub fn create_texel_view(&mut self, format: vk::Format, texel_bytes: u64) -> Result<()> {
+        if self.texel_view != vk::BufferView::null() {
+            return Err(Error::InvalidArgument(
+                "buffer already has a texel view".into(),
+            ));
+        }
+        let texels = self.size / texel_bytes.max(1);
+        let limit = u64::from(self.ctx.limits().max_texel_buffer_elements);
+        if self.size % texel_bytes.max(1) != 0 || texels > limit {
+            return Err(Error::InvalidArgument(format!(
+                "a texel buffer of {} bytes ({texels} texels of {texel_bytes} bytes) is not a \
+                 whole number of texels or exceeds the device's maxTexelBufferElements ({limit})",
+                self.size
+            )));
+        }
+        let info = vk::BufferViewCreateInfo::default()
+            .buffer(self.buffer)
+            .format(format)
+            .offset(0)
+            .range(vk::WHOLE_SIZE);
+        self.texel_view =
+            unsafe { self.ctx.device.create_buffer_view(&info, None) }.vk("vkCreateBufferView")?;
+        Ok(())
+    }
+
+    /// The texel view made by [`Self::create_texel_view`] (owned: destroyed with `self`), or
+    /// null.
+    pub fn texel_view(&self) -> vk::BufferView {
+        self.texel_view
     }
 
     /// Size in bytes as asked for (the buffer itself is at least 1 byte).
@@ -468,7 +510,12 @@ impl Buffer {
 
 impl Drop for Buffer {
     fn drop(&mut self) {
-        unsafe { self.ctx.device.destroy_buffer(self.buffer, None) };
+        unsafe {
+            if self.texel_view != vk::BufferView::null() {
+                self.ctx.device.destroy_buffer_view(self.texel_view, None);
+            }
+            self.ctx.device.destroy_buffer(self.buffer, None);
+        }
         if let Some(a) = self.allocation.take() {
             let _ = self.ctx.allocator().free(a);
         }

@@ -238,7 +238,10 @@ impl SlicemapAo {
                 "host AO target",
                 options.output_format,
                 extent,
-                vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
+                // STORAGE: at half resolution the module's upsample (compute) writes it.
+                vk::ImageUsageFlags::COLOR_ATTACHMENT
+                    | vk::ImageUsageFlags::TRANSFER_SRC
+                    | vk::ImageUsageFlags::STORAGE,
             );
             Some(Image::new(ctx, &desc)?)
         } else {
