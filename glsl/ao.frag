@@ -202,11 +202,7 @@ int count_bits(uint words[WORDS], int r0, int r1) {
 
 #if BENT_NORMALS
 // The sum, over the WINDOW_BITS-wide fields of `bits`, of the indices of their set bits within
-// the field: bit p of each index, counted per bit plane. With one window a column the
-// columns' kept bits are gathered into whole words (a brick's texel, a row) and summed
-// a word at a time: 5, 4 or 3 popcounts a word instead of 5 a column. Measured on
-// builtin:default at 512 x 512 (16-bit windows, per brick): the bent-normal pass from 1.89x to
-// 1.82-1.87x GTAO 3x3 (two runs each), the sums unchanged.
+// the field: bit p of each index, counted per bit plane.
 int field_index_sum(uint bits) {
     int sum = bitCount(bits & 0xaaaaaaaau);
     if (WINDOW_BITS > 2) sum += 2 * bitCount(bits & 0xccccccccu);
@@ -238,6 +234,13 @@ struct ColumnSums {
     vec2 filled_uv;
     ivec2 index_and_count; // with one window a column the index sums are the caller's
     float end_moment;
+    // With one window a column the callers gather the columns' kept bits into whole words (a
+    // brick's texel, a row) and count them here (add_kept): bit b of every bit position's
+    // count of the words added is in kept_planes[b], for kept_words words (< 16). The words'
+    // index sums are then 4 field_index_sums every 15 words, not one a word: about 8 bit
+    // operations a word in place of 3 to 5 popcounts, each a dozen instructions on AVX2.
+    uvec4 kept_planes;
+    int kept_words;
 #endif
 };
 
@@ -249,9 +252,37 @@ ColumnSums no_columns() {
     s.filled_uv = vec2(0.0);
     s.index_and_count = ivec2(0);
     s.end_moment = 0.0;
+    s.kept_planes = uvec4(0u);
+    s.kept_words = 0;
 #endif
     return s;
 }
+
+#if BENT_NORMALS
+// Adds the counted words' index sums to s.index_and_count.x and empties the counter.
+void flush_kept(inout ColumnSums s) {
+    s.index_and_count.x += field_index_sum(s.kept_planes.x) + 2 * field_index_sum(s.kept_planes.y)
+        + 4 * field_index_sum(s.kept_planes.z) + 8 * field_index_sum(s.kept_planes.w);
+    s.kept_planes = uvec4(0u);
+    s.kept_words = 0;
+}
+
+// Counts one word of kept bits (a ripple-carry add into the bit planes). The word count is
+// known when the shader is compiled (the loops are unrolled), so the flush every 15 words is
+// too.
+void add_kept(inout ColumnSums s, uint word) {
+    uint carry = word;
+    [[unroll]] for (int b = 0; b < 4; ++b) {
+        uint next = s.kept_planes[b] & carry;
+        s.kept_planes[b] ^= carry;
+        carry = next;
+    }
+    s.kept_words += 1;
+    if (s.kept_words == 15) {
+        flush_kept(s);
+    }
+}
+#endif
 
 // Adds to `s` the column (du, dv) from the sphere's centre (in voxels), whose slices from the
 // windows' first one are `words`, the centre at cw along them. Returns, with one window a
@@ -517,8 +548,13 @@ void main() {
 #endif
                 }
 #if BENT_NORMALS
+                // Only the words that hold some of the row's columns (known at compile time).
+                int first_bit = (REACH - row_reach(j - REACH)) * WINDOW_BITS;
+                int end_bit = (REACH + row_reach(j - REACH) + 1) * WINDOW_BITS;
                 [[unroll]] for (int m = 0; m < SPAN_WORDS; ++m) {
-                    sums.index_and_count.x += field_index_sum(row_kept[m]);
+                    if (32 * m + 32 > first_bit && 32 * m < end_bit) {
+                        add_kept(sums, row_kept[m]);
+                    }
                 }
 #endif
             }
@@ -563,8 +599,9 @@ void main() {
                     }
 #if BENT_NORMALS
                     if (WINDOWS == 1) {
-                        sums.index_and_count.x += field_index_sum(brick_kept.x) + field_index_sum(brick_kept.y)
-                            + field_index_sum(brick_kept.z) + field_index_sum(brick_kept.w);
+                        [[unroll]] for (int q = 0; q < 4; ++q) {
+                            add_kept(sums, brick_kept[q]);
+                        }
                     }
 #endif
                 }
@@ -573,6 +610,7 @@ void main() {
         // The chords' lengths: twice the half chords summed above.
         sums.total *= 2.0;
 #if BENT_NORMALS
+        flush_kept(sums);
         float moment_w = float(sums.index_and_count.x) + (0.5 - cw) * float(sums.index_and_count.y)
             + sums.end_moment;
         filled_moment = vec3(sums.filled_uv, moment_w);
