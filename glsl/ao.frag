@@ -82,7 +82,8 @@ layout(constant_id = 9) const int BRICKS_V = 5;
 // REACH = ceil(R + 0.5) - 1.
 layout(constant_id = 10) const int REACH = 4;
 // Half-resolution AO (2): each pixel of the target stands for a 2x2 block of the depth image,
-// represented by its nearest sample; the output is (AO, u, v, w) for the upsample.
+// represented by its nearest sample; the output is (AO, the sample's tangent plane: n . p and
+// octahedral n) for the upsample.
 layout(constant_id = 12) const int SCALE = 1;
 // The bent normal's output encoding: 0 xyz (float formats), 2 octahedral (two channels).
 layout(constant_id = 13) const uint BENT_ENCODING = 0u;
@@ -111,9 +112,9 @@ layout(set = 0, binding = 4, std430) readonly buffer Cascade {
     CascadeLevel level[6];
 } cascade;
 
-// The position the half-resolution output gives for a pixel that sees no geometry: far from
-// any surface, so that the upsample never takes it.
-const float NO_SURFACE = -1.0e30;
+// The plane the half-resolution output gives for a pixel that sees no geometry: far from any
+// point, so that the upsample never takes it.
+const vec3 NO_SURFACE = vec3(1.0e30, 0.0, 0.0);
 
 #include "multi_bounce.glsl"
 
@@ -137,6 +138,26 @@ const int SPAN_WORDS = (SPAN * WINDOW_BITS + 31) / 32;
 const int MAX_WORD_SHIFT = ((BRICK_X - 1) * WINDOW_BITS) >> 5;
 
 layout(location = 0) out vec4 out_ao;
+
+// A unit vector, octahedral (Cigolle et al. 2014), signed.
+vec2 octahedral(vec3 b) {
+    vec2 e = b.xy / (abs(b.x) + abs(b.y) + abs(b.z));
+    if (b.z < 0.0) {
+        e = (1.0 - abs(e.yx)) * vec2(e.x >= 0.0 ? 1.0 : -1.0, e.y >= 0.0 ? 1.0 : -1.0);
+    }
+    return e;
+}
+
+// At half resolution, what the upsample needs of a sample besides its AO: its tangent plane,
+// (n . p, octahedral n), with p in level 0's voxels and n in the grid's axes (at full
+// resolution nothing: the target keeps only the AO, and lavapipe computes what it drops).
+vec3 sample_plane(vec3 n, vec3 p) {
+    vec3 plane = vec3(0.0);
+    if (SCALE == 2) {
+        plane = vec3(dot(n, p), octahedral(n));
+    }
+    return plane;
+}
 #if BENT_NORMALS
 layout(location = 1) out vec4 out_bent;
 
@@ -151,15 +172,7 @@ vec3 world_from_grid(vec3 g) {
 
 // The bent-normal attachment's value for a unit world vector.
 vec4 encode_bent(vec3 b) {
-    if (BENT_ENCODING == 2u) {
-        // Octahedral (Cigolle et al. 2014), signed.
-        vec2 e = b.xy / (abs(b.x) + abs(b.y) + abs(b.z));
-        if (b.z < 0.0) {
-            e = (1.0 - abs(e.yx)) * vec2(e.x >= 0.0 ? 1.0 : -1.0, e.y >= 0.0 ? 1.0 : -1.0);
-        }
-        return vec4(e, 0.0, 0.0);
-    }
-    return vec4(b, 0.0);
+    return BENT_ENCODING == 2u ? vec4(octahedral(b), 0.0, 0.0) : vec4(b, 0.0);
 }
 #endif
 
@@ -377,22 +390,26 @@ void main() {
     ivec2 depth_size = textureSize(depth_image, 0);
     // The sample this pixel shades: itself, or the nearest of its 2x2 block at half resolution.
     ivec2 sp = px * SCALE;
-    float depth = texelFetch(depth_image, sp, 0).r;
+    float depth = SCALE == 1 ? texelFetch(depth_image, sp, 0).r : 0.0;
     if (SCALE == 2) {
-        // Nearest is larger with reversed Z (far_depth 0), smaller without.
+        // The block's four depths in one gather at their shared corner (the sampler clamps to
+        // the edge, as the block past an odd size needs), in the order (0, 0), (1, 0), (0, 1),
+        // (1, 1). Nearest is larger with reversed Z (far_depth 0), smaller without; the first
+        // wins ties.
+        vec4 g = textureGather(depth_image, vec2(px * 2 + 1) / vec2(depth_size));
+        float block[4] = float[4](g.w, g.z, g.x, g.y);
         float sign_near = pc.far_depth == 0.0 ? 1.0 : -1.0;
-        for (int k = 1; k < 4; ++k) {
-            ivec2 q = min(px * 2 + ivec2(k & 1, k >> 1), depth_size - 1);
-            float d = texelFetch(depth_image, q, 0).r;
-            if (sign_near * (d - depth) > 0.0) {
-                depth = d;
-                sp = q;
+        depth = block[0];
+        [[unroll]] for (int k = 1; k < 4; ++k) {
+            if (sign_near * (block[k] - depth) > 0.0) {
+                depth = block[k];
+                sp = min(px * 2 + ivec2(k & 1, k >> 1), depth_size - 1);
             }
         }
     }
     // The cleared depth: this pixel sees no geometry and does no AO work.
     if (depth == pc.far_depth) {
-        out_ao = vec4(1.0, NO_SURFACE, NO_SURFACE, NO_SURFACE);
+        out_ao = vec4(1.0, NO_SURFACE);
         if (CASCADE_LEVEL > 0) {
             out_ao = vec4(0.0); // level 0 wrote the 1
         }
@@ -409,9 +426,10 @@ void main() {
     vec3 c = p + (R + OFFSET) * n;
     // A NaN or zero normal, a depth that unprojects to infinity: nothing to sample.
     if (any(isnan(c)) || any(isinf(c))) {
-        out_ao = vec4(1.0, p);
-        if (CASCADE_LEVEL >= 0) {
-            out_ao = CASCADE_LEVEL == 0 ? vec4(1.0, p) : vec4(0.0);
+        // (A NaN plane: the upsample never takes it.)
+        out_ao = vec4(1.0, sample_plane(n, p));
+        if (CASCADE_LEVEL > 0) {
+            out_ao = vec4(0.0); // level 0 wrote the 1
         }
 #if BENT_NORMALS
         out_bent = vec4(0.0);
@@ -427,8 +445,9 @@ void main() {
     // This level's share of the pixel, and (the last level) the share no level holds.
     float cascade_weight = 1.0;
     float cascade_rest = 0.0;
-    // At half resolution every level writes the shaded point in level 0's voxels, weighted
-    // like its AO, so that the levels' sum is the point the upsample compares against.
+    // At half resolution every level writes the sample's plane through the point in level 0's
+    // voxels, weighted like its AO, so that the levels' sum is the plane the upsample compares
+    // against.
     vec3 cascade_p0 = p;
     if (CASCADE_LEVEL >= 0) {
         vec4 own = cascade.level[CASCADE_LEVEL].from_level0;
@@ -456,7 +475,7 @@ void main() {
         cascade_weight = a_own * outside;
         cascade_rest = CASCADE_LEVEL == CASCADE_LEVELS - 1 ? (1.0 - a_own) * outside : 0.0;
         if (cascade_weight <= 0.0) {
-            out_ao = vec4(cascade_rest, cascade_rest * p0);
+            out_ao = vec4(cascade_rest, cascade_rest * sample_plane(n, p0));
 #if BENT_NORMALS
             out_bent = vec4(cascade_rest * normalize(world_from_grid(n)), 0.0);
 #endif
@@ -652,8 +671,9 @@ void main() {
     if (ALBEDO >= 0.0 && SCALE == 1) {
         ao = multi_bounce(ao, ALBEDO);
     }
-    out_ao = vec4(ao, p);
+    out_ao = vec4(ao, sample_plane(n, p));
     if (CASCADE_LEVEL >= 0) {
-        out_ao = vec4(cascade_weight * ao + cascade_rest, (cascade_weight + cascade_rest) * cascade_p0);
+        out_ao = vec4(cascade_weight * ao + cascade_rest,
+                      (cascade_weight + cascade_rest) * sample_plane(n, cascade_p0));
     }
 }

@@ -75,7 +75,8 @@ pub fn multi_bounce(x: f32, albedo: f32) -> f32 {
     x.max(((x * a + b) * x + c) * x)
 }
 
-/// Format of the half-resolution AO: (AO, u, v, w of the shaded point in voxels).
+/// Format of the half-resolution AO: (AO, the shaded sample's tangent plane n . p and octahedral n,
+/// in voxels).
 pub const HALF_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 
 /// Lift of the tangent sphere's centre beyond R, in voxels: half a voxel keeps the filled

@@ -1,14 +1,14 @@
-//! `UpsamplePass`: half-resolution AO ([`super::ao::HALF_FORMAT`]: AO and the shaded point of
+//! `UpsamplePass`: half-resolution AO ([`super::ao::HALF_FORMAT`]: AO and the tangent plane of
 //! each 2x2 block's nearest sample) to the full-resolution output, weighting the four samples
-//! around each pixel by how close their points lie to the pixel's tangent plane, so that AO does
-//! not bleed across silhouettes (see `glsl/upsample.comp`). A compute pass, one invocation per
+//! around each pixel by how close the pixel's point lies to their planes, so that AO does not
+//! bleed across silhouettes (see `glsl/upsample.comp`). A compute pass, one invocation per
 //! 2x2 output pixels: it writes its target as a storage image.
 
-use super::ao::{AoInputs, NormalEncoding, SurfacePush, AO_FORMATS};
+use super::ao::{AoInputs, SurfacePush, AO_FORMATS};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
-use crate::vk::pipeline::{Descriptor, Pipeline, PipelineSet, PushDescriptorLayout};
+use crate::vk::pipeline::{Descriptor, Pipeline, PushDescriptorLayout};
 use crate::vk::Context;
 use ash::vk;
 use std::sync::Arc;
@@ -21,20 +21,17 @@ const GROUP: u32 = 8;
 pub struct UpsamplePass {
     ctx: Arc<Context>,
     extent: vk::Extent2D,
-    format: vk::Format,
-    /// The multi-bounce albedo applied to the output, if any.
-    albedo: Option<f32>,
     slots: usize,
-    /// One pipeline per normal encoding, all created by `new`.
-    pipelines: PipelineSet<NormalEncoding>,
-    /// Depth, normal, half-resolution AO, the target (storage image).
-    descriptors: PushDescriptorLayout,
+    pipeline: Pipeline,
+    /// Depth, half-resolution AO, the target (storage image): the layout the pipeline's was
+    /// made from, kept as long as the pipeline.
+    _descriptors: PushDescriptorLayout,
 }
 
 impl UpsamplePass {
     /// The pass for full-resolution targets of `extent` and `format` (one of [`AO_FORMATS`]),
     /// recorded into `slots` frame slots, applying the multi-bounce fit with `albedo` when given,
-    /// with a pipeline for every normal encoding created through `cache` (null for none).
+    /// its pipeline created through `cache` (null for none).
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] for another format or an albedo outside [0, 1];
@@ -71,48 +68,30 @@ impl UpsamplePass {
             ctx,
             "upsample",
             vk::ShaderStageFlags::COMPUTE,
-            &[sampled, sampled, sampled, vk::DescriptorType::STORAGE_IMAGE],
+            &[sampled, sampled, vk::DescriptorType::STORAGE_IMAGE],
         )?;
-        let mut this = Self {
+        let pipeline = Pipeline::compute_cached(
+            ctx,
+            "ao upsample",
+            shaders::UPSAMPLE_COMP[usize::from(format == vk::Format::R16_UNORM)],
+            &[descriptors.layout()],
+            std::mem::size_of::<SurfacePush>() as u32,
+            &[albedo.unwrap_or(-1.0).to_bits()],
+            cache,
+        )?;
+        Ok(Self {
             ctx: ctx.clone(),
             extent,
-            format,
-            albedo,
             slots: slots.max(1),
-            pipelines: PipelineSet::default(),
-            descriptors,
-        };
-        for encoding in NormalEncoding::ALL {
-            this.pipeline_for(encoding, cache)?;
-        }
-        Ok(this)
-    }
-
-    fn pipeline_for(
-        &mut self,
-        encoding: NormalEncoding,
-        cache: vk::PipelineCache,
-    ) -> Result<&Pipeline> {
-        let (ctx, layout) = (&self.ctx, self.descriptors.layout());
-        let spv = shaders::UPSAMPLE_COMP[usize::from(self.format == vk::Format::R16_UNORM)];
-        let albedo = self.albedo.unwrap_or(-1.0).to_bits();
-        self.pipelines.get_or_create(encoding, || {
-            Pipeline::compute_cached(
-                ctx,
-                "ao upsample",
-                spv,
-                &[layout],
-                std::mem::size_of::<SurfacePush>() as u32,
-                &[encoding.constant(), albedo],
-                cache,
-            )
+            pipeline,
+            _descriptors: descriptors,
         })
     }
 
     /// Records the upsample of `half` (the AO pass's half-resolution output, sampled by the
     /// compute stage in SHADER_READ_ONLY_OPTIMAL after the caller's barrier) into `target`
     /// (full resolution, a storage image in GENERAL, writable by the compute stage); the host's
-    /// images as for the AO pass, their writes also visible to compute-shader reads.
+    /// depth image as for the AO pass, its writes also visible to compute-shader reads.
     pub fn record(
         &mut self,
         cmd: vk::CommandBuffer,
@@ -129,15 +108,11 @@ impl UpsamplePass {
         }
         let descriptors = [
             Descriptor::SampledImage(inputs.depth, inputs.depth_layout),
-            Descriptor::SampledImage(inputs.normal, inputs.normal_layout),
             Descriptor::SampledImage(half, vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL),
             Descriptor::StorageImage(target),
         ];
         let push = SurfacePush::new(grid, inputs)?;
-        let pipeline = self
-            .pipelines
-            .get(inputs.normal_encoding)
-            .ok_or_else(|| Error::InvalidArgument("upsample pipeline not prepared".into()))?;
+        let pipeline = &self.pipeline;
         pipeline.bind(cmd, &[]);
         pipeline.push_descriptors(cmd, &descriptors);
         pipeline.push(cmd, &push);
