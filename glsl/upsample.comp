@@ -11,9 +11,9 @@
 // point lies voxels off the other surface's planes, whose samples drop out, so AO does not
 // bleed over depth edges. A pixel off all four planes takes the sample whose plane is nearest.
 //
-// One invocation writes the 2x2 pixels 2q + 1 .. 2q + 2 (q = -1 .. half size - 1), whose four
-// samples are the same, q .. q + 1: the samples (and their normals) are read and decoded once
-// for four pixels, and a pixel needs only its depth. A compute pass rather than a full-screen
+// One invocation writes the 4x4 pixels 2q + 1 .. 2q + 4 (q = -1, 1, 3, ..), whose samples are
+// q .. q + 2: nine samples (and their normals) read and decoded for sixteen pixels, and a pixel
+// needs only its depth (a gather of four). A compute pass rather than a full-screen
 // triangle: on lavapipe a full-screen fragment pass costs about 5 ms at 512 x 512 however
 // little it does, a compute pass that writes as many pixels about 1.5 (README, "The AO pass's
 // cost").
@@ -87,40 +87,53 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
 void main() {
     ivec2 size = imageSize(target);
     ivec2 half_size = textureSize(half_ao, 0);
-    ivec2 q = ivec2(gl_GlobalInvocationID.xy) - 1;
+    // This invocation's first sample: q = 2r - 1, its pixels 2q + 1 .. 2q + 4.
+    ivec2 q = 2 * ivec2(gl_GlobalInvocationID.xy) - 1;
     if (any(greaterThanEqual(q, half_size))) {
         return;
     }
     // The invocation's push-constant reads happen once (each costs on lavapipe).
     mat4 voxel_from_ndc = pc.voxel_from_ndc;
     float far_depth = pc.far_depth;
-    vec4 ao, d;
-    vec3 n[4];
-    [[unroll]] for (int k = 0; k < 4; ++k) {
-        vec4 s = texelFetch(half_ao, clamp(q + ivec2(k & 1, k >> 1), ivec2(0), half_size - 1), 0);
-        ao[k] = s.x;
-        d[k] = s.y;
-        n[k] = from_octahedral(s.zw);
+    // Samples q .. q + 2 along each axis: [j][i] is q + (i, j).
+    float ao[3][3], d[3][3];
+    vec3 n[3][3];
+    [[unroll]] for (int j = 0; j < 3; ++j) {
+        [[unroll]] for (int i = 0; i < 3; ++i) {
+            ivec2 at = clamp(q + ivec2(i, j), ivec2(0), half_size - 1);
+            vec4 s = texelFetch(half_ao, at, 0);
+            ao[j][i] = s.x;
+            d[j][i] = s.y;
+            n[j][i] = from_octahedral(s.zw);
+        }
     }
-    // The first pixel's h_xy, and its steps to the next pixel along x and y.
     vec2 ndc_step = 2.0 / vec2(size);
     vec2 ndc0 = (vec2(2 * q + 1) + 0.5) * ndc_step - 1.0;
     vec4 h_xy0 = voxel_from_ndc[0] * ndc0.x + voxel_from_ndc[1] * ndc0.y + voxel_from_ndc[3];
     vec4 step_x = voxel_from_ndc[0] * ndc_step.x, step_y = voxel_from_ndc[1] * ndc_step.y;
-    // The four pixels' depths in one gather at their shared corner, in the order (0, 0), (1, 0),
-    // (0, 1), (1, 1) (pixels past the image, clamped, are not written).
-    vec4 g = textureGather(depth_image, vec2(2 * q + 2) / vec2(size));
-    float depths[4] = float[4](g.w, g.z, g.x, g.y);
-    // Pixel 2q + 1 + a sits at f = (px + 0.5 - 1) / 2 = q + 0.25 + a / 2 among the samples
-    // (block q's centre is at 2q + 1).
-    [[unroll]] for (int a = 0; a < 4; ++a) {
-        ivec2 o = ivec2(a & 1, a >> 1);
-        ivec2 px = 2 * q + 1 + o;
-        if (all(greaterThanEqual(px, ivec2(0))) && all(lessThan(px, size))) {
-            vec4 h_xy = h_xy0 + float(o.x) * step_x + float(o.y) * step_y;
-            float value = upsampled(depths[a], h_xy, voxel_from_ndc[2], ao,
-                                    d, n, vec2(0.25) + 0.5 * vec2(o), far_depth);
-            imageStore(target, px, vec4(value));
+    // Four groups of 2x2 pixels: group g's pixels 2(q + g) + 1 + o sit at q + g + 0.25 + o / 2
+    // among the samples (block q's centre is at 2q + 1), between samples q + g and q + g + 1.
+    [[unroll]] for (int gy = 0; gy < 2; ++gy) {
+        [[unroll]] for (int gx = 0; gx < 2; ++gx) {
+            ivec2 first = 2 * (q + ivec2(gx, gy)) + 1;
+            // The group's depths in one gather at their shared corner, in the order (0, 0),
+            // (1, 0), (0, 1), (1, 1) (pixels past the image, clamped, are not written).
+            vec4 g = textureGather(depth_image, vec2(first + 1) / vec2(size));
+            float depths[4] = float[4](g.w, g.z, g.x, g.y);
+            vec4 group_ao = vec4(ao[gy][gx], ao[gy][gx + 1], ao[gy + 1][gx], ao[gy + 1][gx + 1]);
+            vec4 group_d = vec4(d[gy][gx], d[gy][gx + 1], d[gy + 1][gx], d[gy + 1][gx + 1]);
+            vec3 group_n[4] = vec3[4](n[gy][gx], n[gy][gx + 1], n[gy + 1][gx], n[gy + 1][gx + 1]);
+            [[unroll]] for (int a = 0; a < 4; ++a) {
+                ivec2 o = ivec2(a & 1, a >> 1);
+                ivec2 px = first + o;
+                if (all(greaterThanEqual(px, ivec2(0))) && all(lessThan(px, size))) {
+                    ivec2 from0 = px - (2 * q + 1);
+                    vec4 h_xy = h_xy0 + float(from0.x) * step_x + float(from0.y) * step_y;
+                    float value = upsampled(depths[a], h_xy, voxel_from_ndc[2], group_ao, group_d,
+                                            group_n, vec2(0.25) + 0.5 * vec2(o), far_depth);
+                    imageStore(target, px, vec4(value));
+                }
+            }
         }
     }
 }

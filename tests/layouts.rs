@@ -180,7 +180,8 @@ fn instrumented_load_counts_match_the_analytic_count() {
 /// A plate with a box on it, high over a floor: the floor is unoccluded (AO 1 at full
 /// resolution), the plate is dark along the box. At half resolution the floor pixels next to
 /// the plate's silhouette keep their own AO (within 0.01), where the plate pixels beside them are
-/// darker: no AO bleeds across the depth edge. An open plane still reads exactly 1.
+/// darker: no AO bleeds across the depth edge. An open plane still reads exactly 1, at even and
+/// odd sizes.
 #[test]
 fn half_resolution_keeps_ao_on_its_side_of_silhouettes() {
     let objects = vec![
@@ -256,9 +257,22 @@ fn half_resolution_keeps_ao_on_its_side_of_silhouettes() {
             beside.iter().any(|a| *a < 0.9),
             "the plate beside the floor is dark somewhere (else a bleed would not show)"
         );
+        // Even and odd sizes: the upsample writes 4x4 pixels an invocation, the last ones
+        // past the image; every pixel is written (a fresh image holds zeros on lavapipe).
         let plane = Scene::builtin("plane").unwrap();
-        let ao = render(ctx, &plane, settings(&plane, 64, 4.0), options(layout, 0.5));
-        let worst_plane = ao.iter().cloned().fold(1.0f32, f32::min);
-        assert_eq!(worst_plane, 1.0, "an open plane at half resolution");
+        for (w, h) in [(64, 64), (61, 37), (2, 3)] {
+            let st = Settings {
+                width: w,
+                height: h,
+                ..settings(&plane, 64, 4.0)
+            };
+            let ao = render(ctx, &plane, st, options(layout, 0.5));
+            assert_eq!(ao.len(), (w * h) as usize);
+            let worst_plane = ao.iter().cloned().fold(1.0f32, f32::min);
+            assert_eq!(
+                worst_plane, 1.0,
+                "an open plane at half resolution, {w}x{h}"
+            );
+        }
     });
 }

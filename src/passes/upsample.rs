@@ -2,7 +2,7 @@
 //! each 2x2 block's nearest sample) to the full-resolution output, weighting the four samples
 //! around each pixel by how close the pixel's point lies to their planes, so that AO does not
 //! bleed across silhouettes (see `glsl/upsample.comp`). A compute pass, one invocation per
-//! 2x2 output pixels: it writes its target as a storage image.
+//! 4x4 output pixels: it writes its target as a storage image.
 
 use super::ao::{AoInputs, SurfacePush, AO_FORMATS};
 use crate::error::{Error, Result};
@@ -116,8 +116,8 @@ impl UpsamplePass {
         pipeline.bind(cmd, &[]);
         pipeline.push_descriptors(cmd, &descriptors);
         pipeline.push(cmd, &push);
-        // Invocation q + 1 writes pixels 2q + 1 .. 2q + 2, q = -1 .. half size - 1.
-        let groups = |full: u32| (full.div_ceil(2) + 1).div_ceil(GROUP);
+        // Invocation r writes pixels 4r - 1 .. 4r + 2, r = 0 .. full size / 4.
+        let groups = |full: u32| (full / 4 + 1).div_ceil(GROUP);
         unsafe {
             self.ctx.device.cmd_dispatch(
                 cmd,
