@@ -122,17 +122,15 @@ const int WORDS = (WINDOWS * WINDOW_BITS + 31) / 32;
 const int LAYER_STEP = WINDOW_BITS / WINDOW_STRIDE;
 const uint WINDOW_MASK = 0xffffffffu >> uint(32 - WINDOW_BITS);
 
-// The row loop (one window a column): every brick is fetched first, then the columns visited
-// row by row, each row only over the columns some centre in floor(c)'s cell can reach (69
-// columns at R = 4 voxels against 120 in the bricks' loop, every one of which runs on
-// lavapipe, which masks rather than branches). A row of a brick is BRICK_ROW_WORDS words; a
-// row across the bricks, ROW_WORDS; the columns floor(c.u) - REACH .. + REACH (SPAN), shifted
-// to start at bit 0, SPAN_WORDS.
-// (No && or ?: here: glslang 2023.2 emits them as code outside any function.)
-const bool ROW_LOOP = ((WINDOWS - 1) | ((BRICK_X * WINDOW_BITS) % 32)) == 0;
+// The column loop: every brick's windows are fetched first, then the columns visited row by
+// row, each row only over the columns some centre in floor(c)'s cell can reach: 69 columns at
+// R = 4 voxels, where a loop over the bricks' columns visits 120 (3 x 5 bricks of 4 x 2), every
+// one of which runs on lavapipe, which masks rather than branches. A brick's row is
+// BRICK_ROW_WORDS whole words (every layout's BRICK_X * WINDOW_BITS is a multiple of 32, see
+// src/passes/repack.rs); a row across the bricks, ROW_WORDS; the columns floor(c.u) - REACH ..
+// + REACH (SPAN) of a row, shifted to start at bit 0, SPAN_WORDS.
 const int SPAN = 2 * REACH + 1;
-// (At least 1, for layouts the row loop does not take.)
-const int BRICK_ROW_WORDS = (BRICK_X * WINDOW_BITS + 31) / 32;
+const int BRICK_ROW_WORDS = BRICK_X * WINDOW_BITS / 32;
 const int ROW_WORDS = BRICKS_U * BRICK_ROW_WORDS;
 const int SPAN_WORDS = (SPAN * WINDOW_BITS + 31) / 32;
 const int MAX_WORD_SHIFT = ((BRICK_X - 1) * WINDOW_BITS) >> 5;
@@ -504,15 +502,19 @@ void main() {
                          float(WINDOWS * WINDOW_BITS) - R - 1.0 / 64.0);
         ivec2 cell = ivec2(floor(c.xy));
         ivec2 brick0 = (cell - REACH) >> ivec2(findLSB(BRICK_X), findLSB(BRICK_Y));
-        if (ROW_LOOP) {
-            // Every brick first (one window each), then the columns row by row.
-            uvec4 bricks[BRICKS_V][BRICKS_U];
+        {
+            // Every brick's windows first, then the columns row by row.
+            uvec4 bricks[WINDOWS][BRICKS_V][BRICKS_U];
             [[unroll]] for (int by = 0; by < BRICKS_V; ++by) {
                 [[unroll]] for (int bx = 0; bx < BRICKS_U; ++bx) {
                     ivec2 brick = brick0 + ivec2(bx, by);
-                    bricks[by][bx] = uvec4(0u);
-                    if (brick_reaches(brick, cell, c.xy)) {
-                        bricks[by][bx] = fetch_window(brick, layer0, size, loads);
+                    bool reaches = brick_reaches(brick, cell, c.xy);
+                    [[unroll]] for (int win = 0; win < WINDOWS; ++win) {
+                        bricks[win][by][bx] = uvec4(0u);
+                        // Layers beyond the sphere's top hold nothing it reaches.
+                        if (reaches && float(win * WINDOW_BITS) <= cw + R) {
+                            bricks[win][by][bx] = fetch_window(brick, layer0 + win * LAYER_STEP, size, loads);
+                        }
                     }
                 }
             }
@@ -524,23 +526,25 @@ void main() {
             vec2 d0 = vec2(cell - REACH) + 0.5 - c.xy;
             [[unroll]] for (int j = 0; j < SPAN; ++j) {
                 // Row floor(c.v) - REACH + j across the bricks (brick row (align.y + j) /
-                // BRICK_Y, row (align.y + j) % BRICK_Y of it), shifted so that its column
-                // floor(c.u) - REACH comes first: word m takes the row's words m + word_shift
-                // and the next.
-                uint aligned[SPAN_WORDS];
-                [[unroll]] for (int m = 0; m < SPAN_WORDS; ++m) {
-                    uint lo = 0u, hi = 0u;
-                    [[unroll]] for (int t = 0; t < BRICK_Y; ++t) {
-                        int by = (t + j) / BRICK_Y, r = (t + j) % BRICK_Y;
-                        [[unroll]] for (int k = 0; k <= MAX_WORD_SHIFT; ++k) {
-                            if (align.y == t && word_shift == k) {
-                                int q0 = min(m + k, ROW_WORDS - 1), q1 = min(m + k + 1, ROW_WORDS - 1);
-                                lo = bricks[by][q0 / BRICK_ROW_WORDS][r * BRICK_ROW_WORDS + q0 % BRICK_ROW_WORDS];
-                                hi = bricks[by][q1 / BRICK_ROW_WORDS][r * BRICK_ROW_WORDS + q1 % BRICK_ROW_WORDS];
+                // BRICK_Y, row (align.y + j) % BRICK_Y of it), each window's shifted so that
+                // its column floor(c.u) - REACH comes first: word m takes the row's words
+                // m + word_shift and the next.
+                uint aligned[WINDOWS][SPAN_WORDS];
+                [[unroll]] for (int win = 0; win < WINDOWS; ++win) {
+                    [[unroll]] for (int m = 0; m < SPAN_WORDS; ++m) {
+                        uint lo = 0u, hi = 0u;
+                        [[unroll]] for (int t = 0; t < BRICK_Y; ++t) {
+                            int by = (t + j) / BRICK_Y, r = (t + j) % BRICK_Y;
+                            [[unroll]] for (int k = 0; k <= MAX_WORD_SHIFT; ++k) {
+                                if (align.y == t && word_shift == k) {
+                                    int q0 = min(m + k, ROW_WORDS - 1), q1 = min(m + k + 1, ROW_WORDS - 1);
+                                    lo = bricks[win][by][q0 / BRICK_ROW_WORDS][r * BRICK_ROW_WORDS + q0 % BRICK_ROW_WORDS];
+                                    hi = bricks[win][by][q1 / BRICK_ROW_WORDS][r * BRICK_ROW_WORDS + q1 % BRICK_ROW_WORDS];
+                                }
                             }
                         }
+                        aligned[win][m] = bit_shift == 0u ? lo : (lo >> bit_shift) | (hi << (32u - bit_shift));
                     }
-                    aligned[m] = bit_shift == 0u ? lo : (lo >> bit_shift) | (hi << (32u - bit_shift));
                 }
 #if BENT_NORMALS
                 uint row_kept[SPAN_WORDS];
@@ -554,12 +558,18 @@ void main() {
                     if (abs(i - REACH) > row_reach(j - REACH)) {
                         continue;
                     }
+                    // The column's slices from the pixel's first window on. (Filled in loops:
+                    // SPIRV-Tools 2023.2's copy-propagate-arrays crashes on a lone store to
+                    // this spec-constant-sized array.)
                     int bit = i * WINDOW_BITS;
-                    // (Filled in a loop: SPIRV-Tools 2023.2's copy-propagate-arrays crashes on a
-                    // lone store to this spec-constant-sized array.)
                     uint words[WORDS];
                     [[unroll]] for (int q = 0; q < WORDS; ++q) {
-                        words[q] = q == 0 ? (aligned[bit >> 5] >> uint(bit & 31)) & WINDOW_MASK : 0u;
+                        words[q] = 0u;
+                    }
+                    [[unroll]] for (int win = 0; win < WINDOWS; ++win) {
+                        uint window = (aligned[win][bit >> 5] >> uint(bit & 31)) & WINDOW_MASK;
+                        int at = win * WINDOW_BITS;
+                        words[at >> 5] |= window << uint(at & 31);
                     }
                     uint kept = add_column(words, d0.x + float(i), dv, cw, sums);
 #if BENT_NORMALS
@@ -571,59 +581,11 @@ void main() {
                 int first_bit = (REACH - row_reach(j - REACH)) * WINDOW_BITS;
                 int end_bit = (REACH + row_reach(j - REACH) + 1) * WINDOW_BITS;
                 [[unroll]] for (int m = 0; m < SPAN_WORDS; ++m) {
-                    if (32 * m + 32 > first_bit && 32 * m < end_bit) {
+                    if (WINDOWS == 1 && 32 * m + 32 > first_bit && 32 * m < end_bit) {
                         add_kept(sums, row_kept[m]);
                     }
                 }
 #endif
-            }
-        } else {
-            [[unroll]] for (int by = 0; by < BRICKS_V; ++by) {
-                [[unroll]] for (int bx = 0; bx < BRICKS_U; ++bx) {
-                    ivec2 brick = brick0 + ivec2(bx, by);
-                    if (!brick_reaches(brick, cell, c.xy)) {
-                        continue;
-                    }
-                    uvec4 texels[WINDOWS];
-                    [[unroll]] for (int m = 0; m < WINDOWS; ++m) {
-                        texels[m] = uvec4(0u);
-                        // Layers beyond the sphere's top hold nothing it reaches.
-                        if (float(m * WINDOW_BITS) <= cw + R) {
-                            texels[m] = fetch_window(brick, layer0 + m * LAYER_STEP, size, loads);
-                        }
-                    }
-#if BENT_NORMALS
-                    // The brick's kept bits, each column's where its window is in the texel.
-                    uvec4 brick_kept = uvec4(0u);
-#endif
-                    vec2 d0 = vec2(brick * ivec2(BRICK_X, BRICK_Y)) + 0.5 - c.xy;
-                    [[unroll]] for (int jj = 0; jj < BRICK_Y; ++jj) {
-                        [[unroll]] for (int ii = 0; ii < BRICK_X; ++ii) {
-                            // The column's slices from the pixel's first window on.
-                            int bit = (ii + jj * BRICK_X) * WINDOW_BITS;
-                            uint words[WORDS];
-                            [[unroll]] for (int q = 0; q < WORDS; ++q) {
-                                words[q] = 0u;
-                            }
-                            [[unroll]] for (int m = 0; m < WINDOWS; ++m) {
-                                uint window = (texels[m][bit >> 5] >> uint(bit & 31)) & WINDOW_MASK;
-                                int at = m * WINDOW_BITS;
-                                words[at >> 5] |= window << uint(at & 31);
-                            }
-                            uint kept = add_column(words, d0.x + float(ii), d0.y + float(jj), cw, sums);
-#if BENT_NORMALS
-                            brick_kept[bit >> 5] |= kept << uint(bit & 31);
-#endif
-                        }
-                    }
-#if BENT_NORMALS
-                    if (WINDOWS == 1) {
-                        [[unroll]] for (int q = 0; q < 4; ++q) {
-                            add_kept(sums, brick_kept[q]);
-                        }
-                    }
-#endif
-                }
             }
         }
         // The chords' lengths: twice the half chords summed above.

@@ -266,7 +266,7 @@ impl NormalEncoding {
     }
 }
 
-/// The brick loop's bounds for R in voxels, as `glsl/ao.frag` takes them (specialization
+/// The column loop's bounds for R in voxels, as `glsl/ao.frag` takes them (specialization
 /// constants).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LoopShape {

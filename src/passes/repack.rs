@@ -93,7 +93,8 @@ impl SlicemapLayout {
             })
     }
 
-    /// The brick shape, `None` for [`SlicemapLayout::Bytes`].
+    /// The brick shape, `None` for [`SlicemapLayout::Bytes`]. A brick's row of columns
+    /// (x * bits) is whole 32-bit words: the AO shader's column loop shifts rows word by word.
     pub fn brick(self) -> Option<BrickShape> {
         let shape = |x, y, bits, stride| Some(BrickShape { x, y, bits, stride });
         match self {
@@ -322,5 +323,21 @@ impl RepackPass {
                 self.grid.attachments(),
             )
         };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SlicemapLayout;
+
+    /// `glsl/ao.frag` reads a brick's row of columns as whole 32-bit words of its texel.
+    #[test]
+    fn brick_rows_are_whole_words() {
+        for layout in SlicemapLayout::ALL {
+            if let Some(b) = layout.brick() {
+                assert_eq!((b.x * b.bits) % 32, 0, "{layout:?}");
+                assert_eq!(b.x * b.y * b.bits, 128, "{layout:?}: one RGBA32UI texel");
+            }
+        }
     }
 }
