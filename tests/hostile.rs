@@ -122,11 +122,7 @@ fn non_finite_transforms_and_matrices_are_refused() {
             .is_err());
         let host_target = rig.target();
         let cmd = rig.submit.begin().unwrap();
-        let projection = rig.projection();
-        let view = rig.camera.view();
-        let inputs =
-            rig.gbuffer
-                .record_for_ao(cmd, &rig.geometry, &rig.transforms, view, projection);
+        let inputs = rig.own_inputs(cmd);
         let nan_view = AoInputs {
             view: DMat4::from_cols_array(&[f64::NAN; 16]),
             ..inputs
@@ -187,11 +183,7 @@ fn half_resolution_refuses_a_target_without_storage_usage() {
         // COLOR_ATTACHMENT | TRANSFER_SRC: enough at full resolution, not here.
         let host_target = rig.target();
         let cmd = rig.submit.begin().unwrap();
-        let projection = rig.projection();
-        let view = rig.camera.view();
-        let inputs =
-            rig.gbuffer
-                .record_for_ao(cmd, &rig.geometry, &rig.transforms, view, projection);
+        let inputs = rig.own_inputs(cmd);
         // SAFETY: `cmd` was just begun; the G-buffer lives in the rig.
         unsafe {
             rig.module.begin_frame(cmd, 0).unwrap();
@@ -322,11 +314,7 @@ fn the_wrong_reversed_z_still_finishes_every_pixel() {
         )
         .unwrap();
         let cmd = rig.submit.begin().unwrap();
-        let projection = rig.projection();
-        let view = rig.camera.view();
-        let inputs =
-            rig.gbuffer
-                .record_for_ao(cmd, &rig.geometry, &rig.transforms, view, projection);
+        let inputs = rig.own_inputs(cmd);
         let wrong = AoInputs {
             reversed_z: false,
             ..inputs

@@ -114,6 +114,17 @@ impl Access {
     }
 }
 
+/// What a barrier after `prev` makes available: its writes. A read followed by a write needs
+/// only an execution dependency: no memory to make available, so the source access mask
+/// stays empty.
+fn made_available(prev: Access) -> vk::AccessFlags2 {
+    if prev.writes() {
+        prev.access()
+    } else {
+        vk::AccessFlags2::NONE
+    }
+}
+
 /// An image barrier from `prev` to `next`. With `discard`, the old contents are not kept
 /// (old layout UNDEFINED): the barrier then only orders `next` after `prev` (write-after-read
 /// or write-after-write) and transitions the layout.
@@ -124,13 +135,7 @@ pub fn image(
     next: Access,
     discard: bool,
 ) -> vk::ImageMemoryBarrier2<'static> {
-    // A read followed by a write needs only an execution dependency: no memory to make
-    // available, so the source access mask stays empty.
-    let src_access = if prev.writes() {
-        prev.access()
-    } else {
-        vk::AccessFlags2::NONE
-    };
+    let src_access = made_available(prev);
     vk::ImageMemoryBarrier2::default()
         .src_stage_mask(prev.stage())
         .src_access_mask(src_access)
@@ -150,11 +155,7 @@ pub fn image(
 
 /// A buffer barrier from `prev` to `next` over the whole buffer.
 pub fn buffer(buffer: vk::Buffer, prev: Access, next: Access) -> vk::BufferMemoryBarrier2<'static> {
-    let src_access = if prev.writes() {
-        prev.access()
-    } else {
-        vk::AccessFlags2::NONE
-    };
+    let src_access = made_available(prev);
     vk::BufferMemoryBarrier2::default()
         .src_stage_mask(prev.stage())
         .src_access_mask(src_access)
@@ -170,11 +171,7 @@ pub fn buffer(buffer: vk::Buffer, prev: Access, next: Access) -> vk::BufferMemor
 /// A global memory barrier from `prev` to `next`: for resources another owner keeps in their
 /// layout (the host's images), whose writes an earlier barrier made available.
 pub fn memory(prev: Access, next: Access) -> vk::MemoryBarrier2<'static> {
-    let src_access = if prev.writes() {
-        prev.access()
-    } else {
-        vk::AccessFlags2::NONE
-    };
+    let src_access = made_available(prev);
     vk::MemoryBarrier2::default()
         .src_stage_mask(prev.stage())
         .src_access_mask(src_access)

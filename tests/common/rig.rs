@@ -126,14 +126,18 @@ impl Rig {
         )
     }
 
+    /// Records the G-buffer of the rig's own camera into its own G-buffer pass.
+    pub fn own_inputs(&mut self, cmd: vk::CommandBuffer) -> AoInputs {
+        let projection = self.projection();
+        let view = self.camera.view();
+        self.gbuffer
+            .record_for_ao(cmd, &self.geometry, &self.transforms, view, projection)
+    }
+
     /// One whole frame in `slot` (submitted and waited for): the AO per pixel.
     pub fn frame(&mut self, slot: usize) -> Vec<f32> {
         let cmd = self.submit.begin().unwrap();
-        let projection = self.projection();
-        let view = self.camera.view();
-        let inputs =
-            self.gbuffer
-                .record_for_ao(cmd, &self.geometry, &self.transforms, view, projection);
+        let inputs = self.own_inputs(cmd);
         // SAFETY: `cmd` was just begun, the slot's last frame was waited for; the G-buffer and
         // readback live in `self`.
         unsafe {
