@@ -256,7 +256,7 @@ impl RepackPass {
     /// readbacks; its contents are undefined until the first repack.
     ///
     /// # Errors
-    /// [`Error::InvalidArgument`] when its texels exceed the device's maxTexelBufferElements;
+    /// [`Error::Grid`] when its texels exceed the device's maxTexelBufferElements;
     /// [`Error::Vulkan`] or [`Error::Memory`] when creating it fails.
     pub fn create_output(
         ctx: &Arc<Context>,
@@ -264,6 +264,14 @@ impl RepackPass {
         layout: SlicemapLayout,
         name: &str,
     ) -> Result<Buffer> {
+        let texels = layout.bytes(grid) / 16;
+        let limit = u64::from(ctx.limits().max_texel_buffer_elements);
+        if texels > limit {
+            return Err(Error::Grid(format!(
+                "the repacked slicemap needs {texels} texels, more than this device's \
+                 maxTexelBufferElements ({limit}): lower the grid budget, or raise R or lower K"
+            )));
+        }
         let mut buffer = Buffer::new(
             ctx,
             name,
