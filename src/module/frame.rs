@@ -387,17 +387,19 @@ impl AoModule {
     /// On entry the host's depth and normal images must be in the layouts `inputs` names, with
     /// their writes made visible to FRAGMENT_SHADER reads (SHADER_SAMPLED_READ) by the host's
     /// barrier. `target`: `None` writes the slot's own AO image ([`Self::ao_image`]); a host
-    /// image ([`AoTarget`]: the module's output format and size, COLOR_ATTACHMENT usage, checked)
-    /// must be in COLOR_ATTACHMENT_OPTIMAL with earlier accesses ordered before
-    /// COLOR_ATTACHMENT_OUTPUT.
+    /// image ([`AoTarget`]: the module's output format and size, COLOR_ATTACHMENT usage, and
+    /// STORAGE at half resolution, checked) must be in COLOR_ATTACHMENT_OPTIMAL with earlier
+    /// accesses ordered before COLOR_ATTACHMENT_OUTPUT.
     /// On exit the target holds colour-attachment writes (COLOR_ATTACHMENT_OUTPUT,
     /// COLOR_ATTACHMENT_WRITE) in COLOR_ATTACHMENT_OPTIMAL, and the host's images are as they were.
+    /// (At half resolution the upsample, a compute pass, writes the target in GENERAL between
+    /// two barriers of the module's, which also make the depth image visible to it.)
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer, before
     /// any repack, for a view-projection matrix that is not invertible (NaN or infinite
     /// entries included), or for a target of another format, size, or without COLOR_ATTACHMENT
-    /// usage.
+    /// usage (and STORAGE at half resolution).
     ///
     /// # Safety
     /// As [`Self::record_voxelize`]; and `inputs.depth`, `inputs.normal` and `target` are
