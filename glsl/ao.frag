@@ -117,6 +117,7 @@ layout(set = 0, binding = 4, std430) readonly buffer Cascade {
 const vec3 NO_SURFACE = vec3(1.0e30, 0.0, 0.0);
 
 #include "multi_bounce.glsl"
+#include "normals.glsl"
 
 const int WORDS = (WINDOWS * WINDOW_BITS + 31) / 32;
 const int LAYER_STEP = WINDOW_BITS / WINDOW_STRIDE;
@@ -137,22 +138,13 @@ const int MAX_WORD_SHIFT = ((BRICK_X - 1) * WINDOW_BITS) >> 5;
 
 layout(location = 0) out vec4 out_ao;
 
-// A unit vector, octahedral (Cigolle et al. 2014), signed.
-vec2 octahedral(vec3 b) {
-    vec2 e = b.xy / (abs(b.x) + abs(b.y) + abs(b.z));
-    if (b.z < 0.0) {
-        e = (1.0 - abs(e.yx)) * vec2(e.x >= 0.0 ? 1.0 : -1.0, e.y >= 0.0 ? 1.0 : -1.0);
-    }
-    return e;
-}
-
 // At half resolution, what the upsample needs of a sample besides its AO: its tangent plane,
 // (n . p, octahedral n), with p in level 0's voxels and n in the grid's axes (at full
 // resolution nothing: the target keeps only the AO, and lavapipe computes what it drops).
 vec3 sample_plane(vec3 n, vec3 p) {
     vec3 plane = vec3(0.0);
     if (SCALE == 2) {
-        plane = vec3(dot(n, p), octahedral(n));
+        plane = vec3(dot(n, p), octahedral_encode(n));
     }
     return plane;
 }
@@ -170,23 +162,9 @@ vec3 world_from_grid(vec3 g) {
 
 // The bent-normal attachment's value for a unit world vector.
 vec4 encode_bent(vec3 b) {
-    return BENT_ENCODING == 2u ? vec4(octahedral(b), 0.0, 0.0) : vec4(b, 0.0);
+    return BENT_ENCODING == 2u ? vec4(octahedral_encode(b), 0.0, 0.0) : vec4(b, 0.0);
 }
 #endif
-
-vec3 decode_normal(vec4 t) {
-    if (ENCODING == 1u) {
-        return t.xyz * 2.0 - 1.0;
-    }
-    if (ENCODING == 2u) {
-        // Octahedral (Cigolle et al. 2014), signed.
-        vec3 n = vec3(t.xy, 1.0 - abs(t.x) - abs(t.y));
-        float f = max(-n.z, 0.0);
-        n.xy += vec2(n.x >= 0.0 ? -f : f, n.y >= 0.0 ? -f : f);
-        return n;
-    }
-    return t.xyz;
-}
 
 // Bit `bit` of a column's window words.
 float bit_at(uint words[WORDS], int bit) {
@@ -212,14 +190,14 @@ int count_bits(uint words[WORDS], int r0, int r1) {
 }
 
 #if BENT_NORMALS
-// The sum, over the WINDOW_BITS-wide fields of `bits`, of the indices of their set bits within
-// the field: bit p of each index, counted per bit plane.
-int field_index_sum(uint bits) {
+// The sum, over the `field`-bit-wide fields of `bits` (8, 16 or 32), of the indices of their
+// set bits within the field: bit p of each index, counted per bit plane.
+int field_index_sum(uint bits, int field) {
     int sum = bitCount(bits & 0xaaaaaaaau);
-    if (WINDOW_BITS > 2) sum += 2 * bitCount(bits & 0xccccccccu);
-    if (WINDOW_BITS > 4) sum += 4 * bitCount(bits & 0xf0f0f0f0u);
-    if (WINDOW_BITS > 8) sum += 8 * bitCount(bits & 0xff00ff00u);
-    if (WINDOW_BITS > 16) sum += 16 * bitCount(bits & 0xffff0000u);
+    if (field > 2) sum += 2 * bitCount(bits & 0xccccccccu);
+    if (field > 4) sum += 4 * bitCount(bits & 0xf0f0f0f0u);
+    if (field > 8) sum += 8 * bitCount(bits & 0xff00ff00u);
+    if (field > 16) sum += 16 * bitCount(bits & 0xffff0000u);
     return sum;
 }
 
@@ -228,9 +206,7 @@ int filled_index_sum(uint words[WORDS], int r0, int r1) {
     int sum = 0;
     for (int q = 0; q < WORDS; ++q) {
         uint kept = kept_word(words, q, r0, r1);
-        sum += bitCount(kept & 0xaaaaaaaau) + 2 * bitCount(kept & 0xccccccccu)
-            + 4 * bitCount(kept & 0xf0f0f0f0u) + 8 * bitCount(kept & 0xff00ff00u)
-            + 16 * bitCount(kept & 0xffff0000u) + 32 * q * bitCount(kept);
+        sum += field_index_sum(kept, 32) + 32 * q * bitCount(kept);
     }
     return sum;
 }
@@ -272,8 +248,10 @@ ColumnSums no_columns() {
 #if BENT_NORMALS
 // Adds the counted words' index sums to s.index_and_count.x and empties the counter.
 void flush_kept(inout ColumnSums s) {
-    s.index_and_count.x += field_index_sum(s.kept_planes.x) + 2 * field_index_sum(s.kept_planes.y)
-        + 4 * field_index_sum(s.kept_planes.z) + 8 * field_index_sum(s.kept_planes.w);
+    s.index_and_count.x += field_index_sum(s.kept_planes.x, WINDOW_BITS)
+        + 2 * field_index_sum(s.kept_planes.y, WINDOW_BITS)
+        + 4 * field_index_sum(s.kept_planes.z, WINDOW_BITS)
+        + 8 * field_index_sum(s.kept_planes.w, WINDOW_BITS);
     s.kept_planes = uvec4(0u);
     s.kept_words = 0;
 }
@@ -419,7 +397,7 @@ void main() {
     vec2 ndc = (vec2(sp) + 0.5) / vec2(depth_size) * 2.0 - 1.0;
     vec4 h = pc.voxel_from_ndc * vec4(ndc, depth, 1.0);
     vec3 p = h.xyz / h.w;
-    vec3 n = normalize(pc.grid_from_normal * decode_normal(texelFetch(normal_image, sp, 0)));
+    vec3 n = normalize(pc.grid_from_normal * decode_normal(texelFetch(normal_image, sp, 0), ENCODING));
     const float R = RADIUS;
     vec3 c = p + (R + OFFSET) * n;
     // A NaN or zero normal, a depth that unprojects to infinity: nothing to sample.

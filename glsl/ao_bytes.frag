@@ -62,22 +62,9 @@ layout(constant_id = 0) const uint ENCODING = 0u;
 layout(constant_id = 15) const float ALBEDO = -1.0;
 
 #include "multi_bounce.glsl"
+#include "normals.glsl"
 
 layout(location = 0) out float out_ao;
-
-vec3 decode_normal(vec4 t) {
-    if (ENCODING == 1u) {
-        return t.xyz * 2.0 - 1.0;
-    }
-    if (ENCODING == 2u) {
-        // Octahedral (Cigolle et al. 2014), signed.
-        vec3 n = vec3(t.xy, 1.0 - abs(t.x) - abs(t.y));
-        float f = max(-n.z, 0.0);
-        n.xy += vec2(n.x >= 0.0 ? -f : f, n.y >= 0.0 ? -f : f);
-        return n;
-    }
-    return t.xyz;
-}
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
@@ -90,7 +77,7 @@ void main() {
     vec2 ndc = (vec2(px) + 0.5) / vec2(textureSize(depth_image, 0)) * 2.0 - 1.0;
     vec4 h = pc.voxel_from_ndc * vec4(ndc, depth, 1.0);
     vec3 p = h.xyz / h.w;
-    vec3 n = normalize(pc.grid_from_normal * decode_normal(texelFetch(normal_image, px, 0)));
+    vec3 n = normalize(pc.grid_from_normal * decode_normal(texelFetch(normal_image, px, 0), ENCODING));
     float R = RADIUS;
     vec3 c = p + (R + OFFSET) * n;
     uint loads = 0u;

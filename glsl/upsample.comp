@@ -39,17 +39,10 @@ layout(push_constant) uniform Push {
 layout(constant_id = 0) const float ALBEDO = -1.0;
 
 #include "multi_bounce.glsl"
+#include "normals.glsl"
 
 // Distance from a sample's tangent plane, in voxels, at which its weight reaches 0.
 const float PLANE_TOLERANCE = 1.0;
-
-// The unit vector of a signed octahedral encoding (Cigolle et al. 2014).
-vec3 from_octahedral(vec2 e) {
-    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
-    float f = max(-n.z, 0.0);
-    n.xy += vec2(n.x >= 0.0 ? -f : f, n.y >= 0.0 ? -f : f);
-    return normalize(n);
-}
 
 // The AO of a full-resolution pixel of `depth` from the four samples (AO ao[k], plane n[k] . x
 // = d[k]) at bilinear position `t` between them; h_xy = voxel_from_ndc * (ndc.x, ndc.y, 0, 1),
@@ -104,7 +97,7 @@ void main() {
             vec4 s = texelFetch(half_ao, at, 0);
             ao[j][i] = s.x;
             d[j][i] = s.y;
-            n[j][i] = from_octahedral(s.zw);
+            n[j][i] = normalize(octahedral_decode(s.zw));
         }
     }
     vec2 ndc_step = 2.0 / vec2(size);

@@ -1,4 +1,5 @@
 #version 460
+#extension GL_GOOGLE_include_directive : require
 
 layout(location = 0) in vec3 normal;  // in the G-buffer's normal space (world or view)
 layout(location = 1) in vec3 to_eye;  // same space
@@ -7,15 +8,7 @@ layout(location = 3) in vec3 position; // same space
 
 layout(location = 0) out vec4 out_normal;
 
-// Octahedral encoding (Cigolle et al. 2014), signed, in xy.
-vec2 octahedral(vec3 n) {
-    n /= abs(n.x) + abs(n.y) + abs(n.z);
-    vec2 p = n.xy;
-    if (n.z < 0.0) {
-        p = (1.0 - abs(n.yx)) * vec2(n.x >= 0.0 ? 1.0 : -1.0, n.y >= 0.0 ? 1.0 : -1.0);
-    }
-    return p;
-}
+#include "normals.glsl"
 
 void main() {
     // Vertex normals that cancel (n and -n on one triangle) interpolate to zero somewhere: the
@@ -38,7 +31,7 @@ void main() {
     if (encoding == 1u) {
         out_normal = vec4(n * 0.5 + 0.5, 0.0);
     } else if (encoding == 2u) {
-        out_normal = vec4(octahedral(n), 0.0, 0.0);
+        out_normal = vec4(octahedral_encode(n), 0.0, 0.0);
     } else {
         out_normal = vec4(n, 0.0);
     }
