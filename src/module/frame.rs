@@ -606,9 +606,9 @@ impl AoModule {
             barrier::record_with_memory(
                 d,
                 cmd,
-                // The host's depth and normal images, visible to the AO pass by the host's
-                // barrier, are read by the upsample after it: made visible to compute reads
-                // too (they stay in the host's layouts).
+                // The host's depth image, visible to the AO pass by the host's barrier, is read
+                // by the upsample after it: made visible to compute reads too (it stays in the
+                // host's layout).
                 &[barrier::memory(
                     Access::FragmentSampledRead,
                     Access::ComputeSampledRead,
