@@ -69,3 +69,29 @@ void write_slices(int first, int end) {
     slab7 = slab_mask(first, end, 7);
 #endif
 }
+
+// Writes slice bits given as 32-bit words (word s / 32, bit s % 32) to every slab.
+void write_slab_words(uint words[4 * ATTACHMENTS]) {
+    slab0 = uvec4(words[0], words[1], words[2], words[3]);
+#if ATTACHMENTS > 1
+    slab1 = uvec4(words[4], words[5], words[6], words[7]);
+#endif
+#if ATTACHMENTS > 2
+    slab2 = uvec4(words[8], words[9], words[10], words[11]);
+#endif
+#if ATTACHMENTS > 3
+    slab3 = uvec4(words[12], words[13], words[14], words[15]);
+#endif
+#if ATTACHMENTS > 4
+    slab4 = uvec4(words[16], words[17], words[18], words[19]);
+#endif
+#if ATTACHMENTS > 5
+    slab5 = uvec4(words[20], words[21], words[22], words[23]);
+#endif
+#if ATTACHMENTS > 6
+    slab6 = uvec4(words[24], words[25], words[26], words[27]);
+#endif
+#if ATTACHMENTS > 7
+    slab7 = uvec4(words[28], words[29], words[30], words[31]);
+#endif
+}

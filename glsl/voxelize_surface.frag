@@ -13,9 +13,11 @@
 // corners inside the square, the square's corners inside the triangle (depth from its plane),
 // and the crossings of the triangle's edges with the square's sides.
 //
-// A thin solid's mid-surface is dithered (src/passes/voxelize_surface.rs, `dither_threshold`):
-// the column's run is kept when the R3 lattice's point for (column, first slice) is under the
-// face's keep fraction.
+// A thin solid's mid-surface face sets instead each voxel of the column whose sample point
+// lies within half the thickness of the face's plane, its foot on the plane inside the face
+// (src/passes/voxelize_surface.rs, `Voxelization::ThinSolid`; the CPU follows it in
+// `add_thin_solid_face`). The sample point is the voxel's centre moved along the face's unit
+// normal n by (offset - 1/2) |n|_1 voxels, the offset in [0, 1) from the R3 lattice.
 
 #extension GL_GOOGLE_include_directive : require
 #include "slab_bits.glsl"
@@ -23,10 +25,12 @@
 layout(location = 0) flat in vec3 corner_a;
 layout(location = 1) flat in vec3 corner_b;
 layout(location = 2) flat in vec3 corner_c;
-layout(location = 3) flat in float keep_fraction;
+layout(location = 3) flat in float half_thickness;
 
-// Steps of the R3 lattice in units of 2^-32 (DITHER_STEPS on the CPU).
-const uvec3 DITHER_STEPS = uvec3(0xd1b54a33u, 0xabc98389u, 0x8cb92ba7u);
+// Steps of the R3 lattice in units of 2^-32 (SAMPLE_OFFSET_STEPS on the CPU).
+const uvec2 SAMPLE_OFFSET_STEPS = uvec2(0xc13fa9a9u, 0x91e10da5u);
+// Slices a fragment can hold.
+const int SLICES = 128 * ATTACHMENTS;
 
 float w0 = 1e30;
 float w1 = -1e30;
@@ -57,8 +61,82 @@ void edge_crossings(vec3 p, vec3 q, vec2 lo, int axis) {
     }
 }
 
+// The sample offset in [0, 1) of voxel (column, slice), in steps of 2^-24 (exact in f32, as
+// on the CPU).
+float sample_offset(uvec2 line) {
+    uvec2 steps = line * SAMPLE_OFFSET_STEPS;
+    return float((steps.x + steps.y) >> 8u) * (1.0 / 16777216.0);
+}
+
+// Twice the signed area of (p, q, r): which side of p-q the point r lies on.
+float edge_side(vec2 p, vec2 q, vec2 r) {
+    return (q.x - p.x) * (r.y - p.y) - (q.y - p.y) * (r.x - p.x);
+}
+
+// A thin solid's mid-surface face: the voxels of column `lo` whose sample point lies within
+// half_thickness of the face's plane, their foot on the plane inside the face (closed).
+void write_thin_solid_samples(vec2 lo) {
+    vec3 a = corner_a, b = corner_b, c = corner_c;
+    vec3 normal = cross(b - a, c - a);
+    float len = length(normal);
+    if (!(len > 0.0)) {
+        discard; // no plane: the CPU skips it too
+    }
+    vec3 n = normal / len;
+    vec3 m = abs(n);
+    // How far along n a voxel centre may lie from the plane and still have a sample within it.
+    float reach = half_thickness + 0.5;
+    vec2 centre = lo + 0.5;
+    float w_lo = min(min(a.z, b.z), c.z) - reach, w_hi = max(max(a.z, b.z), c.z) + reach;
+    if (m.z > 1e-6) {
+        // Where the column's centre line is within `reach` of the plane.
+        float w_plane = (dot(n, a) - n.x * centre.x - n.y * centre.y) / n.z;
+        float w_reach = reach / m.z;
+        w_lo = max(w_lo, w_plane - w_reach);
+        w_hi = min(w_hi, w_plane + w_reach);
+    }
+    // One slice more each way than the centres' range, clamped to the slabs: the loop's bounds.
+    int k0 = max(int(floor(clamp(w_lo - 0.5, -2.0, 2048.0))) - 1, 0);
+    int k1 = min(int(ceil(clamp(w_hi - 0.5, -2.0, 2048.0))) + 1, SLICES - 1);
+    // The foot's inside test in the plane of the two axes other than n's largest.
+    int dominant = m.x >= m.y && m.x >= m.z ? 0 : (m.y >= m.z ? 1 : 2);
+    int u = dominant == 0 ? 1 : 0;
+    int v = dominant == 2 ? 1 : 2;
+    vec2 pa = vec2(a[u], a[v]), pb = vec2(b[u], b[v]), pc2 = vec2(c[u], c[v]);
+    uint words[4 * ATTACHMENTS];
+    for (int i = 0; i < 4 * ATTACHMENTS; ++i) {
+        words[i] = 0u;
+    }
+    bool any = false;
+    for (int k = k0; k <= k1; ++k) {
+        ivec3 voxel = ivec3(ivec2(lo), k);
+        vec3 p = vec3(voxel) + 0.5;
+        p[dominant] += sample_offset(uvec2(voxel[u], voxel[v])) - 0.5;
+        float e = dot(n, p - a);
+        if (abs(e) >= half_thickness) {
+            continue;
+        }
+        vec3 foot = p - n * e;
+        vec2 f = vec2(foot[u], foot[v]);
+        float s0 = edge_side(pa, pb, f), s1 = edge_side(pb, pc2, f), s2 = edge_side(pc2, pa, f);
+        bool inside = (s0 >= 0.0 && s1 >= 0.0 && s2 >= 0.0) || (s0 <= 0.0 && s1 <= 0.0 && s2 <= 0.0);
+        if (inside) {
+            words[k >> 5] |= 1u << uint(k & 31);
+            any = true;
+        }
+    }
+    if (!any) {
+        discard;
+    }
+    write_slab_words(words);
+}
+
 void main() {
     vec2 lo = floor(gl_FragCoord.xy);
+    if (half_thickness > 0.0) {
+        write_thin_solid_samples(lo);
+        return;
+    }
     vec3 a = corner_a, b = corner_b, c = corner_c;
     if (in_square(a.xy, lo)) include_depth(a.z);
     if (in_square(b.xy, lo)) include_depth(b.z);
@@ -89,13 +167,5 @@ void main() {
     // Clamped so that the int conversion is defined for any depth.
     int first = int(floor(clamp(w0, -2.0, 2048.0)));
     int last = int(floor(clamp(w1, -2.0, 2048.0)));
-    if (keep_fraction < 1.0) {
-        uvec3 point = uvec3(uvec2(lo), uint(first + 2));
-        uint h = point.x * DITHER_STEPS.x + point.y * DITHER_STEPS.y + point.z * DITHER_STEPS.z;
-        // 24 bits: exact in f32, as on the CPU.
-        if (float(h >> 8u) * (1.0 / 16777216.0) >= keep_fraction) {
-            discard;
-        }
-    }
     write_slices(first, last + 1);
 }

@@ -11,10 +11,11 @@
 // then pulled through the index buffer, also bound as storage (the attribute, bound with
 // stride 0, is ignored).
 //
-// A thin solid's dithered mid-surface (src/passes/voxelize_surface.rs, `Voxelization`): only
-// the faces whose counter-clockwise normal leans towards MID_SURFACE_LEAN are drawn, each moved
-// by mid_surface_shift along its unit normal in object space (the others are put outside the
-// viewport whole), with the fraction of their runs to keep (`keep_fraction` there).
+// A thin solid's mid-surface (src/passes/voxelize_surface.rs, `Voxelization`): only the faces
+// whose counter-clockwise normal leans towards MID_SURFACE_LEAN are drawn, each moved by
+// mid_surface_shift along its unit normal in object space (the others are put outside the
+// viewport whole), and their boxes grown by THIN_MARGIN_VOXELS: the fragment shader sets the
+// voxels whose sample point lies within half the thickness of the face.
 
 layout(location = 0) in vec3 local_position;
 
@@ -34,7 +35,7 @@ layout(push_constant) uniform Push {
     uint first_vertex;     // the draw's first vertex
     uint offset_floats;    // the mesh's vertex offset in the buffer, in floats
     uint stride_floats;    // its vertex stride, in floats
-    uint thin_solid;       // 1: a thin solid's dithered mid-surface; 0: every face as is
+    uint thin_solid;       // 1: a thin solid's mid-surface; 0: every face as is
     float mid_surface_shift; // along the face's counter-clockwise unit normal, object units
     float thickness_voxels;  // the thin solid's thickness in voxels
     uint index_bits;       // 0: not indexed; 16 or 32: the index size
@@ -45,14 +46,18 @@ layout(push_constant) uniform Push {
 layout(location = 0) flat out vec3 corner_a;
 layout(location = 1) flat out vec3 corner_b;
 layout(location = 2) flat out vec3 corner_c;
-// Fraction of the face's runs to keep (dithered by the fragment shader); 2 keeps every run.
-layout(location = 3) flat out float keep_fraction;
+// A thin solid's half thickness in voxels; 0 for a surface's face.
+layout(location = 3) flat out float half_thickness;
 
 // Box corners of the two triangles, in units of the box.
 const vec2 BOX[6] = vec2[](vec2(0, 0), vec2(1, 0), vec2(0, 1), vec2(0, 1), vec2(1, 0), vec2(1, 1));
 // Columns within this many voxels of the triangle's box are drawn too (the fragment shader
 // decides): rounding in the corners must not drop a column the triangle touches.
 const float MARGIN_VOXELS = 0.01;
+// A thin solid's voxels lie up to half the thickness plus half the sample's offset range
+// (below 0.5 + sqrt(3) / 2 in all) from its mid-surface face, along the face's normal: its
+// boxes are grown by more than that.
+const float THIN_MARGIN_VOXELS = 2.0;
 // Must match MID_SURFACE_LEAN in src/passes/voxelize_surface.rs.
 const vec3 MID_SURFACE_LEAN = vec3(0.40824829, 0.57735027, 0.70710678);
 
@@ -96,7 +101,7 @@ void main() {
             // Not a mid-surface face (or no normal): every vertex of both halves lands here,
             // outside the viewport, so the triangle covers nothing.
             corner_a = corner_b = corner_c = vec3(0.0);
-            keep_fraction = 0.0;
+            half_thickness = 0.0;
             gl_Position = vec4(-2.0, -2.0, 0.5, 1.0);
             return;
         }
@@ -108,14 +113,10 @@ void main() {
     corner_a = to_voxels(la);
     corner_b = to_voxels(lb);
     corner_c = to_voxels(lc);
-    keep_fraction = 2.0;
-    if (pc.thin_solid != 0u) {
-        vec3 n = cross(corner_b - corner_a, corner_c - corner_a);
-        vec3 m = abs(n);
-        keep_fraction = pc.thickness_voxels * length(n) / (m.x + m.y + m.z);
-    }
-    vec2 lo = floor(min(min(corner_a.xy, corner_b.xy), corner_c.xy) - MARGIN_VOXELS);
-    vec2 hi = floor(max(max(corner_a.xy, corner_b.xy), corner_c.xy) + MARGIN_VOXELS) + 1.0;
+    half_thickness = pc.thin_solid != 0u ? 0.5 * pc.thickness_voxels : 0.0;
+    float margin = pc.thin_solid != 0u ? THIN_MARGIN_VOXELS : MARGIN_VOXELS;
+    vec2 lo = floor(min(min(corner_a.xy, corner_b.xy), corner_c.xy) - margin);
+    vec2 hi = floor(max(max(corner_a.xy, corner_b.xy), corner_c.xy) + margin) + 1.0;
     // Clamped to just outside the raster: the viewport clips the rest.
     lo = clamp(lo, vec2(-1.0), pc.raster + 1.0);
     hi = clamp(hi, vec2(-1.0), pc.raster + 1.0);

@@ -46,7 +46,7 @@ fn a_cascade_equals_the_single_grid_inside_level_0() {
 }
 
 /// Boxes that overlap (the OR merge), an open quad (the surface voxelizer) and a thin plate
-/// (the dithered mid-surface), spread over 30 units so that a small budget makes levels
+/// (the thickened mid-surface), spread over 30 units so that a small budget makes levels
 /// scroll.
 fn spread_scene() -> Scene {
     let mut objects = vec![cuboid(

@@ -263,7 +263,7 @@ fn a_double_sided_sheet_is_drawn_as_a_surface() {
 fn a_plate_a_quarter_voxel_thick_is_kept() {
     // Voxel 0.05; the plate spans y in [0.0125, 0.025], which holds no slice centre of a grid
     // whose slice boundaries fall at multiples of 0.05 from the padding: parity fill would set
-    // nothing. Solids thinner than a voxel are voxelized as their dithered mid-surface, which
+    // nothing. Solids thinner than a voxel are voxelized as their thickened mid-surface, which
     // keeps about their volume (tests/thin.rs checks it at 1/8 to 2 voxels).
     let plate = rotated(
         cuboid(
@@ -277,7 +277,7 @@ fn a_plate_a_quarter_voxel_thick_is_kept() {
     assert!(plate.is_closed());
     let s = scene(vec![plate], 0.2);
     let c = validated(|ctx| compare_with_cpu(ctx, &s, 0.2));
-    assert!(s.objects[0].mean_thickness() < c.grid.voxel);
+    assert!(s.objects[0].signed_thickness().abs() < c.grid.voxel);
     assert_matches_cpu("thin plate", &c);
     let volume = 2.0 * 2.0 * 0.0125 / 0.05f64.powi(3);
     let set = c.gpu.iter().filter(|b| **b).count() as f64;

@@ -1,7 +1,8 @@
 //! Thin solids (issue 13): plates from 1/8 to 2 voxels at several orientations against the CPU
-//! voxelizer, the mid-surface's coverage and volume, a thin wall that still occludes its
-//! enclosed side, and the error of the thin-solid rules against the exact volumetric reference
-//! on `builtin:thin-plates`. On lavapipe under validation.
+//! voxelizer and their volume, a thin wall that still occludes its enclosed side, the flicker
+//! of a sliding one, and the error of the thin-solid rules against the exact volumetric
+//! reference on `builtin:thin-plates`, `builtin:thin-walls` and six random scenes of plates.
+//! On lavapipe under validation.
 
 mod common;
 
@@ -57,7 +58,7 @@ fn thin_plates_match_the_cpu_voxelizer_and_keep_their_volume() {
     ];
     let marker_voxels = 8;
     validated(|ctx| {
-        for fraction in [0.125, 0.25, 0.5, 1.0, 2.0] {
+        for fraction in [0.125, 0.25, 0.5, 0.9, 2.0] {
             let t = fraction * voxel;
             for (axis, angle) in orientations {
                 let name = format!("plate {fraction} voxel, {angle:.2} about {axis}");
@@ -79,15 +80,12 @@ fn thin_plates_match_the_cpu_voxelizer_and_keep_their_volume() {
                     continue;
                 }
                 assert!(matches!(rule, Voxelization::ThinSolid { .. }), "{name}");
-                // About the plate's volume: within a quarter of it, plus what the dither
-                // keeps of the voxels along the rim (a face meets the columns it touches
-                // with closed squares: up to a voxel more around its edges), plus one run of
-                // a standing plate (17 voxels: along the columns, whole runs are kept).
+                // The plate's volume, within 15 % (each line of voxels across it holds its
+                // length along the line, rounded up or down by the jittered centres).
                 let volume = 0.8 * 0.8 * t / voxel.powi(3);
-                let rim = 4.0 * 0.8 / voxel * fraction;
                 let n = voxels as f64;
                 assert!(
-                    n >= 0.75 * volume && n <= 1.25 * volume + rim + 17.0,
+                    n >= 0.85 * volume && n <= 1.15 * volume,
                     "{name}: {voxels} voxels for a volume of {volume:.1}"
                 );
                 // Fewer than the faces' voxels (the rule before issue 13).
@@ -249,20 +247,17 @@ fn a_thin_wall_still_occludes_its_enclosed_side() {
     let mean =
         |v: &dyn Fn(usize) -> f64| pixels.iter().map(|&i| v(i)).sum::<f64>() / pixels.len() as f64;
     let exact = mean(&|i| refs.exact[i]);
-    let with_dither = mean(&|i| ours[i] as f64);
+    let ours = mean(&|i| ours[i] as f64);
     let with_parity = mean(&|i| parity[i] as f64);
     eprintln!(
-        "enclosed side, {} pixels: exact {exact:.4}, dithered mid-surface {with_dither:.4}, parity alone {with_parity:.4}",
+        "enclosed side, {} pixels: exact {exact:.4}, jittered centres {ours:.4}, parity alone {with_parity:.4}",
         pixels.len()
     );
     assert!(pixels.len() > 200, "{} pixels", pixels.len());
     assert!(exact < 0.99, "the walls occlude in the reference: {exact}");
+    assert!((ours - exact).abs() <= 0.01, "{ours} vs {exact}");
     assert!(
-        (with_dither - exact).abs() <= 0.01,
-        "{with_dither} vs {exact}"
-    );
-    assert!(
-        with_dither <= exact + 0.005,
+        ours <= exact + 0.005,
         "brighter than the reference: light leaks"
     );
     assert!(
@@ -294,10 +289,15 @@ fn render(
     r.render(&Camera::of_scene(&scene)).expect("render").0
 }
 
-/// Errors against the exact volumetric reference of the three thin-solid rules (the mid-surface,
-/// the paper's voxel centres, the faces as before issue 13) at K = 2, 4, 8, and of GTAO 3 x 3.
+/// Errors against the exact volumetric reference of the three thin-solid rules (the jittered
+/// centres, the paper's voxel centres, the faces as before issue 13) at K = 2, 4, 8, and of
+/// GTAO 3 x 3.
 fn thin_solid_errors(name: &str, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
-    let scene = Scene::builtin(name).unwrap();
+    thin_solid_errors_of(name, &Scene::builtin(name).unwrap(), size)
+}
+
+fn thin_solid_errors_of(name: &str, scene: &Scene, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
+    let scene = scene.clone();
     let camera = Camera::of_scene(&scene);
     let options = ReferenceOptions {
         rays: 1,
@@ -316,7 +316,7 @@ fn thin_solid_errors(name: &str, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
         let gtao = stats(&render(
             ctx,
             &scene,
-            ThinRule::DitheredMidSurface,
+            ThinRule::JitteredCentres,
             gtao,
             4.0,
             size,
@@ -326,17 +326,17 @@ fn thin_solid_errors(name: &str, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
             .map(|&k| {
                 let rule = |rule| stats(&render(ctx, &scene, rule, Method::Volumetric, k, size));
                 let row = [
-                    rule(ThinRule::DitheredMidSurface),
+                    rule(ThinRule::JitteredCentres),
                     rule(ThinRule::VoxelCentres),
                     rule(ThinRule::Faces),
                     gtao,
                 ];
-                for (label, e) in ["mid-surface", "voxel centres", "faces", "gtao 3x3"]
+                for (label, e) in ["jittered centres", "voxel centres", "faces", "gtao 3x3"]
                     .iter()
                     .zip(&row)
                 {
                     eprintln!(
-                        "{name} {size}x{size} K = {k}: {label:>13}: MAE {:.4} p99 {:.4} bias {:+.4}",
+                        "{name} {size}x{size} K = {k}: {label:>16}: MAE {:.5} p99 {:.5} bias {:+.4}",
                         e.mae, e.p99, e.bias
                     );
                 }
@@ -349,52 +349,128 @@ fn thin_solid_errors(name: &str, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
 /// `cargo test --release --test thin rules -- --nocapture` prints the table of the README.
 #[test]
 fn thin_solid_rules_against_the_exact_reference() {
-    for (k, [mid, centres, faces, gtao]) in thin_solid_errors("thin-plates", 64) {
+    for (k, [ours, centres, faces, gtao]) in thin_solid_errors("thin-plates", 64) {
         let at = format!("thin-plates, K = {k}");
-        // Far from the faces' over-darkening, below GTAO 3 x 3.
+        // Issue 13's goal: at or below the voxel-centre rule's MAE and p99, below GTAO 3 x 3's.
         assert!(
-            mid.mae < faces.mae / 3.0,
-            "{at}: MAE {} vs {}",
-            mid.mae,
-            faces.mae
+            ours.mae <= centres.mae && ours.p99 <= centres.p99,
+            "{at}: {ours:?} vs the voxel centres' {centres:?}"
         );
         assert!(
-            mid.bias.abs() < faces.bias.abs() / 3.0,
-            "{at}: bias {}",
-            mid.bias
+            ours.mae < gtao.mae && ours.p99 < gtao.p99,
+            "{at}: {ours:?} vs {gtao:?}"
         );
-        assert!(
-            mid.mae < gtao.mae && mid.p99 < gtao.p99,
-            "{at}: {mid:?} vs {gtao:?}"
-        );
-        // Parity is a fine dither of these turned plates: the mid-surface stays within 2.5
-        // times its error (the price of never dropping an aligned plate whole).
-        assert!(
-            mid.mae < 2.5 * centres.mae,
-            "{at}: MAE {} vs {}",
-            mid.mae,
-            centres.mae
-        );
+        // Far from the faces' over-darkening.
+        assert!(ours.mae < faces.mae / 3.0, "{at}: {ours:?} vs {faces:?}");
+        assert!(ours.bias.abs() < faces.bias.abs() / 3.0, "{at}: {ours:?}");
     }
-    for (k, [mid, centres, faces, _]) in thin_solid_errors("thin-walls", 64) {
+    for (k, [ours, centres, faces, gtao]) in thin_solid_errors("thin-walls", 64) {
         let at = format!("thin-walls, K = {k}");
-        assert!(mid.bias.abs() <= 0.02, "{at}: bias {}", mid.bias);
+        assert!(ours.bias.abs() <= 0.01, "{at}: bias {}", ours.bias);
         assert!(
-            mid.mae <= faces.mae,
-            "{at}: MAE {} vs {}",
-            mid.mae,
-            faces.mae
+            ours.mae <= centres.mae && ours.p99 <= centres.p99,
+            "{at}: {ours:?} vs the voxel centres' {centres:?}"
         );
-        if k == 4.0 {
-            // Walls of 0.8 voxel, axis-aligned: parity keeps or drops each whole.
+        assert!(
+            ours.mae < gtao.mae && ours.p99 < gtao.p99,
+            "{at}: {ours:?} vs {gtao:?}"
+        );
+        assert!(ours.mae <= faces.mae, "{at}: {ours:?} vs {faces:?}");
+        if k < 8.0 {
+            // Walls of 0.4 and 0.8 voxel, axis-aligned: parity keeps or drops each whole.
             assert!(centres.bias > 0.02, "{at}: parity was expected to leak");
             assert!(
-                mid.mae < centres.mae,
-                "{at}: MAE {} vs {}",
-                mid.mae,
-                centres.mae
+                ours.mae < centres.mae / 1.5,
+                "{at}: {ours:?} vs {centres:?}"
             );
         }
+    }
+}
+
+/// Six scenes of eight plates each on a floor (R = 0.4): thicknesses 1/8 to 1 voxel of K = 4
+/// (+-20 %), 0.3 to 0.8 wide, 0.2 to 0.7 tall, standing axis-aligned, turned about the
+/// vertical, turned and tilted, or at a random orientation, seen from six directions. Against
+/// the exact reference at K = 2, 4, 8: over the six, the mean MAE and mean p99 at or below the
+/// voxel-centre rule's and below GTAO 3 x 3's; in each scene, within 5 % (MAE) and 15 % (p99)
+/// of the voxel-centre rule's, which may win a scene by where its centres happen to fall.
+/// `cargo test --release --test thin random_thin_scenes -- --nocapture` prints the rows.
+#[test]
+fn random_thin_scenes_against_the_exact_reference() {
+    // xorshift64*: reproducible without a dependency.
+    let mut state = 0x1234_5678_9abc_def1u64;
+    let mut uniform = |lo: f64, hi: f64| {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        let x = state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
+        lo + (hi - lo) * (x as f64 / (1u64 << 53) as f64)
+    };
+    let fractions = [0.125, 0.25, 0.5, 0.75, 1.0, 0.2, 0.4, 0.6];
+    let scenes = 6;
+    // Per K: sums of MAE and p99 for ours, the voxel centres, GTAO.
+    let mut sums = [[0.0f64; 6]; 3];
+    for case in 0..scenes {
+        let floor = cuboid(
+            "floor",
+            DVec3::new(-2.0, -0.3, -2.0),
+            DVec3::new(2.0, 0.0, 2.0),
+        );
+        let mut objects = vec![floor];
+        for (i, fraction) in fractions.iter().enumerate() {
+            let t = 0.1 * fraction * uniform(0.8, 1.2);
+            let (w, h) = (uniform(0.3, 0.8), uniform(0.2, 0.7));
+            let x = -1.4 + 0.8 * (i % 4) as f64 + uniform(-0.1, 0.1);
+            let z = -0.8 + 1.2 * (i / 4) as f64 + uniform(-0.1, 0.1);
+            let plate = cuboid(
+                "plate",
+                DVec3::new(x - w / 2.0, 0.0, z - t / 2.0),
+                DVec3::new(x + w / 2.0, h, z + t / 2.0),
+            );
+            objects.push(match (case + i) % 4 {
+                0 => plate,
+                1 => rotated(plate, DVec3::Y, uniform(0.0, 3.1)),
+                2 => rotated(
+                    rotated(plate, DVec3::Y, uniform(0.0, 3.1)),
+                    DVec3::X,
+                    uniform(-0.5, 0.5),
+                ),
+                _ => {
+                    let axis =
+                        DVec3::new(uniform(-1.0, 1.0), uniform(-1.0, 1.0), uniform(-1.0, 1.0));
+                    rotated(plate, axis, uniform(0.0, 3.1))
+                }
+            });
+        }
+        let mut s = scene(objects, 0.4);
+        let turn = case as f64;
+        s.defaults = SceneDefaults {
+            eye: DVec3::new(2.2 * turn.cos(), 2.4, 2.2 * turn.sin() + 1.0),
+            target: DVec3::new(0.0, 0.2, 0.0),
+            up: DVec3::Y,
+            fovy_degrees: 50.0,
+            radius: 0.4,
+        };
+        let name = format!("random plates {case}");
+        for (at, (k, [ours, centres, _, gtao])) in
+            thin_solid_errors_of(&name, &s, 64).into_iter().enumerate()
+        {
+            assert!(
+                ours.mae <= 1.05 * centres.mae && ours.p99 <= 1.15 * centres.p99,
+                "{name}, K = {k}: {ours:?} vs the voxel centres' {centres:?}"
+            );
+            for (sum, e) in sums[at].chunks_mut(2).zip([ours, centres, gtao]) {
+                sum[0] += e.mae / scenes as f64;
+                sum[1] += e.p99 / scenes as f64;
+            }
+        }
+    }
+    for (k, [mae, p99, centres_mae, centres_p99, gtao_mae, gtao_p99]) in [2, 4, 8].iter().zip(sums)
+    {
+        eprintln!(
+            "random plates, mean of {scenes}, K = {k}: jittered centres MAE {mae:.5} p99 {p99:.4}, voxel centres {centres_mae:.5} {centres_p99:.4}, gtao 3x3 {gtao_mae:.5} {gtao_p99:.4}"
+        );
+        assert!(mae <= centres_mae && p99 <= centres_p99, "K = {k}");
+        assert!(mae < gtao_mae && p99 < gtao_p99, "K = {k}");
     }
 }
 
@@ -440,7 +516,7 @@ fn flicker_of_a_sliding_thin_wall() {
         s
     };
     let rules = [
-        ThinRule::DitheredMidSurface,
+        ThinRule::JitteredCentres,
         ThinRule::VoxelCentres,
         ThinRule::Faces,
     ];
@@ -454,10 +530,10 @@ fn flicker_of_a_sliding_thin_wall() {
         rays: 1,
         ..Default::default()
     };
-    let camera = Camera::of_scene(&scene_at(0, ThinRule::DitheredMidSurface));
+    let camera = Camera::of_scene(&scene_at(0, ThinRule::JitteredCentres));
     let exact: Vec<Vec<f64>> = (0..frames)
         .map(|f| {
-            let s = scene_at(f, ThinRule::DitheredMidSurface);
+            let s = scene_at(f, ThinRule::JitteredCentres);
             references(&s, &camera, size, size, r, &options)
                 .unwrap()
                 .exact
@@ -476,7 +552,7 @@ fn flicker_of_a_sliding_thin_wall() {
                     .collect()
             })
             .collect();
-        let s = scene_at(0, ThinRule::DitheredMidSurface);
+        let s = scene_at(0, ThinRule::JitteredCentres);
         let rays = common::pixel_rays(&SlicemapAo::new(ctx, &s, settings).unwrap(), &camera);
         (images, rays)
     });
@@ -527,13 +603,16 @@ fn flicker_of_a_sliding_thin_wall() {
         changes.push((mean, worst));
     }
     assert!(pixels.len() > 200, "{} pixels", pixels.len());
-    // The dither re-decides runs as the wall moves: no more flicker than the faces' voxels
+    // Each line of voxels across the wall lets them enter and leave in order as it moves, as
+    // parity does: no more flicker than the voxel centres' (within 5 %) or the faces' voxels
     // (the rule before), and no pixel steps by more than a face moving one voxel would (0.75 /
     // K, plus the quadrature error of either frame; tests/stability.rs).
-    let (dithered, faces, bound) = (changes[0], changes[2], 0.75 / k + 0.04);
+    let (ours, centres, faces) = (changes[0], changes[1], changes[2]);
+    let bound = 0.75 / k + 0.04;
     assert!(
-        dithered.0 <= faces.0,
-        "{dithered:?} vs the faces' {faces:?}"
+        ours.0 <= 1.05 * centres.0,
+        "{ours:?} vs the voxel centres' {centres:?}"
     );
-    assert!(dithered.1 <= bound, "step {}", dithered.1);
+    assert!(ours.0 <= faces.0, "{ours:?} vs the faces' {faces:?}");
+    assert!(ours.1 <= bound, "step {}", ours.1);
 }

@@ -86,16 +86,17 @@ pub struct ObjectDesc {
     /// an index buffer, if any, with STORAGE_BUFFER usage too; see
     /// [`crate::passes::voxelize_surface`]).
     pub surface: bool,
-    /// With `surface`: the object is a closed solid thinner than a voxel, of this mean
-    /// thickness in object units (negative for a mesh wound clockwise seen from outside),
-    /// voxelized as its dithered mid-surface rather than as its faces, so that it keeps its
-    /// volume on average (see `voxelize_surface::voxelization`, which decides it, and
+    /// With `surface`: the object is a closed solid thinner than a voxel, of this thickness in
+    /// object units (a plate's or a shell's wall, not 2 V / A, which counts the rim: the
+    /// tooling's `Object::signed_thickness` estimates it; negative for a mesh wound clockwise
+    /// seen from outside), voxelized as its thickened mid-surface rather than as its faces, so
+    /// that it keeps its volume (see `voxelize_surface::voxelization`, which decides it, and
     /// `Voxelization::ThinSolid`). Needs a transform without shear or non-uniform scale.
     pub thin_solid_thickness: Option<f64>,
-    /// For a closed solid (not `surface`): its signed mean thickness, as for
+    /// For a closed solid (not `surface`): its signed thickness, as for
     /// `thin_solid_thickness`, when its mesh can also be drawn as a surface (what `surface`
     /// needs). Cascade levels whose voxel is larger than its thickness then voxelize it as its
-    /// dithered mid-surface, as a single grid of that voxel would, instead of by parity, which
+    /// thickened mid-surface, as a single grid of that voxel would, instead of by parity, which
     /// drops it or makes it a whole voxel thick there (a kerb, a sidewalk, a fence seen from
     /// afar). `None`: `surface` and `thin_solid_thickness` decide at every level.
     pub mean_thickness: Option<f64>,

@@ -184,7 +184,7 @@ impl AoModule {
 #[derive(Debug, Clone, Copy)]
 pub(super) struct PlacedDraw {
     pub(super) world_bounds: Aabb,
-    /// A solid's mean thickness: thinner than a level's voxel, it is drawn there as a thin
+    /// A solid's thickness: thinner than a level's voxel, it is drawn there as a thin
     /// solid ([`ObjectDesc::mean_thickness`](super::ObjectDesc::mean_thickness)).
     pub(super) mean_thickness: Option<f64>,
     pub(super) draw: VoxelDraw,

@@ -101,10 +101,10 @@ pub struct VoxelDraw {
     /// Voxelized as a surface (OR of the voxels the triangles meet, see
     /// [`crate::passes::voxelize_surface`]) instead of a solid (XOR fill).
     pub surface: bool,
-    /// With `surface`: a closed solid thinner than a voxel, of this mean thickness (object
+    /// With `surface`: a closed solid thinner than a voxel, of this thickness (object
     /// units, signed as in
     /// [`Voxelization::ThinSolid`](crate::passes::voxelize_surface::Voxelization)), drawn as
-    /// its dithered mid-surface rather than as its faces.
+    /// its thickened mid-surface rather than as its faces.
     pub thin_solid_thickness: Option<f64>,
 }
 

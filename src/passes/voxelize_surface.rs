@@ -1,5 +1,5 @@
 //! `SurfaceVoxelizer`: open (non-watertight) meshes voxelized as surfaces, and solids thinner
-//! than a voxel as their dithered mid-surface ([`Voxelization::ThinSolid`]), OR-ed into the
+//! than a voxel as their thickened mid-surface ([`Voxelization::ThinSolid`]), OR-ed into the
 //! slabs after the solids of overlap layer 0, inside the same rendering.
 //!
 //! An open mesh leaves unmatched crossings that XOR would turn into a flood of the rest of the
@@ -32,13 +32,17 @@ pub enum Voxelization {
     /// the rest of its column under XOR).
     Surface,
     /// A closed solid thinner than a voxel (a plate, a fin, a thin shell), drawn by the surface
-    /// voxelizer as its dithered mid-surface instead of by XOR fill: the faces
-    /// [`is_mid_surface_face`] selects, moved by half the thickness into the solid, and of the
-    /// voxels such a face meets in a column (one for a flat face, the depth it spans for a
-    /// steep one) the whole run kept when the column's [`dither_threshold`] is under
-    /// [`keep_fraction`]. Each voxel of the mid-surface is kept with probability thickness
-    /// over the voxels the face meets per unit area (the L1 norm of its unit normal, in
-    /// voxels), so the voxels hold the solid's volume on average, spread evenly.
+    /// voxelizer as its mid-surface instead of by XOR fill: the faces [`is_mid_surface_face`]
+    /// selects, moved by half the thickness into the solid. Such a face sets each voxel whose
+    /// sample point lies less than half the thickness from the face's plane, the sample's foot
+    /// on that plane inside the face. The sample point is the voxel's centre moved along the
+    /// face normal's dominant axis by [`sample_offset`] - 1/2 voxel, the offset the same for
+    /// every voxel on a line along that axis: the centre rule of solids (the paper's) with
+    /// each line's centres jittered by a low-discrepancy lattice. A line's expected count is
+    /// then the solid's length along it at every position of the solid, so that no plate lying
+    /// between two centres is lost whole nor one through a centre doubled; the set voxels stay
+    /// within half a voxel of the solid; and as a solid moves, a line's voxels enter and leave
+    /// in order, as under parity.
     ThinSolid {
         /// Mean thickness, object units: negative for a mesh wound clockwise seen from
         /// outside (the faces then move along their counter-clockwise normal, still inward).
@@ -47,22 +51,21 @@ pub enum Voxelization {
 }
 
 /// How an object is voxelized on `grid`: open meshes as surfaces; closed ones as solids, or as
-/// their dithered mid-surface when their mean thickness is under one voxel.
-/// `signed_thickness` is the mean thickness, negative for a mesh wound clockwise seen from
+/// their thickened mid-surface when their thickness is under one voxel. `signed_thickness` is
+/// the thickness (a plate's or a shell's wall), negative for a mesh wound clockwise seen from
 /// outside.
 ///
 /// Why (issue 13, measured in the README): volumetric AO counts volume. The faces' voxels
 /// make a plate a quarter of a voxel thick one or two voxels thick (too dark); parity keeps a
 /// voxel only where its centre is inside, so an axis-aligned plate between two slice centres
-/// vanishes whole (light leaks) and one around a centre becomes a full voxel; the mid-surface
-/// alone, one voxel per column, is still up to eight times the volume of a plate 1/8 voxel
-/// thick. The dithered mid-surface keeps the volume on average, with the kept columns spread
-/// by a low-discrepancy lattice, so that no plate vanishes or doubles as a whole.
+/// vanishes whole (light leaks) and one around a centre becomes a full voxel. Jittering each
+/// line of centres across the plate keeps the volume at every position of the plate and the
+/// set voxels within half a voxel of it, spread by a low-discrepancy lattice.
 ///
-/// Per object, by mean thickness: a mostly thick object (a box with a fin) keeps parity and
-/// loses the fin where no voxel centre is inside it; a mostly thin one is all dithered
-/// mid-surface, its thick parts a sparse shell. Per-region decisions would need each
-/// triangle's local thickness on the GPU: not done.
+/// Per object, by thickness: a mostly thick object (a box with a fin) keeps parity and loses
+/// the fin where no voxel centre is inside it; a mostly thin one is all mid-surface, its thick
+/// parts a shell of its thickness. Per-region decisions would need each triangle's
+/// local thickness on the GPU: not done.
 pub fn voxelization(open: bool, signed_thickness: f64, grid: &SliceGrid) -> Voxelization {
     if open {
         Voxelization::Surface
@@ -91,29 +94,18 @@ pub fn is_mid_surface_face(normal: [f64; 3]) -> bool {
     normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2] > 0.0
 }
 
-/// The fraction of a thin solid's mid-surface voxels to keep for a face with (unnormalized)
-/// normal `normal` in voxel coordinates, `thickness` voxels thick: a face meets |n|_1 voxels
-/// per unit area (n its unit normal), the solid holds `thickness` of volume there. Above 1
-/// for a solid almost a voxel thick and steep: every voxel is kept.
-pub fn keep_fraction(thickness: f64, normal: [f64; 3]) -> f64 {
-    let [x, y, z] = normal;
-    thickness * (x * x + y * y + z * z).sqrt() / (x.abs() + y.abs() + z.abs())
-}
+/// Steps of the sample-offset lattice along the two axes across a line of voxels, in units of
+/// 2^-32: the R2 sequence (powers of 1 / 1.3247..., the "plastic" constant), whose points
+/// cover [0, 1) evenly over any region of the plane. Must match `glsl/voxelize_surface.frag`.
+const SAMPLE_OFFSET_STEPS: [u32; 2] = [0xc13f_a9a9, 0x91e1_0da5];
 
-/// Steps of the dither lattice per column (u, v) and per first slice of the run, in units of
-/// 2^-32: the R3 sequence (powers of 1 / 1.2207..., the "plastic" constant of 3D), whose
-/// points cover [0, 1) evenly along any line or plane of the grid. Must match
-/// `glsl/voxelize_surface.frag`.
-const DITHER_STEPS: [u32; 3] = [0xd1b5_4a33, 0xabc9_8389, 0x8cb9_2ba7];
-
-/// The dither threshold in [0, 1) of the run starting at slice `first` (clamped to -2 at
-/// least, as on the GPU) in column (i, j), in steps of 2^-24 (exact in f32): the run is kept
-/// when it is under the face's [`keep_fraction`].
-pub fn dither_threshold(i: u32, j: u32, first: i32) -> f64 {
-    let h = i
-        .wrapping_mul(DITHER_STEPS[0])
-        .wrapping_add(j.wrapping_mul(DITHER_STEPS[1]))
-        .wrapping_add(((first + 2) as u32).wrapping_mul(DITHER_STEPS[2]));
+/// The sample offset in [0, 1) of the line of voxels along a thin solid's face's dominant
+/// axis (see [`Voxelization::ThinSolid`]) at indices (`a`, `b`) on the two other axes, in
+/// their order (u before v before w), in steps of 2^-24 (exact in f32, as on the GPU).
+pub fn sample_offset(a: u32, b: u32) -> f64 {
+    let h = a
+        .wrapping_mul(SAMPLE_OFFSET_STEPS[0])
+        .wrapping_add(b.wrapping_mul(SAMPLE_OFFSET_STEPS[1]));
     (h >> 8) as f64 / (1u32 << 24) as f64
 }
 
@@ -156,7 +148,7 @@ struct Push {
     first_vertex: u32,
     offset_floats: u32,
     stride_floats: u32,
-    /// 1: a thin solid's dithered mid-surface; 0: every face as is.
+    /// 1: a thin solid's mid-surface; 0: every face as is.
     thin_solid: u32,
     /// Along the face's counter-clockwise unit normal, object units: minus half the thickness.
     mid_surface_shift: f32,

@@ -34,8 +34,8 @@ pub struct GpuObject {
     pub local_bounds: Aabb,
     /// An open mesh (see `Object::is_closed`).
     pub open: bool,
-    /// `Object::signed_mean_thickness`: solids thinner than a voxel are drawn as their
-    /// dithered mid-surface.
+    /// `Object::signed_thickness`: solids thinner than a voxel are drawn as their
+    /// thickened mid-surface.
     pub signed_thickness: f64,
 }
 
@@ -91,7 +91,7 @@ impl SceneGeometry {
                     max: o.bounds().max - local_origin,
                 },
                 open,
-                signed_thickness: o.signed_mean_thickness(),
+                signed_thickness: o.signed_thickness(),
             });
         }
         let bytes: Vec<u8> = data.iter().flat_map(|f| f.to_ne_bytes()).collect();
@@ -111,7 +111,7 @@ impl SceneGeometry {
 
     /// The module's description of object `index`: its range of the vertex stream, read in
     /// place, placed where the scene has it, voxelized as `Scene::voxelization` says on `grid`
-    /// (a surface when open, a dithered mid-surface when thinner than a voxel).
+    /// (a surface when open, a thickened mid-surface when thinner than a voxel).
     pub fn object_desc(&self, index: usize, motion: Motion, grid: &SliceGrid) -> ObjectDesc {
         let o = &self.objects[index];
         let rule = self

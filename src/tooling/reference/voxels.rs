@@ -4,7 +4,7 @@
 
 use crate::grid::SliceGrid;
 use crate::passes::voxelize_surface::{
-    dither_threshold, is_mid_surface_face, keep_fraction, Voxelization, MID_SURFACE_LEAN,
+    is_mid_surface_face, sample_offset, Voxelization, MID_SURFACE_LEAN,
 };
 use crate::tooling::scene::Scene;
 use glam::{DVec2, DVec3};
@@ -67,9 +67,9 @@ struct Crossing {
 /// The voxelization of `scene` on `grid`. Closed objects: voxel k of column (i, j) is filled
 /// when its centre lies inside the object, by the parity of its crossings at or before it.
 /// Open objects (`Scene::voxelization`): voxel (i, j, k) is filled when a triangle meets
-/// [i, i+1] x [j, j+1] x [k, k+1) (see `add_surface`). Solids thinner than a voxel: the same
-/// for their mid-surface's faces, moved and dithered (`add_mid_surface`). Vertices go through
-/// the same f32 rounding as the GPU's vertex buffer.
+/// [i, i+1] x [j, j+1] x [k, k+1) (see `add_surface`). Solids thinner than a voxel: the voxels
+/// whose sample point lies within their thickened mid-surface (`add_mid_surface`). Vertices go
+/// through the same f32 rounding as the GPU's vertex buffer.
 pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
     let (w, h) = grid.raster();
     let slices = grid.slices();
@@ -95,7 +95,7 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
         match scene.voxelization(index, grid) {
             Voxelization::Surface => {
                 for t in 0..object.triangles.len() {
-                    add_surface(&mut out, object.triangle(t).map(to_grid), true, None);
+                    add_surface(&mut out, object.triangle(t).map(to_grid));
                 }
                 continue;
             }
@@ -146,11 +146,12 @@ pub fn voxelize(scene: &Scene, grid: &SliceGrid) -> CpuSlicemap {
     out
 }
 
-/// One face of a thin solid's dithered mid-surface (see `Voxelization::ThinSolid`), given by
-/// its corners in object space: when `is_mid_surface_face` selects it, moved by half of
-/// `thickness` into the solid and voxelized as a surface, each column's run kept by the dither,
-/// as `glsl/voxelize_surface.vert` and `.frag` do in f32. A face within rounding of edge-on to
-/// the lean direction may go either way: its voxels are ambiguous.
+/// One face of a thin solid's mid-surface (see `Voxelization::ThinSolid`), given by its
+/// corners in object space: when `is_mid_surface_face` selects it, moved by half of
+/// `thickness` into the solid; then each voxel whose sample point lies within half of
+/// `thickness_voxels` of the moved face's plane, its foot on the plane inside the face, is
+/// set, as `glsl/voxelize_surface.frag` does in f32. A face within rounding of edge-on to the
+/// lean direction may go either way: its voxels are ambiguous.
 fn add_mid_surface(
     out: &mut CpuSlicemap,
     corners: [DVec3; 3],
@@ -169,17 +170,90 @@ fn add_mid_surface(
         return;
     }
     let moved = corners.map(|p| to_grid(p - unit * (thickness / 2.0)));
-    let normal = (moved[1] - moved[0]).cross(moved[2] - moved[0]);
-    let keep = keep_fraction(thickness_voxels, normal.to_array());
-    add_surface(out, moved, lean.abs() > LEAN_EPSILON, Some(keep));
+    let certain = lean.abs() > LEAN_EPSILON;
+    add_thin_solid_face(out, moved, thickness_voxels / 2.0, certain);
 }
 
 /// How close to edge-on to `MID_SURFACE_LEAN` (cosine) a face's f32 normal may decide its
 /// selection either way.
 const LEAN_EPSILON: f64 = 1e-5;
-/// How close a dither threshold may come to the f32 keep fraction before the GPU could decide
-/// either way.
-const DITHER_EPSILON: f64 = 1e-4;
+
+/// A thin solid's mid-surface face in grid coordinates (`Voxelization::ThinSolid`): voxel
+/// (i, j, k) is set when its sample point, the centre moved along the face normal's dominant
+/// axis by the line's `sample_offset` - 1/2, lies less than `half_thickness` from the face's
+/// plane, and the sample's foot on the plane lies in the closed triangle. Ambiguous: the
+/// voxels within `DEPTH_EPSILON_VOXELS` of either decision, those whose result depends on a
+/// dominant axis within rounding of a tie (f32 corners and arithmetic on the GPU), and every
+/// voxel a face that the GPU may not draw (not `certain`) could set.
+fn add_thin_solid_face(
+    out: &mut CpuSlicemap,
+    corners: [DVec3; 3],
+    half_thickness: f64,
+    certain: bool,
+) {
+    let [a, b, c] = corners;
+    let normal = (b - a).cross(c - a);
+    let len = normal.length();
+    if len == 0.0 {
+        return;
+    }
+    let n = normal / len;
+    let m = n.abs();
+    let eps = DEPTH_EPSILON_VOXELS;
+    // The GPU's dominant axis (ties to the lower one), and any other within rounding of it.
+    let dominant = if m.x >= m.y && m.x >= m.z {
+        0
+    } else if m.y >= m.z {
+        1
+    } else {
+        2
+    };
+    let axes: Vec<usize> = (0..3).filter(|&d| m[d] >= m[dominant] - 1e-5).collect();
+    // Whether voxel `voxel`'s sample for dominant axis `d` is inside (and whether within
+    // rounding of the decision).
+    let sample = |voxel: [u32; 3], d: usize| {
+        let (u, v) = (usize::from(d == 0), if d == 2 { 1 } else { 2 });
+        let mut p = DVec3::new(voxel[0] as f64, voxel[1] as f64, voxel[2] as f64) + 0.5;
+        p[d] += sample_offset(voxel[u], voxel[v]) - 0.5;
+        let e = n.dot(p - a);
+        let foot = p - n * e;
+        let flat = |q: DVec3| DVec2::new(q[u], q[v]);
+        let f = flat(foot);
+        // The foot's signed distances to the edges' lines, in the projection's units.
+        let sides = [(a, b), (b, c), (c, a)].map(|(p, q)| {
+            let (p, q) = (flat(p), flat(q));
+            cross2(q - p, f - p) / (q - p).length()
+        });
+        let inside = sides.iter().all(|&x| x >= 0.0) || sides.iter().all(|&x| x <= 0.0);
+        let near = (e.abs() - half_thickness).abs() < eps
+            || (e.abs() < half_thickness + eps && sides.iter().any(|x| x.abs() < eps));
+        (inside && e.abs() < half_thickness, near)
+    };
+    // Sample points lie within half a voxel of their centres.
+    let reach = DVec3::splat(half_thickness + 0.5 + eps);
+    let (lo, hi) = (a.min(b).min(c) - reach, a.max(b).max(c) + reach);
+    let range = |lo: f64, hi: f64, size: u32| {
+        (lo.floor().max(0.0) as i64)..=(hi.floor().min(size as f64 - 1.0) as i64)
+    };
+    for k in range(lo.z, hi.z, out.slices) {
+        for j in range(lo.y, hi.y, out.height) {
+            for i in range(lo.x, hi.x, out.width) {
+                let voxel = [i as u32, j as u32, k as u32];
+                let centre = DVec3::new(i as f64, j as f64, k as f64) + 0.5;
+                if n.dot(centre - a).abs() >= reach.x {
+                    continue;
+                }
+                let (set, near) = sample(voxel, dominant);
+                let tie = axes.iter().any(|&d| sample(voxel, d) != (set, near));
+                let idx = out.index(voxel[0], voxel[1], voxel[2]);
+                out.filled[idx] |= certain && set;
+                if near || tie || (!certain && set) {
+                    out.ambiguous[idx] = true;
+                }
+            }
+        }
+    }
+}
 
 /// One triangle of a surface: every voxel it meets, the column's square closed, the slice
 /// half-open. The triangle is clipped to each column's square (as `glsl/voxelize_surface.frag`
@@ -187,13 +261,8 @@ const DITHER_EPSILON: f64 = 1e-4;
 ///
 /// Ambiguous: the voxels that the range from the square grown by `DEPTH_EPSILON_VOXELS`, its
 /// ends pushed out by as much, reaches and the range from the square shrunk by as much, ends
-/// pulled in, does not (f32 corners and clipping may decide those either way). Unless
-/// `certain`, the GPU may not draw the triangle at all: every voxel it meets is ambiguous.
-///
-/// `keep`: a thin solid's keep fraction (see `dither_threshold`): a column's run is kept when
-/// the threshold of its first slice is under it. The run is ambiguous where its first slice
-/// or the comparison is within rounding.
-fn add_surface(out: &mut CpuSlicemap, corners: [DVec3; 3], certain: bool, keep: Option<f64>) {
+/// pulled in, does not (f32 corners and clipping may decide those either way).
+fn add_surface(out: &mut CpuSlicemap, corners: [DVec3; 3]) {
     let eps = DEPTH_EPSILON_VOXELS;
     let lo = corners[0].min(corners[1]).min(corners[2]);
     let hi = corners[0].max(corners[1]).max(corners[2]);
@@ -215,32 +284,13 @@ fn add_surface(out: &mut CpuSlicemap, corners: [DVec3; 3], certain: bool, keep: 
             };
             let exact = square(0.0);
             let sure = square(-eps).map(|(w0, w1)| (w0 + eps, w1 - eps));
-            // The GPU's first slice, clamped as there, and whether rounding could change it.
-            let first = |w0: f64| w0.clamp(-2.0, 2048.0).floor() as i32;
-            let (kept, dither_certain) = match (keep, exact) {
-                (None, _) => (true, true),
-                (Some(_), None) => (false, false),
-                (Some(p), Some((w0, _))) => {
-                    let f = first(w0);
-                    let threshold = dither_threshold(i, j, f);
-                    let stable = sure.is_some_and(|(s0, _)| first(s0 - eps) == f)
-                        && first(e0 - eps) == f
-                        && first(w0 + eps) == f;
-                    (
-                        p >= 1.0 || threshold < p,
-                        stable
-                            && (p >= 1.0 + DITHER_EPSILON
-                                || (threshold - p).abs() > DITHER_EPSILON),
-                    )
-                }
-            };
             for k in slice_range(e0 - eps, e1 + eps) {
                 let idx = out.index(i, j, k as u32);
                 let inside = |r: Option<(f64, f64)>| {
                     r.is_some_and(|(w0, w1)| slice_range(w0, w1).contains(&k))
                 };
-                out.filled[idx] |= certain && kept && inside(exact);
-                if !certain || !dither_certain || !inside(sure) {
+                out.filled[idx] |= inside(exact);
+                if !inside(sure) {
                     out.ambiguous[idx] = true;
                 }
             }

@@ -11,6 +11,7 @@ use std::path::Path;
 pub mod city;
 pub(crate) mod closed;
 pub mod gltf;
+pub mod thickness;
 
 /// One closed solid (or, for later issues, a surface), as an indexed triangle mesh.
 #[derive(Debug, Clone)]
@@ -46,28 +47,26 @@ impl Object {
         crate::tooling::scene::closed::is_closed(&self.positions, &self.triangles)
     }
 
-    /// Mean thickness 2 |V| / A (a plate's thickness, two thirds of a sphere's radius), from
-    /// the divergence theorem: exact for a consistently wound closed mesh, smaller otherwise.
-    /// Zero for a mesh without area.
-    pub fn mean_thickness(&self) -> f64 {
-        self.signed_mean_thickness().abs()
-    }
-
-    /// 2 V / A with V signed: [`Self::mean_thickness`], negative for a mesh wound clockwise
+    /// The solid's thickness: the area-weighted median inward distance of its faces (see
+    /// [`thickness`]), or the mean thickness 2 |V| / A where no inward ray meets a face; zero
+    /// for a mesh without volume. Signed like the volume: negative for a mesh wound clockwise
     /// seen from outside (a thin solid's mid-surface moves its faces inward by half of it).
-    pub fn signed_mean_thickness(&self) -> f64 {
+    pub fn signed_thickness(&self) -> f64 {
         let c = self.bounds().centre();
         let (mut volume, mut area) = (0.0, 0.0);
-        for t in 0..self.triangles.len() {
-            let [a, b, d] = self.triangle(t).map(|p| p - c);
+        let corners: Vec<[DVec3; 3]> = (0..self.triangles.len())
+            .map(|t| self.triangle(t))
+            .collect();
+        for [a, b, d] in corners.iter().map(|t| t.map(|p| p - c)) {
             volume += a.dot(b.cross(d)) / 6.0;
             area += (b - a).cross(d - a).length() / 2.0;
         }
-        if area > 0.0 {
-            2.0 * volume / area
-        } else {
-            0.0
+        if volume == 0.0 || area == 0.0 {
+            return 0.0;
         }
+        thickness::median_inward_distance(&corners, volume > 0.0)
+            .unwrap_or(2.0 * volume.abs() / area)
+            .copysign(volume)
     }
 
     /// The object turned by `angle` radians about `axis` through its box centre.
@@ -133,9 +132,10 @@ pub struct Scene {
 /// voxel: the product's rule, or one of the rules it is measured against (issue 13).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ThinRule {
-    /// The dithered mid-surface ([`Voxelization::ThinSolid`]): the product.
+    /// The mid-surface thickened and sampled at jittered voxel centres
+    /// ([`Voxelization::ThinSolid`]): the product.
     #[default]
-    DitheredMidSurface,
+    JitteredCentres,
     /// Parity fill alone, as for thick solids: the paper's voxel-centre rule.
     VoxelCentres,
     /// Every voxel the solid's faces meet, no fill, as an open mesh: the rule before issue 13.
@@ -414,15 +414,12 @@ impl Scene {
     /// How object `index` is voxelized on `grid` (see [`voxelization`]), under `thin_rule`.
     pub fn voxelization(&self, index: usize, grid: &SliceGrid) -> Voxelization {
         let o = &self.objects[index];
-        self.thin_rule.apply(voxelization(
-            !o.is_closed(),
-            o.signed_mean_thickness(),
-            grid,
-        ))
+        self.thin_rule
+            .apply(voxelization(!o.is_closed(), o.signed_thickness(), grid))
     }
 
     /// Names of the objects voxelized as surfaces on `grid` (open meshes, and solids thinner
-    /// than a voxel as their dithered mid-surface), for the user.
+    /// than a voxel as their thickened mid-surface), for the user.
     pub fn surface_names(&self, grid: &SliceGrid) -> Vec<&str> {
         (0..self.objects.len())
             .filter(|&i| self.voxelization(i, grid) != Voxelization::Solid)
