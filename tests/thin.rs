@@ -616,3 +616,166 @@ fn flicker_of_a_sliding_thin_wall() {
     assert!(ours.0 <= faces.0, "{ours:?} vs the faces' {faces:?}");
     assert!(ours.1 <= bound, "step {}", ours.1);
 }
+
+/// A closed mesh from quads (corner lists) and the outward direction at each quad's centre:
+/// each quad's two triangles are wound counter-clockwise seen from outside.
+fn closed_from_quads(name: &str, quads: &[([DVec3; 4], DVec3)]) -> Object {
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    for (q, outward) in quads {
+        let base = positions.len() as u32;
+        positions.extend_from_slice(q);
+        let flip = (q[1] - q[0]).cross(q[2] - q[0]).dot(*outward) < 0.0;
+        for t in [[0, 1, 2], [0, 2, 3]] {
+            let t = if flip { [t[0], t[2], t[1]] } else { t };
+            triangles.push(t.map(|i| base + i));
+        }
+    }
+    Object {
+        name: name.into(),
+        positions,
+        normals: None,
+        triangles,
+    }
+}
+
+/// A thin-walled tube standing on y = 0: outer radius `r`, wall `t`, `height` tall.
+fn tube(name: &str, centre: DVec3, r: f64, t: f64, height: f64) -> Object {
+    let segments = 48;
+    let at = |radius: f64, k: u32, y: f64| {
+        let a = std::f64::consts::TAU * (k % segments) as f64 / segments as f64;
+        centre + DVec3::new(radius * a.cos(), y, radius * a.sin())
+    };
+    let mut quads = Vec::new();
+    for k in 0..segments {
+        let radial = (at(1.0, k, 0.0) + at(1.0, k + 1, 0.0)) / 2.0 - centre;
+        let (ri, h) = (r - t, height);
+        quads.push((
+            [
+                at(r, k, 0.0),
+                at(r, k + 1, 0.0),
+                at(r, k + 1, h),
+                at(r, k, h),
+            ],
+            radial,
+        ));
+        quads.push((
+            [
+                at(ri, k, 0.0),
+                at(ri, k + 1, 0.0),
+                at(ri, k + 1, h),
+                at(ri, k, h),
+            ],
+            -radial,
+        ));
+        quads.push((
+            [at(ri, k, h), at(ri, k + 1, h), at(r, k + 1, h), at(r, k, h)],
+            DVec3::Y,
+        ));
+        quads.push((
+            [
+                at(ri, k, 0.0),
+                at(ri, k + 1, 0.0),
+                at(r, k + 1, 0.0),
+                at(r, k, 0.0),
+            ],
+            -DVec3::Y,
+        ));
+    }
+    closed_from_quads(name, &quads)
+}
+
+/// A thin hemispherical bowl, open side up, its rim at `centre`: outer radius `r`, wall `t`.
+fn bowl(name: &str, centre: DVec3, r: f64, t: f64) -> Object {
+    let (segments, rings) = (40, 12);
+    let at = |radius: f64, s: u32, ring: u32| {
+        let a = std::f64::consts::TAU * (s % segments) as f64 / segments as f64;
+        let phi = std::f64::consts::FRAC_PI_2 * ring as f64 / rings as f64; // 0 at the rim
+        centre + radius * DVec3::new(phi.cos() * a.cos(), -phi.sin(), phi.cos() * a.sin())
+    };
+    let mut quads = Vec::new();
+    for s in 0..segments {
+        for ring in 0..rings {
+            let mid = (at(1.0, s, ring) + at(1.0, s + 1, ring + 1)) / 2.0 - centre;
+            let outer = [
+                at(r, s, ring),
+                at(r, s + 1, ring),
+                at(r, s + 1, ring + 1),
+                at(r, s, ring + 1),
+            ];
+            let ri = r - t;
+            let inner = [
+                at(ri, s, ring),
+                at(ri, s + 1, ring),
+                at(ri, s + 1, ring + 1),
+                at(ri, s, ring + 1),
+            ];
+            quads.push((outer, mid));
+            quads.push((inner, -mid));
+        }
+        let rim = [
+            at(r - t, s, 0),
+            at(r - t, s + 1, 0),
+            at(r, s + 1, 0),
+            at(r, s, 0),
+        ];
+        quads.push((rim, DVec3::Y));
+    }
+    closed_from_quads(name, &quads)
+}
+
+/// Thin shells (issue 13's "thin shells"): two tubes with walls 1/4 and 1/8 voxel thick (R =
+/// 0.4, K = 4), one tilted, and a bowl 1/5 voxel thick, on a floor, against the exact reference
+/// at K = 2, 4, 8 (`cargo test --release --test thin shells -- --nocapture`). Below GTAO 3 x 3
+/// in MAE and p99. Against the voxel-centre rule, what was measured (the README): on par at K =
+/// 2 and 8, above it at K = 4 (by 14 % in MAE over five placements): parity's centres lie
+/// within half the thickness of a turned wall, the jittered ones within half a voxel more, and
+/// a smooth tube turns through few degenerate orientations. Asserted as measured: within 1.5
+/// times its MAE and 1.15 times its p99 at every K.
+#[test]
+fn thin_shells_against_the_exact_reference() {
+    let floor = cuboid(
+        "floor",
+        DVec3::new(-2.0, -0.3, -2.0),
+        DVec3::new(2.0, 0.0, 2.0),
+    );
+    let objects = vec![
+        floor,
+        tube("tube", DVec3::new(-0.8, 0.0, -0.3), 0.45, 0.025, 0.5),
+        rotated(
+            tube(
+                "tilted tube",
+                DVec3::new(0.5, 0.1, -0.5),
+                0.35,
+                0.0125,
+                0.45,
+            ),
+            DVec3::new(1.0, 0.0, 0.3),
+            0.5,
+        ),
+        bowl("bowl", DVec3::new(0.2, 0.5, 0.8), 0.45, 0.02),
+    ];
+    let mut s = scene(objects, 0.4);
+    s.defaults = SceneDefaults {
+        eye: DVec3::new(1.2, 2.8, 2.4),
+        target: DVec3::new(0.0, 0.2, 0.0),
+        up: DVec3::Y,
+        fovy_degrees: 50.0,
+        radius: 0.4,
+    };
+    for (i, o) in s.objects.iter().enumerate().skip(1) {
+        assert!(o.is_closed(), "{}", o.name);
+        eprintln!(
+            "{}: thickness {:.4}",
+            o.name,
+            s.objects[i].signed_thickness()
+        );
+    }
+    for (k, [ours, centres, _, gtao]) in thin_solid_errors_of("thin shells", &s, 64) {
+        assert!(
+            ours.mae <= 1.5 * centres.mae && ours.p99 <= 1.15 * centres.p99,
+            "K = {k}: {ours:?} vs the voxel centres' {centres:?}"
+        );
+        assert!(ours.mae < gtao.mae && ours.p99 < gtao.p99, "K = {k}");
+    }
+}
