@@ -44,32 +44,6 @@ uvec4 slab_mask(int first, int end, int slab) {
     return from_first & ~from_end;
 }
 
-// Writes the mask of slices first <= s < end to every slab (the logic op combines it).
-void write_slices(int first, int end) {
-    slab0 = slab_mask(first, end, 0);
-#if ATTACHMENTS > 1
-    slab1 = slab_mask(first, end, 1);
-#endif
-#if ATTACHMENTS > 2
-    slab2 = slab_mask(first, end, 2);
-#endif
-#if ATTACHMENTS > 3
-    slab3 = slab_mask(first, end, 3);
-#endif
-#if ATTACHMENTS > 4
-    slab4 = slab_mask(first, end, 4);
-#endif
-#if ATTACHMENTS > 5
-    slab5 = slab_mask(first, end, 5);
-#endif
-#if ATTACHMENTS > 6
-    slab6 = slab_mask(first, end, 6);
-#endif
-#if ATTACHMENTS > 7
-    slab7 = slab_mask(first, end, 7);
-#endif
-}
-
 // Writes slice bits given as 32-bit words (word s / 32, bit s % 32) to every slab.
 void write_slab_words(uint words[4 * ATTACHMENTS]) {
     slab0 = uvec4(words[0], words[1], words[2], words[3]);
@@ -94,4 +68,16 @@ void write_slab_words(uint words[4 * ATTACHMENTS]) {
 #if ATTACHMENTS > 7
     slab7 = uvec4(words[28], words[29], words[30], words[31]);
 #endif
+}
+
+// Writes the mask of slices first <= s < end to every slab (the logic op combines it).
+void write_slices(int first, int end) {
+    uint words[4 * ATTACHMENTS];
+    for (int slab = 0; slab < ATTACHMENTS; ++slab) {
+        uvec4 mask = slab_mask(first, end, slab);
+        for (int c = 0; c < 4; ++c) {
+            words[4 * slab + c] = mask[c];
+        }
+    }
+    write_slab_words(words);
 }

@@ -35,6 +35,18 @@ fn plate(thickness: f64, mid: f64, axis: DVec3, angle: f64) -> Object {
     rotated(solid, axis, angle)
 }
 
+/// Uniform numbers in [lo, hi) from a seed: xorshift64*, reproducible without a dependency.
+fn uniform_numbers(seed: u64) -> impl FnMut(f64, f64) -> f64 {
+    let mut state = seed;
+    move |lo, hi| {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        let x = state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
+        lo + (hi - lo) * (x as f64 / (1u64 << 53) as f64)
+    }
+}
+
 /// A cube below and beside the plates that fixes the grid, so that plates of each thickness
 /// sit at a different offset to the slice boundaries (a lone plate's box would put its bottom
 /// face on one).
@@ -97,19 +109,11 @@ fn thin_plates_match_the_cpu_voxelizer_and_keep_their_volume() {
     });
 }
 
-/// 32 plates (16 cases of two) of random thickness (0.1 to 1 voxel), size, place and turn, two at a time and
-/// beside a thick box, at random radii: GPU = CPU outside ambiguous voxels.
+/// 32 plates (16 cases of two) of random thickness (0.1 to 1 voxel), size, place and turn, two
+/// at a time and beside a thick box, at random radii: GPU = CPU outside ambiguous voxels.
 #[test]
 fn random_thin_plates_match_the_cpu_voxelizer() {
-    // xorshift64*: reproducible without a dependency.
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut uniform = |lo: f64, hi: f64| {
-        state ^= state >> 12;
-        state ^= state << 25;
-        state ^= state >> 27;
-        let x = state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
-        lo + (hi - lo) * (x as f64 / (1u64 << 53) as f64)
-    };
+    let mut uniform = uniform_numbers(0x9e37_79b9_7f4a_7c15);
     validated(|ctx| {
         for case in 0..16 {
             let r = uniform(0.1, 0.3);
@@ -396,15 +400,7 @@ fn thin_solid_rules_against_the_exact_reference() {
 /// `cargo test --release --test thin random_thin_scenes -- --nocapture` prints the rows.
 #[test]
 fn random_thin_scenes_against_the_exact_reference() {
-    // xorshift64*: reproducible without a dependency.
-    let mut state = 0x1234_5678_9abc_def1u64;
-    let mut uniform = |lo: f64, hi: f64| {
-        state ^= state >> 12;
-        state ^= state << 25;
-        state ^= state >> 27;
-        let x = state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
-        lo + (hi - lo) * (x as f64 / (1u64 << 53) as f64)
-    };
+    let mut uniform = uniform_numbers(0x1234_5678_9abc_def1);
     let fractions = [0.125, 0.25, 0.5, 0.75, 1.0, 0.2, 0.4, 0.6];
     let scenes = 6;
     // Per K: sums of MAE and p99 for ours, the voxel centres, GTAO.

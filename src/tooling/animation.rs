@@ -202,7 +202,7 @@ pub fn stepped_camera(camera: &Camera, motion: CameraMotion, frame: u32) -> Came
 
 /// Runs the animation: `desc.frames` timed frames with static objects cached, then
 /// `desc.uncached_frames` with every object dynamic, for the comparison; with a camera step,
-/// the camera moves through the static scene instead (see [`run_camera`]).
+/// the camera moves through the static scene instead (see `run_camera`).
 pub fn run(
     ctx: &Arc<Context>,
     scene: &Scene,

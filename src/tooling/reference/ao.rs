@@ -14,6 +14,7 @@
 use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::tooling::camera::Camera;
+use crate::tooling::scene::thickness::bvh_triangles;
 use crate::tooling::scene::Scene;
 use glam::{DVec2, DVec3, Vec3A};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -68,15 +69,7 @@ impl Tracer {
                 );
             }
         }
-        let local = |p: DVec3| (p - origin).as_vec3().into();
-        let triangles: Vec<Triangle> = corners
-            .iter()
-            .map(|c| Triangle {
-                v0: local(c[0]),
-                v1: local(c[1]),
-                v2: local(c[2]),
-            })
-            .collect();
+        let triangles = bvh_triangles(&corners, origin);
         let bvh = build_cwbvh_from_tris(
             &triangles,
             BvhBuildParams::medium_build(),

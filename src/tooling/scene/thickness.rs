@@ -14,23 +14,29 @@ use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
 use std::time::Duration;
 
-/// The area-weighted median inward distance of the closed mesh `triangles` (world corners),
-/// positive; "inward" is against the counter-clockwise normal when `counter_clockwise` (the
-/// mesh's signed volume is positive), along it otherwise. `None` when no face's inward ray
-/// meets another face (an open or degenerate mesh).
-pub fn median_inward_distance(triangles: &[[DVec3; 3]], counter_clockwise: bool) -> Option<f64> {
-    let first = triangles.first()?;
-    // f32 in the BVH: corners relative to one of them keep their precision far from the origin.
-    let origin = first[0];
+/// `triangles` as obvhs's f32 triangles, relative to `origin` (so that f32 keeps precision far
+/// from the world's origin).
+pub(crate) fn bvh_triangles(triangles: &[[DVec3; 3]], origin: DVec3) -> Vec<Triangle> {
     let local = |p: DVec3| Vec3A::from((p - origin).as_vec3());
-    let tris: Vec<Triangle> = triangles
+    triangles
         .iter()
         .map(|c| Triangle {
             v0: local(c[0]),
             v1: local(c[1]),
             v2: local(c[2]),
         })
-        .collect();
+        .collect()
+}
+
+/// The area-weighted median inward distance of the closed mesh `triangles` (world corners),
+/// positive; "inward" is against the counter-clockwise normal when `counter_clockwise` (the
+/// mesh's signed volume is positive), along it otherwise. `None` when no face's inward ray
+/// meets another face (an open or degenerate mesh).
+pub fn median_inward_distance(triangles: &[[DVec3; 3]], counter_clockwise: bool) -> Option<f64> {
+    // f32 in the BVH: corners relative to one of them keep their precision far from the origin.
+    let origin = triangles.first()?[0];
+    let local = |p: DVec3| Vec3A::from((p - origin).as_vec3());
+    let tris = bvh_triangles(triangles, origin);
     // No ray needs to go further than across the mesh's box.
     let (lo, hi) = triangles.iter().flatten().fold(
         (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
