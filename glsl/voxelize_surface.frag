@@ -133,7 +133,7 @@ void write_thin_solid_samples(vec2 lo) {
 
 void main() {
     vec2 lo = floor(gl_FragCoord.xy);
-    if (half_thickness > 0.0) {
+    if (half_thickness >= 0.0) {
         write_thin_solid_samples(lo);
         return;
     }

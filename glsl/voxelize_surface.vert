@@ -46,7 +46,7 @@ layout(push_constant) uniform Push {
 layout(location = 0) flat out vec3 corner_a;
 layout(location = 1) flat out vec3 corner_b;
 layout(location = 2) flat out vec3 corner_c;
-// A thin solid's half thickness in voxels; 0 for a surface's face.
+// A thin solid's half thickness in voxels (>= 0); -1 for a surface's face.
 layout(location = 3) flat out float half_thickness;
 
 // Box corners of the two triangles, in units of the box.
@@ -113,7 +113,7 @@ void main() {
     corner_a = to_voxels(la);
     corner_b = to_voxels(lb);
     corner_c = to_voxels(lc);
-    half_thickness = pc.thin_solid != 0u ? 0.5 * pc.thickness_voxels : 0.0;
+    half_thickness = pc.thin_solid != 0u ? 0.5 * pc.thickness_voxels : -1.0;
     float margin = pc.thin_solid != 0u ? THIN_MARGIN_VOXELS : MARGIN_VOXELS;
     vec2 lo = floor(min(min(corner_a.xy, corner_b.xy), corner_c.xy) - margin);
     vec2 hi = floor(max(max(corner_a.xy, corner_b.xy), corner_c.xy) + margin) + 1.0;
