@@ -14,7 +14,7 @@
 use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::tooling::camera::Camera;
-use crate::tooling::scene::thickness::bvh_triangles;
+use crate::tooling::scene::thickness::{bvh_direction, bvh_triangles};
 use crate::tooling::scene::Scene;
 use glam::{DVec2, DVec3, Vec3A};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -91,7 +91,7 @@ impl Tracer {
     fn ray(&self, origin: DVec3, direction: DVec3, max: f64) -> Ray {
         Ray::new(
             Vec3A::from((origin - self.origin).as_vec3()),
-            Vec3A::from(direction.as_vec3()),
+            bvh_direction(direction),
             0.0,
             max as f32,
         )
@@ -737,4 +737,25 @@ pub fn silhouette_mask(
             })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Tracer;
+    use crate::tooling::scene::{cuboid, Scene};
+    use glam::DVec3;
+
+    #[test]
+    fn a_ray_with_negative_zero_components_still_hits() {
+        let scene = Scene::new(vec![cuboid("box", DVec3::splat(-1.0), DVec3::splat(1.0))]).unwrap();
+        let tracer = Tracer::new(&scene);
+        let origin = DVec3::new(0.25, 5.0, 0.25);
+        for direction in [DVec3::new(0.0, -1.0, 0.0), DVec3::new(-0.0, -1.0, -0.0)] {
+            let hit = tracer.closest(origin, direction, 100.0);
+            assert!(
+                hit.is_some_and(|(t, _)| (t - 4.0).abs() < 1e-5),
+                "{direction:?}: {hit:?}"
+            );
+        }
+    }
 }

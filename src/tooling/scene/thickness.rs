@@ -28,6 +28,13 @@ pub(crate) fn bvh_triangles(triangles: &[[DVec3; 3]], origin: DVec3) -> Vec<Tria
         .collect()
 }
 
+/// `direction` as an obvhs ray direction. Plus zero: obvhs 0.4's traversal reads a negative
+/// zero component as a negative direction and misses (a ray straight down along -y, its x and z
+/// -0.0, found nothing in a box it starts above).
+pub(crate) fn bvh_direction(direction: DVec3) -> Vec3A {
+    Vec3A::from(direction.as_vec3()) + Vec3A::ZERO
+}
+
 /// The area-weighted median inward distance of the closed mesh `triangles` (world corners),
 /// positive; "inward" is against the counter-clockwise normal when `counter_clockwise` (the
 /// mesh's signed volume is positive), along it otherwise. `None` when no face's inward ray
@@ -58,9 +65,7 @@ pub fn median_inward_distance(triangles: &[[DVec3; 3]], counter_clockwise: bool)
         }
         let inward = if counter_clockwise { -normal } else { normal } / (2.0 * area);
         let centroid = (*a + *b + *c) / 3.0;
-        // + 0: no negative zero, which the BVH's octant test reads as a negative direction.
-        let direction = Vec3A::from(inward.as_vec3()) + Vec3A::ZERO;
-        let ray = Ray::new(local(centroid), direction, 0.0, reach);
+        let ray = Ray::new(local(centroid), bvh_direction(inward), 0.0, reach);
         let mut hit = RayHit::none();
         // The face itself is skipped by index, not by a minimum distance: a plate's far side
         // may be closer than any tolerance that would.
