@@ -61,8 +61,8 @@ void edge_crossings(vec3 p, vec3 q, vec2 lo, int axis) {
     }
 }
 
-// The sample offset in [0, 1) of voxel (column, slice), in steps of 2^-24 (exact in f32, as
-// on the CPU).
+// The sample offset in [0, 1) of the line of voxels at indices `line` on the two axes across
+// it, in steps of 2^-24 (exact in f32, as on the CPU's `sample_offset`).
 float sample_offset(uvec2 line) {
     uvec2 steps = line * SAMPLE_OFFSET_STEPS;
     return float((steps.x + steps.y) >> 8u) * (1.0 / 16777216.0);
@@ -98,7 +98,8 @@ void write_thin_solid_samples(vec2 lo) {
     // One slice more each way than the centres' range, clamped to the slabs: the loop's bounds.
     int k0 = max(int(floor(clamp(w_lo - 0.5, -2.0, 2048.0))) - 1, 0);
     int k1 = min(int(ceil(clamp(w_hi - 0.5, -2.0, 2048.0))) + 1, SLICES - 1);
-    // The foot's inside test in the plane of the two axes other than n's largest.
+    // n's largest axis: the voxels on a line along it share a sample offset. The foot's inside
+    // test is in the plane of the two others (pc2: `pc` is the push constants).
     int dominant = m.x >= m.y && m.x >= m.z ? 0 : (m.y >= m.z ? 1 : 2);
     int u = dominant == 0 ? 1 : 0;
     int v = dominant == 2 ? 1 : 2;
