@@ -282,47 +282,41 @@ uint add_column(uint words[WORDS], float du, float dv, float cw, inout ColumnSum
     // (One return, at the end: SPIRV-Tools 2023.2 miscompiles early returns from inlined
     // functions in loops.)
     if (h2 > 0.0) {
-    float half_chord = sqrt(h2);
-    s.total += half_chord;
-    float w0 = cw - half_chord, w1 = cw + half_chord;
-    // w >= 0: truncation is floor, and w - floor(w) the fraction.
-    float k0 = floor(w0), k1 = floor(w1);
-    int r0 = int(k0), r1 = int(k1);
-    float f0 = w0 - k0, f1 = w1 - k1;
-    float b0, b1;
-    int count;
-    int index_total = 0;
-    if (WORDS == 1) {
-        uint bits = words[0];
-        kept = bits & (0xffffffffu >> uint(31 - r1)) & (0xffffffffu << uint(r0));
-        count = bitCount(kept);
-        b0 = float((bits >> uint(r0)) & 1u);
-        b1 = float((bits >> uint(r1)) & 1u);
-    } else {
-        count = count_bits(words, r0, r1);
-        b0 = bit_at(words, r0);
-        b1 = bit_at(words, r1);
-    }
+        float half_chord = sqrt(h2);
+        s.total += half_chord;
+        float w0 = cw - half_chord, w1 = cw + half_chord;
+        // w >= 0: truncation is floor, and w - floor(w) the fraction.
+        float k0 = floor(w0), k1 = floor(w1);
+        int r0 = int(k0), r1 = int(k1);
+        float f0 = w0 - k0, f1 = w1 - k1;
+        float b0, b1;
+        int count;
+        if (WORDS == 1) {
+            uint bits = words[0];
+            kept = bits & (0xffffffffu >> uint(31 - r1)) & (0xffffffffu << uint(r0));
+            count = bitCount(kept);
+            b0 = float((bits >> uint(r0)) & 1u);
+            b1 = float((bits >> uint(r1)) & 1u);
+        } else {
+            count = count_bits(words, r0, r1);
+            b0 = bit_at(words, r0);
+            b1 = bit_at(words, r1);
+        }
+        // The end voxels count only their overlap with the chord: g0 and g1 are their parts
+        // outside it, when filled.
+        float g0 = f0 * b0, g1 = (1.0 - f1) * b1;
+        float filled = float(count) - g0 - g1;
+        s.occupied += filled;
 #if BENT_NORMALS
-    if (WINDOWS > 1) {
-        index_total = filled_index_sum(words, r0, r1);
-    }
-#endif
-#if BENT_NORMALS
-    {
         // Voxel k spans [k, k + 1]: its moment about cw is k + 0.5 - cw (the index sums and
         // counts are summed here, the 0.5 - cw applied once per pixel); the end voxels lose
         // [k0, w0], of moment -f0 (h + f0 / 2), and [w1, k1 + 1], of moment (1 - f1) (h + (1 -
-        // f1) / 2).
-        float g0 = f0 * b0, g1 = (1.0 - f1) * b1;
-        float filled = float(count) - g0 - g1;
+        // f1) / 2). With one window a column the index sums are the caller's (add_kept).
+        int index_total = WINDOWS > 1 ? filled_index_sum(words, r0, r1) : 0;
         s.filled_uv += vec2(du, dv) * filled;
         s.index_and_count += ivec2(index_total, count);
         s.end_moment += half_chord * (g0 - g1) + 0.5 * (f0 * g0 - (1.0 - f1) * g1);
-    }
 #endif
-    // The end voxels count only their overlap with the chord.
-    s.occupied += float(count) - f0 * b0 - (1.0 - f1) * b1;
     }
     return WINDOWS == 1 ? kept : 0u;
 }

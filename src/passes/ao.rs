@@ -75,8 +75,8 @@ pub fn multi_bounce(x: f32, albedo: f32) -> f32 {
     x.max(((x * a + b) * x + c) * x)
 }
 
-/// Format of the half-resolution AO: (AO, the shaded sample's tangent plane n . p and octahedral n,
-/// in voxels).
+/// Format of the half-resolution AO: (AO, the shaded sample's tangent plane n . p and
+/// octahedral n, in voxels).
 pub const HALF_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 
 /// Lift of the tangent sphere's centre beyond R, in voxels: half a voxel keeps the filled
@@ -518,12 +518,8 @@ impl AoPass {
                 desc.format
             };
             for format in std::iter::once(format).chain(desc.bent_normal_format) {
-                let props = unsafe {
-                    ctx.instance
-                        .get_physical_device_format_properties(ctx.physical_device, format)
-                };
                 let blend = vk::FormatFeatureFlags::COLOR_ATTACHMENT_BLEND;
-                if !props.optimal_tiling_features.contains(blend) {
+                if !ctx.optimal_format_features(format).contains(blend) {
                     return Err(Error::Unsupported(format!(
                         "cascaded AO blends its levels into {format:?}, which this device cannot blend"
                     )));
@@ -746,8 +742,8 @@ impl AoPass {
     /// Expects the depth and normal images in the layouts `inputs` gives, their writes made
     /// visible to fragment-shader reads; the slicemap's writes visible to fragment-shader
     /// texel-buffer reads ([`crate::vk::barrier::Access::FragmentSampledRead`]), `slicemap`
-    /// its texel view; `target` writable as a colour attachment (COLOR_ATTACHMENT_OPTIMAL). The descriptors are pushed into `cmd`:
-    /// any number of records per slot and frame. `bent_target`: the bent-normal image (of
+    /// its texel view; `target` writable as a colour attachment (COLOR_ATTACHMENT_OPTIMAL).
+    /// The descriptors are pushed into `cmd`: any number of records per slot and frame. `bent_target`: the bent-normal image (of
     /// [`AoPassDesc::bent_normal_format`], same size and state as `target`), given exactly when
     /// the pass was built with bent normals.
     #[allow(clippy::too_many_arguments)]

@@ -53,12 +53,8 @@ impl UpsamplePass {
                 "AO output format {format:?} is not one of {AO_FORMATS:?}"
             )));
         }
-        let features = unsafe {
-            ctx.instance
-                .get_physical_device_format_properties(ctx.physical_device, format)
-        }
-        .optimal_tiling_features;
-        if !features.contains(vk::FormatFeatureFlags::STORAGE_IMAGE) {
+        let storage = vk::FormatFeatureFlags::STORAGE_IMAGE;
+        if !ctx.optimal_format_features(format).contains(storage) {
             return Err(Error::Unsupported(format!(
                 "half-resolution AO writes {format:?} as a storage image, which this device cannot"
             )));

@@ -44,7 +44,7 @@ pub enum Voxelization {
     /// within half a voxel of the solid; and as a solid moves, a line's voxels enter and leave
     /// in order, as under parity.
     ThinSolid {
-        /// Mean thickness, object units: negative for a mesh wound clockwise seen from
+        /// Thickness, object units: negative for a mesh wound clockwise seen from
         /// outside (the faces then move along their counter-clockwise normal, still inward).
         thickness: f64,
     },

@@ -201,8 +201,8 @@ pub fn stepped_camera(camera: &Camera, motion: CameraMotion, frame: u32) -> Came
 }
 
 /// Runs the animation: `desc.frames` timed frames with static objects cached, then
-/// `desc.uncached_frames` with every object dynamic, for the comparison; with a camera step,
-/// the camera moves through the static scene instead (see `run_camera`).
+/// `desc.uncached_frames` with every object dynamic, for the comparison; with a camera step
+/// or turn, the camera moves through the static scene instead (see `run_camera`).
 pub fn run(
     ctx: &Arc<Context>,
     scene: &Scene,
@@ -269,7 +269,7 @@ pub fn run(
     Ok(report)
 }
 
-/// The camera run: every object static, the camera moving by `step` every frame, the
+/// The camera run: every object static, the camera moving by `motion` every frame, the
 /// flicker over reprojected pixels; then `desc.uncached_frames` frames with the static cache
 /// invalidated before each, for the median full voxelization of every level.
 fn run_camera(
@@ -278,24 +278,24 @@ fn run_camera(
     camera: &Camera,
     settings: Settings,
     desc: &AnimationDesc,
-    step: CameraMotion,
+    motion: CameraMotion,
 ) -> Result<AnimationReport> {
-    if !(step.step.is_finite() && step.turn_degrees.is_finite()) {
+    if !(motion.step.is_finite() && motion.turn_degrees.is_finite()) {
         return Err(Error::InvalidArgument(format!(
             "camera step and turn must be finite, got {} and {}",
-            step.step, step.turn_degrees
+            motion.step, motion.turn_degrees
         )));
     }
     let mut r = SlicemapAo::with_options(ctx, scene, settings, |_| Motion::Static, desc.options)?;
     for f in 0..WARM_UP_FRAMES {
-        r.render(&stepped_camera(camera, step, f))?;
+        r.render(&stepped_camera(camera, motion, f))?;
     }
     let mut report = AnimationReport::started(&r);
     // The same surface point: within 2% of R (a pixel's point moves with its footprint).
     let tolerance = 0.02 * settings.radius;
     let mut prev: Option<(Vec<f32>, Vec<f32>, Camera)> = None;
     for f in WARM_UP_FRAMES..WARM_UP_FRAMES + desc.frames {
-        let cam = stepped_camera(camera, step, f);
+        let cam = stepped_camera(camera, motion, f);
         let (ao, depth, timings) = r.render_with_depth(&cam)?;
         if let Some((pa, pd, pc)) = &prev {
             let x = reprojected_flicker(
@@ -325,7 +325,7 @@ fn run_camera(
         let last = WARM_UP_FRAMES + desc.frames;
         for f in last..last + desc.uncached_frames {
             r.invalidate_static_cache();
-            let (_, t) = r.render(&stepped_camera(camera, step, f))?;
+            let (_, t) = r.render(&stepped_camera(camera, motion, f))?;
             full.push(t);
         }
         report.full_voxelize_ms = Some(PassTimings::median(&full).ms(Pass::Voxelize));

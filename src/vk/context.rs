@@ -194,6 +194,16 @@ impl Context {
         &self.properties.limits
     }
 
+    /// What the device can do with `format` in optimal tiling.
+    pub fn optimal_format_features(&self, format: vk::Format) -> vk::FormatFeatureFlags {
+        // SAFETY: the physical device belongs to the instance, both alive as long as `self`.
+        unsafe {
+            self.instance
+                .get_physical_device_format_properties(self.physical_device, format)
+        }
+        .optimal_tiling_features
+    }
+
     pub(crate) fn allocator(&self) -> std::sync::MutexGuard<'_, Allocator> {
         // Poisoning only follows a panic elsewhere; the allocator's state is still consistent.
         self.allocator.lock().unwrap_or_else(|e| e.into_inner())
