@@ -228,6 +228,7 @@ struct ColumnSums {
     // operations a word in place of 3 to 5 popcounts, each a dozen instructions on AVX2.
     uvec4 kept_planes;
     int kept_words;
+    uint pending_word; // with kept_words odd, the word that waits for its pair
 #endif
 };
 
@@ -241,13 +242,28 @@ ColumnSums no_columns() {
     s.end_moment = 0.0;
     s.kept_planes = uvec4(0u);
     s.kept_words = 0;
+    s.pending_word = 0u;
 #endif
     return s;
 }
 
 #if BENT_NORMALS
+// Ripple-carry adds `carry`, of weight 2^from, into the bit planes from..3.
+void ripple_into_planes(inout ColumnSums s, uint carry, int from) {
+    [[unroll]] for (int b = from; b < 4; ++b) {
+        uint next = s.kept_planes[b] & carry;
+        s.kept_planes[b] ^= carry;
+        carry = next;
+    }
+}
+
 // Adds the counted words' index sums to s.index_and_count.x and empties the counter.
 void flush_kept(inout ColumnSums s) {
+    if (s.kept_words % 2 == 1) {
+        ripple_into_planes(s, s.pending_word, 0);
+    }
+    s.index_and_count.y += int(bitCount(s.kept_planes.x) + 2 * bitCount(s.kept_planes.y)
+        + 4 * bitCount(s.kept_planes.z) + 8 * bitCount(s.kept_planes.w));
     s.index_and_count.x += field_index_sum(s.kept_planes.x, WINDOW_BITS)
         + 2 * field_index_sum(s.kept_planes.y, WINDOW_BITS)
         + 4 * field_index_sum(s.kept_planes.z, WINDOW_BITS)
@@ -256,15 +272,18 @@ void flush_kept(inout ColumnSums s) {
     s.kept_words = 0;
 }
 
-// Counts one word of kept bits (a ripple-carry add into the bit planes). The word count is
-// known when the shader is compiled (the loops are unrolled), so the flush every 15 words is
-// too.
+// Counts one word of kept bits. Words are taken in pairs: a carry-save add of the pair into
+// the ones plane (5 operations) leaves one carry word for the higher planes, where adding the
+// words one by one ripples each through all four. The word count is known when the shader is
+// compiled (the loops are unrolled), so which word waits and the flush every 15 words are too.
 void add_kept(inout ColumnSums s, uint word) {
-    uint carry = word;
-    [[unroll]] for (int b = 0; b < 4; ++b) {
-        uint next = s.kept_planes[b] & carry;
-        s.kept_planes[b] ^= carry;
-        carry = next;
+    if (s.kept_words % 2 == 0) {
+        s.pending_word = word;
+    } else {
+        uint a = s.kept_planes[0] ^ s.pending_word;
+        uint carry = (s.kept_planes[0] & s.pending_word) | (a & word);
+        s.kept_planes[0] = a ^ word;
+        ripple_into_planes(s, carry, 1);
     }
     s.kept_words += 1;
     if (s.kept_words == 15) {
@@ -313,9 +332,9 @@ uint add_column(uint words[WORDS], float du, float dv, float cw, inout ColumnSum
         // [k0, w0], of moment -f0 (h + f0 / 2), and [w1, k1 + 1], of moment (1 - f1) (h + (1 -
         // f1) / 2). With one window a column the index sums are the caller's (add_kept).
         int index_total = WINDOWS > 1 ? filled_index_sum(words, r0, r1) : 0;
-        s.filled_uv += vec2(du, dv) * filled;
-        s.index_and_count += ivec2(index_total, count);
-        s.end_moment += half_chord * (g0 - g1) + 0.5 * (f0 * g0 - (1.0 - f1) * g1);
+        s.filled_uv.x += du * filled;
+        s.index_and_count += WINDOWS > 1 ? ivec2(index_total, count) : ivec2(0);
+        s.end_moment += g0 * (k0 + w0) + g1 * (w1 + k1 + 1.0);
 #endif
     }
     return WINDOWS == 1 ? kept : 0u;
@@ -525,6 +544,10 @@ void main() {
                 }
 #endif
                 float dv = d0.y + float(j);
+#if BENT_NORMALS
+                // The row's v moment is dv times its filled length: once a row.
+                float occupied_before_row = sums.occupied;
+#endif
                 [[unroll]] for (int i = 0; i < SPAN; ++i) {
                     // Columns no sphere centre of this cell reaches (known at compile time).
                     if (abs(i - REACH) > row_reach(j - REACH)) {
@@ -549,6 +572,7 @@ void main() {
 #endif
                 }
 #if BENT_NORMALS
+                sums.filled_uv.y += dv * (sums.occupied - occupied_before_row);
                 // Only the words that hold some of the row's columns (known at compile time).
                 int first_bit = (REACH - row_reach(j - REACH)) * WINDOW_BITS;
                 int end_bit = (REACH + row_reach(j - REACH) + 1) * WINDOW_BITS;
@@ -564,8 +588,8 @@ void main() {
         sums.total *= 2.0;
 #if BENT_NORMALS
         flush_kept(sums);
-        float moment_w = float(sums.index_and_count.x) + (0.5 - cw) * float(sums.index_and_count.y)
-            + sums.end_moment;
+        float moment_w = float(sums.index_and_count.x)
+            + 0.5 * (float(sums.index_and_count.y) - sums.end_moment) - cw * sums.occupied;
         filled_moment = vec3(sums.filled_uv, moment_w);
 #endif
     } else {
