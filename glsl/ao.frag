@@ -220,12 +220,12 @@ struct ColumnSums {
 #if BENT_NORMALS
     vec2 filled_uv;
     ivec2 index_and_count; // with one window a column the index sums are the caller's
-    float end_moment;
+    float end_moment; // the moment about cw of the end voxels' parts outside the chords
     // With one window a column the callers gather the columns' kept bits into whole words (a
     // brick's texel, a row) and count them here (add_kept): bit b of every bit position's
     // count of the words added is in kept_planes[b], for kept_words words (< 16). The words'
-    // index sums are then 4 field_index_sums every 15 words, not one a word: about 8 bit
-    // operations a word in place of 3 to 5 popcounts, each a dozen instructions on AVX2.
+    // index sums and counts are then taken from the planes every 15 words, not a word at a
+    // time: about 5.5 bit operations a word in place of 5 to 9 popcounts and their sums.
     uvec4 kept_planes;
     int kept_words;
     uint pending_word; // with kept_words odd, the word that waits for its pair
@@ -328,13 +328,17 @@ uint add_column(uint words[WORDS], float du, float dv, float cw, inout ColumnSum
         s.occupied += filled;
 #if BENT_NORMALS
         // Voxel k spans [k, k + 1]: its moment about cw is k + 0.5 - cw (the index sums and
-        // counts are summed here, the 0.5 - cw applied once per pixel); the end voxels lose
-        // [k0, w0], of moment -f0 (h + f0 / 2), and [w1, k1 + 1], of moment (1 - f1) (h + (1 -
-        // f1) / 2). With one window a column the index sums are the caller's (add_kept).
+        // counts are summed apart, the 0.5 - cw applied once per pixel). The end voxels lose
+        // [k0, w0] and [w1, k1 + 1]; their moments are taken at the chord's ends, -h g0 and
+        // h g1, not at their own centres (h + f0 / 2, h + (1 - f1) / 2): continuous all the
+        // same, at most half a voxel's moment off per end, one product where the exact form
+        // takes three; the mean angle error against the exact reference moved by 0.04 degrees.
+        // The u moment is summed here, the v moment once a row. With one window a column the
+        // index sums and counts are the caller's (add_kept).
         int index_total = WINDOWS > 1 ? filled_index_sum(words, r0, r1) : 0;
         s.filled_uv.x += du * filled;
         s.index_and_count += WINDOWS > 1 ? ivec2(index_total, count) : ivec2(0);
-        s.end_moment += g0 * (k0 + w0) + g1 * (w1 + k1 + 1.0);
+        s.end_moment += half_chord * (g1 - g0);
 #endif
     }
     return WINDOWS == 1 ? kept : 0u;
@@ -466,7 +470,7 @@ void main() {
         if (cascade_weight <= 0.0) {
             out_ao = vec4(cascade_rest, cascade_rest * sample_plane(n, p0));
 #if BENT_NORMALS
-            out_bent = vec4(cascade_rest * normalize(world_from_grid(n)), 0.0);
+            out_bent = vec4(cascade_rest * world_from_grid(n), 0.0);
 #endif
             return;
         }
@@ -589,7 +593,7 @@ void main() {
 #if BENT_NORMALS
         flush_kept(sums);
         float moment_w = float(sums.index_and_count.x)
-            + 0.5 * (float(sums.index_and_count.y) - sums.end_moment) - cw * sums.occupied;
+            + (0.5 - cw) * float(sums.index_and_count.y) - sums.end_moment;
         filled_moment = vec3(sums.filled_uv, moment_w);
 #endif
     } else {
@@ -617,12 +621,11 @@ void main() {
         // (Almost) nothing empty, or no direction: the normal.
         bool degenerate = !outside && empty <= 1.0e-4 * sums.total || dot(b, b) <= 0.0;
         b = degenerate ? n : normalize(b);
-        out_bent = encode_bent(normalize(world_from_grid(b)));
+        out_bent = encode_bent(world_from_grid(b)); // (a permutation: still unit)
         if (CASCADE_LEVEL >= 0) {
             // Weighted like the AO; the share no level holds is the normal's. xyz only: a
             // vector blended across a band is renormalized by its reader.
-            out_bent = vec4(cascade_weight * normalize(world_from_grid(b))
-                                + cascade_rest * normalize(world_from_grid(n)), 0.0);
+            out_bent = vec4(cascade_weight * world_from_grid(b) + cascade_rest * world_from_grid(n), 0.0);
         }
     }
 #endif
