@@ -219,7 +219,7 @@ struct ColumnSums {
     float occupied;
 #if BENT_NORMALS
     vec2 filled_uv;
-    ivec2 index_and_count; // with one window a column the index sums are the caller's
+    ivec2 index_and_count; // filled slices' index sum and count (with one window: add_kept's)
     float end_moment; // the moment about cw of the end voxels' parts outside the chords
     // With one window a column the callers gather the columns' kept bits into whole words (a
     // brick's texel, a row) and count them here (add_kept): bit b of every bit position's
@@ -257,7 +257,8 @@ void ripple_into_planes(inout ColumnSums s, uint carry, int from) {
     }
 }
 
-// Adds the counted words' index sums to s.index_and_count.x and empties the counter.
+// Adds the counted words' index sums and counts to s.index_and_count and empties the counter
+// (the word waiting for its pair included).
 void flush_kept(inout ColumnSums s) {
     if (s.kept_words % 2 == 1) {
         ripple_into_planes(s, s.pending_word, 0);
@@ -294,7 +295,7 @@ void add_kept(inout ColumnSums s, uint word) {
 
 // Adds to `s` the column (du, dv) from the sphere's centre (in voxels), whose slices from the
 // windows' first one are `words`, the centre at cw along them. Returns, with one window a
-// column, the slices its chord keeps (the caller sums their indices in batches), else 0.
+// column, the slices its chord keeps (the caller counts them in batches), else 0.
 uint add_column(uint words[WORDS], float du, float dv, float cw, inout ColumnSums s) {
     float h2 = RADIUS * RADIUS - du * du - dv * dv;
     uint kept = 0u;
