@@ -626,7 +626,8 @@ void main() {
         if (CASCADE_LEVEL >= 0) {
             // Weighted like the AO; the share no level holds is the normal's. xyz only: a
             // vector blended across a band is renormalized by its reader.
-            out_bent = vec4(cascade_weight * world_from_grid(b) + cascade_rest * world_from_grid(n), 0.0);
+            vec3 blended = cascade_weight * world_from_grid(b) + cascade_rest * world_from_grid(n);
+            out_bent = vec4(blended, 0.0);
         }
     }
 #endif
