@@ -212,6 +212,13 @@ int filled_index_sum(uint words[WORDS], int r0, int r1) {
 }
 #endif
 
+#if BENT_NORMALS
+// Whether a column's kept slices go through the bit-sliced counter (add_kept): when they fit
+// one word; and the width of a column's field in the counted words.
+const bool COUNTED = WORDS == 1;
+const int COUNTED_FIELD = WINDOWS == 1 ? WINDOW_BITS : 32;
+#endif
+
 // What the columns add up to: half chords (the sphere's volume), their filled parts, and with
 // bent normals the filled part's moments.
 struct ColumnSums {
@@ -219,10 +226,11 @@ struct ColumnSums {
     float occupied;
 #if BENT_NORMALS
     vec2 filled_uv;
-    ivec2 index_and_count; // filled slices' index sum and count (with one window: add_kept's)
+    ivec2 index_and_count; // filled slices' index sum and count (one word: add_kept's)
     float end_moment; // the moment about cw of the end voxels' parts outside the chords
-    // With one window a column the callers gather the columns' kept bits into whole words (a
-    // brick's texel, a row) and count them here (add_kept): bit b of every bit position's
+    // With a column's slices in one word the callers count the columns' kept bits here
+    // (add_kept): with one window a column gathered into whole words (a row's, COUNTED_FIELD
+    // bits a column), with several a column's word as it is. Bit b of every bit position's
     // count of the words added is in kept_planes[b], for kept_words words (< 16). The words'
     // index sums and counts are then taken from the planes every 15 words, not a word at a
     // time: about 5.5 bit operations a word in place of 5 to 9 popcounts and their sums.
@@ -265,10 +273,10 @@ void flush_kept(inout ColumnSums s) {
     }
     s.index_and_count.y += int(bitCount(s.kept_planes.x) + 2 * bitCount(s.kept_planes.y)
         + 4 * bitCount(s.kept_planes.z) + 8 * bitCount(s.kept_planes.w));
-    s.index_and_count.x += field_index_sum(s.kept_planes.x, WINDOW_BITS)
-        + 2 * field_index_sum(s.kept_planes.y, WINDOW_BITS)
-        + 4 * field_index_sum(s.kept_planes.z, WINDOW_BITS)
-        + 8 * field_index_sum(s.kept_planes.w, WINDOW_BITS);
+    s.index_and_count.x += field_index_sum(s.kept_planes.x, COUNTED_FIELD)
+        + 2 * field_index_sum(s.kept_planes.y, COUNTED_FIELD)
+        + 4 * field_index_sum(s.kept_planes.z, COUNTED_FIELD)
+        + 8 * field_index_sum(s.kept_planes.w, COUNTED_FIELD);
     s.kept_planes = uvec4(0u);
     s.kept_words = 0;
 }
@@ -294,8 +302,8 @@ void add_kept(inout ColumnSums s, uint word) {
 #endif
 
 // Adds to `s` the column (du, dv) from the sphere's centre (in voxels), whose slices from the
-// windows' first one are `words`, the centre at cw along them. Returns, with one window a
-// column, the slices its chord keeps (the caller counts them in batches), else 0.
+// windows' first one are `words`, the centre at cw along them. Returns, with a column's slices
+// in one word, the slices its chord keeps (the caller counts them in batches), else 0.
 uint add_column(uint words[WORDS], float du, float dv, float cw, inout ColumnSums s) {
     float h2 = RADIUS * RADIUS - du * du - dv * dv;
     uint kept = 0u;
@@ -334,15 +342,19 @@ uint add_column(uint words[WORDS], float du, float dv, float cw, inout ColumnSum
         // h g1, not at their own centres (h + f0 / 2, h + (1 - f1) / 2): continuous all the
         // same, at most half a voxel's moment off per end, one product where the exact form
         // takes three; the mean angle error against the exact reference moved by 0.04 degrees.
-        // The u moment is summed here, the v moment once a row. With one window a column the
-        // index sums and counts are the caller's (add_kept).
-        int index_total = WINDOWS > 1 ? filled_index_sum(words, r0, r1) : 0;
+        // The u moment is summed here, the v moment once a row. With the slices in one word
+        // the index sums and counts are the caller's (add_kept).
+        int index_total = COUNTED ? 0 : filled_index_sum(words, r0, r1);
         s.filled_uv.x += du * filled;
-        s.index_and_count += WINDOWS > 1 ? ivec2(index_total, count) : ivec2(0);
+        s.index_and_count += COUNTED ? ivec2(0) : ivec2(index_total, count);
         s.end_moment += half_chord * (g1 - g0);
 #endif
     }
-    return WINDOWS == 1 ? kept : 0u;
+#if BENT_NORMALS
+    return COUNTED ? kept : 0u;
+#else
+    return 0u;
+#endif
 }
 
 // Whether any column of `brick` lies within R of c (its column centre nearest c does).
@@ -573,7 +585,11 @@ void main() {
                     }
                     uint kept = add_column(words, d0.x + float(i), dv, cw, sums);
 #if BENT_NORMALS
-                    row_kept[bit >> 5] |= kept << uint(bit & 31);
+                    if (WINDOWS == 1) {
+                        row_kept[bit >> 5] |= kept << uint(bit & 31);
+                    } else if (COUNTED) {
+                        add_kept(sums, kept);
+                    }
 #endif
                 }
 #if BENT_NORMALS

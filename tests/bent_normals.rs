@@ -93,7 +93,7 @@ fn the_ao_image_is_bit_identical_with_and_without_bent_normals() {
 
 #[test]
 fn bent_normals_match_the_exact_reference_and_beat_the_plain_normal() {
-    // K = 4 reads one window layer (the brick-wide index sums), K = 8 two (per column).
+    // K = 4 reads one window layer (a row's words counted), K = 8 two (each column's word).
     for (name, k) in [("default", 4.0), ("room", 4.0), ("default", 8.0)] {
         let scene = Scene::builtin(name).unwrap();
         let camera = Camera::of_scene(&scene);
@@ -318,9 +318,9 @@ fn multi_bounce_on_the_gpu_output_is_the_fit_of_the_plain_ao() {
     });
 }
 
-/// The 4 x 2 bricks (16-bit windows: one window layer at K = 4, summed a brick at a time; two at
-/// K = 8, per column) and the 2 x 2 bricks (32-bit windows, per column) hold the same voxels:
-/// their bent normals agree up to the order of the float sums.
+/// The 4 x 2 bricks (16-bit windows: one window layer at K = 4, a row's words counted; two at
+/// K = 8, each column's word) and the 2 x 2 bricks (32-bit windows, a column a word) hold the
+/// same voxels: their bent normals agree up to the order of the float sums.
 #[test]
 fn bent_normals_agree_across_brick_layouts() {
     let scene = Scene::builtin("default").unwrap();
