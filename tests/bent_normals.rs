@@ -319,14 +319,16 @@ fn multi_bounce_on_the_gpu_output_is_the_fit_of_the_plain_ao() {
 }
 
 /// The 4 x 2 bricks (16-bit windows: one window layer at K = 4, a row's words counted; two at
-/// K = 8, each column's word) and the 2 x 2 bricks (32-bit windows, a column a word) hold the
-/// same voxels: their bent normals agree up to the order of the float sums.
+/// K = 8, each column's word), the 2 x 2 bricks (32-bit windows, a column a word) and the 4 x 4
+/// bricks (8-bit windows: two or three layers, each column's word) hold the same voxels: their
+/// bent normals agree up to the order of the float sums.
 #[test]
 fn bent_normals_agree_across_brick_layouts() {
+    use slicemap_ao::passes::repack::SlicemapLayout;
     let scene = Scene::builtin("default").unwrap();
     let camera = Camera::of_scene(&scene);
     for k in [4.0, 8.0] {
-        let (a, b) = validated(|ctx| {
+        let (a, others) = validated(|ctx| {
             let of = |layout| {
                 let options = HostOptions {
                     layout,
@@ -337,19 +339,21 @@ fn bent_normals_agree_across_brick_layouts() {
                     .unwrap()
             };
             (
-                of(slicemap_ao::passes::repack::SlicemapLayout::Bricks4x2),
-                of(slicemap_ao::passes::repack::SlicemapLayout::Bricks2x2),
+                of(SlicemapLayout::Bricks4x2),
+                [SlicemapLayout::Bricks2x2, SlicemapLayout::Bricks4x4].map(|l| (l, of(l))),
             )
         });
-        let worst = a
-            .iter()
-            .zip(&b)
-            .map(|(x, y)| angle_degrees(*x, *y))
-            .filter(|d| d.is_finite())
-            .fold(0.0, f64::max);
-        assert!(
-            worst < 0.05,
-            "K = {k}: the layouts' bent normals differ by {worst} degrees"
-        );
+        for (layout, b) in others {
+            let worst = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| angle_degrees(*x, *y))
+                .filter(|d| d.is_finite())
+                .fold(0.0, f64::max);
+            assert!(
+                worst < 0.05,
+                "K = {k}: {layout:?}'s bent normals differ from 4 x 2 bricks' by {worst} degrees"
+            );
+        }
     }
 }
