@@ -1,9 +1,9 @@
 #version 460
 // Surface voxelization: OR in the slices the triangle meets within this fragment's column.
 //
-// Rule (the CPU reference, src/reference.rs, follows it): voxel (i, j, k) is set when the
-// closed triangle meets [i, i+1] x [j, j+1] x [k, k+1). The depth range [w0, w1] of the
-// triangle within the column's closed square sets slices floor(w0) to floor(w1). A flat
+// Rule (the CPU reference, src/tooling/reference/voxels.rs, follows it): voxel (i, j, k) is set
+// when the closed triangle meets [i, i+1] x [j, j+1] x [k, k+1). The depth range [w0, w1] of
+// the triangle within the column's closed square sets slices floor(w0) to floor(w1). A flat
 // surface thus sets the one voxel whose centre is nearest to it (ties go up, as the half-open
 // intervals do), and a steep one sets the whole depth it spans within the column: no holes
 // between neighbouring columns.
@@ -16,8 +16,9 @@
 // A thin solid's mid-surface face sets instead each voxel of the column whose sample point
 // lies within half the thickness of the face's plane, its foot on the plane inside the face
 // (src/passes/voxelize_surface.rs, `Voxelization::ThinSolid`; the CPU follows it in
-// `add_thin_solid_face`). The sample point is the voxel's centre moved along the face's unit
-// normal n by (offset - 1/2) |n|_1 voxels, the offset in [0, 1) from the R3 lattice.
+// `add_thin_solid_face`). The sample point is the voxel's centre moved along the face normal's
+// dominant axis by offset - 1/2 voxel, the offset in [0, 1) the same along each line of voxels
+// on that axis (an R2 lattice over the two other indices).
 
 #extension GL_GOOGLE_include_directive : require
 #include "slab_bits.glsl"
@@ -27,7 +28,7 @@ layout(location = 1) flat in vec3 corner_b;
 layout(location = 2) flat in vec3 corner_c;
 layout(location = 3) flat in float half_thickness;
 
-// Steps of the R3 lattice in units of 2^-32 (SAMPLE_OFFSET_STEPS on the CPU).
+// Steps of the R2 lattice in units of 2^-32 (SAMPLE_OFFSET_STEPS on the CPU).
 const uvec2 SAMPLE_OFFSET_STEPS = uvec2(0xc13fa9a9u, 0x91e10da5u);
 // Slices a fragment can hold.
 const int SLICES = 128 * ATTACHMENTS;
