@@ -555,10 +555,11 @@ void main() {
                     }
                 }
 #if BENT_NORMALS
-                uint row_kept[SPAN_WORDS];
-                [[unroll]] for (int m = 0; m < SPAN_WORDS; ++m) {
-                    row_kept[m] = 0u;
-                }
+                // The row's kept bits gathered a word at a time (word `kept_word_index` of the
+                // row, known at compile time) and counted as soon as the next column starts
+                // another word: one live word, not the row's.
+                uint kept_row_word = 0u;
+                int kept_word_index = -1;
 #endif
                 float dv = d0.y + float(j);
 #if BENT_NORMALS
@@ -586,7 +587,12 @@ void main() {
                     uint kept = add_column(words, d0.x + float(i), dv, cw, sums);
 #if BENT_NORMALS
                     if (WINDOWS == 1) {
-                        row_kept[bit >> 5] |= kept << uint(bit & 31);
+                        if (kept_word_index >= 0 && kept_word_index != bit >> 5) {
+                            add_kept(sums, kept_row_word);
+                            kept_row_word = 0u;
+                        }
+                        kept_word_index = bit >> 5;
+                        kept_row_word |= kept << uint(bit & 31);
                     } else if (COUNTED) {
                         add_kept(sums, kept);
                     }
@@ -594,13 +600,8 @@ void main() {
                 }
 #if BENT_NORMALS
                 sums.filled_uv.y += dv * (sums.occupied - occupied_before_row);
-                // Only the words that hold some of the row's columns (known at compile time).
-                int first_bit = (REACH - row_reach(j - REACH)) * WINDOW_BITS;
-                int end_bit = (REACH + row_reach(j - REACH) + 1) * WINDOW_BITS;
-                [[unroll]] for (int m = 0; m < SPAN_WORDS; ++m) {
-                    if (WINDOWS == 1 && 32 * m + 32 > first_bit && 32 * m < end_bit) {
-                        add_kept(sums, row_kept[m]);
-                    }
+                if (WINDOWS == 1 && kept_word_index >= 0) {
+                    add_kept(sums, kept_row_word);
                 }
 #endif
             }
