@@ -14,9 +14,9 @@
 use crate::bounds::Aabb;
 use crate::error::{Error, Result};
 use crate::tooling::camera::Camera;
-use crate::tooling::scene::thickness::{bvh_direction, bvh_triangles};
+use crate::tooling::scene::thickness::{bvh_direction, bvh_point, bvh_triangles};
 use crate::tooling::scene::Scene;
-use glam::{DVec2, DVec3, Vec3A};
+use glam::{DVec2, DVec3};
 use indicatif::{ProgressBar, ProgressStyle};
 use obvhs::cwbvh::{builder::build_cwbvh_from_tris, CwBvh};
 use obvhs::ray::{Ray, RayHit};
@@ -90,7 +90,7 @@ impl Tracer {
 
     fn ray(&self, origin: DVec3, direction: DVec3, max: f64) -> Ray {
         Ray::new(
-            Vec3A::from((origin - self.origin).as_vec3()),
+            bvh_point(origin, self.origin),
             bvh_direction(direction),
             0.0,
             max as f32,

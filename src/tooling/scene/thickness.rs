@@ -14,16 +14,20 @@ use obvhs::triangle::Triangle;
 use obvhs::BvhBuildParams;
 use std::time::Duration;
 
-/// `triangles` as obvhs's f32 triangles, relative to `origin` (so that f32 keeps precision far
-/// from the world's origin).
+/// `p` as an obvhs f32 point relative to `origin` (so that f32 keeps precision far from the
+/// world's origin).
+pub(crate) fn bvh_point(p: DVec3, origin: DVec3) -> Vec3A {
+    Vec3A::from((p - origin).as_vec3())
+}
+
+/// `triangles` as obvhs's f32 triangles, relative to `origin` (see [`bvh_point`]).
 pub(crate) fn bvh_triangles(triangles: &[[DVec3; 3]], origin: DVec3) -> Vec<Triangle> {
-    let local = |p: DVec3| Vec3A::from((p - origin).as_vec3());
     triangles
         .iter()
         .map(|c| Triangle {
-            v0: local(c[0]),
-            v1: local(c[1]),
-            v2: local(c[2]),
+            v0: bvh_point(c[0], origin),
+            v1: bvh_point(c[1], origin),
+            v2: bvh_point(c[2], origin),
         })
         .collect()
 }
@@ -42,7 +46,6 @@ pub(crate) fn bvh_direction(direction: DVec3) -> Vec3A {
 pub fn median_inward_distance(triangles: &[[DVec3; 3]], counter_clockwise: bool) -> Option<f64> {
     // f32 in the BVH: corners relative to one of them keep their precision far from the origin.
     let origin = triangles.first()?[0];
-    let local = |p: DVec3| Vec3A::from((p - origin).as_vec3());
     let tris = bvh_triangles(triangles, origin);
     // No ray needs to go further than across the mesh's box.
     let (lo, hi) = triangles.iter().flatten().fold(
@@ -65,7 +68,12 @@ pub fn median_inward_distance(triangles: &[[DVec3; 3]], counter_clockwise: bool)
         }
         let inward = if counter_clockwise { -normal } else { normal } / (2.0 * area);
         let centroid = (*a + *b + *c) / 3.0;
-        let ray = Ray::new(local(centroid), bvh_direction(inward), 0.0, reach);
+        let ray = Ray::new(
+            bvh_point(centroid, origin),
+            bvh_direction(inward),
+            0.0,
+            reach,
+        );
         let mut hit = RayHit::none();
         // The face itself is skipped by index, not by a minimum distance: a plate's far side
         // may be closer than any tolerance that would.
