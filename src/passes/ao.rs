@@ -743,9 +743,9 @@ impl AoPass {
     /// visible to fragment-shader reads; the slicemap's writes visible to fragment-shader
     /// texel-buffer reads ([`crate::vk::barrier::Access::FragmentSampledRead`]), `slicemap`
     /// its texel view; `target` writable as a colour attachment (COLOR_ATTACHMENT_OPTIMAL).
-    /// The descriptors are pushed into `cmd`: any number of records per slot and frame. `bent_target`: the bent-normal image (of
-    /// [`AoPassDesc::bent_normal_format`], same size and state as `target`), given exactly when
-    /// the pass was built with bent normals.
+    /// The descriptors are pushed into `cmd`: any number of records per slot and frame.
+    /// `bent_target`: the bent-normal image (of [`AoPassDesc::bent_normal_format`], same size
+    /// and state as `target`), given exactly when the pass was built with bent normals.
     #[allow(clippy::too_many_arguments)]
     pub fn record(
         &mut self,
