@@ -121,7 +121,8 @@ void write_thin_solid_samples(vec2 lo) {
         vec3 foot = p - n * e;
         vec2 f = vec2(foot[u], foot[v]);
         float s0 = edge_side(pa, pb, f), s1 = edge_side(pb, pc2, f), s2 = edge_side(pc2, pa, f);
-        bool inside = (s0 >= 0.0 && s1 >= 0.0 && s2 >= 0.0) || (s0 <= 0.0 && s1 <= 0.0 && s2 <= 0.0);
+        bool inside = (s0 >= 0.0 && s1 >= 0.0 && s2 >= 0.0)
+            || (s0 <= 0.0 && s1 <= 0.0 && s2 <= 0.0);
         if (inside) {
             words[k >> 5] |= 1u << uint(k & 31);
             any = true;
