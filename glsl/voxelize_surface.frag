@@ -17,8 +17,8 @@
 // lies within half the thickness of the face's plane, its foot on the plane inside the face
 // (src/passes/voxelize_surface.rs, `Voxelization::ThinSolid`; the CPU follows it in
 // `add_thin_solid_face`). The sample point is the voxel's centre moved along the face normal's
-// dominant axis by offset - 1/2 voxel, the offset in [0, 1) the same along each line of voxels
-// on that axis (an R2 lattice over the two other indices).
+// dominant axis by `sample_shift`, under 1/(2q) voxel for the face's jitter divisor q (below;
+// no move for q = 0), the same along each line of voxels on that axis.
 
 #extension GL_GOOGLE_include_directive : require
 #include "slab_bits.glsl"
@@ -30,6 +30,10 @@ layout(location = 3) flat in float half_thickness;
 
 // Steps of the R2 lattice in units of 2^-32 (SAMPLE_OFFSET_STEPS on the CPU).
 const uvec2 SAMPLE_OFFSET_STEPS = uvec2(0xc13fa9a9u, 0x91e10da5u);
+// The jitter divisor's denominators and tolerance (JITTER_DENOMINATORS, JITTER_TOLERANCE on
+// the CPU).
+const int JITTER_DENOMINATORS = 6;
+const float JITTER_TOLERANCE = 0.2;
 // Slices a fragment can hold.
 const int SLICES = 128 * ATTACHMENTS;
 
@@ -69,6 +73,58 @@ float sample_offset(uvec2 line) {
     return float((steps.x + steps.y) >> 8u) * (1.0 / 16777216.0);
 }
 
+uint greatest_common_divisor(uint a, uint b) {
+    for (int i = 0; i < 8 && b != 0u; ++i) {
+        uint r = a % b;
+        a = b;
+        b = r;
+    }
+    return a;
+}
+
+// A thin solid's face's jitter (`jitter` on the CPU), from its slopes (dw/du, dw/dv of its
+// plane along the dominant axis, in voxels): x, its divisor, the least q in 1 ..
+// JITTER_DENOMINATORS whose multiples of both slopes lie within JITTER_TOLERANCE of whole
+// numbers p (0 when none does); yz, the block of lines that share a lattice point: q lines
+// along the first axis whose p is prime to q (each of the q phases once), else q x q.
+uvec3 jitter(vec2 slopes) {
+    uint divisor = 0u;
+    for (int q = JITTER_DENOMINATORS; q >= 1; --q) {
+        vec2 x = float(q) * slopes;
+        vec2 off = abs(x - round(x));
+        if (max(off.x, off.y) <= JITTER_TOLERANCE) {
+            divisor = uint(q);
+        }
+    }
+    uvec2 block = uvec2(1u);
+    if (divisor > 1u) {
+        uvec2 p = uvec2(abs(round(float(divisor) * slopes))) % divisor;
+        bool prime_u = greatest_common_divisor(divisor, p.x) == 1u;
+        bool prime_v = greatest_common_divisor(divisor, p.y) == 1u;
+        block = prime_u ? uvec2(divisor, 1u) : (prime_v ? uvec2(1u, divisor) : uvec2(divisor));
+    }
+    return uvec3(divisor, block);
+}
+
+// How far the sample points of line `line` move along the dominant axis, in voxels (the CPU's
+// `sample_shift`): with divisor q, the lattice point of the line's block, plus the drift of the
+// crossings' phase within 1/q (the slopes' residuals against p / q times the line's indices,
+// times q), less the whole number nearest to that sum at the block's centre line, divided by
+// q; none for q = 0.
+float sample_shift(uvec2 line, uvec3 face_jitter, vec2 residuals) {
+    float shift = 0.0;
+    if (face_jitter.x > 0u) {
+        float q = float(face_jitter.x);
+        uvec2 block = line / face_jitter.yz;
+        float lattice = sample_offset(block) - 0.5;
+        // The block's centre line decides the wrap, so that the block's q phases stay 1/q apart.
+        vec2 centre = vec2(block * face_jitter.yz) + 0.5 * vec2(face_jitter.yz - 1u);
+        float wrap = round(lattice + q * dot(residuals, centre));
+        shift = (lattice + q * dot(residuals, vec2(line)) - wrap) / q;
+    }
+    return shift;
+}
+
 // Twice the signed area of (p, q, r): which side of p-q the point r lies on.
 float edge_side(vec2 p, vec2 q, vec2 r) {
     return (q.x - p.x) * (r.y - p.y) - (q.y - p.y) * (r.x - p.x);
@@ -104,6 +160,11 @@ void write_thin_solid_samples(vec2 lo) {
     int dominant = m.x >= m.y && m.x >= m.z ? 0 : (m.y >= m.z ? 1 : 2);
     int u = dominant == 0 ? 1 : 0;
     int v = dominant == 2 ? 1 : 2;
+    vec2 slopes = -vec2(n[u], n[v]) / n[dominant];
+    uvec3 face_jitter = jitter(slopes);
+    // (q = 1 keeps the lattice as it is: see `jitter` on the CPU.)
+    vec2 residuals = face_jitter.x > 1u
+        ? slopes - round(float(face_jitter.x) * slopes) / float(face_jitter.x) : vec2(0.0);
     vec2 pa = vec2(a[u], a[v]), pb = vec2(b[u], b[v]), pc2 = vec2(c[u], c[v]);
     uint words[4 * ATTACHMENTS];
     for (int i = 0; i < 4 * ATTACHMENTS; ++i) {
@@ -113,7 +174,7 @@ void write_thin_solid_samples(vec2 lo) {
     for (int k = k0; k <= k1; ++k) {
         ivec3 voxel = ivec3(ivec2(lo), k);
         vec3 p = vec3(voxel) + 0.5;
-        p[dominant] += sample_offset(uvec2(voxel[u], voxel[v])) - 0.5;
+        p[dominant] += sample_shift(uvec2(voxel[u], voxel[v]), face_jitter, residuals);
         float e = dot(n, p - a);
         if (abs(e) >= half_thickness) {
             continue;

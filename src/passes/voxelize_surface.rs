@@ -36,13 +36,20 @@ pub enum Voxelization {
     /// selects, moved by half the thickness into the solid. Such a face sets each voxel whose
     /// sample point lies less than half the thickness from the face's plane, the sample's foot
     /// on that plane inside the face. The sample point is the voxel's centre moved along the
-    /// face normal's dominant axis by [`sample_offset`] - 1/2 voxel, the offset the same for
-    /// every voxel on a line along that axis: the centre rule of solids (the paper's) with
-    /// each line's centres jittered by a low-discrepancy lattice. A line's expected count is
+    /// face normal's dominant axis by [`sample_shift`], the same for every voxel on a line
+    /// along that axis: the centre rule of solids (the paper's) with each line's centres
+    /// jittered by a low-discrepancy lattice, by as much as the face needs. Where the face
+    /// crosses its lines (the phase of the crossing within a voxel) changes from line to line by
+    /// its two slopes; when q times both lie near whole numbers ([`jitter`]), the crossings
+    /// take about q phases, 1/q apart, so a jitter over 1/q voxel fills the gaps (over a whole
+    /// voxel for an axis-aligned face, q = 1), one lattice point per block of lines that holds
+    /// each phase equally often. A face no q fits (q = 0) has
+    /// phases spread by its slopes alone and keeps its centres. A line's expected count is
     /// then the solid's length along it at every position of the solid, so that no plate lying
     /// between two centres is lost whole nor one through a centre doubled; the set voxels stay
-    /// within half a voxel of the solid; and as a solid moves, a line's voxels enter and leave
-    /// in order, as under parity.
+    /// within 1/(2q) voxel of the solid (plus half its thickness), where a full jitter puts
+    /// them up to half a voxel off; and as a solid moves, a line's voxels enter and leave in
+    /// order, as under parity.
     ThinSolid {
         /// Thickness, object units: negative for a mesh wound clockwise seen from
         /// outside (the faces then move along their counter-clockwise normal, still inward).
@@ -59,8 +66,9 @@ pub enum Voxelization {
 /// make a plate a quarter of a voxel thick one or two voxels thick (too dark); parity keeps a
 /// voxel only where its centre is inside, so an axis-aligned plate between two slice centres
 /// vanishes whole (light leaks) and one around a centre becomes a full voxel. Jittering each
-/// line of centres across the plate keeps the volume at every position of the plate and the
-/// set voxels within half a voxel of it, spread by a low-discrepancy lattice.
+/// line of centres across the plate, by as much as the face's slopes need, keeps the volume at
+/// every position of the plate and the set voxels within 1/(2q) voxel of it (q the face's
+/// jitter divisor, up to 0.2 more for q > 1), spread by a low-discrepancy lattice.
 ///
 /// Per object, by thickness: a mostly thick object (a box with a fin) keeps parity and loses
 /// the fin where no voxel centre is inside it; a mostly thin one is all mid-surface, its thick
@@ -99,14 +107,116 @@ pub fn is_mid_surface_face(normal: [f64; 3]) -> bool {
 /// cover [0, 1) evenly over any region of the plane. Must match `glsl/voxelize_surface.frag`.
 const SAMPLE_OFFSET_STEPS: [u32; 2] = [0xc13f_a9a9, 0x91e1_0da5];
 
-/// The sample offset in [0, 1) of the line of voxels along a thin solid's face's dominant
-/// axis (see [`Voxelization::ThinSolid`]) at indices (`a`, `b`) on the two other axes, in
-/// their order (u before v before w), in steps of 2^-24 (exact in f32, as on the GPU).
-pub fn sample_offset(a: u32, b: u32) -> f64 {
+/// The sample offset in [0, 1) of a line (or, see [`sample_shift`], a block of lines) of voxels
+/// along a thin solid's face's dominant axis (see [`Voxelization::ThinSolid`]) at indices (`a`,
+/// `b`) on the two other axes, in their order (u before v before w), in steps of 2^-24 (exact in
+/// f32, as on the GPU).
+fn sample_offset(a: u32, b: u32) -> f64 {
     let h = a
         .wrapping_mul(SAMPLE_OFFSET_STEPS[0])
         .wrapping_add(b.wrapping_mul(SAMPLE_OFFSET_STEPS[1]));
     (h >> 8) as f64 / (1u32 << 24) as f64
+}
+
+/// The jitter divisors a thin solid's face may take, 1 to this (see [`jitter_divisor`]). Must
+/// match `glsl/voxelize_surface.frag`.
+pub const JITTER_DENOMINATORS: u32 = 6;
+
+/// How close to whole numbers (in voxels) q times a face's slopes must lie for q to be its
+/// jitter divisor. Must match `glsl/voxelize_surface.frag`.
+pub const JITTER_TOLERANCE: f64 = 0.2;
+
+/// How a thin solid's face jitters its lines' sample points (see [`Voxelization::ThinSolid`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Jitter {
+    /// q: the sample points move by up to 1/(2q) voxel; 0: they stay at the centres.
+    pub divisor: u32,
+    /// The block of lines (along the two axes across the dominant one) that share a lattice
+    /// point: q lines along the first axis whose whole number p (q times its slope, rounded) is
+    /// prime to q, so that the block holds each of the face's q phases once; else q x q.
+    pub block: [u32; 2],
+    /// The slopes less p / q (for q > 1; else 0): how the crossings' phase within 1/q drifts
+    /// from line to line.
+    pub residuals: [f64; 2],
+}
+
+/// A thin solid's face's jitter from its `slopes` (dw/du and dw/dv of its plane, w along its
+/// normal's dominant axis, in voxels): its divisor is the least q in 1 ..=
+/// [`JITTER_DENOMINATORS`] whose multiples of both slopes lie within `tolerance` of whole
+/// numbers, or 0 (no jitter) when none does. The product's tolerance is [`JITTER_TOLERANCE`].
+/// As `glsl/voxelize_surface.frag` computes it.
+pub fn jitter(slopes: [f64; 2], tolerance: f64) -> Jitter {
+    let divisor = (1..=JITTER_DENOMINATORS)
+        .find(|&q| {
+            slopes.iter().all(|s| {
+                let x = q as f64 * s;
+                (x - x.round()).abs() <= tolerance
+            })
+        })
+        .unwrap_or(0);
+    let whole = slopes.map(|s| (divisor as f64 * s).round());
+    let mut block = [1, 1];
+    if divisor > 1 {
+        let prime = |p: f64| greatest_common_divisor(divisor, p.abs() as u32 % divisor) == 1;
+        block = if prime(whole[0]) {
+            [divisor, 1]
+        } else if prime(whole[1]) {
+            [1, divisor]
+        } else {
+            [divisor, divisor]
+        };
+    }
+    // q = 1 keeps the lattice as it is (no drift): taking the drift out there too spreads the
+    // crossings evenly whatever the slopes, but measured worse on the random plates (README).
+    let residuals = if divisor > 1 {
+        let q = divisor as f64;
+        [slopes[0] - whole[0] / q, slopes[1] - whole[1] / q]
+    } else {
+        [0.0; 2]
+    };
+    Jitter {
+        divisor,
+        block,
+        residuals,
+    }
+}
+
+fn greatest_common_divisor(a: u32, b: u32) -> u32 {
+    if b == 0 {
+        a
+    } else {
+        greatest_common_divisor(b, a % b)
+    }
+}
+
+/// How far, in voxels, the sample points of the line of voxels at indices (`a`, `b`) on the two
+/// axes across a face's dominant axis move along it from the voxels' centres under `jitter`,
+/// as the GPU computes it: with divisor q, y = the lattice point of the line's block - 1/2,
+/// plus the drift of the crossings' phase within 1/q (q times the residuals times the line's
+/// indices), less the whole number nearest to y at the block's centre line (so that every
+/// block's q phases are exactly 1/q apart: the crossings less the shifts spread evenly over a
+/// voxel whatever the slopes); the shift is y / q, within 1/(2q) + the tolerance of 0. None
+/// for divisor 0. The second value is the shift with the wrap the other way when the centre's
+/// y lies within `margin` of a half (f32 may go either way there), else the same.
+pub fn sample_shift(a: u32, b: u32, jitter: Jitter, margin: f64) -> [f64; 2] {
+    if jitter.divisor == 0 {
+        return [0.0; 2];
+    }
+    let q = jitter.divisor as f64;
+    let [bu, bv] = jitter.block;
+    let lattice = sample_offset(a / bu, b / bv) - 0.5;
+    let drift = |a: f64, b: f64| q * (jitter.residuals[0] * a + jitter.residuals[1] * b);
+    // The block's centre line decides the wrap, so that the block's q phases stay 1/q apart.
+    let centre = |i: u32, n: u32| (i / n * n) as f64 + 0.5 * (n - 1) as f64;
+    let at_centre = lattice + drift(centre(a, bu), centre(b, bv));
+    let wrap = at_centre.round();
+    let y = lattice + drift(a as f64, b as f64) - wrap;
+    let other = if (at_centre - wrap).abs() > 0.5 - margin {
+        y + (at_centre - wrap).signum()
+    } else {
+        y
+    };
+    [y / q, other / q]
 }
 
 /// Checks that `mesh` can be voxelized as a surface (see the module docs).
@@ -303,5 +413,71 @@ impl SurfaceVoxelizer {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn simple_slopes_take_their_denominators() {
+        let j = jitter([0.0, 0.1], JITTER_TOLERANCE);
+        assert_eq!((j.divisor, j.block), (1, [1, 1]));
+        let j = jitter([0.0, 1.0 / 3.0 + 0.01], JITTER_TOLERANCE);
+        assert_eq!(
+            (j.divisor, j.block),
+            (3, [1, 3]),
+            "blocks along the axis with p = 1"
+        );
+        let j = jitter([-0.5, 0.5], JITTER_TOLERANCE);
+        assert_eq!((j.divisor, j.block), (2, [2, 1]));
+        assert!((j.residuals[0]).abs() < 1e-12 && j.residuals[1].abs() < 1e-12);
+        // (2 / 6, 3 / 6): q = 6, neither 2 nor 3 prime to it.
+        let j = jitter([2.0 / 6.0 + 0.001, 0.5], 0.02);
+        assert_eq!((j.divisor, j.block), (6, [6, 6]));
+    }
+
+    /// Where a face crosses its lines relative to their sample points, over a patch of lines:
+    /// as even over a voxel as the slopes allow, whatever the slopes (the property that keeps a
+    /// thin solid's volume), with the shifts within 1/(2q) of the centres.
+    #[test]
+    fn jittered_crossings_spread_evenly_over_a_voxel() {
+        let (lines, bins) = (24u32, 8usize);
+        // The worst bin's deviation from the mean, for faces of divisor q > 1, q = 1 (the
+        // lattice as it is, its drift kept) and q = 0 (the slopes alone spread the crossings).
+        let mut worst = [(0.0, [0.0; 2]); 3];
+        for a in 0..=100 {
+            for b in 0..=100 {
+                let slopes = [a as f64 / 100.0 - 0.5, b as f64 / 100.0 - 0.3];
+                let j = jitter(slopes, JITTER_TOLERANCE);
+                let mut histogram = vec![0.0; bins];
+                for u in 100..100 + lines {
+                    for v in 300..300 + lines {
+                        let [shift, _] = sample_shift(u, v, j, 0.0);
+                        let limit = 0.5 / j.divisor.max(1) as f64 + JITTER_TOLERANCE;
+                        assert!(shift.abs() <= limit + 1e-12, "{slopes:?} {j:?}: {shift}");
+                        let crossing = 0.37 + slopes[0] * u as f64 + slopes[1] * v as f64;
+                        let phase = (crossing - shift).rem_euclid(1.0);
+                        histogram[((phase * bins as f64) as usize).min(bins - 1)] += 1.0;
+                    }
+                }
+                let mean = (lines * lines) as f64 / bins as f64;
+                let deviation = histogram
+                    .iter()
+                    .map(|h| (h - mean).abs() / mean)
+                    .fold(0.0, f64::max);
+                let kind = match j.divisor {
+                    0 => 2,
+                    1 => 1,
+                    _ => 0,
+                };
+                if deviation > worst[kind].0 {
+                    worst[kind] = (deviation, slopes);
+                }
+            }
+        }
+        eprintln!("worst bin deviation, q > 1 / q = 1 / q = 0: {worst:?}");
+        assert!(worst[0].0 < 0.25, "{worst:?}");
     }
 }

@@ -4,7 +4,8 @@
 
 use crate::grid::SliceGrid;
 use crate::passes::voxelize_surface::{
-    is_mid_surface_face, sample_offset, Voxelization, MID_SURFACE_LEAN,
+    is_mid_surface_face, jitter, sample_shift, Jitter, Voxelization, JITTER_TOLERANCE,
+    MID_SURFACE_LEAN,
 };
 use crate::tooling::scene::Scene;
 use glam::{DVec2, DVec3};
@@ -178,12 +179,17 @@ fn add_mid_surface(
 /// selection either way.
 const LEAN_EPSILON: f64 = 1e-5;
 
+/// How close to its wrap (in the lattice's units, a 1/q voxel) a sample shift may go either
+/// way: f32 slopes times line indices up to 2^11.
+const WRAP_EPSILON: f64 = 2e-3;
+
 /// A thin solid's mid-surface face in grid coordinates (`Voxelization::ThinSolid`): voxel
 /// (i, j, k) is set when its sample point, the centre moved along the face normal's dominant
-/// axis by the line's `sample_offset` - 1/2, lies less than `half_thickness` from the face's
-/// plane, and the sample's foot on the plane lies in the closed triangle. Ambiguous: the
-/// voxels within `DEPTH_EPSILON_VOXELS` of either decision, those whose result depends on a
-/// dominant axis within rounding of a tie (f32 corners and arithmetic on the GPU), and every
+/// axis by the line's `sample_shift` for the face's jitter, lies less than
+/// `half_thickness` from the face's plane, and the sample's foot on the plane lies in the
+/// closed triangle. Ambiguous: the voxels within `DEPTH_EPSILON_VOXELS` of either decision,
+/// those whose result depends on a dominant axis within rounding of a tie or on a jitter
+/// divisor within rounding of the tolerance (f32 corners and arithmetic on the GPU), and every
 /// voxel a face that the GPU may not draw (not `certain`) could set.
 fn add_thin_solid_face(
     out: &mut CpuSlicemap,
@@ -208,13 +214,25 @@ fn add_thin_solid_face(
     } else {
         2
     };
-    let axes: Vec<usize> = (0..3).filter(|&d| m[d] >= m[dominant] - 1e-5).collect();
-    // Whether voxel `voxel`'s sample for dominant axis `d` is inside (and whether within
-    // rounding of the decision).
-    let sample = |voxel: [u32; 3], d: usize| {
-        let (u, v) = (usize::from(d == 0), if d == 2 { 1 } else { 2 });
+    let across = |d: usize| (usize::from(d == 0), if d == 2 { 1 } else { 2 });
+    // The dominant axis with its jitter: the GPU's, and every other within rounding (of the
+    // axes' tie or of the jitter's tolerance).
+    let face_jitter = |d: usize, tolerance: f64| {
+        let (u, v) = across(d);
+        jitter([-n[u] / n[d], -n[v] / n[d]], tolerance)
+    };
+    let gpu = (dominant, face_jitter(dominant, JITTER_TOLERANCE));
+    let mut choices: Vec<(usize, Jitter)> = (0..3)
+        .filter(|&d| m[d] >= m[dominant] - 1e-5)
+        .flat_map(|d| [-1e-5, 0.0, 1e-5].map(|e| (d, face_jitter(d, JITTER_TOLERANCE + e))))
+        .collect();
+    choices.dedup();
+    // Whether voxel `voxel`'s sample for dominant axis `d`, jitter `j` and (of the shifts
+    // rounding may give) shift `which` is inside (and whether within rounding of the decision).
+    let sample = |voxel: [u32; 3], (d, j): (usize, Jitter), which: usize| {
+        let (u, v) = across(d);
         let mut p = DVec3::new(voxel[0] as f64, voxel[1] as f64, voxel[2] as f64) + 0.5;
-        p[d] += sample_offset(voxel[u], voxel[v]) - 0.5;
+        p[d] += sample_shift(voxel[u], voxel[v], j, WRAP_EPSILON)[which];
         let e = n.dot(p - a);
         let foot = p - n * e;
         let flat = |q: DVec3| DVec2::new(q[u], q[v]);
@@ -243,8 +261,10 @@ fn add_thin_solid_face(
                 if n.dot(centre - a).abs() >= reach.x {
                     continue;
                 }
-                let (set, near) = sample(voxel, dominant);
-                let tie = axes.iter().any(|&d| sample(voxel, d) != (set, near));
+                let (set, near) = sample(voxel, gpu, 0);
+                let tie = choices
+                    .iter()
+                    .any(|&c| (0..2).any(|which| sample(voxel, c, which) != (set, near)));
                 let idx = out.index(voxel[0], voxel[1], voxel[2]);
                 out.filled[idx] |= certain && set;
                 if near || tie || (!certain && set) {
