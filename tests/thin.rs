@@ -720,58 +720,155 @@ fn bowl(name: &str, centre: DVec3, r: f64, t: f64) -> Object {
     closed_from_quads(name, &quads)
 }
 
-/// Thin shells (issue 13's "thin shells"): two tubes with walls 1/4 and 1/8 voxel thick (R =
-/// 0.4, K = 4), one tilted, and a bowl 1/5 voxel thick, on a floor, against the exact reference
-/// at K = 2, 4, 8 (`cargo test --release --test thin shells -- --nocapture`). Below GTAO 3 x 3
-/// in MAE and p99. Against the voxel-centre rule, what was measured (the README): on par at K =
-/// 2 and 8, above it at K = 4 (by 14 % in MAE over five placements): parity's centres lie
-/// within half the thickness of a turned wall, the jittered ones within half a voxel more, and
-/// a smooth tube turns through few degenerate orientations. Asserted as measured: within 1.5
-/// times its MAE and 1.15 times its p99 at every K.
-#[test]
-fn thin_shells_against_the_exact_reference() {
+/// Per K, the mean over `scenes` of (ours, the voxel centres', GTAO 3 x 3) MAE and p99, each
+/// scene asserted below GTAO in both.
+fn mean_errors_below_gtao(name: &str, scenes: &[Scene]) -> Vec<(f64, [[f64; 2]; 3])> {
+    let mut sums: Vec<(f64, [[f64; 2]; 3])> = Vec::new();
+    for (i, s) in scenes.iter().enumerate() {
+        for (at, (k, [ours, centres, _, gtao])) in
+            thin_solid_errors_of(&format!("{name} {i}"), s, 64)
+                .into_iter()
+                .enumerate()
+        {
+            assert!(
+                ours.mae < gtao.mae && ours.p99 < gtao.p99,
+                "{name} {i}, K = {k}"
+            );
+            if sums.len() <= at {
+                sums.push((k, [[0.0; 2]; 3]));
+            }
+            for (sum, e) in sums[at].1.iter_mut().zip([ours, centres, gtao]) {
+                sum[0] += e.mae / scenes.len() as f64;
+                sum[1] += e.p99 / scenes.len() as f64;
+            }
+        }
+    }
+    for (k, [ours, centres, gtao]) in &sums {
+        eprintln!(
+            "{name}, mean of {}, K = {k}: jittered centres MAE {:.5} p99 {:.4}, voxel centres {:.5} {:.4}, gtao 3x3 {:.5} {:.4}",
+            scenes.len(), ours[0], ours[1], centres[0], centres[1], gtao[0], gtao[1]
+        );
+    }
+    sums
+}
+
+fn shells_scene(objects: Vec<Object>, eye: DVec3) -> Scene {
     let floor = cuboid(
         "floor",
         DVec3::new(-2.0, -0.3, -2.0),
         DVec3::new(2.0, 0.0, 2.0),
     );
-    let objects = vec![
-        floor,
-        tube("tube", DVec3::new(-0.8, 0.0, -0.3), 0.45, 0.025, 0.5),
-        rotated(
-            tube(
-                "tilted tube",
-                DVec3::new(0.5, 0.1, -0.5),
-                0.35,
-                0.0125,
-                0.45,
-            ),
-            DVec3::new(1.0, 0.0, 0.3),
-            0.5,
-        ),
-        bowl("bowl", DVec3::new(0.2, 0.5, 0.8), 0.45, 0.02),
-    ];
-    let mut s = scene(objects, 0.4);
+    let mut s = scene([vec![floor], objects].concat(), 0.4);
     s.defaults = SceneDefaults {
-        eye: DVec3::new(1.2, 2.8, 2.4),
+        eye,
         target: DVec3::new(0.0, 0.2, 0.0),
         up: DVec3::Y,
         fovy_degrees: 50.0,
         radius: 0.4,
     };
-    for (i, o) in s.objects.iter().enumerate().skip(1) {
+    s
+}
+
+/// Thin shells (issue 13's "thin shells"): two tubes with walls 1/4 and 1/8 voxel thick (R =
+/// 0.4, K = 4), one tilted, and a bowl 1/5 voxel thick, on a floor, placed at five offsets
+/// along x (0 to 1.1 voxel), against the exact reference at K = 2, 4, 8 (`cargo test --release
+/// --test thin shells -- --nocapture`). Each placement below GTAO 3 x 3 in MAE and p99; the
+/// means at or below the voxel-centre rule's in both, at every K (issue 13's goal; above it at
+/// K = 4 before each face's jitter took its divisor, by 14 % in MAE).
+#[test]
+fn thin_shells_against_the_exact_reference() {
+    let scenes: Vec<Scene> = [0.0, 0.031, 0.057, 0.083, 0.111]
+        .iter()
+        .map(|&dx| {
+            let objects = vec![
+                tube("tube", DVec3::new(-0.8, 0.0, -0.3), 0.45, 0.025, 0.5),
+                rotated(
+                    tube(
+                        "tilted tube",
+                        DVec3::new(0.5, 0.1, -0.5),
+                        0.35,
+                        0.0125,
+                        0.45,
+                    ),
+                    DVec3::new(1.0, 0.0, 0.3),
+                    0.5,
+                ),
+                bowl("bowl", DVec3::new(0.2, 0.5, 0.8), 0.45, 0.02),
+            ];
+            let moved = objects
+                .into_iter()
+                .map(|mut o| {
+                    o.positions
+                        .iter_mut()
+                        .for_each(|p| *p += DVec3::new(dx, 0.0, 0.0));
+                    o
+                })
+                .collect();
+            shells_scene(moved, DVec3::new(1.2, 2.8, 2.4))
+        })
+        .collect();
+    for (i, o) in scenes[0].objects.iter().enumerate().skip(1) {
         assert!(o.is_closed(), "{}", o.name);
         eprintln!(
             "{}: thickness {:.4}",
             o.name,
-            s.objects[i].signed_thickness()
+            scenes[0].objects[i].signed_thickness()
         );
     }
-    for (k, [ours, centres, _, gtao]) in thin_solid_errors_of("thin shells", &s, 64) {
+    for (k, [ours, centres, _]) in mean_errors_below_gtao("thin shells", &scenes) {
         assert!(
-            ours.mae <= 1.5 * centres.mae && ours.p99 <= 1.15 * centres.p99,
+            ours[0] <= centres[0] && ours[1] <= centres[1],
             "K = {k}: {ours:?} vs the voxel centres' {centres:?}"
         );
-        assert!(ours.mae < gtao.mae && ours.p99 < gtao.p99, "K = {k}");
+    }
+}
+
+/// Six scenes of four random thin shells each (tubes and bowls, walls 0.12 to 0.9 voxel of K =
+/// 4 thick, half of them turned at random), not used to choose the jitter's constants
+/// (`cargo test --release --test thin random_thin_shells -- --nocapture`): each scene below
+/// GTAO 3 x 3, the mean MAE at or below the voxel-centre rule's at K = 2, 4, 8, the mean p99 at
+/// K = 2. The mean p99 at K = 4 and 8 is where issue 13's goal is not met (0.0471 against
+/// 0.0461 and 0.0261 against 0.0260; the full jitter before: 0.0465 and 0.0258): asserted as
+/// measured, within 5 %.
+#[test]
+fn random_thin_shells_against_the_exact_reference() {
+    let mut uniform = uniform_numbers(0x9e37_79b9_7f4a_7c15);
+    let scenes: Vec<Scene> = (0..6)
+        .map(|case| {
+            let objects = (0..4)
+                .map(|i| {
+                    let x = -1.2 + 0.8 * i as f64 + uniform(-0.1, 0.1);
+                    let z = uniform(-0.6, 0.6);
+                    let t = 0.1 * uniform(0.12, 0.9);
+                    let shell = if (case + i) % 3 == 2 {
+                        let centre = DVec3::new(x, uniform(0.3, 0.6), z);
+                        bowl("bowl", centre, uniform(0.25, 0.45), t)
+                    } else {
+                        let centre = DVec3::new(x, uniform(0.0, 0.1), z);
+                        tube("tube", centre, uniform(0.2, 0.45), t, uniform(0.3, 0.6))
+                    };
+                    let axis =
+                        DVec3::new(uniform(-1.0, 1.0), uniform(-1.0, 1.0), uniform(-1.0, 1.0));
+                    let angle = uniform(0.0, 0.6);
+                    if (case + i) % 2 == 0 {
+                        shell
+                    } else {
+                        rotated(shell, axis, angle)
+                    }
+                })
+                .collect();
+            let turn = case as f64;
+            shells_scene(
+                objects,
+                DVec3::new(2.2 * turn.cos(), 2.6, 2.2 * turn.sin() + 1.0),
+            )
+        })
+        .collect();
+    for (k, [ours, centres, _]) in mean_errors_below_gtao("random thin shells", &scenes) {
+        let p99_bound = if k == 2.0 { 1.0 } else { 1.05 };
+        assert!(
+            ours[0] <= centres[0] && ours[1] <= p99_bound * centres[1],
+            "K = {k}: {ours:?} vs the voxel centres' {centres:?}"
+        );
     }
 }
