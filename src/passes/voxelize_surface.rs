@@ -43,13 +43,13 @@ pub enum Voxelization {
     /// its two slopes; when q times both lie near whole numbers ([`jitter`]), the crossings
     /// take about q phases, 1/q apart, so a jitter over 1/q voxel fills the gaps (over a whole
     /// voxel for an axis-aligned face, q = 1), one lattice point per block of lines that holds
-    /// each phase equally often. A face no q fits (q = 0) has
-    /// phases spread by its slopes alone and keeps its centres. A line's expected count is
-    /// then the solid's length along it at every position of the solid, so that no plate lying
-    /// between two centres is lost whole nor one through a centre doubled; the set voxels stay
-    /// within 1/(2q) voxel of the solid (plus half its thickness), where a full jitter puts
-    /// them up to half a voxel off; and as a solid moves, a line's voxels enter and leave in
-    /// order, as under parity.
+    /// each phase equally often. A face no q fits (q = 0) has phases spread by its slopes
+    /// alone and keeps its centres. A line's expected count is then the solid's length along
+    /// it at every position of the solid, so that no plate lying between two centres is lost
+    /// whole nor one through a centre doubled; the set voxels stay within 1/(2q) voxel (up to
+    /// 0.2 more for q > 1) and half the thickness of the solid, where a full jitter puts them
+    /// up to half a voxel off; and as a solid moves, a line's voxels enter and leave in order,
+    /// as under parity.
     ThinSolid {
         /// Thickness, object units: negative for a mesh wound clockwise seen from
         /// outside (the faces then move along their counter-clockwise normal, still inward).
@@ -118,8 +118,8 @@ fn sample_offset(a: u32, b: u32) -> f64 {
     (h >> 8) as f64 / (1u32 << 24) as f64
 }
 
-/// The jitter divisors a thin solid's face may take, 1 to this (see [`jitter_divisor`]). Must
-/// match `glsl/voxelize_surface.frag`.
+/// The jitter divisors a thin solid's face may take, 1 to this (see [`jitter`]). Must match
+/// `glsl/voxelize_surface.frag`.
 pub const JITTER_DENOMINATORS: u32 = 6;
 
 /// How close to whole numbers (in voxels) q times a face's slopes must lie for q to be its
@@ -205,7 +205,7 @@ pub fn sample_shift(a: u32, b: u32, jitter: Jitter, margin: f64) -> [f64; 2] {
     let q = jitter.divisor as f64;
     let [bu, bv] = jitter.block;
     let lattice = sample_offset(a / bu, b / bv) - 0.5;
-    let drift = |a: f64, b: f64| q * (jitter.residuals[0] * a + jitter.residuals[1] * b);
+    let drift = |x: f64, y: f64| q * (jitter.residuals[0] * x + jitter.residuals[1] * y);
     // The block's centre line decides the wrap, so that the block's q phases stay 1/q apart.
     let centre = |i: u32, n: u32| (i / n * n) as f64 + 0.5 * (n - 1) as f64;
     let at_centre = lattice + drift(centre(a, bu), centre(b, bv));
