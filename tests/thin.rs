@@ -470,14 +470,28 @@ fn random_thin_scenes_against_the_exact_reference() {
     }
 }
 
-/// Frame-to-frame flicker of a wall 1/4 voxel thick (R = 0.4, K = 4), turned 20 degrees about
-/// the vertical, sliding 1/8 voxel a frame for one voxel over a floor seen from above: the mean
-/// and worst change of the floor pixels 0.25 to 0.45 from the wall's middle (within reach of
-/// the tangent sphere, clear of the wall in the image), per rule, against the exact
-/// reference's own change (`cargo test --release --test thin flicker -- --nocapture`).
-#[test]
-fn flicker_of_a_sliding_thin_wall() {
-    let (r, k, size, frames) = (0.4, 4.0, 64, 9);
+/// How much an image sequence changes from frame to frame over some pixels: the mean change,
+/// the worst pixel's, and the worst frame's mean (a pop: many pixels changing at once).
+#[derive(Clone, Copy, Debug)]
+struct Flicker {
+    mean: f64,
+    worst: f64,
+    worst_frame: f64,
+}
+
+/// Frame-to-frame change per thin-solid rule (the jittered centres, the voxel centres, the
+/// faces) of the floor pixels 0.25 to 0.45 from a moving wall's mid-plane in every frame
+/// (within reach of the tangent sphere, clear of the wall in the image) and within `reach` of
+/// the wall's centre along it: their number, the exact reference's change and each rule's,
+/// (mean, worst) each. The
+/// scene (R = 0.4, K = 4, 64 x 64) is a floor seen from above, a marker box and
+/// `wall_at(frame)`: the wall, its centre and its unit normal.
+fn floor_flicker(
+    frames: usize,
+    reach: f64,
+    wall_at: &dyn Fn(usize) -> (Object, DVec3, DVec3),
+) -> (usize, Flicker, Vec<Flicker>) {
+    let (r, k, size) = (0.4, 4.0, 64);
     let floor = cuboid(
         "floor",
         DVec3::new(-1.5, -0.3, -1.5),
@@ -488,17 +502,6 @@ fn flicker_of_a_sliding_thin_wall() {
         DVec3::new(1.2, 0.0, 1.2),
         DVec3::new(1.4, 0.8, 1.4),
     );
-    let turn = 20f64.to_radians();
-    let normal = DVec3::new(turn.cos(), 0.0, -turn.sin());
-    let wall_at = |f: usize| {
-        let x = -0.3 + f as f64 * 0.125 * (r / k);
-        let wall = cuboid(
-            "wall",
-            DVec3::new(x - 0.0125, 0.0, -0.8),
-            DVec3::new(x + 0.0125, 0.6, 0.8),
-        );
-        (rotated(wall, DVec3::Y, turn), DVec3::new(x, 0.0, 0.0))
-    };
     let scene_at = |f: usize, rule: ThinRule| {
         let mut s = scene(vec![floor.clone(), marker.clone(), wall_at(f).0], r);
         s.thin_rule = rule;
@@ -552,7 +555,7 @@ fn flicker_of_a_sliding_thin_wall() {
         let rays = common::pixel_rays(&SlicemapAo::new(ctx, &s, settings).unwrap(), &camera);
         (images, rays)
     });
-    // The wall's 0.6 of height leans at most 0.15 in this view.
+    // The walls' 0.6 of height leans at most 0.15 in this view.
     let pixels: Vec<usize> = (0..rays.len())
         .filter(|&i| {
             let (o, d) = rays[i];
@@ -560,32 +563,42 @@ fn flicker_of_a_sliding_thin_wall() {
             p.x.abs() < 1.4
                 && p.z.abs() < 1.4
                 && (0..frames).all(|f| {
-                    let gap = (p - wall_at(f).1).dot(normal).abs();
-                    gap > 0.25 && gap < 0.45
+                    let (_, centre, normal) = wall_at(f);
+                    let offset = (p - centre).dot(normal);
+                    let along = (p - centre - offset * normal).length();
+                    offset.abs() > 0.25 && offset.abs() < 0.45 && along < reach
                 })
         })
         .collect();
     let flicker = |image: &dyn Fn(usize, usize) -> f64| {
-        let (mut mean, mut worst) = (0.0, 0.0f64);
-        for f in 1..frames {
+        let mut f = Flicker {
+            mean: 0.0,
+            worst: 0.0,
+            worst_frame: 0.0,
+        };
+        for frame in 1..frames {
+            let mut frame_mean = 0.0;
             for &i in &pixels {
-                let change = (image(f, i) - image(f - 1, i)).abs();
-                mean += change / ((frames - 1) * pixels.len()) as f64;
-                worst = worst.max(change);
+                let change = (image(frame, i) - image(frame - 1, i)).abs();
+                frame_mean += change / pixels.len() as f64;
+                f.worst = f.worst.max(change);
             }
+            f.mean += frame_mean / (frames - 1) as f64;
+            f.worst_frame = f.worst_frame.max(frame_mean);
         }
-        (mean, worst)
+        f
     };
     let reference = flicker(&|f, i| exact[f][i]);
     eprintln!(
-        "sliding thin wall, {} floor pixels: exact reference changes by {:.5} mean, {:.4} worst",
+        "{} floor pixels: exact reference changes by {:.5} mean, {:.4} worst, {:.4} worst frame",
         pixels.len(),
-        reference.0,
-        reference.1
+        reference.mean,
+        reference.worst,
+        reference.worst_frame
     );
     let mut changes = Vec::new();
     for (rule, frames) in rules.iter().zip(&images) {
-        let (mean, worst) = flicker(&|f, i| frames[f][i] as f64);
+        let change = flicker(&|f, i| frames[f][i] as f64);
         let error: f64 = (0..frames.len())
             .map(|f| {
                 pixels
@@ -595,22 +608,95 @@ fn flicker_of_a_sliding_thin_wall() {
             })
             .sum::<f64>()
             / (frames.len() * pixels.len()) as f64;
-        eprintln!("  {rule:?}: changes by {mean:.5} mean, {worst:.4} worst; MAE {error:.4}");
-        changes.push((mean, worst));
+        eprintln!(
+            "  {rule:?}: changes by {:.5} mean, {:.4} worst, {:.4} worst frame; MAE {error:.4}",
+            change.mean, change.worst, change.worst_frame
+        );
+        changes.push(change);
     }
-    assert!(pixels.len() > 200, "{} pixels", pixels.len());
+    (pixels.len(), reference, changes)
+}
+
+/// A wall 1/4 voxel thick (R = 0.4, K = 4), 0.6 tall and 1.6 long.
+fn quarter_voxel_wall() -> Object {
+    cuboid(
+        "wall",
+        DVec3::new(-0.0125, 0.0, -0.8),
+        DVec3::new(0.0125, 0.6, 0.8),
+    )
+}
+
+/// Frame-to-frame flicker of a wall 1/4 voxel thick, turned 20 degrees about the vertical,
+/// sliding 1/8 voxel a frame for one voxel over a floor seen from above (`cargo test --release
+/// --test thin flicker -- --nocapture`).
+#[test]
+fn flicker_of_a_sliding_thin_wall() {
+    let (r, k) = (0.4, 4.0);
+    let turn = 20f64.to_radians();
+    let normal = DVec3::new(turn.cos(), 0.0, -turn.sin());
+    let (pixels, _, changes) = floor_flicker(9, f64::INFINITY, &|f| {
+        let x = -0.3 + f as f64 * 0.125 * (r / k);
+        let wall = quarter_voxel_wall();
+        let moved = Object {
+            positions: wall
+                .positions
+                .iter()
+                .map(|p| *p + DVec3::new(x, 0.0, 0.0))
+                .collect(),
+            ..wall
+        };
+        (
+            rotated(moved, DVec3::Y, turn),
+            DVec3::new(x, 0.0, 0.0),
+            normal,
+        )
+    });
     // Each line of voxels across the wall lets them enter and leave in order as it moves, as
     // parity does: no more flicker than the voxel centres' (within 5 %) or the faces' voxels
     // (the rule before), and no pixel steps by more than a face moving one voxel would (0.75 /
     // K, plus the quadrature error of either frame; tests/stability.rs).
+    assert!(pixels > 200, "{pixels} pixels");
     let (ours, centres, faces) = (changes[0], changes[1], changes[2]);
     let bound = 0.75 / k + 0.04;
     assert!(
-        ours.0 <= 1.05 * centres.0,
+        ours.mean <= 1.05 * centres.mean,
         "{ours:?} vs the voxel centres' {centres:?}"
     );
-    assert!(ours.0 <= faces.0, "{ours:?} vs the faces' {faces:?}");
-    assert!(ours.1 <= bound, "step {}", ours.1);
+    assert!(ours.mean <= faces.mean, "{ours:?} vs the faces' {faces:?}");
+    assert!(ours.worst <= bound, "step {}", ours.worst);
+}
+
+/// Frame-to-frame flicker of a wall 1/4 voxel thick turning about its vertical axis, 1 degree
+/// a frame from 6 to 16 degrees off the x axis: its faces' slopes (the tangent, 0.105 to 0.287)
+/// cross the jitter divisor's tolerance at 11.3 degrees, where they switch from q = 1 to q = 4
+/// and the wall's voxels change at once (`cargo test --release --test thin turning --
+/// --nocapture`). Over the floor pixels within 0.4 of the axis along the wall, where the wall
+/// moves at most 0.007 a frame.
+#[test]
+fn flicker_of_a_turning_thin_wall() {
+    let (frames, first) = (11, 6.0f64);
+    let (pixels, reference, changes) = floor_flicker(frames, 0.4, &|f| {
+        let turn = (first + f as f64).to_radians();
+        let normal = DVec3::new(turn.cos(), 0.0, -turn.sin());
+        (
+            rotated(quarter_voxel_wall(), DVec3::Y, turn),
+            DVec3::ZERO,
+            normal,
+        )
+    });
+    assert!(pixels > 100, "{pixels} pixels");
+    // The switch is one frame's pop (measured: the jittered centres' worst frame, a mean
+    // change of 0.0055 against at most 0.0023 elsewhere), smaller than parity's, whose lines
+    // of voxels enter and leave the wall whole as it turns (0.0110): the mean, the worst frame
+    // and the worst pixel at or below the voxel centres', the mean below the faces'.
+    let (ours, centres, faces) = (changes[0], changes[1], changes[2]);
+    assert!(reference.mean < ours.mean);
+    assert!(
+        ours.mean <= centres.mean && ours.worst_frame <= centres.worst_frame,
+        "{ours:?} vs the voxel centres' {centres:?}"
+    );
+    assert!(ours.worst <= centres.worst, "{ours:?} vs {centres:?}");
+    assert!(ours.mean <= faces.mean, "{ours:?} vs the faces' {faces:?}");
 }
 
 /// A closed mesh from quads (corner lists) and the outward direction at each quad's centre:
