@@ -301,53 +301,60 @@ fn thin_solid_errors(name: &str, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
 }
 
 fn thin_solid_errors_of(name: &str, scene: &Scene, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
-    let scene = scene.clone();
-    let camera = Camera::of_scene(&scene);
+    validated(|ctx| thin_solid_errors_in(ctx, name, scene, size))
+}
+
+/// [`thin_solid_errors_of`] on a context of the caller's.
+fn thin_solid_errors_in(
+    ctx: &Arc<Context>,
+    name: &str,
+    scene: &Scene,
+    size: u32,
+) -> Vec<(f64, [ErrorStats; 4])> {
+    let camera = Camera::of_scene(scene);
     let options = ReferenceOptions {
         rays: 1,
         ..Default::default()
     };
     let r = scene.defaults.radius;
-    let refs = references(&scene, &camera, size, size, r, &options).unwrap();
+    let refs = references(scene, &camera, size, size, r, &options).unwrap();
     let stats = |ao: &[f32]| error_stats(ao, &refs.exact, &refs.silhouette).unwrap();
-    validated(|ctx| {
-        // GTAO 3x3 without its denoiser, as measured for issue 13.
-        let gtao = Method::Gtao(GtaoParams {
-            slices: 3,
-            steps: 3,
-            denoise_passes: 0,
-        });
-        let gtao = stats(&render(
-            ctx,
-            &scene,
-            ThinRule::JitteredCentres,
-            gtao,
-            4.0,
-            size,
-        ));
-        [2.0, 4.0, 8.0]
-            .iter()
-            .map(|&k| {
-                let rule = |rule| stats(&render(ctx, &scene, rule, Method::Volumetric, k, size));
-                let row = [
-                    rule(ThinRule::JitteredCentres),
-                    rule(ThinRule::VoxelCentres),
-                    rule(ThinRule::Faces),
-                    gtao,
-                ];
-                for (label, e) in ["jittered centres", "voxel centres", "faces", "gtao 3x3"]
-                    .iter()
-                    .zip(&row)
-                {
-                    eprintln!(
-                        "{name} {size}x{size} K = {k}: {label:>16}: MAE {:.5} p99 {:.5} bias {:+.4}",
-                        e.mae, e.p99, e.bias
-                    );
-                }
-                (k, row)
-            })
-            .collect()
-    })
+    // GTAO 3x3 without its denoiser, as measured for issue 13.
+    let gtao = Method::Gtao(GtaoParams {
+        slices: 3,
+        steps: 3,
+        denoise_passes: 0,
+    });
+    let gtao = stats(&render(
+        ctx,
+        scene,
+        ThinRule::JitteredCentres,
+        gtao,
+        4.0,
+        size,
+    ));
+    [2.0, 4.0, 8.0]
+        .iter()
+        .map(|&k| {
+            let rule = |rule| stats(&render(ctx, scene, rule, Method::Volumetric, k, size));
+            let row = [
+                rule(ThinRule::JitteredCentres),
+                rule(ThinRule::VoxelCentres),
+                rule(ThinRule::Faces),
+                gtao,
+            ];
+            for (label, e) in ["jittered centres", "voxel centres", "faces", "gtao 3x3"]
+                .iter()
+                .zip(&row)
+            {
+                eprintln!(
+                    "{name} {size}x{size} K = {k}: {label:>16}: MAE {:.5} p99 {:.5} bias {:+.4}",
+                    e.mae, e.p99, e.bias
+                );
+            }
+            (k, row)
+        })
+        .collect()
 }
 
 /// `cargo test --release --test thin rules -- --nocapture` prints the table of the README.
@@ -809,13 +816,16 @@ fn bowl(name: &str, centre: DVec3, r: f64, t: f64) -> Object {
 /// Per K, the mean over `scenes` of (ours, the voxel centres', GTAO 3 x 3) MAE and p99, each
 /// scene asserted below GTAO in both.
 fn mean_errors_below_gtao(name: &str, scenes: &[Scene]) -> Vec<(f64, [[f64; 2]; 3])> {
+    let errors: Vec<_> = validated(|ctx| {
+        scenes
+            .iter()
+            .enumerate()
+            .map(|(i, s)| thin_solid_errors_in(ctx, &format!("{name} {i}"), s, 64))
+            .collect()
+    });
     let mut sums: Vec<(f64, [[f64; 2]; 3])> = Vec::new();
-    for (i, s) in scenes.iter().enumerate() {
-        for (at, (k, [ours, centres, _, gtao])) in
-            thin_solid_errors_of(&format!("{name} {i}"), s, 64)
-                .into_iter()
-                .enumerate()
-        {
+    for (i, scene_errors) in errors.into_iter().enumerate() {
+        for (at, (k, [ours, centres, _, gtao])) in scene_errors.into_iter().enumerate() {
             assert!(
                 ours.mae < gtao.mae && ours.p99 < gtao.p99,
                 "{name} {i}, K = {k}"
@@ -910,16 +920,19 @@ fn thin_shells_against_the_exact_reference() {
 }
 
 /// Six scenes of four random thin shells each (tubes and bowls, walls 0.12 to 0.9 voxel of K =
-/// 4 thick, half of them turned at random), not used to choose the jitter's constants
-/// (`cargo test --release --test thin random_thin_shells -- --nocapture`): each scene below
-/// GTAO 3 x 3, the mean MAE at or below the voxel-centre rule's at K = 2, 4, 8, the mean p99 at
-/// K = 2. The mean p99 at K = 4 and 8 is where issue 13's goal is not met (0.0471 against
-/// 0.0461 and 0.0261 against 0.0260; the full jitter before: 0.0465 and 0.0258): asserted as
-/// measured, within 5 %.
+/// 4 thick, half of them turned at random), not used to choose the jitter's constants, each at
+/// three placements (the shells moved by 0, (0.37, 0.23, 0.11) and (0.71, 0.47, 0.29) voxel of
+/// K = 4 against the floor and the grid: a p99 over 64 x 64 pixels moves by several per cent
+/// with the grid's phase alone) (`cargo test --release --test thin random_thin_shells --
+/// --nocapture`): each scene below GTAO 3 x 3; over the 18, the mean MAE at or below the
+/// voxel-centre rule's at K = 2, 4, 8, the mean p99 at K = 2 and 4. At K = 8 the mean p99 is
+/// where issue 13's goal is not met: 0.0235 against 0.0234, asserted as measured, within 1 %.
+/// (At the first placement alone, as this test was before, the p99 was 2 % above parity's at
+/// K = 4 and 0.4 % at K = 8.)
 #[test]
 fn random_thin_shells_against_the_exact_reference() {
     let mut uniform = uniform_numbers(0x9e37_79b9_7f4a_7c15);
-    let scenes: Vec<Scene> = (0..6)
+    let shells: Vec<Scene> = (0..6)
         .map(|case| {
             let objects = (0..4)
                 .map(|i| {
@@ -950,8 +963,25 @@ fn random_thin_shells_against_the_exact_reference() {
             )
         })
         .collect();
+    let placements = [
+        DVec3::ZERO,
+        DVec3::new(0.037, 0.023, 0.011),
+        DVec3::new(0.071, 0.047, 0.029),
+    ];
+    let scenes: Vec<Scene> = shells
+        .iter()
+        .flat_map(|s| {
+            placements.iter().map(move |&d| {
+                let mut placed = s.clone();
+                for o in placed.objects.iter_mut().skip(1) {
+                    o.positions.iter_mut().for_each(|p| *p += d);
+                }
+                placed
+            })
+        })
+        .collect();
     for (k, [ours, centres, _]) in mean_errors_below_gtao("random thin shells", &scenes) {
-        let p99_bound = if k == 2.0 { 1.0 } else { 1.05 };
+        let p99_bound = if k == 8.0 { 1.01 } else { 1.0 };
         assert!(
             ours[0] <= centres[0] && ours[1] <= p99_bound * centres[1],
             "K = {k}: {ours:?} vs the voxel centres' {centres:?}"
