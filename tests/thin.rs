@@ -486,13 +486,12 @@ struct Flicker {
     worst_frame: f64,
 }
 
-/// Frame-to-frame change per thin-solid rule (the jittered centres, the voxel centres, the
-/// faces) of the floor pixels 0.25 to 0.45 from a moving wall's mid-plane in every frame
-/// (within reach of the tangent sphere, clear of the wall in the image) and within `reach` of
-/// the wall's centre along it: their number, the exact reference's change and each rule's,
-/// (mean, worst) each. The
-/// scene (R = 0.4, K = 4, 64 x 64) is a floor seen from above, a marker box and
-/// `wall_at(frame)`: the wall, its centre and its unit normal.
+/// Frame-to-frame change of the floor pixels 0.25 to 0.45 from a moving wall's mid-plane in
+/// every frame (within reach of the tangent sphere, clear of the wall in the image) and within
+/// `reach` of the wall's centre along it: their number, the exact reference's change, and each
+/// thin-solid rule's (the jittered centres, the voxel centres, the faces). The scene (R = 0.4,
+/// K = 4, 64 x 64) is a floor seen from above, a marker box and `wall_at(frame)`: the wall, its
+/// centre and its unit normal.
 fn floor_flicker(
     frames: usize,
     reach: f64,
