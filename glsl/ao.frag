@@ -634,11 +634,12 @@ void main() {
 #if BENT_NORMALS
     {
         // The empty length, in the moments' units (voxels: columns are one voxel apart).
+        // (Outside the grid: total 1, nothing filled, so b = R n.)
         float empty = sums.total - sums.occupied;
-        vec3 b = outside ? n : empty * R * n - filled_moment;
+        vec3 b = empty * R * n - filled_moment;
+        float b2 = dot(b, b);
         // (Almost) nothing empty, or no direction: the normal.
-        bool degenerate = !outside && empty <= 1.0e-4 * sums.total || dot(b, b) <= 0.0;
-        b = degenerate ? n : normalize(b);
+        b = empty > 1.0e-4 * sums.total && b2 > 0.0 ? b * inversesqrt(b2) : n;
         out_bent = encode_bent(world_from_grid(b)); // (a permutation: still unit)
         if (CASCADE_LEVEL >= 0) {
             // Weighted like the AO; the share no level holds is the normal's. xyz only: a
