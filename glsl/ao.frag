@@ -338,16 +338,19 @@ uint add_column(uint words[WORDS], float du, float dv, float cw, inout ColumnSum
 #if BENT_NORMALS
         // Voxel k spans [k, k + 1]: its moment about cw is k + 0.5 - cw (the index sums and
         // counts are summed apart, the 0.5 - cw applied once per pixel). The end voxels lose
-        // [k0, w0] and [w1, k1 + 1]; their moments are taken at the chord's ends, -h g0 and
-        // h g1, not at their own centres (h + f0 / 2, h + (1 - f1) / 2): continuous all the
-        // same, at most half a voxel's moment off per end, one product where the exact form
-        // takes three; the mean angle error against the exact reference moved by 0.04 degrees.
+        // [k0, w0] and [w1, k1 + 1], whose moments are -(h + f0 / 2) g0 and (h + (1 - f1) / 2)
+        // g1; they are taken at -(h + 1/2) g0 and (h + 1/2) g1, one product where the exact
+        // form takes three. That is exact when an end voxel is whole (g = 1: it leaves the
+        // chord with its moment, k + 0.5 - cw = -(h + 1/2) or h + 1/2) or not cut (g = 0), so
+        // the sum stays continuous as a chord's end crosses a voxel's face, and is at most 1/8
+        // voxel^2 off in between. (At the chord's ends, -h g0 and h g1, it jumped by half a
+        // voxel^2 there: tests/bent_normals.rs, the camera path.)
         // The u moment is summed here, the v moment once a row. With the slices in one word
         // the index sums and counts are the caller's (add_kept).
         int index_total = COUNTED ? 0 : filled_index_sum(words, r0, r1);
         s.filled_uv.x += du * filled;
         s.index_and_count += COUNTED ? ivec2(0) : ivec2(index_total, count);
-        s.end_moment += half_chord * (g1 - g0);
+        s.end_moment += (half_chord + 0.5) * (g1 - g0);
 #endif
     }
 #if BENT_NORMALS

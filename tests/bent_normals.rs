@@ -357,3 +357,69 @@ fn bent_normals_agree_across_brick_layouts() {
         }
     }
 }
+
+/// The bent normal is continuous in the shaded point. The eye of `default` (K = 4, 64 x 64,
+/// RGBA32F) moves in 48 steps of 1/2000 voxel; along a continuous path the bent normal's
+/// second difference from step to step stays small, where a jump shows in full. Over the
+/// pixels that see one surface all the way (no step of a degree or more), the 99.9th
+/// percentile of the second differences is under 0.005 degrees (measured 0.0018: columns
+/// entering the sphere, whose chords grow as a square root, make most of it). With the end
+/// voxels' outside parts moved at the chord's ends (± h, stop 19) instead of ± (h + 1/2), the
+/// moment jumped by half a voxel^2 whenever a chord's end crossed a filled voxel's face: 0.022.
+#[test]
+fn the_bent_normals_are_continuous_along_a_camera_path() {
+    let scene = Scene::builtin("default").unwrap();
+    let camera = Camera::of_scene(&scene);
+    let s = settings(&scene, 4.0);
+    let voxel = s.radius / s.voxels_per_radius;
+    let step = glam::DVec3::new(1.0, -2.0, 1.5).normalize() * voxel / 2000.0;
+    let steps = 48;
+    let frames: Vec<Vec<[f32; 3]>> = validated(|ctx| {
+        let options = bent_options(vk::Format::R32G32B32A32_SFLOAT);
+        let mut r = SlicemapAo::with_options(ctx, &scene, s, |_| Motion::Dynamic, options)
+            .expect("renderer");
+        (0..steps)
+            .map(|i| {
+                let moved = Camera {
+                    eye: camera.eye + step * i as f64,
+                    ..camera
+                };
+                r.render(&moved).expect("frame");
+                r.read_bent_normals().expect("bent normals")
+            })
+            .collect()
+    });
+    let vector = |b: [f32; 3]| glam::Vec3::from(b).as_dvec3();
+    let (mut second, mut checked, mut largest_first) = (Vec::new(), 0, 0.0f64);
+    for px in 0..frames[0].len() {
+        let path: Vec<glam::DVec3> = frames.iter().map(|f| vector(f[px])).collect();
+        let first: Vec<f64> = path
+            .windows(2)
+            .map(|w| (w[1] - w[0]).length().to_degrees())
+            .collect();
+        // Background, or a ray that crosses a silhouette or crease on the way (a step of a
+        // degree or more: it sees another surface).
+        if path.iter().any(|b| *b == glam::DVec3::ZERO) || first.iter().any(|&d| d > 1.0) {
+            continue;
+        }
+        checked += 1;
+        largest_first = first.iter().copied().fold(largest_first, f64::max);
+        for w in path.windows(3) {
+            let d = ((w[2] - w[1]) - (w[1] - w[0])).length().to_degrees();
+            second.push(d);
+        }
+    }
+    second.sort_by(f64::total_cmp);
+    let p999 = second[second.len() * 999 / 1000];
+    eprintln!(
+        "camera path, {checked} pixels x {} steps: second differences p99 {:.2e}, p99.9 {p999:.2e}, max {:.2e} degrees; largest step {largest_first:.2e}",
+        steps - 2,
+        second[second.len() * 99 / 100],
+        second[second.len() - 1],
+    );
+    assert!(checked > 2000, "{checked} pixels");
+    assert!(
+        p999 < 0.005,
+        "p99.9 of the second differences: {p999} degrees"
+    );
+}
