@@ -399,7 +399,7 @@ fn the_bent_normals_are_continuous_along_a_camera_path() {
             .collect();
         // Background, or a ray that crosses a silhouette or crease on the way (a step of a
         // degree or more: it sees another surface).
-        if path.iter().any(|b| *b == glam::DVec3::ZERO) || first.iter().any(|&d| d > 1.0) {
+        if path.contains(&glam::DVec3::ZERO) || first.iter().any(|&d| d > 1.0) {
             continue;
         }
         checked += 1;
