@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{compare_with_cpu, rotated, scene, validated, Comparison};
+use common::{compare_with_cpu, rotated, scene, translated, validated, Comparison};
 use glam::DVec3;
 use slicemap_ao::passes::voxelize_surface::Voxelization;
 use slicemap_ao::tooling::baselines::gtao::GtaoParams;
@@ -642,15 +642,7 @@ fn flicker_of_a_sliding_thin_wall() {
     let normal = DVec3::new(turn.cos(), 0.0, -turn.sin());
     let (pixels, _, changes) = floor_flicker(9, f64::INFINITY, &|f| {
         let x = -0.3 + f as f64 * 0.125 * (r / k);
-        let wall = quarter_voxel_wall();
-        let moved = Object {
-            positions: wall
-                .positions
-                .iter()
-                .map(|p| *p + DVec3::new(x, 0.0, 0.0))
-                .collect(),
-            ..wall
-        };
+        let moved = translated(quarter_voxel_wall(), DVec3::new(x, 0.0, 0.0));
         (
             rotated(moved, DVec3::Y, turn),
             DVec3::new(x, 0.0, 0.0),
@@ -892,12 +884,7 @@ fn thin_shells_against_the_exact_reference() {
             ];
             let moved = objects
                 .into_iter()
-                .map(|mut o| {
-                    o.positions
-                        .iter_mut()
-                        .for_each(|p| *p += DVec3::new(dx, 0.0, 0.0));
-                    o
-                })
+                .map(|o| translated(o, DVec3::new(dx, 0.0, 0.0)))
                 .collect();
             shells_scene(moved, DVec3::new(1.2, 2.8, 2.4))
         })
@@ -973,7 +960,7 @@ fn random_thin_shells_against_the_exact_reference() {
             placements.iter().map(move |&d| {
                 let mut placed = s.clone();
                 for o in placed.objects.iter_mut().skip(1) {
-                    o.positions.iter_mut().for_each(|p| *p += d);
+                    *o = translated(o.clone(), d);
                 }
                 placed
             })

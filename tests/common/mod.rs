@@ -60,6 +60,12 @@ pub fn scene(objects: Vec<Object>, radius: f64) -> Scene {
     s
 }
 
+/// Moves an object by `d`.
+pub fn translated(mut o: Object, d: DVec3) -> Object {
+    o.positions.iter_mut().for_each(|p| *p += d);
+    o
+}
+
 /// Rotates an object about its box centre.
 pub fn rotated(mut o: Object, axis: DVec3, angle: f64) -> Object {
     let c = o.bounds().centre();
