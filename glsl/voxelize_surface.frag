@@ -82,12 +82,21 @@ uint greatest_common_divisor(uint a, uint b) {
     return a;
 }
 
+// A thin solid's face's jitter (`Jitter` on the CPU): the divisor q (0: no jitter), the block
+// of lines that share a lattice point, and the slopes less p / q (for q > 1, else 0).
+struct Jitter {
+    uint divisor;
+    uvec2 block;
+    vec2 residuals;
+};
+
 // A thin solid's face's jitter (`jitter` on the CPU), from its slopes (dw/du, dw/dv of its
-// plane along the dominant axis, in voxels): x, its divisor, the least q in 1 ..
+// plane along the dominant axis, in voxels): its divisor, the least q in 1 ..
 // JITTER_DENOMINATORS whose multiples of both slopes lie within JITTER_TOLERANCE of whole
-// numbers p (0 when none does); yz, the block of lines that share a lattice point: q lines
-// along the first axis whose p is prime to q (each of the q phases once), else q x q.
-uvec3 jitter(vec2 slopes) {
+// numbers p (0 when none does); the block of lines that share a lattice point: q lines along
+// the first axis whose p is prime to q (each of the q phases once), else q x q; and with
+// q > 1 the residuals (q = 1 keeps the lattice as it is: see `jitter` on the CPU).
+Jitter jitter(vec2 slopes) {
     uint divisor = 0u;
     for (int q = JITTER_DENOMINATORS; q >= 1; --q) {
         vec2 x = float(q) * slopes;
@@ -96,14 +105,19 @@ uvec3 jitter(vec2 slopes) {
             divisor = uint(q);
         }
     }
-    uvec2 block = uvec2(1u);
+    Jitter j;
+    j.divisor = divisor;
+    j.block = uvec2(1u);
+    j.residuals = vec2(0.0);
     if (divisor > 1u) {
-        uvec2 p = uvec2(abs(round(float(divisor) * slopes))) % divisor;
+        vec2 whole = round(float(divisor) * slopes);
+        uvec2 p = uvec2(abs(whole)) % divisor;
         bool prime_u = greatest_common_divisor(divisor, p.x) == 1u;
         bool prime_v = greatest_common_divisor(divisor, p.y) == 1u;
-        block = prime_u ? uvec2(divisor, 1u) : (prime_v ? uvec2(1u, divisor) : uvec2(divisor));
+        j.block = prime_u ? uvec2(divisor, 1u) : (prime_v ? uvec2(1u, divisor) : uvec2(divisor));
+        j.residuals = slopes - whole / float(divisor);
     }
-    return uvec3(divisor, block);
+    return j;
 }
 
 // How far the sample points of line `line` move along the dominant axis, in voxels (the CPU's
@@ -111,14 +125,15 @@ uvec3 jitter(vec2 slopes) {
 // crossings' phase within 1/q (the slopes' residuals against p / q times the line's indices,
 // times q), less the whole number nearest to that sum at the block's centre line, divided by
 // q; none for q = 0.
-float sample_shift(uvec2 line, uvec3 face_jitter, vec2 residuals) {
+float sample_shift(uvec2 line, Jitter face_jitter) {
     float shift = 0.0;
-    if (face_jitter.x > 0u) {
-        float q = float(face_jitter.x);
-        uvec2 block = line / face_jitter.yz;
+    if (face_jitter.divisor > 0u) {
+        float q = float(face_jitter.divisor);
+        uvec2 block = line / face_jitter.block;
         float lattice = sample_offset(block) - 0.5;
         // The block's centre line decides the wrap, so that the block's q phases stay 1/q apart.
-        vec2 centre = vec2(block * face_jitter.yz) + 0.5 * vec2(face_jitter.yz - 1u);
+        vec2 centre = vec2(block * face_jitter.block) + 0.5 * vec2(face_jitter.block - 1u);
+        vec2 residuals = face_jitter.residuals;
         float wrap = round(lattice + q * dot(residuals, centre));
         shift = (lattice + q * dot(residuals, vec2(line)) - wrap) / q;
     }
@@ -161,10 +176,7 @@ void write_thin_solid_samples(vec2 lo) {
     int u = dominant == 0 ? 1 : 0;
     int v = dominant == 2 ? 1 : 2;
     vec2 slopes = -vec2(n[u], n[v]) / n[dominant];
-    uvec3 face_jitter = jitter(slopes);
-    // (q = 1 keeps the lattice as it is: see `jitter` on the CPU.)
-    vec2 residuals = face_jitter.x > 1u
-        ? slopes - round(float(face_jitter.x) * slopes) / float(face_jitter.x) : vec2(0.0);
+    Jitter face_jitter = jitter(slopes);
     vec2 pa = vec2(a[u], a[v]), pb = vec2(b[u], b[v]), pc2 = vec2(c[u], c[v]);
     uint words[4 * ATTACHMENTS];
     for (int i = 0; i < 4 * ATTACHMENTS; ++i) {
@@ -174,7 +186,7 @@ void write_thin_solid_samples(vec2 lo) {
     for (int k = k0; k <= k1; ++k) {
         ivec3 voxel = ivec3(ivec2(lo), k);
         vec3 p = vec3(voxel) + 0.5;
-        p[dominant] += sample_shift(uvec2(voxel[u], voxel[v]), face_jitter, residuals);
+        p[dominant] += sample_shift(uvec2(voxel[u], voxel[v]), face_jitter);
         float e = dot(n, p - a);
         if (abs(e) >= half_thickness) {
             continue;
