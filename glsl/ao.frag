@@ -135,6 +135,17 @@ const int BRICK_ROW_WORDS = BRICK_X * WINDOW_BITS / 32;
 const int ROW_WORDS = BRICKS_U * BRICK_ROW_WORDS;
 const int SPAN_WORDS = (SPAN * WINDOW_BITS + 31) / 32;
 const int MAX_WORD_SHIFT = ((BRICK_X - 1) * WINDOW_BITS) >> 5;
+#if BENT_NORMALS
+// The bit-sliced counter's levels (add_kept): it holds up to 2^COUNTER_LEVELS - 1 words
+// between read-outs. A pixel counts at most MAX_COUNTED_WORDS words (a row's words with one
+// window, else its columns'). Where that is many (K = 8: about 230) seven levels read out
+// every 127 words; where it is few (K = 4 with 4 x 2 bricks: 39), four levels every 15 words
+// were as fast as seven and keep fewer words waiting. Measured on lavapipe (README, "Bent
+// normals").
+const int MAX_COUNTED_WORDS = SPAN * (WINDOWS == 1 ? SPAN_WORDS : SPAN);
+const int MAX_COUNTER_LEVELS = 7;
+const int COUNTER_LEVELS = MAX_COUNTED_WORDS > 63 ? MAX_COUNTER_LEVELS : 4;
+#endif
 
 layout(location = 0) out vec4 out_ao;
 
@@ -230,13 +241,15 @@ struct ColumnSums {
     float end_moment; // the moment about cw of the end voxels' parts outside the chords
     // With a column's slices in one word the callers count the columns' kept bits here
     // (add_kept): with one window a column gathered into whole words (a row's, COUNTED_FIELD
-    // bits a column), with several a column's word as it is. Bit b of every bit position's
-    // count of the words added is in kept_planes[b], for kept_words words (< 16). The words'
-    // index sums and counts are then taken from the planes every 15 words, not a word at a
-    // time: about 5.5 bit operations a word in place of 5 to 9 popcounts and their sums.
-    uvec4 kept_planes;
+    // bits a column), with several a column's word as it is. The kept_words words added
+    // since the last read-out are, per bit position, the sum over levels l of 2^l times that
+    // bit of kept_planes[l] and (where bit l of kept_words is set) of waiting[l]. Their index
+    // sums and counts are taken from these words at the read-out, not a word at a time: about
+    // 5 bit operations a word in place of 5 to 9 popcounts and their sums. (Only levels below
+    // COUNTER_LEVELS are used.)
+    uint kept_planes[MAX_COUNTER_LEVELS];
+    uint waiting[MAX_COUNTER_LEVELS];
     int kept_words;
-    uint pending_word; // with kept_words odd, the word that waits for its pair
 #endif
 };
 
@@ -248,54 +261,60 @@ ColumnSums no_columns() {
     s.filled_uv = vec2(0.0);
     s.index_and_count = ivec2(0);
     s.end_moment = 0.0;
-    s.kept_planes = uvec4(0u);
+    [[unroll]] for (int level = 0; level < COUNTER_LEVELS; ++level) {
+        s.kept_planes[level] = 0u;
+        s.waiting[level] = 0u;
+    }
     s.kept_words = 0;
-    s.pending_word = 0u;
 #endif
     return s;
 }
 
 #if BENT_NORMALS
-// Ripple-carry adds `carry`, of weight 2^from, into the bit planes from..3.
-void ripple_into_planes(inout ColumnSums s, uint carry, int from) {
-    [[unroll]] for (int b = from; b < 4; ++b) {
-        uint next = s.kept_planes[b] & carry;
-        s.kept_planes[b] ^= carry;
-        carry = next;
-    }
+// Adds the index sum and count of `word`'s bits, of weight 2^level, to s.index_and_count.
+void read_out(inout ColumnSums s, uint word, int level) {
+    s.index_and_count.y += int(bitCount(word)) << level;
+    s.index_and_count.x += field_index_sum(word, COUNTED_FIELD) << level;
 }
 
-// Adds the counted words' index sums and counts to s.index_and_count and empties the counter
-// (the word waiting for its pair included).
+// Adds the counted words' index sums and counts to s.index_and_count and empties the counter.
 void flush_kept(inout ColumnSums s) {
-    if (s.kept_words % 2 == 1) {
-        ripple_into_planes(s, s.pending_word, 0);
+    [[unroll]] for (int level = 0; level < COUNTER_LEVELS; ++level) {
+        read_out(s, s.kept_planes[level], level);
+        if (((s.kept_words >> level) & 1) == 1) {
+            read_out(s, s.waiting[level], level);
+        }
+        s.kept_planes[level] = 0u;
     }
-    s.index_and_count.y += int(bitCount(s.kept_planes.x) + 2 * bitCount(s.kept_planes.y)
-        + 4 * bitCount(s.kept_planes.z) + 8 * bitCount(s.kept_planes.w));
-    s.index_and_count.x += field_index_sum(s.kept_planes.x, COUNTED_FIELD)
-        + 2 * field_index_sum(s.kept_planes.y, COUNTED_FIELD)
-        + 4 * field_index_sum(s.kept_planes.z, COUNTED_FIELD)
-        + 8 * field_index_sum(s.kept_planes.w, COUNTED_FIELD);
-    s.kept_planes = uvec4(0u);
     s.kept_words = 0;
 }
 
-// Counts one word of kept bits. Words are taken in pairs: a carry-save add of the pair into
-// the ones plane (5 operations) leaves one carry word for the higher planes, where adding the
-// words one by one ripples each through all four. The word count is known when the shader is
-// compiled (the loops are unrolled), so which word waits and the flush every 15 words are too.
+// Counts one word of kept bits in a binary counter of carry-save adders. The m-th word to
+// reach a level (counting from 1) waits there when m is odd; when m is even a full adder of the
+// level's plane, the waiting word and this one (5 operations) leaves the sum bits in the plane
+// and carries to the next level. The word count is known when the shader is compiled (the
+// loops are unrolled), so which level each word reaches is too: a word costs about one full
+// adder, and the levels are read out when full and at the end. (Stop 20's counter rippled each
+// pair's carry through all the planes and read out every 15 words: at K = 8 fifteen times.)
 void add_kept(inout ColumnSums s, uint word) {
-    if (s.kept_words % 2 == 0) {
-        s.pending_word = word;
-    } else {
-        uint a = s.kept_planes[0] ^ s.pending_word;
-        uint carry = (s.kept_planes[0] & s.pending_word) | (a & word);
-        s.kept_planes[0] = a ^ word;
-        ripple_into_planes(s, carry, 1);
+    int n = s.kept_words + 1;
+    uint carry = word;
+    bool placed = false;
+    [[unroll]] for (int level = 0; level < COUNTER_LEVELS; ++level) {
+        if (!placed) {
+            if (((n >> level) & 1) == 1) {
+                s.waiting[level] = carry;
+                placed = true;
+            } else {
+                uint a = s.kept_planes[level] ^ s.waiting[level];
+                uint next = (s.kept_planes[level] & s.waiting[level]) | (a & carry);
+                s.kept_planes[level] = a ^ carry;
+                carry = next;
+            }
+        }
     }
-    s.kept_words += 1;
-    if (s.kept_words == 15) {
+    s.kept_words = n;
+    if (n == (1 << COUNTER_LEVELS) - 1) {
         flush_kept(s);
     }
 }
