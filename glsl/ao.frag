@@ -138,13 +138,13 @@ const int MAX_WORD_SHIFT = ((BRICK_X - 1) * WINDOW_BITS) >> 5;
 #if BENT_NORMALS
 // The bit-sliced counter's levels (add_kept): it holds up to 2^COUNTER_LEVELS - 1 words
 // between read-outs. A pixel counts at most MAX_COUNTED_WORDS words (a row's words with one
-// window, else its columns'). Where that is many (K = 8: about 230) seven levels read out
-// every 127 words; where it is few (K = 4 with 4 x 2 bricks: 39), four levels every 15 words
-// were as fast as seven and keep fewer words waiting. Measured on lavapipe (README, "Bent
-// normals").
+// window, else its columns'). Chosen by timing on lavapipe (README, "Bent normals"), not by a
+// model: seven levels where that is more than 63 (K = 8, about 230 words, read out every 127;
+// K = 4 with 2 x 2 bricks, 69), five where it is fewer (K = 4 with 4 x 2 bricks, 39 words:
+// read out at 31 and at the end), which timed faster there than four or seven.
 const int MAX_COUNTED_WORDS = SPAN * (WINDOWS == 1 ? SPAN_WORDS : SPAN);
 const int MAX_COUNTER_LEVELS = 7;
-const int COUNTER_LEVELS = MAX_COUNTED_WORDS > 63 ? MAX_COUNTER_LEVELS : 4;
+const int COUNTER_LEVELS = MAX_COUNTED_WORDS > 63 ? MAX_COUNTER_LEVELS : 5;
 #endif
 
 layout(location = 0) out vec4 out_ao;
