@@ -562,14 +562,19 @@ fn floor_flicker(
         (images, rays)
     });
     // The walls' 0.6 of height leans at most 0.15 in this view.
+    let planes: Vec<(DVec3, DVec3)> = (0..frames)
+        .map(|f| {
+            let (_, centre, normal) = wall_at(f);
+            (centre, normal)
+        })
+        .collect();
     let pixels: Vec<usize> = (0..rays.len())
         .filter(|&i| {
             let (o, d) = rays[i];
             let p = o + d * (-o.y / d.y);
             p.x.abs() < 1.4
                 && p.z.abs() < 1.4
-                && (0..frames).all(|f| {
-                    let (_, centre, normal) = wall_at(f);
+                && planes.iter().all(|&(centre, normal)| {
                     let offset = (p - centre).dot(normal);
                     let along = (p - centre - offset * normal).length();
                     offset.abs() > 0.25 && offset.abs() < 0.45 && along < reach
