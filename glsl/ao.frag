@@ -246,7 +246,8 @@ struct ColumnSums {
     // bit of kept_planes[l] and (where bit l of kept_words is set) of waiting[l]. Their index
     // sums and counts are taken from these words at the read-out, not a word at a time: about
     // 5 bit operations a word in place of 5 to 9 popcounts and their sums. (Only levels below
-    // COUNTER_LEVELS are used.)
+    // COUNTER_LEVELS are used: GLSL does not let a struct that is returned hold arrays sized by
+    // a specialization constant.)
     uint kept_planes[MAX_COUNTER_LEVELS];
     uint waiting[MAX_COUNTER_LEVELS];
     int kept_words;
