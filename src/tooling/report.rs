@@ -200,6 +200,80 @@ pub fn error_stats(values: &[f32], reference: &[f64], skip: &[bool]) -> Option<E
     })
 }
 
+/// Most columns the exact reference of [`exact_score`] may trace (a column a few thousand
+/// units long in memory each): past this, a view takes minutes and gigabytes; large scenes are
+/// scored by the sparse reference (`open_world`).
+pub const EXACT_SCORE_MAX_COLUMNS: f64 = (1u64 << 22) as f64;
+
+/// An image's error against the exact volumetric reference ([`exact_score`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Score {
+    /// Pixels counted: those that see geometry and are not on a silhouette.
+    pub pixels: usize,
+    /// The error over them; `None` when no pixel counts.
+    pub stats: Option<ErrorStats>,
+}
+
+/// The exact reference's column grid for `scene` at tangent-sphere radius `radius`, as
+/// [`references`] lays it out (padding and spacing): refused when it holds more than
+/// [`EXACT_SCORE_MAX_COLUMNS`], before any work is done, as is a radius that is not a finite
+/// positive number.
+pub fn check_exact_score(scene: &Scene, radius: f64) -> Result<()> {
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(Error::InvalidArgument(format!(
+            "radius must be a positive number, got {radius}"
+        )));
+    }
+    let options = ReferenceOptions::default();
+    let spacing = radius / options.columns_per_radius;
+    let bounds = scene.bounds();
+    let extent = bounds.max - bounds.min + glam::DVec3::splat(2.0 * (2.0 * radius + spacing));
+    let count = |a: usize| (extent[a] / spacing).ceil() + 1.0;
+    let columns = (0..3)
+        .map(|a| count((a + 1) % 3) * count((a + 2) % 3))
+        .fold(f64::INFINITY, f64::min);
+    if columns.is_nan() || columns > EXACT_SCORE_MAX_COLUMNS {
+        return Err(Error::InvalidArgument(format!(
+            "scoring this scene needs {columns:.2e} columns of the exact reference, over the {EXACT_SCORE_MAX_COLUMNS:.2e} it may trace: score a scene this large with open-world"
+        )));
+    }
+    Ok(())
+}
+
+/// The error of `ao` (`width` x `height`, row 0 at the top, as the renderer returns it) of
+/// `scene` seen by `camera` against the exact volumetric reference at radius `radius`
+/// ([`references`], its default columns per R), over the pixels off silhouettes.
+///
+/// # Errors
+/// As [`check_exact_score`] and [`references`]; [`Error::InvalidArgument`] when `ao` does not
+/// hold `width` x `height` values.
+pub fn exact_score(
+    scene: &Scene,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    radius: f64,
+    ao: &[f32],
+) -> Result<Score> {
+    check_exact_score(scene, radius)?;
+    if ao.len() != width as usize * height as usize {
+        return Err(Error::InvalidArgument(format!(
+            "an image of {} values to score, not {width}x{height}",
+            ao.len()
+        )));
+    }
+    let options = ReferenceOptions {
+        // The ray-traced reference is not scored: one ray a pixel keeps it cheap.
+        rays: 1,
+        ..ReferenceOptions::default()
+    };
+    let refs = references(scene, camera, width, height, radius, &options)?;
+    Ok(Score {
+        pixels: refs.silhouette.iter().filter(|s| !**s).count(),
+        stats: error_stats(ao, &refs.exact, &refs.silhouette),
+    })
+}
+
 /// The exact reference's AO below which a pixel counts toward the bent normals' error: pixels
 /// with some occlusion (elsewhere the bent normal is the normal by definition).
 pub const BENT_NORMAL_AO_BELOW: f64 = 0.97;
@@ -1275,6 +1349,42 @@ mod tests {
         );
         assert!((stats.p99 - 0.3).abs() < 1e-6, "{stats:?}");
         assert!(error_stats(&values, &reference, &[true; 4]).is_none());
+    }
+
+    /// The plane seen from above reads exactly 1 in the exact reference: an image of ones
+    /// scores 0, one of 0.75 scores 0.25 too dark; a mismatched image and a scene too large
+    /// for the exact reference are refused.
+    #[test]
+    fn exact_score_counts_the_pixels_off_silhouettes_and_refuses_what_it_cannot_score() {
+        let scene = Scene::builtin("plane").unwrap();
+        let camera = Camera {
+            eye: glam::DVec3::new(0.0, 2.0, 0.01),
+            target: glam::DVec3::ZERO,
+            up: glam::DVec3::Y,
+            fovy_degrees: 40.0,
+            ortho_height: None,
+        };
+        let (w, h) = (12, 10);
+        let ones = vec![1.0f32; 120];
+        let score = exact_score(&scene, &camera, w, h, 0.3, &ones).unwrap();
+        assert!(score.pixels > 0 && score.pixels <= 120, "{score:?}");
+        let e = score.stats.unwrap();
+        assert!(e.mae < 1e-9 && e.p99 < 1e-9, "{e:?}");
+        let e = exact_score(&scene, &camera, w, h, 0.3, &vec![0.75; 120])
+            .unwrap()
+            .stats
+            .unwrap();
+        assert!(
+            (e.bias + 0.25).abs() < 1e-6 && (e.mae - 0.25).abs() < 1e-6,
+            "{e:?}"
+        );
+        assert!(exact_score(&scene, &camera, w, h, 0.3, &ones[..119]).is_err());
+        // The same plane at a radius 1000 times smaller needs about 10^6 times the columns.
+        assert!(check_exact_score(&scene, 0.3).is_ok());
+        assert!(check_exact_score(&scene, 3e-4).is_err());
+        assert!(
+            check_exact_score(&scene, -0.3).is_err() && check_exact_score(&scene, 0.0).is_err()
+        );
     }
 
     #[test]
