@@ -12,7 +12,8 @@ use slicemap_ao::tooling::compare;
 use slicemap_ao::tooling::host::HostOptions;
 use slicemap_ao::tooling::open_world;
 use slicemap_ao::tooling::reference::sparse::SparseOptions;
-use slicemap_ao::tooling::report::{self, ReportPlan};
+use slicemap_ao::tooling::report::{self, ReportPlan, Score};
+use slicemap_ao::tooling::scene::ThinRule;
 use slicemap_ao::tooling::{Camera, Method, Scene, Settings, SlicemapAo};
 use slicemap_ao::vk::validation::ValidationLog;
 use slicemap_ao::vk::{Context, ContextDesc};
@@ -96,9 +97,15 @@ struct ReportArgs {
 struct SceneArgs {
     /// An OBJ file (each `o` a closed solid or a surface), a glTF file (.gltf or .glb: each
     /// triangle primitive of the default scene an object) or builtin:NAME (default, plane,
-    /// wall, many, city2km).
+    /// wall, many, city2km, and the report's offscreen, floating-plate, thin-walls,
+    /// thin-plates, room).
     #[arg(long, default_value = "builtin:default")]
     scene: String,
+    /// How closed solids thinner than a voxel are voxelized: jittered-centres (the product:
+    /// the thickened mid-surface at jittered voxel centres), voxel-centres (parity fill alone,
+    /// the paper's rule) or faces (every voxel the faces meet, the rule before issue 13).
+    #[arg(long, value_enum, default_value_t = ThinRuleArg::JitteredCentres)]
+    thin_rule: ThinRuleArg,
     /// Camera position, X,Y,Z (default: the scene's).
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     eye: Option<DVec3>,
@@ -189,6 +196,28 @@ struct RenderArgs {
     /// Volumetric method.
     #[arg(long, value_name = "A", allow_hyphen_values = true)]
     albedo: Option<f32>,
+    /// Score the image against the exact volumetric reference (the tangent sphere's empty
+    /// fraction against the true meshes, on the CPU): MAE, p99 and bias over the pixels off
+    /// silhouettes. Scenes up to about 60 R across.
+    #[arg(long)]
+    score: bool,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ThinRuleArg {
+    JitteredCentres,
+    VoxelCentres,
+    Faces,
+}
+
+impl From<ThinRuleArg> for ThinRule {
+    fn from(rule: ThinRuleArg) -> Self {
+        match rule {
+            ThinRuleArg::JitteredCentres => ThinRule::JitteredCentres,
+            ThinRuleArg::VoxelCentres => ThinRule::VoxelCentres,
+            ThinRuleArg::Faces => ThinRule::Faces,
+        }
+    }
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -318,7 +347,10 @@ fn main() {
 impl SceneArgs {
     /// The scene, camera and settings the arguments describe, checked before any GPU work.
     fn resolve(&self) -> Result<(Scene, Camera, Settings)> {
-        let scene = Scene::from_arg(&self.scene)?;
+        let scene = Scene {
+            thin_rule: self.thin_rule.into(),
+            ..Scene::from_arg(&self.scene)?
+        };
         let d = scene.defaults;
         let default = d.camera();
         let camera = Camera {
@@ -369,6 +401,14 @@ impl SceneArgs {
         })?;
         let log = ctx.validation();
         Ok((ctx, log))
+    }
+
+    /// The `--thin-rule` value, as typed.
+    fn thin_rule_name(&self) -> String {
+        use clap::ValueEnum;
+        self.thin_rule
+            .to_possible_value()
+            .map_or_else(String::new, |v| v.get_name().to_string())
     }
 
     fn summary(&self, device: &str, grid: &SliceGrid) -> String {
@@ -482,6 +522,9 @@ fn render(args: &RenderArgs) -> Result<i32> {
             bail!("--albedo must be in [0, 1], got {albedo}");
         }
     }
+    if args.score {
+        report::check_exact_score(&scene, settings.radius)?;
+    }
     let (ctx, log) = c.context()?;
     let device = ctx.device_name();
     let count = args.count_loads && method.uses_slicemap();
@@ -520,6 +563,19 @@ fn render(args: &RenderArgs) -> Result<i32> {
     let grid = levels[0];
     let surfaces = scene.surface_names(&grid);
     drop(ctx);
+    let score = if args.score {
+        let (w, h) = (settings.width, settings.height);
+        Some(report::exact_score(
+            &scene,
+            &camera,
+            w,
+            h,
+            settings.radius,
+            &ao,
+        )?)
+    } else {
+        None
+    };
     slicemap_ao::tooling::png::write_ao(&args.out, settings.width, settings.height, &ao)?;
     if let (Some(path), Some(bent)) = (&args.bent_normals, &bent) {
         slicemap_ao::tooling::png::write_bent_normals(path, settings.width, settings.height, bent)?;
@@ -554,6 +610,19 @@ fn render(args: &RenderArgs) -> Result<i32> {
                 options.layout.name()
             );
         }
+        match score {
+            Some(Score {
+                pixels,
+                stats: Some(e),
+            }) => println!(
+                "  against the exact volumetric reference, {pixels} pixels off silhouettes: MAE {:.5}, p99 {:.5}, bias {:+.5}",
+                e.mae, e.p99, e.bias
+            ),
+            Some(Score { stats: None, .. }) => {
+                println!("  against the exact volumetric reference: no pixel off silhouettes")
+            }
+            None => {}
+        }
     }
     let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate);
     if c.json {
@@ -561,6 +630,17 @@ fn render(args: &RenderArgs) -> Result<i32> {
         if let Some(l) = loads {
             json["ao_loads_per_pixel"] = l.into();
         }
+        if let Some(score) = score {
+            json["score"] = serde_json::json!({
+                "reference": "exact volumetric",
+                "pixels": score.pixels,
+                "mae": score.stats.map(|e| e.mae),
+                "rmse": score.stats.map(|e| e.rmse),
+                "p99": score.stats.map(|e| e.p99),
+                "bias": score.stats.map(|e| e.bias),
+            });
+        }
+        json["thin_rule"] = c.thin_rule_name().into();
         println!("{json}");
     } else {
         println!("wrote {}", args.out.display());

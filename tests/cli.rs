@@ -175,6 +175,9 @@ fn bad_input_fails_with_one_line_and_writes_nothing() {
         vec!["--ao-scale", "nan"],
         vec!["--layout", "bricks9x9"],
         vec!["--layout", "bytes", "--ao-scale", "0.5"],
+        vec!["--thin-rule", "parity"],
+        // Too large for the exact reference: refused before rendering.
+        vec!["--scene", "builtin:city2km", "--score"],
     ];
     for case in cases {
         let out = tmp("bad.png");
@@ -641,4 +644,75 @@ fn animate_with_a_camera_step_reports_the_full_voxelization() {
     assert!(full > 0.0, "{json}");
     let flicker = json["flicker"]["mean"].as_f64().unwrap();
     assert!((0.0..0.1).contains(&flicker), "{flicker}");
+}
+
+/// `--thin-rule` picks the thin solids' voxelization and `--score` scores the image against the
+/// exact volumetric reference: on thin-walls (walls R / 5 thick, 0.8 voxel at K = 4) the product
+/// beats the paper's voxel centres (which leak: too light) and the faces (too dark), as the
+/// README's table says; every rule scores the same pixels.
+#[test]
+fn thin_rules_render_and_score_against_the_exact_reference() {
+    let score = |rule: &str| {
+        let out = tmp(&format!("thin-{rule}.png"));
+        let o = run(&[
+            "render",
+            "--scene",
+            "builtin:thin-walls",
+            "--size",
+            "48x48",
+            "--frames",
+            "1",
+            "--thin-rule",
+            rule,
+            "--score",
+            "--json",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(out.exists());
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["thin_rule"], rule);
+        assert_eq!(v["score"]["reference"], "exact volumetric");
+        let walls_as_surfaces = v["surfaces"].as_array().unwrap().len();
+        let s = &v["score"];
+        let [mae, p99, bias] = ["mae", "p99", "bias"].map(|k| s[k].as_f64().unwrap());
+        assert!(
+            mae > 0.0 && mae < 0.2 && p99 >= mae && bias.abs() <= mae,
+            "{rule}: {s}"
+        );
+        (s["pixels"].as_u64().unwrap(), mae, bias, walls_as_surfaces)
+    };
+    let (pixels, mae, bias, surfaces) = score("jittered-centres");
+    let (centres_pixels, centres_mae, centres_bias, centres_surfaces) = score("voxel-centres");
+    let (faces_pixels, faces_mae, faces_bias, faces_surfaces) = score("faces");
+    assert!(pixels > 500 && pixels == centres_pixels && pixels == faces_pixels);
+    assert!(
+        mae < 0.5 * centres_mae && mae < 0.5 * faces_mae,
+        "{mae} {centres_mae} {faces_mae}"
+    );
+    assert!(centres_bias > 0.01 && faces_bias < -0.01 && bias.abs() < 0.01);
+    // The thin walls are drawn by the surface pass under the product and the faces' rule, and
+    // parity-filled as solids under the voxel centres'.
+    assert_eq!((surfaces, centres_surfaces, faces_surfaces), (4, 0, 4));
+
+    let out = tmp("thin-text.png");
+    let o = run(&[
+        "render",
+        "--scene",
+        "builtin:thin-walls",
+        "--size",
+        "24x24",
+        "--frames",
+        "1",
+        "--score",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("against the exact volumetric reference") && text.contains("MAE"),
+        "{text}"
+    );
 }
