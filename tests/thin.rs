@@ -911,18 +911,11 @@ fn thin_shells_against_the_exact_reference() {
 }
 
 /// Six scenes of four random thin shells each (tubes and bowls, walls 0.12 to 0.9 voxel of K =
-/// 4 thick, half of them turned at random), not used to choose the jitter's constants, each at
-/// three placements (the shells moved by 0, (0.37, 0.23, 0.11) and (0.71, 0.47, 0.29) voxel of
-/// K = 4 against the floor and the grid: a p99 over 64 x 64 pixels moves by several per cent
-/// with the grid's phase alone) (`cargo test --release --test thin random_thin_shells --
-/// --nocapture`): each scene below GTAO 3 x 3; over the 18, the mean MAE at or below the
-/// voxel-centre rule's at K = 2, 4, 8, the mean p99 at K = 2 and 4. At K = 8 the mean p99 is
-/// where issue 13's goal is not met: 0.0235 against 0.0234, asserted as measured, within 1 %.
-/// (At the first placement alone, as this test was before, the p99 was 2 % above parity's at
-/// K = 4 and 0.4 % at K = 8.)
-#[test]
-fn random_thin_shells_against_the_exact_reference() {
-    let mut uniform = uniform_numbers(0x9e37_79b9_7f4a_7c15);
+/// 4 thick, half of them turned at random) from `seed`, each at three placements (the shells
+/// moved by 0, (0.37, 0.23, 0.11) and (0.71, 0.47, 0.29) voxel of K = 4 against the floor and
+/// the grid: a p99 over 64 x 64 pixels moves by several per cent with the grid's phase alone).
+fn random_shell_scenes(seed: u64) -> Vec<Scene> {
+    let mut uniform = uniform_numbers(seed);
     let shells: Vec<Scene> = (0..6)
         .map(|case| {
             let objects = (0..4)
@@ -959,7 +952,7 @@ fn random_thin_shells_against_the_exact_reference() {
         DVec3::new(0.037, 0.023, 0.011),
         DVec3::new(0.071, 0.047, 0.029),
     ];
-    let scenes: Vec<Scene> = shells
+    shells
         .iter()
         .flat_map(|s| {
             placements.iter().map(move |&d| {
@@ -970,8 +963,40 @@ fn random_thin_shells_against_the_exact_reference() {
                 placed
             })
         })
-        .collect();
+        .collect()
+}
+
+/// [`random_shell_scenes`] of a seed not used to choose the jitter's constants (`cargo test
+/// --release --test thin random_thin_shells -- --nocapture`): each scene below GTAO 3 x 3;
+/// over the 18, the mean MAE at or below the voxel-centre rule's at K = 2, 4, 8, the mean p99
+/// at K = 2 and 4. At K = 8 the mean p99 is where issue 13's goal is not met: 0.0235 against
+/// 0.0234, asserted as measured, within 1 %. (At the first placement alone, as this test was
+/// before, the p99 was 2 % above parity's at K = 4 and 0.4 % at K = 8.)
+#[test]
+fn random_thin_shells_against_the_exact_reference() {
+    let scenes = random_shell_scenes(0x9e37_79b9_7f4a_7c15);
     for (k, [ours, centres, _]) in mean_errors_below_gtao("random thin shells", &scenes) {
+        let p99_bound = if k == 8.0 { 1.01 } else { 1.0 };
+        assert!(
+            ours[0] <= centres[0] && ours[1] <= p99_bound * centres[1],
+            "K = {k}: {ours:?} vs the voxel centres' {centres:?}"
+        );
+    }
+}
+
+/// The same over three seeds, 54 scenes, drawn after the constants were chosen (about 6 min
+/// on lavapipe, so not in the suite: `cargo test --release --test thin more_random -- --ignored
+/// --nocapture`): whether the K = 8 p99 of the 18 above is the rule or the draw. Asserted on
+/// the 54's means as on the 18's. Measured (stop 22): K = 8 p99 0.02318 against parity's
+/// 0.02319, a tie (14 scenes above, 11 below); MAE 0.00203 against 0.00210.
+#[test]
+#[ignore = "about 6 minutes on lavapipe; a measurement, run by hand"]
+fn more_random_thin_shells_against_the_exact_reference() {
+    let scenes: Vec<Scene> = [0x9e37_79b9_7f4a_7c15, 12345, 777001]
+        .into_iter()
+        .flat_map(random_shell_scenes)
+        .collect();
+    for (k, [ours, centres, _]) in mean_errors_below_gtao("54 random thin shells", &scenes) {
         let p99_bound = if k == 8.0 { 1.01 } else { 1.0 };
         assert!(
             ours[0] <= centres[0] && ours[1] <= p99_bound * centres[1],
