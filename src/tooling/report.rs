@@ -13,7 +13,7 @@ use crate::tooling::baselines::Method;
 use crate::tooling::camera::Camera;
 use crate::tooling::host::{HostOptions, Settings, SlicemapAo, WARM_UP_FRAMES};
 use crate::tooling::open_world::OpenWorldRow;
-use crate::tooling::reference::ao::{references, ReferenceOptions, References};
+use crate::tooling::reference::ao::{exact_lattice, references, ReferenceOptions, References};
 use crate::tooling::reference::sparse::SparseOptions;
 use crate::tooling::scene::Scene;
 use crate::vk::Context;
@@ -203,7 +203,7 @@ pub fn error_stats(values: &[f32], reference: &[f64], skip: &[bool]) -> Option<E
 /// Most columns the exact reference of [`exact_score`] may trace (a column a few thousand
 /// units long in memory each): past this, a view takes minutes and gigabytes; large scenes are
 /// scored by the sparse reference (`open_world`).
-pub const EXACT_SCORE_MAX_COLUMNS: f64 = (1u64 << 22) as f64;
+pub const EXACT_SCORE_MAX_COLUMNS: usize = 1 << 22;
 
 /// An image's error against the exact volumetric reference ([`exact_score`]).
 #[derive(Debug, Clone, Copy)]
@@ -214,8 +214,8 @@ pub struct Score {
     pub stats: Option<ErrorStats>,
 }
 
-/// The exact reference's column grid for `scene` at tangent-sphere radius `radius`, as
-/// [`references`] lays it out (padding and spacing): refused when it holds more than
+/// The exact reference's columns for `scene` at tangent-sphere radius `radius`
+/// ([`exact_lattice`], as [`references`] traces them): refused when they number more than
 /// [`EXACT_SCORE_MAX_COLUMNS`], before any work is done, as is a radius that is not a finite
 /// positive number.
 pub fn check_exact_score(scene: &Scene, radius: f64) -> Result<()> {
@@ -224,17 +224,12 @@ pub fn check_exact_score(scene: &Scene, radius: f64) -> Result<()> {
             "radius must be a positive number, got {radius}"
         )));
     }
-    let options = ReferenceOptions::default();
-    let spacing = radius / options.columns_per_radius;
-    let bounds = scene.bounds();
-    let extent = bounds.max - bounds.min + glam::DVec3::splat(2.0 * (2.0 * radius + spacing));
-    let count = |a: usize| (extent[a] / spacing).ceil() + 1.0;
-    let columns = (0..3)
-        .map(|a| count((a + 1) % 3) * count((a + 2) % 3))
-        .fold(f64::INFINITY, f64::min);
-    if columns.is_nan() || columns > EXACT_SCORE_MAX_COLUMNS {
+    let lattice = exact_lattice(&scene.bounds(), radius, &ReferenceOptions::default())?;
+    let columns = lattice.columns();
+    if columns > EXACT_SCORE_MAX_COLUMNS {
         return Err(Error::InvalidArgument(format!(
-            "scoring this scene needs {columns:.2e} columns of the exact reference, over the {EXACT_SCORE_MAX_COLUMNS:.2e} it may trace: score a scene this large with open-world"
+            "scoring this scene needs {:.2e} columns of the exact reference, over the {:.2e} it may trace: score a scene this large with open-world",
+            columns as f64, EXACT_SCORE_MAX_COLUMNS as f64
         )));
     }
     Ok(())

@@ -331,8 +331,8 @@ impl ColumnLattice {
         Ok(Self::unchecked(axis, bounds, margin, spacing))
     }
 
-    /// The lattice [`ColumnField::new`] uses: along the world axis that needs the fewest
-    /// columns (the box's longest, so each column is long and there are few of them).
+    /// Columns along the world axis that needs the fewest (the box's longest, so each column is
+    /// long and there are few of them), as the exact reference lays them ([`exact_lattice`]).
     ///
     /// # Errors
     /// As [`Self::along`].
@@ -349,14 +349,15 @@ impl ColumnLattice {
         (0..3)
             .min_by_key(|&a| {
                 let l = Self::unchecked(a, bounds, margin, spacing);
-                l.dims[0] * l.dims[1]
+                l.columns()
             })
             .unwrap_or(1)
     }
 
     fn unchecked(axis: usize, bounds: &Aabb, margin: f64, spacing: f64) -> Self {
         let extent = bounds.max - bounds.min + DVec3::splat(2.0 * margin);
-        let count = |a: usize| (extent[a] / spacing).ceil() as usize + 1;
+        // Saturating: a box far too large for columns still gets a count, to be refused by it.
+        let count = |a: usize| ((extent[a] / spacing).ceil() as usize).saturating_add(1);
         let across = [(axis + 1) % 3, (axis + 2) % 3];
         let low = bounds.min - DVec3::splat(margin);
         Self {
@@ -386,6 +387,11 @@ impl ColumnLattice {
     /// How many columns the padded box holds along the two axes across the columns.
     pub fn dims(&self) -> [usize; 2] {
         self.dims
+    }
+
+    /// How many columns the lattice holds (saturating).
+    pub fn columns(&self) -> usize {
+        self.dims[0].saturating_mul(self.dims[1])
     }
 
     /// Whether column (i, j) lies inside the padded box (only those can meet a solid).
@@ -486,17 +492,6 @@ pub struct ColumnField {
 }
 
 impl ColumnField {
-    /// Columns `spacing` apart over `bounds` padded by `margin`, along the world axis that needs
-    /// the fewest columns (the lattice of [`ColumnLattice::fewest_columns`], unchecked: the
-    /// caller passes a scene's box and a positive spacing).
-    pub fn new(tracer: &Tracer, bounds: &Aabb, margin: f64, spacing: f64) -> Self {
-        let axis = ColumnLattice::fewest_columns_axis(bounds, margin, spacing);
-        Self::on(
-            tracer,
-            ColumnLattice::unchecked(axis, bounds, margin, spacing),
-        )
-    }
-
     /// Every column of `lattice`, traced in parallel.
     pub fn on(tracer: &Tracer, lattice: ColumnLattice) -> Self {
         let [n0, n1] = lattice.dims;
@@ -638,6 +633,21 @@ pub(crate) fn check_view(camera: &Camera, width: u32, height: u32, radius: f64) 
     Ok(())
 }
 
+/// The columns the exact reference traces for a scene within `bounds` at tangent-sphere radius
+/// `radius`: `options.columns_per_radius` per R, over the box padded by 2R and one spacing (the
+/// farthest a tangent sphere on the scene reaches), along the axis that needs the fewest.
+///
+/// # Errors
+/// As [`ColumnLattice::fewest_columns`].
+pub fn exact_lattice(
+    bounds: &Aabb,
+    radius: f64,
+    options: &ReferenceOptions,
+) -> Result<ColumnLattice> {
+    let spacing = radius / options.columns_per_radius;
+    ColumnLattice::fewest_columns(bounds, 2.0 * radius + spacing, spacing)
+}
+
 /// Computes both references for `scene` seen by `camera` at `width` x `height`, with tangent
 /// sphere radius `radius`.
 pub fn references(
@@ -657,8 +667,7 @@ pub fn references(
     let tracer = Tracer::new(scene);
     let bounds = scene.bounds();
     let surface = tracer.surface_points(camera, width, height, &bounds);
-    let spacing = radius / options.columns_per_radius;
-    let field = ColumnField::new(&tracer, &bounds, 2.0 * radius + spacing, spacing);
+    let field = ColumnField::on(&tracer, exact_lattice(&bounds, radius, options)?);
     let pixels = surface.len() as u64;
     let bar = progress_bar(options.progress, pixels, "exact volumetric");
     let (exact, bent_normals) = surface
