@@ -966,22 +966,30 @@ fn random_shell_scenes(seed: u64) -> Vec<Scene> {
         .collect()
 }
 
-/// [`random_shell_scenes`] of a seed not used to choose the jitter's constants (`cargo test
-/// --release --test thin random_thin_shells -- --nocapture`): each scene below GTAO 3 x 3;
-/// over the 18, the mean MAE at or below the voxel-centre rule's at K = 2, 4, 8, the mean p99
-/// at K = 2 and 4. At K = 8 the mean p99 is where issue 13's goal is not met: 0.0235 against
-/// 0.0234, asserted as measured, within 1 %. (At the first placement alone, as this test was
-/// before, the p99 was 2 % above parity's at K = 4 and 0.4 % at K = 8.)
-#[test]
-fn random_thin_shells_against_the_exact_reference() {
-    let scenes = random_shell_scenes(0x9e37_79b9_7f4a_7c15);
-    for (k, [ours, centres, _]) in mean_errors_below_gtao("random thin shells", &scenes) {
+/// Each scene below GTAO 3 x 3; over `scenes`, the mean MAE at or below the voxel-centre rule's
+/// at K = 2, 4, 8, the mean p99 at K = 2 and 4, and within 1 % of it at K = 8 (a tie there: see
+/// `more_random_thin_shells_against_the_exact_reference`).
+fn shells_at_or_below_parity(name: &str, scenes: &[Scene]) {
+    for (k, [ours, centres, _]) in mean_errors_below_gtao(name, scenes) {
         let p99_bound = if k == 8.0 { 1.01 } else { 1.0 };
         assert!(
             ours[0] <= centres[0] && ours[1] <= p99_bound * centres[1],
             "K = {k}: {ours:?} vs the voxel centres' {centres:?}"
         );
     }
+}
+
+/// [`random_shell_scenes`] of a seed not used to choose the jitter's constants (`cargo test
+/// --release --test thin random_thin_shells -- --nocapture`), as [`shells_at_or_below_parity`]
+/// asserts. At K = 8 the mean p99 reads 0.0235 against parity's 0.0234, 0.4 % above: the draw's,
+/// not the rule's (over 54 scenes, below, a tie). (At the first placement alone, as this test
+/// was before, the p99 was 2 % above parity's at K = 4 and 0.4 % at K = 8.)
+#[test]
+fn random_thin_shells_against_the_exact_reference() {
+    shells_at_or_below_parity(
+        "random thin shells",
+        &random_shell_scenes(0x9e37_79b9_7f4a_7c15),
+    );
 }
 
 /// The same over three seeds, 54 scenes, drawn after the constants were chosen (about 6 min
@@ -996,11 +1004,5 @@ fn more_random_thin_shells_against_the_exact_reference() {
         .into_iter()
         .flat_map(random_shell_scenes)
         .collect();
-    for (k, [ours, centres, _]) in mean_errors_below_gtao("54 random thin shells", &scenes) {
-        let p99_bound = if k == 8.0 { 1.01 } else { 1.0 };
-        assert!(
-            ours[0] <= centres[0] && ours[1] <= p99_bound * centres[1],
-            "K = {k}: {ours:?} vs the voxel centres' {centres:?}"
-        );
-    }
+    shells_at_or_below_parity("54 random thin shells", &scenes);
 }
