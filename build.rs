@@ -42,11 +42,29 @@ type Defines = &'static [(&'static str, u32)];
 /// (constant, file, defines): one more SPIR-V module of a shader with several defines. The AO
 /// shader with bent normals is a module of its own, so that hosts that do not ask for them run
 /// the very module they ran before (no second output, no dead code).
-const COMBINED: &[(&str, &str, Defines)] = &[(
-    "AO_FRAG_BENT_NORMALS",
-    "ao.frag",
-    &[("COUNT_LOADS", 0), ("BENT_NORMALS", 1)],
-)];
+const COMBINED: &[(&str, &str, Defines)] = &[
+    (
+        "AO_FRAG_BENT_NORMALS",
+        "ao.frag",
+        &[("COUNT_LOADS", 0), ("BENT_NORMALS", 1)],
+    ),
+    // The cosine estimator: plain, instrumented, with bent normals.
+    (
+        "AO_FRAG_COSINE",
+        "ao.frag",
+        &[("COUNT_LOADS", 0), ("COSINE", 1)],
+    ),
+    (
+        "AO_FRAG_COSINE_COUNTING_LOADS",
+        "ao.frag",
+        &[("COUNT_LOADS", 1), ("COSINE", 1)],
+    ),
+    (
+        "AO_FRAG_COSINE_BENT_NORMALS",
+        "ao.frag",
+        &[("COUNT_LOADS", 0), ("BENT_NORMALS", 1), ("COSINE", 1)],
+    ),
+];
 
 /// One glslc run: a shader, its defines, the constant it becomes.
 struct Job {

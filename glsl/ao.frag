@@ -7,6 +7,11 @@
 #ifndef BENT_NORMALS
 #define BENT_NORMALS 0
 #endif
+// COSINE (defined as 1 by build.rs for modules of their own): the cosine estimator
+// (ao_cosine.glsl) in place of the tangent sphere's.
+#ifndef COSINE
+#define COSINE 0
+#endif
 // Volumetric ambient occlusion from the brick slicemap (Cox and Kautz; volumetric AO after
 // Szirmay-Kalos et al. 2010): the empty fraction of the tangent sphere of radius R whose
 // centre sits R (plus a half-voxel offset, see below) above the shaded point along its normal.
@@ -81,6 +86,9 @@ layout(constant_id = 9) const int BRICKS_V = 5;
 // Columns per axis around floor(c) that can lie within R: floor(c) - REACH .. floor(c) + REACH,
 // REACH = ceil(R + 0.5) - 1.
 layout(constant_id = 10) const int REACH = 4;
+// The cosine estimator's directions and samples per direction (ao_cosine.glsl).
+layout(constant_id = 11) const int DIRECTIONS = 16;
+layout(constant_id = 18) const int STEPS = 16;
 // Half-resolution AO (2): each pixel of the target stands for a 2x2 block of the depth image,
 // represented by its nearest sample; the output is (AO, the sample's tangent plane: n . p and
 // octahedral n) for the upsample.
@@ -407,6 +415,10 @@ uvec4 fetch_window(ivec2 brick, int layer, ivec3 size, inout uint loads) {
     return texel;
 }
 
+#if COSINE
+#include "ao_cosine.glsl"
+#endif
+
 // The largest |i| of a column offset i from floor(c.u) that can lie within R of c on row
 // offset j from floor(c.v), whatever c's fraction: |i| - 1/2 < sqrt(R^2 - (|j| - 1/2)^2).
 int row_reach(int j) {
@@ -489,9 +501,12 @@ void main() {
             float scale = lj.from_level0.w / own.w; // this level's voxels to level j's
             vec3 pj = p0 * lj.from_level0.w + lj.from_level0.xyz;
             float rj = R * scale;
-            vec3 cj = pj + (rj + OFFSET) * n;
-            // Voxels from the sphere (and one more) to the window's border, per axis.
-            vec3 room = min(cj, lj.extent_band.xyz - cj) - rj - 1.0;
+            // What the estimator reads: the sphere, or the cosine march's ball of 2R (and
+            // its lift, under a voxel) about p.
+            vec3 cj = COSINE == 1 ? pj : pj + (rj + OFFSET) * n;
+            float reach = COSINE == 1 ? 2.0 * rj + 1.0 : rj;
+            // Voxels from what the estimator reads (and one more) to the window's border.
+            vec3 room = min(cj, lj.extent_band.xyz - cj) - reach - 1.0;
             bvec3 whole = bvec3((lj.wrap.z & 1) != 0, (lj.wrap.z & 2) != 0, (lj.wrap.z & 4) != 0);
             room = mix(room, vec3(1.0e30), whole);
             float a = clamp(min(min(room.x, room.y), room.z) / lj.extent_band.w, 0.0, 1.0);
@@ -515,6 +530,10 @@ void main() {
     ivec3 size = ivec3(pc.bricks_u, pc.bricks_v, pc.layers);
     ivec2 columns = size.xy * ivec2(BRICK_X, BRICK_Y);
     uint loads = 0u;
+#if COSINE
+    vec3 bent_sum;
+    float ao = cosine_ao(p, n, size, loads, bent_sum);
+#else
     ColumnSums sums = no_columns();
 #if BENT_NORMALS
     // The filled part's first moment about c, in voxels (u, v, w).
@@ -641,6 +660,8 @@ void main() {
         // Every column within R counts toward the sphere's volume; none is filled.
         sums.total = 1.0;
     }
+    float ao = sums.total > 0.0 ? clamp(1.0 - sums.occupied / sums.total, 0.0, 1.0) : 1.0;
+#endif
 #if COUNT_LOADS
     {
         atomicAdd(counter.totals[0], loads);
@@ -649,13 +670,17 @@ void main() {
         if (CASCADE_LEVEL < 0) {
             atomicAdd(counter.totals[1], 1u);
             int width = (depth_size.x + SCALE - 1) / SCALE;
-            counter.per_pixel[px.y * width + px.x] = vec4(c, float(loads + 1u));
+            counter.per_pixel[px.y * width + px.x] = vec4(COSINE == 1 ? p : c, float(loads + 1u));
         }
     }
 #endif
-    float ao = sums.total > 0.0 ? clamp(1.0 - sums.occupied / sums.total, 0.0, 1.0) : 1.0;
 #if BENT_NORMALS
     {
+#if COSINE
+        // The cosine-weighted mean unblocked direction; the normal when none is unblocked.
+        float b2 = dot(bent_sum, bent_sum);
+        vec3 b = b2 > 0.0 ? bent_sum * inversesqrt(b2) : n;
+#else
         // The empty length, in the moments' units (voxels: columns are one voxel apart).
         // (Outside the grid: total 1, nothing filled, so b = R n.)
         float empty = sums.total - sums.occupied;
@@ -663,6 +688,7 @@ void main() {
         float b2 = dot(b, b);
         // (Almost) nothing empty, or no direction: the normal.
         b = empty > 1.0e-4 * sums.total && b2 > 0.0 ? b * inversesqrt(b2) : n;
+#endif
         out_bent = encode_bent(world_from_grid(b)); // (a permutation: still unit)
         if (CASCADE_LEVEL >= 0) {
             // Weighted like the AO; the share no level holds is the normal's. xyz only: a

@@ -82,6 +82,7 @@
 //!         bent_normal_format: None,
 //!         albedo: None,
 //!         cascade: Default::default(),
+//!         estimator: slicemap_ao::Estimator::cosine(),
 //!     },
 //! )?;
 //! // A unit cube in the host's vertex buffer (position first, 32-byte vertices), read in place.
@@ -168,5 +169,5 @@ pub use bounds::Aabb;
 pub use error::{Error, Result};
 pub use grid::SliceGrid;
 pub use module::{AoModule, ModuleDesc, Motion, ObjectDesc, ObjectId, Pass, PassTimings};
-pub use passes::ao::{AoInputs, AoTarget, NormalEncoding, NormalSpace};
+pub use passes::ao::{AoInputs, AoTarget, Estimator, NormalEncoding, NormalSpace};
 pub use passes::voxelize::{IndexRef, MeshRef};

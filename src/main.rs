@@ -17,7 +17,7 @@ use slicemap_ao::tooling::scene::ThinRule;
 use slicemap_ao::tooling::{Camera, Method, Scene, Settings, SlicemapAo};
 use slicemap_ao::vk::validation::ValidationLog;
 use slicemap_ao::vk::{Context, ContextDesc};
-use slicemap_ao::{Pass, PassTimings, SliceGrid};
+use slicemap_ao::{Estimator, Pass, PassTimings, SliceGrid};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -106,6 +106,13 @@ struct SceneArgs {
     /// the paper's rule) or faces (every voxel the faces meet, the rule before issue 13).
     #[arg(long, value_enum, default_value_t = ThinRuleArg::JitteredCentres)]
     thin_rule: ThinRuleArg,
+    /// What the volumetric method estimates: cosine (the cosine-weighted visibility within 2R
+    /// that ray-traced AO computes) or sphere (the paper's tangent-sphere empty fraction).
+    #[arg(long, value_enum, default_value_t = EstimatorArg::Sphere)]
+    estimator: EstimatorArg,
+    /// Directions per pixel of the cosine estimator, 1 to 64.
+    #[arg(long, default_value_t = Estimator::DEFAULT_DIRECTIONS, value_parser = clap::value_parser!(u32).range(1..=64))]
+    directions: u32,
     /// Camera position, X,Y,Z (default: the scene's).
     #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     eye: Option<DVec3>,
@@ -218,6 +225,12 @@ impl From<ThinRuleArg> for ThinRule {
             ThinRuleArg::Faces => ThinRule::Faces,
         }
     }
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum EstimatorArg {
+    Cosine,
+    Sphere,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -391,6 +404,7 @@ impl SceneArgs {
                 budget_bytes: self.grid_budget_mib << 20,
                 levels: self.levels,
             },
+            estimator: self.estimator(),
             ..HostOptions::default()
         })
     }
@@ -401,6 +415,24 @@ impl SceneArgs {
         })?;
         let log = ctx.validation();
         Ok((ctx, log))
+    }
+
+    /// The estimator `--estimator` and `--directions` name.
+    fn estimator(&self) -> Estimator {
+        match self.estimator {
+            EstimatorArg::Sphere => Estimator::Sphere,
+            EstimatorArg::Cosine => Estimator::Cosine {
+                directions: self.directions,
+            },
+        }
+    }
+
+    /// The `"estimator"` and `"directions"` keys of `--json` (directions null for the
+    /// sphere).
+    fn estimator_json(&self, json: &mut serde_json::Value) {
+        let e = self.estimator();
+        json["estimator"] = e.name().into();
+        json["directions"] = e.directions().into();
     }
 
     /// The `--thin-rule` value, as typed.
@@ -565,14 +597,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
     drop(ctx);
     let score = if args.score {
         let (w, h) = (settings.width, settings.height);
-        Some(report::exact_score(
-            &scene,
-            &camera,
-            w,
-            h,
-            settings.radius,
-            &ao,
-        )?)
+        Some(report::scores(&scene, &camera, w, h, settings.radius, &ao)?)
     } else {
         None
     };
@@ -610,18 +635,24 @@ fn render(args: &RenderArgs) -> Result<i32> {
                 options.layout.name()
             );
         }
-        match score {
-            Some(Score {
-                pixels,
-                stats: Some(e),
-            }) => println!(
-                "  against the exact volumetric reference, {pixels} pixels off silhouettes: MAE {:.5}, p99 {:.5}, bias {:+.5}",
-                e.mae, e.p99, e.bias
-            ),
-            Some(Score { stats: None, .. }) => {
-                println!("  against the exact volumetric reference: no pixel off silhouettes")
+        if let Some(scores) = score {
+            for (name, score) in [
+                ("the exact volumetric reference", scores.exact),
+                ("ray-traced AO", scores.ray_traced),
+            ] {
+                match score {
+                    Score {
+                        pixels,
+                        stats: Some(e),
+                    } => println!(
+                        "  against {name}, {pixels} pixels off silhouettes: MAE {:.5}, p99 {:.5}, bias {:+.5}",
+                        e.mae, e.p99, e.bias
+                    ),
+                    Score { stats: None, .. } => {
+                        println!("  against {name}: no pixel off silhouettes")
+                    }
+                }
             }
-            None => {}
         }
     }
     let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate);
@@ -630,16 +661,21 @@ fn render(args: &RenderArgs) -> Result<i32> {
         if let Some(l) = loads {
             json["ao_loads_per_pixel"] = l.into();
         }
-        if let Some(score) = score {
-            json["score"] = serde_json::json!({
-                "reference": "exact volumetric",
-                "pixels": score.pixels,
-                "mae": score.stats.map(|e| e.mae),
-                "rmse": score.stats.map(|e| e.rmse),
-                "p99": score.stats.map(|e| e.p99),
-                "bias": score.stats.map(|e| e.bias),
-            });
+        if let Some(scores) = score {
+            let score_json = |reference: &str, score: Score| {
+                serde_json::json!({
+                    "reference": reference,
+                    "pixels": score.pixels,
+                    "mae": score.stats.map(|e| e.mae),
+                    "rmse": score.stats.map(|e| e.rmse),
+                    "p99": score.stats.map(|e| e.p99),
+                    "bias": score.stats.map(|e| e.bias),
+                })
+            };
+            json["score"] = score_json("exact volumetric", scores.exact);
+            json["score_ray_traced"] = score_json("ray-traced", scores.ray_traced);
         }
+        c.estimator_json(&mut json);
         json["thin_rule"] = c.thin_rule_name().into();
         println!("{json}");
     } else {

@@ -210,6 +210,7 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
                 bent_normal_format: None,
                 albedo: None,
                 cascade: Default::default(),
+                estimator: slicemap_ao::Estimator::Sphere,
             };
             let mut module = AoModule::new(ctx, &desc).unwrap();
             let (_vb, _ib, descs) = host_mesh_buffers(ctx, &scene, &reference.grid, index_type);
@@ -278,6 +279,7 @@ fn bad_host_input_is_an_error_not_a_panic() {
             bent_normal_format: None,
             albedo: None,
             cascade: Default::default(),
+            estimator: slicemap_ao::Estimator::Sphere,
         };
         let mut module = AoModule::new(ctx, &desc).unwrap();
         let mesh = MeshRef {

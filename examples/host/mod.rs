@@ -217,6 +217,7 @@ fn run_frames(
             bent_normal_format: None,
             albedo: None,
             cascade: Default::default(),
+            estimator: slicemap_ao::Estimator::Sphere,
         },
     )?;
     let geometry = SceneGeometry::new(&ctx, &scene)?;

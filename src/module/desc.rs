@@ -2,6 +2,7 @@
 
 use crate::bounds::Aabb;
 use crate::cascade::CascadeDesc;
+use crate::passes::ao::Estimator;
 use crate::passes::repack::SlicemapLayout;
 use crate::passes::voxelize::MeshRef;
 use ash::vk;
@@ -54,6 +55,10 @@ pub struct ModuleDesc {
     /// camera-centred cascade levels otherwise (see [`crate::cascade`]). Cascades write bent
     /// normals only in xyz formats (blended across bands: renormalize).
     pub cascade: CascadeDesc,
+    /// What the AO pass estimates: the cosine-weighted visibility within 2R that ray-traced
+    /// AO computes ([`Estimator::cosine`]), or the paper's tangent-sphere empty fraction
+    /// ([`Estimator::Sphere`]).
+    pub estimator: Estimator,
 }
 
 /// Whether an object is cached in the static slabs or voxelized every frame.

@@ -575,6 +575,7 @@ impl Screen {
             bent_normal_format: desc.bent_normal_format,
             depth_axis: cascade.level_shape(0).depth_axis,
             albedo: desc.albedo,
+            estimator: desc.estimator,
             cascade_levels: if cascade.scrolls() {
                 cascade.levels()
             } else {

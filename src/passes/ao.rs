@@ -84,6 +84,77 @@ pub const HALF_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 /// reconstruction error.
 pub const SURFACE_OFFSET_VOXELS: f32 = 0.5 + 1.0 / 256.0;
 
+/// What the AO pass estimates at each pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Estimator {
+    /// The paper's quantity: the empty fraction of the tangent sphere of radius R above the
+    /// shaded point, integrated densely over the slicemap's columns.
+    Sphere,
+    /// What ray-traced AO computes: the cosine-weighted fraction of the hemisphere around the
+    /// normal whose segments of length 2R meet no filled voxel, over `directions` fixed
+    /// directions (1 to [`Estimator::MAX_DIRECTIONS`]) in each pixel's tangent frame (see
+    /// `glsl/ao_cosine.glsl`). Brick layouts only.
+    Cosine {
+        /// Directions per pixel.
+        directions: u32,
+    },
+}
+
+impl Estimator {
+    /// The most directions [`Estimator::Cosine`] takes.
+    pub const MAX_DIRECTIONS: u32 = 64;
+    /// The cosine estimator's default direction count.
+    pub const DEFAULT_DIRECTIONS: u32 = 16;
+
+    /// The cosine estimator with its default direction count.
+    pub const fn cosine() -> Self {
+        Estimator::Cosine {
+            directions: Self::DEFAULT_DIRECTIONS,
+        }
+    }
+
+    /// "sphere" or "cosine".
+    pub fn name(self) -> &'static str {
+        match self {
+            Estimator::Sphere => "sphere",
+            Estimator::Cosine { .. } => "cosine",
+        }
+    }
+
+    /// The cosine estimator's direction count (`None` for the sphere).
+    pub fn directions(self) -> Option<u32> {
+        match self {
+            Estimator::Sphere => None,
+            Estimator::Cosine { directions } => Some(directions),
+        }
+    }
+
+    /// Checks the direction count.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for a cosine estimator with 0 or more than
+    /// [`Estimator::MAX_DIRECTIONS`] directions.
+    pub fn check(self) -> Result<()> {
+        match self {
+            Estimator::Cosine { directions }
+                if !(1..=Self::MAX_DIRECTIONS).contains(&directions) =>
+            {
+                Err(Error::InvalidArgument(format!(
+                    "the cosine estimator takes 1 to {} directions, got {directions}",
+                    Self::MAX_DIRECTIONS
+                )))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Samples per direction of the cosine march for R of `radius` voxels: half a voxel
+    /// apart over 2R, at least one.
+    pub fn cosine_steps(radius: f32) -> u32 {
+        ((4.0 * radius as f64).ceil() as u32).max(1)
+    }
+}
+
 /// How the normal image stores a normal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum NormalEncoding {
@@ -431,6 +502,8 @@ pub struct AoPassDesc {
     pub depth_axis: usize,
     /// Apply the multi-bounce fit with this albedo (in [0, 1]) to the AO.
     pub albedo: Option<f32>,
+    /// What the pass estimates.
+    pub estimator: Estimator,
     /// Camera-centred cascade levels the pass blends ([`AoPass::record_cascade`]); 0 for a
     /// single grid. `voxels_per_radius` is level 0's, halved at each level.
     pub cascade_levels: u32,
@@ -581,6 +654,13 @@ impl AoPass {
 
     /// The optional outputs' checks (bent normals, albedo).
     pub(crate) fn check_options(desc: &AoPassDesc) -> Result<()> {
+        desc.estimator.check()?;
+        if desc.estimator != Estimator::Sphere && desc.layout.brick().is_none() {
+            return Err(Error::InvalidArgument(format!(
+                "the cosine estimator reads brick layouts, not the {} layout",
+                desc.layout.name()
+            )));
+        }
         if let Some(albedo) = desc.albedo {
             check_albedo(albedo)?;
         }
@@ -702,20 +782,24 @@ impl AoPass {
             shape.bricks.0 as u32,
             shape.bricks.1 as u32,
             shape.reach as u32,
-            // Constant 11 is unused: the instrumented shader is its own module.
-            0,
+            d.estimator.directions().unwrap_or(0),
             d.scale,
             bent.map_or(0, bent_encoding),
             d.depth_axis as u32,
             d.albedo.unwrap_or(-1.0).to_bits(),
             if cascade { level } else { u32::MAX },
             d.cascade_levels,
+            Estimator::cosine_steps(radius),
         ];
         let (ctx, layout) = (&self.ctx, self.descriptors.layout());
-        let fragment = match (b, bent) {
-            (Some(_), Some(_)) => shaders::AO_FRAG_BENT_NORMALS,
-            (Some(_), None) => shaders::AO_FRAG[count as usize],
-            (None, _) => shaders::AO_BYTES_FRAG[count as usize],
+        let cosine = d.estimator != Estimator::Sphere;
+        let fragment = match (b, bent, cosine) {
+            (Some(_), Some(_), false) => shaders::AO_FRAG_BENT_NORMALS,
+            (Some(_), None, false) => shaders::AO_FRAG[count as usize],
+            (Some(_), Some(_), true) => shaders::AO_FRAG_COSINE_BENT_NORMALS,
+            (Some(_), None, true) if count => shaders::AO_FRAG_COSINE_COUNTING_LOADS,
+            (Some(_), None, true) => shaders::AO_FRAG_COSINE,
+            (None, _, _) => shaders::AO_BYTES_FRAG[count as usize],
         };
         self.pipelines.get_or_create((encoding, count, level), || {
             Pipeline::graphics_specialized(

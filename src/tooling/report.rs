@@ -214,6 +214,68 @@ pub struct Score {
     pub stats: Option<ErrorStats>,
 }
 
+/// An image's error against both references ([`scores`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Scores {
+    /// Against the exact volumetric reference (the tangent sphere's empty fraction).
+    pub exact: Score,
+    /// Against ray-traced AO (cosine-weighted visibility within 2R, [`ReferenceOptions`]'s
+    /// default rays).
+    pub ray_traced: Score,
+}
+
+/// The error of `ao` against the exact volumetric reference and against ray-traced AO, over
+/// the same pixels off silhouettes: [`exact_score`] with the ray-traced reference traced too.
+///
+/// # Errors
+/// As [`exact_score`].
+pub fn scores(
+    scene: &Scene,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    radius: f64,
+    ao: &[f32],
+) -> Result<Scores> {
+    let refs = scored_references(
+        scene,
+        camera,
+        width,
+        height,
+        radius,
+        ao,
+        &ReferenceOptions::default(),
+    )?;
+    let score = |reference: &[f64]| Score {
+        pixels: refs.silhouette.iter().filter(|s| !**s).count(),
+        stats: error_stats(ao, reference, &refs.silhouette),
+    };
+    Ok(Scores {
+        exact: score(&refs.exact),
+        ray_traced: score(&refs.ray_traced),
+    })
+}
+
+/// The references for scoring `ao`, after the checks [`exact_score`] makes.
+fn scored_references(
+    scene: &Scene,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    radius: f64,
+    ao: &[f32],
+    options: &ReferenceOptions,
+) -> Result<References> {
+    check_exact_score(scene, radius)?;
+    if ao.len() != width as usize * height as usize {
+        return Err(Error::InvalidArgument(format!(
+            "an image of {} values to score, not {width}x{height}",
+            ao.len()
+        )));
+    }
+    references(scene, camera, width, height, radius, options)
+}
+
 /// The exact reference's columns for `scene` at tangent-sphere radius `radius`
 /// ([`exact_lattice`], as [`references`] traces them): refused when they number more than
 /// [`EXACT_SCORE_MAX_COLUMNS`], before any work is done, as is a radius that is not a finite
@@ -250,19 +312,12 @@ pub fn exact_score(
     radius: f64,
     ao: &[f32],
 ) -> Result<Score> {
-    check_exact_score(scene, radius)?;
-    if ao.len() != width as usize * height as usize {
-        return Err(Error::InvalidArgument(format!(
-            "an image of {} values to score, not {width}x{height}",
-            ao.len()
-        )));
-    }
     let options = ReferenceOptions {
         // The ray-traced reference is not scored: one ray a pixel keeps it cheap.
         rays: 1,
         ..ReferenceOptions::default()
     };
-    let refs = references(scene, camera, width, height, radius, &options)?;
+    let refs = scored_references(scene, camera, width, height, radius, ao, &options)?;
     Ok(Score {
         pixels: refs.silhouette.iter().filter(|s| !**s).count(),
         stats: error_stats(ao, &refs.exact, &refs.silhouette),

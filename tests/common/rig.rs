@@ -30,6 +30,7 @@ pub fn module_desc(scene: &Scene, width: u32, height: u32, slots: usize) -> Modu
         bent_normal_format: None,
         albedo: None,
         cascade: Default::default(),
+        estimator: slicemap_ao::Estimator::Sphere,
     }
 }
 

@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::module::{AoModule, ModuleDesc, Motion, ObjectId, Pass, PassTimings};
 use crate::passes::ao::AO_FORMATS;
-use crate::passes::ao::{AoTarget, LoadCount};
+use crate::passes::ao::{AoTarget, Estimator, LoadCount};
 use crate::passes::repack::{SlicemapBits, SlicemapLayout};
 use crate::tooling::baselines::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
 use crate::tooling::camera::Camera;
@@ -73,6 +73,8 @@ pub struct HostOptions {
     pub albedo: Option<f32>,
     /// The module's slicemap budget and level count.
     pub cascade: CascadeDesc,
+    /// The module's estimator.
+    pub estimator: Estimator,
 }
 
 impl Default for HostOptions {
@@ -87,6 +89,7 @@ impl Default for HostOptions {
             bent_normal_format: None,
             albedo: None,
             cascade: CascadeDesc::default(),
+            estimator: Estimator::Sphere,
         }
     }
 }
@@ -214,6 +217,7 @@ impl SlicemapAo {
             bent_normal_format: options.bent_normal_format,
             albedo: options.albedo,
             cascade: options.cascade,
+            estimator: options.estimator,
         };
         // The G-buffer (depth and normals, at most 16 bytes a pixel), the readbacks and the host
         // target count against the device's memory too.

@@ -1,0 +1,109 @@
+// The cosine estimator: the cosine-weighted fraction of the hemisphere around n that is
+// visible within 2R, the quantity ray-traced AO computes, read from the slicemap's voxels.
+//
+// Directions: DIRECTIONS fixed directions in the pixel's tangent frame, a spherical Fibonacci
+// set mapped to the cosine-weighted hemisphere (direction k: u = (k + 1/2) / N, radius
+// sqrt(u) on the unit disk at the golden angle times k, lifted to the hemisphere). Each
+// carries weight 1 / N, so the AO is the share of directions that reach 2R unblocked. The set
+// is the same every frame: nothing to rotate, nothing for TAA to hide.
+//
+// March: STEPS point samples per direction, at t = 2R (s + 1) / STEPS (half a voxel apart at
+// the defaults), each reading the occupancy of the voxel it lies in. A direction stops at its
+// first filled voxel (on lavapipe the loop ends when all lanes of a group have).
+//
+// Self-occlusion: a voxel is filled when its centre lies inside, so the filled voxels of the
+// shaded surface stick out of its plane by up to half the voxel's extent along n, which is
+// (|n.u| + |n.v| + |n.w|) / 2. The march starts that far (and 1/256 voxel more, for depth
+// reconstruction error) above p along n: every sample of every direction then lies strictly
+// above the plane's filled voxels, and an open plane of any orientation reads exactly 1.
+//
+// Reads: each direction keeps the brick texel it read last and reads another only when a
+// sample leaves it. Of a brick's window layers it reads the one in which the sample sits
+// lowest when the direction climbs along w, highest when it descends (with overlapping
+// windows), so that a direction stays in one texel longer.
+
+// The tangent frame (t, b, n) of unit n, continuous everywhere but at n = -w (Frisvad 2012,
+// with the branch of Duff et al. 2017 at the singularity).
+void tangent_frame(vec3 n, out vec3 t, out vec3 b) {
+    if (n.z < -0.9999999) {
+        t = vec3(0.0, -1.0, 0.0);
+        b = vec3(-1.0, 0.0, 0.0);
+        return;
+    }
+    float a = 1.0 / (1.0 + n.z);
+    float c = -n.x * n.y * a;
+    t = vec3(1.0 - n.x * n.x * a, c, -n.x);
+    b = vec3(c, 1.0 - n.y * n.y * a, -n.y);
+}
+
+// Direction k of the set in the frame (t, b, n).
+vec3 cosine_direction(int k, vec3 t, vec3 b, vec3 n) {
+    float u = (float(k) + 0.5) / float(DIRECTIONS);
+    float r = sqrt(u);
+    // The golden angle, 2 pi (2 - golden ratio).
+    float phi = 2.39996322972865332 * float(k);
+    return t * (r * cos(phi)) + b * (r * sin(phi)) + n * sqrt(1.0 - u);
+}
+
+// The lift of the march's start above p along n, in voxels (see above).
+float cosine_lift(vec3 n) {
+    return 0.5 * (abs(n.x) + abs(n.y) + abs(n.z)) + 1.0 / 256.0;
+}
+
+// Cosine-weighted visibility within 2R of the point p (voxels) with unit normal n (grid
+// axes), on a grid of `size` (bricks along u, v; window layers). `bent`: the sum of the
+// unblocked directions (zero when none is).
+float cosine_ao(vec3 p, vec3 n, ivec3 size, inout uint loads, out vec3 bent) {
+    vec3 t, b;
+    tangent_frame(n, t, b);
+    vec3 o = p + cosine_lift(n) * n;
+    const float REACH_LENGTH = 2.0 * RADIUS;
+    const float STEP = REACH_LENGTH / float(STEPS);
+    const ivec2 BRICK_LOG = ivec2(findLSB(BRICK_X), findLSB(BRICK_Y));
+    const int STRIDE_LOG = findLSB(WINDOW_STRIDE);
+    bent = vec3(0.0);
+    ivec2 columns = size.xy * ivec2(BRICK_X, BRICK_Y);
+    int slices = size.z * WINDOW_STRIDE;
+    // The march's ball wholly outside the grid: nothing can block. (This also keeps the
+    // integer conversions below within range for points far from the grid.)
+    float ball = REACH_LENGTH + 1.0;
+    if (any(lessThan(o + ball, vec3(0.0))) || any(greaterThan(o - ball, vec3(columns, slices)))) {
+        bent = n;
+        return 1.0;
+    }
+    int visible = 0;
+    for (int k = 0; k < DIRECTIONS; ++k) {
+        vec3 d = cosine_direction(k, t, b, n);
+        // Descending along w with overlapping windows: read each slice from the layer below.
+        int layer_back = d.z < 0.0 ? LAYER_STEP - 1 : 0;
+        vec3 step = d * STEP;
+        vec3 q = o;
+        int cached = -1;
+        uvec4 texel = uvec4(0u);
+        bool blocked = false;
+        for (int s = 0; s < STEPS; ++s) {
+            q += step;
+            ivec3 v = ivec3(floor(q));
+            // Below the grid: layer -1, which fetch_window reads as empty (as it does bricks
+            // and layers past the grid's).
+            int layer = v.z < 0 ? -1 : max((v.z >> STRIDE_LOG) - layer_back, 0);
+            ivec2 brick = v.xy >> BRICK_LOG;
+            int key = (layer * size.y + brick.y) * size.x + brick.x;
+            if (key != cached) {
+                cached = key;
+                texel = fetch_window(brick, layer, size, loads);
+            }
+            ivec2 within = v.xy & ivec2(BRICK_X - 1, BRICK_Y - 1);
+            int bit = ((within.y * BRICK_X + within.x) * WINDOW_BITS + v.z - layer * WINDOW_STRIDE) & 127;
+            blocked = ((texel[bit >> 5] >> uint(bit & 31)) & 1u) != 0u;
+            if (blocked) {
+                break;
+            }
+        }
+        if (!blocked) {
+            visible += 1;
+            bent += d;
+        }
+    }
+    return float(visible) / float(DIRECTIONS);
+}
