@@ -502,9 +502,9 @@ void main() {
             vec3 pj = p0 * lj.from_level0.w + lj.from_level0.xyz;
             float rj = R * scale;
             // What the estimator reads: the sphere, or the cosine march's ball of 2R (and
-            // its lift, under a voxel) about p.
+            // its lift, under two voxels) about p.
             vec3 cj = COSINE == 1 ? pj : pj + (rj + OFFSET) * n;
-            float reach = COSINE == 1 ? 2.0 * rj + 1.0 : rj;
+            float reach = COSINE == 1 ? 2.0 * rj + 2.0 : rj;
             // Voxels from what the estimator reads (and one more) to the window's border.
             vec3 room = min(cj, lj.extent_band.xyz - cj) - reach - 1.0;
             bvec3 whole = bvec3((lj.wrap.z & 1) != 0, (lj.wrap.z & 2) != 0, (lj.wrap.z & 4) != 0);

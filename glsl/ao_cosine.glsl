@@ -7,15 +7,18 @@
 // carries weight 1 / N, so the AO is the share of directions that reach 2R unblocked. The set
 // is the same every frame: nothing to rotate, nothing for TAA to hide.
 //
-// March: STEPS point samples per direction, at t = 2R (s + 1) / STEPS (half a voxel apart at
-// the defaults), each reading the occupancy of the voxel it lies in. A direction stops at its
+// March: STEPS point samples per direction, at t = 2R (s + 1) / STEPS (a voxel apart: half a
+// voxel apart measured worse, its extra samples catching more of the voxels' staircase
+// around the true surfaces than they catch of thin gaps), each reading the occupancy of the voxel it lies in. A direction stops at its
 // first filled voxel (on lavapipe the loop ends when all lanes of a group have).
 //
-// Self-occlusion: a voxel is filled when its centre lies inside, so the filled voxels of the
-// shaded surface stick out of its plane by up to half the voxel's extent along n, which is
-// (|n.u| + |n.v| + |n.w|) / 2. The march starts that far (and 1/256 voxel more, for depth
-// reconstruction error) above p along n: every sample of every direction then lies strictly
-// above the plane's filled voxels, and an open plane of any orientation reads exactly 1.
+// Self-occlusion: the voxels of an open surface are those its faces meet, so they stick out of
+// its plane by up to the voxel's whole extent along n, |n.u| + |n.v| + |n.w| (a solid's, filled
+// where their centres lie inside, by half that). The march starts that far (and 1/256 voxel
+// more, for depth reconstruction error) above p along n: every sample of every direction then
+// lies strictly above the plane's filled voxels, and an open plane of any orientation reads
+// exactly 1. (Half the lift where the start's voxel is empty is 0.002 closer to ray-traced AO
+// on the built-in scenes, but a tilted open plane then shades its grazing directions.)
 //
 // Reads: each direction keeps the brick texel it read last and reads another only when a
 // sample leaves it. Of a brick's window layers it reads the one in which the sample sits
@@ -47,7 +50,27 @@ vec3 cosine_direction(int k, vec3 t, vec3 b, vec3 n) {
 
 // The lift of the march's start above p along n, in voxels (see above).
 float cosine_lift(vec3 n) {
-    return 0.5 * (abs(n.x) + abs(n.y) + abs(n.z)) + 1.0 / 256.0;
+    return abs(n.x) + abs(n.y) + abs(n.z) + 1.0 / 256.0;
+}
+
+// Whether voxel v is filled, reading its brick texel unless it is the one `cached` names
+// (updated). `layer_back`: read the slice from this many layers below its own (see above).
+bool voxel_filled(ivec3 v, int layer_back, ivec3 size, inout int cached, inout uvec4 texel,
+                  inout uint loads) {
+    const ivec2 BRICK_LOG = ivec2(findLSB(BRICK_X), findLSB(BRICK_Y));
+    const int STRIDE_LOG = findLSB(WINDOW_STRIDE);
+    // Below the grid: layer -1, which fetch_window reads as empty (as it does bricks and
+    // layers past the grid's).
+    int layer = v.z < 0 ? -1 : max((v.z >> STRIDE_LOG) - layer_back, 0);
+    ivec2 brick = v.xy >> BRICK_LOG;
+    int key = (layer * size.y + brick.y) * size.x + brick.x;
+    if (key != cached) {
+        cached = key;
+        texel = fetch_window(brick, layer, size, loads);
+    }
+    ivec2 within = v.xy & ivec2(BRICK_X - 1, BRICK_Y - 1);
+    int bit = ((within.y * BRICK_X + within.x) * WINDOW_BITS + v.z - layer * WINDOW_STRIDE) & 127;
+    return ((texel[bit >> 5] >> uint(bit & 31)) & 1u) != 0u;
 }
 
 // Cosine-weighted visibility within 2R of the point p (voxels) with unit normal n (grid
@@ -59,8 +82,6 @@ float cosine_ao(vec3 p, vec3 n, ivec3 size, inout uint loads, out vec3 bent) {
     vec3 o = p + cosine_lift(n) * n;
     const float REACH_LENGTH = 2.0 * RADIUS;
     const float STEP = REACH_LENGTH / float(STEPS);
-    const ivec2 BRICK_LOG = ivec2(findLSB(BRICK_X), findLSB(BRICK_Y));
-    const int STRIDE_LOG = findLSB(WINDOW_STRIDE);
     bent = vec3(0.0);
     ivec2 columns = size.xy * ivec2(BRICK_X, BRICK_Y);
     int slices = size.z * WINDOW_STRIDE;
@@ -83,19 +104,7 @@ float cosine_ao(vec3 p, vec3 n, ivec3 size, inout uint loads, out vec3 bent) {
         bool blocked = false;
         for (int s = 0; s < STEPS; ++s) {
             q += step;
-            ivec3 v = ivec3(floor(q));
-            // Below the grid: layer -1, which fetch_window reads as empty (as it does bricks
-            // and layers past the grid's).
-            int layer = v.z < 0 ? -1 : max((v.z >> STRIDE_LOG) - layer_back, 0);
-            ivec2 brick = v.xy >> BRICK_LOG;
-            int key = (layer * size.y + brick.y) * size.x + brick.x;
-            if (key != cached) {
-                cached = key;
-                texel = fetch_window(brick, layer, size, loads);
-            }
-            ivec2 within = v.xy & ivec2(BRICK_X - 1, BRICK_Y - 1);
-            int bit = ((within.y * BRICK_X + within.x) * WINDOW_BITS + v.z - layer * WINDOW_STRIDE) & 127;
-            blocked = ((texel[bit >> 5] >> uint(bit & 31)) & 1u) != 0u;
+            blocked = voxel_filled(ivec3(floor(q)), layer_back, size, cached, texel, loads);
             if (blocked) {
                 break;
             }

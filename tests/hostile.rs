@@ -16,7 +16,10 @@ use slicemap_ao::tooling::Scene;
 use slicemap_ao::vk::barrier::{self, Access};
 use slicemap_ao::vk::resources::{Buffer, Image, ImageDesc};
 use slicemap_ao::vk::{create_allocator, Context, EnabledFeatures, HostDevice};
-use slicemap_ao::{AoInputs, AoModule, AoTarget, Error, MeshRef, NormalEncoding, NormalSpace};
+use slicemap_ao::{
+    AoInputs, AoModule, AoTarget, Error, Estimator, MeshRef, ModuleDesc, NormalEncoding,
+    NormalSpace,
+};
 use std::sync::{Arc, Mutex};
 
 fn scene() -> Scene {
@@ -422,9 +425,18 @@ fn uploaded(
 
 #[test]
 fn nan_and_zero_normals_and_non_finite_depth_finish_every_pixel() {
+    for estimator in [Estimator::Sphere, Estimator::cosine()] {
+        non_finite_inputs_read_one(estimator);
+    }
+}
+
+fn non_finite_inputs_read_one(estimator: Estimator) {
     validated(|ctx| {
         let (w, h) = (16u32, 16u32);
-        let desc = module_desc(&scene(), w, h, 1);
+        let desc = ModuleDesc {
+            estimator,
+            ..module_desc(&scene(), w, h, 1)
+        };
         let mut rig = Rig::new(ctx, &scene(), &desc);
         // Columns by depth: valid, NaN, +Inf, -Inf; rows by normal: valid, NaN, zero, +Inf.
         let depth_of =
@@ -483,9 +495,15 @@ fn nan_and_zero_normals_and_non_finite_depth_finish_every_pixel() {
         for y in 0..h {
             for x in 0..w {
                 let a = ao[(y * w + x) as usize];
-                assert!((0.0..=1.0).contains(&a), "pixel ({x}, {y}): {a}");
+                assert!(
+                    (0.0..=1.0).contains(&a),
+                    "{estimator:?}, pixel ({x}, {y}): {a}"
+                );
                 if x % 4 != 0 || y % 4 != 0 {
-                    assert_eq!(a, 1.0, "pixel ({x}, {y}) has a non-finite input");
+                    assert_eq!(
+                        a, 1.0,
+                        "{estimator:?}: pixel ({x}, {y}) has a non-finite input"
+                    );
                 }
             }
         }

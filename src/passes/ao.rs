@@ -16,6 +16,7 @@
 //! resolution only), and the multi-bounce fit applied to the AO (`glsl/multi_bounce.glsl`).
 
 use super::repack::SlicemapLayout;
+use super::voxelize_surface::ThinSolidWidth;
 use crate::cascade::MAX_LEVELS;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
@@ -104,7 +105,7 @@ impl Estimator {
     /// The most directions [`Estimator::Cosine`] takes.
     pub const MAX_DIRECTIONS: u32 = 64;
     /// The cosine estimator's default direction count.
-    pub const DEFAULT_DIRECTIONS: u32 = 16;
+    pub const DEFAULT_DIRECTIONS: u32 = 12;
 
     /// The cosine estimator with its default direction count.
     pub const fn cosine() -> Self {
@@ -148,10 +149,19 @@ impl Estimator {
         }
     }
 
-    /// Samples per direction of the cosine march for R of `radius` voxels: half a voxel
-    /// apart over 2R, at least one.
+    /// How the voxelizer draws thin solids for this estimator: by their volume for the
+    /// sphere, opaque to the rays that cross them for the cosine march.
+    pub fn thin_solid_width(self) -> ThinSolidWidth {
+        match self {
+            Estimator::Sphere => ThinSolidWidth::Thickness,
+            Estimator::Cosine { .. } => ThinSolidWidth::AtLeastOneVoxel,
+        }
+    }
+
+    /// Samples per direction of the cosine march for R of `radius` voxels: a voxel apart
+    /// over 2R, at least one.
     pub fn cosine_steps(radius: f32) -> u32 {
-        ((4.0 * radius as f64).ceil() as u32).max(1)
+        ((2.0 * radius as f64).ceil() as u32).max(1)
     }
 }
 

@@ -11,7 +11,7 @@
 
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
-use crate::passes::voxelize_surface::SurfaceVoxelizer;
+use crate::passes::voxelize_surface::{SurfaceVoxelizer, ThinSolidWidth};
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{
@@ -188,11 +188,17 @@ pub struct VoxelizePass {
 
 impl VoxelizePass {
     /// Creates the pass for `grid`, with a solid pipeline for every format of
-    /// [`POSITION_FORMATS`] and the surface voxelizer's, through `cache` (null for none).
+    /// [`POSITION_FORMATS`] and the surface voxelizer's (drawing thin solids `thin_width`
+    /// wide), through `cache` (null for none).
     ///
     /// # Errors
     /// [`Error::Vulkan`] when creating a pipeline fails.
-    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid, cache: vk::PipelineCache) -> Result<Self> {
+    pub fn new(
+        ctx: &Arc<Context>,
+        grid: &SliceGrid,
+        thin_width: ThinSolidWidth,
+        cache: vk::PipelineCache,
+    ) -> Result<Self> {
         let layout = DescriptorSet::new(
             ctx,
             "voxelize merge layout",
@@ -218,7 +224,7 @@ impl VoxelizePass {
                 _layout: layout,
                 sets: Vec::new(),
             },
-            surfaces: SurfaceVoxelizer::new(ctx, grid, cache)?,
+            surfaces: SurfaceVoxelizer::new(ctx, grid, thin_width, cache)?,
         };
         for format in POSITION_FORMATS {
             this.pipeline_for(format, cache)?;

@@ -279,6 +279,21 @@ pub const SURFACE_POSITION_FORMATS: [vk::Format; 2] = [
     vk::Format::R32G32B32A32_SFLOAT,
 ];
 
+/// How wide a thin solid's thickened mid-surface is drawn (see [`Voxelization::ThinSolid`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ThinSolidWidth {
+    /// The solid's own thickness: each line of voxels holds as many samples as the solid's
+    /// length along it, on average, which keeps its volume (what the tangent-sphere estimator
+    /// counts).
+    #[default]
+    Thickness,
+    /// At least one voxel: each line of voxels along the face normal's dominant axis holds a
+    /// sample, so the plate blocks every ray that crosses it (what the cosine estimator
+    /// needs; a plate sampled by its true thickness lets most rays through its unsampled
+    /// lines).
+    AtLeastOneVoxel,
+}
+
 /// The surface pipelines (one per position format, all created by [`Self::new`]); each draw
 /// pushes its vertex buffer as the storage-buffer descriptor, so nothing is kept per buffer.
 pub struct SurfaceVoxelizer {
@@ -286,17 +301,24 @@ pub struct SurfaceVoxelizer {
     grid: SliceGrid,
     /// One pipeline per format of [`SURFACE_POSITION_FORMATS`].
     pipelines: PipelineSet<vk::Format>,
+    thin_width: ThinSolidWidth,
     /// Binding 0: the vertex buffer, read as floats; binding 1: the index buffer (the vertex
     /// buffer again for unindexed meshes). Kept alive with the pipelines built on it.
     _descriptors: PushDescriptorLayout,
 }
 
 impl SurfaceVoxelizer {
-    /// The voxelizer for `grid`, with its pipelines created through `cache` (null for none).
+    /// The voxelizer for `grid`, drawing thin solids `thin_width` wide, with its pipelines
+    /// created through `cache` (null for none).
     ///
     /// # Errors
     /// [`Error::Vulkan`] when creation fails.
-    pub fn new(ctx: &Arc<Context>, grid: &SliceGrid, cache: vk::PipelineCache) -> Result<Self> {
+    pub fn new(
+        ctx: &Arc<Context>,
+        grid: &SliceGrid,
+        thin_width: ThinSolidWidth,
+        cache: vk::PipelineCache,
+    ) -> Result<Self> {
         let descriptors = PushDescriptorLayout::new(
             ctx,
             "voxelize surfaces",
@@ -337,8 +359,17 @@ impl SurfaceVoxelizer {
             ctx: ctx.clone(),
             grid: *grid,
             pipelines,
+            thin_width,
             _descriptors: descriptors,
         })
+    }
+
+    /// The width a thin solid `thickness` voxels thick is drawn (see [`ThinSolidWidth`]).
+    fn thickness_voxels(&self, thickness: f64) -> f32 {
+        match self.thin_width {
+            ThinSolidWidth::Thickness => thickness as f32,
+            ThinSolidWidth::AtLeastOneVoxel => thickness.max(1.0) as f32,
+        }
     }
 
     /// Records the surface draws among `draws` (checked by
@@ -384,8 +415,8 @@ impl SurfaceVoxelizer {
                 thin_solid: draw.thin_solid_thickness.is_some() as u32,
                 mid_surface_shift: (-t / 2.0) as f32,
                 // The transform is a similarity: its scale is any axis's length.
-                thickness_voxels: (t.abs() * draw.voxel_from_object.x_axis.truncate().length())
-                    as f32,
+                thickness_voxels: self
+                    .thickness_voxels(t.abs() * draw.voxel_from_object.x_axis.truncate().length()),
                 index_bits,
                 first_index,
                 base_vertex: m.base_vertex,

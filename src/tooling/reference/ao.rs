@@ -221,23 +221,39 @@ impl Tracer {
         rays: u32,
         seed: u32,
     ) -> f64 {
+        self.ray_traced_visibility(point, max_distance, rays, seed)
+            .0
+    }
+
+    /// [`Self::ray_traced_ao`] and the ray-traced bent normal: the unit mean of the unblocked
+    /// directions (the normal when none is).
+    pub fn ray_traced_visibility(
+        &self,
+        point: &SurfacePoint,
+        max_distance: f64,
+        rays: u32,
+        seed: u32,
+    ) -> (f64, DVec3) {
         let n = point.normal;
         let (t, b) = tangent_frame(n);
         let rotation = DVec2::new(hash01(seed, 0), hash01(seed, 1));
         // Off the surface by a small fraction of the reach: f32 vertices relative to the scene
         // centre are good to about 1e-6 units.
         let origin = point.position + n * (1e-3 * max_distance);
-        let visible = (0..rays)
-            .filter(|&k| {
-                let u1 = ((k as f64 + 0.5) / rays as f64 + rotation.x).fract();
-                let u2 = (radical_inverse(k) + rotation.y).fract();
-                let r = u1.sqrt();
-                let phi = std::f64::consts::TAU * u2;
-                let d = t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).sqrt();
-                !self.occluded(origin, d, max_distance)
-            })
-            .count();
-        visible as f64 / rays as f64
+        let (mut visible, mut bent) = (0u32, DVec3::ZERO);
+        for k in 0..rays {
+            let u1 = ((k as f64 + 0.5) / rays as f64 + rotation.x).fract();
+            let u2 = (radical_inverse(k) + rotation.y).fract();
+            let r = u1.sqrt();
+            let phi = std::f64::consts::TAU * u2;
+            let d = t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).sqrt();
+            if !self.occluded(origin, d, max_distance) {
+                visible += 1;
+                bent += d;
+            }
+        }
+        let bent = if visible > 0 { bent.normalize() } else { n };
+        (visible as f64 / rays as f64, bent)
     }
 }
 

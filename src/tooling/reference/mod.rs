@@ -1,6 +1,7 @@
 //! CPU references.
 
 pub mod ao;
+pub mod cosine;
 pub mod sparse;
 pub mod voxels;
 
