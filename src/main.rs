@@ -103,7 +103,7 @@ struct SceneArgs {
     scene: String,
     /// How closed solids thinner than a voxel are voxelized: jittered-centres (the product:
     /// the thickened mid-surface at jittered voxel centres), voxel-centres (parity fill alone,
-    /// the paper's rule) or faces (every voxel the faces meet, the rule before issue 13).
+    /// the paper's rule) or faces (every voxel the faces meet, as an open mesh).
     #[arg(long, value_enum, default_value_t = ThinRuleArg::JitteredCentres)]
     thin_rule: ThinRuleArg,
     /// What the volumetric method estimates: cosine (the cosine-weighted visibility within 2R
@@ -194,8 +194,8 @@ struct RenderArgs {
     /// texel loads per shaded pixel (the timed frames stay uninstrumented).
     #[arg(long)]
     count_loads: bool,
-    /// Also write the bent normals (world space, unit vector to the centroid of the tangent
-    /// sphere's empty part) to this 16-bit RGB PNG, channel = (b * 0.5 + 0.5) * 65535,
+    /// Also write the bent normals (world space: the unit vector to the centroid of the
+    /// tangent sphere's empty part, or with the cosine estimator the mean unblocked direction) to this 16-bit RGB PNG, channel = (b * 0.5 + 0.5) * 65535,
     /// background (0, 0, 0). Volumetric method, brick layout, --ao-scale 1.
     #[arg(long, value_name = "FILE.png")]
     bent_normals: Option<PathBuf>,
@@ -204,7 +204,8 @@ struct RenderArgs {
     #[arg(long, value_name = "A", allow_hyphen_values = true)]
     albedo: Option<f32>,
     /// Score the image against the exact volumetric reference (the tangent sphere's empty
-    /// fraction against the true meshes, on the CPU): MAE, p99 and bias over the pixels off
+    /// fraction against the true meshes, on the CPU) and, on a second line, against ray-traced
+    /// AO (cosine-weighted visibility within 2R): MAE, p99 and bias over the pixels off
     /// silhouettes. Scenes up to about 60 R across.
     #[arg(long)]
     score: bool,
@@ -768,9 +769,7 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
     let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate);
     if c.json {
         let per_frame: Vec<serde_json::Value> = report.frames.iter().map(passes_json).collect();
-        println!(
-            "{}",
-            serde_json::json!({
+        let mut json = serde_json::json!({
                 "frames": per_frame,
                 "median": passes_json(&median),
                 "flicker": { "mean": report.mean_flicker(), "per_frame": report.flicker },
@@ -785,8 +784,9 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
                 "camera_step": args.camera_step.map(|s| s.to_array()),
                 "camera_turn_degrees": args.camera_turn,
                 "validation": validation,
-            })
-        );
+        });
+        c.estimator_json(&mut json);
+        println!("{json}");
     }
     Ok(code)
 }
@@ -847,10 +847,9 @@ fn open_world(args: &OpenWorldArgs) -> Result<i32> {
                 row
             })
             .collect();
-        println!(
-            "{}",
-            serde_json::json!({ "eye": camera.eye.to_array(), "columns_per_radius": args.columns_per_radius, "rows": rows, "validation": validation })
-        );
+        let mut json = serde_json::json!({ "eye": camera.eye.to_array(), "columns_per_radius": args.columns_per_radius, "rows": rows, "validation": validation });
+        c.estimator_json(&mut json);
+        println!("{json}");
     } else {
         println!(
             "{} on {device}: {}x{} pixels, eye {}, R {}; exact reference at {} columns per R",
@@ -967,10 +966,10 @@ fn compare(args: &CompareArgs) -> Result<i32> {
                 })
             })
             .collect();
-        println!(
-            "{}",
-            serde_json::json!({ "scene": c.scene, "configs": rows, "validation": validation })
-        );
+        let mut json =
+            serde_json::json!({ "scene": c.scene, "configs": rows, "validation": validation });
+        c.estimator_json(&mut json);
+        println!("{json}");
     }
     Ok(code)
 }

@@ -716,3 +716,45 @@ fn thin_rules_render_and_score_against_the_exact_reference() {
         "{text}"
     );
 }
+
+/// `--estimator` and `--directions` on render, animate and compare: `--json` names them
+/// (directions null for the sphere), and a direction count out of 1 to 64 is a one-line error.
+#[test]
+fn every_scene_command_takes_and_reports_the_estimator() {
+    let out = tmp("estimator.png");
+    let out = out.to_str().unwrap();
+    let common = ["--size", "32x32", "--json"];
+    let commands: [&[&str]; 3] = [
+        &["render", "--frames", "1", "--out", out],
+        &["animate", "--frames", "2"],
+        &["compare", "--rounds", "1"],
+    ];
+    for command in commands {
+        for (estimator, directions) in [("cosine", "7"), ("sphere", "7")] {
+            let mut args = command.to_vec();
+            args.extend(common);
+            args.extend(["--estimator", estimator, "--directions", directions]);
+            let o = run(&args);
+            assert!(
+                o.status.success(),
+                "{args:?}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+            assert_eq!(v["estimator"], estimator, "{args:?}");
+            if estimator == "cosine" {
+                assert_eq!(v["directions"], 7, "{args:?}");
+            } else {
+                assert!(v["directions"].is_null(), "{args:?}");
+            }
+        }
+        for bad in ["0", "65"] {
+            let mut args = command.to_vec();
+            args.extend(common);
+            args.extend(["--estimator", "cosine", "--directions", bad]);
+            let o = run(&args);
+            assert_eq!(o.status.code(), Some(2), "{args:?}");
+            assert!(o.stdout.is_empty(), "{args:?}");
+        }
+    }
+}

@@ -6,6 +6,7 @@
 
 use crate::error::{Error, Result};
 use crate::module::{Pass, PassTimings};
+use crate::passes::ao::Estimator;
 use crate::passes::repack::SlicemapLayout;
 use crate::tooling::baselines::gtao::GtaoParams;
 use crate::tooling::baselines::ssao::SsaoParams;
@@ -54,6 +55,9 @@ pub struct ReportPlan {
     pub half_resolution: Vec<f64>,
     /// Slicemap layouts besides the default, run at the default K and the main size.
     pub layouts: Vec<SlicemapLayout>,
+    /// Direction counts of the cosine estimator, at the default K and the main size (besides
+    /// its default count at every K of `voxels_per_radius`, and at half resolution).
+    pub cosine_directions: Vec<u32>,
     /// Timed frames per configuration (after the warm-up frames); timings are their medians.
     pub frames: u32,
     /// How the CPU references are computed (their progress flag is set by [`run`]).
@@ -75,6 +79,7 @@ impl ReportPlan {
             gtao_denoise_passes: vec![0, 1],
             half_resolution: vec![2.0, 4.0, 8.0],
             layouts: vec![SlicemapLayout::Bricks2x2, SlicemapLayout::Bytes],
+            cosine_directions: vec![6, 24, 48],
             frames: 7,
             references: ReferenceOptions::default(),
             open_world_size: Some(512),
@@ -92,6 +97,7 @@ impl ReportPlan {
             gtao_denoise_passes: vec![0, 1],
             half_resolution: vec![4.0],
             layouts: vec![SlicemapLayout::Bytes],
+            cosine_directions: vec![6],
             frames: 5,
             references: ReferenceOptions {
                 columns_per_radius: 16.0,
@@ -123,6 +129,26 @@ impl ReportPlan {
             let v = Variant { layout, ..default };
             out.push((Method::Volumetric, k, main, v));
         }
+        let cosine = Variant {
+            estimator: Estimator::cosine(),
+            ..default
+        };
+        for &k in &self.voxels_per_radius {
+            out.push((Method::Volumetric, k, main, cosine));
+        }
+        for &directions in &self.cosine_directions {
+            let estimator = Estimator::Cosine { directions };
+            let v = Variant {
+                estimator,
+                ..default
+            };
+            out.push((Method::Volumetric, k, main, v));
+        }
+        let half = Variant {
+            ao_scale: 0.5,
+            ..cosine
+        };
+        out.push((Method::Volumetric, k, main, half));
         for &samples in &self.ssao_samples {
             out.push((Method::Ssao(SsaoParams { samples }), k, main, default));
         }
@@ -140,13 +166,16 @@ impl ReportPlan {
     }
 }
 
-/// How a volumetric configuration reads its slicemap: the layout and the AO resolution.
+/// How a volumetric configuration reads its slicemap: the layout, the AO resolution and the
+/// estimator.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Variant {
     /// The slicemap's layout.
     pub layout: SlicemapLayout,
     /// 1, or 0.5 for half-resolution AO with its upsample.
     pub ao_scale: f32,
+    /// What the AO pass estimates.
+    pub estimator: Estimator,
 }
 
 impl Default for Variant {
@@ -154,6 +183,7 @@ impl Default for Variant {
         Self {
             layout: SlicemapLayout::default(),
             ao_scale: 1.0,
+            estimator: Estimator::Sphere,
         }
     }
 }
@@ -436,6 +466,9 @@ fn parameters(method: &Method, voxels_per_radius: f64, variant: Variant) -> Stri
             if variant.layout != SlicemapLayout::default() {
                 s += &format!(" {}", variant.layout.name());
             }
+            if let Estimator::Cosine { directions } = variant.estimator {
+                s += &format!(" cosine N={directions}");
+            }
             if variant.ao_scale != 1.0 {
                 s += " half";
             }
@@ -454,6 +487,13 @@ fn parameters(method: &Method, voxels_per_radius: f64, variant: Variant) -> Stri
 fn series(method: &Method, variant: Variant) -> &'static str {
     match method {
         Method::Gtao(p) if p.denoise_passes > 0 => "gtao+denoise",
+        Method::Volumetric if variant.estimator != Estimator::Sphere => {
+            if variant.ao_scale != 1.0 {
+                "cosine half"
+            } else {
+                "cosine"
+            }
+        }
         Method::Volumetric if variant.ao_scale != 1.0 => "volumetric half",
         Method::Volumetric if variant.layout == SlicemapLayout::Bytes => "volumetric bytes",
         Method::Volumetric if variant.layout != SlicemapLayout::default() => {
@@ -495,7 +535,14 @@ pub struct ReportData {
 fn is_shown(method: &Method, k: f64, variant: Variant) -> bool {
     let gtao = GtaoParams::default();
     match method {
-        Method::Volumetric => k == DEFAULT_VOXELS_PER_RADIUS && variant == Variant::default(),
+        Method::Volumetric => {
+            let default = Variant::default();
+            let cosine = Variant {
+                estimator: Estimator::cosine(),
+                ..default
+            };
+            k == DEFAULT_VOXELS_PER_RADIUS && (variant == default || variant == cosine)
+        }
         Method::Ssao(p) => *p == SsaoParams::default(),
         Method::Gtao(p) => (p.slices, p.steps) == (gtao.slices, gtao.steps),
     }
@@ -552,6 +599,7 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
             let options = HostOptions {
                 layout: variant.layout,
                 ao_scale: variant.ao_scale,
+                estimator: variant.estimator,
                 ..HostOptions::default()
             };
             let mut renderer =
@@ -1141,7 +1189,7 @@ fn findings(data: &ReportData) -> String {
     };
     let _ = writeln!(
         s,
-        "- The references differ: the exact volumetric one scores MAE {:.4} (bias {:+.4}) against the ray-traced one, averaged over the scenes. The tangent sphere's empty volume is not cosine-weighted visibility within 2R, so the volumetric method's error against the ray-traced reference cannot fall much below that, however fine its grid.",
+        "- The references differ: the exact volumetric one scores MAE {:.4} (bias {:+.4}) against the ray-traced one, averaged over the scenes. The tangent sphere's empty volume is not cosine-weighted visibility within 2R, so the sphere estimator's error against the ray-traced reference cannot fall much below that, however fine its grid; the cosine estimator computes the ray-traced quantity itself.",
         gap(|e| e.mae),
         gap(|e| e.bias)
     );

@@ -138,7 +138,7 @@ pub enum ThinRule {
     JitteredCentres,
     /// Parity fill alone, as for thick solids: the paper's voxel-centre rule.
     VoxelCentres,
-    /// Every voxel the solid's faces meet, no fill, as an open mesh: the rule before issue 13.
+    /// Every voxel the solid's faces meet, no fill, as an open mesh.
     Faces,
 }
 
