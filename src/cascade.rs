@@ -40,6 +40,9 @@ pub const SCROLL_STEP: i64 = 8;
 pub const MAX_LEVELS: u32 = 6;
 /// Slices a cascade level has at most: more slices buy vertical reach with raster size.
 const MAX_CASCADE_SLICES: u32 = 256;
+/// The most level-0 voxels a cascaded scene may span along an axis: voxel coordinates stay
+/// exact in f32 (2^24), as the shaders compute them.
+const MAX_SCENE_VOXELS: f64 = 16_777_216.0;
 /// The finest voxels per R a cascade's coarsest level may have: below it the sphere is a
 /// fraction of a voxel.
 const MIN_LEVEL_VOXELS_PER_RADIUS: f64 = 0.5;
@@ -169,6 +172,14 @@ impl Cascade {
         let voxel0 = lattice.voxel;
         let [ua, va, wa] = lattice.axes();
         let extent = scene.max - scene.min;
+        if extent.max_element() / voxel0 > MAX_SCENE_VOXELS {
+            let r_min = extent.max_element() / MAX_SCENE_VOXELS * voxels_per_radius;
+            return Err(Error::Grid(format!(
+                "radius {radius} makes the scene {:.3e} voxels across, more than the {MAX_SCENE_VOXELS:.0} whose coordinates f32 holds exactly; the smallest radius that fits is {:.3e}",
+                extent.max_element() / voxel0,
+                r_min * 1.001
+            )));
+        }
         let cover = |a: usize, voxel: f64| (extent[a] / voxel).ceil().max(1.0) as u32;
         // Slices: the scene's w extent at level 0, within the cap.
         let slices = round_up(cover(wa, voxel0), 16).min(MAX_CASCADE_SLICES);
@@ -476,8 +487,11 @@ fn smallest_raster(voxels_per_radius: f64) -> u32 {
     round_up(4 * reach + 16, SCROLL_STEP as u32)
 }
 
+/// `x` rounded up to a multiple of `step`, saturating at the largest multiple below 2^32.
 fn round_up(x: u32, step: u32) -> u32 {
-    x.div_ceil(step) * step
+    x.div_ceil(step)
+        .checked_mul(step)
+        .unwrap_or(u32::MAX / step * step)
 }
 
 fn floor_to(x: i64, step: i64) -> i64 {

@@ -478,6 +478,10 @@ fn quick_report_writes_every_file_with_finite_numbers() {
     let per_scene = plan.sizes.len() * plan.voxels_per_radius.len()
         + plan.half_resolution.len()
         + plan.layouts.len()
+        // The cosine estimator: at every K, at other direction counts, at half resolution.
+        + plan.voxels_per_radius.len()
+        + plan.cosine_directions.len()
+        + 1
         + plan.ssao_samples.len()
         + plan.gtao.len() * plan.gtao_denoise_passes.len();
     assert_eq!(rows.len(), per_scene * scenes.len());

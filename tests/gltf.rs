@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{open_quad, validated};
+use common::{glb, open_quad, validated};
 use glam::{DMat4, DVec3};
 use serde_json::json;
 use slicemap_ao::tooling::scene::Object;
@@ -128,26 +128,6 @@ fn write_files(objects: &[Object]) -> (String, serde_json::Value, Vec<u8>) {
         "buffers": [{"byteLength": bin.len()}],
     });
     (obj, json, bin)
-}
-
-/// A GLB container: the JSON chunk (space-padded) and the binary chunk (zero-padded).
-fn glb(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
-    let mut text = serde_json::to_vec(json).unwrap();
-    text.resize(text.len().div_ceil(4) * 4, b' ');
-    let mut bin = bin.to_vec();
-    bin.resize(bin.len().div_ceil(4) * 4, 0);
-    let total = 12 + 8 + text.len() + 8 + bin.len();
-    let mut out = Vec::new();
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(text.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&text);
-    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&bin);
-    out
 }
 
 fn render(scene: &Scene) -> Vec<f32> {

@@ -72,6 +72,11 @@ fn bad_strides_and_index_types_are_refused() {
             vertex_stride: 8,
             ..good.mesh
         });
+        let max_stride = ctx.limits().max_vertex_input_binding_stride;
+        let too_wide = with(MeshRef {
+            vertex_stride: max_stride + 4,
+            ..good.mesh
+        });
         let uint8 = with(MeshRef {
             indices: Some(slicemap_ao::passes::voxelize::IndexRef {
                 buffer: good.mesh.vertex_buffer,
@@ -91,6 +96,7 @@ fn bad_strides_and_index_types_are_refused() {
         for (bad, why) in [
             (stride0, "stride 0"),
             (stride8, "stride smaller than a position"),
+            (too_wide, "stride over maxVertexInputBindingStride"),
             (uint8, "8-bit indices"),
             (misaligned, "misaligned indices"),
         ] {
@@ -507,5 +513,91 @@ fn non_finite_inputs_read_one(estimator: Estimator) {
                 }
             }
         }
+    });
+}
+
+/// A radius so small that the scene spans more voxels than f32 coordinates hold exactly is an
+/// `Error::Grid` from `new` and from `set_radius` (which then leaves the module as it was),
+/// never a wrapped slice count or a panic.
+#[test]
+fn a_vanishing_radius_is_a_grid_error() {
+    validated(|ctx| {
+        for radius in [3e-9, 4e-9, 1e-6, 1e-12, 1e-30] {
+            let desc = ModuleDesc {
+                radius,
+                ..module_desc(&scene(), 16, 16, 2)
+            };
+            match AoModule::new(ctx, &desc) {
+                Err(Error::Grid(message)) => assert!(
+                    message.contains("smallest radius"),
+                    "radius {radius}: {message}"
+                ),
+                Err(e) => panic!("radius {radius}: {e}"),
+                Ok(_) => panic!("radius {radius} accepted"),
+            }
+        }
+        let mut rig = Rig::new(ctx, &scene(), &module_desc(&scene(), 16, 16, 2));
+        let grid = *rig.module.grid();
+        for radius in [3e-9, 1e-12] {
+            assert!(matches!(
+                rig.module.set_radius(radius, 4.0),
+                Err(Error::Grid(_))
+            ));
+            assert_eq!(*rig.module.grid(), grid, "radius {radius} changed the grid");
+        }
+        // Still renders.
+        let cmd = rig.submit.begin().unwrap();
+        let mut gbuffer = Rig::gbuffer(ctx, rig.module.desc());
+        let inputs = rig.inputs(cmd, &mut gbuffer, &rig.camera.clone());
+        // SAFETY: `cmd` was just begun; the G-buffer lives until the wait.
+        unsafe {
+            rig.module.begin_frame(cmd, 0).unwrap();
+            rig.module.record_frame(cmd, 0, &inputs).unwrap();
+        }
+        rig.submit.submit_and_wait().unwrap();
+        rig.module.frame_submitted(0).unwrap();
+    });
+}
+
+/// Input layouts a sampled image cannot be read in (UNDEFINED, PRESENT_SRC_KHR, a transfer
+/// layout) are refused before anything is recorded; the frame then records and submits clean.
+#[test]
+fn input_layouts_a_sampler_cannot_read_are_refused() {
+    validated(|ctx| {
+        let desc = module_desc(&scene(), 16, 16, 1);
+        let mut rig = Rig::new(ctx, &scene(), &desc);
+        let cmd = rig.submit.begin().unwrap();
+        let inputs = rig.own_inputs(cmd);
+        let bad = [
+            AoInputs {
+                depth_layout: vk::ImageLayout::UNDEFINED,
+                ..inputs
+            },
+            AoInputs {
+                normal_layout: vk::ImageLayout::PRESENT_SRC_KHR,
+                ..inputs
+            },
+            AoInputs {
+                depth_layout: vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                ..inputs
+            },
+            AoInputs {
+                normal_layout: vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
+                ..inputs
+            },
+        ];
+        // SAFETY: `cmd` was just begun; the G-buffer lives until the wait.
+        unsafe {
+            rig.module.begin_frame(cmd, 0).unwrap();
+            rig.module.record_voxelize(cmd, 0).unwrap();
+            rig.module.record_repack(cmd, 0).unwrap();
+            for b in &bad {
+                let r = rig.module.record_ao(cmd, 0, b, None);
+                assert!(matches!(r, Err(Error::InvalidArgument(_))), "{b:?}: {r:?}");
+            }
+            rig.module.record_ao(cmd, 0, &inputs, None).unwrap();
+        }
+        rig.submit.submit_and_wait().unwrap();
+        rig.module.frame_submitted(0).unwrap();
     });
 }

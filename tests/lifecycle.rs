@@ -338,3 +338,52 @@ fn the_module_can_move_to_and_be_shared_with_other_threads() {
     send_and_sync::<slicemap_ao::AoModule>();
     send_and_sync::<slicemap_ao::vk::Context>();
 }
+
+/// A frame open when `resize` discards it, submitted anyway by the host, then `set_radius`
+/// before the host waits: the objects that frame uses (the old screen and the old grid's) live
+/// until its slot is begun again, so that nothing is destroyed while the GPU runs it. Then a
+/// frame equals a fresh module's at the new size and R.
+#[test]
+fn a_discarded_frame_submitted_anyway_keeps_its_objects_until_its_slot_is_begun() {
+    validated(|ctx| {
+        let desc = module_desc(&scene(), 48, 40, 2);
+        let mut rig = Rig::new(ctx, &scene(), &desc);
+        rig.frame(0);
+        let cmd = rig.submit.begin().unwrap();
+        let projection = rig.projection();
+        let inputs = rig.gbuffer.record_for_ao(
+            cmd,
+            &rig.geometry,
+            &rig.transforms,
+            rig.camera.view(),
+            projection,
+        );
+        // SAFETY: `cmd` was just begun; the host waited for slot 0's previous frame.
+        unsafe {
+            rig.module.begin_frame(cmd, 0).unwrap();
+            rig.module.record_frame(cmd, 0, &inputs).unwrap();
+        }
+        rig.module.resize(40, 32).unwrap();
+        rig.submit.submit().unwrap();
+        let radius = scene().defaults.radius * 0.8;
+        rig.module.set_radius(radius, 4.0).unwrap();
+        assert!(
+            rig.module.retired_count() >= 2,
+            "the discarded frame's screen and grid wait for its slot"
+        );
+        rig.submit.wait().unwrap();
+        rig.gbuffer = Rig::gbuffer(ctx, rig.module.desc());
+        rig.readback = Rig::readback(ctx, rig.module.desc());
+        let ao = rig.frame(0);
+        let expected = fresh(
+            ctx,
+            &slicemap_ao::ModuleDesc {
+                width: 40,
+                height: 32,
+                radius,
+                ..desc
+            },
+        );
+        assert_eq!(max_diff(&ao, &expected), 0.0);
+    });
+}

@@ -458,6 +458,7 @@ impl AoModule {
         count: bool,
     ) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
+        inputs.check_layouts()?;
         let half_resolution = self.gpu.screen.upsample.is_some();
         if let Some(t) = target {
             let d = &self.desc;

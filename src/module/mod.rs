@@ -97,7 +97,8 @@ pub struct AoModule {
     committed: Tracked,
     /// The frame between `begin_frame` and `frame_submitted`.
     open: Option<OpenFrame>,
-    /// Per slot: a frame was submitted that the host has not yet said completed.
+    /// Per slot: a frame was submitted (or discarded while open: the host may still submit it)
+    /// that the host has not yet said completed.
     in_flight: Vec<bool>,
     /// Bumped when a static object is added, moved or removed.
     static_generation: u64,
@@ -383,12 +384,14 @@ impl AoModule {
     }
 
     /// Keeps `objects` until every slot in flight or open now has been begun again (then no
-    /// frame can use them); destroys them now when there is none. Discards the open frame.
+    /// frame can use them); destroys them now when there is none. Discards the open frame,
+    /// whose slot then counts as in flight until it is begun again: the host may still submit
+    /// its command buffer, which uses objects later calls retire too.
     fn retire(&mut self, objects: Box<dyn Send + Sync>) {
-        let mut pending = self.in_flight.clone();
         if let Some(open) = self.open.take() {
-            pending[open.slot] = true;
+            self.in_flight[open.slot] = true;
         }
+        let pending = self.in_flight.clone();
         if pending.iter().any(|p| *p) {
             self.retired.push(Retired {
                 pending,

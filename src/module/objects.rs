@@ -20,7 +20,7 @@ impl AoModule {
     /// # Errors
     /// [`Error::InvalidArgument`] when the mesh's count is not a multiple of 3, its position format
     /// is not one of [`POSITION_FORMATS`], its vertex stride is smaller than a position (0
-    /// included), its index type is not UINT16 or UINT32 or its index offset not aligned to
+    /// included) or over the device's `maxVertexInputBindingStride`, its index type is not UINT16 or UINT32 or its index offset not aligned to
     /// it, or the transform, bounds or thin-solid thickness are not finite. The buffers
     /// themselves cannot be seen from here (see Safety).
     ///
@@ -52,6 +52,13 @@ impl AoModule {
             return Err(Error::InvalidArgument(format!(
                 "object '{}': vertex stride {} is smaller than a {:?} position ({position_bytes} bytes)",
                 desc.name, m.vertex_stride, m.position_format
+            )));
+        }
+        let max_stride = self.ctx.limits().max_vertex_input_binding_stride;
+        if m.vertex_stride > max_stride {
+            return Err(Error::InvalidArgument(format!(
+                "object '{}': vertex stride {} is over the device's maxVertexInputBindingStride {max_stride}",
+                desc.name, m.vertex_stride
             )));
         }
         if let Some(ix) = m.indices {

@@ -268,12 +268,12 @@ pub struct AoInputs {
     /// format the device can sample), in `depth_layout`.
     pub depth: vk::ImageView,
     /// DEPTH_READ_ONLY_OPTIMAL, DEPTH_STENCIL_READ_ONLY_OPTIMAL, SHADER_READ_ONLY_OPTIMAL or
-    /// GENERAL.
+    /// GENERAL ([`DEPTH_INPUT_LAYOUTS`]).
     pub depth_layout: vk::ImageLayout,
     /// A view of the host's normal image (colour, any samplable format matching
     /// `normal_encoding`), in `normal_layout`.
     pub normal: vk::ImageView,
-    /// SHADER_READ_ONLY_OPTIMAL or GENERAL.
+    /// SHADER_READ_ONLY_OPTIMAL or GENERAL ([`NORMAL_INPUT_LAYOUTS`]).
     pub normal_layout: vk::ImageLayout,
     /// How the normal image stores normals.
     pub normal_encoding: NormalEncoding,
@@ -286,6 +286,43 @@ pub struct AoInputs {
     pub projection: DMat4,
     /// True when the depth buffer is cleared to 0 and nearer is larger (reversed Z).
     pub reversed_z: bool,
+}
+
+/// The layouts [`AoInputs::depth_layout`] may name.
+pub const DEPTH_INPUT_LAYOUTS: [vk::ImageLayout; 4] = [
+    vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
+    vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
+    vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+    vk::ImageLayout::GENERAL,
+];
+
+/// The layouts [`AoInputs::normal_layout`] may name.
+pub const NORMAL_INPUT_LAYOUTS: [vk::ImageLayout; 2] = [
+    vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+    vk::ImageLayout::GENERAL,
+];
+
+impl AoInputs {
+    /// The image layouts are ones a sampled image may be read in.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for a layout not in [`DEPTH_INPUT_LAYOUTS`] or
+    /// [`NORMAL_INPUT_LAYOUTS`].
+    pub fn check_layouts(&self) -> Result<()> {
+        if !DEPTH_INPUT_LAYOUTS.contains(&self.depth_layout) {
+            return Err(Error::InvalidArgument(format!(
+                "depth_layout {:?} is not one of {DEPTH_INPUT_LAYOUTS:?}",
+                self.depth_layout
+            )));
+        }
+        if !NORMAL_INPUT_LAYOUTS.contains(&self.normal_layout) {
+            return Err(Error::InvalidArgument(format!(
+                "normal_layout {:?} is not one of {NORMAL_INPUT_LAYOUTS:?}",
+                self.normal_layout
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// The push block of the AO and upsample passes: how to get a pixel's point and normal in
@@ -302,8 +339,10 @@ impl SurfacePush {
     /// The block for `inputs` over `grid`.
     ///
     /// # Errors
-    /// [`Error::InvalidArgument`] when the view-projection matrix is not invertible.
+    /// [`Error::InvalidArgument`] when the view-projection matrix is not invertible or an
+    /// image layout is not one the inputs may be in ([`AoInputs::check_layouts`]).
     pub(crate) fn new(grid: &SliceGrid, inputs: &AoInputs) -> Result<Self> {
+        inputs.check_layouts()?;
         // The product of the two inverses: inverting projection * view directly loses the
         // digits of a small scene far from the world origin.
         let world_from_ndc = inputs.view.inverse() * inputs.projection.inverse();

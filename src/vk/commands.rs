@@ -67,18 +67,31 @@ impl OneShot {
 
     /// Ends the command buffer begun by [`Self::begin`], submits it and waits for completion.
     pub fn submit_and_wait(&mut self) -> Result<()> {
+        self.submit()?;
+        self.wait()
+    }
+
+    /// Ends the command buffer begun by [`Self::begin`] and submits it; [`Self::wait`] waits
+    /// for it.
+    pub fn submit(&mut self) -> Result<()> {
         let d = &self.ctx.device;
         unsafe {
             d.end_command_buffer(self.cmd).vk("vkEndCommandBuffer")?;
             let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(self.cmd)];
             let submit = [vk::SubmitInfo2::default().command_buffer_infos(&cmds)];
             d.queue_submit2(self.ctx.queue, &submit, self.fence)
-                .vk("vkQueueSubmit2")?;
+                .vk("vkQueueSubmit2")
+        }
+    }
+
+    /// Waits for the submission of [`Self::submit`] to complete.
+    pub fn wait(&mut self) -> Result<()> {
+        let d = &self.ctx.device;
+        unsafe {
             d.wait_for_fences(&[self.fence], true, u64::MAX)
                 .vk("vkWaitForFences")?;
-            d.reset_fences(&[self.fence]).vk("vkResetFences")?;
+            d.reset_fences(&[self.fence]).vk("vkResetFences")
         }
-        Ok(())
     }
 }
 

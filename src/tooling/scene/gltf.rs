@@ -21,6 +21,7 @@ pub fn load(path: &Path) -> Result<Scene> {
         return Err(io("no such file".into()));
     }
     let bytes = std::fs::read(path).map_err(|e| io(format!("cannot read ({e})")))?;
+    check_position_indices(&bytes).map_err(io)?;
     let gltf = gltf::Gltf::from_slice(&bytes)
         .map_err(|e| io(format!("not a readable glTF file ({e})")))?;
     let base = path.parent().unwrap_or(Path::new("."));
@@ -54,6 +55,38 @@ pub fn load(path: &Path) -> Result<Scene> {
         Error::Scene(m) => io(m),
         e => e,
     })
+}
+
+/// That every primitive's POSITION names an accessor the file has: gltf-json's validation
+/// indexes the accessors by it unchecked (and panics on a file that lacks it).
+fn check_position_indices(bytes: &[u8]) -> std::result::Result<(), String> {
+    let json = if bytes.starts_with(b"glTF") {
+        match gltf::Glb::from_slice(bytes) {
+            Ok(glb) => glb.json.into_owned(),
+            // Left to the full parse, which says why.
+            Err(_) => return Ok(()),
+        }
+    } else {
+        bytes.to_vec()
+    };
+    let Ok(root) = gltf::json::deserialize::from_slice::<gltf::json::Root>(&json) else {
+        return Ok(());
+    };
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            let position = gltf::json::validation::Checked::Valid(gltf::Semantic::Positions);
+            if let Some(index) = primitive.attributes.get(&position) {
+                if index.value() >= root.accessors.len() {
+                    return Err(format!(
+                        "mesh {m} primitive {p}: POSITION is accessor {}, of {} accessors",
+                        index.value(),
+                        root.accessors.len()
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Adds the objects of `node` and its descendants; `parent` is the parent's world transform,
@@ -94,6 +127,19 @@ fn object(
     buffers: &[Vec<u8>],
     name: String,
 ) -> std::result::Result<Object, String> {
+    // The reader trusts the accessors it reads (an index accessor of floats, a view past its
+    // buffer): each is checked first.
+    use gltf::accessor::{DataType, Dimensions};
+    if let Some(a) = primitive.get(&gltf::Semantic::Positions) {
+        check_accessor(&a, buffers, &[DataType::F32], Dimensions::Vec3, &name)?;
+    }
+    if let Some(a) = primitive.get(&gltf::Semantic::Normals) {
+        check_accessor(&a, buffers, &[DataType::F32], Dimensions::Vec3, &name)?;
+    }
+    if let Some(a) = primitive.indices() {
+        let types = [DataType::U8, DataType::U16, DataType::U32];
+        check_accessor(&a, buffers, &types, Dimensions::Scalar, &name)?;
+    }
     let reader = primitive.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
     let positions: Vec<DVec3> = reader
         .read_positions()
@@ -135,6 +181,52 @@ fn object(
         normals,
         triangles,
     })
+}
+
+/// That `accessor` (of primitive `name`) has one of `types` in `dimensions`, no sparse part, and
+/// every element inside its view and its view inside its buffer's bytes.
+fn check_accessor(
+    accessor: &gltf::Accessor,
+    buffers: &[Vec<u8>],
+    types: &[gltf::accessor::DataType],
+    dimensions: gltf::accessor::Dimensions,
+    name: &str,
+) -> std::result::Result<(), String> {
+    let what = format!("'{name}': accessor {}", accessor.index());
+    if !types.contains(&accessor.data_type()) || accessor.dimensions() != dimensions {
+        return Err(format!(
+            "{what} is {:?} {:?}, not one of {types:?} {dimensions:?}",
+            accessor.data_type(),
+            accessor.dimensions()
+        ));
+    }
+    if accessor.sparse().is_some() {
+        return Err(format!("{what} is sparse: not supported"));
+    }
+    let view = accessor
+        .view()
+        .ok_or_else(|| format!("{what} has no buffer view"))?;
+    let buffer_len = buffers.get(view.buffer().index()).map_or(0, Vec::len) as u64;
+    let view_end = view.offset() as u64 + view.length() as u64;
+    if view_end > buffer_len {
+        return Err(format!(
+            "{what}: its view ends at byte {view_end}, past its buffer's {buffer_len}"
+        ));
+    }
+    let size = accessor.size() as u64;
+    let stride = view.stride().map_or(size, |s| s as u64);
+    let count = accessor.count() as u64;
+    let end = match count {
+        0 => 0,
+        n => accessor.offset() as u64 + stride * (n - 1) + size,
+    };
+    if end > view.length() as u64 {
+        return Err(format!(
+            "{what}: {count} elements end at byte {end} of a view of {}",
+            view.length()
+        ));
+    }
+    Ok(())
 }
 
 /// The bytes of one buffer: the GLB's binary chunk, a file beside the glTF, or a base64 data

@@ -153,6 +153,10 @@ impl ThinRule {
     }
 }
 
+/// The largest vertex coordinate a scene may have, in magnitude: f32 holds it, and the
+/// squared extents of boxes around such vertices (the BVH's surface areas) too.
+pub const MAX_COORDINATE: f64 = 1e15;
+
 /// Names accepted by `builtin:NAME`.
 pub const BUILTIN_SCENES: &[&str] = &["default", "plane", "wall", "many", "city2km"];
 
@@ -171,6 +175,16 @@ impl Scene {
                 return Err(Error::Scene(format!(
                     "object '{}' has a non-finite vertex position {p}",
                     o.name
+                )));
+            }
+            if let Some(p) = o
+                .positions
+                .iter()
+                .find(|p| p.abs().max_element() > MAX_COORDINATE)
+            {
+                return Err(Error::Scene(format!(
+                    "object '{}' has a vertex at ({:e}, {:e}, {:e}), beyond the ±{MAX_COORDINATE:e} the f32 vertex buffers and ray tracer hold",
+                    o.name, p.x, p.y, p.z
                 )));
             }
             let n = o.positions.len() as u32;
