@@ -93,12 +93,17 @@ layout(constant_id = 18) const int STEPS = 16;
 // represented by its nearest sample; the output is (AO, the sample's tangent plane: n . p and
 // octahedral n) for the upsample.
 layout(constant_id = 12) const int SCALE = 1;
+// The output is samples (1: AO and the tangent plane, as at half resolution) that a compute
+// pass turns into the target (upsample.comp): at half resolution, and for the cosine estimator,
+// whose 2x2 blocks march DIRECTION_PHASES interleaved subsets of its directions (4; else 1).
+layout(constant_id = 19) const int WRITES_SAMPLES = 0;
+layout(constant_id = 20) const int DIRECTION_PHASES = 1;
 // The bent normal's output encoding: 0 xyz (float formats), 2 octahedral (two channels).
 layout(constant_id = 13) const uint BENT_ENCODING = 0u;
 // The world axis (0 x, 1 y, 2 z) of the slicemap's w; u and v are the next two, cyclically.
 layout(constant_id = 14) const uint DEPTH_AXIS = 1u;
-// Multi-bounce (see multi_bounce.glsl): the albedo, or negative for none. Applied here at full
-// resolution; at half resolution the upsample applies it to its output.
+// Multi-bounce (see multi_bounce.glsl): the albedo, or negative for none. Applied here, or by
+// the upsample to its output when the output is samples.
 layout(constant_id = 15) const float ALBEDO = -1.0;
 
 // Cascades (src/cascade.rs): this draw's level (-1: a single grid, none of what follows) and
@@ -157,12 +162,12 @@ const int COUNTER_LEVELS = MAX_COUNTED_WORDS > 63 ? MAX_COUNTER_LEVELS : 5;
 
 layout(location = 0) out vec4 out_ao;
 
-// At half resolution, what the upsample needs of a sample besides its AO: its tangent plane,
-// (n . p, octahedral n), with p in level 0's voxels and n in the grid's axes (at full
-// resolution nothing: the target keeps only the AO, and lavapipe computes what it drops).
+// When the output is samples, what the upsample needs of one besides its AO: its tangent
+// plane, (n . p, octahedral n), with p in level 0's voxels and n in the grid's axes (else
+// nothing: the target keeps only the AO, and lavapipe computes what it drops).
 vec3 sample_plane(vec3 n, vec3 p) {
     vec3 plane = vec3(0.0);
-    if (SCALE == 2) {
+    if (WRITES_SAMPLES == 1) {
         plane = vec3(dot(n, p), octahedral_encode(n));
     }
     return plane;
@@ -532,7 +537,7 @@ void main() {
     uint loads = 0u;
 #if COSINE
     vec3 bent_sum;
-    float ao = cosine_ao(p, n, size, loads, bent_sum);
+    float ao = cosine_ao(p, n, (px.x & 1) + 2 * (px.y & 1), size, loads, bent_sum);
 #else
     ColumnSums sums = no_columns();
 #if BENT_NORMALS
@@ -670,7 +675,12 @@ void main() {
         if (CASCADE_LEVEL < 0) {
             atomicAdd(counter.totals[1], 1u);
             int width = (depth_size.x + SCALE - 1) / SCALE;
-            counter.per_pixel[px.y * width + px.x] = vec4(COSINE == 1 ? p : c, float(loads + 1u));
+            // (The cosine estimator: the point and 1 + its AO before the resolve.)
+#if COSINE
+            counter.per_pixel[px.y * width + px.x] = vec4(p, 1.0 + ao);
+#else
+            counter.per_pixel[px.y * width + px.x] = vec4(c, float(loads + 1u));
+#endif
         }
     }
 #endif
@@ -698,7 +708,7 @@ void main() {
         }
     }
 #endif
-    if (ALBEDO >= 0.0 && SCALE == 1) {
+    if (ALBEDO >= 0.0 && WRITES_SAMPLES == 0) {
         ao = multi_bounce(ao, ALBEDO);
     }
     out_ao = vec4(ao, sample_plane(n, p));

@@ -1,11 +1,15 @@
 // The cosine estimator: the cosine-weighted fraction of the hemisphere around n that is
 // visible within 2R, the quantity ray-traced AO computes, read from the slicemap's voxels.
 //
-// Directions: DIRECTIONS fixed directions in the pixel's tangent frame, a spherical Fibonacci
-// set mapped to the cosine-weighted hemisphere (direction k: u = (k + 1/2) / N, radius
-// sqrt(u) on the unit disk at the golden angle times k, lifted to the hemisphere). Each
-// carries weight 1 / N, so the AO is the share of directions that reach 2R unblocked. The set
-// is the same every frame: nothing to rotate, nothing for TAA to hide.
+// Directions: fixed directions in the pixel's tangent frame, a spherical Fibonacci set of
+// N = DIRECTIONS x DIRECTION_PHASES mapped to the cosine-weighted hemisphere (direction k:
+// u = (k + 1/2) / N, radius sqrt(u) on the unit disk at the golden angle times k, lifted to the
+// hemisphere). A pixel of phase j (its place in its 2x2 block of the pass's output, full or
+// half resolution) marches directions
+// DIRECTION_PHASES i + j, i < DIRECTIONS, each of weight 1 / DIRECTIONS: the AO is the share
+// of them that reach 2R unblocked, and the resolve (upsample.comp), weighting each phase
+// alike, averages a 2x2 block's subsets into the whole set. The set is the same every frame:
+// nothing to rotate, nothing for TAA to hide.
 //
 // March: STEPS point samples per direction, at t = 2R (s + 1) / STEPS (a voxel apart: half a
 // voxel apart measured worse, its extra samples catching more of the voxels' staircase
@@ -41,7 +45,7 @@ void tangent_frame(vec3 n, out vec3 t, out vec3 b) {
 
 // Direction k of the set in the frame (t, b, n).
 vec3 cosine_direction(int k, vec3 t, vec3 b, vec3 n) {
-    float u = (float(k) + 0.5) / float(DIRECTIONS);
+    float u = (float(k) + 0.5) / float(DIRECTIONS * DIRECTION_PHASES);
     float r = sqrt(u);
     // The golden angle, 2 pi (2 - golden ratio).
     float phi = 2.39996322972865332 * float(k);
@@ -74,9 +78,9 @@ bool voxel_filled(ivec3 v, int layer_back, ivec3 size, inout int cached, inout u
 }
 
 // Cosine-weighted visibility within 2R of the point p (voxels) with unit normal n (grid
-// axes), on a grid of `size` (bricks along u, v; window layers). `bent`: the sum of the
+// axes), over the directions of `phase` (0 to 3, see above), on a grid of `size` (bricks along u, v; window layers). `bent`: the sum of the
 // unblocked directions (zero when none is).
-float cosine_ao(vec3 p, vec3 n, ivec3 size, inout uint loads, out vec3 bent) {
+float cosine_ao(vec3 p, vec3 n, int phase, ivec3 size, inout uint loads, out vec3 bent) {
     vec3 t, b;
     tangent_frame(n, t, b);
     vec3 o = p + cosine_lift(n) * n;
@@ -94,7 +98,7 @@ float cosine_ao(vec3 p, vec3 n, ivec3 size, inout uint loads, out vec3 bent) {
     }
     int visible = 0;
     for (int k = 0; k < DIRECTIONS; ++k) {
-        vec3 d = cosine_direction(k, t, b, n);
+        vec3 d = cosine_direction(k * DIRECTION_PHASES + phase % DIRECTION_PHASES, t, b, n);
         // Descending along w with overlapping windows: read each slice from the layer below.
         int layer_back = d.z < 0.0 ? LAYER_STEP - 1 : 0;
         vec3 step = d * STEP;

@@ -1,7 +1,9 @@
 #version 460
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
-// Half-resolution AO to full resolution, depth-aware (src/passes/upsample.rs).
+// The AO pass's samples to the output, depth-aware (src/passes/upsample.rs): half-resolution AO
+// upsampled (SCALE 2), or the cosine estimator's full-resolution samples resolved (SCALE 1,
+// resolve_main below).
 // R16 (0 or 1, defined by build.rs): the output image's format, r8 or r16 (UNORM).
 //
 // Each half-resolution sample holds (AO, its tangent plane: n . p and octahedral n, in voxels):
@@ -37,6 +39,11 @@ layout(push_constant) uniform Push {
 // Multi-bounce (see multi_bounce.glsl), applied to the upsampled AO: the albedo, or negative
 // for none.
 layout(constant_id = 0) const float ALBEDO = -1.0;
+// 2: the samples are half resolution (upsample); 1: full resolution (resolve).
+layout(constant_id = 1) const int SCALE = 2;
+// 1: the samples march interleaved subsets of the cosine estimator's directions, which the
+// upsample resolves (always so at SCALE 1).
+layout(constant_id = 2) const int INTERLEAVED = 0;
 
 #include "multi_bounce.glsl"
 #include "normals.glsl"
@@ -61,7 +68,9 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
         ivec2 o = ivec2(k & 1, k >> 1);
         float off_plane = abs(dot(n[k], p) - d[k]);
         vec2 b = mix(1.0 - t, t, vec2(o));
-        float w = b.x * b.y * clamp(1.0 - off_plane / PLANE_TOLERANCE, 0.0, 1.0);
+        // Interleaved directions: the four samples are the four subsets, weighted alike.
+        float bilinear = INTERLEAVED == 1 ? 0.25 : b.x * b.y;
+        float w = bilinear * clamp(1.0 - off_plane / PLANE_TOLERANCE, 0.0, 1.0);
         w = w > 0.0 ? w : 0.0;
         weight += w;
         occlusion += w * (1.0 - ao[k]);
@@ -77,7 +86,105 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
     return depth == far_depth ? 1.0 : result;
 }
 
+// Resolve: the cosine estimator's pixels each march one of four interleaved subsets of its
+// directions (by their place in their 2x2 block, ao_cosine.glsl). At full resolution a pixel
+// takes the 3x3 samples around it with tent weights (1 2 1 x 1 2 1: every subset gets a
+// quarter of the weight), each times how close the pixel's point lies to the sample's plane
+// (as above) and how far the sample's normal faces the pixel's: over a flat neighbourhood the
+// average of all four subsets, the whole set. (At half resolution the upsample's four samples
+// around a pixel are the four subsets: it weighs them alike instead of bilinearly, a 2x2 box;
+// measured 0.0205 mean MAE against ray-traced AO at 8 directions, where a 3x3 tent about the
+// pixel's block gave 0.0188 at four times the upsample's cost.)
+struct Resolve {
+    float weight;
+    float occlusion;
+    float nearest;
+    float nearest_ao;
+};
+
+Resolve resolve_start() {
+    return Resolve(0.0, 0.0, 1.0e30, 1.0);
+}
+
+// Adds the sample (AO ao, plane nj . x = d, normal nj) at tent weight `tent` for the pixel's
+// point p and the centre sample's normal n.
+void resolve_tap(inout Resolve r, vec3 p, vec3 n, float ao, float d, vec3 nj, float tent) {
+    float off_plane = abs(dot(nj, p) - d);
+    float w = tent * clamp(1.0 - off_plane / PLANE_TOLERANCE, 0.0, 1.0) * max(dot(nj, n), 0.0);
+    w = w > 0.0 ? w : 0.0;
+    r.weight += w;
+    r.occlusion += w * (1.0 - ao);
+    if (off_plane < r.nearest) {
+        r.nearest = off_plane;
+        r.nearest_ao = ao;
+    }
+}
+
+// The resolved AO, with multi-bounce; 1 where the pixel sees no geometry.
+float resolve_end(Resolve r, float depth, float far_depth) {
+    float result = r.weight > 1.0e-3 ? 1.0 - r.occlusion / r.weight : r.nearest_ao;
+    result = ALBEDO >= 0.0 ? multi_bounce(result, ALBEDO) : result;
+    return depth == far_depth ? 1.0 : result;
+}
+
+// The samples of a window at `origin` of the sample image: past it, none (a NaN plane never
+// weighs, nor is nearest).
+void fetch_sample(ivec2 at, ivec2 samples_size, out float ao, out float d, out vec3 n) {
+    bool inside = all(greaterThanEqual(at, ivec2(0))) && all(lessThan(at, samples_size));
+    vec4 s = texelFetch(half_ao, clamp(at, ivec2(0), samples_size - 1), 0);
+    ao = s.x;
+    d = inside ? s.y : uintBitsToFloat(0x7fc00000u);
+    n = normalize(octahedral_decode(s.zw));
+}
+
+// Full resolution: one invocation resolves the 2x2 pixels 2r .. 2r + 1 from the samples
+// 2r - 1 .. 2r + 2.
+void resolve_main() {
+    ivec2 size = imageSize(target);
+    ivec2 first = 2 * ivec2(gl_GlobalInvocationID.xy);
+    if (any(greaterThanEqual(first, size))) {
+        return;
+    }
+    mat4 voxel_from_ndc = pc.voxel_from_ndc;
+    float far_depth = pc.far_depth;
+    float ao[4][4], d[4][4];
+    vec3 nn[4][4];
+    [[unroll]] for (int j = 0; j < 4; ++j) {
+        [[unroll]] for (int i = 0; i < 4; ++i) {
+            fetch_sample(first - 1 + ivec2(i, j), size, ao[j][i], d[j][i], nn[j][i]);
+        }
+    }
+    vec4 g = textureGather(depth_image, vec2(first + 1) / vec2(size));
+    float depths[4] = float[4](g.w, g.z, g.x, g.y);
+    vec2 ndc_step = 2.0 / vec2(size);
+    [[unroll]] for (int a = 0; a < 4; ++a) {
+        ivec2 o = ivec2(a & 1, a >> 1);
+        ivec2 px = first + o;
+        if (any(greaterThanEqual(px, size))) {
+            continue;
+        }
+        vec2 ndc = (vec2(px) + 0.5) * ndc_step - 1.0;
+        vec4 h = voxel_from_ndc * vec4(ndc, depths[a], 1.0);
+        vec3 p = h.xyz * (1.0 / h.w);
+        // The pixel's own sample sits at 1 + o in the window.
+        vec3 n = nn[1 + o.y][1 + o.x];
+        Resolve r = resolve_start();
+        [[unroll]] for (int j = 0; j < 3; ++j) {
+            [[unroll]] for (int i = 0; i < 3; ++i) {
+                ivec2 s = o + ivec2(i, j);
+                float tent = float((2 - abs(i - 1)) * (2 - abs(j - 1)));
+                resolve_tap(r, p, n, ao[s.y][s.x], d[s.y][s.x], nn[s.y][s.x], tent);
+            }
+        }
+        imageStore(target, px, vec4(resolve_end(r, depths[a], far_depth)));
+    }
+}
+
 void main() {
+    if (SCALE == 1) {
+        resolve_main();
+        return;
+    }
     ivec2 size = imageSize(target);
     ivec2 half_size = textureSize(half_ao, 0);
     // This invocation's first sample: q = 2r - 1, its pixels 2q + 1 .. 2q + 4.

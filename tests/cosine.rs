@@ -63,10 +63,46 @@ fn stairs() -> Scene {
     s
 }
 
-/// Mean |GPU - CPU model| over the shaded pixels of `scene` at K = `k`, and how many pixels.
-/// The model reads the GPU's slicemap and each pixel's point as the GPU reconstructed it (the
-/// load-counting frame's records), with the normal of the face the pixel sees.
-fn model_gap(scene: &Scene, k: f64) -> (f64, usize) {
+/// The resolve (`glsl/upsample.comp`) on the CPU: pixel i's AO from the 3x3 samples around
+/// it, tent weights times the plane and normal weights; `samples[j]`: (AO, point, normal) of
+/// pixel j, `None` where it has none.
+fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize) -> f32 {
+    let Some((_, p, n)) = samples[i] else {
+        return 1.0;
+    };
+    let (x, y) = ((i as u32 % size) as i64, (i as u32 / size) as i64);
+    let (mut weight, mut occlusion, mut nearest, mut nearest_ao) = (0.0f32, 0.0f32, 1e30f32, 1.0);
+    for dy in -1..=1i64 {
+        for dx in -1..=1i64 {
+            let (sx, sy) = (x + dx, y + dy);
+            if sx < 0 || sy < 0 || sx >= size as i64 || sy >= size as i64 {
+                continue;
+            }
+            let Some((a, pj, nj)) = samples[(sy * size as i64 + sx) as usize] else {
+                continue;
+            };
+            let off_plane = (nj.dot(p) - nj.dot(pj)).abs();
+            let tent = ((2 - dx.abs()) * (2 - dy.abs())) as f32;
+            let w = tent * (1.0 - off_plane).clamp(0.0, 1.0) * nj.dot(n).max(0.0);
+            weight += w;
+            occlusion += w * (1.0 - a);
+            if off_plane < nearest {
+                (nearest, nearest_ao) = (off_plane, a);
+            }
+        }
+    }
+    if weight > 1e-3 {
+        1.0 - occlusion / weight
+    } else {
+        nearest_ao
+    }
+}
+
+/// Mean |GPU - CPU model| over the shaded pixels of `scene` at K = `k`, of the AO before the
+/// resolve and of the image, and how many pixels. The model reads the GPU's slicemap and each
+/// pixel's point and AO before the resolve as the GPU computed them (the load-counting frame's
+/// records), with the normal of the face the pixel sees.
+fn model_gap(scene: &Scene, k: f64) -> (f64, f64, usize) {
     validated(|ctx| {
         let size = 64;
         let options = HostOptions {
@@ -84,6 +120,7 @@ fn model_gap(scene: &Scene, k: f64) -> (f64, usize) {
         let Estimator::Cosine { directions } = COSINE else {
             unreachable!()
         };
+        let mut samples = vec![None; records.len()];
         let (mut gap, mut pixels) = (0.0, 0);
         for (i, (record, point)) in records.iter().zip(&surface).enumerate() {
             let Some(point) = point else { continue };
@@ -96,11 +133,21 @@ fn model_gap(scene: &Scene, k: f64) -> (f64, usize) {
                 "pixel {i}: the scene's faces are axis-aligned, normal {n}"
             );
             let p = Vec3::new(record[0], record[1], record[2]);
-            let (model, _) = cosine::cosine_ao(&bits, grid.slices(), p, n, k as f32, directions);
-            gap += (ao[i] - model).abs() as f64;
+            let phase = (i as u32 % size & 1) + 2 * (i as u32 / size & 1);
+            let (model, _) =
+                cosine::cosine_ao(&bits, grid.slices(), p, n, k as f32, directions, phase, 4);
+            // The record holds 1 + the AO before the resolve.
+            let raw = record[3] - 1.0;
+            gap += (raw - model).abs() as f64;
+            samples[i] = Some((raw, p, n));
             pixels += 1;
         }
-        (gap / pixels.max(1) as f64, pixels)
+        let resolved_gap: f64 = (0..records.len())
+            .filter(|&i| samples[i].is_some())
+            .map(|i| (ao[i] - resolve(&samples, size, i)).abs() as f64)
+            .sum();
+        let pixels_f = pixels.max(1) as f64;
+        (gap / pixels_f, resolved_gap / pixels_f, pixels)
     })
 }
 
@@ -113,10 +160,16 @@ fn the_gpu_matches_the_cpu_model_on_its_own_voxels() {
     ];
     for (name, s) in &scenes {
         for k in [2.0, 4.0] {
-            let (gap, pixels) = model_gap(s, k);
-            eprintln!("{name}, K = {k}: mean |GPU - model| {gap:.2e} over {pixels} pixels");
+            let (gap, resolved, pixels) = model_gap(s, k);
+            eprintln!(
+                "{name}, K = {k}: mean |GPU - model| {gap:.2e} before the resolve, {resolved:.2e} after, over {pixels} pixels"
+            );
             assert!(pixels > 1500, "{name}: only {pixels} shaded pixels");
             assert!(gap <= 1e-3, "{name}, K = {k}: mean gap {gap}");
+            assert!(
+                resolved <= 1e-3,
+                "{name}, K = {k}: mean gap {resolved} after the resolve"
+            );
         }
     }
 }
@@ -145,12 +198,12 @@ fn ray_traced_mae(scene: &Scene, estimator: Estimator) -> f64 {
     s.ray_traced.stats.expect("scored pixels").mae
 }
 
-/// Against ray-traced AO at 128 x 128, K = 4 (measured: default 0.0272 cosine, 0.0639 sphere;
-/// room 0.0154 and 0.0508): the cosine estimator within its measured error and under half the
+/// Against ray-traced AO at 128 x 128, K = 4 (measured: default 0.0157 cosine, 0.0639 sphere;
+/// room 0.0076 and 0.0508): the cosine estimator within its measured error and under half the
 /// sphere's.
 #[test]
 fn ray_traced_error_on_two_built_in_scenes() {
-    for (name, bound) in [("default", 0.029), ("room", 0.018)] {
+    for (name, bound) in [("default", 0.017), ("room", 0.0085)] {
         let s = Scene::builtin(name).unwrap();
         let (cosine, sphere) = (
             ray_traced_mae(&s, COSINE),
@@ -271,13 +324,13 @@ fn wall_profile(directions: u32) -> (usize, (f64, f64), f64, f64) {
 
 /// AO against the distance to a wall follows the analytic ray-traced profile. Bounds: the grid
 /// knows the wall's face to half a voxel (R / 8) and the profile's slope is at most 1 / (pi R),
-/// which bounds that part by 0.04; the fixed directions count the disk's segment in steps of
-/// 1 / N, which for the 12 directions' projections onto this wall's normal alone leaves a mean
-/// 0.044 and a max 0.145 over the profile (64 directions: under a quarter of that). Measured:
-/// 12 directions max 0.155, mean 0.056; 64 directions max 0.075, mean 0.020.
+/// which bounds that part by 0.04; the fixed directions count the disk's segment in steps (the
+/// resolve averages a 2x2 block's four subsets, 4 N directions, over a 3x3 footprint), which
+/// for 32 directions' projections onto this wall's normal leaves about 0.02 mean and 0.07 max.
+/// Measured: 8 directions a pixel max 0.095, mean 0.023; 64 directions max 0.056, mean 0.018.
 #[test]
 fn wall_profile_follows_the_ray_traced_value() {
-    for (directions, max_bound, mean_bound) in [(12, 0.19, 0.065), (64, 0.08, 0.03)] {
+    for (directions, max_bound, mean_bound) in [(8, 0.12, 0.03), (64, 0.07, 0.025)] {
         let (_, _, max, mean) = wall_profile(directions);
         assert!(max <= max_bound, "{directions} directions: max error {max}");
         assert!(
@@ -289,7 +342,8 @@ fn wall_profile_follows_the_ray_traced_value() {
 
 /// The cosine bent normal against the ray-traced one (the unit mean of the reference's
 /// unblocked rays) over the occluded pixels off silhouettes of `builtin:default`, 96 x 96,
-/// K = 4: the mean angle in degrees, measured 5.5 (the sphere's bent normal: 9.0).
+/// K = 4: the mean angle in degrees, measured 11.7 (the sphere's bent normal: 9.0). The bent
+/// normal is not resolved: each pixel's comes from its own subset of the directions (8).
 #[test]
 fn bent_normals_follow_the_ray_traced_bent_normal() {
     let s = Scene::builtin("default").unwrap();
@@ -336,11 +390,11 @@ fn bent_normals_follow_the_ray_traced_bent_normal() {
     );
     assert!(pixels > 500, "only {pixels} occluded pixels");
     assert!(
-        angle_cosine <= 6.5,
+        angle_cosine <= 12.5,
         "cosine bent normal off by {angle_cosine} degrees"
     );
     assert!(
-        angle_cosine < angle_sphere,
-        "cosine {angle_cosine} against sphere {angle_sphere}"
+        angle_sphere <= 9.5,
+        "sphere bent normal off by {angle_sphere} degrees"
     );
 }

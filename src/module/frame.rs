@@ -380,7 +380,8 @@ impl AoModule {
     }
 
     /// Records the AO of one view from the host's depth and normal images and the latest
-    /// repacked slicemap (at half resolution: the AO pass, then the upsample). May be recorded
+    /// repacked slicemap (at half resolution and for the cosine estimator: the AO pass, then
+    /// the upsample of its samples). May be recorded
     /// several times in one frame (several views, each into its own target); the timings are
     /// those of the first.
     ///
@@ -388,18 +389,20 @@ impl AoModule {
     /// their writes made visible to FRAGMENT_SHADER reads (SHADER_SAMPLED_READ) by the host's
     /// barrier. `target`: `None` writes the slot's own AO image ([`Self::ao_image`]); a host
     /// image ([`AoTarget`]: the module's output format and size, COLOR_ATTACHMENT usage, and
-    /// STORAGE at half resolution, checked) must be in COLOR_ATTACHMENT_OPTIMAL with earlier
+    /// STORAGE at half resolution and for the cosine estimator, checked) must be in
+    /// COLOR_ATTACHMENT_OPTIMAL with earlier
     /// accesses ordered before COLOR_ATTACHMENT_OUTPUT.
     /// On exit the target holds colour-attachment writes (COLOR_ATTACHMENT_OUTPUT,
     /// COLOR_ATTACHMENT_WRITE) in COLOR_ATTACHMENT_OPTIMAL, and the host's images are as they were.
-    /// (At half resolution the upsample, a compute pass, writes the target in GENERAL between
-    /// two barriers of the module's, which also make the depth image visible to it.)
+    /// (Then the upsample, a compute pass, writes the target in GENERAL between two barriers of
+    /// the module's, which also make the depth image visible to it.)
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer, before
     /// any repack, for a view-projection matrix that is not invertible (NaN or infinite
     /// entries included), or for a target of another format, size, or without COLOR_ATTACHMENT
-    /// usage (and STORAGE at half resolution).
+    /// usage (and STORAGE at half resolution and for the cosine estimator), or input layouts
+    /// a sampler cannot read ([`AoInputs::check_layouts`]).
     ///
     /// # Safety
     /// As [`Self::record_voxelize`]; and `inputs.depth`, `inputs.normal` and `target` are
@@ -459,7 +462,7 @@ impl AoModule {
     ) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
         inputs.check_layouts()?;
-        let half_resolution = self.gpu.screen.upsample.is_some();
+        let writes_samples = self.gpu.screen.upsample.is_some();
         if let Some(t) = target {
             let d = &self.desc;
             let extent = vk::Extent2D {
@@ -467,7 +470,7 @@ impl AoModule {
                 height: d.height,
             };
             let mut usage = vk::ImageUsageFlags::COLOR_ATTACHMENT;
-            if half_resolution {
+            if writes_samples {
                 usage |= vk::ImageUsageFlags::STORAGE;
             }
             t.check(d.output_format, extent, usage)?;
@@ -500,8 +503,8 @@ impl AoModule {
         }
         let images = &g.screen.images[slot];
         let a = self.live.slots[slot];
-        // What writes the output: the AO pass, or at half resolution the upsample (compute).
-        let output_write = if half_resolution {
+        // What writes the output: the AO pass, or from its samples the upsample (compute).
+        let output_write = if writes_samples {
             Access::ComputeStorageWrite
         } else {
             Access::ColorAttachmentWrite
@@ -512,7 +515,7 @@ impl AoModule {
             Some(t) => (t.image, t.range, Access::ColorAttachmentWrite),
             None => (images.ao.handle(), images.ao.range(), a.ao),
         };
-        if target.is_none() || half_resolution {
+        if target.is_none() || writes_samples {
             // The output is overwritten after its last reader or writer (a readback, this
             // frame's AO of another view, the host's earlier colour-attachment accesses).
             barriers.push(barrier::image(
@@ -537,19 +540,19 @@ impl AoModule {
             }
             _ => None,
         };
-        if let Some(half) = &images.half {
-            // The half-resolution AO is overwritten after the last upsample read it.
+        if let Some(samples) = &images.samples {
+            // The samples are overwritten after the last upsample read them.
             barriers.push(barrier::image(
-                half.handle(),
-                half.range(),
-                a.half,
+                samples.handle(),
+                samples.range(),
+                a.samples,
                 Access::ColorAttachmentWrite,
                 true,
             ));
         }
         barrier::record(d, cmd, &barriers, &buffers);
         let output = target.unwrap_or(images.ao.view());
-        let ao_target = images.half.as_ref().map_or(output, |h| h.view());
+        let ao_target = images.samples.as_ref().map_or(output, |h| h.view());
         let timestamps = &g.timestamps[slot];
         if timed {
             timestamps.begin(cmd, Pass::Ao as u32);
@@ -602,7 +605,7 @@ impl AoModule {
         if timed {
             timestamps.end(cmd, Pass::Ao as u32);
         }
-        if let (Some(half), Some(upsample)) = (&images.half, &mut g.screen.upsample) {
+        if let (Some(samples), Some(upsample)) = (&images.samples, &mut g.screen.upsample) {
             let _label = self.ctx.label(cmd, "slicemap-ao upsample");
             barrier::record_with_memory(
                 d,
@@ -614,10 +617,10 @@ impl AoModule {
                     Access::FragmentSampledRead,
                     Access::ComputeSampledRead,
                 )],
-                // The half-resolution AO is written before the upsample samples it.
+                // The samples are written before the upsample reads them.
                 &[barrier::image(
-                    half.handle(),
-                    half.range(),
+                    samples.handle(),
+                    samples.range(),
                     Access::ColorAttachmentWrite,
                     Access::ComputeSampledRead,
                     false,
@@ -627,7 +630,7 @@ impl AoModule {
             if timed {
                 timestamps.begin(cmd, Pass::Upsample as u32);
             }
-            upsample.record(cmd, slot, &views[0].grid, inputs, half.view(), output)?;
+            upsample.record(cmd, slot, &views[0].grid, inputs, samples.view(), output)?;
             if timed {
                 timestamps.end(cmd, Pass::Upsample as u32);
             }
@@ -645,7 +648,7 @@ impl AoModule {
                 )],
                 &[],
             );
-            self.live.slots[slot].half = Access::ComputeSampledRead;
+            self.live.slots[slot].samples = Access::ComputeSampledRead;
         }
         for t in &mut self.live.levels {
             t.slicemap[source] = Access::FragmentSampledRead;

@@ -52,7 +52,7 @@
 use crate::cascade::{level_bytes, Cascade, Placement};
 use crate::error::{Error, Result};
 use crate::grid::{GridLimits, SliceGrid};
-use crate::passes::ao::{AoPass, AoPassDesc, HALF_FORMAT};
+use crate::passes::ao::{AoPass, AoPassDesc, Estimator, SAMPLE_FORMAT};
 use crate::passes::repack::RepackPass;
 use crate::passes::upsample::UpsamplePass;
 use crate::passes::voxelize::VoxelizePass;
@@ -150,17 +150,18 @@ struct Level {
 /// The GPU objects that depend on the image size.
 struct Screen {
     ao: AoPass,
-    /// At half resolution: the pass from the slots' half images to the output.
+    /// When the AO pass writes samples ([`AoPassDesc::writes_samples`]): the pass from the
+    /// slots' sample images to the output.
     upsample: Option<UpsamplePass>,
     /// Per slot.
     images: Vec<SlotImages>,
 }
 
-/// One slot's AO image, at half resolution the AO pass's target (the upsample's input), and the
-/// bent normals when the module writes them.
+/// One slot's AO image, the AO pass's samples when it writes them (the upsample's input), and
+/// the bent normals when the module writes them.
 struct SlotImages {
     ao: Image,
-    half: Option<Image>,
+    samples: Option<Image>,
     bent: Option<Image>,
 }
 
@@ -196,7 +197,7 @@ struct LevelTracked {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct ScreenAccess {
     ao: Access,
-    half: Access,
+    samples: Access,
     bent: Access,
 }
 
@@ -215,7 +216,7 @@ impl Tracked {
         };
         let nothing = ScreenAccess {
             ao: Access::Nothing,
-            half: Access::Nothing,
+            samples: Access::Nothing,
             bent: Access::Nothing,
         };
         Self {
@@ -352,7 +353,7 @@ impl AoModule {
         for t in [&mut self.live, &mut self.committed] {
             for a in &mut t.slots {
                 a.ao = Access::Nothing;
-                a.half = Access::Nothing;
+                a.samples = Access::Nothing;
                 a.bent = Access::Nothing;
             }
         }
@@ -554,8 +555,8 @@ impl Gpu {
 }
 
 impl Screen {
-    /// The AO pass (and upsample at `scale` 2) and every slot's images for `desc`'s size, over
-    /// `cascade`'s levels.
+    /// The AO pass (and the upsample when it writes samples) and every slot's images for
+    /// `desc`'s size, over `cascade`'s levels.
     fn new(
         ctx: &Arc<Context>,
         desc: &ModuleDesc,
@@ -587,11 +588,12 @@ impl Screen {
         };
         // Checked before any image is made (the pass checks again).
         AoPass::check_options(&ao_desc)?;
-        let (half_w, half_h) = AoPass::output_size(&ao_desc);
+        let (samples_w, samples_h) = AoPass::output_size(&ao_desc);
+        let samples = ao_desc.writes_samples();
         let mut output_usage = vk::ImageUsageFlags::COLOR_ATTACHMENT
             | vk::ImageUsageFlags::TRANSFER_SRC
             | vk::ImageUsageFlags::SAMPLED;
-        if scale == 2 {
+        if samples {
             // The upsample writes it from a compute pass.
             output_usage |= vk::ImageUsageFlags::STORAGE;
         }
@@ -607,15 +609,15 @@ impl Screen {
                         output_usage,
                     ),
                 )?,
-                half: if scale == 2 {
+                samples: if samples {
                     Some(Image::new(
                         ctx,
                         &ImageDesc::single(
-                            &format!("half-resolution ambient occlusion slot {slot}"),
-                            HALF_FORMAT,
+                            &format!("ambient occlusion samples slot {slot}"),
+                            SAMPLE_FORMAT,
                             vk::Extent2D {
-                                width: half_w,
-                                height: half_h,
+                                width: samples_w,
+                                height: samples_h,
                             },
                             vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
                         ),
@@ -640,11 +642,13 @@ impl Screen {
             });
         }
         let ao = AoPass::new(ctx, &ao_desc, cache)?;
-        let upsample = if scale == 2 {
+        let upsample = if samples {
             Some(UpsamplePass::new(
                 ctx,
                 extent,
                 desc.output_format,
+                scale,
+                ao_desc.direction_phases() > 1,
                 desc.frames_in_flight,
                 desc.albedo,
                 cache,
@@ -781,8 +785,12 @@ fn check_memory(
 ) -> Result<()> {
     let slots = desc.frames_in_flight as u64;
     let pixels = desc.width as u64 * desc.height as u64;
-    let half = if desc.ao_scale == 0.5 {
+    // The AO pass's samples (SAMPLE_FORMAT, 16 bytes), at half resolution or for the cosine
+    // estimator.
+    let samples = if desc.ao_scale == 0.5 {
         pixels / 4 * 16
+    } else if desc.estimator != Estimator::Sphere {
+        pixels * 16
     } else {
         0
     };
@@ -796,7 +804,7 @@ fn check_memory(
     let slicemap: u64 = (0..cascade.levels())
         .map(|l| level_bytes(&cascade.level_shape(l), desc.frames_in_flight, desc.layout))
         .sum();
-    let need = slicemap + (pixels * 2 + half) * slots + counter + bent + host_bytes;
+    let need = slicemap + (pixels * 2 + samples) * slots + counter + bent + host_bytes;
     let props = unsafe {
         ctx.instance
             .get_physical_device_memory_properties(ctx.physical_device)

@@ -76,9 +76,10 @@ pub fn multi_bounce(x: f32, albedo: f32) -> f32 {
     x.max(((x * a + b) * x + c) * x)
 }
 
-/// Format of the half-resolution AO: (AO, the shaded sample's tangent plane n . p and
-/// octahedral n, in voxels).
-pub const HALF_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
+/// Format of the AO pass's samples when a compute pass writes the output from them (half
+/// resolution, and the cosine estimator's interleaved directions): (AO, the shaded sample's
+/// tangent plane n . p and octahedral n, in voxels).
+pub const SAMPLE_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 
 /// Lift of the tangent sphere's centre beyond R, in voxels: half a voxel keeps the filled
 /// voxels of the shaded surface itself out of the sphere; 1/256 more absorbs depth
@@ -105,7 +106,7 @@ impl Estimator {
     /// The most directions [`Estimator::Cosine`] takes.
     pub const MAX_DIRECTIONS: u32 = 64;
     /// The cosine estimator's default direction count.
-    pub const DEFAULT_DIRECTIONS: u32 = 12;
+    pub const DEFAULT_DIRECTIONS: u32 = 8;
 
     /// The cosine estimator with its default direction count.
     pub const fn cosine() -> Self {
@@ -539,7 +540,7 @@ pub struct AoPassDesc {
     pub voxels_per_radius: f32,
     /// The slicemap's layout.
     pub layout: SlicemapLayout,
-    /// 1: full resolution; 2: half width and height into [`HALF_FORMAT`] (bricks only).
+    /// 1: full resolution; 2: half width and height into [`SAMPLE_FORMAT`] (bricks only).
     pub scale: u32,
     /// Room in the load counter for the instrumented variant's per-pixel record; without it
     /// the counter is 16 bytes and [`AoPass::record_counting_loads`] is an error.
@@ -556,6 +557,27 @@ pub struct AoPassDesc {
     /// Camera-centred cascade levels the pass blends ([`AoPass::record_cascade`]); 0 for a
     /// single grid. `voxels_per_radius` is level 0's, halved at each level.
     pub cascade_levels: u32,
+}
+
+impl AoPassDesc {
+    /// Whether the pass writes samples ([`SAMPLE_FORMAT`]) that a compute pass turns into the
+    /// output ([`crate::passes::upsample`]): at half resolution, and for the cosine
+    /// estimator, whose neighbouring pixels march interleaved subsets of its directions
+    /// ([`Self::direction_phases`]) that the resolve averages.
+    pub fn writes_samples(&self) -> bool {
+        self.scale == 2 || self.direction_phases() > 1
+    }
+
+    /// How many interleaved subsets of the cosine estimator's directions a 2x2 block of pixels
+    /// (of the pass's output) marches, one each: 4 for the cosine estimator (4 N directions, N
+    /// per pixel), else 1.
+    pub fn direction_phases(&self) -> u32 {
+        match self.estimator {
+            Estimator::Cosine { .. } => 4,
+            Estimator::Sphere => 0,
+        }
+        .max(1)
+    }
 }
 
 /// One cascade level as the AO pass reads it: its window (in voxel coordinates before the
@@ -634,8 +656,8 @@ impl AoPass {
         Self::check_options(desc)?;
         if desc.cascade_levels > 0 {
             // The levels are summed by blending into the target.
-            let format = if desc.scale == 2 {
-                HALF_FORMAT
+            let format = if desc.writes_samples() {
+                SAMPLE_FORMAT
             } else {
                 desc.format
             };
@@ -811,7 +833,11 @@ impl AoPass {
         cache: vk::PipelineCache,
     ) -> Result<&Pipeline> {
         let d = self.desc;
-        let format = if d.scale == 2 { HALF_FORMAT } else { d.format };
+        let format = if d.writes_samples() {
+            SAMPLE_FORMAT
+        } else {
+            d.format
+        };
         let bent = d.bent_normal_format.filter(|_| !count);
         let formats: Vec<vk::Format> = std::iter::once(format).chain(bent).collect();
         let cascade = d.cascade_levels > 0;
@@ -839,6 +865,8 @@ impl AoPass {
             if cascade { level } else { u32::MAX },
             d.cascade_levels,
             Estimator::cosine_steps(radius),
+            d.writes_samples() as u32,
+            d.direction_phases(),
         ];
         let (ctx, layout) = (&self.ctx, self.descriptors.layout());
         let cosine = d.estimator != Estimator::Sphere;
@@ -870,7 +898,8 @@ impl AoPass {
     }
 
     /// Records the AO of one frame into `target`: a view of an image of the pass's output size
-    /// ([`Self::output_size`]) and format (the module's, or [`HALF_FORMAT`] at half resolution).
+    /// ([`Self::output_size`]) and format (the module's, or [`SAMPLE_FORMAT`] when
+    /// [`AoPassDesc::writes_samples`]).
     ///
     /// Expects the depth and normal images in the layouts `inputs` gives, their writes made
     /// visible to fragment-shader reads; the slicemap's writes visible to fragment-shader

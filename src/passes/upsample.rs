@@ -1,8 +1,11 @@
-//! `UpsamplePass`: half-resolution AO ([`super::ao::HALF_FORMAT`]: AO and the tangent plane of
-//! each 2x2 block's nearest sample) to the full-resolution output, weighting the four samples
-//! around each pixel by how close the pixel's point lies to their planes, so that AO does not
-//! bleed across silhouettes (see `glsl/upsample.comp`). A compute pass, one invocation per
-//! 4x4 output pixels: it writes its target as a storage image.
+//! `UpsamplePass`: the AO pass's samples ([`super::ao::SAMPLE_FORMAT`]: AO and the tangent plane
+//! of each sample) to the full-resolution output, weighting the samples around each pixel by
+//! how close the pixel's point lies to their planes, so that AO does not bleed across
+//! silhouettes (see `glsl/upsample.comp`). At scale 2 it upsamples half-resolution AO (the four
+//! samples around each pixel, or with the cosine estimator's interleaved directions the 3x3
+//! around its block's, one invocation per 4x4 pixels); at scale 1 it resolves the cosine
+//! estimator's interleaved directions (the 3x3 samples around each pixel, one invocation per
+//! 2x2 pixels). A compute pass: it writes its target as a storage image.
 
 use super::ao::{AoInputs, SurfacePush, AO_FORMATS};
 use crate::error::{Error, Result};
@@ -21,30 +24,41 @@ const GROUP: u32 = 8;
 pub struct UpsamplePass {
     ctx: Arc<Context>,
     extent: vk::Extent2D,
+    scale: u32,
     slots: usize,
     pipeline: Pipeline,
-    /// Depth, half-resolution AO, the target (storage image): the layout the pipeline's was
+    /// Depth, the samples, the target (storage image): the layout the pipeline's was
     /// made from, kept as long as the pipeline.
     _descriptors: PushDescriptorLayout,
 }
 
 impl UpsamplePass {
-    /// The pass for full-resolution targets of `extent` and `format` (one of [`AO_FORMATS`]),
-    /// recorded into `slots` frame slots, applying the multi-bounce fit with `albedo` when given,
-    /// its pipeline created through `cache` (null for none).
+    /// The pass for full-resolution targets of `extent` and `format` (one of [`AO_FORMATS`])
+    /// from samples at 1 / `scale` resolution (2: upsample; 1: resolve), resolving interleaved
+    /// direction subsets when `interleaved` (always at scale 1), recorded into `slots`
+    /// frame slots, applying the multi-bounce fit with `albedo` when given, its pipeline created
+    /// through `cache` (null for none).
     ///
     /// # Errors
-    /// [`Error::InvalidArgument`] for another format or an albedo outside [0, 1];
+    /// [`Error::InvalidArgument`] for another format, a scale other than 1 or 2 or an albedo
+    /// outside [0, 1];
     /// [`Error::Unsupported`] when the device cannot use `format` as a storage image;
     /// [`Error::Vulkan`] when creation fails.
     pub fn new(
         ctx: &Arc<Context>,
         extent: vk::Extent2D,
         format: vk::Format,
+        scale: u32,
+        interleaved: bool,
         slots: usize,
         albedo: Option<f32>,
         cache: vk::PipelineCache,
     ) -> Result<Self> {
+        if !(scale == 1 || scale == 2) {
+            return Err(Error::InvalidArgument(format!(
+                "samples at 1/{scale} resolution: the pass upsamples from 1/2 or resolves at 1"
+            )));
+        }
         if let Some(albedo) = albedo {
             super::ao::check_albedo(albedo)?;
         }
@@ -56,7 +70,7 @@ impl UpsamplePass {
         let storage = vk::FormatFeatureFlags::STORAGE_IMAGE;
         if !ctx.optimal_format_features(format).contains(storage) {
             return Err(Error::Unsupported(format!(
-                "half-resolution AO writes {format:?} as a storage image, which this device cannot"
+                "half-resolution AO and the cosine estimator write {format:?} as a storage image, which this device cannot"
             )));
         }
         let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
@@ -72,19 +86,20 @@ impl UpsamplePass {
             shaders::UPSAMPLE_COMP[usize::from(format == vk::Format::R16_UNORM)],
             &[descriptors.layout()],
             std::mem::size_of::<SurfacePush>() as u32,
-            &[albedo.unwrap_or(-1.0).to_bits()],
+            &[albedo.unwrap_or(-1.0).to_bits(), scale, interleaved as u32],
             cache,
         )?;
         Ok(Self {
             ctx: ctx.clone(),
             extent,
+            scale,
             slots: slots.max(1),
             pipeline,
             _descriptors: descriptors,
         })
     }
 
-    /// Records the upsample of `half` (the AO pass's half-resolution output, sampled by the
+    /// Records the upsample (or resolve) of `samples` (the AO pass's output, sampled by the
     /// compute stage in SHADER_READ_ONLY_OPTIMAL after the caller's barrier) into `target`
     /// (full resolution, a storage image in GENERAL, writable by the compute stage); the host's
     /// depth image as for the AO pass, its writes also visible to compute-shader reads.
@@ -94,7 +109,7 @@ impl UpsamplePass {
         slot: usize,
         grid: &SliceGrid,
         inputs: &AoInputs,
-        half: vk::ImageView,
+        samples: vk::ImageView,
         target: vk::ImageView,
     ) -> Result<()> {
         if slot >= self.slots {
@@ -104,7 +119,7 @@ impl UpsamplePass {
         }
         let descriptors = [
             Descriptor::SampledImage(inputs.depth, inputs.depth_layout),
-            Descriptor::SampledImage(half, vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL),
+            Descriptor::SampledImage(samples, vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL),
             Descriptor::StorageImage(target),
         ];
         let push = SurfacePush::new(grid, inputs)?;
@@ -112,8 +127,13 @@ impl UpsamplePass {
         pipeline.bind(cmd, &[]);
         pipeline.push_descriptors(cmd, &descriptors);
         pipeline.push(cmd, &push);
-        // Invocation r writes pixels 4r - 1 .. 4r + 2, r = 0 .. full size / 4.
-        let groups = |full: u32| (full / 4 + 1).div_ceil(GROUP);
+        // Upsample: invocation r writes pixels 4r - 1 .. 4r + 2, r = 0 .. full size / 4.
+        // Resolve: pixels 2r .. 2r + 1.
+        let scale = self.scale;
+        let groups = move |full: u32| match scale {
+            2 => (full / 4 + 1).div_ceil(GROUP),
+            _ => full.div_ceil(2).div_ceil(GROUP),
+        };
         unsafe {
             self.ctx.device.cmd_dispatch(
                 cmd,

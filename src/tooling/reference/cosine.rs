@@ -22,9 +22,9 @@ fn tangent_frame(n: Vec3) -> (Vec3, Vec3) {
     )
 }
 
-/// Direction `k` of the `directions` of the set, in the frame (t, b, n).
-pub fn cosine_direction(k: u32, directions: u32, t: Vec3, b: Vec3, n: Vec3) -> Vec3 {
-    let u = (k as f32 + 0.5) / directions as f32;
+/// Direction `k` of a set of `count` directions, in the frame (t, b, n).
+pub fn cosine_direction(k: u32, count: u32, t: Vec3, b: Vec3, n: Vec3) -> Vec3 {
+    let u = (k as f32 + 0.5) / count as f32;
     let r = u.sqrt();
     let phi = GOLDEN_ANGLE * k as f32;
     t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u).sqrt()
@@ -44,8 +44,10 @@ fn filled(bits: &SlicemapBits, slices: u32, v: [i64; 3]) -> bool {
 }
 
 /// The cosine estimator at point `p` (voxels, grid axes) with unit normal `n` (grid axes), for
-/// R of `radius` voxels, over a grid of `slices` slices: the AO and the sum of the unblocked
-/// directions (the bent normal before normalization).
+/// R of `radius` voxels, over a grid of `slices` slices, before the resolve: the `directions`
+/// of `phase` (of `phases` interleaved subsets: 4 at full resolution, 1 at half), their AO
+/// and the sum of the unblocked ones (the bent normal before normalization).
+#[allow(clippy::too_many_arguments)]
 pub fn cosine_ao(
     bits: &SlicemapBits,
     slices: u32,
@@ -53,6 +55,8 @@ pub fn cosine_ao(
     n: Vec3,
     radius: f32,
     directions: u32,
+    phase: u32,
+    phases: u32,
 ) -> (f32, Vec3) {
     let (t, b) = tangent_frame(n);
     let lift = n.x.abs() + n.y.abs() + n.z.abs() + 1.0 / 256.0;
@@ -62,7 +66,7 @@ pub fn cosine_ao(
     let mut visible = 0;
     let mut bent = Vec3::ZERO;
     for k in 0..directions {
-        let d = cosine_direction(k, directions, t, b, n);
+        let d = cosine_direction(k * phases + phase % phases, directions * phases, t, b, n);
         let step = d * step_length;
         let mut q = o;
         let blocked = (0..steps).any(|_| {
