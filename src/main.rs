@@ -107,10 +107,12 @@ struct SceneArgs {
     #[arg(long, value_enum, default_value_t = ThinRuleArg::JitteredCentres)]
     thin_rule: ThinRuleArg,
     /// What the volumetric method estimates: cosine (the cosine-weighted visibility within 2R
-    /// that ray-traced AO computes) or sphere (the paper's tangent-sphere empty fraction).
-    #[arg(long, value_enum, default_value_t = EstimatorArg::Sphere)]
+    /// that ray-traced AO computes) or sphere (the paper's tangent-sphere empty fraction, the
+    /// bytes layout's only one).
+    #[arg(long, value_enum, default_value_t = EstimatorArg::Cosine)]
     estimator: EstimatorArg,
-    /// Directions per pixel of the cosine estimator, 1 to 64.
+    /// Directions per pixel of the cosine estimator, 1 to 64 (each 2x2 block of pixels marches
+    /// four interleaved sets of this many, which the upsample pass averages).
     #[arg(long, default_value_t = Estimator::DEFAULT_DIRECTIONS, value_parser = clap::value_parser!(u32).range(1..=64))]
     directions: u32,
     /// Camera position, X,Y,Z (default: the scene's).

@@ -68,12 +68,13 @@ fn json_has_the_documented_shape_and_a_16_bit_png_is_written() {
     );
 }
 
-/// `--count-loads` adds the mean loads per shaded pixel; `--ao-scale 0.5` times the upsample;
-/// the grid names its layout and the slicemap's memory.
+/// `--count-loads` adds the mean loads per shaded pixel; `--ao-scale 0.5` (and the cosine
+/// estimator at any scale) times the upsample; the grid names its layout and the slicemap's
+/// memory.
 #[test]
 fn json_reports_loads_the_upsample_and_the_slicemap_memory() {
     let out = tmp("loads.png");
-    let json = |extra: &[&str]| -> serde_json::Value {
+    let json_with = |estimator: &str, extra: &[&str]| -> serde_json::Value {
         let mut args = vec![
             "render",
             "--size",
@@ -83,12 +84,15 @@ fn json_reports_loads_the_upsample_and_the_slicemap_memory() {
             "--json",
             "--out",
             out.to_str().unwrap(),
+            "--estimator",
+            estimator,
         ];
         args.extend(extra);
         let o = run(&args);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         serde_json::from_slice(&o.stdout).expect("one JSON object on stdout")
     };
+    let json = |extra: &[&str]| json_with("sphere", extra);
     let full = json(&["--count-loads"]);
     let loads = full["ao_loads_per_pixel"].as_f64().unwrap();
     assert!(
@@ -109,6 +113,11 @@ fn json_reports_loads_the_upsample_and_the_slicemap_memory() {
     );
     let bytes = json(&["--layout", "bytes", "--count-loads"]);
     assert!(bytes["ao_loads_per_pixel"].as_f64().unwrap() > 3.0 * loads);
+    // The cosine estimator: its samples are resolved by the upsample pass at full resolution
+    // too.
+    let cosine = json_with("cosine", &["--count-loads"]);
+    assert!(cosine["passes"]["upsample"].as_f64().unwrap() > 0.0);
+    assert!(cosine["ao_loads_per_pixel"].as_f64().unwrap() > loads);
 }
 
 #[test]
@@ -668,6 +677,10 @@ fn thin_rules_render_and_score_against_the_exact_reference() {
             "1",
             "--thin-rule",
             rule,
+            // The rules keep volume for the sphere, scored against the exact volumetric
+            // reference.
+            "--estimator",
+            "sphere",
             "--score",
             "--json",
             "--out",

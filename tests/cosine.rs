@@ -398,3 +398,46 @@ fn bent_normals_follow_the_ray_traced_bent_normal() {
         "sphere bent normal off by {angle_sphere} degrees"
     );
 }
+
+/// A static scene gives the same image every frame (no per-frame rotation of the directions),
+/// and the cosine estimator works through cascades (two forced levels against the single grid)
+/// and an orthographic camera, all under validation.
+#[test]
+fn static_frames_repeat_and_cascades_and_ortho_work() {
+    let s = Scene::builtin("default").unwrap();
+    let size = 64;
+    let frames = |options: HostOptions, camera: &slicemap_ao::tooling::Camera| {
+        validated(|ctx| {
+            let mut r = renderer(ctx, &s, size, 4.0, options);
+            let a = r.render(camera).expect("render").0;
+            let b = r.render(camera).expect("render").0;
+            (a, b)
+        })
+    };
+    let camera = camera_of(&s);
+    let single = HostOptions {
+        estimator: COSINE,
+        ..HostOptions::default()
+    };
+    let (a, b) = frames(single, &camera);
+    assert_eq!(a, b, "a static scene's frames differ");
+    assert!(a.iter().any(|x| *x < 0.9), "no occlusion");
+    let cascaded = HostOptions {
+        cascade: slicemap_ao::cascade::CascadeDesc {
+            levels: Some(2),
+            ..Default::default()
+        },
+        ..single
+    };
+    let (c, _) = frames(cascaded, &camera);
+    let mean = a.iter().zip(&c).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32;
+    eprintln!("cascade of 2 against the single grid: mean |difference| {mean:.4}");
+    assert!(mean < 0.01, "cascade against the single grid: {mean}");
+    let ortho = slicemap_ao::tooling::Camera {
+        ortho_height: Some(6.0),
+        ..camera
+    };
+    let (o, _) = frames(single, &ortho);
+    assert!(o.iter().all(|x| (0.0..=1.0).contains(x)));
+    assert!(o.iter().any(|x| *x < 0.9), "ortho: no occlusion");
+}

@@ -56,8 +56,9 @@ pub struct ModuleDesc {
     /// normals only in xyz formats (blended across bands: renormalize).
     pub cascade: CascadeDesc,
     /// What the AO pass estimates: the cosine-weighted visibility within 2R that ray-traced
-    /// AO computes ([`Estimator::cosine`]), or the paper's tangent-sphere empty fraction
-    /// ([`Estimator::Sphere`]).
+    /// AO computes ([`Estimator::cosine`], the default: closer to ray-traced AO than GTAO by
+    /// 3x to 9x), or the paper's tangent-sphere empty fraction ([`Estimator::Sphere`]: the
+    /// bytes layout's only one, and about a third of the loads); see docs/cosine-estimator.md.
     pub estimator: Estimator,
 }
 

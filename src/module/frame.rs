@@ -634,10 +634,17 @@ impl AoModule {
             if timed {
                 timestamps.end(cmd, Pass::Upsample as u32);
             }
-            barrier::record(
+            barrier::record_with_memory(
                 d,
                 cmd,
-                // The output leaves as the AO pass leaves it at full resolution: written as a
+                // The upsample's reads of the host's depth image are ordered before the
+                // fragment stage, where the host's next barrier on that image starts (it waits
+                // for the module's reads there, as for the AO pass's).
+                &[barrier::memory(
+                    Access::ComputeSampledRead,
+                    Access::FragmentSampledRead,
+                )],
+                // The output leaves as the AO pass leaves it without samples: written as a
                 // colour attachment (the upsample's writes ordered before that stage).
                 &[barrier::image(
                     output_image,

@@ -94,12 +94,20 @@ pub enum Estimator {
     Sphere,
     /// What ray-traced AO computes: the cosine-weighted fraction of the hemisphere around the
     /// normal whose segments of length 2R meet no filled voxel, over `directions` fixed
-    /// directions (1 to [`Estimator::MAX_DIRECTIONS`]) in each pixel's tangent frame (see
+    /// directions (1 to [`Estimator::MAX_DIRECTIONS`]) in each pixel's tangent frame, each
+    /// 2x2 block of pixels marching four interleaved sets that the upsample pass averages (see
     /// `glsl/ao_cosine.glsl`). Brick layouts only.
     Cosine {
         /// Directions per pixel.
         directions: u32,
     },
+}
+
+impl Default for Estimator {
+    /// The cosine estimator with [`Estimator::DEFAULT_DIRECTIONS`].
+    fn default() -> Self {
+        Self::cosine()
+    }
 }
 
 impl Estimator {
