@@ -217,7 +217,7 @@ fn run_frames(
             bent_normal_format: None,
             albedo: None,
             cascade: Default::default(),
-            estimator: slicemap_ao::Estimator::Sphere,
+            estimator: slicemap_ao::Estimator::default(),
         },
     )?;
     let geometry = SceneGeometry::new(&ctx, &scene)?;
