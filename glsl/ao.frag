@@ -308,8 +308,8 @@ void flush_kept(inout ColumnSums s) {
 // level's plane, the waiting word and this one (5 operations) leaves the sum bits in the plane
 // and carries to the next level. The word count is known when the shader is compiled (the
 // loops are unrolled), so which level each word reaches is too: a word costs about one full
-// adder, and the levels are read out when full and at the end. (Stop 20's counter rippled each
-// pair's carry through all the planes and read out every 15 words: at K = 8 fifteen times.)
+// adder, and the levels are read out when full and at the end (rippling each pair's carry
+// through all the planes and reading out every 15 words costs fifteen times that at K = 8).
 void add_kept(inout ColumnSums s, uint word) {
     int n = s.kept_words + 1;
     uint carry = word;

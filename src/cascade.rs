@@ -1,4 +1,4 @@
-//! Camera-centred cascades of slicemap levels for scenes one grid cannot hold (issue 11).
+//! Camera-centred cascades of slicemap levels for scenes one grid cannot hold.
 //!
 //! A [`Cascade`] is a stack of levels of the same dimensions, the voxel of level l being
 //! (R / K) 2^l, all on one lattice anchored where the single grid of the scene would start, so

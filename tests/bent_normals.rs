@@ -364,7 +364,7 @@ fn bent_normals_agree_across_brick_layouts() {
 /// pixels that see one surface all the way (no step of a degree or more), the 99.9th
 /// percentile of the second differences is under 0.005 degrees (measured 0.0018: columns
 /// entering the sphere, whose chords grow as a square root, make most of it). With the end
-/// voxels' outside parts moved at the chord's ends (± h, stop 19) instead of ± (h + 1/2), the
+/// voxels' outside parts moved at the chord's ends (± h) instead of ± (h + 1/2), the
 /// moment jumped by half a voxel^2 whenever a chord's end crossed a filled voxel's face: 0.022.
 #[test]
 fn the_bent_normals_are_continuous_along_a_camera_path() {

@@ -1,4 +1,4 @@
-//! Cascades (issue 11): the cascaded result against the single grid, scrolling against
+//! Cascades: the cascaded result against the single grid, scrolling against
 //! voxelizing from scratch, continuity across a level border, and the budget's error.
 
 mod common;

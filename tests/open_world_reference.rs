@@ -1,4 +1,4 @@
-//! The sparse exact reference (issue 11) against the dense one, and on the 2 km city.
+//! The sparse exact reference against the dense one, and on the 2 km city.
 //!
 //! The timing of the city at 512 x 512 from both views is an ignored test:
 //! `cargo test --release --test open_world_reference -- --ignored --nocapture`.

@@ -1,4 +1,4 @@
-//! Thin solids (issue 13): plates from 1/8 to 2 voxels at several orientations against the CPU
+//! Thin solids: plates from 1/8 to 2 voxels at several orientations against the CPU
 //! voxelizer and their volume, a thin wall that still occludes its enclosed side, the flicker
 //! of a sliding one, and the error of the thin-solid rules against the exact volumetric
 //! reference on `builtin:thin-plates`, `builtin:thin-walls` and six random scenes of plates.
@@ -87,7 +87,7 @@ fn thin_plates_match_the_cpu_voxelizer_and_keep_their_volume() {
                 // (two voxels in each of its 17 columns).
                 assert!(c.ambiguous <= c.filled / 8 + 34, "{name}: mostly decided");
                 if fraction > 1.0 {
-                    // Thicker than a voxel: parity alone, as before issue 13.
+                    // Thicker than a voxel: parity alone.
                     assert_eq!(rule, Voxelization::Solid, "{name}");
                     continue;
                 }
@@ -100,7 +100,7 @@ fn thin_plates_match_the_cpu_voxelizer_and_keep_their_volume() {
                     n >= 0.85 * volume && n <= 1.15 * volume,
                     "{name}: {voxels} voxels for a volume of {volume:.1}"
                 );
-                // Fewer than the faces' voxels (the rule before issue 13).
+                // Fewer than the faces' voxels (the faces rule).
                 s.thin_rule = ThinRule::Faces;
                 let faces = set_voxels(&compare_with_cpu(ctx, &s, 0.2)) - marker_voxels;
                 assert!(voxels < faces, "{name}: {voxels} voxels, the faces {faces}");
@@ -294,7 +294,7 @@ fn render(
 }
 
 /// Errors against the exact volumetric reference of the three thin-solid rules (the jittered
-/// centres, the paper's voxel centres, the faces as before issue 13) at K = 2, 4, 8, and of
+/// centres, the paper's voxel centres, the faces) at K = 2, 4, 8, and of
 /// GTAO 3 x 3.
 fn thin_solid_errors(name: &str, size: u32) -> Vec<(f64, [ErrorStats; 4])> {
     thin_solid_errors_of(name, &Scene::builtin(name).unwrap(), size)
@@ -319,7 +319,7 @@ fn thin_solid_errors_in(
     let r = scene.defaults.radius;
     let refs = references(scene, &camera, size, size, r, &options).unwrap();
     let stats = |ao: &[f32]| error_stats(ao, &refs.exact, &refs.silhouette).unwrap();
-    // GTAO 3x3 without its denoiser, as measured for issue 13.
+    // GTAO 3x3 without its denoiser.
     let gtao = Method::Gtao(GtaoParams {
         slices: 3,
         steps: 3,
@@ -362,7 +362,7 @@ fn thin_solid_errors_in(
 fn thin_solid_rules_against_the_exact_reference() {
     for (k, [ours, centres, faces, gtao]) in thin_solid_errors("thin-plates", 64) {
         let at = format!("thin-plates, K = {k}");
-        // Issue 13's goal: at or below the voxel-centre rule's MAE and p99, below GTAO 3 x 3's.
+        // The goal: at or below the voxel-centre rule's MAE and p99, below GTAO 3 x 3's.
         assert!(
             ours.mae <= centres.mae && ours.p99 <= centres.p99,
             "{at}: {ours:?} vs the voxel centres' {centres:?}"
@@ -861,12 +861,12 @@ fn shells_scene(objects: Vec<Object>, eye: DVec3) -> Scene {
     s
 }
 
-/// Thin shells (issue 13's "thin shells"): two tubes with walls 1/4 and 1/8 voxel thick (R =
+/// Thin shells: two tubes with walls 1/4 and 1/8 voxel thick (R =
 /// 0.4, K = 4), one tilted, and a bowl 1/5 voxel thick, on a floor, placed at five offsets
 /// along x (0 to 1.1 voxel), against the exact reference at K = 2, 4, 8 (`cargo test --release
 /// --test thin shells -- --nocapture`). Each placement below GTAO 3 x 3 in MAE and p99; the
-/// means at or below the voxel-centre rule's in both, at every K (issue 13's goal; above it at
-/// K = 4 before each face's jitter took its divisor, by 14 % in MAE).
+/// means at or below the voxel-centre rule's in both, at every K (a jitter of one divisor for
+/// every face measured 14 % above it in MAE at K = 4).
 #[test]
 fn thin_shells_against_the_exact_reference() {
     let scenes: Vec<Scene> = [0.0, 0.031, 0.057, 0.083, 0.111]
@@ -995,7 +995,7 @@ fn random_thin_shells_against_the_exact_reference() {
 /// The same over three seeds, 54 scenes, drawn after the constants were chosen (about 6 min
 /// on lavapipe, so not in the suite: `cargo test --release --test thin more_random -- --ignored
 /// --nocapture`): whether the K = 8 p99 of the 18 above is the rule or the draw. Asserted on
-/// the 54's means as on the 18's. Measured (stop 22): K = 8 p99 0.02318 against parity's
+/// the 54's means as on the 18's. Measured: K = 8 p99 0.02318 against parity's
 /// 0.02319, a tie (14 scenes above, 11 below); MAE 0.00203 against 0.00210.
 #[test]
 #[ignore = "about 6 minutes on lavapipe; a measurement, run by hand"]

@@ -62,7 +62,7 @@ pub enum Voxelization {
 /// the thickness (a plate's or a shell's wall), negative for a mesh wound clockwise seen from
 /// outside.
 ///
-/// Why (issue 13, measured in the README): volumetric AO counts volume. The faces' voxels
+/// Why (measured in the README): volumetric AO counts volume. The faces' voxels
 /// make a plate a quarter of a voxel thick one or two voxels thick (too dark); parity keeps a
 /// voxel only where its centre is inside, so an axis-aligned plate between two slice centres
 /// vanishes whole (light leaks) and one around a centre becomes a full voxel. Jittering each

@@ -1,4 +1,4 @@
-//! Issue 11's open-world measurement: one view of a large scene rendered with the volumetric
+//! The open-world measurement: one view of a large scene rendered with the volumetric
 //! method (cascaded when the scene needs it) and the screen-space baselines, each scored with
 //! [`open_world_error`] against the sparse exact reference ([`sparse_exact_with`]). The scene's
 //! objects are static for the volumetric method (cached, as a level's are).

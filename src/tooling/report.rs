@@ -62,7 +62,7 @@ pub struct ReportPlan {
     pub frames: u32,
     /// How the CPU references are computed (their progress flag is set by [`run`]).
     pub references: ReferenceOptions,
-    /// Square size of the open-world rows (issue 11): `builtin:city2km` from the street and
+    /// Square size of the open-world rows: `builtin:city2km` from the street and
     /// from 40 up, every method scored against the sparse exact reference; `None`: none.
     pub open_world_size: Option<u32>,
 }
@@ -956,7 +956,7 @@ fn open_world_markdown(data: &ReportData) -> String {
     let size = data.plan.open_world_size.unwrap_or(0);
     let _ = writeln!(
         s,
-        "\n## Open world: builtin:city2km at {size}x{size}, R = 0.5\n\nE = sum |AO - ref| / sum (1 - ref) over non-silhouette pixels against the sparse exact reference (16 columns per R); - where no pixel of the set is occluded. Goals (issue 11): E <= 0.5 over the image, <= 0.35 within 20 R, below GTAO's; 1 - AO <= 0.005 beyond 200 R where the reference is 1; slicemap within 64 MiB.\n\n| view | method | E image | E within 20 R | 1 - AO beyond 200 R | method ms | slicemap |\n|---|---|---|---|---|---|---|"
+        "\n## Open world: builtin:city2km at {size}x{size}, R = 0.5\n\nE = sum |AO - ref| / sum (1 - ref) over non-silhouette pixels against the sparse exact reference (16 columns per R); - where no pixel of the set is occluded. Goals: E <= 0.5 over the image, <= 0.35 within 20 R, below GTAO's; 1 - AO <= 0.005 beyond 200 R where the reference is 1; slicemap within 64 MiB.\n\n| view | method | E image | E within 20 R | 1 - AO beyond 200 R | method ms | slicemap |\n|---|---|---|---|---|---|---|"
     );
     for (view, rows) in &data.open_world {
         for r in rows {

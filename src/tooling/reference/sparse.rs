@@ -1,4 +1,4 @@
-//! The exact volumetric reference for open worlds, and issue 11's error metric against it.
+//! The exact volumetric reference for open worlds, and the open-world error metric against it.
 //!
 //! [`references`](super::ao::references) traces every column of a lattice over the whole scene
 //! box: at 32 columns per R a 2 km city would need some 10^12 columns. A view only needs the
@@ -274,7 +274,7 @@ pub fn sparse_exact_with(
     })
 }
 
-/// Issue 11's errors of an AO image against the exact reference of the same view.
+/// The open-world errors of an AO image against the exact reference of the same view.
 ///
 /// E is the summed absolute error over the summed reference occlusion (1 - ref), over the
 /// pixels outside the silhouette mask: relative to how much occlusion there is to get right, so

@@ -1,4 +1,4 @@
-//! `builtin:city2km`: issue 11's open world, a 2 km x 2 km city of closed cuboids at R = 0.5.
+//! `builtin:city2km`: an open world, a 2 km x 2 km city of closed cuboids at R = 0.5.
 //!
 //! A ground slab (top face at y = 0), a regular grid of 20 x 20 blocks separated by streets,
 //! each block a kerbed sidewalk with a few buildings 4 to 60 units tall on it, and rubble (boxes

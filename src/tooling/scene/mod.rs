@@ -129,7 +129,7 @@ pub struct Scene {
 }
 
 /// How the tooling (host and CPU reference alike) voxelizes closed solids thinner than a
-/// voxel: the product's rule, or one of the rules it is measured against (issue 13).
+/// voxel: the product's rule, or one of the rules it is measured against.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ThinRule {
     /// The mid-surface thickened and sampled at jittered voxel centres
@@ -413,7 +413,7 @@ impl Scene {
                 };
                 (objects, defaults)
             }
-            // Issue 11's open world: a 2 km x 2 km city at R = 0.5 (see [`city`]).
+            // An open world: a 2 km x 2 km city at R = 0.5 (see [`city`]).
             "city2km" => (city::objects(), city::STREET_VIEW),
             _ => match report_scene(name) {
                 Some(scene) => scene,
@@ -562,7 +562,7 @@ fn report_scene(name: &str) -> Option<(Vec<Object>, SceneDefaults)> {
                 looking_down(DVec3::new(4.5, 3.5, 3.0), DVec3::new(0.0, 0.5, 0.0)),
             )
         }
-        // Issue 13's thin solids, R = 0.4 (voxel 0.1 at K = 4): standing plates 1/8, 1/4,
+        // Thin solids, R = 0.4 (voxel 0.1 at K = 4): standing plates 1/8, 1/4,
         // 1/2, 1 and 2 voxels (of K = 4) thick, turned and tilted; floating plates, flat and
         // steep; a comb of fins 1/5 voxel thick. At K = 2 every plate is a voxel or less, at
         // K = 8 the two thinnest are.

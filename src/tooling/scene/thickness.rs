@@ -1,4 +1,4 @@
-//! A closed solid's thickness, as the thin-solid rule uses it (issue 13): the area-weighted
+//! A closed solid's thickness, as the thin-solid rule uses it: the area-weighted
 //! median, over its faces, of the distance from the face's centroid straight inward to the
 //! mesh's next face.
 //!
