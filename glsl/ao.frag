@@ -47,7 +47,7 @@
 layout(set = 0, binding = 0) uniform sampler2D depth_image;
 layout(set = 0, binding = 1) uniform sampler2D normal_image;
 // The repacked slicemap's RGBA32UI texels, texel (layer * bricks_v + brick.y) * bricks_u +
-// brick.x (a uniform texel buffer: see "The AO pass's cost" in the README).
+// brick.x (a uniform texel buffer: see docs/performance.md).
 layout(set = 0, binding = 2) uniform usamplerBuffer slicemap;
 // Only written with COUNT_LOADS: [0] slicemap loads, [1] pixels sampled; per pixel the sphere's
 // centre and 1 + its loads, (c.u, c.v, c.w, 1 + loads) (left as the host cleared it, 0, for
@@ -151,7 +151,7 @@ const int MAX_WORD_SHIFT = ((BRICK_X - 1) * WINDOW_BITS) >> 5;
 #if BENT_NORMALS
 // The bit-sliced counter's levels (add_kept): it holds up to 2^COUNTER_LEVELS - 1 words
 // between read-outs. A pixel counts at most MAX_COUNTED_WORDS words (a row's words with one
-// window, else its columns'). Chosen by timing on lavapipe (README, "Bent normals"), not by a
+// window, else its columns'). Chosen by timing on lavapipe (docs/bent-normals.md), not by a
 // model: seven levels where that is more than 63 (K = 8, about 230 words, read out every 127;
 // K = 4 with 2 x 2 bricks, 69), five where it is fewer (K = 4 with 4 x 2 bricks, 39 words:
 // read out at 31 and at the end), which timed faster there than four or seven.

@@ -17,8 +17,7 @@
 // q .. q + 2: nine samples (and their normals) read and decoded for sixteen pixels, and a pixel
 // needs only its depth (a gather of four). A compute pass rather than a full-screen
 // triangle: on lavapipe a full-screen fragment pass costs about 5 ms at 512 x 512 however
-// little it does, a compute pass that writes as many pixels about 1.5 (README, "The AO pass's
-// cost").
+// little it does, a compute pass that writes as many pixels about 1.5 (docs/performance.md).
 
 layout(local_size_x = 8, local_size_y = 8) in;
 

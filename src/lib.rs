@@ -1,11 +1,15 @@
 //! slicemap-ao: dynamic ambient occlusion from a solid slicemap (Cox and Kautz, "Dynamic
 //! Ambient Occlusion from Volumetric Proxies"), in explicit Vulkan through ash.
 //!
-//! Three passes, each recorded into a command buffer the caller hands in:
+//! Four passes, each recorded into a command buffer the caller hands in:
 //! [`passes::voxelize::VoxelizePass`] (XOR raster into RGBA32UI slabs, OR-merged across overlap
-//! layers), [`passes::repack::RepackPass`] (slabs to the layout the AO pass reads) and
-//! [`passes::ao::AoPass`] (the tangent sphere's empty fraction per pixel, over the host's depth
-//! and normals). [`AoModule`] wires them together with their barriers and timestamps.
+//! layers), [`passes::repack::RepackPass`] (slabs to the layout the AO pass reads),
+//! [`passes::ao::AoPass`] (per pixel, over the host's depth and normals, the cosine-weighted
+//! visibility within 2R or the tangent sphere's empty fraction) and
+//! [`passes::upsample::UpsamplePass`] (the AO pass's samples to the output: half resolution,
+//! and the cosine estimator's interleaved directions). [`AoModule`] wires them together with
+//! their barriers and timestamps; [`cascade`] places camera-centred levels for scenes one grid
+//! cannot hold.
 //!
 //! # Architecture
 //!
@@ -15,16 +19,17 @@
 //! │                  allocator, or the host's), resources, barriers, pipelines and descriptor
 //! │                  sets, timestamps, debug names, validation, one-shot submission
 //! ├── passes/        one pass a file, its shaders in glsl/ under the same name:
-//! │                  voxelize (+ voxelize_surface), repack, ao
+//! │                  voxelize (+ voxelize_surface), repack, ao (+ ao_cosine), upsample
 //! ├── module/        AoModule, the engine-facing module: desc (what a host describes),
 //! │                  objects, frame (recording and barriers), timings
 //! ├── grid.rs        the voxel grid and the world-to-voxel mapping
+//! ├── cascade.rs     camera-centred cascade levels within a memory budget
 //! ├── bounds.rs      boxes and overlap layers
 //! ├── error.rs       the error type
 //! └── tooling/       feature "tooling": never imported by the core
 //!     ├── host/      SlicemapAo, a standalone host with its own G-buffer pass and submission
 //!     ├── scene/     CPU meshes, OBJ loading, built-in scenes, open-mesh detection
-//!     ├── reference/ CPU references: the voxelizer's, and exact and ray-traced AO
+//!     ├── reference/ CPU references: the voxelizer's, exact and ray-traced AO, the cosine model
 //!     ├── baselines/ SSAO and GTAO over the same G-buffer
 //!     ├── camera.rs, png.rs, animation.rs, report.rs
 //! main.rs            the command line (feature "cli")
@@ -150,6 +155,11 @@
 //! G-buffer and a submit-and-wait per frame: the command line, the tests and the report use it.
 
 #![warn(missing_docs)]
+
+/// The README's code, compiled as doctests (its embedding snippet).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
 
 pub mod bounds;
 pub mod cascade;

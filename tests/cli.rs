@@ -662,7 +662,7 @@ fn animate_with_a_camera_step_reports_the_full_voxelization() {
 /// `--thin-rule` picks the thin solids' voxelization and `--score` scores the image against the
 /// exact volumetric reference: on thin-walls (walls R / 5 thick, 0.8 voxel at K = 4) the product
 /// beats the paper's voxel centres (which leak: too light) and the faces (too dark), as the
-/// README's table says; every rule scores the same pixels.
+/// table in docs/thin-solids.md says; every rule scores the same pixels.
 #[test]
 fn thin_rules_render_and_score_against_the_exact_reference() {
     let score = |rule: &str| {

@@ -1,6 +1,6 @@
 //! Stability: AO in [0, 1] and finite everywhere, a tiny camera move changes the image by a tiny
 //! amount, and an object moving across voxel boundaries changes AO in bounded steps (the
-//! flicker figure of the README). On lavapipe under validation.
+//! flicker figure of docs/embedding.md). On lavapipe under validation.
 
 mod common;
 
@@ -211,7 +211,7 @@ fn flicker(frames: usize, step_voxels: f64) -> Flicker {
     out
 }
 
-/// The README's flicker figure: `cargo test --release --test stability flicker -- --nocapture`.
+/// The flicker figure of docs/embedding.md: `cargo test --release --test stability flicker -- --nocapture`.
 ///
 /// The block moves 1/8 voxel a frame over 4 voxels. A binary grid moves the block's voxel
 /// faces a whole voxel at once, when a face crosses voxel centres: AO changes in steps, never

@@ -357,7 +357,7 @@ fn thin_solid_errors_in(
         .collect()
 }
 
-/// `cargo test --release --test thin rules -- --nocapture` prints the table of the README.
+/// `cargo test --release --test thin rules -- --nocapture` prints the table of docs/thin-solids.md.
 #[test]
 fn thin_solid_rules_against_the_exact_reference() {
     for (k, [ours, centres, faces, gtao]) in thin_solid_errors("thin-plates", 64) {

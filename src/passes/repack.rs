@@ -46,7 +46,7 @@ pub struct BrickShape {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SlicemapLayout {
     /// Bricks of 4 x 2 columns x 16 slices, windows overlapping by 8: the fastest measured
-    /// (README, "The AO pass's cost").
+    /// (docs/performance.md).
     #[default]
     Bricks4x2,
     /// Bricks of 2 x 2 columns x 32 slices, windows overlapping by 16.

@@ -62,7 +62,7 @@ pub enum Voxelization {
 /// the thickness (a plate's or a shell's wall), negative for a mesh wound clockwise seen from
 /// outside.
 ///
-/// Why (measured in the README): volumetric AO counts volume. The faces' voxels
+/// Why (measured in docs/thin-solids.md): volumetric AO counts volume. The faces' voxels
 /// make a plate a quarter of a voxel thick one or two voxels thick (too dark); parity keeps a
 /// voxel only where its centre is inside, so an axis-aligned plate between two slice centres
 /// vanishes whole (light leaks) and one around a centre becomes a full voxel. Jittering each
@@ -167,7 +167,7 @@ pub fn jitter(slopes: [f64; 2], tolerance: f64) -> Jitter {
         };
     }
     // q = 1 keeps the lattice as it is (no drift): taking the drift out there too spreads the
-    // crossings evenly whatever the slopes, but measured worse on the random plates (README).
+    // crossings evenly whatever the slopes, but measured worse on the random plates (docs/thin-solids.md).
     let residuals = if divisor > 1 {
         let q = divisor as f64;
         [slopes[0] - whole[0] / q, slopes[1] - whole[1] / q]

@@ -1105,8 +1105,15 @@ fn findings(data: &ReportData) -> String {
     if let (Some(v), Some(o), Some(g)) = (lowest("volumetric"), lowest("ssao"), lowest("gtao")) {
         let _ = writeln!(
             s,
-            "- Against the ray-traced reference, averaged over the scenes, the best volumetric configuration ({}) reaches MAE {:.4} in {:.2} ms; the best SSAO ({}) {:.4} in {:.2} ms; the best GTAO without its denoiser ({}) {:.4} in {:.2} ms.",
+            "- Against the ray-traced reference, averaged over the scenes, the best configuration of the sphere estimator ({}) reaches MAE {:.4} in {:.2} ms; the best SSAO ({}) {:.4} in {:.2} ms; the best GTAO without its denoiser ({}) {:.4} in {:.2} ms.",
             v.label, v.ray_traced, v.ms, o.label, o.ray_traced, o.ms, g.label, g.ray_traced, g.ms
+        );
+    }
+    if let Some(c) = lowest("cosine") {
+        let _ = writeln!(
+            s,
+            "- The best configuration of the cosine estimator ({}) reaches MAE {:.4} against the ray-traced reference in {:.2} ms.",
+            c.label, c.ray_traced, c.ms
         );
     }
     if let Some(g) = lowest("gtao+denoise") {
