@@ -175,9 +175,16 @@ mod shaders {
     include!(concat!(env!("OUT_DIR"), "/shaders.rs"));
 }
 
+// The crates a host's types come from, at the versions this crate builds with.
+pub use ash;
+pub use gpu_allocator;
+
 pub use bounds::Aabb;
+pub use cascade::CascadeDesc;
 pub use error::{Error, Result};
 pub use grid::SliceGrid;
 pub use module::{AoModule, ModuleDesc, Motion, ObjectDesc, ObjectId, Pass, PassTimings};
 pub use passes::ao::{AoInputs, AoTarget, Estimator, NormalEncoding, NormalSpace};
+pub use passes::repack::SlicemapLayout;
 pub use passes::voxelize::{IndexRef, MeshRef};
+pub use vk::{create_device, Context, EnabledFeatures, HostDevice, REQUIRED_FEATURES};

@@ -133,7 +133,7 @@ fn model_gap(scene: &Scene, k: f64) -> (f64, f64, usize) {
                 "pixel {i}: the scene's faces are axis-aligned, normal {n}"
             );
             let p = Vec3::new(record[0], record[1], record[2]);
-            let phase = (i as u32 % size & 1) + 2 * (i as u32 / size & 1);
+            let phase = ((i as u32 % size) & 1) + 2 * ((i as u32 / size) & 1);
             let (model, _) =
                 cosine::cosine_ao(&bits, grid.slices(), p, n, k as f32, directions, phase, 4);
             // The record holds 1 + the AO before the resolve.

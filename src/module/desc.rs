@@ -108,6 +108,54 @@ pub struct ObjectDesc {
     pub mean_thickness: Option<f64>,
 }
 
+impl ModuleDesc {
+    /// A module over `bounds` at tangent-sphere radius `radius` for images of `width` x
+    /// `height`, with the defaults: 4 voxels per R, R8_UNORM output, 2 frames in flight, the
+    /// default layout, full resolution, the cosine estimator, no load counting, bent normals
+    /// or multi-bounce, the default cascade budget. Change fields afterwards as needed.
+    pub fn new(bounds: Aabb, radius: f64, width: u32, height: u32) -> Self {
+        Self {
+            bounds,
+            radius,
+            voxels_per_radius: 4.0,
+            width,
+            height,
+            output_format: vk::Format::R8_UNORM,
+            frames_in_flight: 2,
+            layout: SlicemapLayout::default(),
+            ao_scale: 1.0,
+            count_loads: false,
+            bent_normal_format: None,
+            albedo: None,
+            cascade: CascadeDesc::default(),
+            estimator: Estimator::default(),
+        }
+    }
+}
+
+impl ObjectDesc {
+    /// A closed solid (`surface` false, no thin-solid thickness) named `name`, its `mesh` with
+    /// object-space box `bounds`, placed by `world_from_object`.
+    pub fn solid(
+        name: impl Into<String>,
+        mesh: MeshRef,
+        bounds: Aabb,
+        world_from_object: DMat4,
+        motion: Motion,
+    ) -> Self {
+        Self {
+            name: name.into(),
+            mesh,
+            world_from_object,
+            bounds,
+            motion,
+            surface: false,
+            thin_solid_thickness: None,
+            mean_thickness: None,
+        }
+    }
+}
+
 /// Handle of an object in one [`AoModule`](super::AoModule), returned by
 /// [`AoModule::add_object`](super::AoModule::add_object); ids are not
 /// reused within a module.

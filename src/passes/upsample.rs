@@ -44,6 +44,7 @@ impl UpsamplePass {
     /// outside [0, 1];
     /// [`Error::Unsupported`] when the device cannot use `format` as a storage image;
     /// [`Error::Vulkan`] when creation fails.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &Arc<Context>,
         extent: vk::Extent2D,
