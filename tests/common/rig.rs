@@ -17,20 +17,11 @@ use std::sync::Arc;
 /// The module's description for `scene` at `width` x `height`, R16 output.
 pub fn module_desc(scene: &Scene, width: u32, height: u32, slots: usize) -> ModuleDesc {
     ModuleDesc {
-        bounds: scene.bounds(),
-        radius: scene.defaults.radius,
-        voxels_per_radius: 4.0,
-        width,
-        height,
         output_format: vk::Format::R16_UNORM,
         frames_in_flight: slots,
-        layout: Default::default(),
-        ao_scale: 1.0,
-        count_loads: false,
-        bent_normal_format: None,
-        albedo: None,
-        cascade: Default::default(),
+        // The analytic checks of the suite are the sphere's.
         estimator: slicemap_ao::Estimator::Sphere,
+        ..ModuleDesc::new(scene.bounds(), scene.defaults.radius, width, height)
     }
 }
 
