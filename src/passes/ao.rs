@@ -213,7 +213,7 @@ pub struct AoTarget {
     /// The image's size: the module's image size.
     pub extent: vk::Extent2D,
     /// The image's usage: must contain COLOR_ATTACHMENT, and STORAGE for a module at half
-    /// resolution (its upsample is a compute pass).
+    /// resolution or with the cosine estimator (its upsample is a compute pass).
     pub usage: vk::ImageUsageFlags,
 }
 
@@ -231,7 +231,7 @@ impl AoTarget {
     }
 
     /// Checks the target against the output the module writes: `format` and `extent`, with
-    /// `usage` (COLOR_ATTACHMENT, and STORAGE at half resolution).
+    /// `usage` (COLOR_ATTACHMENT, and STORAGE when the module's upsample writes it).
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] naming what differs.
