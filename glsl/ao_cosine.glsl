@@ -5,16 +5,16 @@
 // N = DIRECTIONS x DIRECTION_PHASES mapped to the cosine-weighted hemisphere (direction k:
 // u = (k + 1/2) / N, radius sqrt(u) on the unit disk at the golden angle times k, lifted to the
 // hemisphere). A pixel of phase j (its place in its 2x2 block of the pass's output, full or
-// half resolution) marches directions
-// DIRECTION_PHASES i + j, i < DIRECTIONS, each of weight 1 / DIRECTIONS: the AO is the share
-// of them that reach 2R unblocked, and the resolve (upsample.comp), weighting each phase
-// alike, averages a 2x2 block's subsets into the whole set. The set is the same every frame:
-// nothing to rotate, nothing for TAA to hide.
+// half resolution) marches directions DIRECTION_PHASES i + j, i < DIRECTIONS, each of weight
+// 1 / DIRECTIONS: the AO is the share of them that reach 2R unblocked, and the resolve
+// (upsample.comp), weighting each phase alike, averages a 2x2 block's subsets into the whole
+// set. The set is the same every frame: nothing to rotate, nothing for TAA to hide.
 //
 // March: STEPS point samples per direction, at t = 2R (s + 1) / STEPS (a voxel apart: half a
 // voxel apart measured worse, its extra samples catching more of the voxels' staircase
-// around the true surfaces than they catch of thin gaps), each reading the occupancy of the voxel it lies in. A direction stops at its
-// first filled voxel (on lavapipe the loop ends when all lanes of a group have).
+// around the true surfaces than they catch of thin gaps), each reading the occupancy of the
+// voxel it lies in. A direction stops at its first filled voxel (on lavapipe the loop ends
+// when all lanes of a group have).
 //
 // Self-occlusion: the voxels of an open surface are those its faces meet, so they stick out of
 // its plane by up to the voxel's whole extent along n, |n.u| + |n.v| + |n.w| (a solid's, filled
@@ -78,8 +78,8 @@ bool voxel_filled(ivec3 v, int layer_back, ivec3 size, inout int cached, inout u
 }
 
 // Cosine-weighted visibility within 2R of the point p (voxels) with unit normal n (grid
-// axes), over the directions of `phase` (0 to 3, see above), on a grid of `size` (bricks along u, v; window layers). `bent`: the sum of the
-// unblocked directions (zero when none is).
+// axes), over the directions of `phase` (0 to 3, see above), on a grid of `size` (bricks
+// along u, v; window layers). `bent`: the sum of the unblocked directions (zero when none is).
 float cosine_ao(vec3 p, vec3 n, int phase, ivec3 size, inout uint loads, out vec3 bent) {
     vec3 t, b;
     tangent_frame(n, t, b);

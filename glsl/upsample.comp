@@ -50,6 +50,42 @@ layout(constant_id = 2) const int INTERLEAVED = 0;
 // Distance from a sample's tangent plane, in voxels, at which its weight reaches 0.
 const float PLANE_TOLERANCE = 1.0;
 
+// A pixel's weighted average of samples: the weights, the weighted occlusion, and the sample
+// whose plane is nearest the pixel's point (the fallback when none weighs).
+struct Blend {
+    float weight;
+    float occlusion;
+    float nearest;
+    float nearest_ao;
+};
+
+Blend blend_start() {
+    return Blend(0.0, 0.0, 1.0e30, 1.0);
+}
+
+// Adds a sample of AO `ao` whose plane lies `off_plane` voxels from the pixel's point, at
+// weight `base` times its plane weight (1 on the plane, 0 a voxel or more off it). A point at
+// infinity, or a sample with a NaN plane (a NaN or zero normal): distances NaN or infinite,
+// weight 0, never the nearest; a pixel with none reads 1.
+void blend_add(inout Blend r, float base, float off_plane, float ao) {
+    float w = base * clamp(1.0 - off_plane / PLANE_TOLERANCE, 0.0, 1.0);
+    w = w > 0.0 ? w : 0.0;
+    r.weight += w;
+    r.occlusion += w * (1.0 - ao);
+    if (off_plane < r.nearest) {
+        r.nearest = off_plane;
+        r.nearest_ao = ao;
+    }
+}
+
+// The blended AO, 1 - (weighted occlusion) (exactly 1 where every sample is 1), with
+// multi-bounce; 1 where the pixel sees no geometry (the cleared depth).
+float blend_end(Blend r, float depth, float far_depth) {
+    float result = r.weight > 1.0e-3 ? 1.0 - r.occlusion / r.weight : r.nearest_ao;
+    result = ALBEDO >= 0.0 ? multi_bounce(result, ALBEDO) : result;
+    return depth == far_depth ? 1.0 : result;
+}
+
 // The AO of a full-resolution pixel of `depth` from the four samples (AO ao[k], plane n[k] . x
 // = d[k]) at bilinear position `t` between them; h_xy = voxel_from_ndc * (ndc.x, ndc.y, 0, 1),
 // to which the depth adds depth * voxel_from_depth.
@@ -57,32 +93,15 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
                 vec2 t, float far_depth) {
     vec4 h = h_xy + depth * voxel_from_depth;
     vec3 p = h.xyz * (1.0 / h.w);
-    float weight = 0.0;
-    float occlusion = 0.0;
-    float nearest = 1.0e30;
-    float nearest_ao = 1.0;
-    // A point at infinity, or a sample with a NaN plane (a NaN or zero normal): distances NaN
-    // or infinite, weight 0, never the nearest; a pixel with none reads 1.
+    Blend r = blend_start();
     [[unroll]] for (int k = 0; k < 4; ++k) {
         ivec2 o = ivec2(k & 1, k >> 1);
-        float off_plane = abs(dot(n[k], p) - d[k]);
         vec2 b = mix(1.0 - t, t, vec2(o));
         // Interleaved directions: the four samples are the four subsets, weighted alike.
         float bilinear = INTERLEAVED == 1 ? 0.25 : b.x * b.y;
-        float w = bilinear * clamp(1.0 - off_plane / PLANE_TOLERANCE, 0.0, 1.0);
-        w = w > 0.0 ? w : 0.0;
-        weight += w;
-        occlusion += w * (1.0 - ao[k]);
-        if (off_plane < nearest) {
-            nearest = off_plane;
-            nearest_ao = ao[k];
-        }
+        blend_add(r, bilinear, abs(dot(n[k], p) - d[k]), ao[k]);
     }
-    // 1 - (weighted occlusion): exactly 1 where every sample is 1.
-    float result = weight > 1.0e-3 ? 1.0 - occlusion / weight : nearest_ao;
-    result = ALBEDO >= 0.0 ? multi_bounce(result, ALBEDO) : result;
-    // The cleared depth: no geometry, 1.
-    return depth == far_depth ? 1.0 : result;
+    return blend_end(r, depth, far_depth);
 }
 
 // Resolve: the cosine estimator's pixels each march one of four interleaved subsets of its
@@ -94,40 +113,9 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
 // around a pixel are the four subsets: it weighs them alike instead of bilinearly, a 2x2 box;
 // measured 0.0205 mean MAE against ray-traced AO at 8 directions, where a 3x3 tent about the
 // pixel's block gave 0.0188 at four times the upsample's cost.)
-struct Resolve {
-    float weight;
-    float occlusion;
-    float nearest;
-    float nearest_ao;
-};
 
-Resolve resolve_start() {
-    return Resolve(0.0, 0.0, 1.0e30, 1.0);
-}
-
-// Adds the sample (AO ao, plane nj . x = d, normal nj) at tent weight `tent` for the pixel's
-// point p and the centre sample's normal n.
-void resolve_tap(inout Resolve r, vec3 p, vec3 n, float ao, float d, vec3 nj, float tent) {
-    float off_plane = abs(dot(nj, p) - d);
-    float w = tent * clamp(1.0 - off_plane / PLANE_TOLERANCE, 0.0, 1.0) * max(dot(nj, n), 0.0);
-    w = w > 0.0 ? w : 0.0;
-    r.weight += w;
-    r.occlusion += w * (1.0 - ao);
-    if (off_plane < r.nearest) {
-        r.nearest = off_plane;
-        r.nearest_ao = ao;
-    }
-}
-
-// The resolved AO, with multi-bounce; 1 where the pixel sees no geometry.
-float resolve_end(Resolve r, float depth, float far_depth) {
-    float result = r.weight > 1.0e-3 ? 1.0 - r.occlusion / r.weight : r.nearest_ao;
-    result = ALBEDO >= 0.0 ? multi_bounce(result, ALBEDO) : result;
-    return depth == far_depth ? 1.0 : result;
-}
-
-// The samples of a window at `origin` of the sample image: past it, none (a NaN plane never
-// weighs, nor is nearest).
+// The sample at `at` of the sample image: past its edge, none (a NaN plane never weighs, nor
+// is nearest).
 void fetch_sample(ivec2 at, ivec2 samples_size, out float ao, out float d, out vec3 n) {
     bool inside = all(greaterThanEqual(at, ivec2(0))) && all(lessThan(at, samples_size));
     vec4 s = texelFetch(half_ao, clamp(at, ivec2(0), samples_size - 1), 0);
@@ -167,15 +155,17 @@ void resolve_main() {
         vec3 p = h.xyz * (1.0 / h.w);
         // The pixel's own sample sits at 1 + o in the window.
         vec3 n = nn[1 + o.y][1 + o.x];
-        Resolve r = resolve_start();
+        Blend r = blend_start();
         [[unroll]] for (int j = 0; j < 3; ++j) {
             [[unroll]] for (int i = 0; i < 3; ++i) {
                 ivec2 s = o + ivec2(i, j);
+                vec3 ns = nn[s.y][s.x];
                 float tent = float((2 - abs(i - 1)) * (2 - abs(j - 1)));
-                resolve_tap(r, p, n, ao[s.y][s.x], d[s.y][s.x], nn[s.y][s.x], tent);
+                blend_add(r, tent * max(dot(ns, n), 0.0), abs(dot(ns, p) - d[s.y][s.x]),
+                          ao[s.y][s.x]);
             }
         }
-        imageStore(target, px, vec4(resolve_end(r, depths[a], far_depth)));
+        imageStore(target, px, vec4(blend_end(r, depths[a], far_depth)));
     }
 }
 

@@ -350,14 +350,7 @@ fn a_discarded_frame_submitted_anyway_keeps_its_objects_until_its_slot_is_begun(
         let mut rig = Rig::new(ctx, &scene(), &desc);
         rig.frame(0);
         let cmd = rig.submit.begin().unwrap();
-        let projection = rig.projection();
-        let inputs = rig.gbuffer.record_for_ao(
-            cmd,
-            &rig.geometry,
-            &rig.transforms,
-            rig.camera.view(),
-            projection,
-        );
+        let inputs = rig.own_inputs(cmd);
         // SAFETY: `cmd` was just begun; the host waited for slot 0's previous frame.
         unsafe {
             rig.module.begin_frame(cmd, 0).unwrap();

@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::glb;
+use common::{glb, glb_container};
 use serde_json::{json, Value};
 use slicemap_ao::tooling::scene::Scene;
 use slicemap_ao::SliceGrid;
@@ -443,37 +443,17 @@ fn fuzz(cases: usize, seed: u64) {
 
         let (text, data) = mutate_gltf(&mut rng, &json, &bin);
         let glb_path = dir.join("case.glb");
-        let glb_bytes = if rng.below(4) == 0 {
+        let mut glb_bytes = glb_container(&text, &data);
+        if rng.below(4) == 0 {
             // The container itself damaged.
-            let mut g = glb(
-                &serde_json::from_slice(&text).unwrap_or(json.clone()),
-                &data,
-            );
             match rng.below(2) {
-                0 => g.truncate(rng.below(g.len())),
+                0 => glb_bytes.truncate(rng.below(glb_bytes.len())),
                 _ => {
                     let at = rng.below(24);
-                    g[at] = rng.next() as u8;
+                    glb_bytes[at] = rng.next() as u8;
                 }
             }
-            g
-        } else {
-            let mut g = Vec::new();
-            g.extend_from_slice(b"glTF");
-            g.extend_from_slice(&2u32.to_le_bytes());
-            let mut t = text.clone();
-            t.resize(t.len().div_ceil(4) * 4, b' ');
-            let mut d = data.clone();
-            d.resize(d.len().div_ceil(4) * 4, 0);
-            g.extend_from_slice(&((12 + 8 + t.len() + 8 + d.len()) as u32).to_le_bytes());
-            g.extend_from_slice(&(t.len() as u32).to_le_bytes());
-            g.extend_from_slice(b"JSON");
-            g.extend_from_slice(&t);
-            g.extend_from_slice(&(d.len() as u32).to_le_bytes());
-            g.extend_from_slice(b"BIN\0");
-            g.extend_from_slice(&d);
-            g
-        };
+        }
         std::fs::write(&glb_path, glb_bytes).unwrap();
         check_file(&glb_path, &format!("{seed}-{case}.glb"));
 

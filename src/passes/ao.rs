@@ -582,9 +582,8 @@ impl AoPassDesc {
     pub fn direction_phases(&self) -> u32 {
         match self.estimator {
             Estimator::Cosine { .. } => 4,
-            Estimator::Sphere => 0,
+            Estimator::Sphere => 1,
         }
-        .max(1)
     }
 }
 

@@ -2,8 +2,8 @@
 //! of each sample) to the full-resolution output, weighting the samples around each pixel by
 //! how close the pixel's point lies to their planes, so that AO does not bleed across
 //! silhouettes (see `glsl/upsample.comp`). At scale 2 it upsamples half-resolution AO (the four
-//! samples around each pixel, or with the cosine estimator's interleaved directions the 3x3
-//! around its block's, one invocation per 4x4 pixels); at scale 1 it resolves the cosine
+//! samples around each pixel, weighted bilinearly, or alike for the cosine estimator's
+//! interleaved directions; one invocation per 4x4 pixels); at scale 1 it resolves the cosine
 //! estimator's interleaved directions (the 3x3 samples around each pixel, one invocation per
 //! 2x2 pixels). A compute pass: it writes its target as a storage image.
 

@@ -160,7 +160,13 @@ pub fn open_quad(name: &str, corners: [DVec3; 4]) -> Object {
 
 /// A GLB container: the JSON chunk (space-padded) and the binary chunk (zero-padded).
 pub fn glb(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
-    let mut text = serde_json::to_vec(json).unwrap();
+    glb_container(&serde_json::to_vec(json).unwrap(), bin)
+}
+
+/// A GLB container around a JSON chunk of any bytes (JSON or not) and a binary chunk, padded
+/// as [`glb`] pads them.
+pub fn glb_container(json: &[u8], bin: &[u8]) -> Vec<u8> {
+    let mut text = json.to_vec();
     text.resize(text.len().div_ceil(4) * 4, b' ');
     let mut bin = bin.to_vec();
     bin.resize(bin.len().div_ceil(4) * 4, 0);

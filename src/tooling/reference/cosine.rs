@@ -23,7 +23,7 @@ fn tangent_frame(n: Vec3) -> (Vec3, Vec3) {
 }
 
 /// Direction `k` of a set of `count` directions, in the frame (t, b, n).
-pub fn cosine_direction(k: u32, count: u32, t: Vec3, b: Vec3, n: Vec3) -> Vec3 {
+fn cosine_direction(k: u32, count: u32, t: Vec3, b: Vec3, n: Vec3) -> Vec3 {
     let u = (k as f32 + 0.5) / count as f32;
     let r = u.sqrt();
     let phi = GOLDEN_ANGLE * k as f32;
@@ -45,7 +45,7 @@ fn filled(bits: &SlicemapBits, slices: u32, v: [i64; 3]) -> bool {
 
 /// The cosine estimator at point `p` (voxels, grid axes) with unit normal `n` (grid axes), for
 /// R of `radius` voxels, over a grid of `slices` slices, before the resolve: the `directions`
-/// of `phase` (of `phases` interleaved subsets: 4 at full resolution, 1 at half), their AO
+/// of `phase` (of `phases` interleaved subsets: 4, as the AO pass marches them), their AO
 /// and the sum of the unblocked ones (the bent normal before normalization).
 #[allow(clippy::too_many_arguments)]
 pub fn cosine_ao(
