@@ -6,7 +6,7 @@
 
 mod host;
 
-use slicemap_ao::module::Pass;
+use slicemap_ao::Pass;
 
 fn main() {
     let validate = std::env::args().any(|a| a == "--validate");

@@ -26,7 +26,7 @@ fn main() {
     let motion = Motion::Static;
     let _ = std::mem::size_of::<AoModule>() + std::mem::size_of::<ModuleDesc>();
     // Creating a context needs a Vulkan driver; building and linking is what this checks.
-    match slicemap_ao::vk::Context::new(&slicemap_ao::vk::ContextDesc::default()) {
+    match slicemap_ao::Context::new(&slicemap_ao::ContextDesc::default()) {
         Ok(ctx) => println!("host-engine: {:?} on {}", motion, ctx.device_name()),
         Err(e) => println!("host-engine: {:?}, no device here: {e}", motion),
     }

@@ -28,16 +28,14 @@
 //! overlap scratch, of every level) stays within [`CascadeDesc::budget_bytes`].
 
 use crate::bounds::Aabb;
+use crate::desc::{CascadeDesc, SlicemapLayout, MAX_LEVELS};
 use crate::error::{Error, Result};
 use crate::grid::{GridLimits, SliceGrid, MAX_SLICES};
-use crate::passes::repack::SlicemapLayout;
 use glam::{DMat4, DVec3};
 
 /// Windows move, and rasters are sized, in steps of this many voxels (a multiple of every brick
 /// layout's columns).
 pub const SCROLL_STEP: i64 = 8;
-/// Most levels a cascade may have (the AO pass's cascade block holds this many).
-pub const MAX_LEVELS: u32 = 6;
 /// Slices a cascade level has at most: more slices buy vertical reach with raster size.
 const MAX_CASCADE_SLICES: u32 = 256;
 /// The most level-0 voxels a cascaded scene may span along an axis: voxel coordinates stay
@@ -46,27 +44,6 @@ const MAX_SCENE_VOXELS: f64 = 16_777_216.0;
 /// The finest voxels per R a cascade's coarsest level may have: below it the sphere is a
 /// fraction of a voxel.
 const MIN_LEVEL_VOXELS_PER_RADIUS: f64 = 0.5;
-
-/// How the module sizes its slicemap (see the [module docs](self)).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct CascadeDesc {
-    /// GPU memory for all slicemap images and buffers, bytes (default 64 MiB). A scene whose
-    /// single grid fits keeps it; a larger one gets camera-centred levels within it.
-    pub budget_bytes: u64,
-    /// Force a cascade of this many levels (1 to [`MAX_LEVELS`]), even for a scene that fits
-    /// one grid; `None`: a single grid when it fits, else as many levels as cover the scene
-    /// (while the coarsest keeps at least half a voxel per R).
-    pub levels: Option<u32>,
-}
-
-impl Default for CascadeDesc {
-    fn default() -> Self {
-        Self {
-            budget_bytes: 64 << 20,
-            levels: None,
-        }
-    }
-}
 
 /// Where a level's window lies: the lattice index (along u, v, w) of its first voxel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -103,8 +80,8 @@ pub struct Piece {
     pub voxel_from_world: DMat4,
 }
 
-/// The levels of a scene's slicemap: one fixed grid, or camera-centred cascades (see the
-/// [module docs](self)).
+/// The levels of a scene's slicemap: one fixed grid, or camera-centred cascades (see
+/// docs/cascades.md).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Cascade {
     /// World position of lattice index (0, 0, 0) (u, v, w mapped to world axes by
@@ -380,7 +357,7 @@ impl Cascade {
     }
 
     /// The storage rectangles of `rect` (columns of `level`'s window at `placement`), each with
-    /// the transform of its tile (see the [module docs](self)).
+    /// the transform of its tile (a level's storage is toroidal, see docs/cascades.md).
     pub fn pieces(&self, level: u32, placement: Placement, rect: ColumnRect) -> Vec<Piece> {
         let voxel = self.voxel(level);
         let axes = self.axes();
@@ -561,6 +538,7 @@ mod tests {
         let desc = CascadeDesc {
             budget_bytes: 1 << 16,
             levels: None,
+            ..Default::default()
         };
         let err = plan(&city(), desc).unwrap_err().to_string();
         assert!(err.contains("smallest budget that works is"), "{err}");
@@ -573,6 +551,7 @@ mod tests {
         let ok = CascadeDesc {
             budget_bytes: mib << 20,
             levels: Some(1),
+            ..Default::default()
         };
         assert!(plan(&city(), ok).is_ok());
     }

@@ -19,8 +19,8 @@ pub const MAX_SLICES: u32 = SLICES_PER_ATTACHMENT * MAX_ATTACHMENTS;
 /// Voxel counts this close above a whole number round down to it (see `SliceGrid::fit`).
 const COUNT_SNAP_VOXELS: f64 = 1e-4;
 
-/// A cubic-voxel grid over the scene's padded box, with the slicemap's axis assignment (see the
-/// [module docs](self)).
+/// A cubic-voxel grid over the scene's padded box, with the slicemap's axis assignment (see
+/// docs/design.md).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SliceGrid {
     /// World position of the grid's corner (voxel coordinates 0, 0, 0). Kept in f64; the GPU
@@ -53,8 +53,8 @@ impl SliceGrid {
     ///
     /// ```
     /// use glam::DVec3;
-    /// use slicemap_ao::grid::{GridLimits, SliceGrid};
-    /// use slicemap_ao::bounds::Aabb;
+    /// use slicemap_ao::{GridLimits, SliceGrid};
+    /// use slicemap_ao::Aabb;
     ///
     /// // A flat room: 20 x 3 x 20 units, R = 0.5 at 4 voxels per radius.
     /// let room = Aabb { min: DVec3::new(-10.0, 0.0, -10.0), max: DVec3::new(10.0, 3.0, 10.0) };

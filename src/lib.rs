@@ -1,15 +1,29 @@
 //! slicemap-ao: dynamic ambient occlusion from a solid slicemap (Cox and Kautz, "Dynamic
 //! Ambient Occlusion from Volumetric Proxies"), in explicit Vulkan through ash.
 //!
-//! Four passes, each recorded into a command buffer the caller hands in:
-//! [`passes::voxelize::VoxelizePass`] (XOR raster into RGBA32UI slabs, OR-merged across overlap
-//! layers), [`passes::repack::RepackPass`] (slabs to the layout the AO pass reads),
-//! [`passes::ao::AoPass`] (per pixel, over the host's depth and normals, the cosine-weighted
-//! visibility within 2R or the tangent sphere's empty fraction) and
-//! [`passes::upsample::UpsamplePass`] (the AO pass's samples to the output: half resolution,
-//! and the cosine estimator's interleaved directions). [`AoModule`] wires them together with
-//! their barriers and timestamps; [`cascade`] places camera-centred levels for scenes one grid
-//! cannot hold.
+//! Four passes, each recorded into a command buffer the host hands in: voxelize (an XOR raster
+//! into RGBA32UI slabs, OR-merged across overlap layers), repack (slabs to the layout the AO
+//! pass reads), AO (per pixel, over the host's depth and normals, the cosine-weighted
+//! visibility within 2R or the tangent sphere's empty fraction) and upsample (the AO pass's
+//! samples to the output: half resolution, and the cosine estimator's interleaved directions).
+//! [`AoModule`] wires them together with their barriers and timestamps, and places
+//! camera-centred cascade levels ([`Cascade`]) for scenes one grid cannot hold.
+//!
+//! # One public door
+//!
+//! A host names everything from the crate root. The passes and the Vulkan plumbing are the
+//! module's: their recording is reached only through [`AoModule`]'s `unsafe` `record_*`
+//! functions, whose `# Safety` sections say what the host promises.
+//!
+//! ```compile_fail
+//! // The AO pass's own recording is not reachable from a host crate.
+//! use slicemap_ao::passes::ao::AoPass;
+//! ```
+//!
+//! ```compile_fail
+//! // Nor are the barrier helpers that record into a raw command buffer.
+//! slicemap_ao::vk::barrier::record(todo!(), todo!(), &[], &[]);
+//! ```
 //!
 //! # Architecture
 //!
@@ -20,8 +34,10 @@
 //! │                  sets, timestamps, debug names, validation, one-shot submission
 //! ├── passes/        one pass a file, its shaders in glsl/ under the same name:
 //! │                  voxelize (+ voxelize_surface), repack, ao (+ ao_cosine), upsample
-//! ├── module/        AoModule, the engine-facing module: desc (what a host describes),
-//! │                  objects, frame (recording and barriers), timings
+//! ├── desc/          what a host describes, plain values: the module, its objects and
+//! │                  meshes, a frame's inputs and target, the estimator, layout and budget
+//! ├── module/        AoModule, the engine-facing module: objects, frame (recording and
+//! │                  barriers), timings
 //! ├── grid.rs        the voxel grid and the world-to-voxel mapping
 //! ├── cascade.rs     camera-centred cascade levels within a memory budget
 //! ├── bounds.rs      boxes and overlap layers
@@ -41,7 +57,7 @@
 //! # In an engine
 //!
 //! The host creates its own device, with the features and extension in
-//! [`vk::REQUIRED_FEATURES`], and hands it in, saying what it enabled; each frame, once it has
+//! [`REQUIRED_FEATURES`], and hands it in, saying what it enabled; each frame, once it has
 //! waited for the slot's fence, it opens the frame with [`AoModule::begin_frame`], records
 //! [`AoModule::record_frame`] into its command buffer after its G-buffer pass, submits, and
 //! tells the module with [`AoModule::frame_submitted`]; it reads [`AoModule::timings`] a frame
@@ -50,10 +66,9 @@
 //! ```no_run
 //! use ash::vk;
 //! use glam::{DMat4, DVec3};
-//! use slicemap_ao::vk::{Context, EnabledFeatures, HostDevice};
 //! use slicemap_ao::{
-//!     Aabb, AoInputs, AoModule, MeshRef, ModuleDesc, Motion, NormalEncoding, NormalSpace,
-//!     ObjectDesc, Pass,
+//!     Aabb, AoInputs, AoModule, Context, HostDevice, MeshRef, ModuleDesc, Motion,
+//!     NormalEncoding, NormalSpace, ObjectDesc, Pass,
 //! };
 //!
 //! # fn frame_loop(
@@ -71,25 +86,10 @@
 //! debug_assert!(host.enabled.missing().is_empty());
 //! // SAFETY: the host's objects are valid, described truthfully, and outlive the module.
 //! let ctx = unsafe { Context::from_host(host)? };
-//! let mut module = AoModule::new(
-//!     &ctx,
-//!     &ModuleDesc {
-//!         bounds: Aabb { min: DVec3::new(-10.0, 0.0, -10.0), max: DVec3::new(10.0, 3.0, 10.0) },
-//!         radius: 0.5,
-//!         voxels_per_radius: 4.0,
-//!         width: 1920,
-//!         height: 1080,
-//!         output_format: vk::Format::R8_UNORM,
-//!         frames_in_flight: 2,
-//!         layout: Default::default(),
-//!         ao_scale: 1.0,
-//!         count_loads: false,
-//!         bent_normal_format: None,
-//!         albedo: None,
-//!         cascade: Default::default(),
-//!         estimator: slicemap_ao::Estimator::cosine(),
-//!     },
-//! )?;
+//! // R = 0.5 over a 20 x 3 x 20 box at 1920 x 1080, with the defaults (K = 4, R8_UNORM, two
+//! // frames in flight, the cosine estimator).
+//! let bounds = Aabb { min: DVec3::new(-10.0, 0.0, -10.0), max: DVec3::new(10.0, 3.0, 10.0) };
+//! let mut module = AoModule::new(&ctx, &ModuleDesc::new(bounds, 0.5, 1920, 1080))?;
 //! // A unit cube in the host's vertex buffer (position first, 32-byte vertices), read in place.
 //! // SAFETY: the buffer is the device's, a VERTEX_BUFFER of `vertex_count` vertices, alive
 //! // until the object is removed and its frames completed.
@@ -155,21 +155,26 @@
 //! G-buffer and a submit-and-wait per frame: the command line, the tests and the report use it.
 
 #![warn(missing_docs)]
+#![warn(unnameable_types)]
+// The core's crate-private helpers include CPU mirrors of the shaders and pipeline kinds that
+// only the tooling calls: without it they are unused, not dead.
+#![cfg_attr(not(feature = "tooling"), allow(dead_code))]
 
 /// The README's code, compiled as doctests (its embedding snippet).
 #[cfg(doctest)]
 #[doc = include_str!("../README.md")]
 pub struct ReadmeDoctests;
 
-pub mod bounds;
-pub mod cascade;
-pub mod error;
-pub mod grid;
-pub mod module;
-pub mod passes;
+mod bounds;
+mod cascade;
+mod desc;
+mod error;
+mod grid;
+mod module;
+mod passes;
 #[cfg(feature = "tooling")]
 pub mod tooling;
-pub mod vk;
+mod vk;
 
 mod shaders {
     include!(concat!(env!("OUT_DIR"), "/shaders.rs"));
@@ -180,11 +185,18 @@ pub use ash;
 pub use gpu_allocator;
 
 pub use bounds::Aabb;
-pub use cascade::CascadeDesc;
+pub use cascade::{Cascade, ColumnRect, Piece, Placement};
+pub use desc::{
+    AoInputs, AoScale, AoTarget, BrickShape, CascadeDesc, Estimator, IndexRef, MeshRef, ModuleDesc,
+    Motion, NormalEncoding, NormalSpace, ObjectDesc, SlicemapLayout, DEPTH_INPUT_LAYOUTS,
+    MAX_LEVELS, NORMAL_INPUT_LAYOUTS, POSITION_FORMATS,
+};
 pub use error::{Error, Result};
-pub use grid::SliceGrid;
-pub use module::{AoModule, ModuleDesc, Motion, ObjectDesc, ObjectId, Pass, PassTimings};
-pub use passes::ao::{AoInputs, AoTarget, Estimator, NormalEncoding, NormalSpace};
-pub use passes::repack::SlicemapLayout;
-pub use passes::voxelize::{IndexRef, MeshRef};
-pub use vk::{create_device, Context, EnabledFeatures, HostDevice, REQUIRED_FEATURES};
+pub use grid::{GridLimits, SliceGrid, MAX_SLICES};
+pub use module::{AoModule, ObjectId, Pass, PassTimings};
+pub use passes::ao::{multi_bounce, LoadCount, AO_FORMATS, BENT_NORMAL_FORMATS};
+pub use vk::validation::{ValidationCounts, ValidationLog, ValidationMessage, ALLOW_LIST};
+pub use vk::{
+    create_allocator, create_device, Context, ContextDesc, EnabledFeatures, HostDevice,
+    REQUIRED_FEATURES,
+};

@@ -3,8 +3,6 @@
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use glam::DVec3;
-use slicemap_ao::cascade::CascadeDesc;
-use slicemap_ao::passes::repack::SlicemapLayout;
 use slicemap_ao::tooling::animation::{self, AnimationDesc};
 use slicemap_ao::tooling::baselines::gtao::GtaoParams;
 use slicemap_ao::tooling::baselines::ssao::SsaoParams;
@@ -15,9 +13,10 @@ use slicemap_ao::tooling::reference::sparse::SparseOptions;
 use slicemap_ao::tooling::report::{self, ReportPlan, Score};
 use slicemap_ao::tooling::scene::ThinRule;
 use slicemap_ao::tooling::{Camera, Method, Scene, Settings, SlicemapAo};
-use slicemap_ao::vk::validation::ValidationLog;
-use slicemap_ao::vk::{Context, ContextDesc};
-use slicemap_ao::{Estimator, Pass, PassTimings, SliceGrid};
+use slicemap_ao::{
+    AoScale, CascadeDesc, Context, ContextDesc, Estimator, Pass, PassTimings, SliceGrid,
+    SlicemapLayout, ValidationLog,
+};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -387,11 +386,10 @@ impl SceneArgs {
             width: self.size.0,
             height: self.size.1,
         };
-        if !(self.ao_scale == 1.0 || self.ao_scale == 0.5) {
-            bail!("--ao-scale must be 1 or 0.5, got {}", self.ao_scale);
-        }
+        let scale = AoScale::from_factor(self.ao_scale)
+            .map_err(|_| anyhow::anyhow!("--ao-scale must be 1 or 0.5, got {}", self.ao_scale))?;
         let layout = SlicemapLayout::from_name(&self.layout)?;
-        if self.ao_scale == 0.5 && layout.brick().is_none() {
+        if scale == AoScale::Half && layout.brick().is_none() {
             bail!("--ao-scale 0.5 needs a brick layout, not {}", layout.name());
         }
         Ok((scene, camera, settings))
@@ -401,7 +399,7 @@ impl SceneArgs {
     fn host_options(&self, count_loads: bool) -> Result<HostOptions> {
         Ok(HostOptions {
             layout: SlicemapLayout::from_name(&self.layout)?,
-            ao_scale: self.ao_scale,
+            ao_scale: AoScale::from_factor(self.ao_scale)?,
             count_loads,
             cascade: CascadeDesc {
                 budget_bytes: self.grid_budget_mib << 20,
@@ -904,18 +902,18 @@ fn compare(args: &CompareArgs) -> Result<i32> {
         options,
     };
     configs.push(volumetric(HostOptions {
-        ao_scale: 1.0,
+        ao_scale: AoScale::Full,
         ..chosen
     }));
     if chosen.layout.brick().is_some() {
         configs.push(volumetric(HostOptions {
-            ao_scale: 0.5,
+            ao_scale: AoScale::Half,
             ..chosen
         }));
     }
     if args.bent_normals {
         configs.push(volumetric(HostOptions {
-            ao_scale: 1.0,
+            ao_scale: AoScale::Full,
             bent_normal_format: Some(ash::vk::Format::R16G16B16A16_SFLOAT),
             ..chosen
         }));
@@ -925,7 +923,7 @@ fn compare(args: &CompareArgs) -> Result<i32> {
         if layout != chosen.layout {
             configs.push(volumetric(HostOptions {
                 layout,
-                ao_scale: 1.0,
+                ao_scale: AoScale::Full,
                 ..chosen
             }));
         }

@@ -7,13 +7,14 @@ mod common;
 
 use ash::vk;
 use common::validated;
-use slicemap_ao::passes::ao::multi_bounce;
-use slicemap_ao::passes::repack::SlicemapLayout;
+use slicemap_ao::multi_bounce;
 use slicemap_ao::tooling::host::HostOptions;
 use slicemap_ao::tooling::reference::ao::{references, ReferenceOptions};
 use slicemap_ao::tooling::report::{bent_normal_error, BENT_NORMAL_AO_BELOW};
 use slicemap_ao::tooling::{Camera, Scene, Settings, SlicemapAo};
+use slicemap_ao::AoScale;
 use slicemap_ao::Motion;
+use slicemap_ao::SlicemapLayout;
 
 const SIZE: u32 = 64;
 
@@ -35,7 +36,7 @@ fn bent_options(format: vk::Format) -> HostOptions {
 
 /// One frame's AO and, when asked, bent normals.
 fn render(
-    ctx: &std::sync::Arc<slicemap_ao::vk::Context>,
+    ctx: &std::sync::Arc<slicemap_ao::Context>,
     scene: &Scene,
     camera: &Camera,
     settings: Settings,
@@ -198,7 +199,7 @@ fn options_the_module_refuses_are_errors() {
     let cases = [
         (
             HostOptions {
-                ao_scale: 0.5,
+                ao_scale: AoScale::Half,
                 ..bent
             },
             "full resolution",
@@ -279,7 +280,7 @@ fn multi_bounce_on_the_gpu_output_is_the_fit_of_the_plain_ao() {
     let camera = Camera::of_scene(&scene);
     let s = settings(&scene, 4.0);
     validated(|ctx| {
-        for ao_scale in [1.0, 0.5] {
+        for ao_scale in [AoScale::Full, AoScale::Half] {
             let plain = HostOptions {
                 ao_scale,
                 ..HostOptions::default()
@@ -303,7 +304,7 @@ fn multi_bounce_on_the_gpu_output_is_the_fit_of_the_plain_ao() {
                     let expected = multi_bounce(*x, albedo).min(1.0);
                     assert!(
                         (y - expected).abs() <= tolerance,
-                        "scale {ao_scale} A = {albedo} pixel {i}: {x} -> {y}, expected {expected}"
+                        "scale {ao_scale:?} A = {albedo} pixel {i}: {x} -> {y}, expected {expected}"
                     );
                     if *x == 1.0 {
                         assert_eq!(*y, 1.0, "unoccluded stays 1");
@@ -324,7 +325,7 @@ fn multi_bounce_on_the_gpu_output_is_the_fit_of_the_plain_ao() {
 /// bent normals agree up to the order of the float sums.
 #[test]
 fn bent_normals_agree_across_brick_layouts() {
-    use slicemap_ao::passes::repack::SlicemapLayout;
+    use slicemap_ao::SlicemapLayout;
     let scene = Scene::builtin("default").unwrap();
     let camera = Camera::of_scene(&scene);
     for k in [4.0, 8.0] {

@@ -8,11 +8,12 @@ use common::rig::{module_desc, Rig};
 use common::{open_quad, scene, validated};
 use glam::DVec3;
 use gpu_allocator::MemoryLocation;
-use slicemap_ao::cascade::CascadeDesc;
+use slicemap_ao::tooling::gpu::Buffer;
 use slicemap_ao::tooling::host::HostOptions;
 use slicemap_ao::tooling::scene::{cuboid, Scene};
 use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
-use slicemap_ao::vk::resources::Buffer;
+use slicemap_ao::AoScale;
+use slicemap_ao::CascadeDesc;
 use slicemap_ao::{AoModule, Error, ModuleDesc, Motion};
 
 /// A cascade forced onto a scene one grid holds: level 0 covers all of it, so every pixel is
@@ -90,6 +91,7 @@ fn small_cascade(scene: &Scene) -> ModuleDesc {
         cascade: CascadeDesc {
             budget_bytes: 1 << 20,
             levels: Some(2),
+            ..Default::default()
         },
         ..module_desc(scene, 32, 32, 1)
     }
@@ -98,7 +100,7 @@ fn small_cascade(scene: &Scene) -> ModuleDesc {
 /// The standalone host at 32 x 32 over `scene`'s small cascade, objects moving as `motion`
 /// says, with `options` (its cascade replaced by the small one).
 fn standalone(
-    ctx: &std::sync::Arc<slicemap_ao::vk::Context>,
+    ctx: &std::sync::Arc<slicemap_ao::Context>,
     scene: &Scene,
     motion: impl Fn(usize) -> Motion,
     options: HostOptions,
@@ -160,7 +162,13 @@ fn read_levels(rig: &mut Rig) -> Vec<Vec<u8>> {
             unsafe {
                 rig.module.begin_frame(cmd, 0).unwrap();
                 rig.module
-                    .record_level_slicemap_readback(cmd, l as usize, &buffer)
+                    .record_level_slicemap_readback(
+                        cmd,
+                        l as usize,
+                        buffer.handle(),
+                        0,
+                        buffer.size(),
+                    )
                     .unwrap();
             }
             rig.submit.submit_and_wait().unwrap();
@@ -253,6 +261,7 @@ fn ao_is_continuous_across_level_borders() {
         cascade: CascadeDesc {
             budget_bytes: 1 << 20,
             levels: Some(2),
+            ..Default::default()
         },
         ..single
     };
@@ -307,6 +316,7 @@ fn a_budget_too_small_names_the_smallest_that_works() {
         cascade: CascadeDesc {
             budget_bytes: 4 << 10,
             levels: None,
+            ..Default::default()
         },
         ..module_desc(&scene, 16, 16, 1)
     };
@@ -331,7 +341,7 @@ fn half_resolution_over_cascades_follows_full_resolution() {
         ..small_cascade(&scene)
     };
     let half = ModuleDesc {
-        ao_scale: 0.5,
+        ao_scale: AoScale::Half,
         ..full
     };
     let plane = common::scene(
@@ -522,7 +532,8 @@ fn a_singular_projection_leaves_the_cascade_frame_recordable() {
         assert!(rig.module.cascade().scrolls());
         let cmd = rig.submit.begin().unwrap();
         let mut gbuffer = Rig::gbuffer(ctx, &desc);
-        let inputs = rig.inputs(cmd, &mut gbuffer, &rig.camera.clone());
+        // SAFETY: `cmd` was just begun; the G-buffer lives until the wait.
+        let inputs = unsafe { rig.inputs(cmd, &mut gbuffer, &rig.camera.clone()) };
         let singular = slicemap_ao::AoInputs {
             projection: glam::DMat4::ZERO,
             ..inputs

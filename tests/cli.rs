@@ -1,6 +1,6 @@
 //! The command-line contract: output, JSON shape, and bad input.
 
-use slicemap_ao::passes::repack::SlicemapLayout;
+use slicemap_ao::SlicemapLayout;
 use std::path::PathBuf;
 use std::process::{Command, Output};
 

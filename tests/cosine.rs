@@ -11,12 +11,13 @@ use slicemap_ao::tooling::reference::cosine;
 use slicemap_ao::tooling::report::scores;
 use slicemap_ao::tooling::scene::{cuboid, Scene};
 use slicemap_ao::tooling::{Settings, SlicemapAo};
+use slicemap_ao::AoScale;
 use slicemap_ao::{Estimator, Motion};
 
 const COSINE: Estimator = Estimator::cosine();
 
 fn renderer(
-    ctx: &std::sync::Arc<slicemap_ao::vk::Context>,
+    ctx: &std::sync::Arc<slicemap_ao::Context>,
     scene: &Scene,
     size: u32,
     voxels_per_radius: f64,
@@ -242,7 +243,7 @@ fn open_planes_read_exactly_one_at_every_orientation_and_half_resolution() {
     ];
     for n in normals {
         let s = open_plane(n.normalize());
-        for ao_scale in [1.0, 0.5] {
+        for ao_scale in [AoScale::Full, AoScale::Half] {
             let ao = validated(|ctx| {
                 let options = HostOptions {
                     estimator: COSINE,
@@ -253,7 +254,7 @@ fn open_planes_read_exactly_one_at_every_orientation_and_half_resolution() {
                 r.render(&camera_of(&s)).expect("render").0
             });
             let worst = ao.iter().cloned().fold(1.0f32, f32::min);
-            assert_eq!(worst, 1.0, "plane with normal {n}, AO scale {ao_scale}");
+            assert_eq!(worst, 1.0, "plane with normal {n}, AO scale {ao_scale:?}");
         }
     }
 }
@@ -423,7 +424,7 @@ fn static_frames_repeat_and_cascades_and_ortho_work() {
     assert_eq!(a, b, "a static scene's frames differ");
     assert!(a.iter().any(|x| *x < 0.9), "no occlusion");
     let cascaded = HostOptions {
-        cascade: slicemap_ao::cascade::CascadeDesc {
+        cascade: slicemap_ao::CascadeDesc {
             levels: Some(2),
             ..Default::default()
         },

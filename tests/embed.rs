@@ -5,7 +5,7 @@ mod common;
 #[path = "../examples/host/mod.rs"]
 mod host;
 
-use slicemap_ao::module::Pass;
+use slicemap_ao::Pass;
 
 #[test]
 fn host_with_two_frames_in_flight_is_clean_for_60_frames() {

@@ -7,11 +7,12 @@ mod common;
 
 use ash::vk;
 use common::validated;
-use slicemap_ao::passes::ao::{NormalEncoding, NormalSpace};
 use slicemap_ao::tooling::host::gbuffer::GBufferLayout;
 use slicemap_ao::tooling::host::HostOptions;
 use slicemap_ao::tooling::{Scene, Settings, SlicemapAo};
+use slicemap_ao::AoScale;
 use slicemap_ao::Motion;
+use slicemap_ao::{NormalEncoding, NormalSpace};
 
 fn render(options: HostOptions) -> Vec<f32> {
     let scene = Scene::builtin("default").unwrap();
@@ -127,7 +128,7 @@ fn host_conventions_give_the_reference_ao() {
 #[test]
 fn half_resolution_writes_the_hosts_target_like_its_own() {
     let half = HostOptions {
-        ao_scale: 0.5,
+        ao_scale: AoScale::Half,
         ..Default::default()
     };
     let own = render(half);

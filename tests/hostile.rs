@@ -8,14 +8,14 @@
 mod common;
 
 use ash::vk;
-use common::rig::{module_desc, unorm16, Rig};
+use common::rig::{module_desc, record_image_barriers, unorm16, Rig};
 use common::validated;
 use glam::{DMat4, DVec3};
 use gpu_allocator::MemoryLocation;
+use slicemap_ao::tooling::gpu::{image_barrier, Access, Buffer, Image, ImageDesc};
 use slicemap_ao::tooling::Scene;
-use slicemap_ao::vk::barrier::{self, Access};
-use slicemap_ao::vk::resources::{Buffer, Image, ImageDesc};
-use slicemap_ao::vk::{create_allocator, Context, EnabledFeatures, HostDevice};
+use slicemap_ao::AoScale;
+use slicemap_ao::{create_allocator, Context, EnabledFeatures, HostDevice};
 use slicemap_ao::{
     AoInputs, AoModule, AoTarget, Error, Estimator, MeshRef, ModuleDesc, NormalEncoding,
     NormalSpace,
@@ -78,7 +78,7 @@ fn bad_strides_and_index_types_are_refused() {
             ..good.mesh
         });
         let uint8 = with(MeshRef {
-            indices: Some(slicemap_ao::passes::voxelize::IndexRef {
+            indices: Some(slicemap_ao::IndexRef {
                 buffer: good.mesh.vertex_buffer,
                 offset: 0,
                 index_type: vk::IndexType::UINT8_EXT,
@@ -86,7 +86,7 @@ fn bad_strides_and_index_types_are_refused() {
             ..good.mesh
         });
         let misaligned = with(MeshRef {
-            indices: Some(slicemap_ao::passes::voxelize::IndexRef {
+            indices: Some(slicemap_ao::IndexRef {
                 buffer: good.mesh.vertex_buffer,
                 offset: 2,
                 index_type: vk::IndexType::UINT32,
@@ -131,7 +131,8 @@ fn non_finite_transforms_and_matrices_are_refused() {
             .is_err());
         let host_target = rig.target();
         let cmd = rig.submit.begin().unwrap();
-        let inputs = rig.own_inputs(cmd);
+        // SAFETY: `cmd` was just begun; the G-buffer lives until the wait.
+        let inputs = unsafe { rig.own_inputs(cmd) };
         let nan_view = AoInputs {
             view: DMat4::from_cols_array(&[f64::NAN; 16]),
             ..inputs
@@ -148,7 +149,7 @@ fn non_finite_transforms_and_matrices_are_refused() {
             assert!(rig.module.record_ao(cmd, 0, &nan_view, None).is_err());
             assert!(rig.module.record_ao(cmd, 0, &singular, None).is_err());
             // A host target of another format or size, or without COLOR_ATTACHMENT usage.
-            let target = AoTarget::of(&host_target);
+            let target = host_target.ao_target();
             for bad in [
                 AoTarget {
                     format: vk::Format::R8_UNORM,
@@ -185,14 +186,15 @@ fn non_finite_transforms_and_matrices_are_refused() {
 fn half_resolution_refuses_a_target_without_storage_usage() {
     validated(|ctx| {
         let desc = slicemap_ao::ModuleDesc {
-            ao_scale: 0.5,
+            ao_scale: AoScale::Half,
             ..module_desc(&scene(), 16, 16, 1)
         };
         let mut rig = Rig::new(ctx, &scene(), &desc);
         // COLOR_ATTACHMENT | TRANSFER_SRC: enough at full resolution, not here.
         let host_target = rig.target();
         let cmd = rig.submit.begin().unwrap();
-        let inputs = rig.own_inputs(cmd);
+        // SAFETY: `cmd` was just begun; the G-buffer lives until the wait.
+        let inputs = unsafe { rig.own_inputs(cmd) };
         // SAFETY: `cmd` was just begun; the G-buffer lives in the rig.
         unsafe {
             rig.module.begin_frame(cmd, 0).unwrap();
@@ -200,7 +202,7 @@ fn half_resolution_refuses_a_target_without_storage_usage() {
             rig.module.record_repack(cmd, 0).unwrap();
             let e = rig
                 .module
-                .record_ao(cmd, 0, &inputs, Some(&AoTarget::of(&host_target)));
+                .record_ao(cmd, 0, &inputs, Some(&host_target.ao_target()));
             assert!(
                 matches!(&e, Err(Error::InvalidArgument(m)) if m.contains("STORAGE")),
                 "{e:?}"
@@ -213,7 +215,7 @@ fn half_resolution_refuses_a_target_without_storage_usage() {
 }
 
 #[test]
-fn short_or_unusable_readback_buffers_are_refused() {
+fn short_or_misaligned_readbacks_are_refused() {
     validated(|ctx| {
         let desc = module_desc(&scene(), 16, 16, 1);
         let mut rig = Rig::new(ctx, &scene(), &desc);
@@ -226,11 +228,11 @@ fn short_or_unusable_readback_buffers_are_refused() {
             MemoryLocation::GpuToCpu,
         )
         .unwrap();
-        let not_dst = Buffer::new(
+        let room = Buffer::new(
             ctx,
-            "not a transfer destination",
-            16 * 16 * 2,
-            vk::BufferUsageFlags::STORAGE_BUFFER,
+            "room for one image",
+            16 * 16 * 2 + 1,
+            vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuToCpu,
         )
         .unwrap();
@@ -238,9 +240,19 @@ fn short_or_unusable_readback_buffers_are_refused() {
         // SAFETY: `cmd` was just begun; submitted and waited for below.
         unsafe {
             rig.module.begin_frame(cmd, 0).unwrap();
-            assert!(rig.module.record_ao_readback(cmd, 0, &short).is_err());
-            assert!(rig.module.record_ao_readback(cmd, 0, &not_dst).is_err());
-            assert!(rig.module.record_slicemap_readback(cmd, &short).is_err());
+            assert!(rig
+                .module
+                .record_ao_readback(cmd, 0, short.handle(), 0, short.size())
+                .is_err());
+            // An R16 image at an odd byte offset.
+            let misaligned = rig
+                .module
+                .record_ao_readback(cmd, 0, room.handle(), 1, 16 * 16 * 2);
+            assert!(misaligned.is_err());
+            assert!(rig
+                .module
+                .record_slicemap_readback(cmd, short.handle(), 0, short.size())
+                .is_err());
         }
         rig.submit.submit_and_wait().unwrap();
         rig.module.frame_submitted(0).unwrap();
@@ -323,7 +335,8 @@ fn the_wrong_reversed_z_still_finishes_every_pixel() {
         )
         .unwrap();
         let cmd = rig.submit.begin().unwrap();
-        let inputs = rig.own_inputs(cmd);
+        // SAFETY: `cmd` was just begun; the G-buffer lives until the wait.
+        let inputs = unsafe { rig.own_inputs(cmd) };
         let wrong = AoInputs {
             reversed_z: false,
             ..inputs
@@ -333,10 +346,10 @@ fn the_wrong_reversed_z_still_finishes_every_pixel() {
             rig.module.begin_frame(cmd, 0).unwrap();
             rig.module.record_frame(cmd, 0, &wrong).unwrap();
             rig.module
-                .record_ao_readback(cmd, 0, &rig.readback)
+                .record_ao_readback(cmd, 0, rig.readback.handle(), 0, rig.readback.size())
                 .unwrap();
+            rig.gbuffer.record_depth_readback(cmd, &depth);
         }
-        rig.gbuffer.record_depth_readback(cmd, &depth);
         rig.submit.submit_and_wait().unwrap();
         rig.module.frame_submitted(0).unwrap();
         let ao = unorm16(&rig.readback);
@@ -388,14 +401,15 @@ fn uploaded(
     .unwrap();
     let d = &ctx.device;
     // Nothing earlier: the image is new.
-    let to_dst = barrier::image(
+    let to_dst = image_barrier(
         image.handle(),
         image.range(),
         Access::Nothing,
         Access::TransferWrite,
         true,
     );
-    barrier::record(d, cmd, &[to_dst], &[]);
+    // SAFETY: the caller's `cmd` is recording; the image and staging buffer are returned to it.
+    unsafe { record_image_barriers(d, cmd, &[to_dst]) };
     let region = vk::BufferImageCopy::default()
         .image_subresource(vk::ImageSubresourceLayers {
             aspect_mask: image.aspect(),
@@ -418,14 +432,15 @@ fn uploaded(
         )
     };
     // The upload completes before the AO pass samples the image.
-    let to_read = barrier::image(
+    let to_read = image_barrier(
         image.handle(),
         image.range(),
         Access::TransferWrite,
         Access::FragmentSampledRead,
         false,
     );
-    barrier::record(d, cmd, &[to_read], &[]);
+    // SAFETY: as above.
+    unsafe { record_image_barriers(d, cmd, &[to_read]) };
     (image, staging)
 }
 
@@ -492,7 +507,7 @@ fn non_finite_inputs_read_one(estimator: Estimator) {
             rig.module.begin_frame(cmd, 0).unwrap();
             rig.module.record_frame(cmd, 0, &inputs).unwrap();
             rig.module
-                .record_ao_readback(cmd, 0, &rig.readback)
+                .record_ao_readback(cmd, 0, rig.readback.handle(), 0, rig.readback.size())
                 .unwrap();
         }
         rig.submit.submit_and_wait().unwrap();
@@ -548,7 +563,8 @@ fn a_vanishing_radius_is_a_grid_error() {
         // Still renders.
         let cmd = rig.submit.begin().unwrap();
         let mut gbuffer = Rig::gbuffer(ctx, rig.module.desc());
-        let inputs = rig.inputs(cmd, &mut gbuffer, &rig.camera.clone());
+        // SAFETY: `cmd` was just begun; the G-buffer lives until the wait.
+        let inputs = unsafe { rig.inputs(cmd, &mut gbuffer, &rig.camera.clone()) };
         // SAFETY: `cmd` was just begun; the G-buffer lives until the wait.
         unsafe {
             rig.module.begin_frame(cmd, 0).unwrap();
@@ -567,7 +583,8 @@ fn input_layouts_a_sampler_cannot_read_are_refused() {
         let desc = module_desc(&scene(), 16, 16, 1);
         let mut rig = Rig::new(ctx, &scene(), &desc);
         let cmd = rig.submit.begin().unwrap();
-        let inputs = rig.own_inputs(cmd);
+        // SAFETY: `cmd` was just begun; the G-buffer lives until the wait.
+        let inputs = unsafe { rig.own_inputs(cmd) };
         let bad = [
             AoInputs {
                 depth_layout: vk::ImageLayout::UNDEFINED,

@@ -5,13 +5,14 @@ mod common;
 
 use common::{camera_of, pixel_rays, scene, validated};
 use glam::DVec3;
-use slicemap_ao::passes::ao::analytic_loads;
-use slicemap_ao::passes::repack::SlicemapLayout;
+use slicemap_ao::tooling::analytic_loads;
 use slicemap_ao::tooling::host::HostOptions;
 use slicemap_ao::tooling::reference::ao::Tracer;
 use slicemap_ao::tooling::scene::{cuboid, Scene};
 use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
+use slicemap_ao::AoScale;
 use slicemap_ao::Motion;
+use slicemap_ao::SlicemapLayout;
 use std::sync::Arc;
 
 fn settings(scene: &Scene, size: u32, k: f64) -> Settings {
@@ -23,7 +24,7 @@ fn settings(scene: &Scene, size: u32, k: f64) -> Settings {
     }
 }
 
-fn options(layout: SlicemapLayout, ao_scale: f32) -> HostOptions {
+fn options(layout: SlicemapLayout, ao_scale: AoScale) -> HostOptions {
     HostOptions {
         layout,
         ao_scale,
@@ -33,7 +34,7 @@ fn options(layout: SlicemapLayout, ao_scale: f32) -> HostOptions {
 }
 
 fn render(
-    ctx: &Arc<slicemap_ao::vk::Context>,
+    ctx: &Arc<slicemap_ao::Context>,
     scene: &Scene,
     settings: Settings,
     options: HostOptions,
@@ -52,12 +53,12 @@ fn brick_layouts_give_the_reference_ao_and_voxels() {
             let s = Scene::builtin(name).unwrap();
             for k in [2.0, 3.0, 4.0, 6.0, 8.0] {
                 let st = settings(&s, 48, k);
-                let reference = render(ctx, &s, st, options(SlicemapLayout::Bytes, 1.0));
+                let reference = render(ctx, &s, st, options(SlicemapLayout::Bytes, AoScale::Full));
                 for layout in SlicemapLayout::ALL
                     .into_iter()
                     .filter(|l| l.brick().is_some())
                 {
-                    let ao = render(ctx, &s, st, options(layout, 1.0));
+                    let ao = render(ctx, &s, st, options(layout, AoScale::Full));
                     let diffs: Vec<f64> = ao
                         .iter()
                         .zip(&reference)
@@ -81,9 +82,14 @@ fn brick_layouts_give_the_reference_ao_and_voxels() {
             let bits: Vec<_> = SlicemapLayout::ALL
                 .into_iter()
                 .map(|l| {
-                    let mut r =
-                        SlicemapAo::with_options(ctx, &s, st, |_| Motion::Dynamic, options(l, 1.0))
-                            .unwrap();
+                    let mut r = SlicemapAo::with_options(
+                        ctx,
+                        &s,
+                        st,
+                        |_| Motion::Dynamic,
+                        options(l, AoScale::Full),
+                    )
+                    .unwrap();
                     (r.voxelize_and_read().unwrap(), r.grid)
                 })
                 .collect();
@@ -129,7 +135,7 @@ fn instrumented_load_counts_match_the_analytic_count() {
                     &s,
                     st,
                     |_| Motion::Dynamic,
-                    options(layout, 1.0),
+                    options(layout, AoScale::Full),
                 )
                 .unwrap();
                 let (count, records) = r.count_loads(&camera_of(&s)).unwrap();
@@ -210,8 +216,8 @@ fn half_resolution_keeps_ao_on_its_side_of_silhouettes() {
         let size = 96;
         let st = settings(&s, size, 4.0);
         let layout = SlicemapLayout::default();
-        let full = render(ctx, &s, st, options(layout, 1.0));
-        let half = render(ctx, &s, st, options(layout, 0.5));
+        let full = render(ctx, &s, st, options(layout, AoScale::Full));
+        let half = render(ctx, &s, st, options(layout, AoScale::Half));
         let r = SlicemapAo::new(ctx, &s, st).unwrap();
         let rays = pixel_rays(&r, &camera);
         let tracer = Tracer::new(&s);
@@ -266,7 +272,7 @@ fn half_resolution_keeps_ao_on_its_side_of_silhouettes() {
                 height: h,
                 ..settings(&plane, 64, 4.0)
             };
-            let ao = render(ctx, &plane, st, options(layout, 0.5));
+            let ao = render(ctx, &plane, st, options(layout, AoScale::Half));
             assert_eq!(ao.len(), (w * h) as usize);
             let worst_plane = ao.iter().cloned().fold(1.0f32, f32::min);
             assert_eq!(

@@ -9,19 +9,15 @@ use ash::vk;
 use common::rig::{max_diff, module_desc, target_writable, unorm16, Rig};
 use common::validated;
 use glam::DVec3;
+use slicemap_ao::tooling::gpu::Access;
 use slicemap_ao::tooling::Scene;
-use slicemap_ao::vk::barrier::Access;
-use slicemap_ao::AoTarget;
 
 fn scene() -> Scene {
     Scene::builtin("default").unwrap()
 }
 
 /// The AO a fresh module gives for `desc` with the rig's default camera.
-fn fresh(
-    ctx: &std::sync::Arc<slicemap_ao::vk::Context>,
-    desc: &slicemap_ao::ModuleDesc,
-) -> Vec<f32> {
+fn fresh(ctx: &std::sync::Arc<slicemap_ao::Context>, desc: &slicemap_ao::ModuleDesc) -> Vec<f32> {
     Rig::new(ctx, &scene(), desc).frame(0)
 }
 
@@ -41,13 +37,12 @@ fn a_frame_recorded_and_thrown_away_loses_nothing() {
         // The first frame would build the static cache; it is recorded, never submitted.
         let cmd = rig.submit.begin().unwrap();
         let projection = rig.projection();
-        let inputs = rig.gbuffer.record_for_ao(
-            cmd,
-            &rig.geometry,
-            &rig.transforms,
-            rig.camera.view(),
-            projection,
-        );
+        let (geometry, transforms) = (&rig.geometry, &rig.transforms);
+        // SAFETY: `cmd` was just begun; it is reset below without being submitted.
+        let inputs = unsafe {
+            rig.gbuffer
+                .record_for_ao(cmd, geometry, transforms, rig.camera.view(), projection)
+        };
         // SAFETY: `cmd` was just begun; it is reset below without being submitted.
         unsafe {
             rig.module.begin_frame(cmd, 0).unwrap();
@@ -120,8 +115,8 @@ fn changing_r_rebuilds_the_grid_and_keeps_the_objects() {
 
 /// A host's own 2D view of `image` (what an engine makes of its G-buffer images).
 fn host_view(
-    ctx: &slicemap_ao::vk::Context,
-    image: &slicemap_ao::vk::resources::Image,
+    ctx: &slicemap_ao::Context,
+    image: &slicemap_ao::tooling::gpu::Image,
 ) -> vk::ImageView {
     let info = vk::ImageViewCreateInfo::default()
         .image(image.handle())
@@ -141,13 +136,10 @@ fn frame_with_views(
 ) -> Vec<f32> {
     let cmd = rig.submit.begin().unwrap();
     let projection = rig.projection();
-    let inputs = gbuffer.record_for_ao(
-        cmd,
-        &rig.geometry,
-        &rig.transforms,
-        camera.view(),
-        projection,
-    );
+    let (geometry, transforms) = (&rig.geometry, &rig.transforms);
+    // SAFETY: `cmd` was just begun; the G-buffer lives until the wait below.
+    let inputs =
+        unsafe { gbuffer.record_for_ao(cmd, geometry, transforms, camera.view(), projection) };
     let inputs = slicemap_ao::AoInputs {
         depth,
         normal,
@@ -158,7 +150,7 @@ fn frame_with_views(
         rig.module.begin_frame(cmd, 0).unwrap();
         rig.module.record_frame(cmd, 0, &inputs).unwrap();
         rig.module
-            .record_ao_readback(cmd, 0, &rig.readback)
+            .record_ao_readback(cmd, 0, rig.readback.handle(), 0, rig.readback.size())
             .unwrap();
     }
     rig.submit.submit_and_wait().unwrap();
@@ -169,7 +161,7 @@ fn frame_with_views(
 /// The host destroys its G-buffer views and makes new ones of other images (drawn from a moved
 /// camera): the frame must equal a fresh module's. Returns whether the new views came back with
 /// the old handle values (in any order).
-fn recreated_views_case(ctx: &std::sync::Arc<slicemap_ao::vk::Context>) -> bool {
+fn recreated_views_case(ctx: &std::sync::Arc<slicemap_ao::Context>) -> bool {
     let desc = module_desc(&scene(), 40, 32, 1);
     let mut rig = Rig::new(ctx, &scene(), &desc);
     let first_camera = rig.camera;
@@ -214,7 +206,7 @@ fn recreated_gbuffer_views_are_read_afresh() {
 
 #[test]
 fn recreated_gbuffer_views_with_reused_handle_values_are_read_afresh() {
-    let ctx = slicemap_ao::vk::Context::new(&Default::default()).unwrap();
+    let ctx = slicemap_ao::Context::new(&Default::default()).unwrap();
     let reused = recreated_views_case(&ctx);
     println!("handle values reused without the layer: {reused}");
 }
@@ -241,32 +233,33 @@ fn two_views_in_one_slot() {
         let cmd = rig.submit.begin().unwrap();
         let projection = rig.projection();
         let (geometry, transforms) = (&rig.geometry, &rig.transforms);
-        let first =
-            rig.gbuffer
-                .record_for_ao(cmd, geometry, transforms, first_camera.view(), projection);
-        let second = second_gbuffer.record_for_ao(
-            cmd,
-            geometry,
-            transforms,
-            second_camera.view(),
-            projection,
-        );
-        target_writable(ctx, cmd, &target);
+        // SAFETY: `cmd` was just begun; both G-buffers live until the wait below.
+        let (first, second) = unsafe {
+            let first_view = first_camera.view();
+            let second_view = second_camera.view();
+            (
+                rig.gbuffer
+                    .record_for_ao(cmd, geometry, transforms, first_view, projection),
+                second_gbuffer.record_for_ao(cmd, geometry, transforms, second_view, projection),
+            )
+        };
         // SAFETY: `cmd` was just begun; both G-buffers, the target and the readbacks live
         // until the wait below.
         unsafe {
+            target_writable(ctx, cmd, &target);
             rig.module.begin_frame(cmd, 0).unwrap();
             rig.module.record_voxelize(cmd, 0).unwrap();
             rig.module.record_repack(cmd, 0).unwrap();
             rig.module
-                .record_ao(cmd, 0, &first, Some(&AoTarget::of(&target)))
+                .record_ao(cmd, 0, &first, Some(&target.ao_target()))
                 .unwrap();
             rig.module.record_ao(cmd, 0, &second, None).unwrap();
             rig.module
-                .record_ao_readback(cmd, 0, &rig.readback)
+                .record_ao_readback(cmd, 0, rig.readback.handle(), 0, rig.readback.size())
                 .unwrap();
+            let (b, prev) = (target_readback.handle(), Access::ColorAttachmentWrite);
+            target.record_copy_to_buffer(cmd, prev, b, 0);
         }
-        target.record_copy_to_buffer(cmd, Access::ColorAttachmentWrite, &target_readback);
         rig.submit.submit_and_wait().unwrap();
         rig.module.frame_submitted(0).unwrap();
         assert_eq!(max_diff(&unorm16(&target_readback), &expected_first), 0.0);
@@ -336,7 +329,7 @@ fn the_module_can_move_to_and_be_shared_with_other_threads() {
     // No Cell and no raw pointer in the module: an engine may record from a worker thread.
     fn send_and_sync<T: Send + Sync>() {}
     send_and_sync::<slicemap_ao::AoModule>();
-    send_and_sync::<slicemap_ao::vk::Context>();
+    send_and_sync::<slicemap_ao::Context>();
 }
 
 /// A frame open when `resize` discards it, submitted anyway by the host, then `set_radius`
@@ -350,7 +343,8 @@ fn a_discarded_frame_submitted_anyway_keeps_its_objects_until_its_slot_is_begun(
         let mut rig = Rig::new(ctx, &scene(), &desc);
         rig.frame(0);
         let cmd = rig.submit.begin().unwrap();
-        let inputs = rig.own_inputs(cmd);
+        // SAFETY: `cmd` was just begun; the G-buffer lives until the wait.
+        let inputs = unsafe { rig.own_inputs(cmd) };
         // SAFETY: `cmd` was just begun; the host waited for slot 0's previous frame.
         unsafe {
             rig.module.begin_frame(cmd, 0).unwrap();

@@ -6,13 +6,14 @@ use ash::vk;
 use common::validated;
 use glam::{DMat4, DVec3};
 use gpu_allocator::MemoryLocation;
-use slicemap_ao::module::{AoModule, ModuleDesc, Motion, ObjectDesc, Pass};
-use slicemap_ao::passes::voxelize::{IndexRef, MeshRef};
-use slicemap_ao::passes::voxelize_surface::Voxelization;
+use slicemap_ao::tooling::gpu::Buffer;
+use slicemap_ao::tooling::gpu::OneShot;
 use slicemap_ao::tooling::scene::Scene;
+use slicemap_ao::tooling::Voxelization;
 use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
-use slicemap_ao::vk::commands::OneShot;
-use slicemap_ao::vk::resources::Buffer;
+use slicemap_ao::AoScale;
+use slicemap_ao::{AoModule, ModuleDesc, Motion, ObjectDesc, Pass};
+use slicemap_ao::{IndexRef, MeshRef};
 
 fn settings(s: &Scene) -> Settings {
     Settings {
@@ -64,7 +65,7 @@ fn cached_statics_give_the_same_slicemap_and_ao_as_voxelizing_everything() {
 /// voxelized as the scene's rule says on `grid` (open meshes and thin solids as surfaces, read
 /// through the index buffer bound as storage).
 fn host_mesh_buffers(
-    ctx: &std::sync::Arc<slicemap_ao::vk::Context>,
+    ctx: &std::sync::Arc<slicemap_ao::Context>,
     scene: &Scene,
     grid: &slicemap_ao::SliceGrid,
     index_type: vk::IndexType,
@@ -99,7 +100,7 @@ fn host_mesh_buffers(
                 base_vertex: base,
             },
             world_from_object: DMat4::from_translation(origin),
-            bounds: slicemap_ao::bounds::Aabb {
+            bounds: slicemap_ao::Aabb {
                 min: b.min - origin,
                 max: b.max - origin,
             },
@@ -205,7 +206,7 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
                 output_format: vk::Format::R8_UNORM,
                 frames_in_flight: 1,
                 layout: Default::default(),
-                ao_scale: 1.0,
+                ao_scale: AoScale::Full,
                 count_loads: false,
                 bent_normal_format: None,
                 albedo: None,
@@ -237,7 +238,9 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
                 module.begin_frame(cmd, 0).unwrap();
                 module.record_voxelize(cmd, 0).unwrap();
                 module.record_repack(cmd, 0).unwrap();
-                module.record_slicemap_readback(cmd, &readback).unwrap();
+                module
+                    .record_slicemap_readback(cmd, readback.handle(), 0, readback.size())
+                    .unwrap();
             }
             submit.submit_and_wait().unwrap();
             module.frame_submitted(0).unwrap();
@@ -274,7 +277,7 @@ fn bad_host_input_is_an_error_not_a_panic() {
             output_format: vk::Format::R16_UNORM,
             frames_in_flight: 2,
             layout: Default::default(),
-            ao_scale: 1.0,
+            ao_scale: AoScale::Full,
             count_loads: false,
             bent_normal_format: None,
             albedo: None,

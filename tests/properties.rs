@@ -11,10 +11,10 @@ use common::{compare_with_cpu, rotated, scene, validated};
 use glam::DVec3;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
-use slicemap_ao::bounds::Aabb;
-use slicemap_ao::grid::{GridLimits, SliceGrid, MAX_SLICES};
 use slicemap_ao::tooling::scene::{cuboid, uv_sphere, Object};
+use slicemap_ao::Aabb;
 use slicemap_ao::Error;
+use slicemap_ao::{GridLimits, SliceGrid, MAX_SLICES};
 
 fn vec3(range: std::ops::Range<f64>) -> impl Strategy<Value = DVec3> {
     (range.clone(), range.clone(), range).prop_map(|(x, y, z)| DVec3::new(x, y, z))
@@ -89,7 +89,7 @@ proptest! {
 fn run_on_gpu<S: Strategy>(
     cases: u32,
     strategy: S,
-    test: impl Fn(&std::sync::Arc<slicemap_ao::vk::Context>, S::Value) -> Result<(), TestCaseError>,
+    test: impl Fn(&std::sync::Arc<slicemap_ao::Context>, S::Value) -> Result<(), TestCaseError>,
 ) {
     let cases = std::env::var("PROPTEST_CASES")
         .ok()
@@ -134,7 +134,7 @@ fn solid() -> impl Strategy<Value = Object> {
 
 /// Bit-exact outside the CPU's ambiguous voxels, with few of those.
 fn check(
-    ctx: &std::sync::Arc<slicemap_ao::vk::Context>,
+    ctx: &std::sync::Arc<slicemap_ao::Context>,
     objects: Vec<Object>,
     r: f64,
 ) -> Result<(), TestCaseError> {

@@ -6,10 +6,10 @@ mod common;
 
 use common::{camera_of, open_quad, pixel_rays, scene, validated};
 use glam::DVec3;
-use slicemap_ao::bounds::Aabb;
 use slicemap_ao::tooling::scene::{cuboid, Scene};
 use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
-use slicemap_ao::vk::Context;
+use slicemap_ao::Aabb;
+use slicemap_ao::Context;
 use std::sync::Arc;
 
 fn settings(scene: &Scene, width: u32, height: u32) -> Settings {

@@ -8,14 +8,14 @@ mod common;
 
 use common::{compare_with_cpu, rotated, scene, translated, validated, Comparison};
 use glam::DVec3;
-use slicemap_ao::passes::voxelize_surface::Voxelization;
 use slicemap_ao::tooling::baselines::gtao::GtaoParams;
 use slicemap_ao::tooling::baselines::Method;
 use slicemap_ao::tooling::reference::ao::{references, ReferenceOptions};
 use slicemap_ao::tooling::report::{error_stats, ErrorStats};
 use slicemap_ao::tooling::scene::{cuboid, Object, Scene, SceneDefaults, ThinRule};
+use slicemap_ao::tooling::Voxelization;
 use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
-use slicemap_ao::vk::Context;
+use slicemap_ao::Context;
 use slicemap_ao::SliceGrid;
 use std::sync::Arc;
 

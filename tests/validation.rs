@@ -102,7 +102,7 @@ fn cli_is_clean_with_the_layer_injected_from_outside() {
     // The layer creates its log when it loads: its presence proves the injection took effect.
     let text =
         std::fs::read_to_string(&log).expect("the injected layer wrote no log: it did not load");
-    let allowed = slicemap_ao::vk::validation::ALLOW_LIST;
+    let allowed = slicemap_ao::ALLOW_LIST;
     let bad: Vec<&str> = text
         .lines()
         .filter(|l| {

@@ -7,13 +7,15 @@ use ash::vk;
 use glam::{DMat4, DVec3};
 use gpu_allocator::vulkan::Allocator;
 use gpu_allocator::MemoryLocation;
-use slicemap_ao::module::{AoModule, ModuleDesc, Motion, ObjectId, Pass, PassTimings};
+use slicemap_ao::tooling::gpu::messenger_create_info;
+use slicemap_ao::tooling::gpu::Buffer;
 use slicemap_ao::tooling::host::gbuffer::GBufferPass;
 use slicemap_ao::tooling::host::geometry::SceneGeometry;
 use slicemap_ao::tooling::scene::Scene;
-use slicemap_ao::vk::resources::Buffer;
-use slicemap_ao::vk::validation::{messenger_create_info, ValidationLog};
-use slicemap_ao::vk::{create_allocator, create_device, Context, EnabledFeatures, HostDevice};
+use slicemap_ao::AoScale;
+use slicemap_ao::ValidationLog;
+use slicemap_ao::{create_allocator, create_device, Context, EnabledFeatures, HostDevice};
+use slicemap_ao::{AoModule, ModuleDesc, Motion, ObjectId, Pass, PassTimings};
 use slicemap_ao::{Error, Result};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -118,7 +120,7 @@ fn create_host_vulkan(validate: bool, log: Option<&Arc<ValidationLog>>) -> Resul
                     .contains(vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE)
             })
             .ok_or_else(|| Error::Unsupported("no graphics queue".into()))? as u32;
-    // A real engine checks the features slicemap-ao needs (slicemap_ao::vk::REQUIRED_FEATURES)
+    // A real engine checks the features slicemap-ao needs (slicemap_ao::REQUIRED_FEATURES)
     // are supported, enables them with its own, and remembers what it enabled.
     let (device, enabled) = create_device(&instance, physical_device, queue_family)?;
     let queue = unsafe { device.get_device_queue(queue_family, 0) };
@@ -212,7 +214,7 @@ fn run_frames(
             output_format: vk::Format::R16_UNORM,
             frames_in_flight: config.frames_in_flight,
             layout: Default::default(),
-            ao_scale: 1.0,
+            ao_scale: AoScale::Full,
             count_loads: false,
             bent_normal_format: None,
             albedo: None,
@@ -240,7 +242,7 @@ fn run_frames(
         height: config.height,
     };
     let mut frames = Vec::new();
-    for slot in 0..config.frames_in_flight {
+    for _ in 0..config.frames_in_flight {
         let pool = unsafe {
             dev.create_command_pool(
                 &vk::CommandPoolCreateInfo::default().queue_family_index(host.queue_family),
@@ -256,9 +258,6 @@ fn run_frames(
             .map_err(vk_err("vkAllocateCommandBuffers"))?[0];
         let fence = unsafe { dev.create_fence(&vk::FenceCreateInfo::default(), None) }
             .map_err(vk_err("vkCreateFence"))?;
-        ctx.name(pool, &format!("host pool {slot}"));
-        ctx.name(cmd, &format!("host frame {slot}"));
-        ctx.name(fence, &format!("host fence {slot}"));
         frames.push(HostFrame {
             pool,
             cmd,
@@ -353,15 +352,25 @@ fn run_frames(
             // writes are visible to the module's AO pass, which samples them.
             let aspect = config.width as f64 / config.height as f64;
             let projection = camera.projection(aspect, 0.05);
-            let inputs =
+            // SAFETY: `cmd` is recording; the slot's G-buffer and the geometry outlive its frame.
+            let inputs = unsafe {
                 fr.gbuffer
-                    .record_for_ao(cmd, &geometry, &transforms, camera.view(), projection);
+                    .record_for_ao(cmd, &geometry, &transforms, camera.view(), projection)
+            };
             // SAFETY: the slot's G-buffer views live in `frames`, in the state `inputs` names.
             unsafe { module.record_ao(cmd, slot, &inputs, None)? };
             if let Some((every, _)) = &config.png {
                 if f % every == 0 {
                     // SAFETY: inside the open frame; the readback lives in `frames`.
-                    unsafe { module.record_ao_readback(cmd, slot, &fr.readback)? };
+                    unsafe {
+                        module.record_ao_readback(
+                            cmd,
+                            slot,
+                            fr.readback.handle(),
+                            0,
+                            fr.readback.size(),
+                        )?
+                    };
                     fr.pending_png = Some(f);
                 }
             }

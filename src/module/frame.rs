@@ -6,8 +6,9 @@ use super::objects::PlacedDraw;
 use super::SkipBarrier;
 use super::{AoModule, Motion, OpenFrame, Pass, PassTimings};
 use crate::cascade::{Cascade, ColumnRect, Placement};
+use crate::desc::{AoInputs, AoTarget};
 use crate::error::{Error, Result};
-use crate::passes::ao::{AoInputs, AoTarget, CascadeLevelView, LoadCount};
+use crate::passes::ao::{CascadeLevelView, LoadCount};
 use crate::passes::repack::RepackSources;
 use crate::passes::voxelize::VoxelRegion;
 use crate::vk::barrier::{self, Access};
@@ -670,42 +671,47 @@ impl AoModule {
     }
 
     /// The slot's AO image (the module's output format); see [`Self::record_ao`] for its state.
-    pub fn ao_image(&self, slot: usize) -> Result<&Image> {
+    pub fn ao_image(&self, slot: usize) -> Result<AoTarget> {
         self.check_slot(slot)?;
-        Ok(&self.gpu.screen.images[slot].ao)
+        Ok(AoTarget::of(&self.gpu.screen.images[slot].ao))
     }
 
     /// The slot's bent-normal image ([`ModuleDesc::bent_normal_format`](super::ModuleDesc::bent_normal_format)),
     /// `None` when the module writes none. After [`Self::record_ao`] it holds colour-attachment
     /// writes (COLOR_ATTACHMENT_OUTPUT, COLOR_ATTACHMENT_WRITE) in COLOR_ATTACHMENT_OPTIMAL;
     /// frames recorded with [`Self::record_ao_counting_loads`] leave it as it was.
-    pub fn bent_normal_image(&self, slot: usize) -> Result<Option<&Image>> {
+    pub fn bent_normal_image(&self, slot: usize) -> Result<Option<AoTarget>> {
         self.check_slot(slot)?;
-        Ok(self.gpu.screen.images[slot].bent.as_ref())
+        Ok(self.gpu.screen.images[slot].bent.as_ref().map(AoTarget::of))
     }
 
-    /// Records a copy of the slot's bent-normal image into `buffer` (texels of the module's
-    /// bent-normal format, rows top first), in the open frame.
+    /// Records a copy of the slot's bent-normal image into `buffer` from byte `offset` on
+    /// (texels of the module's bent-normal format, rows top first, tightly packed), in the open
+    /// frame. Its contents are visible to host reads once the frame completed.
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer, when
-    /// the module writes no bent normals, or for a buffer smaller than the image or without
-    /// TRANSFER_DST usage.
+    /// the module writes no bent normals, when `size` is less than the image's bytes, or for an
+    /// `offset` that is not a multiple of the texel size.
     ///
     /// # Safety
-    /// As [`Self::record_voxelize`].
+    /// As [`Self::record_voxelize`]; and `buffer` is the device's, has TRANSFER_DST usage,
+    /// holds `size` bytes from `offset` and lives until the frame completes.
     pub unsafe fn record_bent_normal_readback(
         &mut self,
         cmd: vk::CommandBuffer,
         slot: usize,
-        buffer: &Buffer,
+        buffer: vk::Buffer,
+        offset: vk::DeviceSize,
+        size: vk::DeviceSize,
     ) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
         let bent = self.gpu.screen.images[slot].bent.as_ref().ok_or_else(|| {
             Error::InvalidArgument("the module was built without bent normals".into())
         })?;
-        check_readback("bent-normal", bent, buffer)?;
-        let access = bent.record_copy_to_buffer(cmd, self.live.slots[slot].bent, buffer);
+        check_readback("bent-normal", bent, offset, size)?;
+        let prev = self.live.slots[slot].bent;
+        let access = unsafe { bent.record_copy_to_buffer(cmd, prev, buffer, offset) };
         self.live.slots[slot].bent = access;
         Ok(())
     }
@@ -724,50 +730,57 @@ impl AoModule {
         Ok(t)
     }
 
-    /// Records a copy of the slot's AO image into `buffer` (R8 or R16 texels, rows top first),
-    /// in the open frame.
+    /// Records a copy of the slot's AO image into `buffer` from byte `offset` on (R8 or R16
+    /// texels, rows top first, tightly packed), in the open frame. Its contents are visible to
+    /// host reads once the frame completed.
     ///
     /// # Errors
-    /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer, or
-    /// for a buffer smaller than the image or without TRANSFER_DST usage.
+    /// [`Error::InvalidArgument`] without an open frame of this slot and command buffer, when
+    /// `size` is less than the image's bytes, or for an `offset` that is not a multiple of the
+    /// texel size.
     ///
     /// # Safety
-    /// As [`Self::record_voxelize`].
+    /// As [`Self::record_bent_normal_readback`].
     pub unsafe fn record_ao_readback(
         &mut self,
         cmd: vk::CommandBuffer,
         slot: usize,
-        buffer: &Buffer,
+        buffer: vk::Buffer,
+        offset: vk::DeviceSize,
+        size: vk::DeviceSize,
     ) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
         let ao = &self.gpu.screen.images[slot].ao;
-        check_readback("AO", ao, buffer)?;
-        let access = ao.record_copy_to_buffer(cmd, self.live.slots[slot].ao, buffer);
+        check_readback("AO", ao, offset, size)?;
+        let prev = self.live.slots[slot].ao;
+        let access = unsafe { ao.record_copy_to_buffer(cmd, prev, buffer, offset) };
         self.live.slots[slot].ao = access;
         Ok(())
     }
 
-    /// Records a copy of the latest repacked slicemap into `buffer` (layer after layer, rows of
-    /// texels; [`SlicemapBits`](crate::passes::repack::SlicemapBits) decodes it), for checks and
-    /// debugging, in the open frame: level 0's for a cascade (see
+    /// Records a copy of the latest repacked slicemap into `buffer` from byte `offset` on
+    /// (layer after layer, rows of 16-byte texels in the module's [`SlicemapLayout`](crate::SlicemapLayout)), for
+    /// checks and debugging, in the open frame: level 0's for a cascade (see
     /// [`Self::record_level_slicemap_readback`]).
     ///
     /// # Errors
-    /// [`Error::InvalidArgument`] without an open frame in `cmd` or before any repack; what
-    /// [`Buffer::record_copy_to`] returns.
+    /// [`Error::InvalidArgument`] without an open frame in `cmd`, before any repack, or when
+    /// `size` is less than the slicemap's bytes.
     ///
     /// # Safety
-    /// As [`Self::record_voxelize`].
+    /// As [`Self::record_bent_normal_readback`].
     pub unsafe fn record_slicemap_readback(
         &mut self,
         cmd: vk::CommandBuffer,
-        buffer: &Buffer,
+        buffer: vk::Buffer,
+        offset: vk::DeviceSize,
+        size: vk::DeviceSize,
     ) -> Result<()> {
-        unsafe { self.record_level_slicemap_readback(cmd, 0, buffer) }
+        unsafe { self.record_level_slicemap_readback(cmd, 0, buffer, offset, size) }
     }
 
     /// Like [`Self::record_slicemap_readback`] for one cascade level. A level's storage is
-    /// toroidal: lattice column g is at column g mod n (see [`crate::cascade`]).
+    /// toroidal: lattice column g is at column g mod n (see [`Cascade`](crate::Cascade)).
     ///
     /// # Errors
     /// As [`Self::record_slicemap_readback`]; and for a level out of range.
@@ -778,7 +791,9 @@ impl AoModule {
         &mut self,
         cmd: vk::CommandBuffer,
         level: usize,
-        buffer: &Buffer,
+        buffer: vk::Buffer,
+        offset: vk::DeviceSize,
+        size: vk::DeviceSize,
     ) -> Result<()> {
         self.check_open(cmd, None)?;
         let slot = self
@@ -793,19 +808,31 @@ impl AoModule {
         })?;
         let s = &l.slots[slot];
         let t = &mut self.live.levels[level];
-        t.slicemap[slot] = s.slicemap.record_copy_to(cmd, t.slicemap[slot], buffer)?;
+        t.slicemap[slot] = unsafe {
+            s.slicemap
+                .record_copy_to(cmd, t.slicemap[slot], buffer, offset, size)?
+        };
         Ok(())
     }
 }
 
-/// A readback of `image` into `buffer` needs TRANSFER_DST usage and room for every texel.
-fn check_readback(what: &str, image: &Image, buffer: &Buffer) -> Result<()> {
+/// A readback of `image` needs room for every texel, at an offset of whole texels.
+fn check_readback(
+    what: &str,
+    image: &Image,
+    offset: vk::DeviceSize,
+    size: vk::DeviceSize,
+) -> Result<()> {
     let need = image.byte_size();
-    if buffer.size() < need || !buffer.usage().contains(vk::BufferUsageFlags::TRANSFER_DST) {
+    if size < need {
         return Err(Error::InvalidArgument(format!(
-            "{what} readback needs a TRANSFER_DST buffer of at least {need} bytes, got {} bytes with {:?}",
-            buffer.size(),
-            buffer.usage()
+            "{what} readback needs {need} bytes, got {size}"
+        )));
+    }
+    if offset % image.texel_bytes() != 0 {
+        return Err(Error::InvalidArgument(format!(
+            "{what} readback offset {offset} is not a multiple of the texel size, {} bytes",
+            image.texel_bytes()
         )));
     }
     Ok(())

@@ -1,58 +1,10 @@
-//! `AoModule`: the engine-facing module. It owns the slicemap (grid, passes, per-frame
-//! resources) and records its passes into command buffers the host hands in; it never submits,
-//! waits or creates command buffers on the per-frame path.
-//!
-//! # Frames in flight
-//! Per-frame resources live in `frames_in_flight` slots: the frame's slabs (moving objects),
-//! the repacked slicemap, the AO image and a timestamp query pool. The host records frame N+1
-//! into another slot while frame N executes. All slots are used on one queue: barriers order
-//! accesses across frames in submission order.
-//!
-//! # The frame lifecycle: how the module learns what the GPU did
-//! The module never waits; the host tells it two things.
-//! - [`AoModule::begin_frame`]`(cmd, slot)` opens a frame and says that the slot's previous
-//!   submission has **completed** (the host waited for its fence, as for its own per-frame
-//!   resources). That is how the module learns which frames are done: objects it retired (on
-//!   [`AoModule::resize`] or [`AoModule::set_radius`]) are destroyed once every slot that was
-//!   in flight or open when they were retired has been begun again.
-//! - [`AoModule::frame_submitted`]`(slot)` says that the open frame was **submitted**. Only
-//!   then does the state the frame leaves behind (the static cache marked built, the tracked
-//!   layouts and accesses, the latest slicemap) become the module's: a frame recorded and
-//!   thrown away (swapchain out of date) is simply never marked submitted, and the next
-//!   `begin_frame` starts again from the last submitted frame.
-//!
-//! One frame is open at a time; every `record_*` needs the open frame's slot and command
-//! buffer and is an error otherwise.
-//!
-//! # Cascades
-//! A scene whose single grid does not fit [`ModuleDesc::cascade`]'s budget gets camera-following
-//! levels ([`crate::cascade`]): every per-level resource (passes, slabs, slicemaps, static
-//! slabs) exists once per level, the AO pass blends the levels, and the camera comes from
-//! [`AoModule::set_camera_view`] (which [`AoModule::record_frame`] calls with its inputs).
-//!
-//! # Static and dynamic objects
-//! Static objects are voxelized once into cached slabs, again only when one of them is added,
-//! moved or removed; dynamic objects are voxelized every frame into the slot's slabs. The
-//! repack takes the union of both.
-//!
-//! # Recording a frame
-//! [`AoModule::record_frame`] records everything after `begin_frame`. A host may instead
-//! record any of [`AoModule::record_voxelize`], [`AoModule::record_repack`],
-//! [`AoModule::record_ao`] (for instance only the AO, reusing the last frame's voxels, or the
-//! AO of two views into two targets). Each is recorded outside any render pass instance.
-//!
-//! Nothing is submitted or waited on while recording, and every pipeline exists from
-//! [`AoModule::new`] on (for every vertex position format and normal encoding; through the
-//! host's pipeline cache with [`AoModule::with_pipeline_cache`]); descriptors are pushed into
-//! the command buffer (VK_KHR_push_descriptor), so nothing is cached by the host's handle
-//! values. The one object recording can create is the overlap scratch slab image (and its
-//! descriptor sets), the first time objects overlap (counted in the memory check from the
-//! start); the merge's pipeline exists from the start like the others.
+//! `AoModule`: the engine-facing module (see [`AoModule`] for the frame lifecycle).
 
 use crate::cascade::{level_bytes, Cascade, Placement};
+use crate::desc::{AoScale, Estimator};
 use crate::error::{Error, Result};
 use crate::grid::{GridLimits, SliceGrid};
-use crate::passes::ao::{AoPass, AoPassDesc, Estimator, SAMPLE_FORMAT};
+use crate::passes::ao::{AoPass, AoPassDesc, SAMPLE_FORMAT};
 use crate::passes::repack::RepackPass;
 use crate::passes::upsample::UpsamplePass;
 use crate::passes::voxelize::VoxelizePass;
@@ -63,12 +15,11 @@ use crate::vk::Context;
 use ash::vk;
 use std::sync::Arc;
 
-mod desc;
 mod frame;
 mod objects;
 mod timings;
 
-pub use desc::{ModuleDesc, Motion, ObjectDesc, ObjectId};
+pub use crate::desc::{ModuleDesc, Motion, ObjectDesc};
 #[cfg(feature = "tooling")]
 pub(crate) use timings::median;
 pub use timings::{Pass, PassTimings};
@@ -76,10 +27,64 @@ pub use timings::{Pass, PassTimings};
 use frame::LevelSlot;
 use objects::{Object, PlacedDraw};
 
+/// Handle of an object in one [`AoModule`](AoModule), returned by
+/// [`AoModule::add_object`](AoModule::add_object); ids are not
+/// reused within a module.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ObjectId(u64);
+
 /// The engine-facing AO module: builds the slicemap from the host's meshes and the AO image from
-/// the host's G-buffer, recording into command buffers the host owns and submits (see the
-/// [module docs](self) for the frame lifecycle and partial recording).
+/// the host's G-buffer, recording into command buffers the host owns and submits. It never
+/// submits, waits or creates command buffers on the per-frame path.
 ///
+/// # Frames in flight
+/// Per-frame resources live in `frames_in_flight` slots: the frame's slabs (moving objects),
+/// the repacked slicemap, the AO image and a timestamp query pool. The host records frame N+1
+/// into another slot while frame N executes. All slots are used on one queue: barriers order
+/// accesses across frames in submission order.
+///
+/// # The frame lifecycle: how the module learns what the GPU did
+/// The module never waits; the host tells it two things.
+/// - [`AoModule::begin_frame`]`(cmd, slot)` opens a frame and says that the slot's previous
+///   submission has **completed** (the host waited for its fence, as for its own per-frame
+///   resources). That is how the module learns which frames are done: objects it retired (on
+///   [`AoModule::resize`] or [`AoModule::set_radius`]) are destroyed once every slot that was
+///   in flight or open when they were retired has been begun again.
+/// - [`AoModule::frame_submitted`]`(slot)` says that the open frame was **submitted**. Only
+///   then does the state the frame leaves behind (the static cache marked built, the tracked
+///   layouts and accesses, the latest slicemap) become the module's: a frame recorded and
+///   thrown away (swapchain out of date) is simply never marked submitted, and the next
+///   `begin_frame` starts again from the last submitted frame.
+///
+/// One frame is open at a time; every `record_*` needs the open frame's slot and command
+/// buffer and is an error otherwise.
+///
+/// # Cascades
+/// A scene whose single grid does not fit [`ModuleDesc::cascade`]'s budget gets camera-following
+/// levels ([`Cascade`]): every per-level resource (passes, slabs, slicemaps, static
+/// slabs) exists once per level, the AO pass blends the levels, and the camera comes from
+/// [`AoModule::set_camera_view`] (which [`AoModule::record_frame`] calls with its inputs).
+///
+/// # Static and dynamic objects
+/// Static objects are voxelized once into cached slabs, again only when one of them is added,
+/// moved or removed; dynamic objects are voxelized every frame into the slot's slabs. The
+/// repack takes the union of both.
+///
+/// # Recording a frame
+/// [`AoModule::record_frame`] records everything after `begin_frame`. A host may instead
+/// record any of [`AoModule::record_voxelize`], [`AoModule::record_repack`],
+/// [`AoModule::record_ao`] (for instance only the AO, reusing the last frame's voxels, or the
+/// AO of two views into two targets). Each is recorded outside any render pass instance.
+///
+/// Nothing is submitted or waited on while recording, and every pipeline exists from
+/// [`AoModule::new`] on (for every vertex position format and normal encoding; through the
+/// host's pipeline cache with [`AoModule::with_pipeline_cache`]); descriptors are pushed into
+/// the command buffer (VK_KHR_push_descriptor), so nothing is cached by the host's handle
+/// values. The one object recording can create is the overlap scratch slab image (and its
+/// descriptor sets), the first time objects overlap (counted in the memory check from the
+/// start); the merge's pipeline exists from the start like the others.
+///
+/// # Ownership
 /// Everything it creates (images, buffers, pipelines, query pools) is allocated from the
 /// [`Context`]'s device and allocator and freed on drop: the host must have waited for every
 /// submission that uses the module (each slot's fence, or `vkDeviceWaitIdle`) before dropping
@@ -330,7 +335,7 @@ impl AoModule {
     /// Changes the image size (of the host's depth and normal images and the AO output),
     /// keeping the objects, the grid and the static cache: only the AO and upsample passes and
     /// the slots' AO images are rebuilt. The old ones are destroyed once the frames that may
-    /// use them have completed (see the [module docs](self)). An open frame is discarded: its
+    /// use them have completed (see "The frame lifecycle" above). An open frame is discarded: its
     /// state is not committed (its command buffer, if the host still submits it, stays valid).
     ///
     /// # Errors
@@ -688,15 +693,7 @@ fn check_desc(ctx: &Context, desc: &ModuleDesc) -> Result<u32> {
             desc.frames_in_flight
         )));
     }
-    let scale = match desc.ao_scale {
-        1.0 => 1,
-        0.5 => 2,
-        other => {
-            return Err(Error::InvalidArgument(format!(
-                "AO scale must be 1 or 0.5, got {other}"
-            )))
-        }
-    };
+    let scale = desc.ao_scale.divisor();
     if desc.count_loads && !ctx.enabled_features().fragment_stores_and_atomics {
         return Err(Error::Unsupported(
             "counting loads needs fragmentStoresAndAtomics enabled on the device".into(),
@@ -787,7 +784,7 @@ fn check_memory(
     let pixels = desc.width as u64 * desc.height as u64;
     // The AO pass's samples (SAMPLE_FORMAT, 16 bytes), at half resolution or for the cosine
     // estimator.
-    let samples = if desc.ao_scale == 0.5 {
+    let samples = if desc.ao_scale == AoScale::Half {
         pixels / 4 * 16
     } else if desc.estimator != Estimator::Sphere {
         pixels * 16

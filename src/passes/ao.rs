@@ -15,21 +15,19 @@
 //! of its own so that passes without it run the module they ran before; brick layouts at full
 //! resolution only), and the multi-bounce fit applied to the AO (`glsl/multi_bounce.glsl`).
 
-use super::repack::SlicemapLayout;
-use super::voxelize_surface::ThinSolidWidth;
-use crate::cascade::MAX_LEVELS;
+use crate::desc::{AoInputs, Estimator, NormalEncoding, NormalSpace, SlicemapLayout, MAX_LEVELS};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{
-    begin_rendering, cleared_attachment, Descriptor, GraphicsDesc, Pipeline, PipelineSet,
-    PushDescriptorLayout,
+    begin_rendering, cleared_attachment, specialization_constants, Descriptor, GraphicsDesc,
+    Pipeline, PipelineSet, PushDescriptorLayout, Specialization,
 };
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
 use ash::vk;
-use glam::{DMat3, DMat4};
+use glam::DMat3;
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
@@ -86,254 +84,6 @@ pub const SAMPLE_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 /// reconstruction error.
 pub const SURFACE_OFFSET_VOXELS: f32 = 0.5 + 1.0 / 256.0;
 
-/// What the AO pass estimates at each pixel.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Estimator {
-    /// The paper's quantity: the empty fraction of the tangent sphere of radius R above the
-    /// shaded point, integrated densely over the slicemap's columns.
-    Sphere,
-    /// What ray-traced AO computes: the cosine-weighted fraction of the hemisphere around the
-    /// normal whose segments of length 2R meet no filled voxel, over `directions` fixed
-    /// directions (1 to [`Estimator::MAX_DIRECTIONS`]) in each pixel's tangent frame, each
-    /// 2x2 block of pixels marching four interleaved sets that the upsample pass averages (see
-    /// `glsl/ao_cosine.glsl`). Brick layouts only.
-    Cosine {
-        /// Directions per pixel.
-        directions: u32,
-    },
-}
-
-impl Default for Estimator {
-    /// The cosine estimator with [`Estimator::DEFAULT_DIRECTIONS`].
-    fn default() -> Self {
-        Self::cosine()
-    }
-}
-
-impl Estimator {
-    /// The most directions [`Estimator::Cosine`] takes.
-    pub const MAX_DIRECTIONS: u32 = 64;
-    /// The cosine estimator's default direction count.
-    pub const DEFAULT_DIRECTIONS: u32 = 8;
-
-    /// The cosine estimator with its default direction count.
-    pub const fn cosine() -> Self {
-        Estimator::Cosine {
-            directions: Self::DEFAULT_DIRECTIONS,
-        }
-    }
-
-    /// "sphere" or "cosine".
-    pub fn name(self) -> &'static str {
-        match self {
-            Estimator::Sphere => "sphere",
-            Estimator::Cosine { .. } => "cosine",
-        }
-    }
-
-    /// The cosine estimator's direction count (`None` for the sphere).
-    pub fn directions(self) -> Option<u32> {
-        match self {
-            Estimator::Sphere => None,
-            Estimator::Cosine { directions } => Some(directions),
-        }
-    }
-
-    /// Checks the direction count.
-    ///
-    /// # Errors
-    /// [`Error::InvalidArgument`] for a cosine estimator with 0 or more than
-    /// [`Estimator::MAX_DIRECTIONS`] directions.
-    pub fn check(self) -> Result<()> {
-        match self {
-            Estimator::Cosine { directions }
-                if !(1..=Self::MAX_DIRECTIONS).contains(&directions) =>
-            {
-                Err(Error::InvalidArgument(format!(
-                    "the cosine estimator takes 1 to {} directions, got {directions}",
-                    Self::MAX_DIRECTIONS
-                )))
-            }
-            _ => Ok(()),
-        }
-    }
-
-    /// How the voxelizer draws thin solids for this estimator: by their volume for the
-    /// sphere, opaque to the rays that cross them for the cosine march.
-    pub fn thin_solid_width(self) -> ThinSolidWidth {
-        match self {
-            Estimator::Sphere => ThinSolidWidth::Thickness,
-            Estimator::Cosine { .. } => ThinSolidWidth::AtLeastOneVoxel,
-        }
-    }
-
-    /// Samples per direction of the cosine march for R of `radius` voxels: a voxel apart
-    /// over 2R, at least one.
-    pub fn cosine_steps(radius: f32) -> u32 {
-        ((2.0 * radius as f64).ceil() as u32).max(1)
-    }
-}
-
-/// How the normal image stores a normal.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum NormalEncoding {
-    /// xyz hold the unit normal in [-1, 1] (float or SNORM formats, e.g. RGBA16F).
-    #[default]
-    Xyz,
-    /// xyz hold n * 0.5 + 0.5 (UNORM formats, e.g. RGBA8 or A2B10G10R10).
-    XyzUnorm,
-    /// xy hold the octahedral encoding of the normal in [-1, 1] (e.g. RG16_SNORM or RG16F).
-    Octahedral,
-}
-
-/// Which space the normal image's normals are in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum NormalSpace {
-    /// World-space normals.
-    #[default]
-    World,
-    /// The camera's view space (the `view` matrix of [`AoInputs`]).
-    View,
-}
-
-/// A host's image to write the AO into instead of the module's own: the image, its view and
-/// the view's subresource, described so that the module can check it (Vulkan cannot be asked
-/// what a view was created with) and, at half resolution, move it between the upsample's
-/// storage writes and the colour-attachment state the host hands it in and gets it back in.
-#[derive(Debug, Clone, Copy)]
-pub struct AoTarget {
-    /// The image.
-    pub image: vk::Image,
-    /// A 2D colour view of the image (one layer, one mip level)...
-    pub view: vk::ImageView,
-    /// ...of this subresource of it.
-    pub range: vk::ImageSubresourceRange,
-    /// The image's format: the module's output format.
-    pub format: vk::Format,
-    /// The image's size: the module's image size.
-    pub extent: vk::Extent2D,
-    /// The image's usage: must contain COLOR_ATTACHMENT, and STORAGE for a module at half
-    /// resolution or with the cosine estimator (its upsample is a compute pass).
-    pub usage: vk::ImageUsageFlags,
-}
-
-impl AoTarget {
-    /// The target for one of this crate's images (its whole view).
-    pub fn of(image: &crate::vk::resources::Image) -> Self {
-        Self {
-            image: image.handle(),
-            view: image.view(),
-            range: image.range(),
-            format: image.format(),
-            extent: image.extent(),
-            usage: image.usage(),
-        }
-    }
-
-    /// Checks the target against the output the module writes: `format` and `extent`, with
-    /// `usage` (COLOR_ATTACHMENT, and STORAGE when the module's upsample writes it).
-    ///
-    /// # Errors
-    /// [`Error::InvalidArgument`] naming what differs.
-    pub fn check(
-        &self,
-        format: vk::Format,
-        extent: vk::Extent2D,
-        usage: vk::ImageUsageFlags,
-    ) -> Result<()> {
-        if self.format != format {
-            return Err(Error::InvalidArgument(format!(
-                "AO target format {:?}, the module writes {format:?}",
-                self.format
-            )));
-        }
-        if self.extent != extent {
-            return Err(Error::InvalidArgument(format!(
-                "AO target size {}x{}, the module writes {}x{}",
-                self.extent.width, self.extent.height, extent.width, extent.height
-            )));
-        }
-        if !self.usage.contains(usage) {
-            return Err(Error::InvalidArgument(format!(
-                "AO target usage {:?} lacks {:?}",
-                self.usage,
-                usage & !self.usage
-            )));
-        }
-        if self.range.level_count != 1 || self.range.layer_count != 1 {
-            return Err(Error::InvalidArgument(format!(
-                "AO target view covers {} mip levels and {} layers, not one of each",
-                self.range.level_count, self.range.layer_count
-            )));
-        }
-        Ok(())
-    }
-}
-
-/// One frame's inputs, all the host's.
-#[derive(Debug, Clone, Copy)]
-pub struct AoInputs {
-    /// A view of the depth aspect of the host's depth image (D16, D24S8, D32, D32S8: any
-    /// format the device can sample), in `depth_layout`.
-    pub depth: vk::ImageView,
-    /// DEPTH_READ_ONLY_OPTIMAL, DEPTH_STENCIL_READ_ONLY_OPTIMAL, SHADER_READ_ONLY_OPTIMAL or
-    /// GENERAL ([`DEPTH_INPUT_LAYOUTS`]).
-    pub depth_layout: vk::ImageLayout,
-    /// A view of the host's normal image (colour, any samplable format matching
-    /// `normal_encoding`), in `normal_layout`.
-    pub normal: vk::ImageView,
-    /// SHADER_READ_ONLY_OPTIMAL or GENERAL ([`NORMAL_INPUT_LAYOUTS`]).
-    pub normal_layout: vk::ImageLayout,
-    /// How the normal image stores normals.
-    pub normal_encoding: NormalEncoding,
-    /// Which space the normals are in.
-    pub normal_space: NormalSpace,
-    /// World to view, in f64 (engines keep camera matrices relative to a nearby origin; give the
-    /// true world transform here: the module composes it with the grid in f64).
-    pub view: DMat4,
-    /// View to clip: any invertible projection, reversed Z and infinite far planes included.
-    pub projection: DMat4,
-    /// True when the depth buffer is cleared to 0 and nearer is larger (reversed Z).
-    pub reversed_z: bool,
-}
-
-/// The layouts [`AoInputs::depth_layout`] may name.
-pub const DEPTH_INPUT_LAYOUTS: [vk::ImageLayout; 4] = [
-    vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
-    vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
-    vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-    vk::ImageLayout::GENERAL,
-];
-
-/// The layouts [`AoInputs::normal_layout`] may name.
-pub const NORMAL_INPUT_LAYOUTS: [vk::ImageLayout; 2] = [
-    vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-    vk::ImageLayout::GENERAL,
-];
-
-impl AoInputs {
-    /// The image layouts are ones a sampled image may be read in.
-    ///
-    /// # Errors
-    /// [`Error::InvalidArgument`] for a layout not in [`DEPTH_INPUT_LAYOUTS`] or
-    /// [`NORMAL_INPUT_LAYOUTS`].
-    pub fn check_layouts(&self) -> Result<()> {
-        if !DEPTH_INPUT_LAYOUTS.contains(&self.depth_layout) {
-            return Err(Error::InvalidArgument(format!(
-                "depth_layout {:?} is not one of {DEPTH_INPUT_LAYOUTS:?}",
-                self.depth_layout
-            )));
-        }
-        if !NORMAL_INPUT_LAYOUTS.contains(&self.normal_layout) {
-            return Err(Error::InvalidArgument(format!(
-                "normal_layout {:?} is not one of {NORMAL_INPUT_LAYOUTS:?}",
-                self.normal_layout
-            )));
-        }
-        Ok(())
-    }
-}
-
 /// The push block of the AO and upsample passes: how to get a pixel's point and normal in
 /// voxel coordinates from the host's depth and normal images.
 #[repr(C)]
@@ -377,21 +127,40 @@ impl SurfacePush {
     }
 }
 
-impl NormalEncoding {
-    /// Every encoding: [`AoModule::new`](crate::AoModule::new) creates a pipeline for each.
-    pub const ALL: [NormalEncoding; 3] = [
-        NormalEncoding::Xyz,
-        NormalEncoding::XyzUnorm,
-        NormalEncoding::Octahedral,
-    ];
-
-    /// The shaders' specialization constant for the encoding.
-    pub(crate) fn constant(self) -> u32 {
-        match self {
-            NormalEncoding::Xyz => 0,
-            NormalEncoding::XyzUnorm => 1,
-            NormalEncoding::Octahedral => 2,
-        }
+specialization_constants! {
+    /// `glsl/ao.frag`'s and `glsl/ao_bytes.frag`'s specialization constants, by the
+    /// `constant_id` each shader declares.
+    struct AoConstants {
+        /// The normal image's encoding ([`NormalEncoding::constant`]).
+        encoding: u32 = 0,
+        /// R in voxels.
+        radius: f32 = 1,
+        /// [`SURFACE_OFFSET_VOXELS`].
+        offset: f32 = 2,
+        brick_x: i32 = 3,
+        brick_y: i32 = 4,
+        window_bits: i32 = 5,
+        window_stride: i32 = 6,
+        /// [`LoopShape`]'s fields.
+        windows: i32 = 7,
+        bricks_u: i32 = 8,
+        bricks_v: i32 = 9,
+        reach: i32 = 10,
+        /// The cosine estimator's directions a pixel (0: the sphere).
+        directions: i32 = 11,
+        /// Output pixels per AO pixel along each axis.
+        scale: i32 = 12,
+        bent_encoding: u32 = 13,
+        depth_axis: u32 = 14,
+        /// The multi-bounce albedo, negative for none.
+        albedo: f32 = 15,
+        /// This pipeline's cascade level, -1 without cascades.
+        cascade_level: i32 = 16,
+        cascade_levels: i32 = 17,
+        /// Samples a direction of the cosine march.
+        steps: i32 = 18,
+        writes_samples: i32 = 19,
+        direction_phases: i32 = 20,
     }
 }
 
@@ -515,7 +284,7 @@ pub fn analytic_loads(
     loads
 }
 
-/// What the instrumented AO frame counted ([`AoPass::load_count`]).
+/// What the instrumented AO frame counted ([`AoModule::load_count`](crate::AoModule::load_count)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct LoadCount {
     /// Slicemap texel loads over the frame.
@@ -827,11 +596,6 @@ impl AoPass {
         )
     }
 
-    /// What the pass was built for.
-    pub fn desc(&self) -> &AoPassDesc {
-        &self.desc
-    }
-
     fn pipeline_for(
         &mut self,
         encoding: NormalEncoding,
@@ -852,29 +616,29 @@ impl AoPass {
         let radius = d.voxels_per_radius / (1u32 << level) as f32;
         let shape = LoopShape::new(radius, d.layout);
         let (b, storage) = (d.layout.brick(), d.layout.shape());
-        let constants = [
-            encoding.constant(),
-            radius.to_bits(),
-            SURFACE_OFFSET_VOXELS.to_bits(),
-            storage.x,
-            storage.y,
-            storage.bits,
-            storage.stride,
-            shape.windows as u32,
-            shape.bricks.0 as u32,
-            shape.bricks.1 as u32,
-            shape.reach as u32,
-            d.estimator.directions().unwrap_or(0),
-            d.scale,
-            bent.map_or(0, bent_encoding),
-            d.depth_axis as u32,
-            d.albedo.unwrap_or(-1.0).to_bits(),
-            if cascade { level } else { u32::MAX },
-            d.cascade_levels,
-            Estimator::cosine_steps(radius),
-            d.writes_samples() as u32,
-            d.direction_phases(),
-        ];
+        let constants = Specialization::of(&AoConstants {
+            encoding: encoding.constant(),
+            radius,
+            offset: SURFACE_OFFSET_VOXELS,
+            brick_x: storage.x as i32,
+            brick_y: storage.y as i32,
+            window_bits: storage.bits as i32,
+            window_stride: storage.stride as i32,
+            windows: shape.windows,
+            bricks_u: shape.bricks.0,
+            bricks_v: shape.bricks.1,
+            reach: shape.reach,
+            directions: d.estimator.directions().unwrap_or(0) as i32,
+            scale: d.scale as i32,
+            bent_encoding: bent.map_or(0, bent_encoding),
+            depth_axis: d.depth_axis as u32,
+            albedo: d.albedo.unwrap_or(-1.0),
+            cascade_level: if cascade { level as i32 } else { -1 },
+            cascade_levels: d.cascade_levels as i32,
+            steps: Estimator::cosine_steps(radius) as i32,
+            writes_samples: d.writes_samples() as i32,
+            direction_phases: d.direction_phases() as i32,
+        });
         let (ctx, layout) = (&self.ctx, self.descriptors.layout());
         let cosine = d.estimator != Estimator::Sphere;
         let fragment = match (b, bent, cosine) {

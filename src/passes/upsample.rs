@@ -7,14 +7,29 @@
 //! estimator's interleaved directions (the 3x3 samples around each pixel, one invocation per
 //! 2x2 pixels). A compute pass: it writes its target as a storage image.
 
-use super::ao::{AoInputs, SurfacePush, AO_FORMATS};
+use super::ao::{SurfacePush, AO_FORMATS};
+use crate::desc::AoInputs;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
-use crate::vk::pipeline::{Descriptor, Pipeline, PushDescriptorLayout};
+use crate::vk::pipeline::{
+    specialization_constants, Descriptor, Pipeline, PushDescriptorLayout, Specialization,
+};
 use crate::vk::Context;
 use ash::vk;
 use std::sync::Arc;
+
+specialization_constants! {
+    /// `glsl/upsample.comp`'s specialization constants.
+    struct UpsampleConstants {
+        /// The multi-bounce albedo, negative for none.
+        albedo: f32 = 0,
+        /// Output pixels per sample along each axis.
+        scale: i32 = 1,
+        /// The samples march interleaved subsets of the cosine estimator's directions.
+        interleaved: i32 = 2,
+    }
+}
 
 /// Invocations of a workgroup along x and y (`glsl/upsample.comp`).
 const GROUP: u32 = 8;
@@ -87,7 +102,11 @@ impl UpsamplePass {
             shaders::UPSAMPLE_COMP[usize::from(format == vk::Format::R16_UNORM)],
             &[descriptors.layout()],
             std::mem::size_of::<SurfacePush>() as u32,
-            &[albedo.unwrap_or(-1.0).to_bits(), scale, interleaved as u32],
+            &Specialization::of(&UpsampleConstants {
+                albedo: albedo.unwrap_or(-1.0),
+                scale: scale as i32,
+                interleaved: interleaved as i32,
+            }),
             cache,
         )?;
         Ok(Self {

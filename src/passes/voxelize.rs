@@ -9,6 +9,7 @@
 //! Meshes are read from the caller's vertex (and index) buffers in place: positions in one of
 //! [`POSITION_FORMATS`] at any stride and offset, 16- or 32-bit indices, triangle lists.
 
+use crate::desc::{MeshRef, POSITION_FORMATS};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::passes::voxelize_surface::{SurfaceVoxelizer, ThinSolidWidth};
@@ -16,6 +17,7 @@ use crate::shaders;
 use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{
     begin_rendering_in, cleared_attachment, DescriptorSet, GraphicsDesc, Pipeline, PipelineSet,
+    Specialization,
 };
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
@@ -27,43 +29,10 @@ use std::sync::Arc;
 /// layout).
 pub const SLAB_FORMAT: vk::Format = vk::Format::R32G32B32A32_UINT;
 
-/// Vertex position formats the voxelizer reads (the fourth component, if any, is ignored).
-pub const POSITION_FORMATS: [vk::Format; 3] = [
-    vk::Format::R32G32B32_SFLOAT,
-    vk::Format::R32G32B32A32_SFLOAT,
-    vk::Format::R16G16B16A16_SFLOAT,
-];
-
-/// Where a mesh's triangles are: the caller's buffers, read in place.
-///
-/// The buffers need VERTEX_BUFFER (and INDEX_BUFFER) usage, and their contents must be
-/// available to vertex attribute and index reads when the voxelization executes (the host's
-/// upload barrier).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MeshRef {
-    /// The host's vertex buffer (VERTEX_BUFFER usage).
-    pub vertex_buffer: vk::Buffer,
-    /// Byte offset of vertex 0's position in `vertex_buffer`: vertex n's position is read at
-    /// `vertex_offset + n * vertex_stride`.
-    pub vertex_offset: vk::DeviceSize,
-    /// Bytes from one vertex to the next.
-    pub vertex_stride: u32,
-    /// Format of the position: one of [`POSITION_FORMATS`].
-    pub position_format: vk::Format,
-    /// The index buffer for an indexed mesh; `None` draws `count` vertices from `first`.
-    pub indices: Option<IndexRef>,
-    /// First index when indexed, else first vertex.
-    pub first: u32,
-    /// Index count when indexed, else vertex count (a triangle list: a multiple of 3).
-    pub count: u32,
-    /// Added to each index (indexed draws only).
-    pub base_vertex: i32,
-}
-
 impl MeshRef {
     /// Binds the mesh's vertex buffer at binding 0 with its offset and stride (the pipelines
     /// take the stride as dynamic state).
-    pub fn bind_vertices(&self, device: &ash::Device, cmd: vk::CommandBuffer) {
+    pub(crate) fn bind_vertices(&self, device: &ash::Device, cmd: vk::CommandBuffer) {
         let stride = [self.vertex_stride as vk::DeviceSize];
         unsafe {
             device.cmd_bind_vertex_buffers2(
@@ -76,17 +45,6 @@ impl MeshRef {
             )
         };
     }
-}
-
-/// A mesh's index buffer, read in place.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct IndexRef {
-    /// The host's index buffer (INDEX_BUFFER usage).
-    pub buffer: vk::Buffer,
-    /// Byte offset of index 0 in `buffer` (a multiple of the index size).
-    pub offset: vk::DeviceSize,
-    /// UINT16 or UINT32.
-    pub index_type: vk::IndexType,
 }
 
 /// One object to voxelize.
@@ -211,7 +169,7 @@ impl VoxelizePass {
             shaders::VOXELIZE_MERGE_COMP,
             &[layout.layout()],
             std::mem::size_of::<MergePush>() as u32,
-            &[],
+            &Specialization::none(),
             cache,
         )?;
         let mut this = Self {

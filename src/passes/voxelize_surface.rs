@@ -14,9 +14,10 @@
 //! 4-byte-aligned offset and stride, in a buffer with STORAGE_BUFFER usage; indexed ones (16- or
 //! 32-bit) read their indices from the index buffer bound as storage too (STORAGE_BUFFER usage).
 
+use crate::desc::{Estimator, MeshRef};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
-use crate::passes::voxelize::{MeshRef, VoxelDraw, SLAB_FORMAT};
+use crate::passes::voxelize::{VoxelDraw, SLAB_FORMAT};
 use crate::shaders;
 use crate::vk::pipeline::{Descriptor, GraphicsDesc, Pipeline, PipelineSet, PushDescriptorLayout};
 use crate::vk::Context;
@@ -32,15 +33,15 @@ pub enum Voxelization {
     /// the rest of its column under XOR).
     Surface,
     /// A closed solid thinner than a voxel (a plate, a fin, a thin shell), drawn by the surface
-    /// voxelizer as its mid-surface instead of by XOR fill: the faces [`is_mid_surface_face`]
+    /// voxelizer as its mid-surface instead of by XOR fill: the faces `is_mid_surface_face`
     /// selects, moved by half the thickness into the solid. Such a face sets each voxel whose
     /// sample point lies less than half the thickness from the face's plane, the sample's foot
     /// on that plane inside the face. The sample point is the voxel's centre moved along the
-    /// face normal's dominant axis by [`sample_shift`], the same for every voxel on a line
+    /// face normal's dominant axis by `sample_shift`, the same for every voxel on a line
     /// along that axis: the centre rule of solids (the paper's) with each line's centres
     /// jittered by a low-discrepancy lattice, by as much as the face needs. Where the face
     /// crosses its lines (the phase of the crossing within a voxel) changes from line to line by
-    /// its two slopes; when q times both lie near whole numbers ([`jitter`]), the crossings
+    /// its two slopes; when q times both lie near whole numbers (`jitter`), the crossings
     /// take about q phases, 1/q apart, so a jitter over 1/q voxel fills the gaps (over a whole
     /// voxel for an axis-aligned face, q = 1), one lattice point per block of lines that holds
     /// each phase equally often. A face no q fits (q = 0) has phases spread by its slopes
@@ -107,7 +108,7 @@ pub fn is_mid_surface_face(normal: [f64; 3]) -> bool {
 /// cover [0, 1) evenly over any region of the plane. Must match `glsl/voxelize_surface.frag`.
 const SAMPLE_OFFSET_STEPS: [u32; 2] = [0xc13f_a9a9, 0x91e1_0da5];
 
-/// The sample offset in [0, 1) of a line (or, see [`sample_shift`], a block of lines) of voxels
+/// The sample offset in [0, 1) of a line (or, see `sample_shift`, a block of lines) of voxels
 /// along a thin solid's face's dominant axis (see [`Voxelization::ThinSolid`]) at indices (`a`,
 /// `b`) on the two other axes, in their order (u before v before w), in steps of 2^-24 (exact in
 /// f32, as on the GPU).
@@ -118,7 +119,7 @@ fn sample_offset(a: u32, b: u32) -> f64 {
     (h >> 8) as f64 / (1u32 << 24) as f64
 }
 
-/// The jitter divisors a thin solid's face may take, 1 to this (see [`jitter`]). Must match
+/// The jitter divisors a thin solid's face may take, 1 to this (see `jitter`). Must match
 /// `glsl/voxelize_surface.frag`.
 pub const JITTER_DENOMINATORS: u32 = 6;
 
@@ -444,6 +445,17 @@ impl SurfaceVoxelizer {
             }
         }
         Ok(())
+    }
+}
+
+impl Estimator {
+    /// How the voxelizer draws thin solids for this estimator: by their volume for the
+    /// sphere, opaque to the rays that cross them for the cosine march.
+    pub(crate) fn thin_solid_width(self) -> ThinSolidWidth {
+        match self {
+            Estimator::Sphere => ThinSolidWidth::Thickness,
+            Estimator::Cosine { .. } => ThinSolidWidth::AtLeastOneVoxel,
+        }
     }
 }
 

@@ -29,7 +29,7 @@ impl Config {
             Method::Volumetric => format!(
                 "volumetric {}{}{}",
                 self.options.layout.name(),
-                if self.options.ao_scale == 0.5 {
+                if self.options.ao_scale == crate::AoScale::Half {
                     " half"
                 } else {
                     ""

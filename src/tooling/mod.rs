@@ -6,7 +6,7 @@
 //!
 //! ```
 //! use slicemap_ao::tooling::{Camera, Scene, Settings, SlicemapAo};
-//! use slicemap_ao::vk::{Context, ContextDesc};
+//! use slicemap_ao::{Context, ContextDesc};
 //!
 //! let ctx = Context::new(&ContextDesc { validate: false })?;
 //! let scene = Scene::builtin("plane")?;
@@ -27,6 +27,7 @@ pub mod animation;
 pub mod baselines;
 pub mod camera;
 pub mod compare;
+pub mod gpu;
 pub mod host;
 pub mod open_world;
 pub mod png;
@@ -38,3 +39,8 @@ pub use baselines::Method;
 pub use camera::Camera;
 pub use host::{Settings, SlicemapAo};
 pub use scene::Scene;
+
+// CPU mirrors of the passes' rules, which the references and the tests check the GPU against.
+pub use crate::passes::ao::analytic_loads;
+pub use crate::passes::repack::SlicemapBits;
+pub use crate::passes::voxelize_surface::{voxelization, Voxelization};

@@ -6,8 +6,6 @@
 
 use crate::error::{Error, Result};
 use crate::module::{Pass, PassTimings};
-use crate::passes::ao::Estimator;
-use crate::passes::repack::SlicemapLayout;
 use crate::tooling::baselines::gtao::GtaoParams;
 use crate::tooling::baselines::ssao::SsaoParams;
 use crate::tooling::baselines::Method;
@@ -18,6 +16,7 @@ use crate::tooling::reference::ao::{exact_lattice, references, ReferenceOptions,
 use crate::tooling::reference::sparse::SparseOptions;
 use crate::tooling::scene::Scene;
 use crate::vk::Context;
+use crate::{AoScale, Estimator, SlicemapLayout};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -119,7 +118,7 @@ impl ReportPlan {
         }
         for &k in &self.half_resolution {
             let half = Variant {
-                ao_scale: 0.5,
+                ao_scale: AoScale::Half,
                 ..default
             };
             out.push((Method::Volumetric, k, main, half));
@@ -145,7 +144,7 @@ impl ReportPlan {
             out.push((Method::Volumetric, k, main, v));
         }
         let half = Variant {
-            ao_scale: 0.5,
+            ao_scale: AoScale::Half,
             ..cosine
         };
         out.push((Method::Volumetric, k, main, half));
@@ -173,7 +172,7 @@ pub struct Variant {
     /// The slicemap's layout.
     pub layout: SlicemapLayout,
     /// 1, or 0.5 for half-resolution AO with its upsample.
-    pub ao_scale: f32,
+    pub ao_scale: AoScale,
     /// What the AO pass estimates.
     pub estimator: Estimator,
 }
@@ -182,7 +181,7 @@ impl Default for Variant {
     fn default() -> Self {
         Self {
             layout: SlicemapLayout::default(),
-            ao_scale: 1.0,
+            ao_scale: AoScale::Full,
             estimator: Estimator::Sphere,
         }
     }
@@ -469,7 +468,7 @@ fn parameters(method: &Method, voxels_per_radius: f64, variant: Variant) -> Stri
             if let Estimator::Cosine { directions } = variant.estimator {
                 s += &format!(" cosine N={directions}");
             }
-            if variant.ao_scale != 1.0 {
+            if variant.ao_scale != AoScale::Full {
                 s += " half";
             }
             s
@@ -488,13 +487,13 @@ fn series(method: &Method, variant: Variant) -> &'static str {
     match method {
         Method::Gtao(p) if p.denoise_passes > 0 => "gtao+denoise",
         Method::Volumetric if variant.estimator != Estimator::Sphere => {
-            if variant.ao_scale != 1.0 {
+            if variant.ao_scale != AoScale::Full {
                 "cosine half"
             } else {
                 "cosine"
             }
         }
-        Method::Volumetric if variant.ao_scale != 1.0 => "volumetric half",
+        Method::Volumetric if variant.ao_scale != AoScale::Full => "volumetric half",
         Method::Volumetric if variant.layout == SlicemapLayout::Bytes => "volumetric bytes",
         Method::Volumetric if variant.layout != SlicemapLayout::default() => {
             "volumetric other layout"
@@ -815,6 +814,10 @@ pub fn write(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
             &format!("{}.png", images.scene),
             &encode_png(w, h, rgb)?,
         )?);
+        if let Some((w, h, rgb)) = strip(images)? {
+            let name = format!("{}-strip.png", images.scene);
+            written.push(write_file(dir, &name, &encode_png(w, h, rgb)?)?);
+        }
     }
     Ok(written)
 }
@@ -870,7 +873,7 @@ fn csv(data: &ReportData) -> String {
             r.pixels,
             errors.join(","),
             r.variant.layout.name(),
-            r.variant.ao_scale,
+            r.variant.ao_scale.factor(),
             r.timings.ms(Pass::Upsample)
         );
     }
@@ -1363,77 +1366,127 @@ fn plot(data: &ReportData) -> Result<(u32, u32, Vec<u8>)> {
 /// Height of the side-by-side figure's title strip, pixels.
 const TITLE_STRIP: usize = 20;
 
-fn side_by_side(images: &SceneImages) -> Result<(u32, u32, Vec<u8>)> {
-    let n = images.size as usize;
-    let refs = &images.references;
-    let columns = 2 + images.methods.len();
+fn grey(v: f64) -> [u8; 3] {
+    let g = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    [g, g, g]
+}
+
+/// Diverging: blue (too bright) through white to red (too dark), full at |e| = 0.5; grey where
+/// `skip` (silhouettes).
+fn heat(e: f64, skip: bool) -> [u8; 3] {
+    if skip {
+        return [128, 128, 128];
+    }
+    let a = (e.abs() / 0.5).min(1.0);
+    let fade = (255.0 * (1.0 - a)).round() as u8;
+    if e < 0.0 {
+        [255, fade, fade]
+    } else {
+        [fade, fade, 255]
+    }
+}
+
+/// A grid of `n` x `n` tiles with titles over its columns: each cell is (column, row, pixels).
+fn tiles(
+    n: usize,
+    titles: &[String],
+    rows: usize,
+    cells: &[(usize, usize, Vec<[u8; 3]>)],
+) -> Result<(u32, u32, Vec<u8>)> {
+    let columns = titles.len();
     let gap = 4usize;
     let (w, h) = (
         columns * n + (columns - 1) * gap,
-        TITLE_STRIP + 3 * n + 2 * gap,
+        TITLE_STRIP + rows * n + (rows - 1) * gap,
     );
     let mut rgb = vec![255u8; w * h * 3];
-    let mut put = |col: usize, row: usize, pixel: &dyn Fn(usize) -> [u8; 3]| {
+    for (col, row, pixels) in cells {
         for j in 0..n {
             for i in 0..n {
                 let x = col * (n + gap) + i;
                 let y = TITLE_STRIP + row * (n + gap) + j;
-                rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&pixel(j * n + i));
+                rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&pixels[j * n + i]);
             }
         }
-    };
-    let grey = |v: f64| {
-        let g = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-        [g, g, g]
-    };
-    let heat = |e: f64, skip: bool| {
-        if skip {
-            return [128, 128, 128];
-        }
-        // Diverging: blue (too bright) through white to red (too dark), full at |e| = 0.5.
-        let a = (e.abs() / 0.5).min(1.0);
-        let fade = (255.0 * (1.0 - a)).round() as u8;
-        if e < 0.0 {
-            [255, fade, fade]
-        } else {
-            [fade, fade, 255]
-        }
-    };
-    put(0, 0, &|p| grey(refs.exact[p]));
-    put(1, 0, &|p| grey(refs.ray_traced[p]));
+    }
+    use plotters::prelude::*;
+    register_font()?;
+    let root = BitMapBackend::with_buffer(&mut rgb, (w as u32, h as u32)).into_drawing_area();
+    for (col, title) in titles.iter().enumerate() {
+        let x = (col * (n + gap) + 2) as i32;
+        root.draw_text(title, &("sans-serif", 14).into_font().color(&BLACK), (x, 3))
+            .map_err(plotting_error)?;
+    }
+    root.present().map_err(plotting_error)?;
+    drop(root);
+    Ok((w as u32, h as u32, rgb))
+}
+
+/// Every method beside the two references, and below each its signed error against the exact
+/// and the ray-traced reference.
+fn side_by_side(images: &SceneImages) -> Result<(u32, u32, Vec<u8>)> {
+    let refs = &images.references;
+    let pixels = refs.exact.len();
+    let map = |f: &dyn Fn(usize) -> [u8; 3]| (0..pixels).map(f).collect::<Vec<_>>();
+    let mut cells = vec![
+        (0, 0, map(&|p| grey(refs.exact[p]))),
+        (1, 0, map(&|p| grey(refs.ray_traced[p]))),
+    ];
     for (k, (_, ao)) in images.methods.iter().enumerate() {
         let col = 2 + k;
-        put(col, 0, &|p| grey(ao[p] as f64));
-        put(col, 1, &|p| {
-            heat(ao[p] as f64 - refs.exact[p], refs.silhouette[p])
-        });
-        put(col, 2, &|p| {
-            heat(ao[p] as f64 - refs.ray_traced[p], refs.silhouette[p])
-        });
+        let skip = |p: usize| refs.silhouette[p];
+        cells.push((col, 0, map(&|p| grey(ao[p] as f64))));
+        cells.push((
+            col,
+            1,
+            map(&|p| heat(ao[p] as f64 - refs.exact[p], skip(p))),
+        ));
+        cells.push((
+            col,
+            2,
+            map(&|p| heat(ao[p] as f64 - refs.ray_traced[p], skip(p))),
+        ));
     }
-    // Column titles over the top row.
-    {
-        use plotters::prelude::*;
-        register_font()?;
-        let root = BitMapBackend::with_buffer(&mut rgb, (w as u32, h as u32)).into_drawing_area();
-        let titles = ["exact", "ray-traced"].into_iter().map(String::from).chain(
+    let titles: Vec<String> = ["exact", "ray-traced"]
+        .into_iter()
+        .map(String::from)
+        .chain(
             images
                 .methods
                 .iter()
                 .map(|m| m.0.replace("volumetric", "vol.")),
-        );
-        for (col, title) in titles.enumerate() {
-            let x = (col * (n + gap) + 2) as i32;
-            root.draw_text(
-                &title,
-                &("sans-serif", 14).into_font().color(&BLACK),
-                (x, 3),
-            )
-            .map_err(plotting_error)?;
-        }
-        root.present().map_err(plotting_error)?;
-    }
-    Ok((w as u32, h as u32, rgb))
+        )
+        .collect();
+    tiles(images.size as usize, &titles, 3, &cells)
+}
+
+/// One row: the cosine estimator at full resolution, GTAO with its denoiser and the ray-traced
+/// reference; `None` when the scene's shown methods lack either.
+fn strip(images: &SceneImages) -> Result<Option<(u32, u32, Vec<u8>)>> {
+    let find = |pick: &dyn Fn(&str) -> bool| images.methods.iter().find(|m| pick(&m.0));
+    let product = find(&|l| l.contains("cosine") && !l.contains("half"));
+    let gtao = find(&|l| l.starts_with("gtao") && l.contains("denoised"));
+    let (Some(product), Some(gtao)) = (product, gtao) else {
+        return Ok(None);
+    };
+    let grey_of = |ao: &[f32]| ao.iter().map(|a| grey(*a as f64)).collect::<Vec<_>>();
+    let reference = images
+        .references
+        .ray_traced
+        .iter()
+        .map(|a| grey(*a))
+        .collect();
+    let cells = [
+        (0, 0, grey_of(&product.1)),
+        (1, 0, grey_of(&gtao.1)),
+        (2, 0, reference),
+    ];
+    let titles = [
+        "slicemap-ao (cosine)".to_string(),
+        "GTAO 3x3 + denoiser".to_string(),
+        "ray-traced reference".to_string(),
+    ];
+    tiles(images.size as usize, &titles, 1, &cells).map(Some)
 }
 
 #[cfg(test)]

@@ -46,11 +46,6 @@ impl OneShot {
         Ok(this)
     }
 
-    /// The command buffer (also returned by [`Self::begin`]).
-    pub fn cmd(&self) -> vk::CommandBuffer {
-        self.cmd
-    }
-
     /// Resets the pool and begins the command buffer.
     pub fn begin(&mut self) -> Result<vk::CommandBuffer> {
         let d = &self.ctx.device;

@@ -242,12 +242,9 @@ impl Drop for Context {
 
 /// A host engine's Vulkan objects, borrowed by [`Context::from_host`].
 ///
-/// The device must be Vulkan 1.3 (instance and device) with these enabled: the features
-/// `logicOp`, `shaderStorageImageExtendedFormats` (1.0), `hostQueryReset` (1.2),
-/// `dynamicRendering`, `synchronization2` and `maintenance4` (1.3), and the device extension
-/// VK_KHR_push_descriptor; and a queue of `queue_family` must support graphics, compute and
-/// timestamps. [`REQUIRED_FEATURES`] lists them by name, [`EnabledFeatures::REQUIRED`] as the
-/// value to pass. Vulkan cannot be asked what a device was created with, so the host says it
+/// The device must be Vulkan 1.3 (instance and device) with the features and extension of
+/// [`REQUIRED_FEATURES`] enabled ([`EnabledFeatures::REQUIRED`] is the value to pass), and a
+/// queue of `queue_family` must support graphics, compute and timestamps. Vulkan cannot be asked what a device was created with, so the host says it
 /// (`instance_api_version`, `enabled`).
 pub struct HostDevice {
     /// The host's Vulkan entry points.
@@ -311,34 +308,84 @@ impl EnabledFeatures {
 
     /// The names of the required features and extension this leaves out.
     pub fn missing(&self) -> Vec<&'static str> {
-        let have = [
-            self.logic_op,
-            self.shader_storage_image_extended_formats,
-            self.host_query_reset,
-            self.dynamic_rendering,
-            self.synchronization2,
-            self.maintenance4,
-            self.push_descriptor,
-        ];
-        REQUIRED_FEATURES
+        let mut missing: Vec<&str> = FEATURES
             .iter()
-            .zip(have)
-            .filter(|(_, ok)| !ok)
-            .map(|(name, _)| *name)
-            .collect()
+            .filter(|f| !(f.enabled)(self))
+            .map(|f| f.name)
+            .collect();
+        if !self.push_descriptor {
+            missing.push(PUSH_DESCRIPTOR);
+        }
+        missing
     }
 }
 
-/// Device features (and the one extension) the module needs, by their Vulkan names.
-pub const REQUIRED_FEATURES: &[&str] = &[
-    "logicOp",
-    "shaderStorageImageExtendedFormats",
-    "hostQueryReset",
-    "dynamicRendering",
-    "synchronization2",
-    "maintenance4",
-    "VK_KHR_push_descriptor",
+/// The feature blocks the required features live in, as queried and as enabled.
+#[derive(Default)]
+struct FeatureBlocks {
+    v10: vk::PhysicalDeviceFeatures,
+    v12: vk::PhysicalDeviceVulkan12Features<'static>,
+    v13: vk::PhysicalDeviceVulkan13Features<'static>,
+}
+
+/// One required device feature: its Vulkan name, its bit in the feature blocks, and its flag
+/// in [`EnabledFeatures`].
+struct Feature {
+    name: &'static str,
+    bit: fn(&mut FeatureBlocks) -> &mut vk::Bool32,
+    enabled: fn(&EnabledFeatures) -> bool,
+}
+
+/// The required device features: support checks, device creation, [`EnabledFeatures::missing`]
+/// and [`REQUIRED_FEATURES`] all read this table.
+const FEATURES: [Feature; 6] = [
+    Feature {
+        name: "logicOp",
+        bit: |b| &mut b.v10.logic_op,
+        enabled: |e| e.logic_op,
+    },
+    Feature {
+        name: "shaderStorageImageExtendedFormats",
+        bit: |b| &mut b.v10.shader_storage_image_extended_formats,
+        enabled: |e| e.shader_storage_image_extended_formats,
+    },
+    Feature {
+        name: "hostQueryReset",
+        bit: |b| &mut b.v12.host_query_reset,
+        enabled: |e| e.host_query_reset,
+    },
+    Feature {
+        name: "dynamicRendering",
+        bit: |b| &mut b.v13.dynamic_rendering,
+        enabled: |e| e.dynamic_rendering,
+    },
+    Feature {
+        name: "synchronization2",
+        bit: |b| &mut b.v13.synchronization2,
+        enabled: |e| e.synchronization2,
+    },
+    Feature {
+        name: "maintenance4",
+        bit: |b| &mut b.v13.maintenance4,
+        enabled: |e| e.maintenance4,
+    },
 ];
+
+/// The one required device extension.
+const PUSH_DESCRIPTOR: &str = "VK_KHR_push_descriptor";
+
+const REQUIRED_NAMES: [&str; FEATURES.len() + 1] = {
+    let mut names = [PUSH_DESCRIPTOR; FEATURES.len() + 1];
+    let mut i = 0;
+    while i < FEATURES.len() {
+        names[i] = FEATURES[i].name;
+        i += 1;
+    }
+    names
+};
+
+/// Device features (and the one extension) the module needs, by their Vulkan names.
+pub const REQUIRED_FEATURES: &[&str] = &REQUIRED_NAMES;
 
 impl Context {
     /// Wraps a host engine's instance, device and allocator. Nothing is created but function
@@ -457,21 +504,22 @@ pub fn create_device(
     // fragmentStoresAndAtomics only where supported: the profiling load counter needs it
     // (`ModuleDesc::count_loads`), nothing else does.
     let supported = unsafe { instance.get_physical_device_features(physical_device) };
-    let features10 = vk::PhysicalDeviceFeatures::default()
-        .logic_op(true)
-        .shader_storage_image_extended_formats(true)
-        .fragment_stores_and_atomics(supported.fragment_stores_and_atomics == vk::TRUE);
-    let mut features12 = vk::PhysicalDeviceVulkan12Features::default().host_query_reset(true);
-    let mut features13 = vk::PhysicalDeviceVulkan13Features::default()
-        .dynamic_rendering(true)
-        .synchronization2(true)
-        .maintenance4(true);
+    let mut blocks = FeatureBlocks::default();
+    for f in &FEATURES {
+        *(f.bit)(&mut blocks) = vk::TRUE;
+    }
+    blocks.v10.fragment_stores_and_atomics = supported.fragment_stores_and_atomics;
+    let FeatureBlocks {
+        v10,
+        mut v12,
+        mut v13,
+    } = blocks;
     let device_info = vk::DeviceCreateInfo::default()
         .queue_create_infos(&queue_info)
         .enabled_extension_names(&extension_names)
-        .enabled_features(&features10)
-        .push_next(&mut features12)
-        .push_next(&mut features13);
+        .enabled_features(&v10)
+        .push_next(&mut v12)
+        .push_next(&mut v13);
     let device = unsafe { instance.create_device(physical_device, &device_info, None) }
         .vk("vkCreateDevice")?;
     let enabled = EnabledFeatures {
@@ -570,13 +618,12 @@ fn pick_physical_device(instance: &ash::Instance) -> Result<(vk::PhysicalDevice,
 }
 
 fn check_features(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Result<()> {
-    let mut f12 = vk::PhysicalDeviceVulkan12Features::default();
-    let mut f13 = vk::PhysicalDeviceVulkan13Features::default();
+    let mut blocks = FeatureBlocks::default();
     let mut f2 = vk::PhysicalDeviceFeatures2::default()
-        .push_next(&mut f12)
-        .push_next(&mut f13);
+        .push_next(&mut blocks.v12)
+        .push_next(&mut blocks.v13);
     unsafe { instance.get_physical_device_features2(pd, &mut f2) };
-    let f10 = f2.features;
+    blocks.v10 = f2.features;
     let props = unsafe { instance.get_physical_device_properties(pd) };
     let mut missing = Vec::new();
     let mut need = |ok: bool, name: &str| {
@@ -584,15 +631,9 @@ fn check_features(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Result<()
             missing.push(name.to_owned());
         }
     };
-    need(f10.logic_op == vk::TRUE, "logicOp");
-    need(
-        f10.shader_storage_image_extended_formats == vk::TRUE,
-        "shaderStorageImageExtendedFormats",
-    );
-    need(f12.host_query_reset == vk::TRUE, "hostQueryReset");
-    need(f13.dynamic_rendering == vk::TRUE, "dynamicRendering");
-    need(f13.synchronization2 == vk::TRUE, "synchronization2");
-    need(f13.maintenance4 == vk::TRUE, "maintenance4");
+    for f in &FEATURES {
+        need(*(f.bit)(&mut blocks) == vk::TRUE, f.name);
+    }
     need(
         props.limits.max_color_attachments >= 8,
         "8 colour attachments",
@@ -608,5 +649,17 @@ fn check_features(instance: &ash::Instance, pd: vk::PhysicalDevice) -> Result<()
             "missing {}",
             missing.join(", ")
         )))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_required_value_enables_every_required_feature() {
+        assert!(EnabledFeatures::REQUIRED.missing().is_empty());
+        assert_eq!(EnabledFeatures::default().missing(), REQUIRED_FEATURES);
+        assert_eq!(REQUIRED_FEATURES.len(), 7);
     }
 }

@@ -8,7 +8,7 @@ use std::ffi::CString;
 
 impl Context {
     /// Names a Vulkan object.
-    pub fn name<H: vk::Handle>(&self, handle: H, name: &str) {
+    pub(crate) fn name<H: vk::Handle>(&self, handle: H, name: &str) {
         let Some(d) = &self.debug_device else { return };
         let Ok(name) = CString::new(name) else { return };
         let info = vk::DebugUtilsObjectNameInfoEXT::default()
@@ -19,7 +19,7 @@ impl Context {
     }
 
     /// Opens a label around the commands recorded until the returned guard is dropped.
-    pub fn label<'a>(&'a self, cmd: vk::CommandBuffer, name: &str) -> Label<'a> {
+    pub(crate) fn label<'a>(&'a self, cmd: vk::CommandBuffer, name: &str) -> Label<'a> {
         if let (Some(d), Ok(name)) = (&self.debug_device, CString::new(name)) {
             let info = vk::DebugUtilsLabelEXT::default()
                 .label_name(&name)

@@ -14,4 +14,3 @@ pub use context::{
     create_allocator, create_device, Context, ContextDesc, EnabledFeatures, HostDevice,
     REQUIRED_FEATURES,
 };
-pub use debug::Label;

@@ -20,29 +20,70 @@ fn shader_module(ctx: &Context, name: &str, spv: &[u8]) -> Result<vk::ShaderModu
     Ok(m)
 }
 
-/// Specialization constants 0, 1, ... of 32 bits each, as Vulkan takes them.
-struct Specialization {
-    entries: Vec<vk::SpecializationMapEntry>,
+/// A shader's specialization constants as one `#[repr(C)]` block whose map entries (constant
+/// id, offset, size) are derived from its fields: made by [`specialization_constants!`].
+pub trait SpecializationConstants: bytemuck::Pod {
+    /// One entry per field.
+    const ENTRIES: &'static [vk::SpecializationMapEntry];
+}
+
+/// Declares a `#[repr(C)]` block of specialization constants, each field with the
+/// `constant_id` its shader declares, and derives its map entries from the fields.
+macro_rules! specialization_constants {
+    (
+        $(#[$meta:meta])*
+        $vis:vis struct $name:ident {
+            $($(#[$field_meta:meta])* $field:ident: $ty:ty = $id:literal,)*
+        }
+    ) => {
+        $(#[$meta])*
+        #[repr(C)]
+        #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+        $vis struct $name {
+            $($(#[$field_meta])* pub $field: $ty,)*
+        }
+
+        impl $crate::vk::pipeline::SpecializationConstants for $name {
+            const ENTRIES: &'static [ash::vk::SpecializationMapEntry] = &[$(
+                ash::vk::SpecializationMapEntry {
+                    constant_id: $id,
+                    offset: std::mem::offset_of!($name, $field) as u32,
+                    size: std::mem::size_of::<$ty>(),
+                },
+            )*];
+        }
+    };
+}
+pub(crate) use specialization_constants;
+
+/// Specialization constants as Vulkan takes them: map entries and the bytes they index.
+#[derive(Debug, Clone, Default)]
+pub struct Specialization {
+    entries: &'static [vk::SpecializationMapEntry],
     bytes: Vec<u8>,
 }
 
 impl Specialization {
-    fn new(constants: &[u32]) -> Self {
+    /// No constants: the shader's defaults.
+    pub fn none() -> Self {
+        Self::default()
+    }
+
+    /// The constants of `block`.
+    pub fn of<T: SpecializationConstants>(block: &T) -> Self {
         Self {
-            entries: (0..constants.len() as u32)
-                .map(|i| vk::SpecializationMapEntry {
-                    constant_id: i,
-                    offset: 4 * i,
-                    size: 4,
-                })
-                .collect(),
-            bytes: constants.iter().flat_map(|c| c.to_ne_bytes()).collect(),
+            entries: T::ENTRIES,
+            bytes: bytemuck::bytes_of(block).to_vec(),
         }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.entries.is_empty()
     }
 
     fn info(&self) -> vk::SpecializationInfo<'_> {
         vk::SpecializationInfo::default()
-            .map_entries(&self.entries)
+            .map_entries(self.entries)
             .data(&self.bytes)
     }
 }
@@ -137,50 +178,18 @@ impl Pipeline {
         Ok(layout)
     }
 
-    /// A compute pipeline from `spv` (entry point `main`), with `push_size` bytes of push
-    /// constants.
+    /// A compute pipeline from `spv` (entry point `main`) with `push_size` bytes of push
+    /// constants and its specialization constants, created through `cache` (null: none).
     ///
     /// # Errors
     /// [`Error::Io`] for SPIR-V that cannot be read; [`Error::Vulkan`] when creation fails.
-    pub fn compute(
-        ctx: &Arc<Context>,
-        name: &str,
-        spv: &[u8],
-        set_layouts: &[vk::DescriptorSetLayout],
-        push_size: u32,
-    ) -> Result<Self> {
-        Self::compute_specialized(ctx, name, spv, set_layouts, push_size, &[])
-    }
-
-    /// Like [`Self::compute`], with specialization constants: constant id `i` takes
-    /// `constants[i]` (32 bits each; a float constant takes its `to_bits()`).
-    pub fn compute_specialized(
-        ctx: &Arc<Context>,
-        name: &str,
-        spv: &[u8],
-        set_layouts: &[vk::DescriptorSetLayout],
-        push_size: u32,
-        constants: &[u32],
-    ) -> Result<Self> {
-        Self::compute_cached(
-            ctx,
-            name,
-            spv,
-            set_layouts,
-            push_size,
-            constants,
-            vk::PipelineCache::null(),
-        )
-    }
-
-    /// Like [`Self::compute_specialized`], created through `cache` (null: none).
     pub fn compute_cached(
         ctx: &Arc<Context>,
         name: &str,
         spv: &[u8],
         set_layouts: &[vk::DescriptorSetLayout],
         push_size: u32,
-        constants: &[u32],
+        specialization: &Specialization,
         cache: vk::PipelineCache,
     ) -> Result<Self> {
         let stages = vk::ShaderStageFlags::COMPUTE;
@@ -194,13 +203,16 @@ impl Pipeline {
             push_size,
         };
         let module = shader_module(ctx, name, spv)?;
-        let specialization = Specialization::new(constants);
         let specialization_info = specialization.info();
         let stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(stages)
             .module(module)
-            .name(c"main")
-            .specialization_info(&specialization_info);
+            .name(c"main");
+        let stage = if specialization.is_empty() {
+            stage
+        } else {
+            stage.specialization_info(&specialization_info)
+        };
         let info = [vk::ComputePipelineCreateInfo::default()
             .stage(stage)
             .layout(layout)];
@@ -217,16 +229,15 @@ impl Pipeline {
     /// # Errors
     /// [`Error::Io`] for SPIR-V that cannot be read; [`Error::Vulkan`] when creation fails.
     pub fn graphics(ctx: &Arc<Context>, desc: &GraphicsDesc) -> Result<Self> {
-        Self::graphics_specialized(ctx, desc, &[])
+        Self::graphics_specialized(ctx, desc, &Specialization::none())
     }
 
-    /// Like `graphics`, with the fragment shader's specialization constants: constant id `i`
-    /// takes `fragment_constants[i]` (32-bit each: quality parameters such as sample counts,
-    /// which the compiler can then unroll).
+    /// Like `graphics`, with the fragment shader's specialization constants (quality
+    /// parameters such as sample counts, which the compiler can then unroll).
     pub fn graphics_specialized(
         ctx: &Arc<Context>,
         desc: &GraphicsDesc,
-        fragment_constants: &[u32],
+        fragment_constants: &Specialization,
     ) -> Result<Self> {
         let stages = vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT;
         let layout = Self::create_layout(
@@ -252,8 +263,7 @@ impl Pipeline {
                 return Err(e);
             }
         };
-        let specialization = Specialization::new(fragment_constants);
-        let specialization_info = specialization.info();
+        let specialization_info = fragment_constants.info();
         let fragment_stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(vk::ShaderStageFlags::FRAGMENT)
             .module(fs)
@@ -501,16 +511,6 @@ impl Pipeline {
                 &writes,
             )
         };
-    }
-
-    /// The pipeline's handle (owned: destroyed with `self`).
-    pub fn handle(&self) -> vk::Pipeline {
-        self.pipeline
-    }
-
-    /// The pipeline's layout (owned: destroyed with `self`).
-    pub fn layout(&self) -> vk::PipelineLayout {
-        self.layout
     }
 }
 
@@ -790,11 +790,6 @@ impl DescriptorSet {
     /// The first set.
     pub fn set(&self) -> vk::DescriptorSet {
         self.sets[0]
-    }
-
-    /// Set `index` (of [`Self::with_count`]'s count), if there is one.
-    pub fn set_at(&self, index: usize) -> Option<vk::DescriptorSet> {
-        self.sets.get(index).copied()
     }
 
     /// Points binding `binding` (of type `ty`) of the first set at `view`, which shaders will

@@ -207,15 +207,22 @@ impl Image {
 
     /// Bytes of every layer tightly packed (what [`Self::record_copy_to_buffer`] writes).
     pub fn byte_size(&self) -> vk::DeviceSize {
-        let texel = match self.format {
+        self.texel_bytes()
+            * self.extent.width as u64
+            * self.extent.height as u64
+            * self.layers as u64
+    }
+
+    /// Bytes of one texel.
+    pub fn texel_bytes(&self) -> vk::DeviceSize {
+        match self.format {
             vk::Format::R8_UNORM | vk::Format::R8_UINT => 1,
             vk::Format::R16_UNORM | vk::Format::D16_UNORM | vk::Format::R16_SFLOAT => 2,
             vk::Format::R32_SFLOAT | vk::Format::D32_SFLOAT | vk::Format::R32_UINT => 4,
             vk::Format::R8G8B8A8_UNORM | vk::Format::R16G16_SNORM | vk::Format::R16G16_SFLOAT => 4,
             vk::Format::R16G16B16A16_SFLOAT => 8,
             _ => 16,
-        };
-        texel * self.extent.width as u64 * self.extent.height as u64 * self.layers as u64
+        }
     }
 
     /// Every layer of the only mip level.
@@ -234,14 +241,21 @@ impl Image {
 }
 
 impl Image {
-    /// Records a copy of every layer into `buffer` (tightly packed, layer after layer), with
-    /// the barriers around it; `prev` is the image's last access. Returns the image's new last
-    /// access. The buffer's contents are visible to the host once the submission completes.
-    pub fn record_copy_to_buffer(
+    /// Records a copy of every layer into `buffer` from byte `offset` on (tightly packed,
+    /// layer after layer: [`Self::byte_size`] bytes), with the barriers around it; `prev` is
+    /// the image's last access. Returns the image's new last access. The buffer's contents are
+    /// visible to the host once the submission completes.
+    ///
+    /// # Safety
+    /// `cmd` is this device's and recording outside a render pass; `buffer` is this device's,
+    /// has TRANSFER_DST usage and holds [`Self::byte_size`] bytes from `offset`, a multiple of
+    /// the texel size; both live until the submission completes.
+    pub unsafe fn record_copy_to_buffer(
         &self,
         cmd: vk::CommandBuffer,
         prev: Access,
-        buffer: &Buffer,
+        buffer: vk::Buffer,
+        offset: vk::DeviceSize,
     ) -> Access {
         let d = &self.ctx.device;
         // The image's last writes complete before the copy reads it.
@@ -258,6 +272,7 @@ impl Image {
             &[],
         );
         let region = vk::BufferImageCopy::default()
+            .buffer_offset(offset)
             .image_subresource(vk::ImageSubresourceLayers {
                 aspect_mask: self.aspect,
                 mip_level: 0,
@@ -274,7 +289,7 @@ impl Image {
                 cmd,
                 self.image,
                 vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-                buffer.buffer,
+                buffer,
                 &[region],
             )
         };
@@ -284,7 +299,7 @@ impl Image {
             cmd,
             &[],
             &[barrier::buffer(
-                buffer.buffer,
+                buffer,
                 Access::TransferWrite,
                 Access::HostRead,
             )],
@@ -461,22 +476,30 @@ impl Buffer {
 }
 
 impl Buffer {
-    /// Records a copy of the whole buffer into `dst` (at least as large), with the barriers
+    /// Records a copy of the whole buffer into `dst` from byte `offset` on, with the barriers
     /// around it; `prev` is this buffer's last access. Returns its new last access; `dst`'s
     /// contents are visible to the host once the submission completes.
     ///
     /// # Errors
-    /// [`Error::InvalidArgument`] when `dst` is smaller.
-    pub fn record_copy_to(
+    /// [`Error::InvalidArgument`] when `dst_size`, the bytes `dst` holds from `offset`, is
+    /// smaller than this buffer.
+    ///
+    /// # Safety
+    /// `cmd` is this device's and recording outside a render pass; `dst` is this device's,
+    /// has TRANSFER_DST usage and holds `dst_size` bytes from `offset`; both live until the
+    /// submission completes.
+    pub unsafe fn record_copy_to(
         &self,
         cmd: vk::CommandBuffer,
         prev: Access,
-        dst: &Buffer,
+        dst: vk::Buffer,
+        offset: vk::DeviceSize,
+        dst_size: vk::DeviceSize,
     ) -> Result<Access> {
-        if dst.size < self.size {
+        if dst_size < self.size {
             return Err(Error::InvalidArgument(format!(
-                "copy of {} bytes into a buffer of {}",
-                self.size, dst.size
+                "copy of {} bytes into {dst_size} bytes of a buffer",
+                self.size
             )));
         }
         let d = &self.ctx.device;
@@ -489,17 +512,17 @@ impl Buffer {
         );
         let region = vk::BufferCopy {
             src_offset: 0,
-            dst_offset: 0,
+            dst_offset: offset,
             size: self.size.max(1),
         };
-        unsafe { d.cmd_copy_buffer(cmd, self.buffer, dst.buffer, &[region]) };
+        unsafe { d.cmd_copy_buffer(cmd, self.buffer, dst, &[region]) };
         // The copy's writes are made available to host reads.
         barrier::record(
             d,
             cmd,
             &[],
             &[barrier::buffer(
-                dst.buffer,
+                dst,
                 Access::TransferWrite,
                 Access::HostRead,
             )],

@@ -7,9 +7,9 @@ use glam::{DMat3, DVec3, DVec4};
 use slicemap_ao::tooling::reference::voxels as reference;
 use slicemap_ao::tooling::scene::{Object, Scene, SceneDefaults};
 use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
-use slicemap_ao::vk::validation::ValidationLog;
-use slicemap_ao::vk::{Context, ContextDesc};
 use slicemap_ao::SliceGrid;
+use slicemap_ao::ValidationLog;
+use slicemap_ao::{Context, ContextDesc};
 use std::sync::Arc;
 
 /// Runs `f` with a context under validation (synchronization validation and best practices),

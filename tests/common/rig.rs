@@ -4,14 +4,11 @@
 use ash::vk;
 use glam::DMat4;
 use gpu_allocator::MemoryLocation;
+use slicemap_ao::tooling::gpu::{image_barrier, Access, Buffer, Image, ImageDesc, OneShot};
 use slicemap_ao::tooling::host::gbuffer::GBufferPass;
 use slicemap_ao::tooling::host::geometry::SceneGeometry;
 use slicemap_ao::tooling::{Camera, Scene};
-use slicemap_ao::vk::barrier::{self, Access};
-use slicemap_ao::vk::commands::OneShot;
-use slicemap_ao::vk::resources::{Buffer, Image, ImageDesc};
-use slicemap_ao::vk::Context;
-use slicemap_ao::{AoInputs, AoModule, ModuleDesc, Motion};
+use slicemap_ao::{AoInputs, AoModule, Context, ModuleDesc, Motion};
 use std::sync::Arc;
 
 /// The module's description for `scene` at `width` x `height`, R16 output.
@@ -102,41 +99,47 @@ impl Rig {
     }
 
     /// Records the G-buffer of `camera` into `gbuffer` (this rig's scene and transforms).
-    pub fn inputs(
+    ///
+    /// # Safety
+    /// `cmd` is the rig's device's, recording, outside a render pass; `gbuffer` lives until
+    /// the submission completes.
+    pub unsafe fn inputs(
         &self,
         cmd: vk::CommandBuffer,
         gbuffer: &mut GBufferPass,
         camera: &Camera,
     ) -> AoInputs {
         let projection = self.projection();
-        gbuffer.record_for_ao(
-            cmd,
-            &self.geometry,
-            &self.transforms,
-            camera.view(),
-            projection,
-        )
+        let (geometry, transforms) = (&self.geometry, &self.transforms);
+        unsafe { gbuffer.record_for_ao(cmd, geometry, transforms, camera.view(), projection) }
     }
 
     /// Records the G-buffer of the rig's own camera into its own G-buffer pass.
-    pub fn own_inputs(&mut self, cmd: vk::CommandBuffer) -> AoInputs {
+    ///
+    /// # Safety
+    /// `cmd` is the rig's device's, recording, outside a render pass.
+    pub unsafe fn own_inputs(&mut self, cmd: vk::CommandBuffer) -> AoInputs {
         let projection = self.projection();
         let view = self.camera.view();
-        self.gbuffer
-            .record_for_ao(cmd, &self.geometry, &self.transforms, view, projection)
+        let (geometry, transforms) = (&self.geometry, &self.transforms);
+        unsafe {
+            self.gbuffer
+                .record_for_ao(cmd, geometry, transforms, view, projection)
+        }
     }
 
     /// One whole frame in `slot` (submitted and waited for): the AO per pixel.
     pub fn frame(&mut self, slot: usize) -> Vec<f32> {
         let cmd = self.submit.begin().unwrap();
-        let inputs = self.own_inputs(cmd);
+        // SAFETY: `cmd` was just begun.
+        let inputs = unsafe { self.own_inputs(cmd) };
         // SAFETY: `cmd` was just begun, the slot's last frame was waited for; the G-buffer and
         // readback live in `self`.
         unsafe {
             self.module.begin_frame(cmd, slot).unwrap();
             self.module.record_frame(cmd, slot, &inputs).unwrap();
             self.module
-                .record_ao_readback(cmd, slot, &self.readback)
+                .record_ao_readback(cmd, slot, self.readback.handle(), 0, self.readback.size())
                 .unwrap();
         }
         self.submit.submit_and_wait().unwrap();
@@ -155,21 +158,33 @@ pub fn unorm16(buffer: &Buffer) -> Vec<f32> {
         .collect()
 }
 
+/// Records one pipeline barrier of `images`.
+///
+/// # Safety
+/// `cmd` is `device`'s, recording, outside a render pass.
+pub unsafe fn record_image_barriers(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    images: &[vk::ImageMemoryBarrier2],
+) {
+    let dependency = vk::DependencyInfo::default().image_memory_barriers(images);
+    unsafe { device.cmd_pipeline_barrier2(cmd, &dependency) };
+}
+
 /// Records the barrier that makes a fresh host target writable as a colour attachment.
-pub fn target_writable(ctx: &Context, cmd: vk::CommandBuffer, target: &Image) {
+///
+/// # Safety
+/// As [`record_image_barriers`]; `target` lives until the submission completes.
+pub unsafe fn target_writable(ctx: &Context, cmd: vk::CommandBuffer, target: &Image) {
     // Nothing earlier: the target's old contents are discarded.
-    barrier::record(
-        &ctx.device,
-        cmd,
-        &[barrier::image(
-            target.handle(),
-            target.range(),
-            Access::Nothing,
-            Access::ColorAttachmentWrite,
-            true,
-        )],
-        &[],
+    let barrier = image_barrier(
+        target.handle(),
+        target.range(),
+        Access::Nothing,
+        Access::ColorAttachmentWrite,
+        true,
     );
+    unsafe { record_image_barriers(&ctx.device, cmd, &[barrier]) };
 }
 
 /// The largest absolute difference between two images.

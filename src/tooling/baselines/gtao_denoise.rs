@@ -10,6 +10,7 @@ use crate::shaders;
 use crate::tooling::baselines::ScreenSpacePass;
 use crate::tooling::camera::Camera;
 use crate::vk::barrier::{self, Access};
+use crate::vk::pipeline::Specialization;
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
@@ -50,7 +51,7 @@ impl GtaoDenoise {
         let edges_pass = ScreenSpacePass::new(
             ctx,
             "gtao denoise edges",
-            (shaders::GTAO_DENOISE_EDGES_FRAG, &[]),
+            (shaders::GTAO_DENOISE_EDGES_FRAG, Specialization::none()),
             gbuffer,
             &[],
             EDGES_FORMAT,
@@ -58,7 +59,7 @@ impl GtaoDenoise {
         let filter = ScreenSpacePass::new(
             ctx,
             "gtao denoise",
-            (shaders::GTAO_DENOISE_FRAG, &[]),
+            (shaders::GTAO_DENOISE_FRAG, Specialization::none()),
             gbuffer,
             &[&edges, &raw],
             format,
@@ -81,7 +82,7 @@ impl GtaoDenoise {
 
     /// The image GTAO's main pass draws into instead of the AO target. Records the barrier
     /// that lets it (and the edges) be rewritten.
-    pub fn record_raw_target(&mut self, cmd: vk::CommandBuffer) -> &Image {
+    pub(crate) fn record_raw_target(&mut self, cmd: vk::CommandBuffer) -> &Image {
         // The last frame's filter has read both images before they are rewritten.
         self.transition(cmd, Access::ColorAttachmentWrite, true);
         &self.raw
@@ -90,7 +91,7 @@ impl GtaoDenoise {
     /// Records the edges and the filter into `target` (writable as a colour attachment: the
     /// caller's barrier), once the main pass has drawn into [`Self::record_raw_target`]'s
     /// image; the arguments are the main pass's.
-    pub fn record(
+    pub(crate) fn record(
         &mut self,
         cmd: vk::CommandBuffer,
         target: &Image,

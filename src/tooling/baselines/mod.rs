@@ -10,7 +10,9 @@ use crate::tooling::baselines::gtao::GtaoParams;
 use crate::tooling::baselines::gtao_denoise::GtaoDenoise;
 use crate::tooling::baselines::ssao::SsaoParams;
 use crate::tooling::camera::Camera;
-use crate::vk::pipeline::{DescriptorSet, GraphicsDesc, Pipeline};
+use crate::vk::pipeline::{
+    specialization_constants, DescriptorSet, GraphicsDesc, Pipeline, Specialization,
+};
 use crate::vk::resources::Image;
 use crate::vk::Context;
 use ash::vk;
@@ -84,6 +86,21 @@ struct Push {
     depth_model: [f32; 4],
 }
 
+specialization_constants! {
+    /// `glsl/tooling/ssao.frag`'s specialization constants.
+    struct SsaoConstants {
+        samples: i32 = 0,
+    }
+}
+
+specialization_constants! {
+    /// `glsl/tooling/gtao.frag`'s specialization constants.
+    struct GtaoConstants {
+        slices: i32 = 0,
+        steps: i32 = 1,
+    }
+}
+
 /// A full-screen pass over depth and normal (bindings 0 and 1) and any further images
 /// (bindings 2 on), all sampled in SHADER_READ_ONLY_OPTIMAL, that writes one channel into a
 /// UNORM colour attachment (AO in the volumetric pass's format, or the denoiser's edges).
@@ -93,12 +110,12 @@ pub struct ScreenSpacePass {
 }
 
 impl ScreenSpacePass {
-    /// `fragment_constants`: the shader's specialization constants, in constant-id order;
-    /// `inputs`: what bindings 2 on sample; `format`: the target's.
-    pub fn new(
+    /// `fragment_constants`: the shader's specialization constants; `inputs`: what bindings 2
+    /// on sample; `format`: the target's.
+    pub(crate) fn new(
         ctx: &Arc<Context>,
         name: &str,
-        (fragment, fragment_constants): (&[u8], &[u32]),
+        (fragment, fragment_constants): (&[u8], Specialization),
         (depth, normal): (&Image, &Image),
         inputs: &[&Image],
         format: vk::Format,
@@ -129,7 +146,7 @@ impl ScreenSpacePass {
                 push_constant_size: std::mem::size_of::<Push>() as u32,
                 ..Default::default()
             },
-            fragment_constants,
+            &fragment_constants,
         )?;
         Ok(Self { pipeline, set })
     }
@@ -137,7 +154,7 @@ impl ScreenSpacePass {
     /// Records the pass into `target` (writable as a colour attachment: the caller's barrier).
     /// `bounds` is the scene's box (it sets the G-buffer's near and far planes, see
     /// [`Camera::projection_for`]); `radius` the effect radius.
-    pub fn record(
+    pub(crate) fn record(
         &self,
         cmd: vk::CommandBuffer,
         target: &Image,
@@ -198,7 +215,12 @@ impl ScreenSpace {
             Method::Ssao(p) => Some(ScreenSpace::Ssao(ScreenSpacePass::new(
                 ctx,
                 "ssao",
-                (shaders::SSAO_FRAG, &[p.samples]),
+                (
+                    shaders::SSAO_FRAG,
+                    Specialization::of(&SsaoConstants {
+                        samples: p.samples as i32,
+                    }),
+                ),
                 gbuffer,
                 &[],
                 format,
@@ -207,7 +229,13 @@ impl ScreenSpace {
                 let main = ScreenSpacePass::new(
                     ctx,
                     "gtao",
-                    (shaders::GTAO_FRAG, &[p.slices, p.steps]),
+                    (
+                        shaders::GTAO_FRAG,
+                        Specialization::of(&GtaoConstants {
+                            slices: p.slices as i32,
+                            steps: p.steps as i32,
+                        }),
+                    ),
                     gbuffer,
                     &[],
                     format,

@@ -3,13 +3,13 @@
 //! (D32, reversed Z with an infinite far plane, RGBA16F world normals) by default.
 
 use crate::error::Result;
-use crate::passes::ao::{AoInputs, NormalEncoding, NormalSpace};
 use crate::shaders;
 use crate::tooling::host::geometry::{SceneGeometry, VERTEX_STRIDE};
 use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{begin_rendering, GraphicsDesc, Pipeline};
 use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::Context;
+use crate::{AoInputs, NormalEncoding, NormalSpace};
 use ash::vk;
 use glam::{DMat3, DMat4};
 use std::sync::Arc;
@@ -150,7 +150,11 @@ impl GBufferPass {
 
     /// Records the G-buffer for the AO pass, with the barriers on both sides, and returns the
     /// AO pass's inputs for it: depth and normals sampled in SHADER_READ_ONLY_OPTIMAL.
-    pub fn record_for_ao(
+    ///
+    /// # Safety
+    /// `cmd` is this device's, recording, outside a render pass; `geometry` and this pass live
+    /// until the submission completes.
+    pub unsafe fn record_for_ao(
         &mut self,
         cmd: vk::CommandBuffer,
         geometry: &SceneGeometry,
@@ -222,17 +226,20 @@ impl GBufferPass {
     }
 
     /// Records a copy of the depth image (f32 or u16 texels, rows top first) into `buffer`.
-    pub fn record_depth_readback(&mut self, cmd: vk::CommandBuffer, buffer: &Buffer) {
-        self.depth_access = self
-            .depth
-            .record_copy_to_buffer(cmd, self.depth_access, buffer);
+    ///
+    /// # Safety
+    /// `cmd` is this device's, recording outside a render pass; `buffer` has TRANSFER_DST
+    /// usage, holds the image and lives until the submission completes.
+    pub unsafe fn record_depth_readback(&mut self, cmd: vk::CommandBuffer, buffer: &Buffer) {
+        let (prev, b) = (self.depth_access, buffer.handle());
+        self.depth_access = unsafe { self.depth.record_copy_to_buffer(cmd, prev, b, 0) };
     }
 
     /// Expects depth and normal writable as attachments (the caller's barriers); clears both.
     /// `world_from_object` holds one rigid transform per object of `geometry`, applied to its
     /// local vertices (`SceneGeometry::rest_transforms` puts each object where the scene has it).
     /// Matrices are in f64: each object's is composed before the cast to f32.
-    pub fn record(
+    pub(crate) fn record(
         &self,
         cmd: vk::CommandBuffer,
         geometry: &SceneGeometry,

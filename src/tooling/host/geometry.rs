@@ -5,12 +5,12 @@ use crate::bounds::Aabb;
 use crate::error::Result;
 use crate::grid::SliceGrid;
 use crate::module::{Motion, ObjectDesc};
-use crate::passes::voxelize::MeshRef;
 use crate::passes::voxelize_surface::voxelization;
 use crate::passes::voxelize_surface::Voxelization;
 use crate::tooling::scene::{Scene, ThinRule};
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
+use crate::MeshRef;
 use ash::vk;
 use glam::DVec3;
 use std::sync::Arc;
@@ -153,7 +153,7 @@ impl SceneGeometry {
     }
 
     /// Binds the vertex stream to binding 0.
-    pub fn bind(&self, device: &ash::Device, cmd: vk::CommandBuffer) {
+    pub(crate) fn bind(&self, device: &ash::Device, cmd: vk::CommandBuffer) {
         unsafe { device.cmd_bind_vertex_buffers(cmd, 0, &[self.vertices.handle()], &[0]) };
     }
 

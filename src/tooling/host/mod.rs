@@ -5,13 +5,12 @@
 //! Per frame, in order: voxelize, repack (the module), G-buffer (this host), AO (the module).
 
 use crate::bounds::Aabb;
-use crate::cascade::CascadeDesc;
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::module::{AoModule, ModuleDesc, Motion, ObjectId, Pass, PassTimings};
+use crate::passes::ao::LoadCount;
 use crate::passes::ao::AO_FORMATS;
-use crate::passes::ao::{AoTarget, Estimator, LoadCount};
-use crate::passes::repack::{SlicemapBits, SlicemapLayout};
+use crate::passes::repack::SlicemapBits;
 use crate::tooling::baselines::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
 use crate::tooling::camera::Camera;
 use crate::tooling::host::gbuffer::{GBufferLayout, GBufferPass};
@@ -22,6 +21,7 @@ use crate::vk::commands::OneShot;
 use crate::vk::resources::{Buffer, Image, ImageDesc};
 use crate::vk::timestamps::TimestampPool;
 use crate::vk::Context;
+use crate::{AoScale, AoTarget, CascadeDesc, Estimator, SlicemapLayout};
 use ash::vk;
 use glam::{DMat4, DVec3};
 use gpu_allocator::MemoryLocation;
@@ -62,8 +62,8 @@ pub struct HostOptions {
     pub host_target: bool,
     /// The module's slicemap layout.
     pub layout: SlicemapLayout,
-    /// The module's AO scale (1 or 0.5).
-    pub ao_scale: f32,
+    /// The module's AO scale.
+    pub ao_scale: AoScale,
     /// Make room for [`SlicemapAo::count_loads`].
     pub count_loads: bool,
     /// The module also writes bent normals in this format (RGBA32F, RGBA16F or RG16F), read
@@ -84,7 +84,7 @@ impl Default for HostOptions {
             output_format: AO_FORMATS[1],
             host_target: false,
             layout: SlicemapLayout::default(),
-            ao_scale: 1.0,
+            ao_scale: AoScale::Full,
             count_loads: false,
             bent_normal_format: None,
             albedo: None,
@@ -204,11 +204,7 @@ impl SlicemapAo {
             )));
         }
         let module_desc = ModuleDesc {
-            bounds: scene.bounds(),
-            radius: settings.radius,
             voxels_per_radius: settings.voxels_per_radius,
-            width: settings.width,
-            height: settings.height,
             output_format: options.output_format,
             frames_in_flight: 1,
             layout: options.layout,
@@ -218,6 +214,12 @@ impl SlicemapAo {
             albedo: options.albedo,
             cascade: options.cascade,
             estimator: options.estimator,
+            ..ModuleDesc::new(
+                scene.bounds(),
+                settings.radius,
+                settings.width,
+                settings.height,
+            )
         };
         // The G-buffer (depth and normals, at most 16 bytes a pixel), the readbacks and the host
         // target count against the device's memory too.
@@ -357,7 +359,7 @@ impl SlicemapAo {
 
     /// Records every pass of one frame into `cmd`, with the barriers between them and the
     /// timestamps around each. Submits nothing.
-    pub fn record(&mut self, cmd: vk::CommandBuffer, camera: &Camera) -> Result<()> {
+    pub(crate) fn record(&mut self, cmd: vk::CommandBuffer, camera: &Camera) -> Result<()> {
         camera.validate()?;
         let d = &self.ctx.device;
         let volumetric = self.screen_space.is_none();
@@ -383,9 +385,12 @@ impl SlicemapAo {
             self.gbuffer_timestamps.begin(cmd, 0);
             let transforms: Vec<DMat4> = self.objects.iter().map(|o| o.1).collect();
             let (view, projection) = (camera.view(), self.projection(camera));
-            let inputs =
+            // SAFETY: `cmd` is the host's one-shot command buffer, recording; the geometry and
+            // the G-buffer live in `self` past the frame's wait.
+            let inputs = unsafe {
                 self.gbuffer
-                    .record_for_ao(cmd, &self.geometry, &transforms, view, projection);
+                    .record_for_ao(cmd, &self.geometry, &transforms, view, projection)
+            };
             self.gbuffer_timestamps.end(cmd, 0);
             inputs
         };
@@ -529,7 +534,9 @@ impl SlicemapAo {
         let cmd = self.submit.begin()?;
         self.record(cmd, camera)?;
         self.record_ao_readback(cmd)?;
-        self.gbuffer.record_depth_readback(cmd, &depth_buffer);
+        // SAFETY: `cmd` is the one-shot's, recording; the buffer holds the depth image and
+        // outlives the frame's wait.
+        unsafe { self.gbuffer.record_depth_readback(cmd, &depth_buffer) };
         self.submit_frame()?;
         let depth = depth_buffer
             .mapped()?
@@ -553,16 +560,25 @@ impl SlicemapAo {
     fn record_ao_readback(&mut self, cmd: vk::CommandBuffer) -> Result<()> {
         if let (Some(buffer), false) = (&self.bent_readback, self.counting_loads) {
             // SAFETY: inside the frame `record` opened in `cmd`.
-            unsafe { self.module.record_bent_normal_readback(cmd, 0, buffer)? };
+            unsafe {
+                let (b, size) = (buffer.handle(), buffer.size());
+                self.module
+                    .record_bent_normal_readback(cmd, 0, b, 0, size)?
+            };
         }
         match &self.host_target {
             Some(t) => {
-                self.target_access =
-                    t.record_copy_to_buffer(cmd, self.target_access, &self.readback);
+                // SAFETY: the readback holds the target and outlives the frame's wait.
+                self.target_access = unsafe {
+                    t.record_copy_to_buffer(cmd, self.target_access, self.readback.handle(), 0)
+                };
                 Ok(())
             }
             // SAFETY: inside the frame `record` opened in `cmd`.
-            None => unsafe { self.module.record_ao_readback(cmd, 0, &self.readback) },
+            None => unsafe {
+                let (b, size) = (self.readback.handle(), self.readback.size());
+                self.module.record_ao_readback(cmd, 0, b, 0, size)
+            },
         }
     }
 
@@ -629,7 +645,8 @@ impl SlicemapAo {
             self.module.begin_frame(cmd, 0)?;
             self.module.record_voxelize(cmd, 0)?;
             self.module.record_repack(cmd, 0)?;
-            self.module.record_slicemap_readback(cmd, &self.readback)?;
+            let (b, size) = (self.readback.handle(), self.readback.size());
+            self.module.record_slicemap_readback(cmd, b, 0, size)?;
         }
         self.submit_frame()?;
         let layout = self.options.layout;

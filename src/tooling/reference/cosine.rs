@@ -2,8 +2,8 @@
 //! back from the GPU: the same directions, lift and march, in the same f32 arithmetic, so that
 //! the GPU's image can be checked against it pixel by pixel.
 
-use crate::passes::ao::Estimator;
 use crate::passes::repack::SlicemapBits;
+use crate::Estimator;
 use glam::Vec3;
 
 /// The golden angle, 2 pi (2 - golden ratio), as the shader writes it.

@@ -446,7 +446,7 @@ impl Scene {
         self.objects.iter().map(|o| !o.is_closed()).collect()
     }
 
-    /// Each object's overlap layer (see [`overlap_layers`]). Surfaces are OR-ed, never XOR-ed:
+    /// Each object's overlap layer (see docs/design.md). Surfaces are OR-ed, never XOR-ed:
     /// they stay in layer 0 and take no part in the colouring.
     pub fn overlap_layers(&self) -> Vec<u32> {
         let surface = self.surfaces();

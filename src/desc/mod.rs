@@ -1,12 +1,67 @@
-//! What a host describes: the module (grid, image, frames in flight) and its objects.
+//! What a host describes: the module (grid, image, frames in flight, estimator, slicemap
+//! layout and budget), its objects and their meshes, and each frame's inputs. Plain values,
+//! checked where the module takes them; the passes and the module depend on them, never the
+//! other way round.
+
+mod cascade;
+mod estimator;
+mod inputs;
+mod layout;
+mod mesh;
+
+pub use cascade::{CascadeDesc, MAX_LEVELS};
+pub use estimator::Estimator;
+pub use inputs::{
+    AoInputs, AoTarget, NormalEncoding, NormalSpace, DEPTH_INPUT_LAYOUTS, NORMAL_INPUT_LAYOUTS,
+};
+pub use layout::{BrickShape, SlicemapLayout};
+pub use mesh::{IndexRef, MeshRef, POSITION_FORMATS};
 
 use crate::bounds::Aabb;
-use crate::cascade::CascadeDesc;
-use crate::passes::ao::Estimator;
-use crate::passes::repack::SlicemapLayout;
-use crate::passes::voxelize::MeshRef;
+use crate::error::{Error, Result};
 use ash::vk;
 use glam::DMat4;
+
+/// The AO pass's resolution against the output's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AoScale {
+    /// The AO pass shades every output pixel.
+    #[default]
+    Full,
+    /// The AO pass runs at half width and height over the nearest sample of each 2x2 block,
+    /// and a depth- and normal-aware upsample writes the full-size output (brick layouts
+    /// only).
+    Half,
+}
+
+impl AoScale {
+    /// Output pixels per AO pixel along each axis: 1 or 2.
+    pub fn divisor(self) -> u32 {
+        match self {
+            AoScale::Full => 1,
+            AoScale::Half => 2,
+        }
+    }
+
+    /// The scale as a factor of the output size: 1 or 0.5.
+    pub fn factor(self) -> f32 {
+        1.0 / self.divisor() as f32
+    }
+
+    /// The scale for a factor of 1 or 0.5.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for any other factor.
+    pub fn from_factor(factor: f32) -> Result<Self> {
+        match factor {
+            1.0 => Ok(AoScale::Full),
+            0.5 => Ok(AoScale::Half),
+            other => Err(Error::InvalidArgument(format!(
+                "AO scale must be 1 or 0.5, got {other}"
+            ))),
+        }
+    }
+}
 
 /// How to build the module.
 #[derive(Debug, Clone, Copy)]
@@ -31,10 +86,8 @@ pub struct ModuleDesc {
     /// How the repacked slicemap stores its slices: [`SlicemapLayout::default`] (the fastest
     /// measured) unless a host measures another.
     pub layout: SlicemapLayout,
-    /// 1.0: AO at full resolution; 0.5: the AO pass runs at half width and height over the
-    /// nearest sample of each 2x2 block, and a depth- and normal-aware upsample writes the
-    /// full-size output (a brick layout only).
-    pub ao_scale: f32,
+    /// The AO pass's resolution against the output's.
+    pub ao_scale: AoScale,
     /// Keep room for the instrumented AO variant's per-pixel load records
     /// ([`AoModule::record_ao_counting_loads`](super::AoModule::record_ao_counting_loads)):
     /// 16 bytes a pixel of host-visible memory.
@@ -52,7 +105,7 @@ pub struct ModuleDesc {
     /// brightens it most; AO 0 and 1 stay 0 and 1. `None`: plain AO.
     pub albedo: Option<f32>,
     /// The slicemap's memory budget and level count: a single grid over `bounds` when it fits,
-    /// camera-centred cascade levels otherwise (see [`crate::cascade`]). Cascades write bent
+    /// camera-centred cascade levels otherwise (see [`Cascade`](crate::Cascade)). Cascades write bent
     /// normals only in xyz formats (blended across bands: renormalize).
     pub cascade: CascadeDesc,
     /// What the AO pass estimates: the cosine-weighted visibility within 2R that ray-traced
@@ -90,7 +143,7 @@ pub struct ObjectDesc {
     /// solid (XOR fill): for open meshes, and solids thinner than a voxel. Surface meshes must
     /// have R32G32B32(A32)_SFLOAT positions, in a buffer that also has STORAGE_BUFFER usage (and
     /// an index buffer, if any, with STORAGE_BUFFER usage too; see
-    /// [`crate::passes::voxelize_surface`]).
+    /// docs/thin-solids.md).
     pub surface: bool,
     /// With `surface`: the object is a closed solid thinner than a voxel, of this thickness in
     /// object units (a plate's or a shell's wall, not 2 V / A, which counts the rim: the
@@ -123,7 +176,7 @@ impl ModuleDesc {
             output_format: vk::Format::R8_UNORM,
             frames_in_flight: 2,
             layout: SlicemapLayout::default(),
-            ao_scale: 1.0,
+            ao_scale: AoScale::Full,
             count_loads: false,
             bent_normal_format: None,
             albedo: None,
@@ -155,9 +208,3 @@ impl ObjectDesc {
         }
     }
 }
-
-/// Handle of an object in one [`AoModule`](super::AoModule), returned by
-/// [`AoModule::add_object`](super::AoModule::add_object); ids are not
-/// reused within a module.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct ObjectId(pub(super) u64);
