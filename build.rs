@@ -13,7 +13,9 @@
 //! A shader that does not compile fails the build with glslc's message. Shaders whose resource
 //! count depends on the grid are compiled once per variant with a preprocessor define (see
 //! `VARIANTS`). `glsl/tooling/` (the standalone host's and the baselines' shaders) is compiled
-//! only with the `tooling` feature.
+//! only with the `tooling` feature. `glsl/examples/` (the examples' own shaders) is compiled
+//! into `OUT_DIR/<file with . as _>.spv` files only, outside the generated `shaders.rs`: the
+//! examples include them themselves.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -66,7 +68,8 @@ const COMBINED: &[(&str, &str, Defines)] = &[
     ),
 ];
 
-/// One glslc run: a shader, its defines, the constant it becomes.
+/// One glslc run: a shader, its defines, the constant it becomes (its SPIR-V is
+/// `OUT_DIR/<const_name>.spv`).
 struct Job {
     path: PathBuf,
     defines: Vec<(&'static str, u32)>,
@@ -154,10 +157,26 @@ fn main() {
         }
     }
 
+    // The examples' shaders: SPIR-V files named after the shader (`core_gbuffer_vert.spv`),
+    // not constants of the library.
+    let example_jobs: Vec<Job> = shaders_in(&glsl.join("examples"))
+        .into_iter()
+        .map(|path| Job {
+            const_name: path
+                .file_name()
+                .unwrap()
+                .to_string_lossy()
+                .replace('.', "_"),
+            path,
+            defines: Vec::new(),
+        })
+        .collect();
+
     // Shaders compile independently: one thread each (glslc is a process per shader anyway).
     let results: Vec<Result<(), String>> = std::thread::scope(|s| {
         let handles: Vec<_> = jobs
             .iter()
+            .chain(&example_jobs)
             .map(|job| s.spawn(|| compile(&compiler, glsl, job, &out)))
             .collect();
         handles
