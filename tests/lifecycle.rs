@@ -55,6 +55,36 @@ fn a_frame_recorded_and_thrown_away_loses_nothing() {
 }
 
 #[test]
+fn a_discarded_frame_commits_nothing_and_cannot_be_marked_submitted() {
+    validated(|ctx| {
+        let desc = module_desc(&scene(), 48, 40, 2);
+        let expected = fresh(ctx, &desc);
+        let mut rig = Rig::new(ctx, &scene(), &desc);
+        let cmd = rig.submit.begin().unwrap();
+        // SAFETY: `cmd` was just begun; it is reset below without being submitted.
+        unsafe {
+            let inputs = rig.own_inputs(cmd);
+            rig.module.begin_frame(cmd, 0).unwrap();
+            rig.module.record_frame(cmd, 0, &inputs).unwrap();
+        }
+        assert!(
+            rig.module.discard_frame(1).is_err(),
+            "no frame is open in slot 1"
+        );
+        rig.module.discard_frame(0).unwrap();
+        assert_eq!(rig.module.open_slot(), None);
+        assert!(rig.module.frame_submitted(0).is_err());
+        assert!(rig.module.discard_frame(0).is_err(), "already discarded");
+        assert!(
+            !rig.module.static_cache_current(),
+            "the discarded frame built nothing"
+        );
+        let ao = rig.frame(0);
+        assert_eq!(max_diff(&ao, &expected), 0.0);
+    });
+}
+
+#[test]
 fn resize_keeps_the_objects_and_the_static_cache_and_retires_the_old_images_until_their_frames_completed(
 ) {
     validated(|ctx| {

@@ -11,7 +11,6 @@ use slicemap_ao::tooling::gpu::OneShot;
 use slicemap_ao::tooling::scene::Scene;
 use slicemap_ao::tooling::Voxelization;
 use slicemap_ao::tooling::{Camera, Settings, SlicemapAo};
-use slicemap_ao::AoScale;
 use slicemap_ao::{AoModule, ModuleDesc, Motion, ObjectDesc, Pass};
 use slicemap_ao::{IndexRef, MeshRef};
 
@@ -198,20 +197,10 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
             let expected = reference.voxelize_and_read().unwrap();
             let s = settings(&scene);
             let desc = ModuleDesc {
-                bounds: scene.bounds(),
-                radius: s.radius,
                 voxels_per_radius: s.voxels_per_radius,
-                width: s.width,
-                height: s.height,
-                output_format: vk::Format::R8_UNORM,
                 frames_in_flight: 1,
-                layout: Default::default(),
-                ao_scale: AoScale::Full,
-                count_loads: false,
-                bent_normal_format: None,
-                albedo: None,
-                cascade: Default::default(),
                 estimator: slicemap_ao::Estimator::Sphere,
+                ..ModuleDesc::new(scene.bounds(), s.radius, s.width, s.height)
             };
             let mut module = AoModule::new(ctx, &desc).unwrap();
             let (_vb, _ib, descs) = host_mesh_buffers(ctx, &scene, &reference.grid, index_type);
@@ -269,20 +258,9 @@ fn bad_host_input_is_an_error_not_a_panic() {
     validated(|ctx| {
         let s = settings(&scene);
         let mut desc = ModuleDesc {
-            bounds: scene.bounds(),
-            radius: s.radius,
-            voxels_per_radius: 4.0,
-            width: 16,
-            height: 16,
             output_format: vk::Format::R16_UNORM,
-            frames_in_flight: 2,
-            layout: Default::default(),
-            ao_scale: AoScale::Full,
-            count_loads: false,
-            bent_normal_format: None,
-            albedo: None,
-            cascade: Default::default(),
             estimator: slicemap_ao::Estimator::Sphere,
+            ..ModuleDesc::new(scene.bounds(), s.radius, 16, 16)
         };
         let mut module = AoModule::new(ctx, &desc).unwrap();
         let mesh = MeshRef {

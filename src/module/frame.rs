@@ -137,6 +137,27 @@ impl AoModule {
         }
     }
 
+    /// Discards the open frame of `slot` (a swapchain out of date, a frame the host throws
+    /// away): nothing it recorded becomes the module's, and [`Self::frame_submitted`] for it is
+    /// an error. The slot counts as in flight until it is begun again, in case the host
+    /// submits the command buffer anyway: objects retired meanwhile wait for it.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when no frame is open in `slot`.
+    pub fn discard_frame(&mut self, slot: usize) -> Result<()> {
+        match self.open {
+            Some(open) if open.slot == slot => {
+                self.live = self.committed.clone();
+                self.in_flight[slot] = true;
+                self.open = None;
+                Ok(())
+            }
+            _ => Err(Error::InvalidArgument(format!(
+                "discard_frame({slot}) without a frame open in slot {slot}"
+            ))),
+        }
+    }
+
     /// The slot of the frame opened by [`Self::begin_frame`] and not yet marked submitted.
     pub fn open_slot(&self) -> Option<usize> {
         self.open.map(|o| o.slot)
@@ -717,7 +738,10 @@ impl AoModule {
     }
 
     /// Timings of the slot's last frame, without waiting: read them once the host knows that
-    /// frame completed (a frame later), before recording into the slot again.
+    /// frame completed (a frame later), before recording into the slot again. After
+    /// [`Self::set_radius`] every slot's timings read `None` until a frame recorded after it
+    /// completed (the timestamp queries are rebuilt with the grid); [`Self::resize`] keeps
+    /// them.
     pub fn timings(&self, slot: usize) -> Result<PassTimings> {
         self.check_slot(slot)?;
         let pool = &self.gpu.timestamps[slot];

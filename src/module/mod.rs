@@ -53,8 +53,9 @@ pub struct ObjectId(u64);
 /// - [`AoModule::frame_submitted`]`(slot)` says that the open frame was **submitted**. Only
 ///   then does the state the frame leaves behind (the static cache marked built, the tracked
 ///   layouts and accesses, the latest slicemap) become the module's: a frame recorded and
-///   thrown away (swapchain out of date) is simply never marked submitted, and the next
-///   `begin_frame` starts again from the last submitted frame.
+///   thrown away (swapchain out of date) is simply never marked submitted (or is dropped at
+///   once with [`AoModule::discard_frame`]), and the next `begin_frame` starts again from the
+///   last submitted frame.
 ///
 /// One frame is open at a time; every `record_*` needs the open frame's slot and command
 /// buffer and is an error otherwise.

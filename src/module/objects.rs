@@ -4,7 +4,7 @@ use super::{AoModule, Motion, ObjectDesc, ObjectId};
 use crate::bounds::{overlap_layers, Aabb};
 use crate::desc::POSITION_FORMATS;
 use crate::error::{Error, Result};
-use crate::passes::voxelize::VoxelDraw;
+use crate::passes::slab::VoxelDraw;
 use crate::passes::voxelize_surface::check_surface_mesh;
 use ash::vk;
 use glam::DMat4;

@@ -2,6 +2,7 @@
 
 pub mod ao;
 pub mod repack;
+pub mod slab;
 pub mod upsample;
 pub mod voxelize;
 pub mod voxelize_surface;

@@ -9,6 +9,7 @@
 //! Meshes are read from the caller's vertex (and index) buffers in place: positions in one of
 //! [`POSITION_FORMATS`] at any stride and offset, 16- or 32-bit indices, triangle lists.
 
+use super::slab::{VoxelDraw, SLAB_FORMAT};
 use crate::desc::{MeshRef, POSITION_FORMATS};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
@@ -22,12 +23,7 @@ use crate::vk::pipeline::{
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
 use ash::vk;
-use glam::DMat4;
 use std::sync::Arc;
-
-/// Format of the slab images: 128 slices per texel (see the [module docs](self) for the bit
-/// layout).
-pub const SLAB_FORMAT: vk::Format = vk::Format::R32G32B32A32_UINT;
 
 impl MeshRef {
     /// Binds the mesh's vertex buffer at binding 0 with its offset and stride (the pipelines
@@ -45,25 +41,6 @@ impl MeshRef {
             )
         };
     }
-}
-
-/// One object to voxelize.
-#[derive(Debug, Clone, Copy)]
-pub struct VoxelDraw {
-    /// The object's triangles.
-    pub mesh: MeshRef,
-    /// Object space to (u, v, w) voxel coordinates, composed in f64.
-    pub voxel_from_object: DMat4,
-    /// Overlap layer: objects of one layer have pairwise disjoint boxes. Surfaces are 0.
-    pub layer: u32,
-    /// Voxelized as a surface (OR of the voxels the triangles meet, see
-    /// [`crate::passes::voxelize_surface`]) instead of a solid (XOR fill).
-    pub surface: bool,
-    /// With `surface`: a closed solid thinner than a voxel, of this thickness (object
-    /// units, signed as in
-    /// [`Voxelization::ThinSolid`](crate::passes::voxelize_surface::Voxelization)), drawn as
-    /// its thickened mid-surface rather than as its faces.
-    pub thin_solid_thickness: Option<f64>,
 }
 
 /// A rectangle of the slab images and the draws that fill it: the whole raster for a grid

@@ -14,10 +14,10 @@
 //! 4-byte-aligned offset and stride, in a buffer with STORAGE_BUFFER usage; indexed ones (16- or
 //! 32-bit) read their indices from the index buffer bound as storage too (STORAGE_BUFFER usage).
 
+use super::slab::{VoxelDraw, SLAB_FORMAT};
 use crate::desc::{Estimator, MeshRef};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
-use crate::passes::voxelize::{VoxelDraw, SLAB_FORMAT};
 use crate::shaders;
 use crate::vk::pipeline::{Descriptor, GraphicsDesc, Pipeline, PipelineSet, PushDescriptorLayout};
 use crate::vk::Context;
