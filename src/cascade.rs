@@ -31,11 +31,20 @@ use crate::bounds::Aabb;
 use crate::desc::{CascadeDesc, SlicemapLayout, MAX_LEVELS};
 use crate::error::{Error, Result};
 use crate::grid::{GridLimits, SliceGrid, MAX_SLICES};
+use crate::passes::view_range::{
+    LevelBins, LevelCells, LevelSeen, CELLS, CELLS_PER_WINDOW, MAX_BINS,
+};
 use glam::{DMat4, DVec3};
 
 /// Windows move, and rasters are sized, in steps of this many voxels (a multiple of every brick
 /// layout's columns).
 pub const SCROLL_STEP: i64 = 8;
+/// Along w, a level keeps its place while it holds at least this share of the pixels the best
+/// place would (a re-placement re-voxelizes the whole level).
+pub const KEEP_SHARE: f64 = 0.9;
+/// Across w, a level leaves the camera's own columns for those holding the most of what the
+/// view saw only where its own hold less than this share of that.
+pub const MOVE_SHARE: f64 = 0.8;
 /// Slices a cascade level has at most: more slices buy vertical reach with raster size.
 const MAX_CASCADE_SLICES: u32 = 256;
 /// The most level-0 voxels a cascaded scene may span along an axis: voxel coordinates stay
@@ -252,21 +261,238 @@ impl Cascade {
         grid
     }
 
+    /// The lattice indices of `level` along axis `i` (0, 1: u, v; 2: w) that the scene spans,
+    /// on multiples of the axis's step.
+    fn lattice_range(&self, level: u32, i: usize) -> (i64, i64) {
+        let voxel = self.voxel(level);
+        let a = self.axes()[i];
+        let step = if i == 2 { 1 } else { SCROLL_STEP };
+        let to_index = |x: f64| (x - self.anchor[a]) / voxel;
+        (
+            floor_to(to_index(self.scene.min[a]).floor() as i64, step),
+            ceil_to(to_index(self.scene.max[a]).ceil() as i64, step),
+        )
+    }
+
+    /// Where `level`'s bins of what a frame sees lie along w: from the scene's first index,
+    /// 8 voxels a bin, or a power of two more where the scene spans over
+    /// [`MAX_BINS`](crate::passes::view_range::MAX_BINS) of them.
+    pub(crate) fn bins(&self, level: u32) -> LevelBins {
+        let (lo, hi) = self.lattice_range(level, 2);
+        let mut log2 = 3;
+        while (hi - lo) >> log2 >= MAX_BINS as i64 {
+            log2 += 1;
+        }
+        LevelBins { base: lo, log2 }
+    }
+
+    /// Where `level`'s cells of what a frame sees lie across w: a [`CELLS`] x [`CELLS`] grid
+    /// of cells [`CELLS_PER_WINDOW`] to a window's side, centred on `camera` (world).
+    pub(crate) fn cells(&self, level: u32, camera: DVec3) -> LevelCells {
+        let voxel = self.voxel(level);
+        let axes = self.axes();
+        let mut origin = [0i64; 2];
+        let mut size = [0i64; 2];
+        for i in 0..2 {
+            size[i] = (self.dims[i] as i64 / CELLS_PER_WINDOW as i64).max(1);
+            let cam = (camera[axes[i]] - self.anchor[axes[i]]) / voxel;
+            let cam = if cam.is_finite() {
+                cam.round() as i64
+            } else {
+                0
+            };
+            origin[i] = cam - size[i] * (CELLS as i64 / 2);
+        }
+        LevelCells { origin, size }
+    }
+
+    /// The pixels of `seen`'s cells that a window of `level` at columns `start` holds with
+    /// `reach` voxels to spare on every side.
+    fn held_cells(&self, seen: &LevelSeen, reach: i64, start: [i64; 2]) -> u64 {
+        let n = [self.dims[0] as i64, self.dims[1] as i64];
+        let inside = |i: usize, k: usize| {
+            let c = seen.at.origin[i] + k as i64 * seen.at.size[i];
+            start[i] + reach <= c && c + seen.at.size[i] <= start[i] + n[i] - reach
+        };
+        let side = CELLS as usize;
+        (0..side)
+            .filter(|&y| inside(1, y))
+            .flat_map(|y| {
+                (0..side)
+                    .filter(move |&x| inside(0, x))
+                    .map(move |x| y * side + x)
+            })
+            .map(|i| seen.cells[i] as u64)
+            .sum()
+    }
+
+    /// The columns (u, v) where a window of `level` holds the most of `seen`'s cells with
+    /// `reach` voxels to spare; of equal counts, the one nearest `preferred`. `None` when no
+    /// cell saw anything.
+    fn best_columns(&self, seen: &LevelSeen, reach: i64, preferred: [i64; 2]) -> Option<[i64; 2]> {
+        if seen.cells.iter().all(|c| *c == 0) {
+            return None;
+        }
+        let side = CELLS as usize;
+        // Summed-area table of the cells.
+        let mut sum = vec![0u64; (side + 1) * (side + 1)];
+        for y in 0..side {
+            for x in 0..side {
+                sum[(y + 1) * (side + 1) + x + 1] = seen.cells[y * side + x] as u64
+                    + sum[y * (side + 1) + x + 1]
+                    + sum[(y + 1) * (side + 1) + x]
+                    - sum[y * (side + 1) + x];
+            }
+        }
+        let rect = |x0: usize, y0: usize, x1: usize, y1: usize| {
+            sum[y1 * (side + 1) + x1] + sum[y0 * (side + 1) + x0]
+                - sum[y0 * (side + 1) + x1]
+                - sum[y1 * (side + 1) + x0]
+        };
+        let w = CELLS_PER_WINDOW as usize;
+        let margin = |i: usize| ((reach + seen.at.size[i] - 1) / seen.at.size[i]) as usize;
+        let (mx, my) = (margin(0).min(w / 2), margin(1).min(w / 2));
+        let mut best: Option<(u64, i64, [i64; 2])> = None;
+        for y in 0..=side - w {
+            for x in 0..=side - w {
+                let count = rect(x + mx, y + my, x + w - mx, y + w - my);
+                let start = [
+                    seen.at.origin[0] + x as i64 * seen.at.size[0],
+                    seen.at.origin[1] + y as i64 * seen.at.size[1],
+                ];
+                let off = (start[0] - preferred[0]).abs() + (start[1] - preferred[1]).abs();
+                let better = match best {
+                    None => true,
+                    Some((c, o, _)) => count > c || (count == c && off < o),
+                };
+                if better {
+                    best = Some((count, off, start));
+                }
+            }
+        }
+        best.map(|(_, _, s)| s)
+    }
+
+    /// The world range along the depth axis of what a frame saw at `level` (pixels per bin of
+    /// [`Self::bins`]): from the lowest bin seen to the top of the highest; `None` when nothing
+    /// was seen.
+    pub(crate) fn seen_world_range(&self, level: u32, seen: &[u32]) -> Option<(f64, f64)> {
+        let bins = self.bins(level);
+        let first = seen.iter().position(|c| *c > 0)? as i64;
+        let last = seen.iter().rposition(|c| *c > 0)? as i64;
+        let w = self.depth_axis;
+        let at =
+            |i: i64| self.anchor[w] + (bins.base + (i << bins.log2)) as f64 * self.voxel(level);
+        Some((at(first), at(last + 1)))
+    }
+
+    /// The pixels of `seen` (per bin of [`Self::bins`]) that `level`'s slices hold from `start`
+    /// on with `reach` voxels to spare on both sides.
+    fn held(&self, level: u32, seen: &[u32], reach: i64, start: i64) -> u64 {
+        let bins = self.bins(level);
+        let size = 1i64 << bins.log2;
+        let (lo, hi) = (start + reach, start + self.dims[2] as i64 - reach);
+        seen.iter()
+            .enumerate()
+            .filter(|(i, _)| {
+                let b = bins.base + *i as i64 * size;
+                lo <= b && b + size <= hi
+            })
+            .map(|(_, c)| *c as u64)
+            .sum()
+    }
+
+    /// Where along w `level`'s slices hold the most of what a frame saw there (pixels per bin
+    /// of [`Self::bins`]) with `reach` voxels to spare on both sides, the run of bins centred
+    /// in them; of equal counts, the run nearest `camera_w` (the eye's w index). `None` when
+    /// nothing was seen.
+    fn best_start(&self, level: u32, seen: &[u32], reach: i64, camera_w: f64) -> Option<i64> {
+        let bins = self.bins(level);
+        let size = 1i64 << bins.log2;
+        let n = self.dims[2] as i64;
+        let last = seen.iter().rposition(|c| *c > 0)?;
+        let first = seen.iter().position(|c| *c > 0)?;
+        // Whole bins that fit between the margins (at least one).
+        let run = ((n - 2 * reach) / size).max(1) as usize;
+        let mut best: Option<(u64, f64, usize)> = None;
+        for i in first.saturating_sub(run - 1)..=last {
+            let count: u64 = seen[i..(i + run).min(seen.len())]
+                .iter()
+                .map(|c| *c as u64)
+                .sum();
+            let centre = (bins.base + i as i64 * size) as f64 + (run as i64 * size) as f64 / 2.0;
+            let off = (centre - camera_w).abs();
+            let better = match best {
+                None => true,
+                Some((c, o, _)) => count > c || (count == c && off < o),
+            };
+            if better {
+                best = Some((count, off, i));
+            }
+        }
+        let (_, _, i) = best?;
+        let run_lo = bins.base + i as i64 * size;
+        Some(floor_to(run_lo - (n - run as i64 * size) / 2, SCROLL_STEP))
+    }
+
     /// Where `level`'s window lies with the camera at `camera` (world), given where it lay
-    /// (`previous`, for the hysteresis along w). A single grid never moves.
-    pub fn place(&self, level: u32, camera: DVec3, previous: Option<Placement>) -> Placement {
+    /// (`previous`, for the hysteresis along w) and what an earlier frame saw there (`seen`:
+    /// the pixels per bin of [`Self::bins`], and the reach in voxels a surface needs around
+    /// it). A single grid never moves.
+    ///
+    /// Along w, a level that cannot hold the scene's extent holds the most of what was seen,
+    /// and keeps its place while it holds at least [`KEEP_SHARE`] of that; without anything
+    /// seen it follows the camera, re-centred when the camera leaves its middle half.
+    pub(crate) fn place(
+        &self,
+        level: u32,
+        camera: DVec3,
+        previous: Option<Placement>,
+        seen: Option<(&LevelSeen, i64)>,
+    ) -> Placement {
         if !self.scrolls {
             return Placement { start: [0; 3] };
         }
         let voxel = self.voxel(level);
         let axes = self.axes();
         let mut start = [0i64; 3];
+        // Across w, over what was seen: the columns holding the most of it where they hold
+        // clearly more than the camera's own (centred, led along the view) would, kept while
+        // the previous ones hold nearly as much.
+        let preferred = {
+            let index = |i: usize| {
+                let c = (camera[axes[i]] - self.anchor[axes[i]]) / voxel;
+                if c.is_finite() {
+                    (c - self.dims[i] as f64 / 2.0).round() as i64
+                } else {
+                    0
+                }
+            };
+            [index(0), index(1)]
+        };
+        let columns = seen.and_then(|(s, reach)| {
+            let held = |c| self.held_cells(s, reach, c);
+            let own = preferred.map(|c| floor_to(c + SCROLL_STEP / 2, SCROLL_STEP));
+            let best = self.best_columns(s, reach, preferred)?;
+            let best = if held(best) as f64 * MOVE_SHARE > held(own) as f64 {
+                best
+            } else {
+                own
+            };
+            Some(match previous {
+                Some(p)
+                    if held([p.start[0], p.start[1]]) as f64 >= KEEP_SHARE * held(best) as f64 =>
+                {
+                    [p.start[0], p.start[1]]
+                }
+                _ => best,
+            })
+        });
         for (i, &a) in axes.iter().enumerate() {
             let n = self.dims[i] as i64;
             let step = if i == 2 { 1 } else { SCROLL_STEP };
             let to_index = |x: f64| (x - self.anchor[a]) / voxel;
-            let lo = floor_to(to_index(self.scene.min[a]).floor() as i64, step);
-            let hi = ceil_to(to_index(self.scene.max[a]).ceil() as i64, step);
+            let (lo, hi) = self.lattice_range(level, i);
             start[i] = if hi - lo <= n {
                 // The whole scene fits along this axis: centre the window on it, fixed.
                 lo - floor_to((n - (hi - lo)) / 2, step)
@@ -277,7 +503,26 @@ impl Cascade {
                 } else {
                     lo
                 };
-                let wanted = if i == 2 {
+                let best = seen.filter(|_| i == 2).and_then(|(s, reach)| {
+                    Some((
+                        &s.bins[..],
+                        reach,
+                        self.best_start(level, &s.bins, reach, cam)?,
+                    ))
+                });
+                let wanted = if let (true, Some(c)) = (i < 2, columns) {
+                    floor_to(c[i], SCROLL_STEP)
+                } else if let Some((s, reach, best)) = best {
+                    // Along w, over what was seen: keep the window while it holds nearly as
+                    // much as the best one would.
+                    let held = |start| self.held(level, s, reach, start);
+                    match previous {
+                        Some(p) if held(p.start[2]) as f64 >= KEEP_SHARE * held(best) as f64 => {
+                            p.start[2]
+                        }
+                        _ => best,
+                    }
+                } else if i == 2 {
                     // Along w: keep the window while the camera is in its middle half.
                     match previous {
                         Some(p)
@@ -511,11 +756,11 @@ mod tests {
         let c = plan(&room, CascadeDesc::default()).unwrap();
         assert!(!c.scrolls());
         let grid = SliceGrid::fit(&room, 0.5, 4.0, GridLimits::default()).unwrap();
-        assert_eq!(c.window(0, c.place(0, DVec3::ZERO, None)), grid);
+        assert_eq!(c.window(0, c.place(0, DVec3::ZERO, None, None)), grid);
         let pieces = c.pieces(
             0,
-            c.place(0, DVec3::ZERO, None),
-            c.columns(c.place(0, DVec3::ZERO, None)),
+            c.place(0, DVec3::ZERO, None, None),
+            c.columns(c.place(0, DVec3::ZERO, None, None)),
         );
         assert_eq!(pieces.len(), 1);
         assert_eq!(pieces[0].voxel_from_world, grid.voxel_from_world());
@@ -559,8 +804,8 @@ mod tests {
     #[test]
     fn windows_follow_the_camera_in_steps_and_bands_cover_the_new_columns() {
         let c = plan(&city(), CascadeDesc::default()).unwrap();
-        let a = c.place(0, DVec3::new(10.0, 1.7, 3.0), None);
-        let b = c.place(0, DVec3::new(13.3, 1.7, 1.1), Some(a));
+        let a = c.place(0, DVec3::new(10.0, 1.7, 3.0), None, None);
+        let b = c.place(0, DVec3::new(13.3, 1.7, 1.1), Some(a), None);
         for p in [a, b] {
             assert_eq!(p.start[0] % SCROLL_STEP, 0);
             assert_eq!(p.start[1] % SCROLL_STEP, 0);
@@ -583,7 +828,7 @@ mod tests {
     #[test]
     fn pieces_tile_storage_without_overlap() {
         let c = plan(&city(), CascadeDesc::default()).unwrap();
-        let p = c.place(1, DVec3::new(123.0, 1.7, -77.0), None);
+        let p = c.place(1, DVec3::new(123.0, 1.7, -77.0), None, None);
         let pieces = c.pieces(1, p, c.columns(p));
         let n = c.dims();
         let area: u64 = pieces

@@ -155,6 +155,10 @@ struct SceneArgs {
     /// Force a cascade of this many levels (1 to 6), even for a scene that fits one grid.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=6))]
     levels: Option<u32>,
+    /// Where cascade levels sit along the depth axis: "view" (over what the frame sees, the
+    /// nearest first) or "eye" (centred on the eye).
+    #[arg(long, default_value = "view", value_parser = ["view", "eye"])]
+    cascade_placement: String,
     /// Run under VK_LAYER_KHRONOS_validation with synchronization validation; any message
     /// fails the run (exit code 3).
     #[arg(long)]
@@ -404,6 +408,7 @@ impl SceneArgs {
             cascade: CascadeDesc {
                 budget_bytes: self.grid_budget_mib << 20,
                 levels: self.levels,
+                follow_view: self.cascade_placement == "view",
             },
             estimator: self.estimator(),
             ..HostOptions::default()
@@ -843,6 +848,12 @@ fn open_world(args: &OpenWorldArgs) -> Result<i32> {
                 });
                 if !r.levels.is_empty() {
                     row["grid"] = grid_json(&r.levels, layout.name(), r.memory_bytes);
+                    row["seen_depth_ranges"] = r
+                        .seen
+                        .iter()
+                        .map(|s| s.map(|(a, b)| [a, b]))
+                        .collect::<Vec<_>>()
+                        .into();
                 }
                 row
             })
@@ -887,6 +898,30 @@ fn open_world(args: &OpenWorldArgs) -> Result<i32> {
                 "  pixels: {} scored, {} within 20 R, {} beyond 200 R and unoccluded",
                 e.pixels, e.near_pixels, e.far_unoccluded_pixels
             );
+            // Where each level's slices sit along the depth axis, against what the view saw
+            // within the level's columns.
+            for (l, (g, seen)) in r.levels.iter().zip(&r.seen).enumerate() {
+                let w = g.depth_axis;
+                let (from, to) = (g.origin[w], g.origin[w] + g.slices() as f64 * g.voxel);
+                let seen = match seen {
+                    Some((a, b)) => format!("seen {a:.2} to {b:.2}"),
+                    None => "nothing seen".to_string(),
+                };
+                let (wu, hv) = g.raster();
+                let (u, v) = ((w + 1) % 3, (w + 2) % 3);
+                let axis = ["x", "y", "z"];
+                println!(
+                    "  level {l}: voxel {:.4}, {} {:.1} to {:.1}, {} {:.1} to {:.1}, slices along {} from {from:.2} to {to:.2}; {seen}",
+                    g.voxel,
+                    axis[u],
+                    g.origin[u],
+                    g.origin[u] + wu as f64 * g.voxel,
+                    axis[v],
+                    g.origin[v],
+                    g.origin[v] + hv as f64 * g.voxel,
+                    axis[w]
+                );
+            }
         }
     }
     Ok(code)

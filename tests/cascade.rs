@@ -86,12 +86,15 @@ fn spread_scene() -> Scene {
     scene(objects, 0.5)
 }
 
+/// Two small levels, placed from the camera alone: these tests compare a module that scrolled
+/// with a fresh one at the same camera, which a placement from what earlier frames saw would
+/// not share (tests/aerial.rs covers that placement).
 fn small_cascade(scene: &Scene) -> ModuleDesc {
     ModuleDesc {
         cascade: CascadeDesc {
             budget_bytes: 1 << 20,
             levels: Some(2),
-            ..Default::default()
+            follow_view: false,
         },
         ..module_desc(scene, 32, 32, 1)
     }

@@ -13,6 +13,10 @@ pub struct CascadeDesc {
     /// one grid; `None`: a single grid when it fits, else as many levels as cover the scene
     /// (while the coarsest keeps at least half a voxel per R).
     pub levels: Option<u32>,
+    /// Place each level's slices along the depth axis over what the frame sees (the nearest
+    /// of it first, read back from the depth of an earlier frame), rather than centred on the
+    /// eye. Default true; false gives eye-centred levels.
+    pub follow_view: bool,
 }
 
 impl Default for CascadeDesc {
@@ -20,6 +24,7 @@ impl Default for CascadeDesc {
         Self {
             budget_bytes: 64 << 20,
             levels: None,
+            follow_view: true,
         }
     }
 }

@@ -10,6 +10,7 @@ use crate::desc::{AoInputs, AoTarget};
 use crate::error::{Error, Result};
 use crate::passes::ao::{CascadeLevelView, LoadCount};
 use crate::passes::repack::RepackSources;
+use crate::passes::view_range::LevelColumns;
 use crate::passes::voxelize::VoxelRegion;
 use crate::vk::barrier::{self, Access};
 use crate::vk::resources::{Buffer, Image};
@@ -107,6 +108,13 @@ impl AoModule {
             r.pending[slot] = false;
         }
         self.retired.retain(|r| r.pending.iter().any(|p| *p));
+        if self.committed.view_range[slot] {
+            // The slot's last frame completed: what it saw places the levels from now on.
+            if let Some(pass) = &self.gpu.view_range {
+                self.gpu.seen = Some(pass.read(slot)?);
+            }
+            self.committed.view_range[slot] = false;
+        }
         self.live = self.committed.clone();
         self.open = Some(OpenFrame {
             slot,
@@ -228,7 +236,13 @@ impl AoModule {
             // Windows lead the camera by a share of their size along the view (see
             // `AoModule::set_camera_view`).
             let lead = ahead * cascade.dims()[0] as f64 * cascade.voxel(level);
-            let placement = cascade.place(level, camera + lead, previous);
+            // A surface has the level to itself this many voxels inside its window's border:
+            // the blend band, the 2R its AO reads, and two.
+            let band = cascade.blend_band_voxels() as f64;
+            let reach =
+                band + (2.0 * self.desc.voxels_per_radius / (1u64 << level) as f64).ceil() + 2.0;
+            let seen = g.seen.as_ref().map(|s| (&s[l], reach as i64));
+            let placement = cascade.place(level, camera + lead, previous, seen);
             let static_rects = match tracked.static_built {
                 Some((built, p)) if built == generation => cascade.band(p, placement),
                 _ => vec![cascade.columns(placement)],
@@ -678,6 +692,68 @@ impl AoModule {
                 &[],
             );
             self.live.slots[slot].samples = Access::ComputeSampledRead;
+        }
+        if let (Some(pass), true, false) = (&mut g.view_range, timed, count) {
+            let _label = self.ctx.label(cmd, "slicemap-ao view range");
+            // The host's depth image, visible to the AO pass by the host's barrier, is read by
+            // the view range after it: made visible to compute reads too.
+            barrier::record_with_memory(
+                d,
+                cmd,
+                &[barrier::memory(
+                    Access::FragmentSampledRead,
+                    Access::ComputeSampledRead,
+                )],
+                &[],
+                &[],
+            );
+            timestamps.begin(cmd, Pass::ViewRange as u32);
+            let eye = inputs.view.inverse().transform_point3(glam::DVec3::ZERO);
+            let levels: Vec<LevelColumns> = (0..cascade.levels())
+                .zip(&self.live.levels)
+                .map(|(l, t)| {
+                    let p = t.placement[source].unwrap_or(Placement { start: [0; 3] });
+                    LevelColumns {
+                        start: [p.start[0], p.start[1]],
+                        bins: cascade.bins(l),
+                        cells: cascade.cells(l, eye),
+                    }
+                })
+                .collect();
+            let dims = cascade.dims();
+            let extent = vk::Extent2D {
+                width: self.desc.width,
+                height: self.desc.height,
+            };
+            let grid0 = cascade.level_shape(0);
+            pass.record(
+                cmd,
+                slot,
+                &grid0,
+                inputs,
+                [dims[0], dims[1]],
+                &levels,
+                extent,
+            )?;
+            timestamps.end(cmd, Pass::ViewRange as u32);
+            barrier::record_with_memory(
+                d,
+                cmd,
+                // The view range's reads of the host's depth image are ordered before the
+                // fragment stage, where the host's next barrier on that image starts.
+                &[barrier::memory(
+                    Access::ComputeSampledRead,
+                    Access::FragmentSampledRead,
+                )],
+                &[],
+                // Its writes are made available to the host's reads once the frame completed.
+                &[barrier::buffer(
+                    pass.buffer(slot),
+                    Access::ComputeStorageReadWrite,
+                    Access::HostRead,
+                )],
+            );
+            self.live.view_range[slot] = true;
         }
         for t in &mut self.live.levels {
             t.slicemap[source] = Access::FragmentSampledRead;

@@ -7,6 +7,7 @@ use crate::grid::{GridLimits, SliceGrid};
 use crate::passes::ao::{AoPass, AoPassDesc, SAMPLE_FORMAT};
 use crate::passes::repack::RepackPass;
 use crate::passes::upsample::UpsamplePass;
+use crate::passes::view_range::{Seen, ViewRangePass};
 use crate::passes::voxelize::VoxelizePass;
 use crate::vk::barrier::Access;
 use crate::vk::resources::{Buffer, Image, ImageDesc};
@@ -143,6 +144,10 @@ struct Gpu {
     timestamps: Vec<TimestampPool>,
     /// Level 0's window as of the latest voxelization (the single grid: the grid).
     grid: SliceGrid,
+    /// What the frame sees along the levels' depth axis (cascades that follow the view).
+    view_range: Option<ViewRangePass>,
+    /// What the latest completed frame with a view range saw there.
+    seen: Option<Seen>,
 }
 
 /// One slicemap level: its passes, per-slot slabs and repacked slicemap, and its static slabs.
@@ -178,6 +183,9 @@ struct Tracked {
     /// The slot whose slicemaps were repacked last: what the AO pass reads.
     latest_slicemap: Option<usize>,
     slots: Vec<ScreenAccess>,
+    /// Per slot: a view range was recorded into its buffer, to be read once its frame
+    /// completed.
+    view_range: Vec<bool>,
 }
 
 /// One level's cache state and the last access to its images.
@@ -229,6 +237,7 @@ impl Tracked {
             levels: vec![level; levels],
             latest_slicemap: None,
             slots: vec![nothing; slots],
+            view_range: vec![false; slots],
         }
     }
 }
@@ -449,7 +458,10 @@ impl AoModule {
     /// 60 degree view leads by 0.37), so that what the camera sees stays in finer levels
     /// longer. Turning the camera then moves the windows: a quarter turn at 60 degrees
     /// voxelizes about half of each window again. Orthographic views, and views along the
-    /// depth axis (looking straight down), are centred. A single grid ignores it.
+    /// depth axis (looking straight down), are centred. Once a frame has seen its surfaces
+    /// ([`CascadeDesc::follow_view`](crate::CascadeDesc::follow_view)), each window sits,
+    /// across the depth axis and along it, where it holds the most of what the view saw (an
+    /// aerial view sees nothing below and behind the eye). A single grid ignores it.
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] for a view that is not invertible.
@@ -549,13 +561,18 @@ impl Gpu {
             )?);
         }
         let screen = Screen::new(ctx, desc, scale, &cascade, cache)?;
-        let grid = cascade.window(0, cascade.place(0, desc.bounds.centre(), None));
+        let grid = cascade.window(0, cascade.place(0, desc.bounds.centre(), None, None));
+        let view_range = (cascade.scrolls() && desc.cascade.follow_view)
+            .then(|| ViewRangePass::new(ctx, cascade.levels(), desc.frames_in_flight, cache))
+            .transpose()?;
         Ok(Self {
             cascade,
             levels,
             screen,
             timestamps,
             grid,
+            view_range,
+            seen: None,
         })
     }
 }
@@ -751,8 +768,23 @@ impl AoModule {
                     .live
                     .latest_slicemap
                     .and_then(|slot| self.live.levels[l as usize].placement[slot]);
-                let p = placed.unwrap_or_else(|| c.place(l, self.desc.bounds.centre(), None));
+                let p = placed.unwrap_or_else(|| c.place(l, self.desc.bounds.centre(), None, None));
                 c.window(l, p)
+            })
+            .collect()
+    }
+
+    /// Per level, the world range along the depth axis (up, for a city) of what the latest
+    /// completed frame saw within the level's columns, from which the level's slices are
+    /// placed (`None`: nothing seen yet, or a single grid, or
+    /// [`CascadeDesc::follow_view`](crate::CascadeDesc::follow_view) off). Beside
+    /// [`Self::level_grids`], it shows where each level sits against what the view sees.
+    pub fn seen_depth_ranges(&self) -> Vec<Option<(f64, f64)>> {
+        let c = &self.gpu.cascade;
+        (0..c.levels())
+            .map(|l| {
+                let seen = self.gpu.seen.as_ref()?;
+                c.seen_world_range(l, &seen[l as usize].bins)
             })
             .collect()
     }

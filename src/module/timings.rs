@@ -20,11 +20,14 @@ pub enum Pass {
     /// A host's filter after the AO (the standalone host's GTAO denoiser; not recorded by the
     /// module).
     Denoise = 5,
+    /// What the frame sees along the cascade levels' depth axis, read back to place them
+    /// (cascades only).
+    ViewRange = 6,
 }
 
 impl Pass {
     /// How many passes there are.
-    pub const COUNT: usize = 6;
+    pub const COUNT: usize = 7;
 
     /// Every pass, in recording order (the index of each is `pass as usize`).
     pub const ALL: [Pass; Pass::COUNT] = [
@@ -34,10 +37,11 @@ impl Pass {
         Pass::Ao,
         Pass::Upsample,
         Pass::Denoise,
+        Pass::ViewRange,
     ];
 
     /// Lower-case name for reports and JSON keys: "voxelize", "repack", "gbuffer", "ao",
-    /// "upsample", "denoise".
+    /// "upsample", "denoise", "view_range".
     pub fn name(self) -> &'static str {
         match self {
             Pass::Voxelize => "voxelize",
@@ -46,6 +50,7 @@ impl Pass {
             Pass::Ao => "ao",
             Pass::Upsample => "upsample",
             Pass::Denoise => "denoise",
+            Pass::ViewRange => "view_range",
         }
     }
 }
@@ -108,7 +113,7 @@ mod tests {
     #[test]
     fn median_takes_the_frames_that_recorded_each_pass() {
         let frame = |ao: Option<f64>| PassTimings {
-            millis: [Some(1.0), None, None, ao, None, None],
+            millis: [Some(1.0), None, None, ao, None, None, None],
             ..Default::default()
         };
         let m = PassTimings::median(&[frame(Some(3.0)), frame(None), frame(Some(5.0))]);

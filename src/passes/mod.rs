@@ -4,5 +4,6 @@ pub mod ao;
 pub mod repack;
 pub mod slab;
 pub mod upsample;
+pub mod view_range;
 pub mod voxelize;
 pub mod voxelize_surface;

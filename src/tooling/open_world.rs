@@ -29,6 +29,9 @@ pub struct OpenWorldRow {
     pub memory_bytes: u64,
     /// The slicemap levels' windows (empty for screen-space methods).
     pub levels: Vec<SliceGrid>,
+    /// Per level, the world range along the depth axis of what the last frame saw within its
+    /// columns (see [`AoModule::seen_depth_ranges`](crate::AoModule::seen_depth_ranges)).
+    pub seen: Vec<Option<(f64, f64)>>,
 }
 
 impl OpenWorldRow {
@@ -41,6 +44,7 @@ impl OpenWorldRow {
             Pass::Ao,
             Pass::Upsample,
             Pass::Denoise,
+            Pass::ViewRange,
         ]
         .iter()
         .map(|p| self.timings.ms(*p))
@@ -103,6 +107,11 @@ pub fn evaluate(
             },
             levels: if volumetric {
                 r.module().level_grids()
+            } else {
+                Vec::new()
+            },
+            seen: if volumetric {
+                r.module().seen_depth_ranges()
             } else {
                 Vec::new()
             },

@@ -1,0 +1,125 @@
+//! Cascade levels placed by what the view sees: aerial views of `builtin:city2km` against the
+//! sparse exact reference (the tangent-sphere estimator, whose exact value that reference is),
+//! and a camera rising through the city. 256 x 256 at a 30 degree field of view: the pixels of
+//! a 512 x 512 view at 60 degrees, where the city's kerb creases are a pixel or more wide.
+
+mod common;
+
+use common::validated;
+use glam::DVec3;
+use slicemap_ao::tooling::animation::{self, AnimationDesc};
+use slicemap_ao::tooling::host::{HostOptions, Settings};
+use slicemap_ao::tooling::open_world;
+use slicemap_ao::tooling::reference::sparse::SparseOptions;
+use slicemap_ao::tooling::{Camera, Method, Scene};
+use slicemap_ao::{CascadeDesc, Context, Estimator};
+use std::sync::Arc;
+
+fn options(follow_view: bool) -> HostOptions {
+    HostOptions {
+        estimator: Estimator::Sphere,
+        cascade: CascadeDesc {
+            follow_view,
+            ..CascadeDesc::default()
+        },
+        ..HostOptions::default()
+    }
+}
+
+fn camera(height: f64, target: DVec3) -> Camera {
+    Camera {
+        eye: DVec3::new(0.0, height, 48.0),
+        target,
+        up: DVec3::Y,
+        fovy_degrees: 30.0,
+        ortho_height: None,
+    }
+}
+
+/// E over the image of the volumetric method, after the warm-up frames (the first frame has
+/// seen nothing and is placed around the eye).
+fn e_image(ctx: &Arc<Context>, camera: &Camera, radius: f64, follow_view: bool) -> f64 {
+    let scene = Scene::builtin("city2km").unwrap();
+    let settings = Settings {
+        radius,
+        voxels_per_radius: 4.0,
+        width: 256,
+        height: 256,
+    };
+    let rows = open_world::evaluate(
+        ctx,
+        &scene,
+        camera,
+        settings,
+        &[Method::Volumetric],
+        options(follow_view),
+        1,
+        &SparseOptions::default(),
+    )
+    .unwrap();
+    rows[0].error.e_image
+}
+
+#[test]
+fn aerial_views_hold_what_they_see() {
+    validated(|ctx| {
+        // 40 up, 35 degrees down at streets 50 to 80 away: eye-centred levels hold no street
+        // at level 0 (its slices span 24 to 56 up).
+        let forty = camera(40.0, DVec3::new(0.0, 0.0, -9.0));
+        let placed = e_image(ctx, &forty, 0.5, true);
+        let centred = e_image(ctx, &forty, 0.5, false);
+        println!("40 up: E {placed:.4} placed by the view, {centred:.4} centred on the eye");
+        // Measured 0.358 and 0.533.
+        assert!(placed <= 0.40, "40 up, placed by the view: E {placed}");
+        assert!(centred > 0.5, "40 up, centred on the eye: E {centred}");
+        // 20 up, 45 degrees down: measured 0.340 (centred: 0.389).
+        let twenty = e_image(ctx, &camera(20.0, DVec3::new(0.0, 0.0, 28.0)), 0.5, true);
+        println!("20 up: E {twenty:.4}");
+        assert!(twenty <= 0.37, "20 up: E {twenty}");
+        // 60 up, straight down, R raised to 1 (creases of R = 0.5 are below a pixel there):
+        // measured 0.213 (centred: 0.280).
+        let sixty = e_image(ctx, &camera(60.0, DVec3::new(0.0, 0.0, 47.9)), 1.0, true);
+        println!("60 up: E {sixty:.4}");
+        assert!(sixty <= 0.25, "60 up: E {sixty}");
+    });
+}
+
+#[test]
+fn a_rising_camera_voxelizes_little_and_does_not_flicker() {
+    validated(|ctx| {
+        let scene = Scene::builtin("city2km").unwrap();
+        let settings = Settings {
+            radius: 0.5,
+            voxels_per_radius: 4.0,
+            width: 96,
+            height: 96,
+        };
+        // From 2 to 60 up, 0.5 a frame, looking 30 degrees down.
+        let start = camera(2.0, DVec3::new(0.0, 2.0 - 5.0, 48.0 - 8.66));
+        let desc = AnimationDesc {
+            frames: 116,
+            moving: 0,
+            path_radius: 0.0,
+            uncached_frames: 4,
+            camera_step: Some(DVec3::new(0.0, 0.5, 0.0)),
+            camera_turn_degrees: None,
+            options: options(true),
+        };
+        let report = animation::run(ctx, &scene, &start, settings, &desc).unwrap();
+        let median = report.voxelize_cached;
+        let full = report.full_voxelize_ms.unwrap();
+        let worst_flicker = report.flicker.iter().copied().fold(0.0, f64::max);
+        println!(
+            "rising: voxelize median {median:.3} ms against {full:.3} ms from scratch; flicker \
+             mean {:.5}, worst frame {worst_flicker:.5}",
+            report.mean_flicker()
+        );
+        // Measured on lavapipe: a median of 0.017 ms against 72.9 from scratch; flicker 0.00007
+        // mean, 0.0013 in the worst frame.
+        assert!(median <= 0.25 * full, "median {median} ms, full {full} ms");
+        assert!(
+            worst_flicker < 0.01,
+            "worst frame's flicker {worst_flicker}"
+        );
+    });
+}
