@@ -857,4 +857,84 @@ mod tests {
             .collect();
         assert_eq!(hits, vec![want]);
     }
+
+    /// What a level saw: `bins` (index, pixels) along w and `cells` (u, v, pixels) across it,
+    /// its cells centred on `camera`.
+    fn seen_at(
+        c: &Cascade,
+        level: u32,
+        camera: DVec3,
+        bins: &[(usize, u32)],
+        cells: &[(usize, usize, u32)],
+    ) -> LevelSeen {
+        let mut b = vec![0; MAX_BINS as usize];
+        for &(i, n) in bins {
+            b[i] = n;
+        }
+        let side = CELLS as usize;
+        let mut grid = vec![0; side * side];
+        for &(u, v, n) in cells {
+            grid[v * side + u] = n;
+        }
+        LevelSeen {
+            bins: b,
+            cells: grid,
+            at: c.cells(level, camera),
+        }
+    }
+
+    #[test]
+    fn levels_sit_over_what_the_view_saw() {
+        let c = plan(&city(), CascadeDesc::default()).unwrap();
+        let camera = DVec3::new(0.0, 40.0, 48.0);
+        let reach = 50;
+        let n = c.dims()[2] as i64;
+        let eye = c.place(0, camera, None, None);
+        // Seen: the ground only, the lowest four bins of level 0 (8 voxels each).
+        let bins = c.bins(0);
+        let ground: Vec<(usize, u32)> = (0..4).map(|i| (i, 100)).collect();
+        let seen = seen_at(&c, 0, camera, &ground, &[]);
+        let p = c.place(0, camera, None, Some((&seen, reach)));
+        let (lo, hi) = (bins.base, bins.base + 4 * 8);
+        // The bins start at the scene's lowest index, where the window stops: reach to spare
+        // above them.
+        assert!(p.start[2] <= lo && hi + reach <= p.start[2] + n, "{p:?}");
+        assert!(
+            !(eye.start[2] <= lo && hi <= eye.start[2] + n),
+            "the eye's slices hold it too"
+        );
+        // A few pixels elsewhere: the level stays where it holds nearly all.
+        let more: Vec<_> = ground.iter().copied().chain([(60, 5)]).collect();
+        let seen_more = seen_at(&c, 0, camera, &more, &[]);
+        let kept = c.place(0, camera, Some(p), Some((&seen_more, reach)));
+        assert_eq!(kept.start[2], p.start[2]);
+        // Across w, nothing seen in the cells: the eye's own columns.
+        assert_eq!(p.start[..2], eye.start[..2]);
+        // Seen only two windows ahead along u: the columns follow it, holding it within
+        // their margins.
+        let ahead: Vec<(usize, usize, u32)> = (40..44)
+            .flat_map(|u| (20..28).map(move |v| (u, v, 10)))
+            .collect();
+        let seen_ahead = seen_at(&c, 0, camera, &ground, &ahead);
+        let moved = c.place(0, camera, None, Some((&seen_ahead, reach)));
+        let at = seen_ahead.at;
+        let (first, last) = (
+            at.origin[0] + 40 * at.size[0],
+            at.origin[0] + 44 * at.size[0],
+        );
+        let nu = c.dims()[0] as i64;
+        assert!(
+            moved.start[0] + reach <= first && last <= moved.start[0] + nu - reach,
+            "{moved:?} against columns {first} to {last}"
+        );
+        assert!(moved.start[0] > eye.start[0]);
+        // Seen near the eye's columns as much as there: they stay.
+        let near: Vec<(usize, usize, u32)> = (22..26)
+            .flat_map(|u| (20..28).map(move |v| (u, v, 10)))
+            .collect();
+        let both: Vec<_> = near.iter().chain(&ahead).copied().collect();
+        let seen_both = seen_at(&c, 0, camera, &ground, &both);
+        let stayed = c.place(0, camera, None, Some((&seen_both, reach)));
+        assert_eq!(stayed.start[..2], eye.start[..2]);
+    }
 }
