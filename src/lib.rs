@@ -6,8 +6,8 @@
 //! pass reads), AO (per pixel, over the host's depth and normals, the cosine-weighted
 //! visibility within 2R or the tangent sphere's empty fraction) and upsample (the AO pass's
 //! samples to the output: half resolution, and the cosine estimator's interleaved directions).
-//! [`AoModule`] wires them together with their barriers and timestamps, and places
-//! camera-centred cascade levels ([`Cascade`]) for scenes one grid cannot hold.
+//! [`AoModule`] wires them together with their barriers and timestamps, and, for scenes one
+//! grid cannot hold, keeps cascade levels ([`Cascade`]) placed over what the view sees.
 //!
 //! # One public door
 //!
@@ -39,7 +39,7 @@
 //! ├── module/        AoModule, the engine-facing module: objects, frame (recording and
 //! │                  barriers), timings
 //! ├── grid.rs        the voxel grid and the world-to-voxel mapping
-//! ├── cascade.rs     camera-centred cascade levels within a memory budget
+//! ├── cascade.rs     cascade levels within a memory budget, placed by the view
 //! ├── bounds.rs      boxes and overlap layers
 //! ├── error.rs       the error type
 //! └── tooling/       feature "tooling": never imported by the core

@@ -7,7 +7,7 @@ pub const MAX_LEVELS: u32 = 6;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CascadeDesc {
     /// GPU memory for all slicemap images and buffers, bytes (default 64 MiB). A scene whose
-    /// single grid fits keeps it; a larger one gets camera-centred levels within it.
+    /// single grid fits keeps it; a larger one gets camera-following levels within it.
     pub budget_bytes: u64,
     /// Force a cascade of this many levels (1 to [`MAX_LEVELS`]), even for a scene that fits
     /// one grid; `None`: a single grid when it fits, else as many levels as cover the scene

@@ -105,7 +105,7 @@ pub struct ModuleDesc {
     /// brightens it most; AO 0 and 1 stay 0 and 1. `None`: plain AO.
     pub albedo: Option<f32>,
     /// The slicemap's memory budget and level count: a single grid over `bounds` when it fits,
-    /// camera-centred cascade levels otherwise (see [`Cascade`](crate::Cascade)). Cascades write bent
+    /// camera-following cascade levels otherwise (see [`Cascade`](crate::Cascade)). Cascades write bent
     /// normals only in xyz formats (blended across bands: renormalize).
     pub cascade: CascadeDesc,
     /// What the AO pass estimates: the cosine-weighted visibility within 2R that ray-traced
