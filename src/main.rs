@@ -272,6 +272,10 @@ struct AnimateArgs {
     /// Index of the object that moves (default: the last one of the scene).
     #[arg(long)]
     moving: Option<usize>,
+    /// The share of the scene's objects that move each frame (0 to 1, evenly spread over the
+    /// objects, all on the same path) instead of the one --moving object.
+    #[arg(long, value_name = "F")]
+    dynamic_share: Option<f64>,
     /// Radius of its circular path, world units (default: a tenth of the scene's diagonal).
     #[arg(long, allow_hyphen_values = true)]
     path_radius: Option<f64>,
@@ -704,6 +708,7 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
     let desc = AnimationDesc {
         frames: args.frames,
         moving,
+        dynamic_share: args.dynamic_share,
         path_radius,
         uncached_frames: args.uncached_frames,
         camera_step: args.camera_step,
@@ -729,6 +734,12 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
                 args.camera_turn.unwrap_or(0.0),
                 args.frames,
                 report.levels.len()
+            );
+        } else if let Some(share) = args.dynamic_share {
+            println!(
+                "a share {share} of the {} objects moves on a circle of radius {path_radius:.3}; {} frames",
+                scene.objects.len(),
+                args.frames
             );
         } else {
             println!(
@@ -766,6 +777,9 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
                 report.voxelize_cached / full
             );
         }
+        if let Some(ms) = report.median_record_cpu_ms() {
+            println!("  record    {ms:.3} ms of CPU for the module's recording calls (median)");
+        }
         println!(
             "  memory    {} KiB resident after warm-up, {} KiB at the end",
             report.rss_start_kib, report.rss_end_kib
@@ -777,6 +791,7 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
         let mut json = serde_json::json!({
                 "frames": per_frame,
                 "median": passes_json(&median),
+                "record_cpu_ms": report.median_record_cpu_ms(),
                 "flicker": { "mean": report.mean_flicker(), "per_frame": report.flicker },
                 "static_cache": {
                     "voxelize_ms": report.voxelize_cached,

@@ -659,6 +659,47 @@ fn animate_with_a_camera_step_reports_the_full_voxelization() {
     assert!((0.0..0.1).contains(&flicker), "{flicker}");
 }
 
+/// `--dynamic-share` moves that share of the objects each frame, and the JSON reports the
+/// median CPU time of the module's recording calls; a share outside 0 to 1 is one line of error.
+#[test]
+fn animate_moves_a_share_of_the_objects_and_reports_the_recording_cpu_time() {
+    let o = run(&[
+        "animate",
+        "--scene",
+        "builtin:many",
+        "--size",
+        "32x32",
+        "--frames",
+        "3",
+        "--uncached-frames",
+        "0",
+        "--dynamic-share",
+        "0.5",
+        "--validate",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let cpu = json["record_cpu_ms"].as_f64().unwrap();
+    assert!(cpu > 0.0 && cpu < 1000.0, "{json}");
+    // With half the objects moving the slabs of every frame hold them: voxelize runs.
+    let voxelize = json["median"]["voxelize"].as_f64().unwrap();
+    assert!(voxelize > 0.0, "{json}");
+    let bad = run(&[
+        "animate",
+        "--scene",
+        "builtin:many",
+        "--frames",
+        "2",
+        "--dynamic-share",
+        "1.5",
+    ]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("dynamic share"), "{err}");
+}
+
 /// `--thin-rule` picks the thin solids' voxelization and `--score` scores the image against the
 /// exact volumetric reference: on thin-walls (walls R / 5 thick, 0.8 voxel at K = 4) the product
 /// beats the paper's voxel centres (which leak: too light) and the faces (too dark), as the

@@ -21,8 +21,12 @@ pub use crate::tooling::host::WARM_UP_FRAMES;
 pub struct AnimationDesc {
     /// Timed frames with static objects cached (after [`WARM_UP_FRAMES`] untimed ones).
     pub frames: u32,
-    /// Index of the scene object that moves (the others are static).
+    /// Index of the scene object that moves (the others are static), unless `dynamic_share`
+    /// says otherwise.
     pub moving: usize,
+    /// The share of the scene's objects that move each frame (evenly spread over the object
+    /// list, all along the same path), instead of the one `moving` object.
+    pub dynamic_share: Option<f64>,
     /// Radius of the horizontal circle it moves along, world units: one turn over the run.
     pub path_radius: f64,
     /// Frames of the comparison run where every object is voxelized every frame (0: none); with
@@ -52,6 +56,8 @@ pub struct AnimationReport {
     pub memory_bytes: u64,
     /// Pass timings of each timed, cached frame.
     pub frames: Vec<PassTimings>,
+    /// CPU milliseconds of the module's recording calls, per timed frame.
+    pub record_cpu_ms: Vec<f64>,
     /// Mean absolute frame-to-frame AO change over pixels whose visible surface did not move,
     /// per consecutive pair of frames.
     pub flicker: Vec<f64>,
@@ -76,6 +82,7 @@ impl AnimationReport {
             full_voxelize_ms: None,
             memory_bytes: r.module().slicemap_bytes(),
             frames: Vec::new(),
+            record_cpu_ms: Vec::new(),
             flicker: Vec::new(),
             voxelize_cached: 0.0,
             voxelize_uncached: None,
@@ -96,6 +103,13 @@ impl AnimationReport {
     /// Per-pass median of the cached frames' timings.
     pub fn median(&self) -> PassTimings {
         PassTimings::median(&self.frames)
+    }
+
+    /// Median of [`Self::record_cpu_ms`]; `None` without timed frames.
+    pub fn median_record_cpu_ms(&self) -> Option<f64> {
+        let mut v = self.record_cpu_ms.clone();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied()
     }
 }
 
@@ -224,22 +238,44 @@ pub fn run(
             scene.objects.len()
         )));
     }
+    let movers: Vec<usize> = match desc.dynamic_share {
+        Some(share) => {
+            if !(share.is_finite() && (0.0..=1.0).contains(&share)) {
+                return Err(Error::InvalidArgument(format!(
+                    "the dynamic share must be 0 to 1, got {share}"
+                )));
+            }
+            // Object i moves when the running count of movers steps up at it.
+            let count = |i: usize| (i as f64 * share).floor() as usize;
+            (0..scene.objects.len())
+                .filter(|&i| count(i + 1) > count(i))
+                .collect()
+        }
+        None => vec![desc.moving],
+    };
+    let moves = |i: usize| movers.binary_search(&i).is_ok();
     let motion = |i: usize| {
-        if i == desc.moving {
+        if moves(i) {
             Motion::Dynamic
         } else {
             Motion::Static
         }
     };
+    let move_all = |r: &mut SlicemapAo, f: u32| -> Result<()> {
+        for &i in &movers {
+            r.move_object(i, path_offset(desc, f))?;
+        }
+        Ok(())
+    };
     let mut r = SlicemapAo::with_options(ctx, scene, settings, motion, desc.options)?;
     for f in 0..WARM_UP_FRAMES {
-        r.move_object(desc.moving, path_offset(desc, f))?;
+        move_all(&mut r, f)?;
         r.render(camera)?;
     }
     let mut report = AnimationReport::started(&r);
     let mut prev: Option<(Vec<f32>, Vec<f32>)> = None;
     for f in 0..desc.frames {
-        r.move_object(desc.moving, path_offset(desc, f))?;
+        move_all(&mut r, f)?;
         let (ao, depth, timings) = r.render_with_depth(camera)?;
         if let Some((pa, pd)) = &prev {
             if let Some(x) = flicker(pa, pd, &ao, &depth) {
@@ -247,6 +283,7 @@ pub fn run(
             }
         }
         report.frames.push(timings);
+        report.record_cpu_ms.push(r.record_cpu_ms());
         prev = Some((ao, depth));
     }
     report.rss_end_kib = rss_kib();
@@ -258,7 +295,7 @@ pub fn run(
             SlicemapAo::with_options(ctx, scene, settings, |_| Motion::Dynamic, desc.options)?;
         let mut frames = Vec::new();
         for f in 0..WARM_UP_FRAMES + desc.uncached_frames {
-            r.move_object(desc.moving, path_offset(desc, f))?;
+            move_all(&mut r, f)?;
             let (_, t) = r.render(camera)?;
             if f >= WARM_UP_FRAMES {
                 frames.push(t);
@@ -314,6 +351,7 @@ fn run_camera(
             }
         }
         report.frames.push(timings);
+        report.record_cpu_ms.push(r.record_cpu_ms());
         prev = Some((ao, depth, cam));
     }
     report.rss_end_kib = rss_kib();

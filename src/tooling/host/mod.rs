@@ -26,6 +26,7 @@ use ash::vk;
 use glam::{DMat4, DVec3};
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 pub mod gbuffer;
 pub mod geometry;
@@ -118,6 +119,9 @@ pub struct SlicemapAo {
     target_access: Access,
     /// The next recorded frame uses the instrumented AO shader.
     counting_loads: bool,
+    /// CPU time of the module's calls recording the last frame (camera, begin, voxelize,
+    /// repack, AO).
+    record_cpu: Duration,
     /// The module's grid (a copy, for reports: changing it changes nothing).
     pub grid: SliceGrid,
     /// The settings the renderer was built with, for reports. Treat as read-only: the images were
@@ -300,6 +304,7 @@ impl SlicemapAo {
             host_target,
             target_access: Access::Nothing,
             counting_loads: false,
+            record_cpu: Duration::ZERO,
             grid,
             settings,
             method,
@@ -371,13 +376,15 @@ impl SlicemapAo {
             }
             // SAFETY: `cmd` is recording (the caller's), one slot whose previous frame this
             // host waited for; submitted (by `submit_frame`) to the context's queue.
-            self.module
-                .set_camera_view(&camera.view(), &self.projection(camera))?;
+            let projection = self.projection(camera);
+            let started = Instant::now();
+            self.module.set_camera_view(&camera.view(), &projection)?;
             unsafe {
                 self.module.begin_frame(cmd, 0)?;
                 self.module.record_voxelize(cmd, 0)?;
                 self.module.record_repack(cmd, 0)?;
             }
+            self.record_cpu = started.elapsed();
         }
 
         let inputs = {
@@ -434,16 +441,25 @@ impl SlicemapAo {
                 let target = self.host_target.as_ref().map(AoTarget::of);
                 // SAFETY: the G-buffer's views and the host target (the module's format and
                 // size) live in `self`, in the states `inputs` and the barrier above give.
-                unsafe {
+                let started = Instant::now();
+                let recorded = unsafe {
                     if self.counting_loads {
                         self.module
                             .record_ao_counting_loads(cmd, 0, &inputs, target.as_ref())
                     } else {
                         self.module.record_ao(cmd, 0, &inputs, target.as_ref())
                     }
-                }
+                };
+                self.record_cpu += started.elapsed();
+                recorded
             }
         }
+    }
+
+    /// CPU milliseconds the module's recording calls took for the last frame (setting the
+    /// camera, begin, voxelize, repack and AO; not this host's G-buffer or submission).
+    pub fn record_cpu_ms(&self) -> f64 {
+        self.record_cpu.as_secs_f64() * 1e3
     }
 
     /// Timings of the last frame, once it has completed: the module's passes and this host's

@@ -158,7 +158,7 @@ impl ThinRule {
 pub const MAX_COORDINATE: f64 = 1e15;
 
 /// Names accepted by `builtin:NAME`.
-pub const BUILTIN_SCENES: &[&str] = &["default", "plane", "wall", "many", "city2km"];
+pub const BUILTIN_SCENES: &[&str] = &["default", "plane", "wall", "many", "many10k", "city2km"];
 
 impl Scene {
     /// Builds a scene from objects, checks it, and derives defaults from its box.
@@ -409,6 +409,33 @@ impl Scene {
                     target: DVec3::new(0.0, 0.0, 0.0),
                     up: DVec3::Y,
                     fovy_degrees: 45.0,
+                    radius: 0.5,
+                };
+                (objects, defaults)
+            }
+            // Ten thousand objects: a floor and a 100 x 100 grid of small boxes on it, for the
+            // cost of many objects (`animate --dynamic-share`).
+            "many10k" => {
+                let mut objects = vec![cuboid(
+                    "floor",
+                    DVec3::new(-51.0, -0.5, -51.0),
+                    DVec3::new(51.0, 0.0, 51.0),
+                )];
+                for i in 0..100 {
+                    for j in 0..100 {
+                        let c = DVec3::new(-49.5 + i as f64, 0.0, -49.5 + j as f64);
+                        objects.push(cuboid(
+                            &format!("box {i},{j}"),
+                            c + DVec3::new(-0.25, 0.0, -0.25),
+                            c + DVec3::new(0.25, 0.6, 0.25),
+                        ));
+                    }
+                }
+                let defaults = SceneDefaults {
+                    eye: DVec3::new(0.0, 12.0, 20.0),
+                    target: DVec3::ZERO,
+                    up: DVec3::Y,
+                    fovy_degrees: 50.0,
                     radius: 0.5,
                 };
                 (objects, defaults)
