@@ -78,16 +78,190 @@ impl Aabb {
 }
 
 /// Assigns each box an overlap layer: boxes in one layer are pairwise disjoint, so XOR-ing
-/// their solids together gives their union. Greedy colouring of the overlap graph in order; no
-/// overlaps at all is one layer.
+/// their solids together gives their union. Greedy colouring of the overlap graph in order (box
+/// i takes the lowest layer no earlier box it overlaps has); no overlaps at all is one layer.
+///
+/// The earlier boxes a box can overlap are found through a uniform grid over x and z (cells of
+/// the median box's size), so the cost grows with the boxes and their overlaps, not with their
+/// pairs; a box spanning many cells (a floor), or one not finite, is tested against every
+/// other.
 pub fn overlap_layers(boxes: &[Aabb]) -> Vec<u32> {
-    let mut layer = vec![0u32; boxes.len()];
-    for i in 0..boxes.len() {
-        let taken: Vec<u32> = (0..i)
-            .filter(|&j| boxes[i].overlaps(&boxes[j]))
-            .map(|j| layer[j])
-            .collect();
-        layer[i] = (0..).find(|l| !taken.contains(l)).unwrap_or(0);
+    let n = boxes.len();
+    let mut layer = vec![0u32; n];
+    let grid = CellGrid::over(boxes);
+    let mut cells: Vec<Vec<usize>> = vec![Vec::new(); grid.as_ref().map_or(0, |g| g.len())];
+    let mut large: Vec<usize> = Vec::new();
+    // The earlier boxes already gathered for box i (stamped with i + 1).
+    let mut stamp = vec![0usize; n];
+    let mut taken: Vec<bool> = Vec::new();
+    for i in 0..n {
+        let range = grid.as_ref().and_then(|g| g.range(&boxes[i]));
+        let mut candidates: Vec<usize> = Vec::new();
+        let mut gather = |j: usize, candidates: &mut Vec<usize>| {
+            if stamp[j] != i + 1 {
+                stamp[j] = i + 1;
+                candidates.push(j);
+            }
+        };
+        match (&grid, range) {
+            (Some(g), Some(r)) => {
+                for &j in &large {
+                    gather(j, &mut candidates);
+                }
+                for c in g.cells(r) {
+                    for &j in &cells[c] {
+                        gather(j, &mut candidates);
+                    }
+                }
+            }
+            // A large (or non-finite) box: every earlier one.
+            _ => (0..i).for_each(|j| gather(j, &mut candidates)),
+        }
+        taken.clear();
+        for j in candidates {
+            if boxes[i].overlaps(&boxes[j]) {
+                let l = layer[j] as usize;
+                if taken.len() <= l {
+                    taken.resize(l + 1, false);
+                }
+                taken[l] = true;
+            }
+        }
+        layer[i] = taken.iter().position(|t| !t).unwrap_or(taken.len()) as u32;
+        match (&grid, range) {
+            (Some(g), Some(r)) => g.cells(r).for_each(|c| cells[c].push(i)),
+            _ => large.push(i),
+        }
     }
     layer
+}
+
+/// A uniform grid over x and z for [`overlap_layers`].
+struct CellGrid {
+    origin: [f64; 2],
+    cell: f64,
+    dims: [usize; 2],
+}
+
+/// Cells a box may span and still be binned; wider ones are tested against every box.
+const MAX_CELLS_A_BOX: usize = 64;
+
+impl CellGrid {
+    /// The grid for `boxes`, `None` when there are too few finite ones to bother.
+    fn over(boxes: &[Aabb]) -> Option<Self> {
+        let finite: Vec<&Aabb> = boxes.iter().filter(|b| b.is_valid()).collect();
+        if finite.len() < 32 {
+            return None;
+        }
+        let mut sizes: Vec<f64> = finite
+            .iter()
+            .map(|b| (b.max.x - b.min.x).max(b.max.z - b.min.z))
+            .collect();
+        sizes.sort_by(f64::total_cmp);
+        let all = finite.iter().fold(Aabb::EMPTY, |a, b| a.union(b));
+        let extent = (all.max.x - all.min.x).max(all.max.z - all.min.z);
+        // The median box's size, at least 1/1024 of the whole: at most 1024 cells a side.
+        let cell = sizes[sizes.len() / 2].max(extent / 1024.0);
+        if !(cell.is_finite() && cell > 0.0) {
+            return None;
+        }
+        let dims = [
+            (((all.max.x - all.min.x) / cell).floor() as usize + 1).min(1025),
+            (((all.max.z - all.min.z) / cell).floor() as usize + 1).min(1025),
+        ];
+        Some(Self {
+            origin: [all.min.x, all.min.z],
+            cell,
+            dims,
+        })
+    }
+
+    fn len(&self) -> usize {
+        self.dims[0] * self.dims[1]
+    }
+
+    /// The cells `b` spans (first and last along x and z), `None` for a box that is not
+    /// finite or spans more than [`MAX_CELLS_A_BOX`].
+    fn range(&self, b: &Aabb) -> Option<[[usize; 2]; 2]> {
+        if !b.is_valid() {
+            return None;
+        }
+        let index = |x: f64, a: usize| {
+            (((x - self.origin[a]) / self.cell).floor().max(0.0) as usize).min(self.dims[a] - 1)
+        };
+        let r = [
+            [index(b.min.x, 0), index(b.max.x, 0)],
+            [index(b.min.z, 1), index(b.max.z, 1)],
+        ];
+        let count = (r[0][1] - r[0][0] + 1) * (r[1][1] - r[1][0] + 1);
+        (count <= MAX_CELLS_A_BOX).then_some(r)
+    }
+
+    fn cells(&self, r: [[usize; 2]; 2]) -> impl Iterator<Item = usize> + '_ {
+        (r[1][0]..=r[1][1])
+            .flat_map(move |z| (r[0][0]..=r[0][1]).map(move |x| z * self.dims[0] + x))
+    }
+}
+
+#[cfg(test)]
+mod overlap_tests {
+    use super::*;
+
+    /// The colouring by every pair, which the grid's must equal.
+    fn by_pairs(boxes: &[Aabb]) -> Vec<u32> {
+        let mut layer = vec![0u32; boxes.len()];
+        for i in 0..boxes.len() {
+            let taken: Vec<u32> = (0..i)
+                .filter(|&j| boxes[i].overlaps(&boxes[j]))
+                .map(|j| layer[j])
+                .collect();
+            layer[i] = (0..).find(|l| !taken.contains(l)).unwrap_or(0);
+        }
+        layer
+    }
+
+    #[test]
+    fn the_grid_colours_as_every_pair_does() {
+        // A fixed pseudo-random scatter: small boxes, a few large ones, a floor, a box at
+        // infinity, touching faces.
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..20 {
+            let count = 40 + case * 40;
+            let mut boxes = vec![Aabb {
+                min: DVec3::new(-60.0, -1.0, -60.0),
+                max: DVec3::new(60.0, 0.0, 60.0),
+            }];
+            for k in 0..count {
+                let c = DVec3::new(next() * 100.0 - 50.0, next() * 2.0, next() * 100.0 - 50.0);
+                let size = if k % 17 == 0 {
+                    20.0
+                } else {
+                    0.5 + next() * 2.0
+                };
+                boxes.push(Aabb {
+                    min: c,
+                    max: c + DVec3::splat(size),
+                });
+            }
+            boxes.push(Aabb {
+                min: DVec3::splat(f64::NEG_INFINITY),
+                max: DVec3::splat(f64::INFINITY),
+            });
+            boxes.push(Aabb {
+                min: DVec3::new(0.0, 0.0, 0.0),
+                max: DVec3::new(1.0, 1.0, 1.0),
+            });
+            boxes.push(Aabb {
+                min: DVec3::new(1.0, 0.0, 0.0),
+                max: DVec3::new(2.0, 1.0, 1.0),
+            });
+            assert_eq!(overlap_layers(&boxes), by_pairs(&boxes), "case {case}");
+        }
+    }
 }
