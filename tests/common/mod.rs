@@ -121,6 +121,13 @@ pub fn compare_with_cpu(ctx: &Arc<Context>, scene: &Scene, radius: f64) -> Compa
         height: 8,
     };
     let mut r = SlicemapAo::new(ctx, scene, settings).expect("renderer");
+    compare_renderer_with_cpu(&mut r, scene)
+}
+
+/// Voxelizes what `r` holds on the GPU and `scene` (the same objects, where `r` has them) on
+/// the CPU, over `r`'s grid, and counts the voxels that differ outside those the CPU marks as
+/// ambiguous.
+pub fn compare_renderer_with_cpu(r: &mut SlicemapAo, scene: &Scene) -> Comparison {
     let bits = r.voxelize_and_read().expect("voxelize");
     let cpu = reference::voxelize(scene, &r.grid);
     let (mut filled, mut ambiguous, mut mismatches) = (0, 0, 0);
