@@ -8,6 +8,7 @@ use ash::vk;
 use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
 use std::ffi::{c_char, CStr};
 use std::mem::ManuallyDrop;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// How to create a standalone context.
@@ -47,6 +48,9 @@ pub struct Context {
     /// VK_KHR_push_descriptor's entry points: the image-space passes push their descriptors.
     pub(crate) push_descriptor: ash::khr::push_descriptor::Device,
     enabled: EnabledFeatures,
+    /// Device allocations left before the next one fails (`u64::MAX`: none fails); see
+    /// [`Context::fail_allocation_after`].
+    allocations_until_failure: AtomicU64,
 }
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
@@ -174,6 +178,7 @@ impl Context {
             validation,
             push_descriptor,
             enabled,
+            allocations_until_failure: AtomicU64::new(u64::MAX),
         });
         Ok(ctx)
     }
@@ -207,6 +212,32 @@ impl Context {
     pub(crate) fn allocator(&self) -> std::sync::MutexGuard<'_, Allocator> {
         // Poisoning only follows a panic elsewhere; the allocator's state is still consistent.
         self.allocator.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// A test hook: after `allocations` more device allocations through this context, the next
+    /// one fails with [`Error::Memory`], as when the device runs out of memory (then none
+    /// fails again); `None` turns it off. For checking that every call that allocates
+    /// recovers from failing at any of its allocations.
+    pub fn fail_allocation_after(&self, allocations: Option<u64>) {
+        self.allocations_until_failure
+            .store(allocations.unwrap_or(u64::MAX), Ordering::SeqCst);
+    }
+
+    /// Whether the allocation about to be made is the one [`Self::fail_allocation_after`]
+    /// set to fail.
+    pub(crate) fn allocation_fails(&self) -> bool {
+        let left = self.allocations_until_failure.load(Ordering::SeqCst);
+        if left == u64::MAX {
+            return false;
+        }
+        let next = if left == 0 { u64::MAX } else { left - 1 };
+        self.allocations_until_failure.store(next, Ordering::SeqCst);
+        left == 0
+    }
+
+    /// Bytes the context's allocator holds for allocations now (gpu-allocator's report).
+    pub fn allocated_bytes(&self) -> u64 {
+        self.allocator().generate_report().total_allocated_bytes
     }
 
     /// The device's name, for reports.
@@ -467,6 +498,7 @@ impl Context {
             validation: None,
             push_descriptor,
             enabled: host.enabled,
+            allocations_until_failure: AtomicU64::new(u64::MAX),
         }))
     }
 }

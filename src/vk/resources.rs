@@ -15,6 +15,11 @@ fn allocate(
     location: MemoryLocation,
     linear: bool,
 ) -> Result<Allocation> {
+    if ctx.allocation_fails() {
+        return Err(Error::Memory(format!(
+            "{name}: out of device memory (an injected failure)"
+        )));
+    }
     ctx.allocator()
         .allocate(&AllocationCreateDesc {
             name,
