@@ -6,32 +6,15 @@ mod common;
 use common::{compare_renderer_with_cpu, validated};
 use glam::DVec3;
 use slicemap_ao::tooling::host::{HostOptions, Settings, SlicemapAo};
-use slicemap_ao::tooling::scene::{cuboid, Scene};
+use slicemap_ao::tooling::scene::{many_boxes, Scene};
 use slicemap_ao::Motion;
 
 /// `builtin:many10k`'s floor and boxes, every tenth box moved by `offset`.
 fn boxes(offset: DVec3) -> Scene {
-    let mut objects = vec![cuboid(
-        "floor",
-        DVec3::new(-51.0, -0.5, -51.0),
-        DVec3::new(51.0, 0.0, 51.0),
-    )];
-    for i in 0..100 {
-        for j in 0..100 {
-            let moved = if (i * 100 + j) % 10 == 0 {
-                offset
-            } else {
-                DVec3::ZERO
-            };
-            let c = DVec3::new(-49.5 + i as f64, 0.0, -49.5 + j as f64) + moved;
-            objects.push(cuboid(
-                &format!("box {i},{j}"),
-                c + DVec3::new(-0.25, 0.0, -0.25),
-                c + DVec3::new(0.25, 0.6, 0.25),
-            ));
-        }
-    }
-    Scene::new(objects).unwrap()
+    Scene::new(many_boxes(
+        |k| if k % 10 == 0 { offset } else { DVec3::ZERO },
+    ))
+    .unwrap()
 }
 
 #[test]

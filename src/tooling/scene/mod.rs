@@ -157,6 +157,27 @@ impl ThinRule {
 /// squared extents of boxes around such vertices (the BVH's surface areas) too.
 pub const MAX_COORDINATE: f64 = 1e15;
 
+/// `builtin:many10k`'s objects: a floor and a 100 x 100 grid of small boxes on it, box k
+/// (object k + 1) moved by `offset(k)`.
+pub fn many_boxes(offset: impl Fn(usize) -> DVec3) -> Vec<Object> {
+    let mut objects = vec![cuboid(
+        "floor",
+        DVec3::new(-51.0, -0.5, -51.0),
+        DVec3::new(51.0, 0.0, 51.0),
+    )];
+    for i in 0..100 {
+        for j in 0..100 {
+            let c = DVec3::new(-49.5 + i as f64, 0.0, -49.5 + j as f64) + offset(i * 100 + j);
+            objects.push(cuboid(
+                &format!("box {i},{j}"),
+                c + DVec3::new(-0.25, 0.0, -0.25),
+                c + DVec3::new(0.25, 0.6, 0.25),
+            ));
+        }
+    }
+    objects
+}
+
 /// Names accepted by `builtin:NAME`.
 pub const BUILTIN_SCENES: &[&str] = &["default", "plane", "wall", "many", "many10k", "city2km"];
 
@@ -416,21 +437,7 @@ impl Scene {
             // Ten thousand objects: a floor and a 100 x 100 grid of small boxes on it, for the
             // cost of many objects (`animate --dynamic-share`).
             "many10k" => {
-                let mut objects = vec![cuboid(
-                    "floor",
-                    DVec3::new(-51.0, -0.5, -51.0),
-                    DVec3::new(51.0, 0.0, 51.0),
-                )];
-                for i in 0..100 {
-                    for j in 0..100 {
-                        let c = DVec3::new(-49.5 + i as f64, 0.0, -49.5 + j as f64);
-                        objects.push(cuboid(
-                            &format!("box {i},{j}"),
-                            c + DVec3::new(-0.25, 0.0, -0.25),
-                            c + DVec3::new(0.25, 0.6, 0.25),
-                        ));
-                    }
-                }
+                let objects = many_boxes(|_| DVec3::ZERO);
                 let defaults = SceneDefaults {
                     eye: DVec3::new(0.0, 12.0, 20.0),
                     target: DVec3::ZERO,
