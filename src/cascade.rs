@@ -459,17 +459,18 @@ impl Cascade {
         // Across w, over what was seen: the columns holding the most of it where they hold
         // clearly more than the camera's own (centred, led along the view) would, kept while
         // the previous ones hold nearly as much.
-        let preferred = {
-            let index = |i: usize| {
-                let c = (camera[axes[i]] - self.anchor[axes[i]]) / voxel;
-                if c.is_finite() {
-                    (c - self.dims[i] as f64 / 2.0).round() as i64
-                } else {
-                    0
-                }
+        // The camera's lattice index along axis i, and the start of a window centred on it
+        // (the scene's first index for a camera that is not finite).
+        let centred = |i: usize| {
+            let cam = (camera[axes[i]] - self.anchor[axes[i]]) / voxel;
+            let start = if cam.is_finite() {
+                (cam - self.dims[i] as f64 / 2.0).round() as i64
+            } else {
+                self.lattice_range(level, i).0
             };
-            [index(0), index(1)]
+            (cam, start)
         };
+        let preferred = [centred(0).1, centred(1).1];
         let columns = seen.and_then(|(s, reach)| {
             let held = |c| self.held_cells(s, reach, c);
             let own = preferred.map(|c| floor_to(c + SCROLL_STEP / 2, SCROLL_STEP));
@@ -488,21 +489,15 @@ impl Cascade {
                 _ => best,
             })
         });
-        for (i, &a) in axes.iter().enumerate() {
+        for i in 0..3 {
             let n = self.dims[i] as i64;
             let step = if i == 2 { 1 } else { SCROLL_STEP };
-            let to_index = |x: f64| (x - self.anchor[a]) / voxel;
             let (lo, hi) = self.lattice_range(level, i);
             start[i] = if hi - lo <= n {
                 // The whole scene fits along this axis: centre the window on it, fixed.
                 lo - floor_to((n - (hi - lo)) / 2, step)
             } else {
-                let cam = to_index(camera[a]);
-                let centred = if cam.is_finite() {
-                    (cam - n as f64 / 2.0).round() as i64
-                } else {
-                    lo
-                };
+                let (cam, centred) = centred(i);
                 let best = seen.filter(|_| i == 2).and_then(|(s, reach)| {
                     Some((
                         &s.bins[..],

@@ -142,6 +142,30 @@ pub const NORMAL_INPUT_LAYOUTS: [vk::ImageLayout; 2] = [
 ];
 
 impl AoInputs {
+    /// NDC (x, y, depth) to world: the product of the two inverses, since inverting
+    /// projection * view directly loses the digits of a small scene far from the world origin.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] when the view-projection matrix is not invertible.
+    pub(crate) fn world_from_ndc(&self) -> Result<DMat4> {
+        let world_from_ndc = self.view.inverse() * self.projection.inverse();
+        if !world_from_ndc.is_finite() {
+            return Err(Error::InvalidArgument(
+                "the view-projection matrix is not invertible".into(),
+            ));
+        }
+        Ok(world_from_ndc)
+    }
+
+    /// The depth of "no geometry": 0 with reversed Z, 1 without.
+    pub(crate) fn far_depth(&self) -> f32 {
+        if self.reversed_z {
+            0.0
+        } else {
+            1.0
+        }
+    }
+
     /// The image layouts are ones a sampled image may be read in.
     ///
     /// # Errors

@@ -95,21 +95,13 @@ pub(crate) struct SurfacePush {
 }
 
 impl SurfacePush {
-    /// The block for `inputs` over `grid`.
+    /// The block for `inputs` over `grid` (whose layouts the module checked before recording
+    /// anything, [`AoInputs::check_layouts`]).
     ///
     /// # Errors
-    /// [`Error::InvalidArgument`] when the view-projection matrix is not invertible or an
-    /// image layout is not one the inputs may be in ([`AoInputs::check_layouts`]).
+    /// [`Error::InvalidArgument`] when the view-projection matrix is not invertible.
     pub(crate) fn new(grid: &SliceGrid, inputs: &AoInputs) -> Result<Self> {
-        inputs.check_layouts()?;
-        // The product of the two inverses: inverting projection * view directly loses the
-        // digits of a small scene far from the world origin.
-        let world_from_ndc = inputs.view.inverse() * inputs.projection.inverse();
-        if !world_from_ndc.is_finite() {
-            return Err(Error::InvalidArgument(
-                "the view-projection matrix is not invertible".into(),
-            ));
-        }
+        let world_from_ndc = inputs.world_from_ndc()?;
         let permutation = DMat3::from_mat4(grid.voxel_from_world()) * grid.voxel;
         let grid_from_normal = match inputs.normal_space {
             NormalSpace::World => permutation,
@@ -122,7 +114,7 @@ impl SurfacePush {
                 .as_mat4()
                 .to_cols_array(),
             grid_from_normal: [col(g.x_axis), col(g.y_axis), col(g.z_axis)],
-            far_depth: if inputs.reversed_z { 0.0 } else { 1.0 },
+            far_depth: inputs.far_depth(),
         })
     }
 }

@@ -231,14 +231,8 @@ impl ViewRangePass {
                 levels.len()
             )));
         }
-        let world_from_ndc = inputs.view.inverse() * inputs.projection.inverse();
-        if !world_from_ndc.is_finite() {
-            return Err(Error::InvalidArgument(
-                "the view-projection matrix is not invertible".into(),
-            ));
-        }
         let mut header = Header {
-            voxel_from_ndc: (grid0.voxel_from_world() * world_from_ndc)
+            voxel_from_ndc: (grid0.voxel_from_world() * inputs.world_from_ndc()?)
                 .as_mat4()
                 .to_cols_array(),
             shape: [
@@ -247,7 +241,7 @@ impl ViewRangePass {
                 dims[0] as i32,
                 dims[1] as i32,
             ],
-            depth_model: [if inputs.reversed_z { 0.0 } else { 1.0 }, 0.0, 0.0, 0.0],
+            depth_model: [inputs.far_depth(), 0.0, 0.0, 0.0],
             levels: [[0; 8]; MAX_LEVELS as usize],
         };
         for (out, l) in header.levels.iter_mut().zip(levels) {
