@@ -217,7 +217,7 @@ fn main() {
 }
 
 /// Runs glslc on one shader: Vulkan 1.3 (SPIR-V 1.6), optimized for performance, warnings as
-/// errors, includes from the shader's folder and `glsl/`.
+/// errors, includes from the shader's folder, `glsl/` and `glsl/include/`.
 fn compile(compiler: &Path, glsl: &Path, job: &Job, out: &Path) -> Result<(), String> {
     let spv = out.join(format!("{}.spv", job.const_name));
     let mut cmd = Command::new(compiler);
@@ -225,7 +225,9 @@ fn compile(compiler: &Path, glsl: &Path, job: &Job, out: &Path) -> Result<(), St
         .arg("-O")
         .arg("-Werror")
         .arg("-I")
-        .arg(glsl);
+        .arg(glsl)
+        .arg("-I")
+        .arg(glsl.join("include"));
     if let Some(dir) = job.path.parent() {
         cmd.arg("-I").arg(dir);
     }

@@ -102,7 +102,7 @@ layout(constant_id = 20) const int DIRECTION_PHASES = 1;
 layout(constant_id = 13) const uint BENT_ENCODING = 0u;
 // The world axis (0 x, 1 y, 2 z) of the slicemap's w; u and v are the next two, cyclically.
 layout(constant_id = 14) const uint DEPTH_AXIS = 1u;
-// Multi-bounce (see multi_bounce.glsl): the albedo, or negative for none. Applied here, or by
+// Multi-bounce (see include/slicemap_ao_multi_bounce.glsl): the albedo, or negative for none. Applied here, or by
 // the upsample to its output when the output is samples.
 layout(constant_id = 15) const float ALBEDO = -1.0;
 
@@ -129,7 +129,7 @@ layout(set = 0, binding = 4, std430) readonly buffer Cascade {
 // point, so that the upsample never takes it.
 const vec3 NO_SURFACE = vec3(1.0e30, 0.0, 0.0);
 
-#include "multi_bounce.glsl"
+#include "slicemap_ao_multi_bounce.glsl"
 #include "normals.glsl"
 
 const int WORDS = (WINDOWS * WINDOW_BITS + 31) / 32;
@@ -709,7 +709,7 @@ void main() {
     }
 #endif
     if (ALBEDO >= 0.0 && WRITES_SAMPLES == 0) {
-        ao = multi_bounce(ao, ALBEDO);
+        ao = slicemap_ao_multi_bounce(ao, ALBEDO);
     }
     out_ao = vec4(ao, sample_plane(n, p));
     if (CASCADE_LEVEL >= 0) {

@@ -58,10 +58,10 @@ layout(constant_id = 2) const float OFFSET = 0.50390625;
 // The normal image's encoding: 0 xyz signed, 1 xyz unorm (n * 0.5 + 0.5), 2 octahedral. A
 // specialization constant, so that the decoding the host does not use is compiled out.
 layout(constant_id = 0) const uint ENCODING = 0u;
-// Multi-bounce (see multi_bounce.glsl): the albedo, or negative for none.
+// Multi-bounce (see include/slicemap_ao_multi_bounce.glsl): the albedo, or negative for none.
 layout(constant_id = 15) const float ALBEDO = -1.0;
 
-#include "multi_bounce.glsl"
+#include "slicemap_ao_multi_bounce.glsl"
 #include "normals.glsl"
 
 layout(location = 0) out float out_ao;
@@ -152,5 +152,5 @@ void main() {
     }
 #endif
     float ao = total > 0.0 ? clamp(1.0 - occupied / total, 0.0, 1.0) : 1.0;
-    out_ao = ALBEDO >= 0.0 ? multi_bounce(ao, ALBEDO) : ao;
+    out_ao = ALBEDO >= 0.0 ? slicemap_ao_multi_bounce(ao, ALBEDO) : ao;
 }

@@ -29,33 +29,7 @@
 // lowest when the direction climbs along w, highest when it descends (with overlapping
 // windows), so that a direction stays in one texel longer.
 
-// The tangent frame (t, b, n) of unit n, continuous everywhere but at n = -w (Frisvad 2012,
-// with the branch of Duff et al. 2017 at the singularity).
-void tangent_frame(vec3 n, out vec3 t, out vec3 b) {
-    if (n.z < -0.9999999) {
-        t = vec3(0.0, -1.0, 0.0);
-        b = vec3(-1.0, 0.0, 0.0);
-        return;
-    }
-    float a = 1.0 / (1.0 + n.z);
-    float c = -n.x * n.y * a;
-    t = vec3(1.0 - n.x * n.x * a, c, -n.x);
-    b = vec3(c, 1.0 - n.y * n.y * a, -n.y);
-}
-
-// Direction k of the set in the frame (t, b, n).
-vec3 cosine_direction(int k, vec3 t, vec3 b, vec3 n) {
-    float u = (float(k) + 0.5) / float(DIRECTIONS * DIRECTION_PHASES);
-    float r = sqrt(u);
-    // The golden angle, 2 pi (2 - golden ratio).
-    float phi = 2.39996322972865332 * float(k);
-    return t * (r * cos(phi)) + b * (r * sin(phi)) + n * sqrt(1.0 - u);
-}
-
-// The lift of the march's start above p along n, in voxels (see above).
-float cosine_lift(vec3 n) {
-    return abs(n.x) + abs(n.y) + abs(n.z) + 1.0 / 256.0;
-}
+#include "slicemap_ao_directions.glsl"
 
 // Whether voxel v is filled, reading its brick texel unless it is the one `cached` names
 // (updated). `layer_back`: read the slice from this many layers below its own (see above).
@@ -82,8 +56,8 @@ bool voxel_filled(ivec3 v, int layer_back, ivec3 size, inout int cached, inout u
 // along u, v; window layers). `bent`: the sum of the unblocked directions (zero when none is).
 float cosine_ao(vec3 p, vec3 n, int phase, ivec3 size, inout uint loads, out vec3 bent) {
     vec3 t, b;
-    tangent_frame(n, t, b);
-    vec3 o = p + cosine_lift(n) * n;
+    slicemap_ao_tangent_frame(n, t, b);
+    vec3 o = p + slicemap_ao_cosine_lift(n) * n;
     const float REACH_LENGTH = 2.0 * RADIUS;
     const float STEP = REACH_LENGTH / float(STEPS);
     bent = vec3(0.0);
@@ -98,7 +72,8 @@ float cosine_ao(vec3 p, vec3 n, int phase, ivec3 size, inout uint loads, out vec
     }
     int visible = 0;
     for (int k = 0; k < DIRECTIONS; ++k) {
-        vec3 d = cosine_direction(k * DIRECTION_PHASES + phase % DIRECTION_PHASES, t, b, n);
+        vec3 d = slicemap_ao_cosine_direction(k * DIRECTION_PHASES + phase % DIRECTION_PHASES,
+                                              DIRECTIONS * DIRECTION_PHASES, t, b, n);
         // Descending along w with overlapping windows: read each slice from the layer below.
         int layer_back = d.z < 0.0 ? LAYER_STEP - 1 : 0;
         vec3 step = d * STEP;

@@ -35,7 +35,7 @@ layout(push_constant) uniform Push {
     float far_depth;       // the depth of "no geometry": 0 with reversed Z, 1 without
 } pc;
 
-// Multi-bounce (see multi_bounce.glsl), applied to the upsampled AO: the albedo, or negative
+// Multi-bounce (see include/slicemap_ao_multi_bounce.glsl), applied to the upsampled AO: the albedo, or negative
 // for none.
 layout(constant_id = 0) const float ALBEDO = -1.0;
 // 2: the samples are half resolution (upsample); 1: full resolution (resolve).
@@ -44,7 +44,7 @@ layout(constant_id = 1) const int SCALE = 2;
 // upsample resolves (always so at SCALE 1).
 layout(constant_id = 2) const int INTERLEAVED = 0;
 
-#include "multi_bounce.glsl"
+#include "slicemap_ao_multi_bounce.glsl"
 #include "normals.glsl"
 
 // Distance from a sample's tangent plane, in voxels, at which its weight reaches 0.
@@ -82,7 +82,7 @@ void blend_add(inout Blend r, float base, float off_plane, float ao) {
 // multi-bounce; 1 where the pixel sees no geometry (the cleared depth).
 float blend_end(Blend r, float depth, float far_depth) {
     float result = r.weight > 1.0e-3 ? 1.0 - r.occlusion / r.weight : r.nearest_ao;
-    result = ALBEDO >= 0.0 ? multi_bounce(result, ALBEDO) : result;
+    result = ALBEDO >= 0.0 ? slicemap_ao_multi_bounce(result, ALBEDO) : result;
     return depth == far_depth ? 1.0 : result;
 }
 

@@ -37,7 +37,7 @@
 //! ├── desc/          what a host describes, plain values: the module, its objects and
 //! │                  meshes, a frame's inputs and target, the estimator, layout and budget
 //! ├── module/        AoModule, the engine-facing module: objects, frame (recording and
-//! │                  barriers), timings
+//! │                  barriers), the host shaders' query sets, timings
 //! ├── grid.rs        the voxel grid and the world-to-voxel mapping
 //! ├── cascade.rs     cascade levels within a memory budget, placed by the view
 //! ├── bounds.rs      boxes and overlap layers
@@ -193,7 +193,9 @@ pub use desc::{
 };
 pub use error::{Error, Result};
 pub use grid::{GridLimits, SliceGrid, MAX_SLICES};
-pub use module::{AoModule, ObjectId, Pass, PassTimings};
+pub use module::{
+    AoModule, ObjectId, Pass, PassTimings, QueryBindings, GLSL_INCLUDE_DIR, QUERY_STAGES,
+};
 pub use passes::ao::{multi_bounce, LoadCount, AO_FORMATS, BENT_NORMAL_FORMATS};
 pub use vk::validation::{ValidationCounts, ValidationLog, ValidationMessage, ALLOW_LIST};
 pub use vk::{

@@ -101,7 +101,7 @@ pub struct ModuleDesc {
     pub bent_normal_format: Option<vk::Format>,
     /// Apply the multi-bounce fit of Jimenez et al. 2016 (the GTAO paper) for this albedo, in
     /// [0, 1], to the AO output: AO' = max(x, ((a x + b) x + c) x) with a, b, c linear in the
-    /// albedo (see `glsl/multi_bounce.glsl`). 0 leaves the AO as it is (up to 1.3e-6), 1
+    /// albedo (see `glsl/include/slicemap_ao_multi_bounce.glsl`). 0 leaves the AO as it is (up to 1.3e-6), 1
     /// brightens it most; AO 0 and 1 stay 0 and 1. `None`: plain AO.
     pub albedo: Option<f32>,
     /// The slicemap's memory budget and level count: a single grid over `bounds` when it fits,

@@ -4,7 +4,7 @@
 use super::objects::PlacedDraw;
 #[cfg(test)]
 use super::SkipBarrier;
-use super::{AoModule, Motion, OpenFrame, Pass, PassTimings};
+use super::{AoModule, Gpu, Motion, OpenFrame, Pass, PassTimings, Tracked};
 use crate::cascade::{Cascade, ColumnRect, Placement};
 use crate::desc::{AoInputs, AoTarget};
 use crate::error::{Error, Result};
@@ -120,6 +120,7 @@ impl AoModule {
             slot,
             cmd,
             timed: 0,
+            queried: None,
         });
         self.gpu.timestamps[slot].reset(cmd);
         Ok(())
@@ -184,7 +185,7 @@ impl AoModule {
     }
 
     /// The open frame must be `slot`'s (any slot: `None`) and recorded into `cmd`.
-    fn check_open(&self, cmd: vk::CommandBuffer, slot: Option<usize>) -> Result<usize> {
+    pub(super) fn check_open(&self, cmd: vk::CommandBuffer, slot: Option<usize>) -> Result<usize> {
         match self.open {
             Some(open) if open.cmd == cmd && slot.is_none_or(|s| s == open.slot) => Ok(open.slot),
             Some(open) => Err(Error::InvalidArgument(format!(
@@ -528,12 +529,13 @@ impl AoModule {
         let skipped = false;
         for (level, t) in g.levels.iter().zip(&self.live.levels) {
             let src_access = t.slicemap[source];
-            if src_access != Access::FragmentSampledRead && !skipped {
-                // Repack's writes complete before AO fetches them (texel-buffer reads).
+            if src_access != Access::ShaderTexelRead && !skipped {
+                // Repack's writes complete before AO fetches them (texel-buffer reads), and
+                // are visible to the host shaders' queries after it.
                 buffers.push(barrier::buffer(
                     level.slots[source].slicemap.handle(),
                     src_access,
-                    Access::FragmentSampledRead,
+                    Access::ShaderTexelRead,
                 ));
             }
         }
@@ -593,22 +595,8 @@ impl AoModule {
         if timed {
             timestamps.begin(cmd, Pass::Ao as u32);
         }
+        let views = level_views(g, &self.live, source);
         let cascade = &g.cascade;
-        let views: Vec<CascadeLevelView> = g
-            .levels
-            .iter()
-            .zip(&self.live.levels)
-            .enumerate()
-            .map(|(l, (level, t))| {
-                let placement = t.placement[source].unwrap_or(Placement { start: [0; 3] });
-                CascadeLevelView {
-                    grid: cascade.window(l as u32, placement),
-                    slicemap: level.slots[source].slicemap.texel_view(),
-                    storage_offset: cascade.storage_offset(placement),
-                    whole_axes: cascade.whole_axes(l as u32, placement),
-                }
-            })
-            .collect();
         let band = cascade.blend_band_voxels();
         if cascade.scrolls() && count {
             g.screen
@@ -756,7 +744,7 @@ impl AoModule {
             self.live.view_range[slot] = true;
         }
         for t in &mut self.live.levels {
-            t.slicemap[source] = Access::FragmentSampledRead;
+            t.slicemap[source] = Access::ShaderTexelRead;
         }
         if target.is_none() {
             self.live.slots[slot].ao = Access::ColorAttachmentWrite;
@@ -765,6 +753,12 @@ impl AoModule {
             self.live.slots[slot].bent = Access::ColorAttachmentWrite;
         }
         Ok(())
+    }
+
+    /// The AO pass's output size: the samples' when it writes samples.
+    #[cfg(feature = "tooling")]
+    pub(crate) fn ao_sample_size(&self) -> (u32, u32) {
+        crate::passes::ao::AoPass::output_size(self.gpu.screen.ao.desc())
     }
 
     /// The slot's AO image (the module's output format); see [`Self::record_ao`] for its state.
@@ -858,6 +852,35 @@ impl AoModule {
         Ok(())
     }
 
+    /// Records a copy of the slot's AO samples (RGBA32F: AO, then the sample's plane; before
+    /// the upsample and before the multi-bounce fit) into `buffer` from byte `offset` on, for
+    /// the standalone host's checks. The module must write samples.
+    ///
+    /// # Safety
+    /// As [`Self::record_ao_readback`].
+    #[cfg(feature = "tooling")]
+    pub(crate) unsafe fn record_samples_readback(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        buffer: vk::Buffer,
+        offset: vk::DeviceSize,
+        size: vk::DeviceSize,
+    ) -> Result<()> {
+        self.check_open(cmd, Some(slot))?;
+        let samples = self.gpu.screen.images[slot]
+            .samples
+            .as_ref()
+            .ok_or_else(|| {
+                Error::InvalidArgument("the AO pass writes no samples in this configuration".into())
+            })?;
+        check_readback("samples", samples, offset, size)?;
+        let prev = self.live.slots[slot].samples;
+        let access = unsafe { samples.record_copy_to_buffer(cmd, prev, buffer, offset) };
+        self.live.slots[slot].samples = access;
+        Ok(())
+    }
+
     /// Records a copy of the latest repacked slicemap into `buffer` from byte `offset` on
     /// (layer after layer, rows of 16-byte texels in the module's [`SlicemapLayout`](crate::SlicemapLayout)), for
     /// checks and debugging, in the open frame: level 0's for a cascade (see
@@ -936,4 +959,25 @@ fn check_readback(
         )));
     }
     Ok(())
+}
+
+/// Every level's latest slicemap as the AO pass and the queries read it: the window it holds,
+/// its texel view, where the window starts in its toroidal storage; `source`: the slot whose
+/// slicemaps were repacked last.
+pub(super) fn level_views(gpu: &Gpu, tracked: &Tracked, source: usize) -> Vec<CascadeLevelView> {
+    let cascade = &gpu.cascade;
+    gpu.levels
+        .iter()
+        .zip(&tracked.levels)
+        .enumerate()
+        .map(|(l, (level, t))| {
+            let placement = t.placement[source].unwrap_or(Placement { start: [0; 3] });
+            CascadeLevelView {
+                grid: cascade.window(l as u32, placement),
+                slicemap: level.slots[source].slicemap.texel_view(),
+                storage_offset: cascade.storage_offset(placement),
+                whole_axes: cascade.whole_axes(l as u32, placement),
+            }
+        })
+        .collect()
 }

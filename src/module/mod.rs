@@ -18,15 +18,18 @@ use std::sync::Arc;
 
 mod frame;
 mod objects;
+mod query;
 mod timings;
 
 pub use crate::desc::{ModuleDesc, Motion, ObjectDesc};
+pub use query::{QueryBindings, GLSL_INCLUDE_DIR, QUERY_STAGES};
 #[cfg(feature = "tooling")]
 pub(crate) use timings::median;
 pub use timings::{Pass, PassTimings};
 
 use frame::LevelSlot;
 use objects::{Object, PlacedDraw};
+use query::QuerySets;
 
 /// Handle of an object in one [`AoModule`](AoModule), returned by
 /// [`AoModule::add_object`](AoModule::add_object); ids are not
@@ -95,6 +98,8 @@ pub struct ObjectId(u64);
 pub struct AoModule {
     // GPU objects first: they hold the context and are destroyed before it.
     gpu: Gpu,
+    /// The host shaders' query sets, one per slot: kept across resize and set_radius.
+    queries: QuerySets,
     /// Objects replaced by `resize` or `set_radius`, kept until the frames that may use them
     /// completed.
     retired: Vec<Retired>,
@@ -157,6 +162,18 @@ struct Level {
     slots: Vec<LevelSlot>,
     static_slabs: Image,
 }
+
+/// The AO pass's samples: written as a colour attachment, read by the upsample; with the
+/// tooling, also copied out for its checks.
+const SAMPLE_USAGE: vk::ImageUsageFlags = vk::ImageUsageFlags::from_raw(
+    vk::ImageUsageFlags::COLOR_ATTACHMENT.as_raw()
+        | vk::ImageUsageFlags::SAMPLED.as_raw()
+        | if cfg!(feature = "tooling") {
+            vk::ImageUsageFlags::TRANSFER_SRC.as_raw()
+        } else {
+            0
+        },
+);
 
 /// The GPU objects that depend on the image size.
 struct Screen {
@@ -250,6 +267,8 @@ struct OpenFrame {
     /// Bit `Pass as u32`: the pass's timestamps were written this frame (a query is written
     /// once between resets, so a pass recorded again, as for a second view, is not re-timed).
     timed: u32,
+    /// The slot whose slicemaps the query set was written for this frame, if it was.
+    queried: Option<usize>,
 }
 
 /// GPU objects no longer used by new frames, waiting for the slots that may still use them.
@@ -319,9 +338,11 @@ impl AoModule {
     ) -> Result<Self> {
         let gpu = Gpu::new(ctx, desc, host_bytes, cache)?;
         let slots = desc.frames_in_flight;
+        let queries = QuerySets::new(ctx, slots)?;
         let levels = gpu.levels.len();
         Ok(Self {
             gpu,
+            queries,
             retired: Vec::new(),
             live: Tracked::new(slots, levels),
             committed: Tracked::new(slots, levels),
@@ -642,7 +663,7 @@ impl Screen {
                                 width: samples_w,
                                 height: samples_h,
                             },
-                            vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
+                            SAMPLE_USAGE,
                         ),
                     )?)
                 } else {

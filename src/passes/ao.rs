@@ -13,7 +13,7 @@
 //!
 //! Optional outputs: the bent normal (a second colour attachment, written by a shader module
 //! of its own so that passes without it run the module they ran before; brick layouts at full
-//! resolution only), and the multi-bounce fit applied to the AO (`glsl/multi_bounce.glsl`).
+//! resolution only), and the multi-bounce fit applied to the AO (`glsl/include/slicemap_ao_multi_bounce.glsl`).
 
 use crate::desc::{AoInputs, Estimator, NormalEncoding, NormalSpace, SlicemapLayout, MAX_LEVELS};
 use crate::error::{Error, Result};
@@ -66,7 +66,7 @@ pub fn check_albedo(albedo: f32) -> Result<()> {
 }
 
 /// The multi-bounce fit of Jimenez et al. 2016 (the GTAO paper) for AO `x` and albedo `albedo`,
-/// as `glsl/multi_bounce.glsl` computes it (in f32): what the GPU applies, for checks.
+/// as `glsl/include/slicemap_ao_multi_bounce.glsl` computes it (in f32): what the GPU applies, for checks.
 pub fn multi_bounce(x: f32, albedo: f32) -> f32 {
     let a = 2.0404 * albedo - 0.3324;
     let b = -4.7951 * albedo + 0.6417;
@@ -366,10 +366,36 @@ pub struct CascadeLevelView {
 /// voxels; the window's size and the blend band, in its voxels; its first brick in storage.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct CascadeLevelBlock {
-    from_level0: [f32; 4],
-    extent_band: [f32; 4],
-    wrap: [i32; 4],
+pub(crate) struct CascadeLevelBlock {
+    pub(crate) from_level0: [f32; 4],
+    pub(crate) extent_band: [f32; 4],
+    pub(crate) wrap: [i32; 4],
+}
+
+impl CascadeLevelBlock {
+    /// Level `level`'s block, level 0's window being `level0`, with a blend band of `band`
+    /// voxels, over `layout`'s storage.
+    pub(crate) fn new(
+        level0: &SliceGrid,
+        level: &CascadeLevelView,
+        band: f32,
+        layout: SlicemapLayout,
+    ) -> Self {
+        let (g, storage) = (&level.grid, layout.shape());
+        let s = level0.voxel / g.voxel;
+        let t = g.permute(level0.origin - g.origin) / g.voxel;
+        let [u, v, w] = g.axes();
+        Self {
+            from_level0: [t.x as f32, t.y as f32, t.z as f32, s as f32],
+            extent_band: [g.dims[u] as f32, g.dims[v] as f32, g.dims[w] as f32, band],
+            wrap: [
+                (level.storage_offset[0] / storage.x) as i32,
+                (level.storage_offset[1] / storage.y) as i32,
+                level.whole_axes as i32,
+                0,
+            ],
+        }
+    }
 }
 
 /// The AO pass's push block: the surface reconstruction, then the slicemap's size in texels
@@ -489,6 +515,11 @@ impl AoPass {
         };
         this.prepare(cache)?;
         Ok(this)
+    }
+
+    /// The pass's description.
+    pub fn desc(&self) -> &AoPassDesc {
+        &self.desc
     }
 
     /// The optional outputs' checks (bent normals, albedo).
@@ -666,7 +697,7 @@ impl AoPass {
     ///
     /// Expects the depth and normal images in the layouts `inputs` gives, their writes made
     /// visible to fragment-shader reads; the slicemap's writes visible to fragment-shader
-    /// texel-buffer reads ([`crate::vk::barrier::Access::FragmentSampledRead`]), `slicemap`
+    /// texel-buffer reads ([`crate::vk::barrier::Access::ShaderTexelRead`]), `slicemap`
     /// its texel view; `target` writable as a colour attachment (COLOR_ATTACHMENT_OPTIMAL).
     /// The descriptors are pushed into `cmd`: any number of records per slot and frame.
     /// `bent_target`: the bent-normal image (of [`AoPassDesc::bent_normal_format`], same size
@@ -930,26 +961,9 @@ impl AoPass {
                 self.desc.cascade_levels
             )));
         }
-        let level0 = levels[0].grid;
-        let storage = self.desc.layout.shape();
         let blocks: Vec<CascadeLevelBlock> = levels
             .iter()
-            .map(|l| {
-                let g = &l.grid;
-                let s = level0.voxel / g.voxel;
-                let t = g.permute(level0.origin - g.origin) / g.voxel;
-                let [u, v, w] = g.axes();
-                CascadeLevelBlock {
-                    from_level0: [t.x as f32, t.y as f32, t.z as f32, s as f32],
-                    extent_band: [g.dims[u] as f32, g.dims[v] as f32, g.dims[w] as f32, band],
-                    wrap: [
-                        (l.storage_offset[0] / storage.x) as i32,
-                        (l.storage_offset[1] / storage.y) as i32,
-                        l.whole_axes as i32,
-                        0,
-                    ],
-                }
-            })
+            .map(|l| CascadeLevelBlock::new(&levels[0].grid, l, band, self.desc.layout))
             .collect();
         // The slot's previous frame has completed (the module's begin_frame contract): the
         // block is free to write; every record of a frame writes the same levels. The submit

@@ -31,6 +31,7 @@ pub mod gpu;
 pub mod host;
 pub mod open_world;
 pub mod png;
+pub mod query;
 pub mod reference;
 pub mod report;
 pub mod scene;
@@ -38,6 +39,7 @@ pub mod scene;
 pub use baselines::Method;
 pub use camera::Camera;
 pub use host::{Settings, SlicemapAo};
+pub use query::{QueryPoint, QueryProbe, QueryValue};
 pub use scene::Scene;
 
 // CPU mirrors of the passes' rules, which the references and the tests check the GPU against.

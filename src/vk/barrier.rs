@@ -26,6 +26,9 @@ pub enum Access {
     FragmentSampledRead,
     /// Sampled in a compute shader, layout SHADER_READ_ONLY_OPTIMAL.
     ComputeSampledRead,
+    /// A buffer read as a uniform texel buffer by vertex, fragment and compute shaders: the
+    /// repacked slicemap, read by the AO pass and by host shaders' queries.
+    ShaderTexelRead,
     /// Sampled in a fragment shader while the image stays in GENERAL (the R8 slicemap, which
     /// a compute pass writes every frame).
     FragmentSampledReadGeneral,
@@ -52,6 +55,7 @@ impl Access {
             Access::FragmentSampledRead
             | Access::FragmentSampledReadGeneral
             | Access::FragmentStorageReadWrite => S::FRAGMENT_SHADER,
+            Access::ShaderTexelRead => S::VERTEX_SHADER | S::FRAGMENT_SHADER | S::COMPUTE_SHADER,
             Access::TransferRead | Access::TransferWrite => S::COPY,
             Access::HostRead => S::HOST,
         }
@@ -75,19 +79,20 @@ impl Access {
             // Best practices: SHADER_READ, not SHADER_SAMPLED_READ, with SHADER_READ_ONLY_OPTIMAL.
             Access::FragmentSampledRead
             | Access::FragmentSampledReadGeneral
-            | Access::ComputeSampledRead => A::SHADER_READ,
+            | Access::ComputeSampledRead
+            | Access::ShaderTexelRead => A::SHADER_READ,
             Access::TransferRead => A::TRANSFER_READ,
             Access::TransferWrite => A::TRANSFER_WRITE,
             Access::HostRead => A::HOST_READ,
         }
     }
 
-    /// The image layout the access needs (UNDEFINED for [`Access::Nothing`] and
-    /// [`Access::HostRead`]).
+    /// The image layout the access needs (UNDEFINED for [`Access::Nothing`] and the buffer
+    /// accesses [`Access::HostRead`] and [`Access::ShaderTexelRead`]).
     pub fn layout(self) -> vk::ImageLayout {
         use vk::ImageLayout as L;
         match self {
-            Access::Nothing | Access::HostRead => L::UNDEFINED,
+            Access::Nothing | Access::HostRead | Access::ShaderTexelRead => L::UNDEFINED,
             Access::ColorAttachmentWrite => L::COLOR_ATTACHMENT_OPTIMAL,
             Access::DepthAttachmentWrite => L::DEPTH_ATTACHMENT_OPTIMAL,
             Access::ComputeStorageRead

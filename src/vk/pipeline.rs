@@ -373,6 +373,21 @@ impl Pipeline {
         }
     }
 
+    /// Binds `sets` from set `first` of the pipeline's layout (the pipeline itself is bound by
+    /// [`Self::bind`]).
+    pub fn bind_sets_at(&self, cmd: vk::CommandBuffer, first: u32, sets: &[vk::DescriptorSet]) {
+        unsafe {
+            self.ctx.device.cmd_bind_descriptor_sets(
+                cmd,
+                self.bind_point,
+                self.layout,
+                first,
+                sets,
+                &[],
+            )
+        };
+    }
+
     /// Draws one full-screen triangle with this pipeline into `target` of size `extent`
     /// (colour attachment 0, in COLOR_ATTACHMENT_OPTIMAL, old contents not loaded): an
     /// image-space pass's whole recording.
@@ -824,6 +839,45 @@ impl DescriptorSet {
             .descriptor_type(ty)
             .image_info(&info);
         unsafe { self.ctx.device.update_descriptor_sets(&[write], &[]) };
+    }
+
+    /// Points binding `binding` (a uniform buffer) of set `index` at `range` bytes of
+    /// `buffer` from `offset`.
+    pub fn write_uniform_buffer_at(
+        &mut self,
+        index: usize,
+        binding: u32,
+        buffer: vk::Buffer,
+        offset: vk::DeviceSize,
+        range: vk::DeviceSize,
+    ) {
+        let info = [vk::DescriptorBufferInfo {
+            buffer,
+            offset,
+            range,
+        }];
+        let write = vk::WriteDescriptorSet::default()
+            .dst_set(self.sets[index])
+            .dst_binding(binding)
+            .descriptor_type(vk::DescriptorType::UNIFORM_BUFFER)
+            .buffer_info(&info);
+        unsafe { self.ctx.device.update_descriptor_sets(&[write], &[]) };
+    }
+
+    /// Points binding `binding` (a uniform texel buffer) of set `index` at `view`.
+    pub fn write_texel_buffer_at(&mut self, index: usize, binding: u32, view: vk::BufferView) {
+        let views = [view];
+        let write = vk::WriteDescriptorSet::default()
+            .dst_set(self.sets[index])
+            .dst_binding(binding)
+            .descriptor_type(vk::DescriptorType::UNIFORM_TEXEL_BUFFER)
+            .texel_buffer_view(&views);
+        unsafe { self.ctx.device.update_descriptor_sets(&[write], &[]) };
+    }
+
+    /// The set `index`.
+    pub fn set_at(&self, index: usize) -> vk::DescriptorSet {
+        self.sets[index]
     }
 
     /// Points binding `binding` (a storage buffer) of the first set at the whole of `buffer`.

@@ -70,7 +70,7 @@ pub struct GBufferPass {
     /// Depth image (`layout.depth_format`; DEPTH_STENCIL_ATTACHMENT, SAMPLED and TRANSFER_SRC
     /// usage).
     pub depth: Image,
-    /// Normal image (`layout.normal_format`; COLOR_ATTACHMENT and SAMPLED usage).
+    /// Normal image (`layout.normal_format`; COLOR_ATTACHMENT, SAMPLED and TRANSFER_SRC usage).
     pub normal: Image,
     pipeline: Pipeline,
     /// Last access of each image, for the next barrier.
@@ -112,7 +112,7 @@ impl GBufferPass {
         let normal = image(
             "gbuffer normal",
             layout.normal_format,
-            vk::ImageUsageFlags::COLOR_ATTACHMENT,
+            vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
         )?;
         let pipeline = Pipeline::graphics(
             ctx,
@@ -233,6 +233,16 @@ impl GBufferPass {
     pub unsafe fn record_depth_readback(&mut self, cmd: vk::CommandBuffer, buffer: &Buffer) {
         let (prev, b) = (self.depth_access, buffer.handle());
         self.depth_access = unsafe { self.depth.record_copy_to_buffer(cmd, prev, b, 0) };
+    }
+
+    /// Records a copy of the normal image (texels of `layout.normal_format`, rows top first)
+    /// into `buffer`.
+    ///
+    /// # Safety
+    /// As [`Self::record_depth_readback`].
+    pub unsafe fn record_normal_readback(&mut self, cmd: vk::CommandBuffer, buffer: &Buffer) {
+        let (prev, b) = (self.normal_access, buffer.handle());
+        self.normal_access = unsafe { self.normal.record_copy_to_buffer(cmd, prev, b, 0) };
     }
 
     /// Expects depth and normal writable as attachments (the caller's barriers); clears both.

@@ -15,6 +15,7 @@ use crate::tooling::baselines::{Method, ScreenSpace, SCREEN_SPACE_RADIUS_IN_R};
 use crate::tooling::camera::Camera;
 use crate::tooling::host::gbuffer::{GBufferLayout, GBufferPass};
 use crate::tooling::host::geometry::SceneGeometry;
+use crate::tooling::query::{QueryPoint, QueryProbe, QueryValue};
 use crate::tooling::scene::Scene;
 use crate::vk::barrier::{self, Access};
 use crate::vk::commands::OneShot;
@@ -119,6 +120,8 @@ pub struct SlicemapAo {
     target_access: Access,
     /// The next recorded frame uses the instrumented AO shader.
     counting_loads: bool,
+    /// The host-shader queries' compute pass, made on first use.
+    query_probe: Option<QueryProbe>,
     /// CPU time of the module's calls recording the last frame (camera, begin, voxelize,
     /// repack, AO).
     record_cpu: Duration,
@@ -304,6 +307,7 @@ impl SlicemapAo {
             host_target,
             target_access: Access::Nothing,
             counting_loads: false,
+            query_probe: None,
             record_cpu: Duration::ZERO,
             grid,
             settings,
@@ -564,6 +568,140 @@ impl SlicemapAo {
         Ok((ao, depth, timings))
     }
 
+    /// Renders one frame like [`Self::render`] and returns, with its AO, every pixel's
+    /// G-buffer surface (row 0 at the top): the world point its depth unprojects to and its
+    /// world normal, `None` where no geometry is seen. Needs the default G-buffer layout (D32
+    /// depth, reversed Z, RGBA16F world normals).
+    ///
+    /// # Errors
+    /// As [`Self::render`]; [`Error::InvalidArgument`] for another G-buffer layout.
+    pub fn render_surfaces(&mut self, camera: &Camera) -> Result<(Vec<f32>, Vec<Surface>)> {
+        let l = self.gbuffer.layout;
+        if l != GBufferLayout::default() {
+            return Err(Error::InvalidArgument(
+                "surface readback needs the default G-buffer layout".into(),
+            ));
+        }
+        let (w, h) = (self.settings.width as usize, self.settings.height as usize);
+        let normals = Buffer::new(
+            &self.ctx,
+            "normal readback",
+            (w * h * 8) as u64,
+            vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuToCpu,
+        )?;
+        let depths = Buffer::new(
+            &self.ctx,
+            "depth readback",
+            (w * h * 4) as u64,
+            vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuToCpu,
+        )?;
+        let cmd = self.submit.begin()?;
+        self.record(cmd, camera)?;
+        self.record_ao_readback(cmd)?;
+        // SAFETY: `cmd` is the one-shot's, recording; the buffers hold the images and outlive
+        // the frame's wait.
+        unsafe {
+            self.gbuffer.record_depth_readback(cmd, &depths);
+            self.gbuffer.record_normal_readback(cmd, &normals);
+        }
+        self.submit_frame()?;
+        let world_from_clip = self.world_from_clip(camera);
+        let depth = depths.mapped()?;
+        let normal = normals.mapped()?;
+        let half = |i: usize| f16_to_f32(u16::from_ne_bytes([normal[i], normal[i + 1]])) as f64;
+        let surfaces = (0..w * h)
+            .map(|i| {
+                let d = &depth[4 * i..4 * i + 4];
+                let z = f32::from_ne_bytes([d[0], d[1], d[2], d[3]]) as f64;
+                if z == 0.0 {
+                    return None;
+                }
+                let (x, y) = (i % w, i / w);
+                let ndc = DVec3::new(
+                    (x as f64 + 0.5) / w as f64 * 2.0 - 1.0,
+                    (y as f64 + 0.5) / h as f64 * 2.0 - 1.0,
+                    z,
+                );
+                let n = DVec3::new(half(8 * i), half(8 * i + 2), half(8 * i + 4));
+                Some((world_from_clip.project_point3(ndc), n))
+            })
+            .collect();
+        Ok((self.read_ao()?, surfaces))
+    }
+
+    /// Renders one frame like [`Self::render`] and returns the AO pass's samples, before the
+    /// upsample's resolve and the multi-bounce fit (row 0 at the top; the pass's output size):
+    /// per sample its AO and tangent plane. Only where the module writes samples (half
+    /// resolution, the cosine estimator).
+    ///
+    /// # Errors
+    /// As [`Self::render`]; [`Error::InvalidArgument`] where the module writes no samples.
+    pub fn render_samples(&mut self, camera: &Camera) -> Result<Vec<[f32; 4]>> {
+        let (w, h) = self.module.ao_sample_size();
+        let buffer = Buffer::new(
+            &self.ctx,
+            "samples readback",
+            w as u64 * h as u64 * 16,
+            vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuToCpu,
+        )?;
+        let cmd = self.submit.begin()?;
+        self.record(cmd, camera)?;
+        // SAFETY: inside the frame `record` opened in `cmd`; the buffer outlives the wait.
+        unsafe {
+            self.module
+                .record_samples_readback(cmd, 0, buffer.handle(), 0, buffer.size())?
+        };
+        self.submit_frame()?;
+        let data = &buffer.mapped()?[..(w * h * 16) as usize];
+        let f = |c: &[u8]| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]);
+        Ok(data
+            .chunks_exact(16)
+            .map(|c| [f(&c[0..4]), f(&c[4..8]), f(&c[8..12]), f(&c[12..16])])
+            .collect())
+    }
+
+    /// Renders one frame like [`Self::render`], then runs the host-shader queries at `points`
+    /// in the same frame (after the AO pass, through [`AoModule::query_bindings`]), and
+    /// returns the AO per pixel and the queries' values.
+    ///
+    /// # Errors
+    /// As [`Self::render`] and [`QueryProbe::record`]; [`Error::InvalidArgument`] with a
+    /// screen-space method.
+    pub fn render_and_query(
+        &mut self,
+        camera: &Camera,
+        points: &[QueryPoint],
+    ) -> Result<(Vec<f32>, Vec<QueryValue>)> {
+        if self.screen_space.is_some() {
+            return Err(Error::InvalidArgument(
+                "queries read the slicemap: the volumetric method only".into(),
+            ));
+        }
+        if self.query_probe.is_none() {
+            self.query_probe = Some(QueryProbe::new(&self.ctx, &self.module)?);
+        }
+        let cmd = self.submit.begin()?;
+        self.record(cmd, camera)?;
+        // SAFETY: inside the frame `record` opened in `cmd`; the probe's buffers outlive the
+        // frame's wait below.
+        unsafe {
+            let bindings = self.module.query_bindings(cmd, 0)?;
+            if let Some(probe) = &mut self.query_probe {
+                probe.record(cmd, &bindings, points)?;
+            }
+        }
+        self.record_ao_readback(cmd)?;
+        self.submit_frame()?;
+        let values = match &self.query_probe {
+            Some(probe) => probe.read(points.len())?,
+            None => Vec::new(),
+        };
+        Ok((self.read_ao()?, values))
+    }
+
     /// Submits the recorded frame and waits; tells the module its frame was submitted.
     fn submit_frame(&mut self) -> Result<()> {
         self.submit.submit_and_wait()?;
@@ -693,6 +831,10 @@ impl SlicemapAo {
         Ok((self.module.load_count()?, self.module.load_records()?))
     }
 }
+
+/// A pixel's G-buffer surface: world point and world normal (not normalized); `None` where
+/// no geometry is seen.
+pub type Surface = Option<(DVec3, DVec3)>;
 
 /// The unit vector of a signed octahedral encoding (Cigolle et al. 2014), as the shaders decode
 /// it.

@@ -1,0 +1,455 @@
+//! Host-shader queries (`glsl/include/slicemap_ao.glsl`, run by the standalone host's compute
+//! probe): at the G-buffer points of a frame the queried AO equals the AO pass's, for both
+//! estimators, a single grid and cascades; the bent normals equal the pass's; and
+//! `slicemap_ao_point` reads 1 in free space, 0 inside solids and what the CPU computes from
+//! the read-back slicemap elsewhere.
+
+mod common;
+
+use ash::vk;
+use common::validated;
+use glam::DVec3;
+use slicemap_ao::tooling::host::HostOptions;
+use slicemap_ao::tooling::{Camera, QueryPoint, QueryValue, Scene, Settings, SlicemapAo};
+use slicemap_ao::{CascadeDesc, Estimator, Motion};
+
+const SIZE: u32 = 64;
+const TOLERANCE: f32 = 1.0e-3;
+
+/// Cascades of two small levels, placed from the camera alone (for a radius of 0.25, level 0
+/// holds only part of the built-in scenes' views).
+fn small_cascade() -> CascadeDesc {
+    CascadeDesc {
+        budget_bytes: 1 << 20,
+        levels: Some(2),
+        follow_view: false,
+    }
+}
+
+fn renderer(
+    ctx: &std::sync::Arc<slicemap_ao::Context>,
+    scene: &Scene,
+    radius: f64,
+    options: HostOptions,
+) -> SlicemapAo {
+    renderer_k(ctx, scene, radius, 4.0, options)
+}
+
+fn renderer_k(
+    ctx: &std::sync::Arc<slicemap_ao::Context>,
+    scene: &Scene,
+    radius: f64,
+    voxels_per_radius: f64,
+    options: HostOptions,
+) -> SlicemapAo {
+    let settings = Settings {
+        radius,
+        voxels_per_radius,
+        width: SIZE,
+        height: SIZE,
+    };
+    let options = HostOptions {
+        output_format: vk::Format::R16_UNORM,
+        ..options
+    };
+    SlicemapAo::with_options(ctx, scene, settings, |_| Motion::Dynamic, options).expect("renderer")
+}
+
+/// The frame's surface pixels (index, query at its point and normal).
+fn surface_queries(r: &mut SlicemapAo, camera: &Camera) -> (Vec<f32>, Vec<(usize, QueryPoint)>) {
+    let (ao, surfaces) = r.render_surfaces(camera).expect("frame");
+    let points = surfaces
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| s.map(|(p, n)| (i, QueryPoint::surface(p, n))))
+        .collect();
+    (ao, points)
+}
+
+fn run(r: &mut SlicemapAo, camera: &Camera, points: &[(usize, QueryPoint)]) -> Vec<QueryValue> {
+    let list: Vec<QueryPoint> = points.iter().map(|p| p.1).collect();
+    r.render_and_query(camera, &list).expect("queries").1
+}
+
+/// The largest |query - pass| over the surface pixels.
+fn worst(
+    points: &[(usize, QueryPoint)],
+    values: &[QueryValue],
+    pass: impl Fn(usize) -> f32,
+) -> f32 {
+    points
+        .iter()
+        .zip(values)
+        .map(|((i, _), v)| (v.ao - pass(*i)).abs())
+        .fold(0.0, f32::max)
+}
+
+/// How many surface points lie outside level 0's window (read from coarser levels or the
+/// blend between them).
+fn outside_level0(r: &SlicemapAo, points: &[(usize, QueryPoint)]) -> usize {
+    let level0 = r.module().level_grids()[0];
+    let voxel_from_world = level0.voxel_from_world();
+    let (u, v) = level0.raster();
+    let extent = DVec3::new(u as f64, v as f64, level0.slices() as f64);
+    points
+        .iter()
+        .filter(|(_, q)| {
+            let p = voxel_from_world.transform_point3(q.position);
+            p.cmplt(DVec3::splat(4.0)).any() || p.cmpgt(extent - 4.0).any()
+        })
+        .count()
+}
+
+#[test]
+fn the_sphere_query_equals_the_ao_pass_at_the_gbuffer_points() {
+    for name in ["default", "room"] {
+        let scene = Scene::builtin(name).unwrap();
+        let camera = Camera::of_scene(&scene);
+        let cases = [
+            (
+                "single grid",
+                scene.defaults.radius,
+                CascadeDesc::default(),
+                None,
+            ),
+            (
+                "multi-bounce",
+                scene.defaults.radius,
+                CascadeDesc::default(),
+                Some(0.6),
+            ),
+            ("cascades", 0.25, small_cascade(), None),
+        ];
+        for (what, radius, cascade, albedo) in cases {
+            let (worst_ao, outside) = validated(|ctx| {
+                let options = HostOptions {
+                    estimator: Estimator::Sphere,
+                    cascade,
+                    albedo,
+                    ..HostOptions::default()
+                };
+                let mut r = renderer(ctx, &scene, radius, options);
+                assert_eq!(r.module().cascade().scrolls(), what == "cascades");
+                let (ao, points) = surface_queries(&mut r, &camera);
+                assert!(points.len() > 1000, "{name}: the view shows the scene");
+                let values = run(&mut r, &camera, &points);
+                assert!(
+                    values.iter().any(|v| v.ao < 0.9),
+                    "{name}: the view shows occlusion"
+                );
+                (
+                    worst(&points, &values, |i| ao[i]),
+                    outside_level0(&r, &points),
+                )
+            });
+            assert!(
+                worst_ao <= TOLERANCE,
+                "{name}, {what}: the query differs from the AO pass by {worst_ao}"
+            );
+            if what == "cascades" {
+                assert!(
+                    outside > 20,
+                    "{name}: the coarse level is read ({outside} points)"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_cosine_query_equals_the_ao_pass_samples_and_their_mean_is_the_whole_set() {
+    for name in ["default", "room"] {
+        let scene = Scene::builtin(name).unwrap();
+        let camera = Camera::of_scene(&scene);
+        let cases = [
+            ("single grid", scene.defaults.radius, CascadeDesc::default()),
+            ("cascades", 0.25, small_cascade()),
+        ];
+        for (what, radius, cascade) in cases {
+            let (phase_worst, mean_worst) = validated(|ctx| {
+                let options = HostOptions {
+                    estimator: Estimator::Cosine { directions: 6 },
+                    cascade,
+                    ..HostOptions::default()
+                };
+                let mut r = renderer(ctx, &scene, radius, options);
+                let samples = r.render_samples(&camera).expect("samples");
+                let (_, points) = surface_queries(&mut r, &camera);
+                // Each pixel's own phase, as the AO pass marches it: (x & 1) + 2 (y & 1).
+                let phased: Vec<(usize, QueryPoint)> = points
+                    .iter()
+                    .map(|&(i, q)| {
+                        let (x, y) = (i as u32 % SIZE, i as u32 / SIZE);
+                        let phase = ((x & 1) + 2 * (y & 1), 4);
+                        (i, QueryPoint { phase, ..q })
+                    })
+                    .collect();
+                let values = run(&mut r, &camera, &phased);
+                let phase_worst = worst(&phased, &values, |i| samples[i][0]);
+                // The four phases at one point average to the whole set.
+                let all = run(&mut r, &camera, &points);
+                let quarters: Vec<Vec<QueryValue>> = (0..4)
+                    .map(|k| {
+                        let list: Vec<(usize, QueryPoint)> = points
+                            .iter()
+                            .map(|&(i, q)| (i, QueryPoint { phase: (k, 4), ..q }))
+                            .collect();
+                        run(&mut r, &camera, &list)
+                    })
+                    .collect();
+                let mean_worst = (0..points.len())
+                    .map(|p| {
+                        let mean = quarters.iter().map(|q| q[p].ao).sum::<f32>() / 4.0;
+                        (mean - all[p].ao).abs()
+                    })
+                    .fold(0.0, f32::max);
+                (phase_worst, mean_worst)
+            });
+            assert!(
+                phase_worst <= TOLERANCE,
+                "{name}, {what}: the phase query differs from the AO pass's sample by {phase_worst}"
+            );
+            assert!(
+                mean_worst <= 1.0e-5,
+                "{name}, {what}: phases' mean off by {mean_worst}"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_bent_normal_query_equals_the_ao_pass_bent_normals() {
+    let scene = Scene::builtin("default").unwrap();
+    let camera = Camera::of_scene(&scene);
+    for (radius, cascade) in [
+        (scene.defaults.radius, CascadeDesc::default()),
+        (0.5, small_cascade()),
+    ] {
+        let worst_component = validated(|ctx| {
+            let options = HostOptions {
+                estimator: Estimator::Sphere,
+                bent_normal_format: Some(vk::Format::R32G32B32A32_SFLOAT),
+                cascade,
+                ..HostOptions::default()
+            };
+            let mut r = renderer(ctx, &scene, radius, options);
+            let (_, points) = surface_queries(&mut r, &camera);
+            let values = run(&mut r, &camera, &points);
+            let bent = r.read_bent_normals().expect("bent normals");
+            let mut differs = 0.0f32;
+            for ((i, _), v) in points.iter().zip(&values) {
+                for (queried, pass) in v.bent_normal.iter().zip(bent[*i]) {
+                    differs = differs.max((queried - pass).abs());
+                }
+            }
+            differs
+        });
+        assert!(
+            worst_component <= TOLERANCE,
+            "bent normals differ by {worst_component}"
+        );
+    }
+}
+
+/// The sphere estimator's empty fraction of the ball of `radius` voxels about `c` (voxels),
+/// as `slicemap_ao_point` sums it (column chords, the AO pass's windows).
+fn cpu_ball(bits: &slicemap_ao::tooling::SlicemapBits, slices: u32, c: DVec3, radius: f64) -> f64 {
+    let shape = bits.layout.shape();
+    let (stride, window) = (shape.stride as f64, shape.bits as f64);
+    let windows = ((stride + 2.0 * radius) / window).ceil().max(1.0);
+    let layer0 = ((c.z - radius) / stride).floor();
+    let cw = (c.z - layer0 * stride).clamp(radius, windows * window - radius - 1.0 / 64.0);
+    let first = layer0 * stride;
+    let filled = |i: i64, j: i64, s: i64| {
+        let (w, h) = bits.columns;
+        i >= 0
+            && j >= 0
+            && s >= 0
+            && i < w as i64
+            && j < h as i64
+            && s < slices as i64
+            && bits.get(i as u32, j as u32, s as u32)
+    };
+    let reach = (radius + 0.5).ceil() as i64 - 1;
+    let (ci, cj) = (c.x.floor() as i64, c.y.floor() as i64);
+    let (mut total, mut occupied) = (0.0, 0.0);
+    for j in cj - reach..=cj + reach {
+        for i in ci - reach..=ci + reach {
+            let (du, dv) = (i as f64 + 0.5 - c.x, j as f64 + 0.5 - c.y);
+            let h2 = radius * radius - du * du - dv * dv;
+            if h2 <= 0.0 {
+                continue;
+            }
+            let h = h2.sqrt();
+            total += 2.0 * h;
+            let (w0, w1) = (cw - h, cw + h);
+            for r in w0.floor() as i64..=w1.floor() as i64 {
+                if filled(i, j, (first + r as f64) as i64) {
+                    occupied += (w1.min(r as f64 + 1.0) - w0.max(r as f64)).max(0.0);
+                }
+            }
+        }
+    }
+    if total > 0.0 {
+        (1.0 - occupied / total).clamp(0.0, 1.0)
+    } else {
+        1.0
+    }
+}
+
+/// The cosine estimator's point query on the CPU, in the shader's f32 arithmetic: the share of
+/// `count` directions of a spherical Fibonacci set along which the march from `c` (voxels)
+/// meets no filled voxel within 2R.
+fn cpu_march(
+    bits: &slicemap_ao::tooling::SlicemapBits,
+    slices: u32,
+    c: DVec3,
+    radius: f32,
+    count: u32,
+) -> f32 {
+    let steps = Estimator::cosine_steps(radius);
+    let step_length = 2.0 * radius / steps as f32;
+    let (w, h) = bits.columns;
+    let filled = |v: glam::Vec3| {
+        let (i, j, s) = (v.x as i64, v.y as i64, v.z as i64);
+        i >= 0
+            && j >= 0
+            && s >= 0
+            && i < w as i64
+            && j < h as i64
+            && s < slices as i64
+            && bits.get(i as u32, j as u32, s as u32)
+    };
+    let visible = (0..count)
+        .filter(|&k| {
+            let z = 1.0 - (2.0 * k as f32 + 1.0) / count as f32;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let phi = 2.399_963_3 * k as f32;
+            let step = glam::Vec3::new(r * phi.cos(), r * phi.sin(), z) * step_length;
+            let mut q = c.as_vec3();
+            !(0..steps).any(|_| {
+                q += step;
+                filled(q.floor())
+            })
+        })
+        .count();
+    visible as f32 / count as f32
+}
+
+#[test]
+fn the_point_query_is_one_in_free_space_zero_inside_solids_and_the_cpu_ball_between() {
+    let scene = Scene::builtin("default").unwrap();
+    let camera = Camera::of_scene(&scene);
+    for estimator in [Estimator::Sphere, Estimator::Cosine { directions: 6 }] {
+        validated(|ctx| {
+            let options = HostOptions {
+                estimator,
+                ..HostOptions::default()
+            };
+            // R = 0.25 of two voxels: the scene's solids hold balls of R + 1 voxels.
+            let radius = 2.0;
+            let mut r = renderer_k(ctx, &scene, 0.25, radius, options);
+            let grid = r.grid;
+            let bits = r.voxelize_and_read().expect("slicemap");
+            let world_from_voxel = grid.voxel_from_world().inverse();
+            let (u, v) = grid.raster();
+            let slices = grid.slices();
+            // Every voxel centre on a coarse lattice: inside (all of the ball's voxels filled),
+            // free (none within 2R + 1), or neither.
+            let mut inside = Vec::new();
+            let mut free = Vec::new();
+            let mut between = Vec::new();
+            // Inside: every voxel within R + 1 filled (the ball, and every march's first
+            // sample, a voxel out); free: none within 2R + 2 along any axis (the march's
+            // reach).
+            let (near, far) = (radius as i64 + 1, 2 * radius as i64 + 2);
+            let filled = |i: i64, j: i64, s: i64| {
+                i >= 0
+                    && j >= 0
+                    && s >= 0
+                    && i < u as i64
+                    && j < v as i64
+                    && s < slices as i64
+                    && bits.get(i as u32, j as u32, s as u32)
+            };
+            for s in (0..slices as i64).step_by(3) {
+                for j in (0..v as i64).step_by(3) {
+                    for i in (0..u as i64).step_by(3) {
+                        let (mut any, mut all) = (false, true);
+                        for a in -far..=far {
+                            for b in -far..=far {
+                                for c in -far..=far {
+                                    let f = filled(i + a, j + b, s + c);
+                                    any |= f;
+                                    if a * a + b * b + c * c <= near * near {
+                                        all &= f;
+                                    }
+                                }
+                            }
+                        }
+                        let c = DVec3::new(i as f64 + 0.5, j as f64 + 0.5, s as f64 + 0.5);
+                        match (any, all) {
+                            (_, true) => inside.push(c),
+                            (false, _) => free.push(c),
+                            _ => between.push(c),
+                        }
+                    }
+                }
+            }
+            let counts = (inside.len(), free.len(), between.len());
+            assert!(counts.0 > 0 && counts.1 > 0 && counts.2 > 50, "{counts:?}");
+            let world: Vec<QueryPoint> = inside
+                .iter()
+                .chain(&free)
+                .chain(&between)
+                .map(|c| QueryPoint::point(world_from_voxel.transform_point3(*c)))
+                .collect();
+            let values = r.render_and_query(&camera, &world).expect("queries").1;
+            let (vi, rest) = values.split_at(inside.len());
+            let (vf, vb) = rest.split_at(free.len());
+            assert!(
+                vi.iter().all(|q| q.ao <= 1.0e-5),
+                "{estimator:?}: inside solids reads 0"
+            );
+            assert!(
+                vf.iter().all(|q| q.ao == 1.0),
+                "{estimator:?}: free space reads 1"
+            );
+            assert!(
+                vb.iter().any(|q| q.ao > 0.05 && q.ao < 0.95),
+                "{estimator:?}: partial"
+            );
+            if let Estimator::Cosine { directions } = estimator {
+                let differs = between
+                    .iter()
+                    .zip(vb)
+                    .filter(|(c, q)| {
+                        (q.ao - cpu_march(&bits, slices, **c, radius as f32, 4 * directions)).abs()
+                            > 1.0e-3
+                    })
+                    .count();
+                // (f32 sample positions landing on a voxel face may round either way.)
+                assert!(
+                    differs * 100 <= between.len(),
+                    "{differs} of {} points differ from the CPU",
+                    between.len()
+                );
+            }
+            if estimator == Estimator::Sphere {
+                // (Balls that reach below the grid are left out: the AO pass reads no window
+                // layer below the grid's first, so the bottom slices read as empty there, and
+                // the query reads what the pass reads.)
+                let worst = between
+                    .iter()
+                    .zip(vb)
+                    .filter(|(c, _)| c.z >= radius)
+                    .map(|(c, q)| (q.ao as f64 - cpu_ball(&bits, slices, *c, radius)).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    worst <= 1.0e-3,
+                    "the point query differs from the CPU by {worst}"
+                );
+            }
+        });
+    }
+}
