@@ -364,8 +364,8 @@ impl AoModule {
     }
 
     /// Changes the image size (of the host's depth and normal images and the AO output),
-    /// keeping the objects, the grid and the static cache: only the AO and upsample passes and
-    /// the slots' AO images are rebuilt. The old ones are destroyed once the frames that may
+    /// keeping the objects, the grid, the static cache and every pipeline: only the slots' AO
+    /// images (and the AO pass's per-size buffers) are rebuilt. The old ones are destroyed once the frames that may
     /// use them have completed (see "The frame lifecycle" above). An open frame is discarded: its
     /// state is not committed (its command buffer, if the host still submits it, stays valid).
     ///
@@ -379,7 +379,14 @@ impl AoModule {
         };
         let scale = check_desc(&self.ctx, &desc)?;
         check_memory(&self.ctx, &self.gpu.cascade, &desc, self.host_bytes)?;
-        let screen = Screen::new(&self.ctx, &desc, scale, &self.gpu.cascade, self.cache)?;
+        let screen = Screen::new(
+            &self.ctx,
+            &desc,
+            scale,
+            &self.gpu.cascade,
+            self.cache,
+            Some(&self.gpu.screen),
+        )?;
         let old = std::mem::replace(&mut self.gpu.screen, screen);
         self.retire(Box::new(old));
         self.desc = desc;
@@ -581,7 +588,7 @@ impl Gpu {
                 Pass::COUNT as u32,
             )?);
         }
-        let screen = Screen::new(ctx, desc, scale, &cascade, cache)?;
+        let screen = Screen::new(ctx, desc, scale, &cascade, cache, None)?;
         let grid = cascade.window(0, cascade.place(0, desc.bounds.centre(), None, None));
         let view_range = (cascade.scrolls() && desc.cascade.follow_view)
             .then(|| ViewRangePass::new(ctx, cascade.levels(), desc.frames_in_flight, cache))
@@ -600,13 +607,15 @@ impl Gpu {
 
 impl Screen {
     /// The AO pass (and the upsample when it writes samples) and every slot's images for
-    /// `desc`'s size, over `cascade`'s levels.
+    /// `desc`'s size, over `cascade`'s levels; the passes sharing `previous`'s pipelines when
+    /// given (the same module at another size).
     fn new(
         ctx: &Arc<Context>,
         desc: &ModuleDesc,
         scale: u32,
         cascade: &Cascade,
         cache: vk::PipelineCache,
+        previous: Option<&Screen>,
     ) -> Result<Self> {
         let extent = vk::Extent2D {
             width: desc.width,
@@ -683,6 +692,14 @@ impl Screen {
                     )?),
                     None => None,
                 },
+            });
+        }
+        if let Some(previous) = previous {
+            // Another size of the same passes: their pipelines are shared, not rebuilt.
+            return Ok(Self {
+                ao: previous.ao.resized(extent)?,
+                upsample: previous.upsample.as_ref().map(|u| u.resized(extent)),
+                images,
             });
         }
         let ao = AoPass::new(ctx, &ao_desc, cache)?;

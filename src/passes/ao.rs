@@ -414,10 +414,10 @@ pub struct AoPass {
     ctx: Arc<Context>,
     desc: AoPassDesc,
     /// One pipeline per (normal encoding, instrumented, cascade level), all created by
-    /// [`Self::prepare`].
-    pipelines: PipelineSet<(NormalEncoding, bool, u32)>,
-    /// Depth, normal, slicemap, load counter.
-    descriptors: PushDescriptorLayout,
+    /// [`Self::prepare`]; shared with the pass of another size ([`Self::resized`]).
+    pipelines: Arc<PipelineSet<(NormalEncoding, bool, u32)>>,
+    /// Depth, normal, slicemap, load counter, cascade block.
+    descriptors: Arc<PushDescriptorLayout>,
     /// Totals and per-pixel records of the instrumented variant (host-visible).
     counter: Buffer,
     counter_access: Access,
@@ -434,6 +434,33 @@ impl AoPass {
     /// or 2, or half resolution is asked of the bytes layout; [`Error::Vulkan`] or
     /// [`Error::Memory`] when creating an object fails.
     pub fn new(ctx: &Arc<Context>, desc: &AoPassDesc, cache: vk::PipelineCache) -> Result<Self> {
+        Self::build(ctx, desc, cache, None)
+    }
+
+    /// The pass for another output size, sharing this one's pipelines (they do not depend on
+    /// the size: viewport and scissor are dynamic); its own load counter and cascade blocks.
+    ///
+    /// # Errors
+    /// As [`Self::new`], for the buffers.
+    pub fn resized(&self, extent: vk::Extent2D) -> Result<Self> {
+        let desc = AoPassDesc {
+            extent,
+            ..self.desc
+        };
+        let shared = (self.pipelines.clone(), self.descriptors.clone());
+        Self::build(&self.ctx, &desc, vk::PipelineCache::null(), Some(shared))
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn build(
+        ctx: &Arc<Context>,
+        desc: &AoPassDesc,
+        cache: vk::PipelineCache,
+        shared: Option<(
+            Arc<PipelineSet<(NormalEncoding, bool, u32)>>,
+            Arc<PushDescriptorLayout>,
+        )>,
+    ) -> Result<Self> {
         if !AO_FORMATS.contains(&desc.format) {
             return Err(Error::InvalidArgument(format!(
                 "AO output format {:?} is not one of {AO_FORMATS:?}",
@@ -466,18 +493,25 @@ impl AoPass {
         }
         let slots = desc.slots.max(1);
         let sampled = vk::DescriptorType::COMBINED_IMAGE_SAMPLER;
-        let descriptors = PushDescriptorLayout::new(
-            ctx,
-            "ao",
-            vk::ShaderStageFlags::FRAGMENT,
-            &[
-                sampled,
-                sampled,
-                vk::DescriptorType::UNIFORM_TEXEL_BUFFER,
-                vk::DescriptorType::STORAGE_BUFFER,
-                vk::DescriptorType::STORAGE_BUFFER,
-            ],
-        )?;
+        let prepared = shared.is_some();
+        let (pipelines, descriptors) = match shared {
+            Some(shared) => shared,
+            None => (
+                Arc::new(PipelineSet::default()),
+                Arc::new(PushDescriptorLayout::new(
+                    ctx,
+                    "ao",
+                    vk::ShaderStageFlags::FRAGMENT,
+                    &[
+                        sampled,
+                        sampled,
+                        vk::DescriptorType::UNIFORM_TEXEL_BUFFER,
+                        vk::DescriptorType::STORAGE_BUFFER,
+                        vk::DescriptorType::STORAGE_BUFFER,
+                    ],
+                )?),
+            ),
+        };
         let (w, h) = Self::output_size(desc);
         let counter_size = 16
             + if desc.count_loads {
@@ -507,13 +541,15 @@ impl AoPass {
         let mut this = Self {
             ctx: ctx.clone(),
             desc: AoPassDesc { slots, ..*desc },
-            pipelines: PipelineSet::default(),
+            pipelines,
             descriptors,
             counter,
             counter_access: Access::Nothing,
             cascade_blocks,
         };
-        this.prepare(cache)?;
+        if !prepared {
+            this.prepare(cache)?;
+        }
         Ok(this)
     }
 
@@ -672,7 +708,10 @@ impl AoPass {
             (Some(_), None, true) => shaders::AO_FRAG_COSINE,
             (None, _, _) => shaders::AO_BYTES_FRAG[count as usize],
         };
-        self.pipelines.get_or_create((encoding, count, level), || {
+        let pipelines = Arc::get_mut(&mut self.pipelines).ok_or_else(|| {
+            Error::InvalidArgument("AO pipelines are created before the pass is shared".into())
+        })?;
+        pipelines.get_or_create((encoding, count, level), || {
             Pipeline::graphics_specialized(
                 ctx,
                 &GraphicsDesc {

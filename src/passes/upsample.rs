@@ -41,10 +41,11 @@ pub struct UpsamplePass {
     extent: vk::Extent2D,
     scale: u32,
     slots: usize,
-    pipeline: Pipeline,
+    /// Shared with the pass of another size ([`Self::resized`]).
+    pipeline: Arc<Pipeline>,
     /// Depth, the samples, the target (storage image): the layout the pipeline's was
     /// made from, kept as long as the pipeline.
-    _descriptors: PushDescriptorLayout,
+    _descriptors: Arc<PushDescriptorLayout>,
 }
 
 impl UpsamplePass {
@@ -114,9 +115,21 @@ impl UpsamplePass {
             extent,
             scale,
             slots: slots.max(1),
-            pipeline,
-            _descriptors: descriptors,
+            pipeline: Arc::new(pipeline),
+            _descriptors: Arc::new(descriptors),
         })
+    }
+
+    /// The pass for targets of another `extent`, sharing this one's pipeline.
+    pub fn resized(&self, extent: vk::Extent2D) -> Self {
+        Self {
+            ctx: self.ctx.clone(),
+            extent,
+            scale: self.scale,
+            slots: self.slots,
+            pipeline: self.pipeline.clone(),
+            _descriptors: self._descriptors.clone(),
+        }
     }
 
     /// Records the upsample (or resolve) of `samples` (the AO pass's output, sampled by the
