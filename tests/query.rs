@@ -142,6 +142,9 @@ fn the_sphere_query_equals_the_ao_pass_at_the_gbuffer_points() {
                     outside_level0(&r, &points),
                 )
             });
+            eprintln!(
+                "{name}, {what}: worst |query - pass| {worst_ao}, {outside} points off level 0"
+            );
             assert!(
                 worst_ao <= TOLERANCE,
                 "{name}, {what}: the query differs from the AO pass by {worst_ao}"
@@ -205,6 +208,7 @@ fn the_cosine_query_equals_the_ao_pass_samples_and_their_mean_is_the_whole_set()
                     .fold(0.0, f32::max);
                 (phase_worst, mean_worst)
             });
+            eprintln!("{name}, {what}: worst |phase query - sample| {phase_worst}, phases' mean {mean_worst}");
             assert!(
                 phase_worst <= TOLERANCE,
                 "{name}, {what}: the phase query differs from the AO pass's sample by {phase_worst}"
@@ -223,7 +227,7 @@ fn the_bent_normal_query_equals_the_ao_pass_bent_normals() {
     let camera = Camera::of_scene(&scene);
     for (radius, cascade) in [
         (scene.defaults.radius, CascadeDesc::default()),
-        (0.5, small_cascade()),
+        (0.25, small_cascade()),
     ] {
         let worst_component = validated(|ctx| {
             let options = HostOptions {
@@ -244,6 +248,7 @@ fn the_bent_normal_query_equals_the_ao_pass_bent_normals() {
             }
             differs
         });
+        eprintln!("bent normals: worst component {worst_component}");
         assert!(
             worst_component <= TOLERANCE,
             "bent normals differ by {worst_component}"
@@ -452,4 +457,72 @@ fn the_point_query_is_one_in_free_space_zero_inside_solids_and_the_cpu_ball_betw
             }
         });
     }
+}
+
+/// `query_bindings`' contract on a host of its own: it needs the open frame and a slicemap,
+/// returns the same set when asked again, refuses once another repack changed the slicemap,
+/// records its own barrier when no AO pass ran, and keeps its layout across `set_radius`.
+#[test]
+fn query_bindings_needs_the_open_frame_and_follows_the_latest_slicemap() {
+    use common::rig::{module_desc, Rig};
+    use slicemap_ao::tooling::QueryProbe;
+    let scene = Scene::builtin("default").unwrap();
+    validated(|ctx| {
+        let desc = module_desc(&scene, 32, 32, 2);
+        let mut rig = Rig::new(ctx, &scene, &desc);
+        let layout = rig.module.query_set_layout();
+        let mut probe = QueryProbe::new(ctx, &rig.module).unwrap();
+        let above = QueryPoint::point(DVec3::new(0.0, 2.9, 0.0));
+        let in_box = QueryPoint::point(DVec3::new(1.15, 0.75, -0.85));
+        for (slot, with_ao) in [(0, false), (1, true), (0, true)] {
+            let cmd = rig.submit.begin().unwrap();
+            // SAFETY: `cmd` was just begun, the slot's last frame was waited for; the probe's
+            // buffers outlive the wait.
+            unsafe {
+                assert!(
+                    rig.module.query_bindings(cmd, slot).is_err(),
+                    "no open frame"
+                );
+                rig.module.begin_frame(cmd, slot).unwrap();
+                if with_ao {
+                    let inputs = rig.own_inputs(cmd);
+                    rig.module.record_frame(cmd, slot, &inputs).unwrap();
+                } else {
+                    // Voxelize and repack only: the query records the slicemap's barrier.
+                    rig.module.record_voxelize(cmd, slot).unwrap();
+                    rig.module.record_repack(cmd, slot).unwrap();
+                }
+                let q = rig.module.query_bindings(cmd, slot).unwrap();
+                assert_eq!(q.set_layout, layout);
+                assert_eq!(rig.module.query_bindings(cmd, slot).unwrap(), q, "same set");
+                probe.record(cmd, &q, &[above, in_box]).unwrap();
+            }
+            rig.submit.submit_and_wait().unwrap();
+            rig.module.frame_submitted(slot).unwrap();
+            let values = probe.read(2).unwrap();
+            assert_eq!(values[0].ao, 1.0, "free air above the scene");
+            assert!(values[1].ao < 0.05, "inside the box: {}", values[1].ao);
+        }
+        // The set handed out for the last frame's slicemap, then a repack in this frame.
+        let cmd = rig.submit.begin().unwrap();
+        // SAFETY: as above.
+        unsafe {
+            rig.module.begin_frame(cmd, 1).unwrap();
+            rig.module.query_bindings(cmd, 1).unwrap();
+            rig.module.record_voxelize(cmd, 1).unwrap();
+            rig.module.record_repack(cmd, 1).unwrap();
+            assert!(
+                rig.module.query_bindings(cmd, 1).is_err(),
+                "the set may be bound"
+            );
+        }
+        rig.submit.submit_and_wait().unwrap();
+        rig.module.frame_submitted(1).unwrap();
+        rig.module.set_radius(0.4, 4.0).unwrap();
+        assert_eq!(
+            rig.module.query_set_layout(),
+            layout,
+            "the layout outlives set_radius"
+        );
+    });
 }

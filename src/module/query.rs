@@ -63,6 +63,9 @@ struct QueryBlock {
     levels: [QueryLevel; MAX_LEVELS as usize],
 }
 
+// std140 as the include declares it: two mat4, three vec4, six levels of four vec4.
+const _: () = assert!(std::mem::size_of::<QueryBlock>() == 2 * 64 + 3 * 16 + 6 * 64);
+
 /// The query sets, one per frame slot, and the uniform block each points at.
 pub(super) struct QuerySets {
     sets: DescriptorSet,
@@ -272,5 +275,31 @@ impl AoModule {
             open.queried = Some(source);
         }
         Ok(bindings)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::GLSL_INCLUDE_DIR;
+    use std::path::Path;
+
+    #[test]
+    fn the_include_folder_holds_the_query_include_and_what_it_includes() {
+        let dir = Path::new(GLSL_INCLUDE_DIR);
+        for file in [
+            "slicemap_ao.glsl",
+            "slicemap_ao_directions.glsl",
+            "slicemap_ao_multi_bounce.glsl",
+        ] {
+            assert!(dir.join(file).is_file(), "{file} in {GLSL_INCLUDE_DIR}");
+        }
+        let include = std::fs::read_to_string(dir.join("slicemap_ao.glsl")).unwrap();
+        for name in [
+            "float slicemap_ao(vec3 world_pos, vec3 world_normal)",
+            "float slicemap_ao_point(vec3 world_pos)",
+            "vec3 slicemap_bent_normal(vec3 world_pos, vec3 world_normal)",
+        ] {
+            assert!(include.contains(&format!("{name} {{")), "{name} is defined");
+        }
     }
 }
