@@ -12,11 +12,12 @@ use slicemap_ao::tooling::open_world;
 use slicemap_ao::tooling::reference::sparse::SparseOptions;
 use slicemap_ao::tooling::report::{self, ReportPlan, Score};
 use slicemap_ao::tooling::scene::ThinRule;
-use slicemap_ao::tooling::{Camera, Method, Scene, Settings, SlicemapAo};
+use slicemap_ao::tooling::{Camera, Method, QueryPoint, QueryValue, Scene, Settings, SlicemapAo};
 use slicemap_ao::{
     AoScale, CascadeDesc, Context, ContextDesc, Estimator, Pass, PassTimings, SliceGrid,
     SlicemapLayout, ValidationLog,
 };
+use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -188,9 +189,10 @@ struct RenderArgs {
     /// Passes of XeGTAO's spatial denoiser after GTAO: 1 (on) or 0 (off).
     #[arg(long, default_value_t = GtaoParams::default().denoise_passes)]
     gtao_denoise: u32,
-    /// Output PNG.
-    #[arg(long, default_value = "ao.png")]
-    out: PathBuf,
+    /// Output file: the AO as a PNG (default ao.png), or with --query-points the queries'
+    /// CSV (FILE.csv; without --out the CSV goes to stdout).
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
     /// Timed frames after two warm-up frames (lavapipe compiles pipelines on first use);
     /// per-pass timings are the median over them.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
@@ -214,6 +216,17 @@ struct RenderArgs {
     /// silhouettes. Scenes up to about 60 R across.
     #[arg(long)]
     score: bool,
+    /// Query the AO at world points in the rendered frame, through the host-shader queries
+    /// (glsl/include/slicemap_ao.glsl), and write a CSV instead of the PNG. Each row of
+    /// FILE.csv is x,y,z (a point query, slicemap_ao_point) or x,y,z,nx,ny,nz (a surface
+    /// query, slicemap_ao with that normal, and slicemap_bent_normal); an optional first row
+    /// of names (x,y,z,nx,ny,nz) is a header; blank lines and lines starting with # are
+    /// skipped; at most 2^24 rows. The output, to --out FILE.csv or else to stdout (the text
+    /// summary then goes to stderr), is x,y,z,nx,ny,nz,ao,bnx,bny,bnz: one row per input row,
+    /// in order, empty normal and bent-normal fields for point queries. Volumetric method,
+    /// brick layout.
+    #[arg(long, value_name = "FILE.csv")]
+    query_points: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -546,9 +559,41 @@ fn render(args: &RenderArgs) -> Result<i32> {
     let (scene, camera, settings) = c.resolve()?;
     let method = args.method();
     method.validate()?;
-    check_output_path(&args.out)?;
+    // With --query-points the output is the queries' CSV, to --out or else to stdout (the text
+    // summary then goes to stderr).
+    if args.query_points.is_some() {
+        if !method.uses_slicemap() {
+            bail!("--query-points needs --method volumetric: the queries read the slicemap");
+        }
+        if SlicemapLayout::from_name(&c.layout)?.brick().is_none() {
+            bail!(
+                "--query-points needs a brick layout: the queries read bricks, not {}",
+                c.layout
+            );
+        }
+        if let Some(out) = &args.out {
+            check_output_path(out, "csv")?;
+        } else if c.json {
+            bail!("--query-points without --out writes its CSV to stdout, which --json would share: give --out FILE.csv");
+        }
+    }
+    let png_out = args.out.clone().unwrap_or_else(|| PathBuf::from("ao.png"));
+    if args.query_points.is_none() {
+        check_output_path(&png_out, "png")?;
+    }
+    let to_stderr = args.query_points.is_some() && args.out.is_none();
+    // The text summary: on stdout, except when stdout carries the queries' CSV.
+    macro_rules! say {
+        ($($t:tt)*) => {
+            if to_stderr {
+                eprintln!($($t)*)
+            } else {
+                println!($($t)*)
+            }
+        };
+    }
     if let Some(path) = &args.bent_normals {
-        check_output_path(path)?;
+        check_output_path(path, "png")?;
         if !method.uses_slicemap() {
             bail!("--bent-normals needs --method volumetric");
         }
@@ -567,6 +612,11 @@ fn render(args: &RenderArgs) -> Result<i32> {
     if args.score {
         report::check_exact_score(&scene, settings.radius)?;
     }
+    // The queries' rows, read before any GPU work.
+    let queries = match &args.query_points {
+        Some(path) => Some(read_query_points(path)?),
+        None => None,
+    };
     let (ctx, log) = c.context()?;
     let device = ctx.device_name();
     let count = args.count_loads && method.uses_slicemap();
@@ -578,10 +628,18 @@ fn render(args: &RenderArgs) -> Result<i32> {
         albedo: args.albedo,
         ..c.host_options(count)?
     };
-    let (ao, bent, timings, grid, loads, memory) = {
+    let (ao, bent, timings, grid, loads, memory, values) = {
         let mut renderer =
             SlicemapAo::with_method_and_options(&ctx, &scene, settings, method, options)?;
         let (ao, timings) = renderer.measure(&camera, args.frames)?;
+        // One more frame, the same view, with the queries run after its AO.
+        let values = match &queries {
+            Some(rows) => {
+                let points: Vec<QueryPoint> = rows.iter().map(QueryRow::point).collect();
+                Some(renderer.render_and_query(&camera, &points)?.1)
+            }
+            None => None,
+        };
         let bent = match &args.bent_normals {
             Some(_) => Some(renderer.read_bent_normals()?),
             None => None,
@@ -599,6 +657,7 @@ fn render(args: &RenderArgs) -> Result<i32> {
             renderer.module().level_grids(),
             loads,
             memory,
+            values,
         )
     };
     let levels = grid;
@@ -611,14 +670,17 @@ fn render(args: &RenderArgs) -> Result<i32> {
     } else {
         None
     };
-    slicemap_ao::tooling::png::write_ao(&args.out, settings.width, settings.height, &ao)?;
+    match (&queries, &values) {
+        (Some(rows), Some(values)) => write_query_csv(args.out.as_deref(), rows, values)?,
+        _ => slicemap_ao::tooling::png::write_ao(&png_out, settings.width, settings.height, &ao)?,
+    }
     if let (Some(path), Some(bent)) = (&args.bent_normals, &bent) {
         slicemap_ao::tooling::png::write_bent_normals(path, settings.width, settings.height, bent)?;
     }
     if !c.json {
-        println!("{} ({})", c.summary(&device, &grid), method.name());
+        say!("{} ({})", c.summary(&device, &grid), method.name());
         if levels.len() > 1 {
-            println!(
+            say!(
                 "  {} cascade levels of {}x{}x{} voxels, voxels {:.4} to {:.4}; slicemap memory {:.1} MiB",
                 levels.len(),
                 grid.dims[0],
@@ -630,17 +692,17 @@ fn render(args: &RenderArgs) -> Result<i32> {
             );
         }
         if !surfaces.is_empty() {
-            println!(
+            say!(
                 "voxelized as surfaces (open or thinner than a voxel, not filled): {}",
                 surfaces.join(", ")
             );
         }
         for p in Pass::ALL {
-            println!("  {:<9} {:8.3} ms", p.name(), timings.ms(p));
+            say!("  {:<9} {:8.3} ms", p.name(), timings.ms(p));
         }
-        println!("  {:<9} {:8.3} ms", "total", timings.total());
+        say!("  {:<9} {:8.3} ms", "total", timings.total());
         if let Some(l) = loads {
-            println!(
+            say!(
                 "  slicemap loads: {l:.2} per shaded pixel ({} layout)",
                 options.layout.name()
             );
@@ -654,20 +716,29 @@ fn render(args: &RenderArgs) -> Result<i32> {
                     Score {
                         pixels,
                         stats: Some(e),
-                    } => println!(
+                    } => say!(
                         "  against {name}, {pixels} pixels off silhouettes: MAE {:.5}, p99 {:.5}, bias {:+.5}",
                         e.mae, e.p99, e.bias
                     ),
                     Score { stats: None, .. } => {
-                        println!("  against {name}: no pixel off silhouettes")
+                        say!("  against {name}: no pixel off silhouettes")
                     }
                 }
             }
         }
     }
-    let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate);
+    let (validation, code) = finish_validation(log.as_deref(), c.json, c.validate && !to_stderr);
+    if to_stderr && c.validate {
+        eprintln!(
+            "validation: {} errors, {} warnings",
+            validation["errors"], validation["warnings"]
+        );
+    }
     if c.json {
         let mut json = serde_json::json!({ "method": method.name(), "passes": passes_json(&timings), "grid": grid_json(&levels, options.layout.name(), memory), "validation": validation, "surfaces": surfaces });
+        if let Some(rows) = &queries {
+            json["query_points"] = rows.len().into();
+        }
         if let Some(l) = loads {
             json["ao_loads_per_pixel"] = l.into();
         }
@@ -689,9 +760,15 @@ fn render(args: &RenderArgs) -> Result<i32> {
         json["thin_rule"] = c.thin_rule_name().into();
         println!("{json}");
     } else {
-        println!("wrote {}", args.out.display());
+        match (&queries, &args.out) {
+            (Some(rows), Some(out)) => {
+                say!("wrote {} ({} query points)", out.display(), rows.len())
+            }
+            (Some(_), None) => {}
+            (None, _) => say!("wrote {}", png_out.display()),
+        }
         if let Some(path) = &args.bent_normals {
-            println!("wrote {}", path.display());
+            say!("wrote {}", path.display());
         }
     }
     Ok(code)
@@ -1052,15 +1129,22 @@ fn report(args: &ReportArgs) -> Result<i32> {
     Ok(code)
 }
 
-/// Fails before any rendering when the output cannot be written where asked.
-fn check_output_path(out: &Path) -> Result<()> {
+/// Fails before any rendering when the output (a file ending in `.ext`) cannot be written
+/// where asked.
+fn check_output_path(out: &Path, ext: &str) -> Result<()> {
     if out
         .extension()
         .and_then(|e| e.to_str())
-        .map(|e| e.eq_ignore_ascii_case("png"))
+        .map(|e| e.eq_ignore_ascii_case(ext))
         != Some(true)
     {
-        bail!("--out {}: the output must be a .png file", out.display());
+        if ext == "png" {
+            bail!("--out {}: the output must be a .png file", out.display());
+        }
+        bail!(
+            "--out {}: with --query-points the output must be a .{ext} file",
+            out.display()
+        );
     }
     let dir = out
         .parent()
@@ -1075,6 +1159,176 @@ fn check_output_path(out: &Path) -> Result<()> {
     }
     if out.is_dir() {
         bail!("--out {}: is a directory", out.display());
+    }
+    Ok(())
+}
+
+/// The most rows `--query-points` takes (the query probe's limit).
+const MAX_QUERY_POINTS: usize = 1 << 24;
+
+/// One row of a `--query-points` file: a world point and, for a surface query, its normal
+/// (as written: any length but zero).
+struct QueryRow {
+    position: DVec3,
+    normal: Option<DVec3>,
+}
+
+impl QueryRow {
+    /// The query: `slicemap_ao_point`, or `slicemap_ao` and `slicemap_bent_normal` with the
+    /// normal made unit here (in f64, so that no length under- or overflows in f32).
+    fn point(&self) -> QueryPoint {
+        match self.normal {
+            Some(n) => {
+                let n = n / n.abs().max_element();
+                QueryPoint::surface(self.position, n.normalize())
+            }
+            None => QueryPoint::point(self.position),
+        }
+    }
+
+    /// Parses a row's trimmed fields: x,y,z or x,y,z,nx,ny,nz, each a finite number within
+    /// the f32 range, the normal not zero.
+    fn parse(fields: &[&str]) -> Result<Self, String> {
+        const NAMES: [&str; 6] = ["x", "y", "z", "nx", "ny", "nz"];
+        if !matches!(fields.len(), 3 | 6) {
+            return Err(format!(
+                "expected 3 fields (x,y,z) or 6 (x,y,z,nx,ny,nz), got {}",
+                fields.len()
+            ));
+        }
+        let mut v = [0.0f64; 6];
+        for ((value, field), name) in v.iter_mut().zip(fields).zip(NAMES) {
+            if field.is_empty() {
+                return Err(format!("field {name} is empty"));
+            }
+            let x: f64 = field
+                .parse()
+                .map_err(|_| format!("field {name} '{field}' is not a number"))?;
+            if !(x.is_finite() && x.abs() <= f32::MAX as f64) {
+                return Err(format!(
+                    "field {name} '{field}' is not a finite number within the f32 range"
+                ));
+            }
+            *value = x;
+        }
+        let position = DVec3::new(v[0], v[1], v[2]);
+        let normal = (fields.len() == 6).then(|| DVec3::new(v[3], v[4], v[5]));
+        if normal == Some(DVec3::ZERO) {
+            return Err("the normal nx,ny,nz is zero".into());
+        }
+        Ok(Self { position, normal })
+    }
+}
+
+/// Reads a `--query-points` file: rows x,y,z or x,y,z,nx,ny,nz, fields trimmed; blank lines
+/// and lines starting with `#` skipped; the first row a header when none of its fields is
+/// empty or a number. Any other row that does not parse is an error naming the file and the
+/// line, and so are a file without rows and one of over 2^24.
+fn read_query_points(path: &Path) -> Result<Vec<QueryRow>> {
+    let name = path.display();
+    if path.is_dir() {
+        bail!("--query-points {name}: is a directory");
+    }
+    let file = std::fs::File::open(path)
+        .map_err(|e| anyhow::anyhow!("--query-points {name}: cannot open: {e}"))?;
+    let mut rows = Vec::new();
+    let mut first = true;
+    for (i, line) in std::io::BufReader::new(file).split(b'\n').enumerate() {
+        let n = i + 1;
+        let line = line.map_err(|e| anyhow::anyhow!("--query-points {name}: cannot read: {e}"))?;
+        let Ok(line) = std::str::from_utf8(&line) else {
+            bail!("--query-points {name}:{n}: not UTF-8 text");
+        };
+        let line = if n == 1 {
+            line.strip_prefix('\u{feff}').unwrap_or(line)
+        } else {
+            line
+        };
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if std::mem::take(&mut first)
+            && fields
+                .iter()
+                .all(|f| !f.is_empty() && f.parse::<f64>().is_err())
+        {
+            continue;
+        }
+        if rows.len() == MAX_QUERY_POINTS {
+            bail!("--query-points {name}:{n}: more than 2^24 rows");
+        }
+        let row = QueryRow::parse(&fields)
+            .map_err(|e| anyhow::anyhow!("--query-points {name}:{n}: {e}"))?;
+        rows.push(row);
+    }
+    if rows.is_empty() {
+        bail!("--query-points {name}: no rows (x,y,z or x,y,z,nx,ny,nz)");
+    }
+    Ok(rows)
+}
+
+/// A number as the queries' CSV writes it: the shortest digits that read back as the same
+/// value, with an exponent below 1e-5 and from 1e16 (where plain digits run long).
+struct CsvNumber<T>(T);
+
+impl<T: Copy + Into<f64> + std::fmt::Display + std::fmt::LowerExp> std::fmt::Display
+    for CsvNumber<T>
+{
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let m = self.0.into().abs();
+        if m != 0.0 && !(1.0e-5..1.0e16).contains(&m) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
+}
+
+/// Writes the queries' CSV (`x,y,z,nx,ny,nz,ao,bnx,bny,bnz`, a row per query in order; the
+/// normal and bent normal empty for point queries) to `out` through a temporary file in its
+/// directory renamed into place, or to stdout.
+fn write_query_csv(out: Option<&Path>, rows: &[QueryRow], values: &[QueryValue]) -> Result<()> {
+    if rows.len() != values.len() {
+        bail!("{} query values for {} rows", values.len(), rows.len());
+    }
+    let write = |w: &mut dyn Write| -> std::io::Result<()> {
+        writeln!(w, "x,y,z,nx,ny,nz,ao,bnx,bny,bnz")?;
+        for (r, v) in rows.iter().zip(values) {
+            let p = r.position.to_array().map(CsvNumber);
+            write!(w, "{},{},{},", p[0], p[1], p[2])?;
+            let ao = CsvNumber(v.ao);
+            match r.normal {
+                Some(n) => {
+                    let n = n.to_array().map(CsvNumber);
+                    let b = v.bent_normal.map(CsvNumber);
+                    writeln!(
+                        w,
+                        "{},{},{},{ao},{},{},{}",
+                        n[0], n[1], n[2], b[0], b[1], b[2]
+                    )?;
+                }
+                None => writeln!(w, ",,,{ao},,,")?,
+            }
+        }
+        w.flush()
+    };
+    let Some(out) = out else {
+        let mut w = std::io::BufWriter::new(std::io::stdout().lock());
+        return write(&mut w).map_err(|e| anyhow::anyhow!("writing the CSV to stdout: {e}"));
+    };
+    let tmp = out.with_extension(format!("csv.tmp{}", std::process::id()));
+    let result = std::fs::File::create(&tmp)
+        .and_then(|f| {
+            let mut w = std::io::BufWriter::new(f);
+            write(&mut w)?;
+            w.into_inner().map_err(|e| e.into_error())?.sync_all()
+        })
+        .and_then(|_| std::fs::rename(&tmp, out));
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        bail!("--out {}: {e}", out.display());
     }
     Ok(())
 }

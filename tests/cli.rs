@@ -816,3 +816,244 @@ fn every_scene_command_takes_and_reports_the_estimator() {
         }
     }
 }
+
+/// The queries' CSV: checks the header and that every row has its ten fields, and returns
+/// the rows' fields.
+fn query_rows(csv: &str) -> Vec<Vec<String>> {
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("x,y,z,nx,ny,nz,ao,bnx,bny,bnz"), "{csv}");
+    lines
+        .map(|l| {
+            let fields: Vec<String> = l.split(',').map(str::to_string).collect();
+            assert_eq!(fields.len(), 10, "{l}");
+            fields
+        })
+        .collect()
+}
+
+/// Points of `builtin:default` for `--query-points`: a header, a comment, a blank line and
+/// spaces around fields, then free space far above the scene, the floor's top away from the
+/// objects, the box's centre, and the floor beside the torus (a normal of length 2).
+const QUERY_POINTS: &str =
+    "x,y,z,nx,ny,nz\n# default scene\n0, 50, 0\n\n  -3,0,-3, 0,1,0\n1.15,0.75,-0.85\n0.5,0,2.5,0,2,0\n";
+
+/// `render --query-points`: the queries in the rendered frame, with both estimators, on a
+/// single grid and on cascade levels; one CSV row per input row, in order.
+#[test]
+fn query_points_write_the_ao_and_bent_normals_at_world_points() {
+    let points = tmp("query-points.csv");
+    std::fs::write(&points, QUERY_POINTS).unwrap();
+    let dir = std::env::temp_dir().join(format!("slicemap-ao-cli-query-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cascade = [
+        "--levels",
+        "2",
+        "--grid-budget-mib",
+        "1",
+        "--radius",
+        "0.25",
+    ];
+    for estimator in ["sphere", "cosine"] {
+        for (what, extra) in [("single grid", &[][..]), ("cascades", &cascade[..])] {
+            let out = dir.join(format!("{estimator}-{}.csv", extra.len()));
+            let _ = std::fs::remove_file(&out);
+            let mut args = vec![
+                "render",
+                "--size",
+                "32x32",
+                "--frames",
+                "1",
+                "--validate",
+                "--json",
+                "--estimator",
+                estimator,
+                "--query-points",
+                points.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ];
+            args.extend(extra);
+            let case = format!("{estimator}, {what}");
+            let o = run(&args);
+            assert!(
+                o.status.success(),
+                "{case}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            let json: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+            assert_eq!(json["query_points"], 4, "{case}");
+            assert_eq!(json["estimator"], estimator, "{case}");
+            let levels = json["grid"]["levels"].as_array().unwrap().len();
+            assert_eq!(levels > 1, what == "cascades", "{case}: {levels} levels");
+            let rows = query_rows(&std::fs::read_to_string(&out).unwrap());
+            assert_eq!(rows.len(), 4, "{case}");
+            let number = |s: &str| -> f64 { s.parse().unwrap_or_else(|_| panic!("{case}: '{s}'")) };
+            let inputs: [&[f64]; 4] = [
+                &[0.0, 50.0, 0.0],
+                &[-3.0, 0.0, -3.0, 0.0, 1.0, 0.0],
+                &[1.15, 0.75, -0.85],
+                &[0.5, 0.0, 2.5, 0.0, 2.0, 0.0],
+            ];
+            let mut ao = Vec::new();
+            for (row, input) in rows.iter().zip(inputs) {
+                // The input echoed, the normal and bent normal empty for point queries.
+                for (k, field) in row[..6].iter().enumerate() {
+                    match input.get(k) {
+                        Some(v) => assert_eq!(number(field), *v, "{case}: {row:?}"),
+                        None => assert!(field.is_empty(), "{case}: {row:?}"),
+                    }
+                }
+                let a = number(&row[6]);
+                assert!((0.0..=1.0).contains(&a), "{case}: AO {a}");
+                ao.push(a);
+                if input.len() == 3 {
+                    assert!(row[7..].iter().all(|f| f.is_empty()), "{case}: {row:?}");
+                } else {
+                    let b: Vec<f64> = row[7..].iter().map(|f| number(f)).collect();
+                    let length = (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+                    assert!((length - 1.0).abs() < 1e-3, "{case}: bent normal {b:?}");
+                }
+            }
+            assert_eq!(ao[0], 1.0, "{case}: free space reads 1");
+            assert!(ao[1] > 0.95, "{case}: the open floor reads {}", ao[1]);
+            assert!(ao[2] < 0.05, "{case}: inside the box reads {}", ao[2]);
+            assert!(ao[3] < 0.9, "{case}: beside the torus reads {}", ao[3]);
+            let floor_bent = number(&rows[1][8]);
+            assert!(
+                floor_bent > 0.9,
+                "{case}: the open floor's bent normal is up"
+            );
+        }
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+/// `render --query-points` without `--out`: the CSV is all of stdout (the summary and the
+/// validation line go to stderr).
+#[test]
+fn query_points_without_out_write_the_csv_to_stdout() {
+    let points = tmp("query-stdout.csv");
+    std::fs::write(&points, QUERY_POINTS).unwrap();
+    let o = run(&[
+        "render",
+        "--size",
+        "32x32",
+        "--frames",
+        "1",
+        "--validate",
+        "--query-points",
+        points.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let rows = query_rows(std::str::from_utf8(&o.stdout).unwrap());
+    assert_eq!(rows.len(), 4);
+    assert_eq!(rows[0][6], "1", "free space reads 1");
+    assert!(
+        stderr.contains("validation: 0 errors, 0 warnings"),
+        "{stderr}"
+    );
+}
+
+/// Bad `--query-points` input: one line on stderr naming the problem (and the file and line
+/// for a bad row), a non-zero exit code, and no output file.
+#[test]
+fn bad_query_points_fail_with_one_line_and_write_nothing() {
+    let file = |name: &str, text: &str| {
+        let path = tmp(name);
+        std::fs::write(&path, text).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let count = file("query-bad-count.csv", "x,y,z\n1,2,3\n1,2\n");
+    let word = file("query-bad-word.csv", "1,2,3\n1,two,3\n");
+    let nan = file("query-bad-nan.csv", "# points\n1,nan,3\n");
+    let zero = file("query-bad-zero.csv", "1,2,3,0,0,0\n");
+    let header_only = file("query-header-only.csv", "x,y,z\n# nothing\n\n");
+    let good = file("query-good.csv", "0,50,0\n");
+    let missing = tmp("query-missing.csv").to_str().unwrap().to_string();
+    let csv_out = tmp("query-bad-out.csv");
+    let png_out = tmp("query-bad-out.png");
+    let (csv, png) = (csv_out.to_str().unwrap(), png_out.to_str().unwrap());
+    let cases: Vec<(Vec<&str>, &str, Vec<&str>)> = vec![
+        (
+            vec!["--query-points", &count, "--out", csv],
+            "expected 3 fields",
+            vec![&count, ":3:"],
+        ),
+        (
+            vec!["--query-points", &word, "--out", csv],
+            "'two' is not a number",
+            vec![&word, ":2:"],
+        ),
+        (
+            vec!["--query-points", &nan, "--out", csv],
+            "not a finite number",
+            vec![&nan, ":2:"],
+        ),
+        (
+            vec!["--query-points", &zero, "--out", csv],
+            "normal nx,ny,nz is zero",
+            vec![&zero, ":1:"],
+        ),
+        (
+            vec!["--query-points", &header_only, "--out", csv],
+            "no rows",
+            vec![&header_only],
+        ),
+        (
+            vec!["--query-points", &missing, "--out", csv],
+            "cannot open",
+            vec![&missing],
+        ),
+        (
+            vec!["--query-points", &good, "--out", png],
+            "must be a .csv file",
+            vec![png],
+        ),
+        (
+            vec!["--query-points", &good, "--out", csv, "--method", "gtao"],
+            "--method volumetric",
+            vec![],
+        ),
+        (
+            vec!["--query-points", &good, "--out", csv, "--layout", "bytes"],
+            "brick layout",
+            vec![],
+        ),
+        (
+            vec!["--query-points", &good, "--json"],
+            "give --out FILE.csv",
+            vec![],
+        ),
+    ];
+    for (case, expected, named) in cases {
+        let _ = std::fs::remove_file(&csv_out);
+        let _ = std::fs::remove_file(&png_out);
+        let mut args = vec!["render", "--size", "16x16", "--frames", "1"];
+        args.extend(&case);
+        let o = run(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{case:?} succeeded");
+        assert!(o.status.code().is_some(), "{case:?} died of a signal");
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{case:?}: not one line:\n{err}"
+        );
+        assert!(!err.contains("panicked"), "{case:?} panicked: {err}");
+        assert!(err.contains(expected), "{case:?}: {err}");
+        for name in named {
+            assert!(err.contains(name), "{case:?} does not name {name}: {err}");
+        }
+        assert!(o.stdout.is_empty(), "{case:?} wrote to stdout");
+        assert!(
+            !csv_out.exists() && !png_out.exists(),
+            "{case:?} wrote a file"
+        );
+    }
+}
