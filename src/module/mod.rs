@@ -435,7 +435,16 @@ impl AoModule {
         if let Some(open) = self.open.take() {
             self.in_flight[open.slot] = true;
         }
-        let pending = self.in_flight.clone();
+        self.retire_after_frames(objects);
+    }
+
+    /// Keeps `objects` until every slot in flight, and the open frame's, was begun again; the
+    /// open frame stays open.
+    fn retire_after_frames(&mut self, objects: Box<dyn Send + Sync>) {
+        let mut pending = self.in_flight.clone();
+        if let Some(open) = self.open {
+            pending[open.slot] = true;
+        }
         if pending.iter().any(|p| *p) {
             self.retired.push(Retired {
                 pending,

@@ -140,6 +140,19 @@ impl AoModule {
         if o.desc.motion == Motion::Static {
             self.static_generation += 1;
         }
+        if self.objects.is_empty() {
+            // Nothing left to overlap: the overlap scratch goes, once its frames completed,
+            // and the module's memory is what it was when created.
+            let scratch: Vec<_> = self
+                .gpu
+                .levels
+                .iter_mut()
+                .filter_map(|l| l.voxelize.take_scratch())
+                .collect();
+            if !scratch.is_empty() {
+                self.retire_after_frames(Box::new(scratch));
+            }
+        }
         Ok(())
     }
 

@@ -172,6 +172,14 @@ impl VoxelizePass {
         self.merge.scratch.is_some()
     }
 
+    /// Takes the overlap scratch image and the merge sets that point at it (to be destroyed
+    /// once the frames that used them completed); the next frame with overlapping objects
+    /// creates them again.
+    pub fn take_scratch(&mut self) -> Option<(Image, Vec<(vk::Image, DescriptorSet)>)> {
+        let scratch = self.merge.scratch.take()?;
+        Some((scratch, std::mem::take(&mut self.merge.sets)))
+    }
+
     /// A slab image for this grid (the voxelizer's target and the repack's source).
     pub fn create_slabs(ctx: &Arc<Context>, grid: &SliceGrid, name: &str) -> Result<Image> {
         let (w, h) = grid.raster();

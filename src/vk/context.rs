@@ -51,6 +51,8 @@ pub struct Context {
     /// Device allocations left before the next one fails (`u64::MAX`: none fails); see
     /// [`Context::fail_allocation_after`].
     allocations_until_failure: AtomicU64,
+    /// Bytes of the live allocations made through this context ([`Self::allocated_bytes`]).
+    live_bytes: AtomicU64,
 }
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
@@ -179,6 +181,7 @@ impl Context {
             push_descriptor,
             enabled,
             allocations_until_failure: AtomicU64::new(u64::MAX),
+            live_bytes: AtomicU64::new(0),
         });
         Ok(ctx)
     }
@@ -235,9 +238,20 @@ impl Context {
         left == 0
     }
 
-    /// Bytes the context's allocator holds for allocations now (gpu-allocator's report).
+    /// Bytes of the device allocations made through this context and alive now, at the sizes
+    /// their resources required (gpu-allocator's report adds placement padding, which depends
+    /// on where each landed; a host allocator's own allocations are not counted).
     pub fn allocated_bytes(&self) -> u64 {
-        self.allocator().generate_report().total_allocated_bytes
+        self.live_bytes.load(Ordering::SeqCst)
+    }
+
+    /// Counts an allocation of `bytes` made (`made`) or freed.
+    pub(crate) fn count_allocation(&self, bytes: u64, made: bool) {
+        if made {
+            self.live_bytes.fetch_add(bytes, Ordering::SeqCst);
+        } else {
+            self.live_bytes.fetch_sub(bytes, Ordering::SeqCst);
+        }
     }
 
     /// The device's name, for reports.
@@ -499,6 +513,7 @@ impl Context {
             push_descriptor,
             enabled: host.enabled,
             allocations_until_failure: AtomicU64::new(u64::MAX),
+            live_bytes: AtomicU64::new(0),
         }))
     }
 }

@@ -20,7 +20,8 @@ fn allocate(
             "{name}: out of device memory (an injected failure)"
         )));
     }
-    ctx.allocator()
+    let allocation = ctx
+        .allocator()
         .allocate(&AllocationCreateDesc {
             name,
             requirements,
@@ -28,7 +29,16 @@ fn allocate(
             linear,
             allocation_scheme: AllocationScheme::GpuAllocatorManaged,
         })
-        .map_err(|e| Error::Memory(format!("{name}: {e}")))
+        .map_err(|e| Error::Memory(format!("{name}: {e}")))?;
+    ctx.count_allocation(allocation.size(), true);
+    Ok(allocation)
+}
+
+/// Frees what [`allocate`] made.
+fn free(ctx: &Context, allocation: Allocation) {
+    ctx.count_allocation(allocation.size(), false);
+    // A free can only fail for an allocation this allocator does not own.
+    let _ = ctx.allocator().free(allocation);
 }
 
 /// A 2D image (or 2D array) with one view of the whole image and, for arrays used as
@@ -326,8 +336,7 @@ impl Drop for Image {
             d.destroy_image(self.image, None);
         }
         if let Some(a) = self.allocation.take() {
-            // A free can only fail for an allocation this allocator does not own.
-            let _ = self.ctx.allocator().free(a);
+            free(&self.ctx, a);
         }
     }
 }
@@ -545,7 +554,7 @@ impl Drop for Buffer {
             self.ctx.device.destroy_buffer(self.buffer, None);
         }
         if let Some(a) = self.allocation.take() {
-            let _ = self.ctx.allocator().free(a);
+            free(&self.ctx, a);
         }
     }
 }
