@@ -1,6 +1,7 @@
-//! Running out of device memory: `Context::fail_allocation_after(n)` makes the n-th device
-//! allocation from now fail, for every n that `AoModule::new`, `resize` and `set_radius`
-//! reach (and the first frame's). Each failure is an `Err` that leaks nothing (the allocator's
+//! Running out of device memory: `Context::fail_allocation_after(n)` (feature
+//! `fault-injection`, which this crate's tests turn on) makes the n-th device allocation from
+//! now fail, for every n that `AoModule::new`, `resize` and `set_radius` reach, and the first
+//! frame's (`add_object` makes none). Each failure is an `Err` that leaks nothing (the allocator's
 //! report is back at its level before the call) and leaves the module as it was: the next
 //! frame is bit-identical to a fresh module's. Under synchronization validation, whose
 //! leak checks at device destruction fail the test too.
@@ -104,5 +105,54 @@ fn a_failed_resize_or_set_radius_leaves_the_module_as_it_was() {
         }
         println!("set_radius failed at each of its {failures} allocations");
         assert!(failures > 0);
+    });
+}
+
+/// `add_object` allocates nothing; the first frame with overlapping objects makes the one
+/// allocation recording can make (the overlap scratch), and failing it fails that frame's
+/// voxelize with `Error::Memory`: the host discards the frame, nothing leaks, and the next
+/// frame is a fresh module's.
+#[test]
+fn add_object_allocates_nothing_and_a_failed_first_overlap_frame_is_discarded_cleanly() {
+    validated(|ctx| {
+        let desc = module_desc(&scene(), 32, 24, 2);
+        let mut rig = Rig::new(ctx, &scene(), &desc);
+        // The box again, over itself: two overlap layers.
+        let before = ctx.allocated_bytes();
+        let twice = |rig: &mut Rig| {
+            let mut d =
+                rig.geometry
+                    .object_desc(2, slicemap_ao::Motion::Dynamic, rig.module.grid());
+            d.world_from_object = rig.transforms[2];
+            // SAFETY: the rig's geometry outlives its module (field order).
+            unsafe { rig.module.add_object(d).unwrap() };
+        };
+        twice(&mut rig);
+        assert_eq!(
+            ctx.allocated_bytes(),
+            before,
+            "add_object allocates nothing"
+        );
+        let cmd = rig.submit.begin().unwrap();
+        ctx.fail_allocation_after(Some(0));
+        // SAFETY: `cmd` was just begun; it is reset unsubmitted below.
+        let voxelized = unsafe {
+            rig.module.begin_frame(cmd, 0).unwrap();
+            rig.module.record_voxelize(cmd, 0)
+        };
+        ctx.fail_allocation_after(None);
+        assert!(matches!(voxelized, Err(Error::Memory(_))), "{voxelized:?}");
+        rig.module.discard_frame(0).unwrap();
+        assert_eq!(ctx.allocated_bytes(), before, "the failed frame leaked");
+        let ao = rig.frame(1);
+        assert!(ctx.allocated_bytes() > before, "the scratch exists now");
+        let mut fresh = Rig::new(ctx, &scene(), &desc);
+        twice(&mut fresh);
+        let expected = fresh.frame(0);
+        assert_eq!(
+            max_diff(&ao, &expected),
+            0.0,
+            "the frame after the failed one"
+        );
     });
 }

@@ -50,6 +50,7 @@ pub struct Context {
     enabled: EnabledFeatures,
     /// Device allocations left before the next one fails (`u64::MAX`: none fails); see
     /// [`Context::fail_allocation_after`].
+    #[cfg(feature = "fault-injection")]
     allocations_until_failure: AtomicU64,
     /// Bytes of the live allocations made through this context ([`Self::allocated_bytes`]).
     live_bytes: AtomicU64,
@@ -180,6 +181,7 @@ impl Context {
             validation,
             push_descriptor,
             enabled,
+            #[cfg(feature = "fault-injection")]
             allocations_until_failure: AtomicU64::new(u64::MAX),
             live_bytes: AtomicU64::new(0),
         });
@@ -217,17 +219,26 @@ impl Context {
         self.allocator.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// A test hook: after `allocations` more device allocations through this context, the next
-    /// one fails with [`Error::Memory`], as when the device runs out of memory (then none
-    /// fails again); `None` turns it off. For checking that every call that allocates
-    /// recovers from failing at any of its allocations.
+    /// A test hook (feature `fault-injection`): after `allocations` more device allocations
+    /// through this context, the next one fails with [`Error::Memory`], as when the device runs
+    /// out of memory (then none fails again); `None` turns it off. For checking that every call
+    /// that allocates recovers from failing at any of its allocations.
+    #[cfg(feature = "fault-injection")]
     pub fn fail_allocation_after(&self, allocations: Option<u64>) {
         self.allocations_until_failure
             .store(allocations.unwrap_or(u64::MAX), Ordering::SeqCst);
     }
 
+    /// Whether the allocation about to be made is the one `fail_allocation_after` set to fail
+    /// (never without the feature `fault-injection`).
+    #[cfg(not(feature = "fault-injection"))]
+    pub(crate) fn allocation_fails(&self) -> bool {
+        false
+    }
+
     /// Whether the allocation about to be made is the one [`Self::fail_allocation_after`]
     /// set to fail.
+    #[cfg(feature = "fault-injection")]
     pub(crate) fn allocation_fails(&self) -> bool {
         let left = self.allocations_until_failure.load(Ordering::SeqCst);
         if left == u64::MAX {
@@ -512,6 +523,7 @@ impl Context {
             validation: None,
             push_descriptor,
             enabled: host.enabled,
+            #[cfg(feature = "fault-injection")]
             allocations_until_failure: AtomicU64::new(u64::MAX),
             live_bytes: AtomicU64::new(0),
         }))
