@@ -89,14 +89,20 @@ pub fn overlap_layers(boxes: &[Aabb]) -> Vec<u32> {
     let n = boxes.len();
     let mut layer = vec![0u32; n];
     let grid = CellGrid::over(boxes);
-    let mut cells: Vec<Vec<usize>> = vec![Vec::new(); grid.as_ref().map_or(0, |g| g.len())];
+    // Each cell's boxes as a list threaded through flat arrays (no allocation a cell): the
+    // cell's latest entry, and per entry its box and the cell's entry before it.
+    const END: u32 = u32::MAX;
+    let mut head: Vec<u32> = vec![END; grid.as_ref().map_or(0, |g| g.len())];
+    let mut entry_box: Vec<u32> = Vec::new();
+    let mut entry_next: Vec<u32> = Vec::new();
     let mut large: Vec<usize> = Vec::new();
     // The earlier boxes already gathered for box i (stamped with i + 1).
     let mut stamp = vec![0usize; n];
     let mut taken: Vec<bool> = Vec::new();
+    let mut candidates: Vec<usize> = Vec::new();
     for i in 0..n {
         let range = grid.as_ref().and_then(|g| g.range(&boxes[i]));
-        let mut candidates: Vec<usize> = Vec::new();
+        candidates.clear();
         let mut gather = |j: usize, candidates: &mut Vec<usize>| {
             if stamp[j] != i + 1 {
                 stamp[j] = i + 1;
@@ -109,8 +115,10 @@ pub fn overlap_layers(boxes: &[Aabb]) -> Vec<u32> {
                     gather(j, &mut candidates);
                 }
                 for c in g.cells(r) {
-                    for &j in &cells[c] {
-                        gather(j, &mut candidates);
+                    let mut e = head[c];
+                    while e != END {
+                        gather(entry_box[e as usize] as usize, &mut candidates);
+                        e = entry_next[e as usize];
                     }
                 }
             }
@@ -118,7 +126,7 @@ pub fn overlap_layers(boxes: &[Aabb]) -> Vec<u32> {
             _ => (0..i).for_each(|j| gather(j, &mut candidates)),
         }
         taken.clear();
-        for j in candidates {
+        for &j in &candidates {
             if boxes[i].overlaps(&boxes[j]) {
                 let l = layer[j] as usize;
                 if taken.len() <= l {
@@ -129,7 +137,13 @@ pub fn overlap_layers(boxes: &[Aabb]) -> Vec<u32> {
         }
         layer[i] = taken.iter().position(|t| !t).unwrap_or(taken.len()) as u32;
         match (&grid, range) {
-            (Some(g), Some(r)) => g.cells(r).for_each(|c| cells[c].push(i)),
+            (Some(g), Some(r)) => {
+                for c in g.cells(r) {
+                    entry_box.push(i as u32);
+                    entry_next.push(head[c]);
+                    head[c] = (entry_box.len() - 1) as u32;
+                }
+            }
             _ => large.push(i),
         }
     }

@@ -557,6 +557,48 @@ impl Cascade {
         }
     }
 
+    /// The columns of `level`'s window at `placement` that a world box's voxelization can
+    /// write: its footprint along u and v, a voxel wider on each side (possibly empty).
+    pub fn box_columns(&self, level: u32, placement: Placement, b: &Aabb) -> ColumnRect {
+        let voxel = self.voxel(level);
+        let window = self.columns(placement);
+        let mut rect = window;
+        for (i, a) in self.axes().into_iter().take(2).enumerate() {
+            let lo = ((b.min[a] - self.anchor[a]) / voxel).floor() as i64 - 1;
+            let hi = ((b.max[a] - self.anchor[a]) / voxel).ceil() as i64 + 1;
+            rect.min[i] = lo.clamp(window.min[i], window.max[i]);
+            rect.max[i] = hi.clamp(window.min[i], window.max[i]);
+        }
+        rect
+    }
+
+    /// Disjoint rectangles covering the non-empty `rects` (rectangles that meet are merged into
+    /// the one around both), or the whole window at `placement` when they would cover more
+    /// than half of it (one pass over all is then cheaper than many).
+    pub fn cover(&self, placement: Placement, rects: Vec<ColumnRect>) -> Vec<ColumnRect> {
+        let window = self.columns(placement);
+        let meet = |a: &ColumnRect, b: &ColumnRect| {
+            (0..2).all(|i| a.min[i] < b.max[i] && b.min[i] < a.max[i])
+        };
+        let mut out: Vec<ColumnRect> = Vec::new();
+        for mut r in rects.into_iter().filter(|r| !r.is_empty()) {
+            // Absorb every rectangle r meets, growing r, until it meets none.
+            while let Some(k) = out.iter().position(|o| meet(o, &r)) {
+                let o = out.swap_remove(k);
+                for i in 0..2 {
+                    r.min[i] = r.min[i].min(o.min[i]);
+                    r.max[i] = r.max[i].max(o.max[i]);
+                }
+            }
+            out.push(r);
+        }
+        let area = |r: &ColumnRect| (r.max[0] - r.min[0]) * (r.max[1] - r.min[1]);
+        if 2 * out.iter().map(area).sum::<i64>() > area(&window) {
+            return vec![window];
+        }
+        out
+    }
+
     /// The columns `now` covers that `before` did not (up to two rectangles), or the whole
     /// window when the windows differ along w or share no column.
     pub fn band(&self, before: Placement, now: Placement) -> Vec<ColumnRect> {

@@ -289,6 +289,13 @@ struct AnimateArgs {
     /// objects, all on the same path) instead of the one --moving object.
     #[arg(long, value_name = "F")]
     dynamic_share: Option<f64>,
+    /// Objects removed from the module and added again every frame (evenly spread over the
+    /// static objects), their calls counted in "record_cpu_ms".
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    churn: usize,
+    /// --churn takes the moving objects (--dynamic-share's) instead of the static ones.
+    #[arg(long)]
+    churn_dynamic: bool,
     /// Radius of its circular path, world units (default: a tenth of the scene's diagonal).
     #[arg(long, allow_hyphen_values = true)]
     path_radius: Option<f64>,
@@ -786,6 +793,8 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
         frames: args.frames,
         moving,
         dynamic_share: args.dynamic_share,
+        churn: args.churn,
+        churn_dynamic: args.churn_dynamic,
         path_radius,
         uncached_frames: args.uncached_frames,
         camera_step: args.camera_step,
@@ -869,6 +878,7 @@ fn animate(args: &AnimateArgs) -> Result<i32> {
                 "frames": per_frame,
                 "median": passes_json(&median),
                 "record_cpu_ms": report.median_record_cpu_ms(),
+                "churn": { "objects": args.churn, "dynamic": args.churn_dynamic },
                 "flicker": { "mean": report.mean_flicker(), "per_frame": report.flicker },
                 "static_cache": {
                     "voxelize_ms": report.voxelize_cached,

@@ -100,6 +100,8 @@ fn a_rising_camera_voxelizes_little_and_does_not_flicker() {
             frames: 116,
             moving: 0,
             dynamic_share: None,
+            churn: 0,
+            churn_dynamic: false,
             path_radius: 0.0,
             uncached_frames: 4,
             camera_step: Some(DVec3::new(0.0, 0.5, 0.0)),

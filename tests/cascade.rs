@@ -229,6 +229,67 @@ fn a_scrolled_level_is_bit_identical_to_one_voxelized_from_scratch() {
     }
 }
 
+/// Static objects moved, removed and added while the levels scroll: each level's static slabs
+/// are topped up with the uncovered band and the changed objects' columns only, and hold
+/// exactly what voxelizing the final scene from scratch gives.
+#[test]
+fn static_changes_while_the_levels_scroll_are_bit_identical_to_voxelizing_from_scratch() {
+    let scene = spread_scene();
+    let desc = small_cascade(&scene);
+    let start = looking(DVec3::new(-4.0, 6.0, -6.0), DVec3::new(-4.0, 0.0, 0.0));
+    let offsets = [
+        DVec3::new(1.3, 0.0, 0.45),
+        DVec3::new(0.0, 0.0, 0.0),
+        DVec3::new(3.1, 0.0, -2.2),
+    ];
+    // Object 1 again, static, at a place that moves each frame.
+    let extra = |rig: &Rig, step: usize| {
+        let mut d = rig
+            .geometry
+            .object_desc(1, Motion::Static, rig.module.grid());
+        d.world_from_object =
+            glam::DMat4::from_translation(DVec3::new(0.4 * step as f64, 0.0, -0.3))
+                * rig.transforms[1];
+        d
+    };
+    let (changed, fresh) = validated(|ctx| {
+        let mut rig = Rig::new(ctx, &scene, &desc);
+        rig.camera = start;
+        rig.frame(0);
+        // SAFETY: the rig's geometry outlives its module (field order).
+        let mut id = unsafe { rig.module.add_object(extra(&rig, 0)).unwrap() };
+        let mut at = start;
+        for (step, o) in offsets.into_iter().enumerate() {
+            at = moved(&at, o);
+            rig.camera = at;
+            rig.module.remove_object(id).unwrap();
+            // SAFETY: as above.
+            id = unsafe { rig.module.add_object(extra(&rig, step + 1)).unwrap() };
+            let d = extra(&rig, step + 2);
+            rig.module.set_transform(id, d.world_from_object).unwrap();
+            rig.frame(0);
+        }
+        assert!(rig.module.static_cache_current());
+        let changed = read_levels(&mut rig);
+        let mut again = Rig::new(ctx, &scene, &desc);
+        // SAFETY: as above.
+        unsafe {
+            again
+                .module
+                .add_object(extra(&again, offsets.len() + 1))
+                .unwrap()
+        };
+        again.camera = at;
+        again.frame(0);
+        assert_eq!(again.module.level_grids(), rig.module.level_grids());
+        (changed, read_levels(&mut again))
+    });
+    for (l, (a, b)) in changed.iter().zip(&fresh).enumerate() {
+        let differing = a.iter().zip(b).filter(|(x, y)| x != y).count();
+        assert_eq!(differing, 0, "level {l}: {differing} bytes differ");
+    }
+}
+
 /// A wall along x seen from above crosses level 0's border and level 1's outer border: the
 /// darkest pixel of each image column (the crease at the wall's foot) changes from column to
 /// column by no more than the single grid's own variation plus the blend's bound, the column

@@ -11,9 +11,13 @@ use slicemap_ao::Motion;
 
 /// `builtin:many10k`'s floor and boxes, every tenth box moved by `offset`.
 fn boxes(offset: DVec3) -> Scene {
-    Scene::new(many_boxes(
-        |k| if k % 10 == 0 { offset } else { DVec3::ZERO },
-    ))
+    Scene::new(many_boxes(100, |k| {
+        if k % 10 == 0 {
+            offset
+        } else {
+            DVec3::ZERO
+        }
+    }))
     .unwrap()
 }
 

@@ -36,6 +36,20 @@ fn regions(
     let voxel = cascade.voxel(level);
     let grid = cascade.window(level, placement);
     let [ua, va, _] = grid.axes();
+    // With many rectangles (static changes here and there), the draws sorted by where their
+    // boxes start along u, so that each piece tests only those that can reach it; boxes
+    // wider than an eighth of the window (a floor) are tested by every piece.
+    let wide = (cascade.dims()[0] as f64 * voxel) / 8.0;
+    let width = |d: &PlacedDraw| d.world_bounds.max[ua] - d.world_bounds.min[ua];
+    let (mut narrow, wide_draws): (Vec<usize>, Vec<usize>) =
+        (0..draws.len()).partition(|&i| width(&draws[i]) <= wide);
+    // The widest narrow box: how far before a piece a narrow box may start and reach it.
+    let reach_back = narrow.iter().map(|&i| width(&draws[i])).fold(0.0, f64::max);
+    if rects.len() > 1 {
+        narrow.sort_by(|&a, &b| {
+            draws[a].world_bounds.min[ua].total_cmp(&draws[b].world_bounds.min[ua])
+        });
+    }
     let mut out = Vec::new();
     for rect in rects {
         for piece in cascade.pieces(level, placement, *rect) {
@@ -48,9 +62,23 @@ fn regions(
             }
             reach.min -= DVec3::splat(voxel);
             reach.max += DVec3::splat(voxel);
-            let piece_draws = draws
-                .iter()
-                .filter(|d| !cascade.scrolls() || d.world_bounds.meets(&reach))
+            // (A single grid's whole window takes every draw, in order.)
+            let whole = !cascade.scrolls() && *rect == cascade.columns(placement);
+            let candidates: Vec<usize> = if whole || rects.len() == 1 {
+                (0..draws.len()).collect()
+            } else {
+                // Narrow boxes start at most `reach_back` before the piece to reach it.
+                let start = |i: &usize| draws[*i].world_bounds.min[ua];
+                let lo = narrow.partition_point(|i| start(i) < reach.min[ua] - reach_back);
+                let hi = narrow.partition_point(|i| start(i) <= reach.max[ua]);
+                let mut c: Vec<usize> = wide_draws.iter().chain(&narrow[lo..hi]).copied().collect();
+                c.sort_unstable();
+                c
+            };
+            let piece_draws = candidates
+                .into_iter()
+                .map(|i| &draws[i])
+                .filter(|d| whole || d.world_bounds.meets(&reach))
                 .map(|d| d.in_region(&piece.voxel_from_world, voxel))
                 .collect();
             out.push(VoxelRegion {
@@ -138,6 +166,15 @@ impl AoModule {
                 self.committed = self.live.clone();
                 self.in_flight[slot] = true;
                 self.open = None;
+                // Static changes every level's slabs already hold are not needed again.
+                let oldest = self
+                    .committed
+                    .levels
+                    .iter()
+                    .filter_map(|t| t.static_built.map(|(g, _)| g))
+                    .min()
+                    .unwrap_or(self.static_generation);
+                self.static_log.prune(oldest);
                 Ok(())
             }
             _ => Err(Error::InvalidArgument(format!(
@@ -246,7 +283,16 @@ impl AoModule {
             let placement = cascade.place(level, camera + lead, previous, seen);
             let static_rects = match tracked.static_built {
                 Some((built, p)) if built == generation => cascade.band(p, placement),
-                _ => vec![cascade.columns(placement)],
+                // The columns uncovered by a scroll and those the static changes since touched.
+                Some((built, p)) => match self.static_log.since(built) {
+                    Some(boxes) => {
+                        let mut rects = cascade.band(p, placement);
+                        rects.extend(boxes.map(|b| cascade.box_columns(level, placement, b)));
+                        cascade.cover(placement, rects)
+                    }
+                    None => vec![cascade.columns(placement)],
+                },
+                None => vec![cascade.columns(placement)],
             };
             let static_regions = (!static_rects.is_empty())
                 .then(|| regions(cascade, level, placement, &static_rects, statics));

@@ -28,7 +28,7 @@ pub(crate) use timings::median;
 pub use timings::{Pass, PassTimings};
 
 use frame::LevelSlot;
-use objects::{Object, PlacedDraw};
+use objects::{Object, PlacedDraw, StaticLog};
 use query::QuerySets;
 
 /// Handle of an object in one [`AoModule`](AoModule), returned by
@@ -114,6 +114,8 @@ pub struct AoModule {
     in_flight: Vec<bool>,
     /// Bumped when a static object is added, moved or removed.
     static_generation: u64,
+    /// Where those changes were, for static slabs that need only their columns again.
+    static_log: StaticLog,
     /// The static objects' draws (transforms not yet composed with a level's) and the
     /// generation they were made for: overlap layers are computed once per change.
     static_draws: Option<(u64, Vec<PlacedDraw>)>,
@@ -349,6 +351,7 @@ impl AoModule {
             open: None,
             in_flight: vec![false; slots],
             static_generation: 0,
+            static_log: StaticLog::default(),
             static_draws: None,
             camera: None,
             camera_ahead: glam::DVec3::ZERO,
@@ -467,6 +470,8 @@ impl AoModule {
     /// to measure a full voxelization.
     pub fn invalidate_static_cache(&mut self) {
         self.static_generation += 1;
+        // Anything may have changed anywhere: every level rebuilds all its static columns.
+        self.static_log.forget(self.static_generation);
     }
 
     /// Sets where the camera is (world), for the cascade levels to centre on from the next

@@ -97,10 +97,10 @@ impl AoModule {
         }
         let id = ObjectId(self.next_id);
         self.next_id += 1;
-        if desc.motion == Motion::Static {
-            self.static_generation += 1;
-        }
         let world_bounds = desc.bounds.transformed(&desc.world_from_object);
+        if desc.motion == Motion::Static {
+            self.static_changed(&[world_bounds]);
+        }
         self.objects.push((id, Object { desc, world_bounds }));
         Ok(id)
     }
@@ -117,10 +117,12 @@ impl AoModule {
             ));
         }
         let o = self.object_mut(id)?;
+        let before = o.world_bounds;
         o.desc.world_from_object = world_from_object;
         o.world_bounds = o.desc.bounds.transformed(&world_from_object);
         if o.desc.motion == Motion::Static {
-            self.static_generation += 1;
+            let after = o.world_bounds;
+            self.static_changed(&[before, after]);
         }
         Ok(())
     }
@@ -131,14 +133,10 @@ impl AoModule {
     /// # Errors
     /// [`Error::InvalidArgument`] for an unknown id.
     pub fn remove_object(&mut self, id: ObjectId) -> Result<()> {
-        let i = self
-            .objects
-            .iter()
-            .position(|(k, _)| *k == id)
-            .ok_or_else(|| Error::InvalidArgument(format!("no object {id:?}")))?;
+        let i = self.object_index(id)?;
         let (_, o) = self.objects.remove(i);
         if o.desc.motion == Motion::Static {
-            self.static_generation += 1;
+            self.static_changed(&[o.world_bounds]);
         }
         if self.objects.is_empty() {
             // Nothing left to overlap: the overlap scratch goes, once its frames completed,
@@ -156,12 +154,24 @@ impl AoModule {
         Ok(())
     }
 
-    fn object_mut(&mut self, id: ObjectId) -> Result<&mut Object> {
+    /// A static object changed within `boxes` (world): a new static generation, whose static
+    /// slabs need only those boxes' columns voxelized again (see [`StaticLog`]).
+    fn static_changed(&mut self, boxes: &[Aabb]) {
+        self.static_generation += 1;
+        self.static_log.record(self.static_generation, boxes);
+    }
+
+    /// Where object `id` is in the list: ids only grow and objects are pushed in id order, so
+    /// the list stays sorted by id.
+    fn object_index(&self, id: ObjectId) -> Result<usize> {
         self.objects
-            .iter_mut()
-            .find(|(k, _)| *k == id)
-            .map(|(_, o)| o)
-            .ok_or_else(|| Error::InvalidArgument(format!("no object {id:?}")))
+            .binary_search_by_key(&id.0, |(k, _)| k.0)
+            .map_err(|_| Error::InvalidArgument(format!("no object {id:?}")))
+    }
+
+    fn object_mut(&mut self, id: ObjectId) -> Result<&mut Object> {
+        let i = self.object_index(id)?;
+        Ok(&mut self.objects[i].1)
     }
 
     /// The objects of one motion class as draws in world space (their transforms still to be
@@ -229,5 +239,52 @@ impl PlacedDraw {
             },
             _ => draw,
         }
+    }
+}
+
+/// The world boxes static changes touched, by the static generation they made: a level whose
+/// static slabs were built at generation g and are still placed where they were needs only the
+/// columns of the boxes logged after g voxelized again. Complete for the generations after
+/// `complete_after`; cleared (and so a full rebuild) past [`StaticLog::MAX_BOXES`] boxes or
+/// after a change it cannot place (`invalidate_static_cache`).
+#[derive(Debug, Default)]
+pub(super) struct StaticLog {
+    boxes: Vec<(u64, Aabb)>,
+    complete_after: u64,
+}
+
+impl StaticLog {
+    /// Beyond this many boxes the log is dropped: a full rebuild is as cheap.
+    const MAX_BOXES: usize = 4096;
+
+    fn record(&mut self, generation: u64, boxes: &[Aabb]) {
+        if self.boxes.len() + boxes.len() > Self::MAX_BOXES {
+            self.forget(generation);
+        } else {
+            self.boxes.extend(boxes.iter().map(|b| (generation, *b)));
+        }
+    }
+
+    /// Generations up to `generation` cannot be placed: a level built before it rebuilds all.
+    pub(super) fn forget(&mut self, generation: u64) {
+        self.boxes.clear();
+        self.complete_after = generation;
+    }
+
+    /// The boxes changed since generation `built`, or `None` when the log does not reach back
+    /// that far.
+    pub(super) fn since(&self, built: u64) -> Option<impl Iterator<Item = &Aabb>> {
+        (built >= self.complete_after).then(|| {
+            self.boxes
+                .iter()
+                .filter(move |(g, _)| *g > built)
+                .map(|(_, b)| b)
+        })
+    }
+
+    /// Drops the boxes no level needs: every level built at `oldest` or later.
+    pub(super) fn prune(&mut self, oldest: u64) {
+        self.boxes.retain(|(g, _)| *g > oldest);
+        self.complete_after = self.complete_after.max(oldest);
     }
 }

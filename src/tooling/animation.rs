@@ -27,6 +27,12 @@ pub struct AnimationDesc {
     /// The share of the scene's objects that move each frame (evenly spread over the object
     /// list, all along the same path), instead of the one `moving` object.
     pub dynamic_share: Option<f64>,
+    /// Scene objects removed from the module and added again every frame, as when objects
+    /// stream out and in: evenly spread over the static objects, or over the moving ones with
+    /// `churn_dynamic`; their calls count in [`AnimationReport::record_cpu_ms`].
+    pub churn: usize,
+    /// `churn` takes the moving objects instead of the static ones.
+    pub churn_dynamic: bool,
     /// Radius of the horizontal circle it moves along, world units: one turn over the run.
     pub path_radius: f64,
     /// Frames of the comparison run where every object is voxelized every frame (0: none); with
@@ -225,6 +231,11 @@ pub fn run(
     desc: &AnimationDesc,
 ) -> Result<AnimationReport> {
     if desc.camera_step.is_some() || desc.camera_turn_degrees.is_some() {
+        if desc.churn > 0 {
+            return Err(Error::InvalidArgument(
+                "churn moves objects in and out of a static view: not with a moving camera".into(),
+            ));
+        }
         let motion = CameraMotion {
             step: desc.camera_step.unwrap_or(DVec3::ZERO),
             turn_degrees: desc.camera_turn_degrees.unwrap_or(0.0),
@@ -267,15 +278,41 @@ pub fn run(
         }
         Ok(())
     };
+    let pool: Vec<usize> = (0..scene.objects.len())
+        .filter(|&i| moves(i) == desc.churn_dynamic)
+        .collect();
+    if desc.churn > pool.len() {
+        return Err(Error::InvalidArgument(format!(
+            "churn of {} objects a frame: the scene has {} {} objects",
+            desc.churn,
+            pool.len(),
+            if desc.churn_dynamic {
+                "moving"
+            } else {
+                "static"
+            }
+        )));
+    }
+    // Object (k + 1/2) n / churn of the pool, k < churn, leaves and comes back each frame (the
+    // scenes' first object, a floor, stays); the module's CPU time of those calls.
+    let churn = |r: &mut SlicemapAo| -> Result<f64> {
+        let started = std::time::Instant::now();
+        for k in 0..desc.churn {
+            r.readd_object(pool[(2 * k + 1) * pool.len() / (2 * desc.churn)])?;
+        }
+        Ok(started.elapsed().as_secs_f64() * 1e3)
+    };
     let mut r = SlicemapAo::with_options(ctx, scene, settings, motion, desc.options)?;
     for f in 0..WARM_UP_FRAMES {
         move_all(&mut r, f)?;
+        churn(&mut r)?;
         r.render(camera)?;
     }
     let mut report = AnimationReport::started(&r);
     let mut prev: Option<(Vec<f32>, Vec<f32>)> = None;
     for f in 0..desc.frames {
         move_all(&mut r, f)?;
+        let churn_ms = churn(&mut r)?;
         let (ao, depth, timings) = r.render_with_depth(camera)?;
         if let Some((pa, pd)) = &prev {
             if let Some(x) = flicker(pa, pd, &ao, &depth) {
@@ -283,7 +320,7 @@ pub fn run(
             }
         }
         report.frames.push(timings);
-        report.record_cpu_ms.push(r.record_cpu_ms());
+        report.record_cpu_ms.push(r.record_cpu_ms() + churn_ms);
         prev = Some((ao, depth));
     }
     report.rss_end_kib = rss_kib();

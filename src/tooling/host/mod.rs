@@ -113,6 +113,8 @@ pub struct SlicemapAo {
     bent_readback: Option<Buffer>,
     /// Module id and current world-from-object transform of each scene object.
     objects: Vec<(ObjectId, DMat4)>,
+    /// Each scene object's motion.
+    motions: Vec<Motion>,
     depth_readback: Option<Buffer>,
     options: HostOptions,
     /// The host's own AO image, when `options.host_target`.
@@ -234,9 +236,11 @@ impl SlicemapAo {
         let mut module = AoModule::with_host_memory(ctx, &module_desc, host_bytes)?;
         let geometry = SceneGeometry::new(ctx, scene)?;
         let mut objects = Vec::new();
+        let mut motions = Vec::new();
         for i in 0..geometry.objects.len() {
             let desc = geometry.object_desc(i, motion(i), module.grid());
             let world_from_object = desc.world_from_object;
+            motions.push(desc.motion);
             // SAFETY: the geometry's buffers are of this device, with the usages the scene's
             // meshes need, and live in `self.geometry` as long as the module.
             objects.push((unsafe { module.add_object(desc)? }, world_from_object));
@@ -302,6 +306,7 @@ impl SlicemapAo {
             bent_readback,
             submit,
             objects,
+            motions,
             depth_readback: None,
             options,
             host_target,
@@ -346,6 +351,26 @@ impl SlicemapAo {
         let m = DMat4::from_translation(gpu.local_origin + offset);
         self.objects[index].1 = m;
         self.module.set_transform(self.objects[index].0, m)
+    }
+
+    /// Removes scene object `index` from the module and adds it again where it is (a new id):
+    /// what a host does when objects stream out and in.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for an index out of range; as [`AoModule::add_object`].
+    pub fn readd_object(&mut self, index: usize) -> Result<()> {
+        let (id, world_from_object) = *self
+            .objects
+            .get(index)
+            .ok_or_else(|| Error::InvalidArgument(format!("no object {index}")))?;
+        self.module.remove_object(id)?;
+        let mut desc = self
+            .geometry
+            .object_desc(index, self.motions[index], self.module.grid());
+        desc.world_from_object = world_from_object;
+        // SAFETY: as in `build`: the geometry lives in `self` as long as the module.
+        self.objects[index].0 = unsafe { self.module.add_object(desc)? };
+        Ok(())
     }
 
     /// The camera's projection (perspective or orthographic, reversed Z or not as the G-buffer

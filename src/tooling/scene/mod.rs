@@ -157,17 +157,19 @@ impl ThinRule {
 /// squared extents of boxes around such vertices (the BVH's surface areas) too.
 pub const MAX_COORDINATE: f64 = 1e15;
 
-/// `builtin:many10k`'s objects: a floor and a 100 x 100 grid of small boxes on it, box k
-/// (object k + 1) moved by `offset(k)`.
-pub fn many_boxes(offset: impl Fn(usize) -> DVec3) -> Vec<Object> {
+/// `builtin:many1k`'s, `many10k`'s and `many50k`'s objects: a floor and a `side` x `side` grid
+/// of small boxes on it, a unit apart, box k (object k + 1) moved by `offset(k)`.
+pub fn many_boxes(side: usize, offset: impl Fn(usize) -> DVec3) -> Vec<Object> {
+    let half = side as f64 / 2.0;
     let mut objects = vec![cuboid(
         "floor",
-        DVec3::new(-51.0, -0.5, -51.0),
-        DVec3::new(51.0, 0.0, 51.0),
+        DVec3::new(-half - 1.0, -0.5, -half - 1.0),
+        DVec3::new(half + 1.0, 0.0, half + 1.0),
     )];
-    for i in 0..100 {
-        for j in 0..100 {
-            let c = DVec3::new(-49.5 + i as f64, 0.0, -49.5 + j as f64) + offset(i * 100 + j);
+    for i in 0..side {
+        for j in 0..side {
+            let c = DVec3::new(0.5 - half + i as f64, 0.0, 0.5 - half + j as f64)
+                + offset(i * side + j);
             objects.push(cuboid(
                 &format!("box {i},{j}"),
                 c + DVec3::new(-0.25, 0.0, -0.25),
@@ -179,7 +181,9 @@ pub fn many_boxes(offset: impl Fn(usize) -> DVec3) -> Vec<Object> {
 }
 
 /// Names accepted by `builtin:NAME`.
-pub const BUILTIN_SCENES: &[&str] = &["default", "plane", "wall", "many", "many10k", "city2km"];
+pub const BUILTIN_SCENES: &[&str] = &[
+    "default", "plane", "wall", "many", "many1k", "many10k", "many50k", "city2km",
+];
 
 impl Scene {
     /// Builds a scene from objects, checks it, and derives defaults from its box.
@@ -434,10 +438,15 @@ impl Scene {
                 };
                 (objects, defaults)
             }
-            // Ten thousand objects: a floor and a 100 x 100 grid of small boxes on it, for the
-            // cost of many objects (`animate --dynamic-share`).
-            "many10k" => {
-                let objects = many_boxes(|_| DVec3::ZERO);
+            // A thousand, ten thousand, fifty thousand objects: a floor and a grid of small
+            // boxes on it, for the cost of many objects (`animate --dynamic-share`).
+            "many1k" | "many10k" | "many50k" => {
+                let side = match name {
+                    "many1k" => 32,
+                    "many10k" => 100,
+                    _ => 224,
+                };
+                let objects = many_boxes(side, |_| DVec3::ZERO);
                 let defaults = SceneDefaults {
                     eye: DVec3::new(0.0, 12.0, 20.0),
                     target: DVec3::ZERO,
