@@ -45,3 +45,13 @@ pub struct IndexRef {
     /// UINT16 or UINT32.
     pub index_type: vk::IndexType,
 }
+
+/// Bytes of one position in `format` (one of [`POSITION_FORMATS`]): the smallest vertex stride
+/// a mesh of that format can have.
+pub(crate) fn position_bytes(format: vk::Format) -> u32 {
+    match format {
+        vk::Format::R16G16B16A16_SFLOAT => 8,
+        vk::Format::R32G32B32_SFLOAT => 12,
+        _ => 16,
+    }
+}

@@ -15,6 +15,7 @@ pub use inputs::{
     AoInputs, AoTarget, NormalEncoding, NormalSpace, DEPTH_INPUT_LAYOUTS, NORMAL_INPUT_LAYOUTS,
 };
 pub use layout::{BrickShape, SlicemapLayout};
+pub(crate) use mesh::position_bytes;
 pub use mesh::{IndexRef, MeshRef, POSITION_FORMATS};
 
 use crate::bounds::Aabb;

@@ -2,7 +2,7 @@
 
 use super::{AoModule, Motion, ObjectDesc, ObjectId};
 use crate::bounds::{overlap_layers, Aabb};
-use crate::desc::POSITION_FORMATS;
+use crate::desc::{position_bytes, POSITION_FORMATS};
 use crate::error::{Error, Result};
 use crate::passes::slab::VoxelDraw;
 use crate::passes::voxelize_surface::check_surface_mesh;
@@ -44,11 +44,7 @@ impl AoModule {
             )));
         }
         let m = &desc.mesh;
-        let position_bytes = match m.position_format {
-            vk::Format::R16G16B16A16_SFLOAT => 8,
-            vk::Format::R32G32B32_SFLOAT => 12,
-            _ => 16,
-        };
+        let position_bytes = position_bytes(m.position_format);
         if m.vertex_stride < position_bytes {
             return Err(Error::InvalidArgument(format!(
                 "object '{}': vertex stride {} is smaller than a {:?} position ({position_bytes} bytes)",

@@ -10,7 +10,7 @@
 //! [`POSITION_FORMATS`] at any stride and offset, 16- or 32-bit indices, triangle lists.
 
 use super::slab::{VoxelDraw, SLAB_FORMAT};
-use crate::desc::{MeshRef, POSITION_FORMATS};
+use crate::desc::{position_bytes, MeshRef, POSITION_FORMATS};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::passes::voxelize_surface::{SurfaceVoxelizer, ThinSolidWidth};
@@ -250,8 +250,10 @@ impl VoxelizePass {
                     name: "voxelize",
                     vertex: shaders::VOXELIZE_VERT,
                     fragment: shaders::VOXELIZE_FRAG[(n - 1) as usize],
-                    // Set per draw: the host's meshes have any stride.
-                    vertex_stride: 16,
+                    // Set per draw: the host's meshes have any stride. The static one is the
+                    // smallest a position of this format allows, so that a layer that sizes
+                    // vertex reads by it (Khronos 1.3.239 does) never reads past a mesh.
+                    vertex_stride: position_bytes(format),
                     attributes: &[attribute],
                     color_formats: &formats,
                     depth_format: None,

@@ -15,7 +15,7 @@
 //! 32-bit) read their indices from the index buffer bound as storage too (STORAGE_BUFFER usage).
 
 use super::slab::{VoxelDraw, SLAB_FORMAT};
-use crate::desc::{Estimator, MeshRef};
+use crate::desc::{position_bytes, Estimator, MeshRef};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
@@ -343,7 +343,7 @@ impl SurfaceVoxelizer {
                         name: "voxelize surfaces",
                         vertex: shaders::VOXELIZE_SURFACE_VERT,
                         fragment: shaders::VOXELIZE_SURFACE_FRAG[(n - 1) as usize],
-                        vertex_stride: 16,
+                        vertex_stride: position_bytes(format),
                         attributes: &[attribute],
                         color_formats: &formats,
                         logic_op: Some(vk::LogicOp::OR),
