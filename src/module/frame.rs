@@ -842,15 +842,8 @@ impl AoModule {
         offset: vk::DeviceSize,
         size: vk::DeviceSize,
     ) -> Result<()> {
-        self.check_open(cmd, Some(slot))?;
-        let bent = self.gpu.screen.images[slot].bent.as_ref().ok_or_else(|| {
-            Error::InvalidArgument("the module was built without bent normals".into())
-        })?;
-        check_readback("bent-normal", bent, offset, size)?;
-        let prev = self.live.slots[slot].bent;
-        let access = unsafe { bent.record_copy_to_buffer(cmd, prev, buffer, offset) };
-        self.live.slots[slot].bent = access;
-        Ok(())
+        let copy = (buffer, offset, size);
+        unsafe { self.record_slot_image_readback(cmd, slot, SlotImage::Bent, copy) }
     }
 
     /// Timings of the slot's last frame, without waiting: read them once the host knows that
@@ -889,13 +882,8 @@ impl AoModule {
         offset: vk::DeviceSize,
         size: vk::DeviceSize,
     ) -> Result<()> {
-        self.check_open(cmd, Some(slot))?;
-        let ao = &self.gpu.screen.images[slot].ao;
-        check_readback("AO", ao, offset, size)?;
-        let prev = self.live.slots[slot].ao;
-        let access = unsafe { ao.record_copy_to_buffer(cmd, prev, buffer, offset) };
-        self.live.slots[slot].ao = access;
-        Ok(())
+        let copy = (buffer, offset, size);
+        unsafe { self.record_slot_image_readback(cmd, slot, SlotImage::Ao, copy) }
     }
 
     /// Records a copy of the slot's AO samples (RGBA32F: AO, then the sample's plane; before
@@ -913,17 +901,47 @@ impl AoModule {
         offset: vk::DeviceSize,
         size: vk::DeviceSize,
     ) -> Result<()> {
+        let copy = (buffer, offset, size);
+        unsafe { self.record_slot_image_readback(cmd, slot, SlotImage::Samples, copy) }
+    }
+
+    /// Records a copy of one of the slot's images into `copy`'s buffer (from its offset, at
+    /// least its size), ordered after the image's last access, which becomes the copy.
+    ///
+    /// # Errors
+    /// As [`Self::record_ao_readback`]; [`Error::InvalidArgument`] when the module has no
+    /// such image.
+    ///
+    /// # Safety
+    /// As [`Self::record_ao_readback`].
+    unsafe fn record_slot_image_readback(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        slot: usize,
+        which: SlotImage,
+        (buffer, offset, size): (vk::Buffer, vk::DeviceSize, vk::DeviceSize),
+    ) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
-        let samples = self.gpu.screen.images[slot]
-            .samples
-            .as_ref()
-            .ok_or_else(|| {
-                Error::InvalidArgument("the AO pass writes no samples in this configuration".into())
-            })?;
-        check_readback("samples", samples, offset, size)?;
-        let prev = self.live.slots[slot].samples;
-        let access = unsafe { samples.record_copy_to_buffer(cmd, prev, buffer, offset) };
-        self.live.slots[slot].samples = access;
+        let images = &self.gpu.screen.images[slot];
+        let access = &mut self.live.slots[slot];
+        let (name, image, last, missing) = match which {
+            SlotImage::Ao => ("AO", Some(&images.ao), &mut access.ao, ""),
+            SlotImage::Bent => (
+                "bent-normal",
+                images.bent.as_ref(),
+                &mut access.bent,
+                "the module was built without bent normals",
+            ),
+            SlotImage::Samples => (
+                "samples",
+                images.samples.as_ref(),
+                &mut access.samples,
+                "the AO pass writes no samples in this configuration",
+            ),
+        };
+        let image = image.ok_or_else(|| Error::InvalidArgument(missing.into()))?;
+        check_readback(name, image, offset, size)?;
+        *last = unsafe { image.record_copy_to_buffer(cmd, *last, buffer, offset) };
         Ok(())
     }
 
@@ -983,6 +1001,15 @@ impl AoModule {
         };
         Ok(())
     }
+}
+
+/// The slot's images a readback copies.
+#[derive(Debug, Clone, Copy)]
+enum SlotImage {
+    Ao,
+    Bent,
+    #[cfg_attr(not(feature = "tooling"), allow(dead_code))]
+    Samples,
 }
 
 /// A readback of `image` needs room for every texel, at an offset of whole texels.
