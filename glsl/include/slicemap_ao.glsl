@@ -76,9 +76,16 @@ uvec4 slicemap_ao_texel(int l, int i) {
     return texelFetch(slicemap_ao_level5, i);
 }
 
-// A level's brick texels, each fetched once while the reads stay in it.
+// A level's storage, read once from the uniform block, and the brick texel read last.
 struct SlicemapAoReader {
     int level;
+    ivec3 size;   // bricks along u, v; window layers
+    ivec2 wrap;   // storage brick of the window's first brick
+    ivec2 brick;  // a brick's columns along u, v
+    int bits;     // a window's slices
+    int stride;   // slices from one window layer to the next
+    ivec2 brick_log; // log2 of brick (every layout's sizes are powers of two)
+    int stride_log;
     int key;
     uvec4 texel;
 };
@@ -86,33 +93,54 @@ struct SlicemapAoReader {
 SlicemapAoReader slicemap_ao_reader(int level) {
     SlicemapAoReader r;
     r.level = level;
+    r.size = slicemap_ao_query.level[level].size.xyz;
+    r.wrap = slicemap_ao_query.level[level].wrap.xy;
+    r.brick = slicemap_ao_query.brick.xy;
+    r.bits = slicemap_ao_query.brick.z;
+    r.stride = slicemap_ao_query.brick.w;
+    r.brick_log = findLSB(r.brick);
+    r.stride_log = findLSB(r.stride);
     r.key = -1;
     r.texel = uvec4(0u);
     return r;
 }
 
-// Whether voxel v of the reader's level is filled, read from window layer `layer` (which
-// holds v.z; empty outside the grid, as the AO pass reads it).
-bool slicemap_ao_filled(inout SlicemapAoReader r, ivec3 v, int layer) {
-    SlicemapAoLevel lv = slicemap_ao_query.level[r.level];
-    ivec2 brick_size = slicemap_ao_query.brick.xy;
-    ivec2 brick = v.xy / brick_size;
-    if (any(lessThan(v.xy, ivec2(0))) || any(greaterThanEqual(brick, lv.size.xy)) || layer < 0
-        || layer >= lv.size.z) {
-        return false;
+// Column `col`'s slices in window layer `layer`: bit k is slice layer * stride + k (0 outside
+// the grid, as the AO pass reads it).
+uint slicemap_ao_column(inout SlicemapAoReader r, ivec2 col, int layer) {
+    if (any(lessThan(col, ivec2(0))) || layer < 0 || layer >= r.size.z) {
+        return 0u;
     }
-    int bits = slicemap_ao_query.brick.z;
+    ivec2 brick = col >> r.brick_log;
+    if (any(greaterThanEqual(brick, r.size.xy))) {
+        return 0u;
+    }
     // Cascade levels are stored toroidally, whole bricks wrapping.
-    ivec2 stored = brick + lv.wrap.xy;
-    stored -= lv.size.xy * ivec2(greaterThanEqual(stored, lv.size.xy));
-    int key = (layer * lv.size.y + stored.y) * lv.size.x + stored.x;
+    ivec2 stored = brick + r.wrap;
+    stored -= r.size.xy * ivec2(greaterThanEqual(stored, r.size.xy));
+    int key = (layer * r.size.y + stored.y) * r.size.x + stored.x;
     if (key != r.key) {
         r.key = key;
         r.texel = slicemap_ao_texel(r.level, key);
     }
-    ivec2 within = v.xy - brick * brick_size;
-    int bit = ((within.y * brick_size.x + within.x) * bits + v.z - layer * slicemap_ao_query.brick.w) & 127;
-    return ((r.texel[bit >> 5] >> uint(bit & 31)) & 1u) != 0u;
+    ivec2 within = col - brick * r.brick;
+    int bit = (within.y * r.brick.x + within.x) * r.bits;
+    uint word = r.texel[bit >> 5] >> uint(bit & 31);
+    return r.bits >= 32 ? word : word & ((1u << uint(r.bits)) - 1u);
+}
+
+// Whether voxel v is filled, read from window layer `layer` (which holds v.z).
+bool slicemap_ao_filled(inout SlicemapAoReader r, ivec3 v, int layer) {
+    uint column = slicemap_ao_column(r, v.xy, layer);
+    int k = v.z - (layer << r.stride_log);
+    return k >= 0 && k < 32 && ((column >> uint(k)) & 1u) != 0u;
+}
+
+// The sum of the indices of `word`'s set bits: bit p of each index, counted per bit plane.
+int slicemap_ao_index_sum(uint word) {
+    return bitCount(word & 0xaaaaaaaau) + 2 * bitCount(word & 0xccccccccu)
+        + 4 * bitCount(word & 0xf0f0f0f0u) + 8 * bitCount(word & 0xff00ff00u)
+        + 16 * bitCount(word & 0xffff0000u);
 }
 
 // The sphere estimator on `level`: the empty fraction of the ball of `radius` voxels about c
@@ -138,7 +166,8 @@ float slicemap_ao_sphere(int level, vec3 c, float radius, out vec3 moment, out f
     int windows = max(int(ceil((float(stride) + 2.0 * R) / float(bits))), 1);
     int layer0 = int(floor((c.z - R) / float(stride)));
     float cw = clamp(c.z - float(layer0 * stride), R, float(windows * bits) - R - 1.0 / 64.0);
-    int first_slice = layer0 * stride;
+    int layer_step = bits / stride;
+    int bits_log = findLSB(bits);
     int reach = min(int(ceil(R + 0.5)) - 1, SLICEMAP_AO_MAX_REACH);
     ivec2 cell = ivec2(floor(c.xy));
     SlicemapAoReader reader = slicemap_ao_reader(level);
@@ -160,16 +189,18 @@ float slicemap_ao_sphere(int level, vec3 c, float radius, out vec3 moment, out f
             ivec2 col = cell + ivec2(i, j);
             int count = 0, index_sum = 0;
             bool b0 = false, b1 = false;
-            for (int r = r0; r <= r1; ++r) {
-                int s = first_slice + r;
-                // From the window the AO pass reads slice s from: its (r / bits)-th.
-                int layer = layer0 + (r / bits) * (bits / stride);
-                if (slicemap_ao_filled(reader, ivec3(col, s), layer)) {
-                    count += 1;
-                    index_sum += r;
-                    b0 = b0 || r == r0;
-                    b1 = b1 || r == r1;
-                }
+            // Slices r0 .. r1 from the windows the AO pass reads them from: the w-th holds
+            // slices w * bits .. (w + 1) * bits - 1 (from the first window's first).
+            for (int w = r0 >> bits_log; w <= r1 >> bits_log; ++w) {
+                uint column = slicemap_ao_column(reader, col, layer0 + w * layer_step);
+                int lo = max(r0 - w * bits, 0), hi = min(r1 - w * bits, bits - 1);
+                uint below_hi = hi >= 31 ? 0xffffffffu : (1u << uint(hi + 1)) - 1u;
+                uint kept = column & below_hi & ~((1u << uint(lo)) - 1u);
+                int n = bitCount(kept);
+                count += n;
+                index_sum += slicemap_ao_index_sum(kept) + w * bits * n;
+                b0 = b0 || (r0 >= w * bits && ((column >> uint(r0 - w * bits)) & 1u) != 0u);
+                b1 = b1 || (r1 < (w + 1) * bits && ((column >> uint(r1 - w * bits)) & 1u) != 0u);
             }
             float g0 = (w0 - k0) * float(b0), g1 = (1.0 - (w1 - k1)) * float(b1);
             float filled = float(count) - g0 - g1;
@@ -209,6 +240,7 @@ float slicemap_ao_cosine(int level, vec3 p, vec3 n, float radius, int phase, int
     }
     phases = clamp(phases, 1, 4);
     int visible = 0, marched = 0;
+    SlicemapAoReader reader = slicemap_ao_reader(level);
     for (int k = clamp(phase, 0, phases - 1); k < count; k += phases) {
         vec3 d;
         if (point) {
@@ -225,12 +257,11 @@ float slicemap_ao_cosine(int level, vec3 p, vec3 n, float radius, int phase, int
         int layer_back = d.z < 0.0 ? layer_step - 1 : 0;
         vec3 step = d * step_length;
         vec3 q = o;
-        SlicemapAoReader reader = slicemap_ao_reader(level);
         bool blocked = false;
         for (int s = 0; s < steps; ++s) {
             q += step;
             ivec3 v = ivec3(floor(q));
-            int layer = v.z < 0 ? -1 : max(v.z / stride - layer_back, 0);
+            int layer = v.z < 0 ? -1 : max((v.z >> reader.stride_log) - layer_back, 0);
             blocked = slicemap_ao_filled(reader, v, layer);
             if (blocked) {
                 break;
