@@ -31,8 +31,7 @@ fn main() -> slicemap_ao::Result<()> {
             estimator,
             ..HostOptions::default()
         };
-        let mut r =
-            SlicemapAo::with_options(&ctx, &scene, settings, |_| Motion::Dynamic, options)?;
+        let mut r = SlicemapAo::with_options(&ctx, &scene, settings, |_| Motion::Dynamic, options)?;
         let (_, surfaces) = r.render_surfaces(&camera)?;
         let surface: Vec<QueryPoint> = surfaces
             .iter()
