@@ -5,6 +5,7 @@ use super::objects::PlacedDraw;
 #[cfg(test)]
 use super::SkipBarrier;
 use super::{AoModule, Gpu, Motion, OpenFrame, Pass, PassTimings, Tracked};
+use crate::bounds::Aabb;
 use crate::cascade::{Cascade, ColumnRect, Placement};
 use crate::desc::{AoInputs, AoTarget};
 use crate::error::{Error, Result};
@@ -36,20 +37,10 @@ fn regions(
     let voxel = cascade.voxel(level);
     let grid = cascade.window(level, placement);
     let [ua, va, _] = grid.axes();
-    // With many rectangles (static changes here and there), the draws sorted by where their
-    // boxes start along u, so that each piece tests only those that can reach it; boxes
-    // wider than an eighth of the window (a floor) are tested by every piece.
-    let wide = (cascade.dims()[0] as f64 * voxel) / 8.0;
-    let width = |d: &PlacedDraw| d.world_bounds.max[ua] - d.world_bounds.min[ua];
-    let (mut narrow, wide_draws): (Vec<usize>, Vec<usize>) =
-        (0..draws.len()).partition(|&i| width(&draws[i]) <= wide);
-    // The widest narrow box: how far before a piece a narrow box may start and reach it.
-    let reach_back = narrow.iter().map(|&i| width(&draws[i])).fold(0.0, f64::max);
-    if rects.len() > 1 {
-        narrow.sort_by(|&a, &b| {
-            draws[a].world_bounds.min[ua].total_cmp(&draws[b].world_bounds.min[ua])
-        });
-    }
+    // With many rectangles (static changes here and there), an index of the draws by where
+    // their boxes start along u, so that each piece tests only those that can reach it.
+    let by_start = (rects.len() > 1)
+        .then(|| DrawsByStart::new(draws, ua, cascade.dims()[0] as f64 * voxel / 8.0));
     let mut out = Vec::new();
     for rect in rects {
         for piece in cascade.pieces(level, placement, *rect) {
@@ -64,23 +55,20 @@ fn regions(
             reach.max += DVec3::splat(voxel);
             // (A single grid's whole window takes every draw, in order.)
             let whole = !cascade.scrolls() && *rect == cascade.columns(placement);
-            let candidates: Vec<usize> = if whole || rects.len() == 1 {
-                (0..draws.len()).collect()
-            } else {
-                // Narrow boxes start at most `reach_back` before the piece to reach it.
-                let start = |i: &usize| draws[*i].world_bounds.min[ua];
-                let lo = narrow.partition_point(|i| start(i) < reach.min[ua] - reach_back);
-                let hi = narrow.partition_point(|i| start(i) <= reach.max[ua]);
-                let mut c: Vec<usize> = wide_draws.iter().chain(&narrow[lo..hi]).copied().collect();
-                c.sort_unstable();
-                c
+            let piece_draws = match &by_start {
+                Some(index) => index
+                    .reaching(draws, ua, &reach)
+                    .into_iter()
+                    .map(|i| &draws[i])
+                    .filter(|d| d.world_bounds.meets(&reach))
+                    .map(|d| d.in_region(&piece.voxel_from_world, voxel))
+                    .collect(),
+                None => draws
+                    .iter()
+                    .filter(|d| whole || d.world_bounds.meets(&reach))
+                    .map(|d| d.in_region(&piece.voxel_from_world, voxel))
+                    .collect(),
             };
-            let piece_draws = candidates
-                .into_iter()
-                .map(|i| &draws[i])
-                .filter(|d| whole || d.world_bounds.meets(&reach))
-                .map(|d| d.in_region(&piece.voxel_from_world, voxel))
-                .collect();
             out.push(VoxelRegion {
                 offset: piece.offset,
                 extent: piece.extent,
@@ -90,6 +78,49 @@ fn regions(
     }
     // Pieces of one rectangle are disjoint; of two band rectangles too.
     out
+}
+
+/// Draws indexed by where their world boxes start along axis `u`: boxes at most `wide` long
+/// along it sorted by their start, the longer ones (a floor) apart.
+struct DrawsByStart {
+    narrow: Vec<usize>,
+    wide: Vec<usize>,
+    /// The longest narrow box: how far before a piece a narrow box may start and reach it.
+    reach_back: f64,
+}
+
+impl DrawsByStart {
+    fn new(draws: &[PlacedDraw], u: usize, wide: f64) -> Self {
+        let length = |i: &usize| draws[*i].world_bounds.max[u] - draws[*i].world_bounds.min[u];
+        let (mut narrow, wide): (Vec<usize>, Vec<usize>) =
+            (0..draws.len()).partition(|i| length(i) <= wide);
+        let reach_back = narrow.iter().map(length).fold(0.0, f64::max);
+        let start = |i: &usize| draws[*i].world_bounds.min[u];
+        narrow.sort_by(|a, b| start(a).total_cmp(&start(b)));
+        Self {
+            narrow,
+            wide,
+            reach_back,
+        }
+    }
+
+    /// The draws (in their order) whose boxes may reach `reach` along u: a superset of those
+    /// that meet it.
+    fn reaching(&self, draws: &[PlacedDraw], u: usize, reach: &Aabb) -> Vec<usize> {
+        let start = |i: &usize| draws[*i].world_bounds.min[u];
+        let lo = self
+            .narrow
+            .partition_point(|i| start(i) < reach.min[u] - self.reach_back);
+        let hi = self.narrow.partition_point(|i| start(i) <= reach.max[u]);
+        let mut c: Vec<usize> = self
+            .wide
+            .iter()
+            .chain(&self.narrow[lo..hi])
+            .copied()
+            .collect();
+        c.sort_unstable();
+        c
+    }
 }
 
 impl AoModule {
