@@ -557,6 +557,15 @@ impl SlicemapAo {
         &mut self,
         camera: &Camera,
     ) -> Result<(Vec<f32>, Vec<f32>, PassTimings)> {
+        self.render_reading_gbuffer(camera, None)
+    }
+
+    /// [`Self::render_with_depth`], also copying the normal image into `normals` when given.
+    fn render_reading_gbuffer(
+        &mut self,
+        camera: &Camera,
+        normals: Option<&Buffer>,
+    ) -> Result<(Vec<f32>, Vec<f32>, PassTimings)> {
         if self.gbuffer.layout.depth_format != vk::Format::D32_SFLOAT {
             return Err(Error::InvalidArgument(
                 "depth readback needs a D32_SFLOAT G-buffer".into(),
@@ -579,9 +588,14 @@ impl SlicemapAo {
         let cmd = self.submit.begin()?;
         self.record(cmd, camera)?;
         self.record_ao_readback(cmd)?;
-        // SAFETY: `cmd` is the one-shot's, recording; the buffer holds the depth image and
-        // outlives the frame's wait.
-        unsafe { self.gbuffer.record_depth_readback(cmd, &depth_buffer) };
+        // SAFETY: `cmd` is the one-shot's, recording; the buffers hold the images and outlive
+        // the frame's wait.
+        unsafe {
+            self.gbuffer.record_depth_readback(cmd, &depth_buffer);
+            if let Some(normals) = normals {
+                self.gbuffer.record_normal_readback(cmd, normals);
+            }
+        }
         self.submit_frame()?;
         let depth = depth_buffer
             .mapped()?
@@ -615,31 +629,13 @@ impl SlicemapAo {
             vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuToCpu,
         )?;
-        let depths = Buffer::new(
-            &self.ctx,
-            "depth readback",
-            (w * h * 4) as u64,
-            vk::BufferUsageFlags::TRANSFER_DST,
-            MemoryLocation::GpuToCpu,
-        )?;
-        let cmd = self.submit.begin()?;
-        self.record(cmd, camera)?;
-        self.record_ao_readback(cmd)?;
-        // SAFETY: `cmd` is the one-shot's, recording; the buffers hold the images and outlive
-        // the frame's wait.
-        unsafe {
-            self.gbuffer.record_depth_readback(cmd, &depths);
-            self.gbuffer.record_normal_readback(cmd, &normals);
-        }
-        self.submit_frame()?;
+        let (ao, depth, _) = self.render_reading_gbuffer(camera, Some(&normals))?;
         let world_from_clip = self.world_from_clip(camera);
-        let depth = depths.mapped()?;
         let normal = normals.mapped()?;
         let half = |i: usize| f16_to_f32(u16::from_ne_bytes([normal[i], normal[i + 1]])) as f64;
         let surfaces = (0..w * h)
             .map(|i| {
-                let d = &depth[4 * i..4 * i + 4];
-                let z = f32::from_ne_bytes([d[0], d[1], d[2], d[3]]) as f64;
+                let z = depth[i] as f64;
                 if z == 0.0 {
                     return None;
                 }
@@ -653,7 +649,7 @@ impl SlicemapAo {
                 Some((world_from_clip.project_point3(ndc), n))
             })
             .collect();
-        Ok((self.read_ao()?, surfaces))
+        Ok((ao, surfaces))
     }
 
     /// Renders one frame like [`Self::render`] and returns the AO pass's samples, before the
