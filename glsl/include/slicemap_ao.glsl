@@ -24,6 +24,8 @@
 //   vec3 slicemap_bent_normal(vec3 world_pos, vec3 world_normal)
 //       The estimator's bent normal (unit, world space), as the AO pass writes it when the
 //       module has bent normals (the query needs no bent-normal option).
+//   float slicemap_ao_bent(vec3 world_pos, vec3 world_normal, out vec3 bent_normal)
+//       Both of the above from one walk over the voxels.
 //
 // Points outside every level's window read as unoccluded (1; the normal as bent normal). The
 // loops take their bounds from the module's uniform block, which the module checked and
@@ -369,6 +371,10 @@ float slicemap_ao(vec3 world_pos, vec3 world_normal) {
 float slicemap_ao_point(vec3 world_pos) {
     vec3 bent;
     return slicemap_ao_blend(world_pos, vec3(0.0), SLICEMAP_AO_POINT, 0, 1, bent);
+}
+
+float slicemap_ao_bent(vec3 world_pos, vec3 world_normal, out vec3 bent_normal) {
+    return slicemap_ao_blend(world_pos, world_normal, SLICEMAP_AO_SURFACE, 0, 1, bent_normal);
 }
 
 vec3 slicemap_bent_normal(vec3 world_pos, vec3 world_normal) {

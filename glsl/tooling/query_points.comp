@@ -12,7 +12,8 @@ layout(local_size_x = 64) in;
 layout(set = 0, binding = 0, std430) readonly buffer Points {
     vec4 data[];
 } points;
-// Per point: (AO, bent normal xyz); the bent normal is 0 for point queries.
+// Per point: (AO, bent normal xyz); the bent normal is 0 for point queries and for a subset of
+// the directions.
 layout(set = 0, binding = 1, std430) writeonly buffer Results {
     vec4 data[];
 } results;
@@ -32,9 +33,13 @@ void main() {
     vec4 result;
     if (phases == 0) {
         result = vec4(slicemap_ao_point(position.xyz), vec3(0.0));
+    } else if (phases == 1) {
+        vec3 bent;
+        float ao = slicemap_ao_bent(position.xyz, normal.xyz, bent);
+        result = vec4(ao, bent);
     } else {
         float ao = slicemap_ao_directions(position.xyz, normal.xyz, int(position.w), phases);
-        result = vec4(ao, slicemap_bent_normal(position.xyz, normal.xyz));
+        result = vec4(ao, vec3(0.0));
     }
     results.data[i] = result;
 }

@@ -54,7 +54,8 @@ impl QueryPoint {
 pub struct QueryValue {
     /// `slicemap_ao` (or `slicemap_ao_directions`), or `slicemap_ao_point` without a normal.
     pub ao: f32,
-    /// `slicemap_bent_normal` (world space, unit); zero for a point query.
+    /// `slicemap_bent_normal` (world space, unit); zero for a point query and for a subset of
+    /// the directions (`phase.1` above 1).
     pub bent_normal: [f32; 3],
 }
 
