@@ -1,11 +1,11 @@
 //! Recording a frame: voxelize, repack and AO into the host's command buffer, with the barriers
 //! between them and a timestamp pair around each; the frame's lifecycle (begun, submitted).
 
-use super::objects::PlacedDraw;
+use super::objects::DrawPlace;
 #[cfg(test)]
 use super::SkipBarrier;
-use super::{AoModule, Gpu, Motion, OpenFrame, Pass, PassTimings, Tracked};
-use crate::bounds::Aabb;
+use super::{AoModule, Gpu, OpenFrame, Pass, PassTimings, Tracked};
+use crate::bounds::BoxIndex;
 use crate::cascade::{Cascade, ColumnRect, Placement};
 use crate::desc::{AoInputs, AoTarget};
 use crate::error::{Error, Result};
@@ -26,21 +26,23 @@ pub(super) struct LevelSlot {
 }
 
 /// The voxelizer's regions for `rects` of `level`'s window at `placement`: each rectangle's
-/// storage pieces with the draws whose world boxes reach them (all draws for a single grid).
-fn regions(
+/// storage pieces with the draws whose world boxes reach them (all draws for a single grid's
+/// whole window), in the draws' order. `index`, when given, holds the draws' boxes by
+/// position: a piece then looks at the draws near it rather than at all of them.
+fn regions<D: DrawPlace>(
     cascade: &Cascade,
     level: u32,
     placement: Placement,
     rects: &[ColumnRect],
-    draws: &[PlacedDraw],
+    draws: &[D],
+    index: Option<&BoxIndex>,
 ) -> Vec<VoxelRegion> {
     let voxel = cascade.voxel(level);
     let grid = cascade.window(level, placement);
     let [ua, va, _] = grid.axes();
-    // With many rectangles (static changes here and there), an index of the draws by where
-    // their boxes start along u, so that each piece tests only those that can reach it.
-    let by_start = (rects.len() > 1)
-        .then(|| DrawsByStart::new(draws, ua, cascade.dims()[0] as f64 * voxel / 8.0));
+    // A cell of the index costs about as much to look at as a few boxes to test.
+    let max_cells = draws.len() / 4;
+    let mut near = Vec::new();
     let mut out = Vec::new();
     for rect in rects {
         for piece in cascade.pieces(level, placement, *rect) {
@@ -55,16 +57,17 @@ fn regions(
             reach.max += DVec3::splat(voxel);
             // (A single grid's whole window takes every draw, in order.)
             let whole = !cascade.scrolls() && *rect == cascade.columns(placement);
-            let piece_draws = match &by_start {
-                Some(index) => index
-                    .reaching(draws, ua, &reach)
-                    .into_iter()
-                    .map(|i| &draws[i])
+            let indexed = !whole && index.is_some_and(|i| i.near(&reach, max_cells, &mut near));
+            let piece_draws = match indexed {
+                true => near
+                    .iter()
+                    .filter_map(|&i| draws[i as usize].placed())
                     .filter(|d| d.world_bounds.meets(&reach))
                     .map(|d| d.in_region(&piece.voxel_from_world, voxel))
                     .collect(),
-                None => draws
+                false => draws
                     .iter()
+                    .filter_map(DrawPlace::placed)
                     .filter(|d| whole || d.world_bounds.meets(&reach))
                     .map(|d| d.in_region(&piece.voxel_from_world, voxel))
                     .collect(),
@@ -78,49 +81,6 @@ fn regions(
     }
     // Pieces of one rectangle are disjoint; of two band rectangles too.
     out
-}
-
-/// Draws indexed by where their world boxes start along axis `u`: boxes at most `wide` long
-/// along it sorted by their start, the longer ones (a floor) apart.
-struct DrawsByStart {
-    narrow: Vec<usize>,
-    wide: Vec<usize>,
-    /// The longest narrow box: how far before a piece a narrow box may start and reach it.
-    reach_back: f64,
-}
-
-impl DrawsByStart {
-    fn new(draws: &[PlacedDraw], u: usize, wide: f64) -> Self {
-        let length = |i: &usize| draws[*i].world_bounds.max[u] - draws[*i].world_bounds.min[u];
-        let (mut narrow, wide): (Vec<usize>, Vec<usize>) =
-            (0..draws.len()).partition(|i| length(i) <= wide);
-        let reach_back = narrow.iter().map(length).fold(0.0, f64::max);
-        let start = |i: &usize| draws[*i].world_bounds.min[u];
-        narrow.sort_by(|a, b| start(a).total_cmp(&start(b)));
-        Self {
-            narrow,
-            wide,
-            reach_back,
-        }
-    }
-
-    /// The draws (in their order) whose boxes may reach `reach` along u: a superset of those
-    /// that meet it.
-    fn reaching(&self, draws: &[PlacedDraw], u: usize, reach: &Aabb) -> Vec<usize> {
-        let start = |i: &usize| draws[*i].world_bounds.min[u];
-        let lo = self
-            .narrow
-            .partition_point(|i| start(i) < reach.min[u] - self.reach_back);
-        let hi = self.narrow.partition_point(|i| start(i) <= reach.max[u]);
-        let mut c: Vec<usize> = self
-            .wide
-            .iter()
-            .chain(&self.narrow[lo..hi])
-            .copied()
-            .collect();
-        c.sort_unstable();
-        c
-    }
 }
 
 impl AoModule {
@@ -282,18 +242,11 @@ impl AoModule {
     pub unsafe fn record_voxelize(&mut self, cmd: vk::CommandBuffer, slot: usize) -> Result<()> {
         self.check_open(cmd, Some(slot))?;
         let generation = self.static_generation;
-        if self
-            .static_draws
-            .as_ref()
-            .is_none_or(|(g, _)| *g != generation)
-        {
-            self.static_draws = Some((generation, self.placed_draws(Motion::Static)));
-        }
-        let dynamics = self.placed_draws(Motion::Dynamic);
+        let dynamics = self.dynamic_draws();
         let timed = self.first_record_of(Pass::Voxelize);
         let camera = self.camera.unwrap_or_else(|| self.desc.bounds.centre());
         let ahead = self.camera_ahead;
-        let statics = self.static_draws.as_ref().map_or(&[][..], |(_, d)| &d[..]);
+        let statics = &self.statics;
         let static_count = statics.len();
         let g = &mut self.gpu;
         let cascade = &g.cascade;
@@ -325,10 +278,18 @@ impl AoModule {
                 },
                 None => vec![cascade.columns(placement)],
             };
-            let static_regions = (!static_rects.is_empty())
-                .then(|| regions(cascade, level, placement, &static_rects, statics));
+            let static_regions = (!static_rects.is_empty()).then(|| {
+                regions(
+                    cascade,
+                    level,
+                    placement,
+                    &static_rects,
+                    statics.places(),
+                    Some(statics.index()),
+                )
+            });
             let whole = [cascade.columns(placement)];
-            let dynamic_regions = regions(cascade, level, placement, &whole, &dynamics);
+            let dynamic_regions = regions(cascade, level, placement, &whole, &dynamics, None);
             // A single grid voxelizes its slot's slabs every frame, as it always has; a cascade
             // level only when dynamic objects reach it.
             let any_dynamic = dynamic_regions.iter().any(|r| !r.draws.is_empty());

@@ -19,6 +19,7 @@ use std::sync::Arc;
 mod frame;
 mod objects;
 mod query;
+mod statics;
 mod timings;
 
 pub use crate::desc::{ModuleDesc, Motion, ObjectDesc};
@@ -28,8 +29,9 @@ pub(crate) use timings::median;
 pub use timings::{Pass, PassTimings};
 
 use frame::LevelSlot;
-use objects::{Object, PlacedDraw, StaticLog};
+use objects::Objects;
 use query::QuerySets;
+use statics::{StaticDraws, StaticLog};
 
 /// Handle of an object in one [`AoModule`](AoModule), returned by
 /// [`AoModule::add_object`](AoModule::add_object); ids are not
@@ -116,16 +118,15 @@ pub struct AoModule {
     static_generation: u64,
     /// Where those changes were, for static slabs that need only their columns again.
     static_log: StaticLog,
-    /// The static objects' draws (transforms not yet composed with a level's) and the
-    /// generation they were made for: overlap layers are computed once per change.
-    static_draws: Option<(u64, Vec<PlacedDraw>)>,
+    /// The static objects' draws (transforms not yet composed with a level's).
+    statics: StaticDraws,
     /// Where the camera is (world): the cascade levels centre on it. `None`: the scene's
     /// centre.
     camera: Option<glam::DVec3>,
     /// How far the cascade windows lead the camera, in window sizes, along the view's
     /// direction across the depth axis (zero: centred on the camera).
     camera_ahead: glam::DVec3,
-    objects: Vec<(ObjectId, Object)>,
+    objects: Objects,
     next_id: u64,
     desc: ModuleDesc,
     /// The host's images counted in the memory check.
@@ -352,10 +353,10 @@ impl AoModule {
             in_flight: vec![false; slots],
             static_generation: 0,
             static_log: StaticLog::default(),
-            static_draws: None,
+            statics: StaticDraws::default(),
             camera: None,
             camera_ahead: glam::DVec3::ZERO,
-            objects: Vec::new(),
+            objects: Objects::default(),
             next_id: 0,
             desc: *desc,
             host_bytes,

@@ -12,11 +12,23 @@ use glam::DMat4;
 pub(super) struct Object {
     pub(super) desc: ObjectDesc,
     pub(super) world_bounds: Aabb,
+    /// A static object's place among the static draws.
+    static_place: Option<u32>,
+}
+
+impl Object {
+    pub(super) fn new(desc: ObjectDesc) -> Self {
+        Self {
+            world_bounds: desc.bounds.transformed(&desc.world_from_object),
+            desc,
+            static_place: None,
+        }
+    }
 }
 
 impl AoModule {
     /// Adds an object; it is voxelized from the next [`Self::record_voxelize`] on (a static one
-    /// marks the static cache for rebuilding).
+    /// makes the static cache voxelize the columns its box covers again).
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] when the mesh's count is not a multiple of 3, its position format
@@ -93,16 +105,18 @@ impl AoModule {
         }
         let id = ObjectId(self.next_id);
         self.next_id += 1;
-        let world_bounds = desc.bounds.transformed(&desc.world_from_object);
-        if desc.motion == Motion::Static {
-            self.static_changed(&[world_bounds]);
+        let mut object = Object::new(desc);
+        if object.desc.motion == Motion::Static {
+            self.static_changed(&[object.world_bounds]);
+            object.static_place = Some(self.statics.insert(&object));
         }
-        self.objects.push((id, Object { desc, world_bounds }));
+        self.objects.push(id, object);
         Ok(id)
     }
 
     /// Moves object `id` (object to world, f64) from the next [`Self::record_voxelize`] on;
-    /// moving a static object rebuilds the static cache.
+    /// moving a static object makes the static cache voxelize the columns its old and new boxes
+    /// cover again.
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] for a non-finite transform or an unknown id.
@@ -112,26 +126,31 @@ impl AoModule {
                 "object transform must be finite".into(),
             ));
         }
-        let o = self.object_mut(id)?;
+        let o = self.objects.get_mut(id)?;
         let before = o.world_bounds;
         o.desc.world_from_object = world_from_object;
         o.world_bounds = o.desc.bounds.transformed(&world_from_object);
         if o.desc.motion == Motion::Static {
             let after = o.world_bounds;
+            if let Some(place) = o.static_place {
+                self.statics.remove(place);
+            }
+            o.static_place = Some(self.statics.insert(o));
             self.static_changed(&[before, after]);
         }
         Ok(())
     }
 
     /// Removes object `id`; later recordings no longer read its buffers (command buffers already
-    /// recorded still do until they complete). Removing a static object rebuilds the static cache.
+    /// recorded still do until they complete). Removing a static object makes the static cache
+    /// voxelize the columns its box covered again.
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] for an unknown id.
     pub fn remove_object(&mut self, id: ObjectId) -> Result<()> {
-        let i = self.object_index(id)?;
-        let (_, o) = self.objects.remove(i);
-        if o.desc.motion == Motion::Static {
+        let o = self.objects.remove(id)?;
+        if let Some(place) = o.static_place {
+            self.statics.remove(place);
             self.static_changed(&[o.world_bounds]);
         }
         if self.objects.is_empty() {
@@ -151,33 +170,19 @@ impl AoModule {
     }
 
     /// A static object changed within `boxes` (world): a new static generation, whose static
-    /// slabs need only those boxes' columns voxelized again (see [`StaticLog`]).
+    /// slabs need only those boxes' columns voxelized again (see [`super::statics::StaticLog`]).
     fn static_changed(&mut self, boxes: &[Aabb]) {
         self.static_generation += 1;
         self.static_log.record(self.static_generation, boxes);
     }
 
-    /// Where object `id` is in the list: ids only grow and objects are pushed in id order, so
-    /// the list stays sorted by id.
-    fn object_index(&self, id: ObjectId) -> Result<usize> {
-        self.objects
-            .binary_search_by_key(&id.0, |(k, _)| k.0)
-            .map_err(|_| Error::InvalidArgument(format!("no object {id:?}")))
-    }
-
-    fn object_mut(&mut self, id: ObjectId) -> Result<&mut Object> {
-        let i = self.object_index(id)?;
-        Ok(&mut self.objects[i].1)
-    }
-
-    /// The objects of one motion class as draws in world space (their transforms still to be
-    /// composed with a level's), with their overlap layers and world boxes.
-    pub(super) fn placed_draws(&self, motion: Motion) -> Vec<PlacedDraw> {
+    /// The dynamic objects as draws in world space (their transforms still to be composed
+    /// with a level's), with their overlap layers and world boxes.
+    pub(super) fn dynamic_draws(&self) -> Vec<PlacedDraw> {
         let objects: Vec<&Object> = self
             .objects
             .iter()
-            .map(|(_, o)| o)
-            .filter(|o| o.desc.motion == motion)
+            .filter(|o| o.desc.motion == Motion::Dynamic)
             .collect();
         // Surfaces are OR-ed in layer 0 and take no part in the colouring.
         let solid_boxes: Vec<Aabb> = objects
@@ -188,22 +193,82 @@ impl AoModule {
         let mut solid_layers = overlap_layers(&solid_boxes).into_iter();
         objects
             .iter()
-            .map(|o| PlacedDraw {
-                world_bounds: o.world_bounds,
-                mean_thickness: o.desc.mean_thickness.filter(|_| !o.desc.surface),
-                draw: VoxelDraw {
-                    mesh: o.desc.mesh,
-                    voxel_from_object: o.desc.world_from_object,
-                    layer: if o.desc.surface {
-                        0
-                    } else {
-                        solid_layers.next().unwrap_or(0)
-                    },
-                    surface: o.desc.surface,
-                    thin_solid_thickness: o.desc.thin_solid_thickness,
-                },
+            .map(|o| {
+                let layer = match o.desc.surface {
+                    true => 0,
+                    false => solid_layers.next().unwrap_or(0),
+                };
+                PlacedDraw::of(o, layer)
             })
             .collect()
+    }
+}
+
+/// The module's objects by id. Ids only grow and objects are pushed in id order, so the list
+/// stays sorted by id; a removed object leaves a gap, closed once gaps outnumber objects, so
+/// that removing from a long list shifts nothing.
+#[derive(Default)]
+pub(super) struct Objects {
+    list: Vec<(ObjectId, Option<Object>)>,
+    live: usize,
+}
+
+impl Objects {
+    /// Adds object `id`, newer than every id added before.
+    pub(super) fn push(&mut self, id: ObjectId, o: Object) {
+        self.list.push((id, Some(o)));
+        self.live += 1;
+    }
+
+    pub(super) fn get_mut(&mut self, id: ObjectId) -> Result<&mut Object> {
+        let i = self.position(id)?;
+        self.list[i].1.as_mut().ok_or_else(|| unknown(id))
+    }
+
+    pub(super) fn remove(&mut self, id: ObjectId) -> Result<Object> {
+        let i = self.position(id)?;
+        let o = self.list[i].1.take().ok_or_else(|| unknown(id))?;
+        self.live -= 1;
+        if self.list.len() > 2 * self.live + 64 {
+            self.list.retain(|(_, o)| o.is_some());
+        }
+        Ok(o)
+    }
+
+    pub(super) fn is_empty(&self) -> bool {
+        self.live == 0
+    }
+
+    /// The objects in id order.
+    pub(super) fn iter(&self) -> impl Iterator<Item = &Object> {
+        self.list.iter().filter_map(|(_, o)| o.as_ref())
+    }
+
+    fn position(&self, id: ObjectId) -> Result<usize> {
+        self.list
+            .binary_search_by_key(&id.0, |(k, _)| k.0)
+            .map_err(|_| unknown(id))
+    }
+}
+
+fn unknown(id: ObjectId) -> Error {
+    Error::InvalidArgument(format!("no object {id:?}"))
+}
+
+/// A place in a list of draws: a draw, or in the static list a free place.
+pub(super) trait DrawPlace {
+    fn placed(&self) -> Option<&PlacedDraw>;
+}
+
+impl DrawPlace for PlacedDraw {
+    fn placed(&self) -> Option<&PlacedDraw> {
+        Some(self)
+    }
+}
+
+impl DrawPlace for Option<PlacedDraw> {
+    fn placed(&self) -> Option<&PlacedDraw> {
+        self.as_ref()
     }
 }
 
@@ -218,6 +283,21 @@ pub(super) struct PlacedDraw {
 }
 
 impl PlacedDraw {
+    /// Object `o`'s draw in overlap layer `layer` (0 for a surface).
+    pub(super) fn of(o: &Object, layer: u32) -> Self {
+        PlacedDraw {
+            world_bounds: o.world_bounds,
+            mean_thickness: o.desc.mean_thickness.filter(|_| !o.desc.surface),
+            draw: VoxelDraw {
+                mesh: o.desc.mesh,
+                voxel_from_object: o.desc.world_from_object,
+                layer,
+                surface: o.desc.surface,
+                thin_solid_thickness: o.desc.thin_solid_thickness,
+            },
+        }
+    }
+
     /// The draw into a region whose voxel coordinates are `voxel_from_world`, on a level of
     /// voxels `voxel` wide.
     pub(super) fn in_region(&self, voxel_from_world: &DMat4, voxel: f64) -> VoxelDraw {
@@ -235,52 +315,5 @@ impl PlacedDraw {
             },
             _ => draw,
         }
-    }
-}
-
-/// The world boxes static changes touched, by the static generation they made: a level whose
-/// static slabs were built at generation g and are still placed where they were needs only the
-/// columns of the boxes logged after g voxelized again. Complete for the generations after
-/// `complete_after`; cleared (and so a full rebuild) past [`StaticLog::MAX_BOXES`] boxes or
-/// after a change it cannot place (`invalidate_static_cache`).
-#[derive(Debug, Default)]
-pub(super) struct StaticLog {
-    boxes: Vec<(u64, Aabb)>,
-    complete_after: u64,
-}
-
-impl StaticLog {
-    /// Beyond this many boxes the log is dropped: a full rebuild is as cheap.
-    const MAX_BOXES: usize = 4096;
-
-    fn record(&mut self, generation: u64, boxes: &[Aabb]) {
-        if self.boxes.len() + boxes.len() > Self::MAX_BOXES {
-            self.forget(generation);
-        } else {
-            self.boxes.extend(boxes.iter().map(|b| (generation, *b)));
-        }
-    }
-
-    /// Generations up to `generation` cannot be placed: a level built before it rebuilds all.
-    pub(super) fn forget(&mut self, generation: u64) {
-        self.boxes.clear();
-        self.complete_after = generation;
-    }
-
-    /// The boxes changed since generation `built`, or `None` when the log does not reach back
-    /// that far.
-    pub(super) fn since(&self, built: u64) -> Option<impl Iterator<Item = &Aabb>> {
-        (built >= self.complete_after).then(|| {
-            self.boxes
-                .iter()
-                .filter(move |(g, _)| *g > built)
-                .map(|(_, b)| b)
-        })
-    }
-
-    /// Drops the boxes no level needs: every level built at `oldest` or later.
-    pub(super) fn prune(&mut self, oldest: u64) {
-        self.boxes.retain(|(g, _)| *g > oldest);
-        self.complete_after = self.complete_after.max(oldest);
     }
 }
