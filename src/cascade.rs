@@ -39,12 +39,21 @@ use glam::{DMat4, DVec3};
 /// Windows move, and rasters are sized, in steps of this many voxels (a multiple of every brick
 /// layout's columns).
 pub const SCROLL_STEP: i64 = 8;
-/// Along w, a level keeps its place while it holds at least this share of the pixels the best
-/// place would (a re-placement re-voxelizes the whole level).
+/// Along w, a level keeps its place while it is worth at least this share of what the best
+/// place would be (a re-placement re-voxelizes the whole level).
 pub const KEEP_SHARE: f64 = 0.9;
 /// Across w, a level leaves the camera's own columns for those holding the most of what the
 /// view saw only where its own hold less than this share of that.
 pub const MOVE_SHARE: f64 = 0.8;
+/// Along w, a level's place counts what it holds this many times over when it holds the
+/// lowest of what is seen: it holds the lowest unless a place higher up holds more than this
+/// many times as much. Contact creases, where resolution matters, sit at the bottom of what
+/// rests on the ground; the upper walls and roofs are mostly open surfaces that any level
+/// shades alike.
+pub const HIGHER_UP_FACTOR: f64 = 2.0;
+/// The share of the pixels seen along w below the run a level calls the lowest (stray pixels
+/// below the ground do not anchor it).
+const LOWEST_QUANTILE: f64 = 0.01;
 /// Slices a cascade level has at most: more slices buy vertical reach with raster size.
 const MAX_CASCADE_SLICES: u32 = 256;
 /// The most level-0 voxels a cascaded scene may span along an axis: voxel coordinates stay
@@ -386,26 +395,38 @@ impl Cascade {
         Some((at(first), at(last + 1)))
     }
 
-    /// The pixels of `seen` (per bin of [`Self::bins`]) that `level`'s slices hold from `start`
-    /// on with `reach` voxels to spare on both sides.
-    fn held(&self, level: u32, seen: &[u32], reach: i64, start: i64) -> u64 {
+    /// What `level`'s slices from `start` on are worth for what a frame saw there (pixels per
+    /// bin of [`Self::bins`]): the pixels they hold with `reach` voxels to spare on both sides,
+    /// [`HIGHER_UP_FACTOR`] times over when they hold the lowest of it (the bin past the lowest
+    /// [`LOWEST_QUANTILE`] of the pixels).
+    fn worth(&self, level: u32, seen: &[u32], reach: i64, start: i64) -> f64 {
         let bins = self.bins(level);
         let size = 1i64 << bins.log2;
         let (lo, hi) = (start + reach, start + self.dims[2] as i64 - reach);
-        seen.iter()
-            .enumerate()
-            .filter(|(i, _)| {
-                let b = bins.base + *i as i64 * size;
-                lo <= b && b + size <= hi
-            })
-            .map(|(_, c)| *c as u64)
-            .sum()
+        let held = |i: usize| {
+            let b = bins.base + i as i64 * size;
+            lo <= b && b + size <= hi
+        };
+        let pixels: u64 = (0..seen.len())
+            .filter(|&i| held(i))
+            .map(|i| seen[i] as u64)
+            .sum();
+        let total: u64 = seen.iter().map(|c| *c as u64).sum();
+        let mut below = 0u64;
+        let lowest = seen.iter().position(|c| {
+            below += *c as u64;
+            below as f64 > LOWEST_QUANTILE * total as f64
+        });
+        match lowest {
+            Some(i) if held(i) => HIGHER_UP_FACTOR * pixels as f64,
+            _ => pixels as f64,
+        }
     }
 
-    /// Where along w `level`'s slices hold the most of what a frame saw there (pixels per bin
-    /// of [`Self::bins`]) with `reach` voxels to spare on both sides, the run of bins centred
-    /// in them; of equal counts, the run nearest `camera_w` (the eye's w index). `None` when
-    /// nothing was seen.
+    /// Where along w `level`'s slices are worth the most for what a frame saw there (see
+    /// [`Self::worth`]), each run of bins that fits between the margins tried centred in them;
+    /// of equal worth, the one nearest `camera_w` (the eye's w index). `None` when nothing was
+    /// seen.
     fn best_start(&self, level: u32, seen: &[u32], reach: i64, camera_w: f64) -> Option<i64> {
         let bins = self.bins(level);
         let size = 1i64 << bins.log2;
@@ -414,25 +435,21 @@ impl Cascade {
         let first = seen.iter().position(|c| *c > 0)?;
         // Whole bins that fit between the margins (at least one).
         let run = ((n - 2 * reach) / size).max(1) as usize;
-        let mut best: Option<(u64, f64, usize)> = None;
+        let mut best: Option<(f64, f64, i64)> = None;
         for i in first.saturating_sub(run - 1)..=last {
-            let count: u64 = seen[i..(i + run).min(seen.len())]
-                .iter()
-                .map(|c| *c as u64)
-                .sum();
-            let centre = (bins.base + i as i64 * size) as f64 + (run as i64 * size) as f64 / 2.0;
-            let off = (centre - camera_w).abs();
+            let run_lo = bins.base + i as i64 * size;
+            let start = floor_to(run_lo - (n - run as i64 * size) / 2, SCROLL_STEP);
+            let worth = self.worth(level, seen, reach, start);
+            let off = (start as f64 + n as f64 / 2.0 - camera_w).abs();
             let better = match best {
                 None => true,
-                Some((c, o, _)) => count > c || (count == c && off < o),
+                Some((w, o, _)) => worth > w || (worth == w && off < o),
             };
             if better {
-                best = Some((count, off, i));
+                best = Some((worth, off, start));
             }
         }
-        let (_, _, i) = best?;
-        let run_lo = bins.base + i as i64 * size;
-        Some(floor_to(run_lo - (n - run as i64 * size) / 2, SCROLL_STEP))
+        best.map(|(_, _, start)| start)
     }
 
     /// Where `level`'s window lies with the camera at `camera` (world), given where it lay
@@ -508,13 +525,11 @@ impl Cascade {
                 let wanted = if let (true, Some(c)) = (i < 2, columns) {
                     floor_to(c[i], SCROLL_STEP)
                 } else if let Some((s, reach, best)) = best {
-                    // Along w, over what was seen: keep the window while it holds nearly as
-                    // much as the best one would.
-                    let held = |start| self.held(level, s, reach, start);
+                    // Along w, over what was seen: keep the window while it is worth nearly as
+                    // much as the best one would be.
+                    let worth = |start| self.worth(level, s, reach, start);
                     match previous {
-                        Some(p) if held(p.start[2]) as f64 >= KEEP_SHARE * held(best) as f64 => {
-                            p.start[2]
-                        }
+                        Some(p) if worth(p.start[2]) >= KEEP_SHARE * worth(best) => p.start[2],
                         _ => best,
                     }
                 } else if i == 2 {
@@ -973,5 +988,53 @@ mod tests {
         let seen_both = seen_at(&c, 0, camera, &ground, &both);
         let stayed = c.place(0, camera, None, Some((&seen_both, reach)));
         assert_eq!(stayed.start[..2], eye.start[..2]);
+    }
+
+    #[test]
+    fn along_w_a_level_holds_the_ground_unless_far_more_is_seen_higher_up() {
+        let c = plan(&city(), CascadeDesc::default()).unwrap();
+        let camera = DVec3::new(0.0, 40.0, 48.0);
+        let reach = 50;
+        let n = c.dims()[2] as i64;
+        let bins = c.bins(0);
+        let holds = |p: Placement, first: usize, last: usize| {
+            let (lo, hi) = (
+                bins.base + 8 * first as i64,
+                bins.base + 8 * (last as i64 + 1),
+            );
+            p.start[2] + reach <= lo && hi <= p.start[2] + n - reach
+        };
+        // The ground (bins 7 and 8) and walls and roofs higher up (bins 36 to 50, beyond a
+        // window's reach from the ground), a stray pixel below the ground: the walls hold 1.5
+        // times the ground's pixels, and the level holds the ground.
+        let mut seen: Vec<(usize, u32)> = vec![(0, 1), (7, 400), (8, 400)];
+        seen.extend((36..51).map(|i| (i, 80)));
+        let p = c.place(
+            0,
+            camera,
+            None,
+            Some((&seen_at(&c, 0, camera, &seen, &[]), reach)),
+        );
+        assert!(holds(p, 7, 8), "{p:?}");
+        assert!(!holds(p, 36, 50), "{p:?}");
+        // Three times the ground's pixels higher up: the level holds those.
+        seen.truncate(3);
+        seen.extend((36..51).map(|i| (i, 160)));
+        let q = c.place(
+            0,
+            camera,
+            None,
+            Some((&seen_at(&c, 0, camera, &seen, &[]), reach)),
+        );
+        assert!(holds(q, 36, 50) && !holds(q, 7, 8), "{q:?}");
+        // Having held the ground, it keeps it while that is worth nearly as much as the best
+        // (walls of 2.16 times its pixels: 1,600 against 1,725).
+        seen.truncate(3);
+        seen.extend((36..51).map(|i| (i, 115)));
+        let now = seen_at(&c, 0, camera, &seen, &[]);
+        let fresh = c.place(0, camera, None, Some((&now, reach)));
+        assert!(holds(fresh, 36, 50), "{fresh:?}");
+        let kept = c.place(0, camera, Some(p), Some((&now, reach)));
+        assert_eq!(kept.start[2], p.start[2]);
     }
 }
