@@ -13,6 +13,10 @@
 //!   begun again, the context's device memory is exactly what it was after the module was
 //!   created (gpu-allocator's report), and nothing retired waits.
 //!
+//! A failing sequence is shrunk before it is reported: run again from a module made afresh
+//! with calls left out, halves first, then quarters, down to single calls, for as long as it
+//! still fails, and printed as the calls that are left.
+//!
 //! All under synchronization validation.
 
 mod common;
@@ -44,12 +48,111 @@ impl Lcg {
 }
 
 /// How an object is handed to the module.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Kind {
     Closed,
     Open,
     Thin,
     Indexed,
+}
+
+/// One call of a sequence, drawn before the sequence runs, so that a failing one can be run
+/// again with calls left out. A call that does not apply (adding an object the module holds,
+/// removing one it does not) does nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Call {
+    Add {
+        object: usize,
+        kind: Kind,
+        motion: Motion,
+    },
+    Remove {
+        object: usize,
+    },
+    /// A step of `(x, z) * 0.05` world units.
+    Move {
+        object: usize,
+        x: i8,
+        z: i8,
+    },
+    InvalidateStaticCache,
+    /// To size 0 (the creation's) or 1.
+    Resize {
+        size: usize,
+    },
+    /// To radius 0 (the creation's) or 1.
+    SetRadius {
+        radius: usize,
+    },
+    /// The host recreates its G-buffer (new images and views, maybe the old handle values).
+    RecreateGbuffer,
+    /// A frame recorded and thrown away: reset unsubmitted, or submitted anyway.
+    Discard {
+        submit: bool,
+    },
+    /// A frame submitted and compared with the oracle's.
+    Frame,
+}
+
+/// `calls` calls over `objects` scene objects.
+fn draw_calls(rng: &mut Lcg, objects: usize, calls: usize) -> Vec<Call> {
+    (0..calls)
+        .map(|_| match rng.below(100) {
+            0..=27 => Call::Add {
+                object: rng.below(objects),
+                kind: [Kind::Closed, Kind::Open, Kind::Thin, Kind::Indexed][rng.below(4)],
+                motion: [Motion::Static, Motion::Dynamic][rng.below(2)],
+            },
+            28..=37 => Call::Remove {
+                object: rng.below(objects),
+            },
+            38..=49 => Call::Move {
+                object: rng.below(objects),
+                x: rng.below(5) as i8 - 2,
+                z: rng.below(5) as i8 - 2,
+            },
+            50..=51 => Call::InvalidateStaticCache,
+            52..=57 => Call::Resize { size: rng.below(2) },
+            58 => Call::SetRadius {
+                radius: rng.below(2),
+            },
+            59..=61 => Call::RecreateGbuffer,
+            62..=69 => Call::Discard {
+                submit: rng.below(2) == 0,
+            },
+            _ => Call::Frame,
+        })
+        .collect()
+}
+
+/// The calls of a failing run that a failure needs: `calls` with runs of calls left out, halves
+/// first, then quarters and so on down to single calls (repeated until none can go), wherever
+/// `fails` still holds without them.
+fn shrink<C: Clone>(mut calls: Vec<C>, mut fails: impl FnMut(&[C]) -> bool) -> Vec<C> {
+    let mut chunk = (calls.len() / 2).max(1);
+    loop {
+        let mut removed = false;
+        let mut start = 0;
+        while start < calls.len() {
+            let end = (start + chunk).min(calls.len());
+            let trial: Vec<C> = calls[..start]
+                .iter()
+                .chain(&calls[end..])
+                .cloned()
+                .collect();
+            if fails(&trial) {
+                calls = trial;
+                removed = true;
+            } else {
+                start = end;
+            }
+        }
+        if chunk > 1 {
+            chunk /= 2;
+        } else if !removed {
+            return calls;
+        }
+    }
 }
 
 /// What the tested module holds, to give an oracle the same: per scene object, its id and the
@@ -140,28 +243,28 @@ fn empty_oracles(rig: &mut Rig, oracles: &mut HashMap<String, (AoModule, Vec<Obj
     }
 }
 
-/// One sequence of `calls` random calls from a module with `desc`'s settings and no objects:
-/// made afresh when `fresh` (and then compared with one made afresh at the end), else the
-/// rig's; returns the frames it submitted.
+/// One sequence of calls from a module with `desc`'s settings and no objects: made afresh when
+/// `fresh` (and then compared with one made afresh at the end), else the rig's. Returns the
+/// frames it submitted, or what went wrong first.
 #[allow(clippy::too_many_arguments)]
 fn sequence(
     rig: &mut Rig,
     indices: &Buffer,
     oracles: &mut HashMap<String, (AoModule, Vec<ObjectId>)>,
     desc: ModuleDesc,
-    rng: &mut Lcg,
-    calls: usize,
+    calls: &[Call],
     fresh: bool,
     label: &str,
-) -> usize {
+) -> Result<usize, String> {
     let ctx = rig.ctx.clone();
     let sizes = [(desc.width, desc.height), (32, 24)];
     let radii = [(desc.radius, desc.voxels_per_radius), (0.6, 3.0)];
     let slots = desc.frames_in_flight;
+    let refused = |call: usize, e: slicemap_ao::Error| format!("{label}, call {call}: {e}");
     // The oracles are at their creation's memory here; what new ones take is counted.
     let mut oracle_bytes = 0;
     if fresh {
-        rig.module = AoModule::new(&ctx, &desc).unwrap();
+        rig.module = AoModule::new(&ctx, &desc).map_err(|e| refused(0, e))?;
         rig.gbuffer = Rig::gbuffer(&ctx, &desc);
         rig.readback = Rig::readback(&ctx, &desc);
     }
@@ -179,7 +282,9 @@ fn sequence(
         desc.voxels_per_radius,
         desc.frames_in_flight,
     );
-    assert!(same, "{label}: the creation's settings");
+    if !same {
+        return Err(format!("{label}: not at the creation's settings"));
+    }
     let created = ctx.allocated_bytes();
     let n = rig.geometry.objects.len();
     let mut held = Held {
@@ -187,75 +292,77 @@ fn sequence(
     };
     let mut slot = 0;
     let mut frames = 0;
-    for call in 0..calls {
-        match rng.below(100) {
-            0..=27 => {
-                let i = rng.below(n);
-                if held.objects[i].is_none() {
-                    let kind = [Kind::Closed, Kind::Open, Kind::Thin, Kind::Indexed][rng.below(4)];
-                    let motion = [Motion::Static, Motion::Dynamic][rng.below(2)];
-                    let d = desc_of(rig, indices, i, kind, motion);
+    for (k, call) in calls.iter().enumerate() {
+        match *call {
+            Call::Add {
+                object,
+                kind,
+                motion,
+            } => {
+                if held.objects[object].is_none() {
+                    let d = desc_of(rig, indices, object, kind, motion);
                     // SAFETY: as in `add_all`.
-                    let id = unsafe { rig.module.add_object(d.clone()).unwrap() };
-                    held.objects[i] = Some((id, d));
+                    let id =
+                        unsafe { rig.module.add_object(d.clone()) }.map_err(|e| refused(k, e))?;
+                    held.objects[object] = Some((id, d));
                 }
             }
-            28..=37 => {
-                let i = rng.below(n);
-                if let Some((id, _)) = held.objects[i].take() {
-                    rig.module.remove_object(id).unwrap();
+            Call::Remove { object } => {
+                if let Some((id, _)) = held.objects[object].take() {
+                    rig.module.remove_object(id).map_err(|e| refused(k, e))?;
                 }
             }
-            38..=49 => {
-                let i = rng.below(n);
-                let step = DVec3::new(
-                    rng.below(5) as f64 * 0.05 - 0.1,
-                    0.0,
-                    rng.below(5) as f64 * 0.05 - 0.1,
-                );
-                rig.transforms[i] = DMat4::from_translation(step) * rig.transforms[i];
-                if let Some((id, d)) = &mut held.objects[i] {
-                    d.world_from_object = rig.transforms[i];
-                    rig.module.set_transform(*id, rig.transforms[i]).unwrap();
+            Call::Move { object, x, z } => {
+                let step = DVec3::new(x as f64 * 0.05, 0.0, z as f64 * 0.05);
+                rig.transforms[object] = DMat4::from_translation(step) * rig.transforms[object];
+                if let Some((id, d)) = &mut held.objects[object] {
+                    d.world_from_object = rig.transforms[object];
+                    let t = rig.transforms[object];
+                    rig.module
+                        .set_transform(*id, t)
+                        .map_err(|e| refused(k, e))?;
                 }
             }
-            50..=51 => rig.module.invalidate_static_cache(),
-            52..=57 => {
-                let (w, h) = sizes[rng.below(2)];
-                rig.module.resize(w, h).unwrap();
+            Call::InvalidateStaticCache => rig.module.invalidate_static_cache(),
+            Call::Resize { size } => {
+                let (w, h) = sizes[size];
+                rig.module.resize(w, h).map_err(|e| refused(k, e))?;
                 let d = *rig.module.desc();
                 rig.gbuffer = Rig::gbuffer(&ctx, &d);
                 rig.readback = Rig::readback(&ctx, &d);
             }
-            58 => {
-                let (r, k) = radii[rng.below(2)];
-                rig.module.set_radius(r, k).unwrap();
+            Call::SetRadius { radius } => {
+                let (r, v) = radii[radius];
+                rig.module.set_radius(r, v).map_err(|e| refused(k, e))?;
             }
-            59..=61 => {
-                // The host recreates its G-buffer (new images and views, maybe the old handle
-                // values).
+            Call::RecreateGbuffer => {
                 let d = *rig.module.desc();
                 rig.gbuffer = Rig::gbuffer(&ctx, &d);
             }
-            62..=69 => {
-                // A frame recorded and thrown away: reset unsubmitted, or submitted anyway.
+            Call::Discard { submit } => {
                 let cmd = rig.submit.begin().unwrap();
                 // SAFETY: `cmd` was just begun and the slot's last frame waited for.
                 unsafe {
                     let inputs = rig.own_inputs(cmd);
-                    rig.module.begin_frame(cmd, slot).unwrap();
-                    rig.module.record_frame(cmd, slot, &inputs).unwrap();
+                    rig.module
+                        .begin_frame(cmd, slot)
+                        .map_err(|e| refused(k, e))?;
+                    rig.module
+                        .record_frame(cmd, slot, &inputs)
+                        .map_err(|e| refused(k, e))?;
                 }
-                rig.module.discard_frame(slot).unwrap();
-                if rng.below(2) == 0 {
+                rig.module.discard_frame(slot).map_err(|e| refused(k, e))?;
+                if submit {
                     rig.submit.submit_and_wait().unwrap();
                 }
             }
-            _ => {
+            Call::Frame => {
                 let got = rig.frame(slot);
                 let expected = oracle_frame(rig, oracles, &held, &mut oracle_bytes);
                 let worst = max_diff(&got, &expected);
-                assert!(worst == 0.0, "{label}, call {call}: AO differs by {worst}");
+                if worst != 0.0 {
+                    return Err(format!("{label}, call {k}: AO differs by {worst}"));
+                }
                 frames += 1;
                 slot = (slot + 1) % slots;
             }
@@ -264,47 +371,54 @@ fn sequence(
     if fresh {
         // Against a module made afresh, too.
         let got = rig.frame(slot);
-        let made = AoModule::new(&ctx, rig.module.desc()).unwrap();
+        let made = AoModule::new(&ctx, rig.module.desc()).map_err(|e| refused(calls.len(), e))?;
         let tested = std::mem::replace(&mut rig.module, made);
         add_all(&mut rig.module, &held.objects);
         let expected = rig.frame(0);
         rig.module = tested;
-        assert_eq!(
-            max_diff(&got, &expected),
-            0.0,
-            "{label}: against a fresh module"
-        );
+        let worst = max_diff(&got, &expected);
+        if worst != 0.0 {
+            return Err(format!(
+                "{label}: AO differs from a fresh module's by {worst}"
+            ));
+        }
     }
     // Everything removed, the creation's settings, every slot begun again: the memory of the
     // module's creation, nothing retired.
     for (id, _) in held.objects.iter_mut().filter_map(Option::take) {
-        rig.module.remove_object(id).unwrap();
+        rig.module
+            .remove_object(id)
+            .map_err(|e| refused(calls.len(), e))?;
     }
     if (
         rig.module.desc().radius,
         rig.module.desc().voxels_per_radius,
     ) != radii[0]
     {
-        rig.module.set_radius(radii[0].0, radii[0].1).unwrap();
+        let (r, v) = radii[0];
+        rig.module
+            .set_radius(r, v)
+            .map_err(|e| refused(calls.len(), e))?;
     }
-    rig.module.resize(desc.width, desc.height).unwrap();
+    rig.module
+        .resize(desc.width, desc.height)
+        .map_err(|e| refused(calls.len(), e))?;
     rig.gbuffer = Rig::gbuffer(&ctx, &desc);
     rig.readback = Rig::readback(&ctx, &desc);
     for s in 0..slots {
         rig.frame(s);
     }
     empty_oracles(rig, oracles);
-    assert_eq!(
-        rig.module.retired_count(),
-        0,
-        "{label}: retired objects wait"
-    );
-    assert_eq!(
-        ctx.allocated_bytes(),
-        created + oracle_bytes,
-        "{label}: device memory after everything was removed"
-    );
-    frames
+    if rig.module.retired_count() != 0 {
+        return Err(format!("{label}: retired objects wait"));
+    }
+    let (now, then) = (ctx.allocated_bytes(), created + oracle_bytes);
+    if now != then {
+        return Err(format!(
+            "{label}: device memory after everything was removed: {now} bytes, {then} after creation"
+        ));
+    }
+    Ok(frames)
 }
 
 /// The process's resident memory, MiB (Linux; 0 elsewhere).
@@ -342,17 +456,39 @@ fn run(sequences: usize, calls: usize, fresh_every: usize) {
                 desc.frames_in_flight = 2 + rng.below(2);
             }
             let label = format!("sequence {s} ({} slots)", desc.frames_in_flight);
-            let (r, indices) = (&mut rig, &indices);
-            frames += sequence(
-                r,
-                indices,
+            let drawn = draw_calls(&mut rng, rig.geometry.objects.len(), calls);
+            let transforms = rig.transforms.clone();
+            match sequence(
+                &mut rig,
+                &indices,
                 &mut oracles,
                 desc,
-                &mut rng,
-                calls,
+                &drawn,
                 fresh,
                 &label,
-            );
+            ) {
+                Ok(f) => frames += f,
+                Err(failure) => {
+                    // Each try from a module made afresh, the objects where the sequence
+                    // found them, and oracles made afresh (they are the product too: a bug
+                    // may have left them wrong).
+                    let mut again = |calls: &[Call]| {
+                        rig.transforms.clone_from(&transforms);
+                        oracles.clear();
+                        sequence(&mut rig, &indices, &mut oracles, desc, calls, true, &label)
+                            .is_err()
+                    };
+                    if !again(&drawn) {
+                        panic!("{failure}\n(not again from a module made afresh) calls: {drawn:?}");
+                    }
+                    let needed = shrink(drawn.clone(), again);
+                    panic!(
+                        "{failure}\nshrunk to {} of its {} calls, from a module made afresh: {needed:?}",
+                        needed.len(),
+                        drawn.len()
+                    );
+                }
+            }
             if sequences < 20 {
                 let (resident, n) = (rss_mib(), oracles.len());
                 println!("{label}: {frames} frames, {n} oracles, resident {resident:.0} MiB");
@@ -378,4 +514,31 @@ fn random_call_sequences_agree_with_an_oracle_and_give_back_their_memory() {
 #[ignore = "a soak of 10,000 calls, minutes on lavapipe"]
 fn a_soak_of_ten_thousand_calls() {
     run(10, 1_000, usize::MAX);
+}
+
+/// The shrinker keeps what a failure needs and drops the rest: here the failure needs an add
+/// of object 3 and, later, a frame.
+#[test]
+fn a_failing_sequence_shrinks_to_the_calls_it_needs() {
+    let mut rng = Lcg(7);
+    let mut calls = draw_calls(&mut rng, 6, 50);
+    let add = Call::Add {
+        object: 3,
+        kind: Kind::Thin,
+        motion: Motion::Static,
+    };
+    calls.insert(10, add);
+    calls.push(Call::Frame);
+    let fails = |c: &[Call]| {
+        c.iter()
+            .position(|x| *x == add)
+            .is_some_and(|i| c[i..].contains(&Call::Frame))
+    };
+    assert!(fails(&calls));
+    let mut tries = 0;
+    let needed = shrink(calls, |c| {
+        tries += 1;
+        fails(c)
+    });
+    assert_eq!(needed, vec![add, Call::Frame], "after {tries} tries");
 }
