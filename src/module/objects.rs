@@ -205,32 +205,37 @@ impl AoModule {
 }
 
 /// The module's objects by id. Ids only grow and objects are pushed in id order, so the list
-/// stays sorted by id; a removed object leaves a gap, closed once gaps outnumber objects, so
-/// that removing from a long list shifts nothing.
+/// stays sorted by id (the ids apart, so that finding one reads little memory); a removed
+/// object leaves a gap, closed once gaps outnumber objects, so that removing from a long list
+/// shifts nothing.
 #[derive(Default)]
 pub(super) struct Objects {
-    list: Vec<(ObjectId, Option<Object>)>,
+    ids: Vec<ObjectId>,
+    list: Vec<Option<Object>>,
     live: usize,
 }
 
 impl Objects {
     /// Adds object `id`, newer than every id added before.
     pub(super) fn push(&mut self, id: ObjectId, o: Object) {
-        self.list.push((id, Some(o)));
+        self.ids.push(id);
+        self.list.push(Some(o));
         self.live += 1;
     }
 
     pub(super) fn get_mut(&mut self, id: ObjectId) -> Result<&mut Object> {
         let i = self.position(id)?;
-        self.list[i].1.as_mut().ok_or_else(|| unknown(id))
+        self.list[i].as_mut().ok_or_else(|| unknown(id))
     }
 
     pub(super) fn remove(&mut self, id: ObjectId) -> Result<Object> {
         let i = self.position(id)?;
-        let o = self.list[i].1.take().ok_or_else(|| unknown(id))?;
+        let o = self.list[i].take().ok_or_else(|| unknown(id))?;
         self.live -= 1;
         if self.list.len() > 2 * self.live + 64 {
-            self.list.retain(|(_, o)| o.is_some());
+            let mut kept = self.list.iter().map(Option::is_some);
+            self.ids.retain(|_| kept.next().unwrap_or(false));
+            self.list.retain(Option::is_some);
         }
         Ok(o)
     }
@@ -241,12 +246,12 @@ impl Objects {
 
     /// The objects in id order.
     pub(super) fn iter(&self) -> impl Iterator<Item = &Object> {
-        self.list.iter().filter_map(|(_, o)| o.as_ref())
+        self.list.iter().flatten()
     }
 
     fn position(&self, id: ObjectId) -> Result<usize> {
-        self.list
-            .binary_search_by_key(&id.0, |(k, _)| k.0)
+        self.ids
+            .binary_search_by_key(&id.0, |k| k.0)
             .map_err(|_| unknown(id))
     }
 }

@@ -301,8 +301,9 @@ impl VoxelizePass {
             )],
             &[],
         );
+        let target_attachments = Self::attachments(target);
         for region in regions {
-            self.rasterize(cmd, region, target, 0)?;
+            self.rasterize(cmd, region, &target_attachments, 0)?;
         }
         let layers = regions
             .iter()
@@ -336,8 +337,9 @@ impl VoxelizePass {
                 )],
                 &[],
             );
+            let scratch_attachments = Self::attachments(scratch);
             for region in regions {
-                self.rasterize(cmd, region, scratch, layer)?;
+                self.rasterize(cmd, region, &scratch_attachments, layer)?;
             }
             barrier::record(
                 d,
@@ -387,11 +389,20 @@ impl VoxelizePass {
 
     /// XOR-rasterizes the solids of one overlap layer into `region` of `target`, cleared
     /// first; layer 0 then ORs in the surfaces.
+    /// `target`'s slab layers as attachments cleared where a region is drawn.
+    fn attachments(target: &Image) -> Vec<vk::RenderingAttachmentInfo<'static>> {
+        target
+            .layer_views()
+            .iter()
+            .map(|&v| cleared_attachment(v))
+            .collect()
+    }
+
     fn rasterize(
         &self,
         cmd: vk::CommandBuffer,
         region: &VoxelRegion,
-        target: &Image,
+        attachments: &[vk::RenderingAttachmentInfo],
         layer: u32,
     ) -> Result<()> {
         let d = &self.ctx.device;
@@ -403,12 +414,7 @@ impl VoxelizePass {
             width: w,
             height: h,
         };
-        let attachments: Vec<_> = target
-            .layer_views()
-            .iter()
-            .map(|&v| cleared_attachment(v))
-            .collect();
-        begin_rendering_in(d, cmd, extent, region.rect(), &attachments, None);
+        begin_rendering_in(d, cmd, extent, region.rect(), attachments, None);
         let mut bound: Option<vk::Format> = None;
         for draw in region
             .draws
