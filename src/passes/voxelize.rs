@@ -17,8 +17,8 @@ use crate::passes::voxelize_surface::{SurfaceVoxelizer, ThinSolidWidth};
 use crate::shaders;
 use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::{
-    begin_rendering_in, cleared_attachment, DescriptorSet, GraphicsDesc, Pipeline, PipelineSet,
-    Specialization,
+    begin_rendering_in, cleared_attachment, loaded_attachment, DescriptorSet, GraphicsDesc,
+    Pipeline, PipelineSet, Specialization,
 };
 use crate::vk::resources::{Image, ImageDesc};
 use crate::vk::Context;
@@ -68,6 +68,20 @@ impl VoxelRegion {
                 height: self.extent[1],
             },
         }
+    }
+}
+
+/// The smallest rectangle around both.
+fn around(a: vk::Rect2D, b: vk::Rect2D) -> vk::Rect2D {
+    let (x0, y0) = (a.offset.x.min(b.offset.x), a.offset.y.min(b.offset.y));
+    let x1 = (a.offset.x + a.extent.width as i32).max(b.offset.x + b.extent.width as i32);
+    let y1 = (a.offset.y + a.extent.height as i32).max(b.offset.y + b.extent.height as i32);
+    vk::Rect2D {
+        offset: vk::Offset2D { x: x0, y: y0 },
+        extent: vk::Extent2D {
+            width: (x1 - x0) as u32,
+            height: (y1 - y0) as u32,
+        },
     }
 }
 
@@ -301,10 +315,7 @@ impl VoxelizePass {
             )],
             &[],
         );
-        let target_attachments = Self::attachments(target);
-        for region in regions {
-            self.rasterize(cmd, region, &target_attachments, 0)?;
-        }
+        self.rasterize(cmd, regions, target, 0)?;
         let layers = regions
             .iter()
             .flat_map(|r| &r.draws)
@@ -337,10 +348,7 @@ impl VoxelizePass {
                 )],
                 &[],
             );
-            let scratch_attachments = Self::attachments(scratch);
-            for region in regions {
-                self.rasterize(cmd, region, &scratch_attachments, layer)?;
-            }
+            self.rasterize(cmd, regions, scratch, layer)?;
             barrier::record(
                 d,
                 cmd,
@@ -389,22 +397,21 @@ impl VoxelizePass {
 
     /// XOR-rasterizes the solids of one overlap layer into `region` of `target`, cleared
     /// first; layer 0 then ORs in the surfaces.
-    /// `target`'s slab layers as attachments cleared where a region is drawn.
-    fn attachments(target: &Image) -> Vec<vk::RenderingAttachmentInfo<'static>> {
-        target
-            .layer_views()
-            .iter()
-            .map(|&v| cleared_attachment(v))
-            .collect()
-    }
-
+    /// Draws overlap layer `layer` of `regions` into `target`'s slab layers, in one rendering
+    /// over the rectangle around them: each region's rectangle cleared, then its draws,
+    /// scissored to it. The regions are disjoint, and clears, like draws, happen in
+    /// rasterization order, so this is one rendering per region without the cost of as many
+    /// renderings when a scattered static change makes a hundred of them.
     fn rasterize(
         &self,
         cmd: vk::CommandBuffer,
-        region: &VoxelRegion,
-        attachments: &[vk::RenderingAttachmentInfo],
+        regions: &[VoxelRegion],
+        target: &Image,
         layer: u32,
     ) -> Result<()> {
+        let Some(area) = regions.iter().map(VoxelRegion::rect).reduce(around) else {
+            return Ok(());
+        };
         let d = &self.ctx.device;
         let _label = self
             .ctx
@@ -414,42 +421,78 @@ impl VoxelizePass {
             width: w,
             height: h,
         };
-        begin_rendering_in(d, cmd, extent, region.rect(), attachments, None);
-        let mut bound: Option<vk::Format> = None;
-        for draw in region
-            .draws
+        let views = target.layer_views();
+        let single = regions.len() == 1;
+        // One region: cleared as the rendering begins. Several: the rest of the area kept,
+        // each region's rectangle cleared.
+        let attachments: Vec<_> = views
             .iter()
-            .filter(|o| o.layer == layer && !o.surface)
-        {
-            let m = &draw.mesh;
-            let pipeline = self.pipelines.get(m.position_format).ok_or_else(|| {
-                Error::InvalidArgument(format!(
-                    "vertex position format {:?} is not one of {POSITION_FORMATS:?}",
-                    m.position_format
-                ))
-            })?;
-            if bound != Some(m.position_format) {
-                pipeline.bind(cmd, &[]);
-                bound = Some(m.position_format);
+            .map(|&v| match single {
+                true => cleared_attachment(v),
+                false => loaded_attachment(v),
+            })
+            .collect();
+        begin_rendering_in(d, cmd, extent, area, &attachments, None);
+        if !single {
+            let clears: Vec<vk::ClearAttachment> = (0..views.len() as u32)
+                .map(|i| vk::ClearAttachment {
+                    aspect_mask: vk::ImageAspectFlags::COLOR,
+                    color_attachment: i,
+                    clear_value: vk::ClearValue {
+                        color: vk::ClearColorValue { uint32: [0; 4] },
+                    },
+                })
+                .collect();
+            let rects: Vec<vk::ClearRect> = regions
+                .iter()
+                .map(|r| vk::ClearRect {
+                    rect: r.rect(),
+                    base_array_layer: 0,
+                    layer_count: 1,
+                })
+                .collect();
+            unsafe { d.cmd_clear_attachments(cmd, &clears, &rects) };
+        }
+        for region in regions {
+            if !single {
+                unsafe { d.cmd_set_scissor(cmd, 0, &[region.rect()]) };
             }
-            let push = Push {
-                voxel_from_local: draw.voxel_from_object.as_mat4().to_cols_array(),
-                raster: [w as f32, h as f32],
-            };
-            pipeline.push(cmd, &push);
-            m.bind_vertices(d, cmd);
-            unsafe {
-                match m.indices {
-                    Some(ix) => {
-                        d.cmd_bind_index_buffer(cmd, ix.buffer, ix.offset, ix.index_type);
-                        d.cmd_draw_indexed(cmd, m.count, 1, m.first, m.base_vertex, 0);
+            let mut bound: Option<vk::Format> = None;
+            for draw in region
+                .draws
+                .iter()
+                .filter(|o| o.layer == layer && !o.surface)
+            {
+                let m = &draw.mesh;
+                let pipeline = self.pipelines.get(m.position_format).ok_or_else(|| {
+                    Error::InvalidArgument(format!(
+                        "vertex position format {:?} is not one of {POSITION_FORMATS:?}",
+                        m.position_format
+                    ))
+                })?;
+                if bound != Some(m.position_format) {
+                    pipeline.bind(cmd, &[]);
+                    bound = Some(m.position_format);
+                }
+                let push = Push {
+                    voxel_from_local: draw.voxel_from_object.as_mat4().to_cols_array(),
+                    raster: [w as f32, h as f32],
+                };
+                pipeline.push(cmd, &push);
+                m.bind_vertices(d, cmd);
+                unsafe {
+                    match m.indices {
+                        Some(ix) => {
+                            d.cmd_bind_index_buffer(cmd, ix.buffer, ix.offset, ix.index_type);
+                            d.cmd_draw_indexed(cmd, m.count, 1, m.first, m.base_vertex, 0);
+                        }
+                        None => d.cmd_draw(cmd, m.count, 1, m.first, 0),
                     }
-                    None => d.cmd_draw(cmd, m.count, 1, m.first, 0),
                 }
             }
-        }
-        if layer == 0 {
-            self.surfaces.record(cmd, &region.draws)?;
+            if layer == 0 {
+                self.surfaces.record(cmd, &region.draws)?;
+            }
         }
         unsafe { d.cmd_end_rendering(cmd) };
         Ok(())

@@ -966,6 +966,16 @@ pub fn cleared_attachment(view: vk::ImageView) -> vk::RenderingAttachmentInfo<'s
         })
 }
 
+/// A colour attachment of `view` in COLOR_ATTACHMENT_OPTIMAL, loaded and stored: a rendering
+/// that redraws parts of it keeps the rest.
+pub fn loaded_attachment(view: vk::ImageView) -> vk::RenderingAttachmentInfo<'static> {
+    vk::RenderingAttachmentInfo::default()
+        .image_view(view)
+        .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+        .load_op(vk::AttachmentLoadOp::LOAD)
+        .store_op(vk::AttachmentStoreOp::STORE)
+}
+
 /// Sets the viewport and scissor to the whole of `extent` (both are dynamic state).
 pub fn set_viewport(device: &ash::Device, cmd: vk::CommandBuffer, extent: vk::Extent2D) {
     let viewport = vk::Viewport {
