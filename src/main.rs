@@ -8,7 +8,7 @@ use slicemap_ao::tooling::baselines::gtao::GtaoParams;
 use slicemap_ao::tooling::baselines::ssao::SsaoParams;
 use slicemap_ao::tooling::compare;
 use slicemap_ao::tooling::host::HostOptions;
-use slicemap_ao::tooling::open_world;
+use slicemap_ao::tooling::open_world::{self, OpenWorldReference};
 use slicemap_ao::tooling::reference::sparse::SparseOptions;
 use slicemap_ao::tooling::report::{self, ReportPlan, Score};
 use slicemap_ao::tooling::scene::ThinRule;
@@ -46,8 +46,10 @@ enum Command {
     /// context, frame by frame in turn; medians of per-round ratios to GTAO.
     Compare(CompareArgs),
     /// Score one view of a large scene (e.g. builtin:city2km) for the volumetric method and
-    /// the screen-space baselines against the sparse exact reference: E = sum |AO - ref| /
-    /// sum (1 - ref) over the image and within 20 R, and the darkening beyond 200 R.
+    /// the screen-space baselines against the reference of the estimator's quantity (the
+    /// sparse exact one for the sphere, ray-traced AO for the cosine estimator): E = sum
+    /// |AO - ref| / sum (1 - ref) over the image and within 20 R, and the darkening beyond
+    /// 200 R.
     OpenWorld(OpenWorldArgs),
 }
 
@@ -58,9 +60,13 @@ struct OpenWorldArgs {
     /// Timed frames per method after two warm-up frames (medians).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000))]
     frames: u32,
-    /// Columns per R of the sparse exact reference.
+    /// Columns per R of the sparse exact reference (the sphere estimator's).
     #[arg(long, default_value_t = 16.0)]
     columns_per_radius: f64,
+    /// Rays a pixel of the ray-traced reference (the cosine estimator's: cosine-weighted
+    /// visibility within 2R).
+    #[arg(long, default_value_t = open_world::RAY_TRACED_RAYS, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    rays: u32,
 }
 
 #[derive(clap::Args)]
@@ -912,10 +918,18 @@ fn open_world(args: &OpenWorldArgs) -> Result<i32> {
         Method::Gtao(GtaoParams::default()),
         Method::Ssao(SsaoParams::default()),
     ];
-    let reference = SparseOptions {
+    let exact = SparseOptions {
         columns_per_radius: args.columns_per_radius,
         progress: !c.json,
         ..SparseOptions::default()
+    };
+    // Each estimator is scored against its own quantity.
+    let reference = match OpenWorldReference::for_estimator(c.estimator(), exact) {
+        OpenWorldReference::RayTraced { progress, .. } => OpenWorldReference::RayTraced {
+            rays: args.rays,
+            progress,
+        },
+        exact => exact,
     };
     let (ctx, log) = c.context()?;
     let device = ctx.device_name();
@@ -960,18 +974,28 @@ fn open_world(args: &OpenWorldArgs) -> Result<i32> {
                 row
             })
             .collect();
-        let mut json = serde_json::json!({ "eye": camera.eye.to_array(), "columns_per_radius": args.columns_per_radius, "rows": rows, "validation": validation });
+        let mut json = serde_json::json!({ "eye": camera.eye.to_array(), "reference": reference.name(), "columns_per_radius": args.columns_per_radius, "rows": rows, "validation": validation });
+        if let OpenWorldReference::RayTraced { rays, .. } = reference {
+            json["rays"] = rays.into();
+        }
         c.estimator_json(&mut json);
         println!("{json}");
     } else {
         println!(
-            "{} on {device}: {}x{} pixels, eye {}, R {}; exact reference at {} columns per R",
+            "{} on {device}: {}x{} pixels, eye {}, R {}; {}",
             c.scene,
             settings.width,
             settings.height,
             camera.eye,
             settings.radius,
-            args.columns_per_radius
+            match reference {
+                OpenWorldReference::Exact(_) => format!(
+                    "exact reference at {} columns per R",
+                    args.columns_per_radius
+                ),
+                OpenWorldReference::RayTraced { rays, .. } =>
+                    format!("ray-traced reference at {rays} rays a pixel"),
+            }
         );
         println!("  method       E image   E <20R   1-AO >200R   ms (method)   slicemap");
         for r in &rows {

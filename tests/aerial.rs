@@ -1,7 +1,8 @@
-//! Cascade levels placed by what the view sees: aerial views of `builtin:city2km` against the
-//! sparse exact reference (the tangent-sphere estimator, whose exact value that reference is),
-//! and a camera rising through the city. 256 x 256 at a 30 degree field of view: the pixels of
-//! a 512 x 512 view at 60 degrees, where the city's kerb creases are a pixel or more wide.
+//! Cascade levels placed by what the view sees: aerial views of `builtin:city2km`, the
+//! tangent-sphere estimator against the sparse exact reference (whose exact value that
+//! reference is) and the cosine estimator against ray-traced AO, and a camera rising through
+//! the city. 256 x 256 at a 30 degree field of view: the pixels of a 512 x 512 view at 60
+//! degrees, where the city's kerb creases are a pixel or more wide.
 
 mod common;
 
@@ -9,15 +10,15 @@ use common::validated;
 use glam::DVec3;
 use slicemap_ao::tooling::animation::{self, AnimationDesc};
 use slicemap_ao::tooling::host::{HostOptions, Settings};
-use slicemap_ao::tooling::open_world;
+use slicemap_ao::tooling::open_world::{self, OpenWorldReference};
 use slicemap_ao::tooling::reference::sparse::SparseOptions;
 use slicemap_ao::tooling::{Camera, Method, Scene};
 use slicemap_ao::{CascadeDesc, Context, Estimator};
 use std::sync::Arc;
 
-fn options(follow_view: bool) -> HostOptions {
+fn options(follow_view: bool, estimator: Estimator) -> HostOptions {
     HostOptions {
-        estimator: Estimator::Sphere,
+        estimator,
         cascade: CascadeDesc {
             follow_view,
             ..CascadeDesc::default()
@@ -37,8 +38,21 @@ fn camera(height: f64, target: DVec3) -> Camera {
 }
 
 /// E over the image of the volumetric method, after the warm-up frames (the first frame has
-/// seen nothing and is placed around the eye).
+/// seen nothing and is placed around the eye): the sphere estimator against the exact
+/// reference.
 fn e_image(ctx: &Arc<Context>, camera: &Camera, radius: f64, follow_view: bool) -> f64 {
+    e_image_of(ctx, camera, radius, follow_view, Estimator::Sphere)
+}
+
+/// [`e_image`] of `estimator`, against the reference of its own quantity (ray-traced for the
+/// cosine estimator).
+fn e_image_of(
+    ctx: &Arc<Context>,
+    camera: &Camera,
+    radius: f64,
+    follow_view: bool,
+    estimator: Estimator,
+) -> f64 {
     let scene = Scene::builtin("city2km").unwrap();
     let settings = Settings {
         radius,
@@ -52,9 +66,9 @@ fn e_image(ctx: &Arc<Context>, camera: &Camera, radius: f64, follow_view: bool) 
         camera,
         settings,
         &[Method::Volumetric],
-        options(follow_view),
+        options(follow_view, estimator),
         1,
-        &SparseOptions::default(),
+        &OpenWorldReference::for_estimator(estimator, SparseOptions::default()),
     )
     .unwrap();
     rows[0].error.e_image
@@ -85,6 +99,36 @@ fn aerial_views_hold_what_they_see() {
 }
 
 #[test]
+fn from_above_the_cosine_estimator_against_ray_traced_ao() {
+    validated(|ctx| {
+        let cosine = Estimator::default();
+        assert!(matches!(cosine, Estimator::Cosine { .. }));
+        let forty = camera(40.0, DVec3::new(0.0, 0.0, -9.0));
+        let placed = e_image_of(ctx, &forty, 0.5, true, cosine);
+        let centred = e_image_of(ctx, &forty, 0.5, false, cosine);
+        println!(
+            "40 up, cosine against ray-traced: E {placed:.4} placed by the view, {centred:.4} centred on the eye"
+        );
+        // Measured 0.397 and 0.464.
+        assert!(placed <= 0.43, "40 up, placed by the view: E {placed}");
+        assert!(
+            placed < centred,
+            "40 up: placed {placed}, centred {centred}"
+        );
+        // 20 up, 45 degrees down: measured 0.427.
+        let twenty = e_image_of(
+            ctx,
+            &camera(20.0, DVec3::new(0.0, 0.0, 28.0)),
+            0.5,
+            true,
+            cosine,
+        );
+        println!("20 up, cosine against ray-traced: E {twenty:.4}");
+        assert!(twenty <= 0.46, "20 up: E {twenty}");
+    });
+}
+
+#[test]
 fn a_rising_camera_voxelizes_little_and_does_not_flicker() {
     validated(|ctx| {
         let scene = Scene::builtin("city2km").unwrap();
@@ -106,7 +150,7 @@ fn a_rising_camera_voxelizes_little_and_does_not_flicker() {
             uncached_frames: 4,
             camera_step: Some(DVec3::new(0.0, 0.5, 0.0)),
             camera_turn_degrees: None,
-            options: options(true),
+            options: options(true, Estimator::Sphere),
         };
         let report = animation::run(ctx, &scene, &start, settings, &desc).unwrap();
         let median = report.voxelize_cached;

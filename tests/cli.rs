@@ -817,6 +817,37 @@ fn every_scene_command_takes_and_reports_the_estimator() {
     }
 }
 
+#[test]
+fn open_world_scores_each_estimator_against_its_own_quantity() {
+    let json = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec!["open-world", "--size", "32x32", "--frames", "1", "--json"];
+        args.extend(extra);
+        let o = run(&args);
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        serde_json::from_slice(&o.stdout).expect("JSON")
+    };
+    let cosine = json(&["--rays", "64"]);
+    assert_eq!(cosine["estimator"], "cosine");
+    assert_eq!(cosine["reference"], "ray-traced");
+    assert_eq!(cosine["rays"], 64);
+    let sphere = json(&["--estimator", "sphere"]);
+    assert_eq!(sphere["reference"], "exact");
+    assert!(sphere["rays"].is_null());
+    for v in [&cosine, &sphere] {
+        let e = v["rows"][0]["e_image"].as_f64().expect("e_image");
+        assert!(e.is_finite() && e >= 0.0, "{v}");
+    }
+    // Against a reference of another quantity the same view scores differently.
+    assert_ne!(cosine["rows"][0]["e_image"], sphere["rows"][0]["e_image"]);
+    let o = run(&["open-world", "--size", "32x32", "--rays", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(o.stdout.is_empty());
+}
+
 /// The queries' CSV: checks the header and that every row has its ten fields, and returns
 /// the rows' fields.
 fn query_rows(csv: &str) -> Vec<Vec<String>> {

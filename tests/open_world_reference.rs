@@ -5,7 +5,8 @@
 
 use slicemap_ao::tooling::reference::ao::{references, ColumnLattice, ReferenceOptions, Tracer};
 use slicemap_ao::tooling::reference::sparse::{
-    open_world_error, sparse_exact, sparse_exact_with, ColumnAxis, SparseOptions, SparseReference,
+    open_world_error, open_world_error_against, ray_traced_view, sparse_exact, sparse_exact_with,
+    ColumnAxis, SparseOptions, SparseReference,
 };
 use slicemap_ao::tooling::scene::{city, SceneDefaults};
 use slicemap_ao::tooling::{Camera, Scene};
@@ -68,6 +69,46 @@ fn on_the_dense_lattice_the_sparse_reference_is_the_dense_one() {
 }
 
 /// Mean and largest |a - b| over the pixels outside `mask`.
+#[test]
+fn the_ray_traced_view_is_what_render_score_traces() {
+    let scene = Scene::builtin("default").unwrap();
+    let camera = Camera::of_scene(&scene);
+    let r = scene.defaults.radius;
+    let options = ReferenceOptions {
+        columns_per_radius: 1.0,
+        rays: 64,
+        ..Default::default()
+    };
+    let want = references(&scene, &camera, SIZE, SIZE, r, &options).unwrap();
+    let got = ray_traced_view(&scene, &camera, SIZE, SIZE, r, 64, false).unwrap();
+    assert_eq!(got.silhouette, want.silhouette);
+    assert_eq!(got.ray_traced, want.ray_traced);
+    let occluded = got.ray_traced.iter().filter(|v| **v < 1.0).count();
+    assert!(occluded > 100, "only {occluded} occluded pixels");
+    // Scored against itself, E is 0; reading every pixel unoccluded, 1.
+    let own: Vec<f32> = got.ray_traced.iter().map(|v| *v as f32).collect();
+    let e = open_world_error_against(
+        &own,
+        &got.surface,
+        &got.silhouette,
+        &got.ray_traced,
+        camera.eye,
+        r,
+    );
+    assert!(e.e_image.abs() < 1e-6, "{e:?}");
+    let blind = vec![1.0f32; own.len()];
+    let e = open_world_error_against(
+        &blind,
+        &got.surface,
+        &got.silhouette,
+        &got.ray_traced,
+        camera.eye,
+        r,
+    );
+    assert!((e.e_image - 1.0).abs() < 1e-9, "{e:?}");
+    assert!(ray_traced_view(&scene, &camera, SIZE, SIZE, r, 0, false).is_err());
+}
+
 fn differences(a: &[f64], b: &[f64], mask: &[bool]) -> (f64, f64) {
     let d: Vec<f64> = (0..a.len())
         .filter(|&i| !mask[i])

@@ -1,19 +1,20 @@
 //! The open-world measurement: one view of a large scene rendered with the volumetric
 //! method (cascaded when the scene needs it) and the screen-space baselines, each scored with
-//! [`open_world_error`] against the sparse exact reference ([`sparse_exact_with`]). The scene's
-//! objects are static for the volumetric method (cached, as a level's are).
+//! [`open_world_error_against`] against the sparse exact reference ([`sparse_exact_with`]) or
+//! the ray-traced one ([`ray_traced_view`]). The scene's objects are static for the volumetric
+//! method (cached, as a level's are).
 
 use crate::error::Result;
 use crate::module::{Motion, Pass, PassTimings};
 use crate::tooling::camera::Camera;
 use crate::tooling::host::{HostOptions, Settings, SlicemapAo, WARM_UP_FRAMES};
 use crate::tooling::reference::sparse::{
-    open_world_error, sparse_exact_with, OpenWorldError, SparseOptions,
+    open_world_error_against, ray_traced_view, sparse_exact_with, OpenWorldError, SparseOptions,
 };
 use crate::tooling::scene::Scene;
 use crate::tooling::Method;
 use crate::vk::Context;
-use crate::SliceGrid;
+use crate::{Estimator, SliceGrid};
 use std::sync::Arc;
 
 /// One method's result on one view.
@@ -21,7 +22,7 @@ use std::sync::Arc;
 pub struct OpenWorldRow {
     /// The method ("volumetric", "gtao", "ssao").
     pub method: &'static str,
-    /// The errors against the exact volumetric reference.
+    /// The errors against the view's reference.
     pub error: OpenWorldError,
     /// Median per-pass timings over the timed frames.
     pub timings: PassTimings,
@@ -52,9 +53,50 @@ impl OpenWorldRow {
     }
 }
 
+/// What an open-world view is scored against.
+#[derive(Debug, Clone)]
+pub enum OpenWorldReference {
+    /// The tangent sphere's exact empty fraction, the sphere estimator's quantity (the sparse
+    /// exact reference, [`sparse_exact_with`]).
+    Exact(SparseOptions),
+    /// Ray-traced AO, cosine-weighted visibility within 2R from `rays` directions a pixel: the
+    /// cosine estimator's quantity, what people mean by AO ([`ray_traced_view`]).
+    RayTraced {
+        /// Directions a pixel.
+        rays: u32,
+        /// Show a progress bar on stderr.
+        progress: bool,
+    },
+}
+
+impl OpenWorldReference {
+    /// The reference of `estimator`'s quantity: exact for the sphere, ray-traced (256 rays a
+    /// pixel, as `render --score` traces it) for the cosine estimator; `exact` its options.
+    pub fn for_estimator(estimator: Estimator, exact: SparseOptions) -> Self {
+        match estimator {
+            Estimator::Sphere => Self::Exact(exact),
+            Estimator::Cosine { .. } => Self::RayTraced {
+                rays: RAY_TRACED_RAYS,
+                progress: exact.progress,
+            },
+        }
+    }
+
+    /// "exact" or "ray-traced".
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Exact(_) => "exact",
+            Self::RayTraced { .. } => "ray-traced",
+        }
+    }
+}
+
+/// Rays a pixel of the ray-traced reference (as the built-in scenes' scores trace it).
+pub const RAY_TRACED_RAYS: u32 = 256;
+
 /// Renders `camera`'s view of `scene` with each of `methods` (`frames` timed frames after the
-/// warm-up; the volumetric method with `options`) and scores each against the sparse exact
-/// reference computed once with `reference`.
+/// warm-up; the volumetric method with `options`) and scores each against `reference`,
+/// computed once.
 ///
 /// # Errors
 /// What rendering or the reference returns.
@@ -67,16 +109,19 @@ pub fn evaluate(
     methods: &[Method],
     options: HostOptions,
     frames: u32,
-    reference: &SparseOptions,
+    reference: &OpenWorldReference,
 ) -> Result<Vec<OpenWorldRow>> {
-    let exact = sparse_exact_with(
-        scene,
-        camera,
-        settings.width,
-        settings.height,
-        settings.radius,
-        reference,
-    )?;
+    let (w, h, r) = (settings.width, settings.height, settings.radius);
+    let (surface, values, silhouette) = match reference {
+        OpenWorldReference::Exact(options) => {
+            let exact = sparse_exact_with(scene, camera, w, h, r, options)?;
+            (exact.surface, exact.exact, exact.silhouette)
+        }
+        OpenWorldReference::RayTraced { rays, progress } => {
+            let traced = ray_traced_view(scene, camera, w, h, r, *rays, *progress)?;
+            (traced.surface, traced.ray_traced, traced.silhouette)
+        }
+    };
     let mut rows = Vec::new();
     for method in methods {
         // A level is static: its objects are cached, so the timed frames of a still camera
@@ -98,7 +143,14 @@ pub fn evaluate(
         let volumetric = method.uses_slicemap();
         rows.push(OpenWorldRow {
             method: method.name(),
-            error: open_world_error(&ao, &exact, camera.eye, settings.radius),
+            error: open_world_error_against(
+                &ao,
+                &surface,
+                &silhouette,
+                &values,
+                camera.eye,
+                settings.radius,
+            ),
             timings: PassTimings::median(&timed),
             memory_bytes: if volumetric {
                 r.module().slicemap_bytes()

@@ -697,7 +697,7 @@ fn open_world_rows(
             &methods,
             HostOptions::default(),
             frames,
-            &reference,
+            &crate::tooling::open_world::OpenWorldReference::Exact(reference),
         )?;
         out.push((name.to_string(), rows));
     }

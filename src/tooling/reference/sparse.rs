@@ -319,9 +319,86 @@ pub fn open_world_error(
     eye: DVec3,
     radius: f64,
 ) -> OpenWorldError {
-    assert_eq!(
-        ao.len(),
-        reference.exact.len(),
+    open_world_error_against(
+        ao,
+        &reference.surface,
+        &reference.silhouette,
+        &reference.exact,
+        eye,
+        radius,
+    )
+}
+
+/// The ray-traced reference at a view's pixels: cosine-weighted visibility within 2R
+/// ([`Tracer::ray_traced_ao`], `rays` directions a pixel seeded by its index, as `render
+/// --score` traces it), the cosine estimator's quantity; with the pixels' surface points and
+/// silhouette mask, as the exact reference has them.
+#[derive(Debug, Clone)]
+pub struct RayTracedReference {
+    /// Per pixel, what the camera ray through its centre hits; `None` where it sees no geometry.
+    pub surface: Vec<Option<SurfacePoint>>,
+    /// Per pixel, the ray-traced AO in [0, 1] (1 where it sees no geometry).
+    pub ray_traced: Vec<f64>,
+    /// Pixels left out of error statistics (see [`silhouette_mask`]).
+    pub silhouette: Vec<bool>,
+}
+
+/// [`RayTracedReference`] of `camera`'s `width` x `height` view of `scene` at radius `radius`.
+///
+/// # Errors
+/// [`Error::InvalidArgument`] for a bad view or radius, or no rays.
+pub fn ray_traced_view(
+    scene: &Scene,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    radius: f64,
+    rays: u32,
+    progress: bool,
+) -> Result<RayTracedReference> {
+    check_view(camera, width, height, radius)?;
+    if rays == 0 {
+        return Err(Error::InvalidArgument(
+            "the ray-traced reference needs at least one ray a pixel".into(),
+        ));
+    }
+    let tracer = Tracer::new(scene);
+    let surface = tracer.surface_points(camera, width, height, &scene.bounds());
+    let bar = progress_bar(progress, surface.len() as u64, "ray-traced");
+    let ray_traced = surface
+        .par_iter()
+        .enumerate()
+        .map(|(index, s)| {
+            bar.inc(1);
+            s.map_or(1.0, |s| {
+                tracer.ray_traced_ao(&s, 2.0 * radius, rays, index as u32)
+            })
+        })
+        .collect();
+    bar.finish_and_clear();
+    let silhouette = silhouette_mask(&surface, width, height, radius);
+    Ok(RayTracedReference {
+        surface,
+        ray_traced,
+        silhouette,
+    })
+}
+
+/// [`OpenWorldError`] of `ao` against `reference` (one value per pixel, 1 = unoccluded) at the
+/// pixels' `surface` points, leaving out the `silhouette` pixels; see [`open_world_error`].
+///
+/// # Panics
+/// If the four do not hold one value per pixel each: a caller's bug, not input.
+pub fn open_world_error_against(
+    ao: &[f32],
+    surface: &[Option<SurfacePoint>],
+    silhouette: &[bool],
+    reference: &[f64],
+    eye: DVec3,
+    radius: f64,
+) -> OpenWorldError {
+    assert!(
+        ao.len() == reference.len() && surface.len() == ao.len() && silhouette.len() == ao.len(),
         "open_world_error: one AO value per reference pixel"
     );
     let ratio = |error: f64, occlusion: f64| {
@@ -335,11 +412,11 @@ pub fn open_world_error(
     let (mut error, mut occlusion, mut near_error, mut near_occlusion) = (0.0, 0.0, 0.0, 0.0);
     let mut darkening = 0.0;
     let (mut pixels, mut near_pixels, mut far_unoccluded_pixels) = (0, 0, 0);
-    for (index, (&a, &r)) in ao.iter().zip(&reference.exact).enumerate() {
-        let Some(s) = reference.surface[index] else {
+    for (index, (&a, &r)) in ao.iter().zip(reference).enumerate() {
+        let Some(s) = surface[index] else {
             continue;
         };
-        if reference.silhouette[index] {
+        if silhouette[index] {
             continue;
         }
         let a = a as f64;
