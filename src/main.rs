@@ -988,14 +988,7 @@ fn open_world(args: &OpenWorldArgs) -> Result<i32> {
             settings.height,
             camera.eye,
             settings.radius,
-            match reference {
-                OpenWorldReference::Exact(_) => format!(
-                    "exact reference at {} columns per R",
-                    args.columns_per_radius
-                ),
-                OpenWorldReference::RayTraced { rays, .. } =>
-                    format!("ray-traced reference at {rays} rays a pixel"),
-            }
+            reference.describe()
         );
         println!("  method       E image   E <20R   1-AO >200R   ms (method)   slicemap");
         for r in &rows {

@@ -82,6 +82,20 @@ impl OpenWorldReference {
         }
     }
 
+    /// What it is, for a table's caption: "the sparse exact reference at 16 columns per R",
+    /// "ray-traced AO at 256 rays a pixel".
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Exact(o) => format!(
+                "the sparse exact reference at {} columns per R",
+                o.columns_per_radius
+            ),
+            Self::RayTraced { rays, .. } => {
+                format!("ray-traced AO (cosine-weighted within 2R) at {rays} rays a pixel")
+            }
+        }
+    }
+
     /// "exact" or "ray-traced".
     pub fn name(&self) -> &'static str {
         match self {

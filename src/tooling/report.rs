@@ -660,7 +660,7 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
 }
 
 /// `builtin:city2km` at `size` from its two views, every default method scored against the
-/// sparse exact reference.
+/// reference of the default estimator's quantity (ray-traced AO for the cosine estimator).
 fn open_world_rows(
     ctx: &Arc<Context>,
     size: u32,
@@ -697,7 +697,10 @@ fn open_world_rows(
             &methods,
             HostOptions::default(),
             frames,
-            &crate::tooling::open_world::OpenWorldReference::Exact(reference),
+            &crate::tooling::open_world::OpenWorldReference::for_estimator(
+                HostOptions::default().estimator,
+                reference,
+            ),
         )?;
         out.push((name.to_string(), rows));
     }
@@ -957,9 +960,14 @@ fn open_world_markdown(data: &ReportData) -> String {
         return s;
     }
     let size = data.plan.open_world_size.unwrap_or(0);
+    let reference = crate::tooling::open_world::OpenWorldReference::for_estimator(
+        HostOptions::default().estimator,
+        SparseOptions::default(),
+    )
+    .describe();
     let _ = writeln!(
         s,
-        "\n## Open world: builtin:city2km at {size}x{size}, R = 0.5\n\nE = sum |AO - ref| / sum (1 - ref) over non-silhouette pixels against the sparse exact reference (16 columns per R); - where no pixel of the set is occluded. Goals: E <= 0.5 over the image, <= 0.35 within 20 R, below GTAO's; 1 - AO <= 0.005 beyond 200 R where the reference is 1; slicemap within 64 MiB.\n\n| view | method | E image | E within 20 R | 1 - AO beyond 200 R | method ms | slicemap |\n|---|---|---|---|---|---|---|"
+        "\n## Open world: builtin:city2km at {size}x{size}, R = 0.5\n\nE = sum |AO - ref| / sum (1 - ref) over non-silhouette pixels against the reference of the default estimator's quantity ({reference}); - where no pixel of the set is occluded. Goals: E <= 0.5 over the image, <= 0.35 within 20 R, below GTAO's; 1 - AO <= 0.005 beyond 200 R where the reference is 1; slicemap within 64 MiB.\n\n| view | method | E image | E within 20 R | 1 - AO beyond 200 R | method ms | slicemap |\n|---|---|---|---|---|---|---|"
     );
     for (view, rows) in &data.open_world {
         for r in rows {
