@@ -225,6 +225,30 @@ impl Tracer {
             .0
     }
 
+    /// [`Self::ray_traced_ao`] at each of a view's `surface` points, seeded by the pixel's index
+    /// (1 where a pixel sees no geometry), in parallel.
+    pub fn ray_traced_pixels(
+        &self,
+        surface: &[Option<SurfacePoint>],
+        max_distance: f64,
+        rays: u32,
+        progress: bool,
+    ) -> Vec<f64> {
+        let bar = progress_bar(progress, surface.len() as u64, "ray-traced");
+        let ray_traced = surface
+            .par_iter()
+            .enumerate()
+            .map(|(index, s)| {
+                bar.inc(1);
+                s.map_or(1.0, |s| {
+                    self.ray_traced_ao(&s, max_distance, rays, index as u32)
+                })
+            })
+            .collect();
+        bar.finish_and_clear();
+        ray_traced
+    }
+
     /// [`Self::ray_traced_ao`] and the ray-traced bent normal: the unit mean of the unblocked
     /// directions (the normal when none is).
     pub fn ray_traced_visibility(
@@ -697,19 +721,9 @@ pub fn references(
         })
         .unzip();
     bar.finish_and_clear();
-    let bar = progress_bar(options.progress, pixels, "ray-traced");
     let max_distance = options.max_distance_in_r * radius;
-    let ray_traced = surface
-        .par_iter()
-        .enumerate()
-        .map(|(index, s)| {
-            bar.inc(1);
-            s.map_or(1.0, |s| {
-                tracer.ray_traced_ao(&s, max_distance, options.rays, index as u32)
-            })
-        })
-        .collect();
-    bar.finish_and_clear();
+    let ray_traced =
+        tracer.ray_traced_pixels(&surface, max_distance, options.rays, options.progress);
     let silhouette = silhouette_mask(&surface, width, height, radius);
     Ok(References {
         width,

@@ -364,18 +364,7 @@ pub fn ray_traced_view(
     }
     let tracer = Tracer::new(scene);
     let surface = tracer.surface_points(camera, width, height, &scene.bounds());
-    let bar = progress_bar(progress, surface.len() as u64, "ray-traced");
-    let ray_traced = surface
-        .par_iter()
-        .enumerate()
-        .map(|(index, s)| {
-            bar.inc(1);
-            s.map_or(1.0, |s| {
-                tracer.ray_traced_ao(&s, 2.0 * radius, rays, index as u32)
-            })
-        })
-        .collect();
-    bar.finish_and_clear();
+    let ray_traced = tracer.ray_traced_pixels(&surface, 2.0 * radius, rays, progress);
     let silhouette = silhouette_mask(&surface, width, height, radius);
     Ok(RayTracedReference {
         surface,
