@@ -924,13 +924,7 @@ fn open_world(args: &OpenWorldArgs) -> Result<i32> {
         ..SparseOptions::default()
     };
     // Each estimator is scored against its own quantity.
-    let reference = match OpenWorldReference::for_estimator(c.estimator(), exact) {
-        OpenWorldReference::RayTraced { progress, .. } => OpenWorldReference::RayTraced {
-            rays: args.rays,
-            progress,
-        },
-        exact => exact,
-    };
+    let reference = OpenWorldReference::for_estimator(c.estimator(), exact, args.rays);
     let (ctx, log) = c.context()?;
     let device = ctx.device_name();
     let rows = open_world::evaluate(

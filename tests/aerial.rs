@@ -68,7 +68,11 @@ fn e_image_of(
         &[Method::Volumetric],
         options(follow_view, estimator),
         1,
-        &OpenWorldReference::for_estimator(estimator, SparseOptions::default()),
+        &OpenWorldReference::for_estimator(
+            estimator,
+            SparseOptions::default(),
+            open_world::RAY_TRACED_RAYS,
+        ),
     )
     .unwrap();
     rows[0].error.e_image

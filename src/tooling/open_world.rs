@@ -70,20 +70,20 @@ pub enum OpenWorldReference {
 }
 
 impl OpenWorldReference {
-    /// The reference of `estimator`'s quantity: exact for the sphere, ray-traced (256 rays a
-    /// pixel, as `render --score` traces it) for the cosine estimator; `exact` its options.
-    pub fn for_estimator(estimator: Estimator, exact: SparseOptions) -> Self {
+    /// The reference of `estimator`'s quantity: exact for the sphere (with `exact`'s options),
+    /// ray-traced at `rays` a pixel for the cosine estimator (with `exact`'s progress bar).
+    pub fn for_estimator(estimator: Estimator, exact: SparseOptions, rays: u32) -> Self {
         match estimator {
             Estimator::Sphere => Self::Exact(exact),
             Estimator::Cosine { .. } => Self::RayTraced {
-                rays: RAY_TRACED_RAYS,
+                rays,
                 progress: exact.progress,
             },
         }
     }
 
     /// What it is, for a table's caption: "the sparse exact reference at 16 columns per R",
-    /// "ray-traced AO at 256 rays a pixel".
+    /// "ray-traced AO (cosine-weighted within 2R) at 256 rays a pixel".
     pub fn describe(&self) -> String {
         match self {
             Self::Exact(o) => format!(

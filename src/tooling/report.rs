@@ -659,6 +659,18 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
     })
 }
 
+/// What the open-world table is scored against: the default estimator's quantity.
+fn open_world_reference(progress: bool) -> crate::tooling::open_world::OpenWorldReference {
+    crate::tooling::open_world::OpenWorldReference::for_estimator(
+        HostOptions::default().estimator,
+        SparseOptions {
+            progress,
+            ..SparseOptions::default()
+        },
+        crate::tooling::open_world::RAY_TRACED_RAYS,
+    )
+}
+
 /// `builtin:city2km` at `size` from its two views, every default method scored against the
 /// reference of the default estimator's quantity (ray-traced AO for the cosine estimator).
 fn open_world_rows(
@@ -685,10 +697,6 @@ fn open_world_rows(
             width: size,
             height: size,
         };
-        let reference = SparseOptions {
-            progress,
-            ..SparseOptions::default()
-        };
         let rows = crate::tooling::open_world::evaluate(
             ctx,
             &scene,
@@ -697,10 +705,7 @@ fn open_world_rows(
             &methods,
             HostOptions::default(),
             frames,
-            &crate::tooling::open_world::OpenWorldReference::for_estimator(
-                HostOptions::default().estimator,
-                reference,
-            ),
+            &open_world_reference(progress),
         )?;
         out.push((name.to_string(), rows));
     }
@@ -960,11 +965,7 @@ fn open_world_markdown(data: &ReportData) -> String {
         return s;
     }
     let size = data.plan.open_world_size.unwrap_or(0);
-    let reference = crate::tooling::open_world::OpenWorldReference::for_estimator(
-        HostOptions::default().estimator,
-        SparseOptions::default(),
-    )
-    .describe();
+    let reference = open_world_reference(false).describe();
     let _ = writeln!(
         s,
         "\n## Open world: builtin:city2km at {size}x{size}, R = 0.5\n\nE = sum |AO - ref| / sum (1 - ref) over non-silhouette pixels against the reference of the default estimator's quantity ({reference}); - where no pixel of the set is occluded. Goals: E <= 0.5 over the image, <= 0.35 within 20 R, below GTAO's; 1 - AO <= 0.005 beyond 200 R where the reference is 1; slicemap within 64 MiB.\n\n| view | method | E image | E within 20 R | 1 - AO beyond 200 R | method ms | slicemap |\n|---|---|---|---|---|---|---|"
