@@ -397,9 +397,16 @@ impl Cascade {
 
     /// What `level`'s slices from `start` on are worth for what a frame saw there (pixels per
     /// bin of [`Self::bins`]): the pixels they hold with `reach` voxels to spare on both sides,
-    /// [`HIGHER_UP_FACTOR`] times over when they hold the lowest of it (the bin past the lowest
-    /// [`LOWEST_QUANTILE`] of the pixels).
-    fn worth(&self, level: u32, seen: &[u32], reach: i64, start: i64) -> f64 {
+    /// [`HIGHER_UP_FACTOR`] times over when they hold the lowest of it (`lowest`, from
+    /// [`lowest_bin`]).
+    fn worth(
+        &self,
+        level: u32,
+        seen: &[u32],
+        lowest: Option<usize>,
+        reach: i64,
+        start: i64,
+    ) -> f64 {
         let bins = self.bins(level);
         let size = 1i64 << bins.log2;
         let (lo, hi) = (start + reach, start + self.dims[2] as i64 - reach);
@@ -411,12 +418,6 @@ impl Cascade {
             .filter(|&i| held(i))
             .map(|i| seen[i] as u64)
             .sum();
-        let total: u64 = seen.iter().map(|c| *c as u64).sum();
-        let mut below = 0u64;
-        let lowest = seen.iter().position(|c| {
-            below += *c as u64;
-            below as f64 > LOWEST_QUANTILE * total as f64
-        });
         match lowest {
             Some(i) if held(i) => HIGHER_UP_FACTOR * pixels as f64,
             _ => pixels as f64,
@@ -435,11 +436,12 @@ impl Cascade {
         let first = seen.iter().position(|c| *c > 0)?;
         // Whole bins that fit between the margins (at least one).
         let run = ((n - 2 * reach) / size).max(1) as usize;
+        let lowest = lowest_bin(seen);
         let mut best: Option<(f64, f64, i64)> = None;
         for i in first.saturating_sub(run - 1)..=last {
             let run_lo = bins.base + i as i64 * size;
             let start = floor_to(run_lo - (n - run as i64 * size) / 2, SCROLL_STEP);
-            let worth = self.worth(level, seen, reach, start);
+            let worth = self.worth(level, seen, lowest, reach, start);
             let off = (start as f64 + n as f64 / 2.0 - camera_w).abs();
             let better = match best {
                 None => true,
@@ -527,7 +529,8 @@ impl Cascade {
                 } else if let Some((s, reach, best)) = best {
                     // Along w, over what was seen: keep the window while it is worth nearly as
                     // much as the best one would be.
-                    let worth = |start| self.worth(level, s, reach, start);
+                    let lowest = lowest_bin(s);
+                    let worth = |start| self.worth(level, s, lowest, reach, start);
                     match previous {
                         Some(p) if worth(p.start[2]) >= KEEP_SHARE * worth(best) => p.start[2],
                         _ => best,
@@ -759,6 +762,17 @@ fn level_grid(voxel: f64, uvw: [u32; 3], depth_axis: usize) -> SliceGrid {
 fn smallest_raster(voxels_per_radius: f64) -> u32 {
     let reach = (2.0 * voxels_per_radius + 1.0).ceil() as u32;
     round_up(4 * reach + 16, SCROLL_STEP as u32)
+}
+
+/// The bin of `seen` (pixels per bin along w) past the lowest [`LOWEST_QUANTILE`] of its
+/// pixels: the lowest of what was seen, stray pixels below the ground left out.
+fn lowest_bin(seen: &[u32]) -> Option<usize> {
+    let total: u64 = seen.iter().map(|c| *c as u64).sum();
+    let mut below = 0u64;
+    seen.iter().position(|c| {
+        below += *c as u64;
+        below as f64 > LOWEST_QUANTILE * total as f64
+    })
 }
 
 /// `x` rounded up to a multiple of `step`, saturating at the largest multiple below 2^32.
