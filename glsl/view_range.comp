@@ -26,6 +26,7 @@ layout(set = 0, binding = 1, std430) buffer Seen {
     mat4 voxel_from_ndc; // (ndc.x, ndc.y, depth, 1) -> homogeneous level-0 lattice coordinates
     ivec4 shape;         // levels, unused, columns along u, columns along v
     vec4 depth_model;    // x: the depth of "no geometry" (0 with reversed Z, 1 without)
+    vec4 coarse_offset;  // xyz: the coarser levels' lattice from level 0's, in its voxels
     Level levels[6];
     uint counts[];       // per level: BINS bins along w, then CELLS x CELLS cells (row by row)
 } seen;
@@ -50,7 +51,7 @@ void main() {
     int levels = min(seen.shape.x, 6);
     int stride = BINS + CELLS * CELLS;
     for (int l = 0; l < levels; l++) {
-        vec3 q = floor(p / float(1 << l));
+        vec3 q = floor((l == 0 ? p : p + seen.coarse_offset.xyz) / float(1 << l));
         // Beyond the exact range of the lattice: skipped.
         if (any(greaterThan(abs(q), vec3(16777216.0)))) {
             continue;

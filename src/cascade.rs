@@ -2,7 +2,10 @@
 //!
 //! A [`Cascade`] is a stack of levels of the same dimensions, the voxel of level l being
 //! (R / K) 2^l, all on one lattice anchored where the single grid of the scene would start, so
-//! that level 0 voxelizes exactly the voxels the single grid would. Each level is a window of
+//! that level 0 voxelizes exactly the voxels the single grid would. Level 0, like the single
+//! grid, is moved back by less than a voxel to put its faces on the [`LatticePlanes`]; the
+//! coarser levels keep the lattice as it is (their faces on the same planes made the city's
+//! aerial views worse: docs/cascades.md). Each level is a window of
 //! that lattice ([`Placement`]) that follows the camera along u and v in steps of
 //! [`SCROLL_STEP`] voxels.
 //!
@@ -30,7 +33,7 @@
 use crate::bounds::Aabb;
 use crate::desc::{CascadeDesc, SlicemapLayout, MAX_LEVELS};
 use crate::error::{Error, Result};
-use crate::grid::{GridLimits, SliceGrid, MAX_SLICES};
+use crate::grid::{GridLimits, LatticePlanes, SliceGrid, MAX_SLICES};
 use crate::passes::view_range::{
     LevelBins, LevelCells, LevelSeen, CELLS, CELLS_PER_WINDOW, MAX_BINS,
 };
@@ -102,8 +105,11 @@ pub struct Piece {
 /// docs/cascades.md).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Cascade {
-    /// World position of lattice index (0, 0, 0) (u, v, w mapped to world axes by
-    /// `depth_axis`).
+    /// World position of level 0's lattice index (0, 0, 0) (u, v, w mapped to world axes by
+    /// `depth_axis`): the lattice's, moved back by less than a voxel to put a face on each of
+    /// the lattice planes.
+    anchor0: DVec3,
+    /// The same for the coarser levels: the lattice's.
     anchor: DVec3,
     depth_axis: usize,
     /// Voxel edge of level 0; level l's is `voxel0 * 2^l`.
@@ -127,10 +133,12 @@ impl Cascade {
     /// What [`SliceGrid::fit`] returns for bad arguments; [`Error::InvalidArgument`] for a level
     /// count outside 1 to [`MAX_LEVELS`]; [`Error::Grid`] when not even one level fits the
     /// budget (naming the smallest budget that works).
+    #[allow(clippy::too_many_arguments)]
     pub fn plan(
         bounds: &Aabb,
         radius: f64,
         voxels_per_radius: f64,
+        planes: &LatticePlanes,
         desc: &CascadeDesc,
         slots: usize,
         layout: SlicemapLayout,
@@ -149,10 +157,13 @@ impl Cascade {
             max: bounds.max + DVec3::splat(radius),
         };
         if desc.levels.is_none() {
-            if let Ok(grid) = SliceGrid::fit(bounds, radius, voxels_per_radius, limits) {
+            if let Ok(grid) =
+                SliceGrid::fit_through(bounds, radius, voxels_per_radius, limits, planes)
+            {
                 if level_bytes(&grid, slots, layout) <= desc.budget_bytes {
                     let [u, v, w] = grid.axes();
                     return Ok(Self {
+                        anchor0: grid.origin,
                         anchor: grid.origin,
                         depth_axis: grid.depth_axis,
                         voxel0: grid.voxel,
@@ -227,6 +238,7 @@ impl Cascade {
             )));
         }
         Ok(Self {
+            anchor0: lattice.through(planes).origin,
             anchor: lattice.origin,
             depth_axis: lattice.depth_axis,
             voxel0,
@@ -235,6 +247,23 @@ impl Cascade {
             scene,
             scrolls: true,
         })
+    }
+
+    /// World position of `level`'s lattice index (0, 0, 0).
+    fn anchor(&self, level: u32) -> DVec3 {
+        if level == 0 {
+            self.anchor0
+        } else {
+            self.anchor
+        }
+    }
+
+    /// Where the coarser levels' lattice lies from level 0's, in level 0's voxels along u, v and
+    /// w: level l's lattice coordinates are (p + this) / 2^l for p in level 0's.
+    pub(crate) fn coarse_offset(&self) -> DVec3 {
+        let [u, v, w] = self.axes();
+        let d = (self.anchor0 - self.anchor) / self.voxel0;
+        DVec3::new(d[u], d[v], d[w])
     }
 
     /// Number of levels (1 for a single grid).
@@ -266,7 +295,7 @@ impl Cascade {
     /// A grid of one level's dimensions (at its origin): what the passes are built for.
     pub fn level_shape(&self, level: u32) -> SliceGrid {
         let mut grid = level_grid(self.voxel(level), self.dims, self.depth_axis);
-        grid.origin = self.anchor;
+        grid.origin = self.anchor(level);
         grid
     }
 
@@ -276,7 +305,7 @@ impl Cascade {
         let voxel = self.voxel(level);
         let a = self.axes()[i];
         let step = if i == 2 { 1 } else { SCROLL_STEP };
-        let to_index = |x: f64| (x - self.anchor[a]) / voxel;
+        let to_index = |x: f64| (x - self.anchor(level)[a]) / voxel;
         (
             floor_to(to_index(self.scene.min[a]).floor() as i64, step),
             ceil_to(to_index(self.scene.max[a]).ceil() as i64, step),
@@ -304,7 +333,7 @@ impl Cascade {
         let mut size = [0i64; 2];
         for i in 0..2 {
             size[i] = (self.dims[i] as i64 / CELLS_PER_WINDOW as i64).max(1);
-            let cam = (camera[axes[i]] - self.anchor[axes[i]]) / voxel;
+            let cam = (camera[axes[i]] - self.anchor(level)[axes[i]]) / voxel;
             let cam = if cam.is_finite() {
                 cam.round() as i64
             } else {
@@ -390,8 +419,9 @@ impl Cascade {
         let first = seen.iter().position(|c| *c > 0)? as i64;
         let last = seen.iter().rposition(|c| *c > 0)? as i64;
         let w = self.depth_axis;
-        let at =
-            |i: i64| self.anchor[w] + (bins.base + (i << bins.log2)) as f64 * self.voxel(level);
+        let at = |i: i64| {
+            self.anchor(level)[w] + (bins.base + (i << bins.log2)) as f64 * self.voxel(level)
+        };
         Some((at(first), at(last + 1)))
     }
 
@@ -481,7 +511,7 @@ impl Cascade {
         // The camera's lattice index along axis i, and the start of a window centred on it
         // (the scene's first index for a camera that is not finite).
         let centred = |i: usize| {
-            let cam = (camera[axes[i]] - self.anchor[axes[i]]) / voxel;
+            let cam = (camera[axes[i]] - self.anchor(level)[axes[i]]) / voxel;
             let start = if cam.is_finite() {
                 (cam - self.dims[i] as f64 / 2.0).round() as i64
             } else {
@@ -561,7 +591,7 @@ impl Cascade {
         let voxel = self.voxel(level);
         let mut grid = self.level_shape(level);
         for (i, a) in self.axes().into_iter().enumerate() {
-            grid.origin[a] = self.anchor[a] + placement.start[i] as f64 * voxel;
+            grid.origin[a] = self.anchor(level)[a] + placement.start[i] as f64 * voxel;
         }
         grid
     }
@@ -582,8 +612,8 @@ impl Cascade {
         let window = self.columns(placement);
         let mut rect = window;
         for (i, a) in self.axes().into_iter().take(2).enumerate() {
-            let lo = ((b.min[a] - self.anchor[a]) / voxel).floor() as i64 - 1;
-            let hi = ((b.max[a] - self.anchor[a]) / voxel).ceil() as i64 + 1;
+            let lo = ((b.min[a] - self.anchor(level)[a]) / voxel).floor() as i64 - 1;
+            let hi = ((b.max[a] - self.anchor(level)[a]) / voxel).ceil() as i64 + 1;
             rect.min[i] = lo.clamp(window.min[i], window.max[i]);
             rect.max[i] = hi.clamp(window.min[i], window.max[i]);
         }
@@ -676,7 +706,7 @@ impl Cascade {
         let mut pieces = Vec::new();
         for &(u0, u1) in &split(0) {
             for &(v0, v1) in &split(1) {
-                let mut origin = self.anchor;
+                let mut origin = self.anchor(level);
                 origin[axes[0]] += (u0.div_euclid(n[0]) * n[0]) as f64 * voxel;
                 origin[axes[1]] += (v0.div_euclid(n[1]) * n[1]) as f64 * voxel;
                 origin[axes[2]] += placement.start[2] as f64 * voxel;
@@ -806,6 +836,7 @@ mod tests {
             bounds,
             0.5,
             4.0,
+            &LatticePlanes::NONE,
             &desc,
             1,
             SlicemapLayout::default(),
@@ -842,6 +873,45 @@ mod tests {
             level_bytes(&c.level_shape(0), 1, SlicemapLayout::default()) * c.levels() as u64;
         assert!(bytes <= desc.budget_bytes, "{bytes}");
         assert_eq!(c.dims()[0] % SCROLL_STEP as u32, 0);
+    }
+
+    #[test]
+    fn level_0_puts_a_face_on_the_lattice_planes_and_the_coarser_levels_stay() {
+        let desc = CascadeDesc::default();
+        let centred = plan(&city(), desc).unwrap();
+        let planes = LatticePlanes([Some(3.3), Some(0.15), None]);
+        let c = Cascade::plan(
+            &city(),
+            0.5,
+            4.0,
+            &planes,
+            &desc,
+            1,
+            SlicemapLayout::default(),
+            GridLimits::default(),
+        )
+        .unwrap();
+        let g0 = c.level_shape(0);
+        for a in 0..2 {
+            let k = (planes.0[a].unwrap() - g0.origin[a]) / g0.voxel;
+            assert!((k - k.round()).abs() < 1e-9, "axis {a}: {k}");
+        }
+        assert_eq!(g0.origin.z, centred.level_shape(0).origin.z);
+        for l in 1..c.levels() {
+            assert_eq!(c.level_shape(l), centred.level_shape(l));
+        }
+        // Level l's lattice index of a world point, from level 0's coordinates and the offset.
+        let x = DVec3::new(123.456, 7.89, -654.321);
+        let p0 = g0.voxel_from_world().transform_point3(x);
+        for l in 1..c.levels() {
+            let from_offset = ((p0 + c.coarse_offset()) / (1u64 << l) as f64).floor();
+            let direct = c
+                .level_shape(l)
+                .voxel_from_world()
+                .transform_point3(x)
+                .floor();
+            assert_eq!(from_offset, direct, "level {l}");
+        }
     }
 
     #[test]

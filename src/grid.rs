@@ -18,6 +18,70 @@ pub const MAX_ATTACHMENTS: u32 = 8;
 pub const MAX_SLICES: u32 = SLICES_PER_ATTACHMENT * MAX_ATTACHMENTS;
 /// Voxel counts this close above a whole number round down to it (see `SliceGrid::fit`).
 const COUNT_SNAP_VOXELS: f64 = 1e-4;
+/// A plane this close to a voxel face (in voxels) already lies on it.
+const PLANE_SNAP_VOXELS: f64 = 1e-6;
+/// Axis-aligned faces whose coordinates differ by at most this (relative to the larger, or
+/// absolute below 1) lie on one plane.
+const PLANE_MERGE: f64 = 1e-6;
+
+/// Per world axis (x, y, z), a coordinate through which the finest voxels' faces pass: the
+/// floor of a city, the main walls of a building. Voxels are filled by their centres, so a face
+/// between two centres is voxelized up to half a voxel from where it is, and the AO of the
+/// creases it makes (a wall's foot on the floor) moves with it; on a voxel face it is exact.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LatticePlanes(pub [Option<f64>; 3]);
+
+impl LatticePlanes {
+    /// No plane on any axis: the grid is centred on the scene's box.
+    pub const NONE: Self = Self([None; 3]);
+
+    /// Only the plane across world axis `axis` (0 = x, 1 = y, 2 = z).
+    pub fn along(self, axis: usize) -> Self {
+        let mut planes = Self::NONE;
+        if axis < 3 {
+            planes.0[axis] = self.0[axis];
+        }
+        planes
+    }
+
+    /// The planes of a scene of `triangles` (world-space corners): per axis, the coordinate of
+    /// the faces perpendicular to it with the most total area; none on an axis without such
+    /// faces.
+    pub fn heaviest(triangles: impl IntoIterator<Item = [DVec3; 3]>) -> Self {
+        let mut faces: [Vec<(f64, f64)>; 3] = Default::default();
+        for [a, b, c] in triangles {
+            let n = (b - a).cross(c - a);
+            let area = 0.5 * n.length();
+            if !(area.is_finite() && area > 0.0) {
+                continue;
+            }
+            for (axis, list) in faces.iter_mut().enumerate() {
+                // Perpendicular to the axis: the other two components vanish (to rounding).
+                if n[axis].abs() >= (1.0 - 1e-9) * 2.0 * area {
+                    list.push(((a[axis] + b[axis] + c[axis]) / 3.0, area));
+                }
+            }
+        }
+        Self(faces.map(|mut list| {
+            list.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let mut best: Option<(f64, f64)> = None;
+            let mut i = 0;
+            while i < list.len() {
+                let (start, mut area) = list[i];
+                let mut j = i + 1;
+                while j < list.len() && list[j].0 - start <= PLANE_MERGE * start.abs().max(1.0) {
+                    area += list[j].1;
+                    j += 1;
+                }
+                if best.is_none_or(|(_, a)| area > a) {
+                    best = Some((start, area));
+                }
+                i = j;
+            }
+            best.map(|(c, _)| c)
+        }))
+    }
+}
 
 /// A cubic-voxel grid over the scene's padded box, with the slicemap's axis assignment (see
 /// docs/design.md).
@@ -70,7 +134,27 @@ impl SliceGrid {
         voxels_per_radius: f64,
         limits: GridLimits,
     ) -> Result<Self> {
-        let lattice = Self::lattice(bounds, radius, voxels_per_radius)?;
+        Self::fit_through(
+            bounds,
+            radius,
+            voxels_per_radius,
+            limits,
+            &LatticePlanes::NONE,
+        )
+    }
+
+    /// [`Self::fit`], with a voxel face through each of `planes` (see [`Self::through`]).
+    ///
+    /// # Errors
+    /// As [`Self::fit`].
+    pub fn fit_through(
+        bounds: &Aabb,
+        radius: f64,
+        voxels_per_radius: f64,
+        limits: GridLimits,
+        planes: &LatticePlanes,
+    ) -> Result<Self> {
+        let lattice = Self::lattice(bounds, radius, voxels_per_radius)?.through(planes);
         let (dims, depth_axis) = (lattice.dims, lattice.depth_axis);
         let extent = bounds.max - bounds.min;
         if dims[depth_axis] > MAX_SLICES {
@@ -152,6 +236,26 @@ impl SliceGrid {
             dims,
             depth_axis,
         })
+    }
+
+    /// The grid moved back by less than a voxel, and made a voxel longer, along each axis that
+    /// `planes` names, so that a voxel face lies on that plane and the grid still covers what it
+    /// covered. A solid's face on such a plane is voxelized exactly where it is, not up to half
+    /// a voxel off (voxels are filled by their centres). Other axes are left as they are.
+    pub fn through(mut self, planes: &LatticePlanes) -> Self {
+        for (a, plane) in planes.0.iter().enumerate() {
+            let Some(c) = plane.filter(|c| c.is_finite()) else {
+                continue;
+            };
+            let back = (self.origin[a] - c).rem_euclid(self.voxel);
+            // Within rounding of a face already: left as it is.
+            let tolerance = PLANE_SNAP_VOXELS * self.voxel;
+            if back > tolerance && back < self.voxel - tolerance {
+                self.origin[a] -= back;
+                self.dims[a] = self.dims[a].saturating_add(1);
+            }
+        }
+        self
     }
 
     /// World axes of (u, v, w).
@@ -263,5 +367,73 @@ mod tests {
         let r: f64 = err.rsplit(' ').next().unwrap().parse().unwrap();
         assert!(SliceGrid::fit(&b, r, 4.0, GridLimits::default()).is_ok());
         assert!(SliceGrid::fit(&b, r * 0.98, 4.0, GridLimits::default()).is_err());
+    }
+
+    /// The two triangles of an axis-aligned rectangle perpendicular to `axis` at `c`.
+    fn rectangle(axis: usize, c: f64, size: f64) -> [[DVec3; 3]; 2] {
+        let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+        let corner = |x: f64, y: f64| {
+            let mut p = DVec3::ZERO;
+            p[axis] = c;
+            p[a] = x;
+            p[b] = y;
+            p
+        };
+        [
+            [corner(0.0, 0.0), corner(size, 0.0), corner(size, size)],
+            [corner(0.0, 0.0), corner(size, size), corner(0.0, size)],
+        ]
+    }
+
+    #[test]
+    fn the_heaviest_plane_of_each_axis_is_found() {
+        let mut triangles = Vec::new();
+        // Along y: a floor at 0.15 (4 x 4) outweighs two at 0 (2 x 2 each, merged).
+        triangles.extend(rectangle(1, 0.15, 4.0));
+        triangles.extend(rectangle(1, 0.0, 2.0));
+        triangles.extend(rectangle(1, 1e-9, 2.0));
+        // Along x: one wall; a slanted triangle counts on no axis.
+        triangles.extend(rectangle(0, -3.25, 1.0));
+        triangles.push([
+            DVec3::ZERO,
+            DVec3::new(1.0, 1.0, 0.0),
+            DVec3::new(0.0, 1.0, 1.0),
+        ]);
+        let planes = LatticePlanes::heaviest(triangles.clone());
+        assert_eq!(planes.0[0], Some(-3.25));
+        assert_eq!(planes.0[1], Some(0.15));
+        assert_eq!(planes.0[2], None);
+        // Two more floors at 0 (now 16 in all) win.
+        triangles.extend(rectangle(1, 0.0, 2.0));
+        triangles.extend(rectangle(1, 0.0, 2.0));
+        let planes = LatticePlanes::heaviest(triangles);
+        assert!(planes.0[1].unwrap().abs() < 1e-6, "{:?}", planes.0[1]);
+    }
+
+    #[test]
+    fn a_grid_through_a_plane_has_a_face_on_it_and_covers_what_it_covered() {
+        let b = bounds([-10.0, -2.0, -10.0], [10.0, 3.0, 10.0]);
+        let centred = SliceGrid::fit(&b, 0.5, 4.0, GridLimits::default()).unwrap();
+        let planes = LatticePlanes([None, Some(0.15), Some(-1234.567)]);
+        let g = SliceGrid::fit_through(&b, 0.5, 4.0, GridLimits::default(), &planes).unwrap();
+        for (a, plane) in planes.0.iter().enumerate() {
+            let end = |g: &SliceGrid| g.origin[a] + g.dims[a] as f64 * g.voxel;
+            assert!(g.origin[a] <= centred.origin[a] && end(&g) >= end(&centred));
+            match plane {
+                Some(c) => {
+                    let k = (c - g.origin[a]) / g.voxel;
+                    assert!((k - k.round()).abs() < 1e-9, "axis {a}: {k}");
+                    assert!(centred.origin[a] - g.origin[a] < g.voxel);
+                }
+                None => assert_eq!(
+                    (g.origin[a], g.dims[a]),
+                    (centred.origin[a], centred.dims[a])
+                ),
+            }
+        }
+        // A plane already on a face leaves the grid as it is.
+        let on_face = centred.origin.y + 7.0 * centred.voxel;
+        let same = centred.through(&LatticePlanes([None, Some(on_face), None]));
+        assert_eq!(same, centred);
     }
 }

@@ -192,7 +192,7 @@ pub use desc::{
     MAX_LEVELS, NORMAL_INPUT_LAYOUTS, POSITION_FORMATS,
 };
 pub use error::{Error, Result};
-pub use grid::{GridLimits, SliceGrid, MAX_SLICES};
+pub use grid::{GridLimits, LatticePlanes, SliceGrid, MAX_SLICES};
 pub use module::{
     AoModule, ObjectId, Pass, PassTimings, QueryBindings, GLSL_INCLUDE_DIR, QUERY_STAGES,
 };

@@ -166,6 +166,11 @@ struct SceneArgs {
     /// nearest first) or "eye" (centred on the eye).
     #[arg(long, default_value = "view", value_parser = ["view", "eye"])]
     cascade_placement: String,
+    /// Where the finest voxels' faces lie along the depth axis: "centred" (the grid centred on
+    /// the scene's box) or "floor" (a face on the scene's plane of most area across it, among
+    /// its closed solids: the floor, voxelized at its exact height).
+    #[arg(long, default_value = "centred", value_parser = ["centred", "floor"])]
+    lattice_planes: String,
     /// Run under VK_LAYER_KHRONOS_validation with synchronization validation; any message
     /// fails the run (exit code 3).
     #[arg(long)]
@@ -441,6 +446,7 @@ impl SceneArgs {
                 follow_view: self.cascade_placement == "view",
             },
             estimator: self.estimator(),
+            lattice_planes: self.lattice_planes == "floor",
             ..HostOptions::default()
         })
     }

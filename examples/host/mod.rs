@@ -220,6 +220,9 @@ fn run_frames(
             albedo: None,
             cascade: Default::default(),
             estimator: slicemap_ao::Estimator::default(),
+            // The grid centred on `bounds` (`LatticePlanes::heaviest` would put the floor on a
+            // voxel face).
+            lattice_planes: slicemap_ao::LatticePlanes::NONE,
         },
     )?;
     let geometry = SceneGeometry::new(&ctx, &scene)?;

@@ -20,6 +20,7 @@ pub use mesh::{IndexRef, MeshRef, POSITION_FORMATS};
 
 use crate::bounds::Aabb;
 use crate::error::{Error, Result};
+use crate::grid::LatticePlanes;
 use ash::vk;
 use glam::DMat4;
 
@@ -114,6 +115,12 @@ pub struct ModuleDesc {
     /// 3x to 9x), or the paper's tangent-sphere empty fraction ([`Estimator::Sphere`]: the
     /// bytes layout's only one, and about a third of the loads); see docs/cosine-estimator.md.
     pub estimator: Estimator,
+    /// Per world axis, a coordinate the finest voxels put a face on (the floor's height, a main
+    /// wall): faces there are voxelized exactly, and the creases along them shaded as they
+    /// are; elsewhere faces may be off by up to half a voxel. [`LatticePlanes::heaviest`]
+    /// finds the axis-aligned planes of most area in a scene's triangles. `NONE`: the grid is
+    /// centred on `bounds`.
+    pub lattice_planes: LatticePlanes,
 }
 
 /// Whether an object is cached in the static slabs or voxelized every frame.
@@ -183,6 +190,7 @@ impl ModuleDesc {
             albedo: None,
             cascade: CascadeDesc::default(),
             estimator: Estimator::default(),
+            lattice_planes: LatticePlanes::NONE,
         }
     }
 }

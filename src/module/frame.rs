@@ -756,6 +756,7 @@ impl AoModule {
                 cmd,
                 slot,
                 &grid0,
+                cascade.coarse_offset(),
                 inputs,
                 [dims[0], dims[1]],
                 &levels,

@@ -551,6 +551,7 @@ impl Gpu {
             &desc.bounds,
             desc.radius,
             desc.voxels_per_radius,
+            &desc.lattice_planes,
             &desc.cascade,
             desc.frames_in_flight,
             desc.layout,

@@ -17,6 +17,7 @@ use crate::vk::pipeline::{
 use crate::vk::resources::Buffer;
 use crate::vk::Context;
 use ash::vk;
+use glam::DVec3;
 use gpu_allocator::MemoryLocation;
 use std::sync::Arc;
 
@@ -51,6 +52,8 @@ struct Header {
     shape: [i32; 4],
     /// The depth of "no geometry".
     depth_model: [f32; 4],
+    /// The coarser levels' lattice from level 0's, in level 0's voxels (u, v, w).
+    coarse_offset: [f32; 4],
     /// Per level: the window's first column (u, v), the w index of bin 0, log2 of a bin's
     /// voxels, the first column of cell (0, 0), a cell's columns.
     levels: [[i32; 8]; MAX_LEVELS as usize],
@@ -208,8 +211,9 @@ impl ViewRangePass {
     /// Writes the slot's header and empties its bins, then records the pass over the host's
     /// depth image (in `inputs.depth_layout`, its writes visible to compute-shader reads: the
     /// caller's barrier) into the slot's buffer (its host reads ordered before: the slot's
-    /// frame completed). `grid0` is the cascade's level 0 at the lattice's origin; `dims` the
-    /// levels' columns along u and v.
+    /// frame completed). `grid0` is the cascade's level 0 at its lattice's origin,
+    /// `coarse_offset` where the coarser levels' lattice lies from it (in its voxels); `dims`
+    /// the levels' columns along u and v.
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] for a slot or level count out of range or a view-projection
@@ -220,6 +224,7 @@ impl ViewRangePass {
         cmd: vk::CommandBuffer,
         slot: usize,
         grid0: &SliceGrid,
+        coarse_offset: DVec3,
         inputs: &AoInputs,
         dims: [u32; 2],
         levels: &[LevelColumns],
@@ -242,6 +247,7 @@ impl ViewRangePass {
                 dims[1] as i32,
             ],
             depth_model: [inputs.far_depth(), 0.0, 0.0, 0.0],
+            coarse_offset: coarse_offset.as_vec3().extend(0.0).to_array(),
             levels: [[0; 8]; MAX_LEVELS as usize],
         };
         for (out, l) in header.levels.iter_mut().zip(levels) {

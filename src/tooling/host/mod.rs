@@ -6,7 +6,7 @@
 
 use crate::bounds::Aabb;
 use crate::error::{Error, Result};
-use crate::grid::SliceGrid;
+use crate::grid::{LatticePlanes, SliceGrid};
 use crate::module::{AoModule, ModuleDesc, Motion, ObjectId, Pass, PassTimings};
 use crate::passes::ao::LoadCount;
 use crate::passes::ao::AO_FORMATS;
@@ -77,6 +77,9 @@ pub struct HostOptions {
     pub cascade: CascadeDesc,
     /// The module's estimator.
     pub estimator: Estimator,
+    /// Put the finest voxels' faces on the scene's floor: its heaviest plane across the depth
+    /// axis ([`LatticePlanes::heaviest`]); false: the grid centred on the scene's box.
+    pub lattice_planes: bool,
 }
 
 impl Default for HostOptions {
@@ -92,6 +95,7 @@ impl Default for HostOptions {
             albedo: None,
             cascade: CascadeDesc::default(),
             estimator: Estimator::Sphere,
+            lattice_planes: false,
         }
     }
 }
@@ -223,6 +227,18 @@ impl SlicemapAo {
             albedo: options.albedo,
             cascade: options.cascade,
             estimator: options.estimator,
+            lattice_planes: if options.lattice_planes {
+                // The floor: the depth axis's plane (planes across u and v measured worse on
+                // `builtin:room`).
+                let lattice = SliceGrid::lattice(
+                    &scene.bounds(),
+                    settings.radius,
+                    settings.voxels_per_radius,
+                )?;
+                scene.lattice_planes().along(lattice.depth_axis)
+            } else {
+                LatticePlanes::NONE
+            },
             ..ModuleDesc::new(
                 scene.bounds(),
                 settings.radius,

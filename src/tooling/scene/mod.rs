@@ -3,7 +3,7 @@
 
 use crate::bounds::{overlap_layers, Aabb};
 use crate::error::{Error, Result};
-use crate::grid::SliceGrid;
+use crate::grid::{LatticePlanes, SliceGrid};
 use crate::passes::voxelize_surface::{voxelization, Voxelization};
 use glam::DVec3;
 use std::path::Path;
@@ -237,6 +237,21 @@ impl Scene {
             defaults,
             thin_rule: ThinRule::default(),
         })
+    }
+
+    /// The planes the finest voxels put faces on for this scene: per axis, the axis-aligned
+    /// faces of its closed solids of most area ([`LatticePlanes::heaviest`]). Open surfaces are
+    /// left out: they are voxelized as the voxels their faces meet, and one on a voxel face
+    /// meets the voxels of both sides.
+    pub fn lattice_planes(&self) -> LatticePlanes {
+        let surfaces = self.surfaces();
+        LatticePlanes::heaviest(
+            self.objects
+                .iter()
+                .zip(surfaces)
+                .filter(|(_, surface)| !surface)
+                .flat_map(|(o, _)| (0..o.triangles.len()).map(move |t| o.triangle(t))),
+        )
     }
 
     /// The box around every object.
