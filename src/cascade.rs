@@ -126,8 +126,8 @@ pub struct Cascade {
 impl Cascade {
     /// The levels for a scene of `bounds` at `radius` and `voxels_per_radius` within `desc`'s
     /// budget, with `slots` frame slots and `layout`'s repacked slicemap: the single grid of
-    /// [`SliceGrid::fit`] when it fits the budget (and no level count is forced), else
-    /// camera-centred levels.
+    /// [`SliceGrid::fit_through`] `planes` when it fits the budget (and no level count is
+    /// forced), else camera-centred levels, level 0 with a face on each of `planes`.
     ///
     /// # Errors
     /// What [`SliceGrid::fit`] returns for bad arguments; [`Error::InvalidArgument`] for a level
