@@ -261,9 +261,7 @@ impl Cascade {
     /// Where the coarser levels' lattice lies from level 0's, in level 0's voxels along u, v and
     /// w: level l's lattice coordinates are (p + this) / 2^l for p in level 0's.
     pub(crate) fn coarse_offset(&self) -> DVec3 {
-        let [u, v, w] = self.axes();
-        let d = (self.anchor0 - self.anchor) / self.voxel0;
-        DVec3::new(d[u], d[v], d[w])
+        self.level_shape(0).permute(self.anchor0 - self.anchor) / self.voxel0
     }
 
     /// Number of levels (1 for a single grid).

@@ -200,7 +200,7 @@ fn host_meshes_indexed_with_any_stride_voxelize_like_the_scene() {
                 voxels_per_radius: s.voxels_per_radius,
                 frames_in_flight: 1,
                 estimator: slicemap_ao::Estimator::Sphere,
-                // The renderer's grid: the scene's floor on a voxel face.
+                // The renderer's lattice planes, so that both fit the same grid.
                 lattice_planes: reference.module().desc().lattice_planes,
                 ..ModuleDesc::new(scene.bounds(), s.radius, s.width, s.height)
             };
