@@ -68,7 +68,7 @@ fn on_the_dense_lattice_the_sparse_reference_is_the_dense_one() {
     );
 }
 
-/// Mean and largest |a - b| over the pixels outside `mask`.
+/// The ray-traced view's values are the ones `render --score` traces, bit for bit.
 #[test]
 fn the_ray_traced_view_is_what_render_score_traces() {
     let scene = Scene::builtin("default").unwrap();
