@@ -113,8 +113,9 @@ fn from_above_the_cosine_estimator_against_ray_traced_ao() {
         println!(
             "40 up, cosine against ray-traced: E {placed:.4} placed by the view, {centred:.4} centred on the eye"
         );
-        // Measured 0.397 and 0.464.
-        assert!(placed <= 0.43, "40 up, placed by the view: E {placed}");
+        // Measured 0.317 and 0.351. (With thin solids a whole voxel wide at every level,
+        // the sidewalks half a coarse voxel higher: 0.397 and 0.464.)
+        assert!(placed <= 0.34, "40 up, placed by the view: E {placed}");
         assert!(
             placed < centred,
             "40 up: placed {placed}, centred {centred}"

@@ -588,7 +588,8 @@ impl Gpu {
             let pairs: Vec<(&Image, &Buffer)> =
                 slots.iter().map(|s| (&s.slabs, &s.slicemap)).collect();
             let repack = RepackPass::new(ctx, &grid, desc.layout, &static_slabs, &pairs, cache)?;
-            let voxelize = VoxelizePass::new(ctx, &grid, desc.estimator.thin_solid_width(), cache)?;
+            let voxelize =
+                VoxelizePass::new(ctx, &grid, desc.estimator.thin_solid_width(level), cache)?;
             levels.push(Level {
                 voxelize,
                 repack,

@@ -15,7 +15,7 @@
 //! 32-bit) read their indices from the index buffer bound as storage too (STORAGE_BUFFER usage).
 
 use super::slab::{VoxelDraw, SLAB_FORMAT};
-use crate::desc::{position_bytes, Estimator, MeshRef};
+use crate::desc::{position_bytes, Estimator, MeshRef, MAX_LEVELS};
 use crate::error::{Error, Result};
 use crate::grid::SliceGrid;
 use crate::shaders;
@@ -288,11 +288,30 @@ pub enum ThinSolidWidth {
     /// counts).
     #[default]
     Thickness,
-    /// At least one voxel: each line of voxels along the face normal's dominant axis holds a
-    /// sample, so the plate blocks every ray that crosses it (what the cosine estimator
-    /// needs; a plate sampled by its true thickness lets most rays through its unsampled
-    /// lines).
-    AtLeastOneVoxel,
+    /// At least the finest voxel: one voxel of a single grid or of cascade level 0, half a
+    /// voxel of level 1, 2^-l of level l. At the finest voxel each line of voxels along the
+    /// face normal's dominant axis holds a sample, so the plate blocks every ray that crosses
+    /// it (what the cosine estimator needs; a plate sampled by its true thickness lets most
+    /// rays through its unsampled lines). A coarser level keeps that width in world units
+    /// rather than a whole voxel of its own: thickened to a whole voxel there, a plate on
+    /// another solid (a sidewalk on a road) grows by up to half a coarse voxel on each side,
+    /// which is a large part of R and darkens everything around it (docs/cosine-estimator.md).
+    AtLeastFinestVoxel {
+        /// The cascade level drawn (0 for a single grid).
+        level: u32,
+    },
+}
+
+impl ThinSolidWidth {
+    /// The width, in the grid's voxels, that a thin solid `thickness` voxels thick is drawn.
+    pub fn drawn(self, thickness: f64) -> f64 {
+        match self {
+            ThinSolidWidth::Thickness => thickness,
+            ThinSolidWidth::AtLeastFinestVoxel { level } => {
+                thickness.max(0.5f64.powi(level.min(MAX_LEVELS) as i32))
+            }
+        }
+    }
 }
 
 /// The surface pipelines (one per position format, all created by [`Self::new`]); each draw
@@ -367,10 +386,7 @@ impl SurfaceVoxelizer {
 
     /// The width a thin solid `thickness` voxels thick is drawn (see [`ThinSolidWidth`]).
     fn thickness_voxels(&self, thickness: f64) -> f32 {
-        match self.thin_width {
-            ThinSolidWidth::Thickness => thickness as f32,
-            ThinSolidWidth::AtLeastOneVoxel => thickness.max(1.0) as f32,
-        }
+        self.thin_width.drawn(thickness) as f32
     }
 
     /// Records the surface draws among `draws` (checked by
@@ -449,12 +465,13 @@ impl SurfaceVoxelizer {
 }
 
 impl Estimator {
-    /// How the voxelizer draws thin solids for this estimator: by their volume for the
-    /// sphere, opaque to the rays that cross them for the cosine march.
-    pub(crate) fn thin_solid_width(self) -> ThinSolidWidth {
+    /// How the voxelizer draws thin solids at cascade `level` (0 for a single grid) for this
+    /// estimator: by their volume for the sphere, opaque to the rays that cross them at the
+    /// finest voxel for the cosine march.
+    pub(crate) fn thin_solid_width(self, level: u32) -> ThinSolidWidth {
         match self {
             Estimator::Sphere => ThinSolidWidth::Thickness,
-            Estimator::Cosine { .. } => ThinSolidWidth::AtLeastOneVoxel,
+            Estimator::Cosine { .. } => ThinSolidWidth::AtLeastFinestVoxel { level },
         }
     }
 }
@@ -462,6 +479,17 @@ impl Estimator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn thin_solids_are_drawn_at_least_the_finest_voxel_wide() {
+        let at = |level| ThinSolidWidth::AtLeastFinestVoxel { level };
+        assert_eq!(ThinSolidWidth::Thickness.drawn(0.3), 0.3);
+        // A single grid or level 0: one voxel.
+        assert_eq!(at(0).drawn(0.3), 1.0);
+        // Level 2: a quarter of its voxel (level 0's), or the solid's own thickness if more.
+        assert_eq!(at(2).drawn(0.1), 0.25);
+        assert_eq!(at(2).drawn(0.6), 0.6);
+    }
 
     #[test]
     fn simple_slopes_take_their_denominators() {
