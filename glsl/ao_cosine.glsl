@@ -16,13 +16,15 @@
 // voxel it lies in. A direction stops at its first filled voxel (on lavapipe the loop ends
 // when all lanes of a group have).
 //
-// Self-occlusion: the voxels of an open surface are those its faces meet, so they stick out of
-// its plane by up to the voxel's whole extent along n, |n.u| + |n.v| + |n.w| (a solid's, filled
-// where their centres lie inside, by half that). The march starts that far (and 1/256 voxel
-// more, for depth reconstruction error) above p along n: every sample of every direction then
-// lies strictly above the plane's filled voxels, and an open plane of any orientation reads
-// exactly 1. (Half the lift where the start's voxel is empty is 0.002 closer to ray-traced AO
-// on the built-in scenes, but a tilted open plane then shades its grazing directions.)
+// Self-occlusion: the march starts half the voxel's extent along n, (|n.u| + |n.v| + |n.w|) /
+// 2, and 1/256 voxel above p (a solid's own voxels, filled by their centres, lie below that),
+// and a filled voxel blocks only when its centre lies more than the whole extent above p's
+// tangent plane (slicemap_ao_cosine_blocks): an open surface's own voxels (every voxel it
+// meets) and a thin solid's (its thickened mid-surface) lie within that. An open plane of any
+// orientation reads exactly 1, while a solid that rises from the surface (a kerb 0.15 high
+// beside a road, 1.2 voxels) blocks with its voxels above that. (Starting the march the whole
+// extent above p, every filled voxel blocking, leaves out more of such solids:
+// docs/performance-notes.md.)
 //
 // Reads: each direction keeps the brick texel it read last and reads another only when a
 // sample leaves it. Of a brick's window layers it reads the one in which the sample sits
@@ -83,7 +85,9 @@ float cosine_ao(vec3 p, vec3 n, int phase, ivec3 size, inout uint loads, out vec
         bool blocked = false;
         for (int s = 0; s < STEPS; ++s) {
             q += step;
-            blocked = voxel_filled(ivec3(floor(q)), layer_back, size, cached, texel, loads);
+            ivec3 v = ivec3(floor(q));
+            blocked = voxel_filled(v, layer_back, size, cached, texel, loads)
+                && slicemap_ao_cosine_blocks(v, p, n);
             if (blocked) {
                 break;
             }

@@ -113,14 +113,16 @@ fn from_above_the_cosine_estimator_against_ray_traced_ao() {
         println!(
             "40 up, cosine against ray-traced: E {placed:.4} placed by the view, {centred:.4} centred on the eye"
         );
-        // Measured 0.317 and 0.351. (With thin solids a whole voxel wide at every level,
-        // the sidewalks half a coarse voxel higher: 0.397 and 0.464.)
-        assert!(placed <= 0.34, "40 up, placed by the view: E {placed}");
+        // Measured 0.299 and 0.347. (With thin solids a whole voxel wide at every level, the
+        // sidewalks half a coarse voxel higher, and the march started a whole voxel above the
+        // surface: 0.397 and 0.464.)
+        assert!(placed <= 0.32, "40 up, placed by the view: E {placed}");
         assert!(
             placed < centred,
             "40 up: placed {placed}, centred {centred}"
         );
-        // 20 up, 45 degrees down: measured 0.427.
+        // 20 up, 45 degrees down: measured 0.360 (0.427 with the march started a whole voxel
+        // above the surface, which misses the lower half of the kerbs).
         let twenty = e_image_of(
             ctx,
             &camera(20.0, DVec3::new(0.0, 0.0, 28.0)),
@@ -129,7 +131,7 @@ fn from_above_the_cosine_estimator_against_ray_traced_ao() {
             cosine,
         );
         println!("20 up, cosine against ray-traced: E {twenty:.4}");
-        assert!(twenty <= 0.46, "20 up: E {twenty}");
+        assert!(twenty <= 0.39, "20 up: E {twenty}");
     });
 }
 

@@ -199,12 +199,13 @@ fn ray_traced_mae(scene: &Scene, estimator: Estimator) -> f64 {
     s.ray_traced.stats.expect("scored pixels").mae
 }
 
-/// Against ray-traced AO at 128 x 128, K = 4 (measured: default 0.0157 cosine, 0.0639 sphere;
-/// room 0.0076 and 0.0508): the cosine estimator within its measured error and under half the
-/// sphere's.
+/// Against ray-traced AO at 128 x 128, K = 4 (measured: default 0.0132 cosine, 0.0639 sphere;
+/// room 0.0078 and 0.0508): the cosine estimator within its measured error and under half the
+/// sphere's. (A march started a voxel's whole extent above the surface, every filled voxel
+/// blocking, read 0.0157 on default.)
 #[test]
 fn ray_traced_error_on_two_built_in_scenes() {
-    for (name, bound) in [("default", 0.017), ("room", 0.0085)] {
+    for (name, bound) in [("default", 0.0145), ("room", 0.0085)] {
         let s = Scene::builtin(name).unwrap();
         let (cosine, sphere) = (
             ray_traced_mae(&s, COSINE),

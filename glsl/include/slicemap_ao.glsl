@@ -264,7 +264,8 @@ float slicemap_ao_cosine(int level, vec3 p, vec3 n, float radius, int phase, int
             q += step;
             ivec3 v = ivec3(floor(q));
             int layer = v.z < 0 ? -1 : max((v.z >> reader.stride_log) - layer_back, 0);
-            blocked = slicemap_ao_filled(reader, v, layer);
+            blocked = slicemap_ao_filled(reader, v, layer)
+                && (point || slicemap_ao_cosine_blocks(v, p, n));
             if (blocked) {
                 break;
             }

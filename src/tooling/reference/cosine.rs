@@ -59,8 +59,11 @@ pub fn cosine_ao(
     phases: u32,
 ) -> (f32, Vec3) {
     let (t, b) = tangent_frame(n);
-    let lift = n.x.abs() + n.y.abs() + n.z.abs() + 1.0 / 256.0;
-    let o = p + lift * n;
+    let extent = n.x.abs() + n.y.abs() + n.z.abs();
+    let o = p + (0.5 * extent + 1.0 / 256.0) * n;
+    // A filled voxel blocks when its centre lies more than the voxel's extent along n (and
+    // 1/256 voxel) above p's tangent plane.
+    let blocks = |v: Vec3| n.dot(v + Vec3::splat(0.5) - p) > extent + 1.0 / 256.0;
     let steps = Estimator::cosine_steps(radius);
     let step_length = 2.0 * radius / steps as f32;
     let mut visible = 0;
@@ -72,7 +75,7 @@ pub fn cosine_ao(
         let blocked = (0..steps).any(|_| {
             q += step;
             let v = q.floor();
-            filled(bits, slices, [v.x as i64, v.y as i64, v.z as i64])
+            filled(bits, slices, [v.x as i64, v.y as i64, v.z as i64]) && blocks(v)
         });
         if !blocked {
             visible += 1;
