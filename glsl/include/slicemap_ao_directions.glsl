@@ -26,20 +26,25 @@ vec3 slicemap_ao_cosine_direction(int k, int count, vec3 t, vec3 b, vec3 n) {
     return t * (r * cos(phi)) + b * (r * sin(phi)) + n * sqrt(1.0 - u);
 }
 
+// The extent of a voxel along unit n (grid axes), |n.u| + |n.v| + |n.w|, in voxels.
+float slicemap_ao_voxel_extent(vec3 n) {
+    return abs(n.x) + abs(n.y) + abs(n.z);
+}
+
 // The march's start above p along unit n (grid axes), in voxels: half the voxel's extent
-// along n, (|n.u| + |n.v| + |n.w|) / 2, and 1/256 voxel for depth reconstruction error. From
-// there on no sample lies in a solid's own voxels (filled by their centres).
+// along n, and 1/256 voxel for depth reconstruction error. From there on no sample lies in a
+// solid's own voxels (filled by their centres).
 float slicemap_ao_cosine_lift(vec3 n) {
-    return 0.5 * (abs(n.x) + abs(n.y) + abs(n.z)) + 1.0 / 256.0;
+    return 0.5 * slicemap_ao_voxel_extent(n) + 1.0 / 256.0;
 }
 
 // Whether filled voxel v blocks the march from p (voxels) with unit normal n (grid axes): its
-// centre lies more than the voxel's extent along n, |n.u| + |n.v| + |n.w| (and 1/256 voxel),
-// above p's tangent plane. The surface's own voxels lie within that: an open surface's (every
-// voxel its faces meet) within half the extent, a thin solid's (its mid-surface drawn at least
-// a voxel wide, its sample points jittered by up to a voxel) within the whole. So an open plane
-// of any orientation reads 1, and a solid that rises from the surface (a kerb beside a road)
-// blocks with its voxels above that.
+// centre lies more than the voxel's extent along n (and 1/256 voxel) above p's tangent plane.
+// The surface's own voxels lie within that: an open surface's (every voxel its faces meet)
+// within half the extent, a thin solid's (its mid-surface drawn at least a voxel wide, its
+// sample points jittered by up to a voxel) within the whole. So an open plane of any
+// orientation reads 1, and a solid that rises from the surface (a kerb beside a road) blocks
+// with its voxels above that.
 bool slicemap_ao_cosine_blocks(ivec3 v, vec3 p, vec3 n) {
-    return dot(n, vec3(v) + 0.5 - p) > abs(n.x) + abs(n.y) + abs(n.z) + 1.0 / 256.0;
+    return dot(n, vec3(v) + 0.5 - p) > slicemap_ao_voxel_extent(n) + 1.0 / 256.0;
 }
