@@ -118,8 +118,8 @@ layout(constant_id = 17) const int CASCADE_LEVELS = 0;
 struct CascadeLevel {
     vec4 from_level0; // level j's window voxels from level 0's: p_j = p_0 * w + xyz
     vec4 extent_band; // the window's voxels along u, v, w; the band, in its voxels
-    ivec4 wrap;       // xy: storage brick of the window's first brick; z: axes (1 u, 2 v, 4 w)
-                      // along which the window holds the whole scene (no border there)
+    ivec4 wrap;       // xy: storage brick of the window's first brick; z: the window's sides
+                      // past the scene's bounds (slicemap_ao_level_share)
 };
 layout(set = 0, binding = 4, std430) readonly buffer Cascade {
     CascadeLevel level[6];
@@ -129,6 +129,7 @@ layout(set = 0, binding = 4, std430) readonly buffer Cascade {
 // point, so that the upsample never takes it.
 const vec3 NO_SURFACE = vec3(1.0e30, 0.0, 0.0);
 
+#include "slicemap_ao_cascade.glsl"
 #include "slicemap_ao_multi_bounce.glsl"
 #include "normals.glsl"
 
@@ -510,11 +511,7 @@ void main() {
             // its lift, under two voxels) about p.
             vec3 cj = COSINE == 1 ? pj : pj + (rj + OFFSET) * n;
             float reach = COSINE == 1 ? 2.0 * rj + 2.0 : rj;
-            // Voxels from what the estimator reads (and one more) to the window's border.
-            vec3 room = min(cj, lj.extent_band.xyz - cj) - reach - 1.0;
-            bvec3 whole = bvec3((lj.wrap.z & 1) != 0, (lj.wrap.z & 2) != 0, (lj.wrap.z & 4) != 0);
-            room = mix(room, vec3(1.0e30), whole);
-            float a = clamp(min(min(room.x, room.y), room.z) / lj.extent_band.w, 0.0, 1.0);
+            float a = slicemap_ao_level_share(cj, reach, lj.extent_band, lj.wrap.z);
             if (j < CASCADE_LEVEL) {
                 outside *= 1.0 - a;
             } else {

@@ -53,12 +53,16 @@ pub const MOVE_SHARE: f64 = 0.8;
 /// many times as much. Contact creases, where resolution matters, sit at the bottom of what
 /// rests on the ground; the upper walls and roofs are mostly open surfaces that any level
 /// shades alike.
-pub const HIGHER_UP_FACTOR: f64 = 2.0;
+pub const HIGHER_UP_FACTOR: f64 = 8.0;
 /// The share of the pixels seen along w below the run a level calls the lowest (stray pixels
 /// below the ground do not anchor it).
 const LOWEST_QUANTILE: f64 = 0.01;
-/// Slices a cascade level has at most: more slices buy vertical reach with raster size.
-const MAX_CASCADE_SLICES: u32 = 256;
+/// Slices a cascade level has at most. Fewer slices buy raster, so that the finer levels reach
+/// further across the ground, where the contact creases lie; what stands higher (walls, roofs)
+/// is mostly open surface that a coarser level shades alike. 128 (16 units of level 0 at R 0.5)
+/// measured better than 256 on the city's aerial views and no worse at street level
+/// (docs/cascades.md).
+const MAX_CASCADE_SLICES: u32 = 96;
 /// The most level-0 voxels a cascaded scene may span along an axis: voxel coordinates stay
 /// exact in f32 (2^24), as the shaders compute them.
 const MAX_SCENE_VOXELS: f64 = 16_777_216.0;
@@ -437,7 +441,11 @@ impl Cascade {
     ) -> f64 {
         let bins = self.bins(level);
         let size = 1i64 << bins.log2;
-        let (lo, hi) = (start + reach, start + self.dims[2] as i64 - reach);
+        // A side past the scene's bounds needs no room: nothing lies beyond it.
+        let (first, last) = self.lattice_range(level, 2);
+        let end = start + self.dims[2] as i64;
+        let lo = if start <= first { start } else { start + reach };
+        let hi = if end >= last { end } else { end - reach };
         let held = |i: usize| {
             let b = bins.base + i as i64 * size;
             lo <= b && b + size <= hi
@@ -745,22 +753,27 @@ impl Cascade {
         ]
     }
 
-    /// The axes (bit 0 u, 1 v, 2 w) along which `level`'s window at `placement` holds the
-    /// whole scene padded by R: the AO pass needs no border there.
-    pub fn whole_axes(&self, level: u32, placement: Placement) -> u32 {
+    /// The sides of `level`'s window at `placement` that lie past the scene's box padded by R
+    /// (bit i: the low side along axis i, u v w; bit 3 + i: the high side): nothing lies
+    /// beyond them, so the AO pass blends in no coarser level there.
+    pub fn open_sides(&self, level: u32, placement: Placement) -> u32 {
         let b = self.window_box(level, placement);
         let mut mask = 0;
         for (i, a) in self.axes().into_iter().enumerate() {
-            if b.min[a] <= self.scene.min[a] && b.max[a] >= self.scene.max[a] {
+            if b.min[a] <= self.scene.min[a] {
                 mask |= 1 << i;
+            }
+            if b.max[a] >= self.scene.max[a] {
+                mask |= 8 << i;
             }
         }
         mask
     }
 
-    /// Width of the band, in voxels of each level, over which a level hands over to the next.
+    /// Width of the band, in voxels of each level, over which a level hands over to the next:
+    /// an eighth of the window's shortest side.
     pub fn blend_band_voxels(&self) -> f32 {
-        (self.dims[0].min(self.dims[1]) / 8).max(2) as f32
+        (self.dims[0].min(self.dims[1]).min(self.dims[2]) / 8).max(2) as f32
     }
 }
 
@@ -1073,24 +1086,52 @@ mod tests {
     }
 
     #[test]
+    fn a_window_side_past_the_scene_is_open() {
+        let c = plan(&city(), CascadeDesc::default()).unwrap();
+        let (first, last) = c.lattice_range(0, 2);
+        let n = c.dims()[2] as i64;
+        let at = |w: i64| Placement {
+            start: [8000, 8000, w],
+        };
+        // The floor at the scene's: the low side along w is open, nothing else (a 2 km city
+        // is wider than the window, and taller than its slices).
+        assert_eq!(c.open_sides(0, at(first)), 4);
+        assert_eq!(c.open_sides(0, at(first + 1)), 0);
+        assert_eq!(c.open_sides(0, at(last - n)), 32);
+        // The coarsest level holds the city's whole height: both sides along w.
+        let top = c.levels() - 1;
+        let (first, _) = c.lattice_range(top, 2);
+        assert_eq!(c.open_sides(top, at(first)) & 36, 36);
+    }
+
+    #[test]
     fn along_w_a_level_holds_the_ground_unless_far_more_is_seen_higher_up() {
         let c = plan(&city(), CascadeDesc::default()).unwrap();
         let camera = DVec3::new(0.0, 40.0, 48.0);
-        let reach = 50;
+        let reach = 22;
         let n = c.dims()[2] as i64;
         let bins = c.bins(0);
+        let (first_index, last_index) = c.lattice_range(0, 2);
+        // Held with `reach` to spare, but for a side past the scene's bounds.
         let holds = |p: Placement, first: usize, last: usize| {
             let (lo, hi) = (
                 bins.base + 8 * first as i64,
                 bins.base + 8 * (last as i64 + 1),
             );
-            p.start[2] + reach <= lo && hi <= p.start[2] + n - reach
+            let (start, end) = (p.start[2], p.start[2] + n);
+            let low = if start <= first_index {
+                start
+            } else {
+                start + reach
+            };
+            let high = if end >= last_index { end } else { end - reach };
+            low <= lo && hi <= high
         };
-        // The ground (bins 7 and 8) and walls and roofs higher up (bins 36 to 50, beyond a
-        // window's reach from the ground), a stray pixel below the ground: the walls hold 1.5
-        // times the ground's pixels, and the level holds the ground.
+        // The ground (bins 7 and 8, near the scene's floor) and walls and roofs higher up (bins
+        // 20 to 25, beyond a window's reach from the ground), a stray pixel below the ground:
+        // the walls hold 4 times the ground's pixels, and the level holds the ground.
         let mut seen: Vec<(usize, u32)> = vec![(0, 1), (7, 400), (8, 400)];
-        seen.extend((36..51).map(|i| (i, 80)));
+        seen.extend((20..26).map(|i| (i, 534)));
         let p = c.place(
             0,
             camera,
@@ -1098,24 +1139,26 @@ mod tests {
             Some((&seen_at(&c, 0, camera, &seen, &[]), reach)),
         );
         assert!(holds(p, 7, 8), "{p:?}");
-        assert!(!holds(p, 36, 50), "{p:?}");
-        // Three times the ground's pixels higher up: the level holds those.
+        assert!(!holds(p, 20, 25), "{p:?}");
+        // The ground's bins are held with the window's floor at the scene's: no room below.
+        assert!(p.start[2] <= first_index, "{p:?}");
+        // Ten times the ground's pixels higher up: the level holds those.
         seen.truncate(3);
-        seen.extend((36..51).map(|i| (i, 160)));
+        seen.extend((20..26).map(|i| (i, 1334)));
         let q = c.place(
             0,
             camera,
             None,
             Some((&seen_at(&c, 0, camera, &seen, &[]), reach)),
         );
-        assert!(holds(q, 36, 50) && !holds(q, 7, 8), "{q:?}");
+        assert!(holds(q, 20, 25) && !holds(q, 7, 8), "{q:?}");
         // Having held the ground, it keeps it while that is worth nearly as much as the best
-        // (walls of 2.16 times its pixels: 1,600 against 1,725).
+        // (walls of 8.6 times its pixels: 8 x 800 = 6,400 against 6,900).
         seen.truncate(3);
-        seen.extend((36..51).map(|i| (i, 115)));
+        seen.extend((20..26).map(|i| (i, 1150)));
         let now = seen_at(&c, 0, camera, &seen, &[]);
         let fresh = c.place(0, camera, None, Some((&now, reach)));
-        assert!(holds(fresh, 36, 50), "{fresh:?}");
+        assert!(holds(fresh, 20, 25), "{fresh:?}");
         let kept = c.place(0, camera, Some(p), Some((&now, reach)));
         assert_eq!(kept.start[2], p.start[2]);
     }

@@ -35,6 +35,7 @@
 #define SLICEMAP_AO_SET 0
 #endif
 
+#include "slicemap_ao_cascade.glsl"
 #include "slicemap_ao_directions.glsl"
 #include "slicemap_ao_multi_bounce.glsl"
 
@@ -42,8 +43,8 @@
 struct SlicemapAoLevel {
     vec4 from_level0; // p_j = p_0 * w + xyz: this level's voxels from level 0's
     vec4 extent_band; // the window's voxels along u, v, w; the blend band, in its voxels
-    ivec4 wrap;       // xy: storage brick of the window's first brick; z: axes (1 u, 2 v, 4 w)
-                      // along which the window holds the whole scene (no border there)
+    ivec4 wrap;       // xy: storage brick of the window's first brick; z: the window's sides
+                      // past the scene's bounds (slicemap_ao_level_share)
     ivec4 size;       // bricks along u, v; window layers; the cosine march's steps
 };
 
@@ -321,10 +322,7 @@ float slicemap_ao_blend(vec3 world_pos, vec3 world_normal, int mode, int phase, 
         // ball of 2R (and its lift, under two voxels).
         vec3 c = cosine || mode == SLICEMAP_AO_POINT ? p : p + (R + lift) * n;
         float reach = cosine ? 2.0 * R + 2.0 : R;
-        vec3 room = min(c, lv.extent_band.xyz - c) - reach - 1.0;
-        bvec3 whole = bvec3((lv.wrap.z & 1) != 0, (lv.wrap.z & 2) != 0, (lv.wrap.z & 4) != 0);
-        room = mix(room, vec3(1.0e30), whole);
-        float a = clamp(min(min(room.x, room.y), room.z) / lv.extent_band.w, 0.0, 1.0);
+        float a = slicemap_ao_level_share(c, reach, lv.extent_band, lv.wrap.z);
         float weight = a * outside;
         outside *= 1.0 - a;
         if (weight <= 0.0) {

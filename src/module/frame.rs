@@ -1042,7 +1042,7 @@ pub(super) fn level_views(gpu: &Gpu, tracked: &Tracked, source: usize) -> Vec<Ca
                 grid: cascade.window(l as u32, placement),
                 slicemap: level.slots[source].slicemap.texel_view(),
                 storage_offset: cascade.storage_offset(placement),
-                whole_axes: cascade.whole_axes(l as u32, placement),
+                open_sides: cascade.open_sides(l as u32, placement),
             }
         })
         .collect()

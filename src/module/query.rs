@@ -169,8 +169,8 @@ fn query_block(levels: &[CascadeLevelView], ao: &AoPassDesc, band: f32) -> Query
     for (l, view) in levels.iter().enumerate() {
         let mut cascade = CascadeLevelBlock::new(grid0, view, band, ao.layout);
         if !cascaded {
-            // A single grid holds the whole scene: no border along any axis, no wrap.
-            cascade.wrap = [0, 0, 7, 0];
+            // A single grid holds the whole scene: every side open, no wrap.
+            cascade.wrap = [0, 0, 0o77, 0];
         }
         let (u, v, layers) = ao.layout.extent(&view.grid);
         let radius = ao.voxels_per_radius / (1u32 << l) as f32;
@@ -288,6 +288,7 @@ mod tests {
         let dir = Path::new(GLSL_INCLUDE_DIR);
         for file in [
             "slicemap_ao.glsl",
+            "slicemap_ao_cascade.glsl",
             "slicemap_ao_directions.glsl",
             "slicemap_ao_multi_bounce.glsl",
         ] {

@@ -358,8 +358,9 @@ pub struct CascadeLevelView {
     pub slicemap: vk::BufferView,
     /// Storage column of the window's first column, along u and v (multiples of the brick).
     pub storage_offset: [u32; 2],
-    /// Axes (bit 0 u, 1 v, 2 w) along which the window holds the whole scene: no border.
-    pub whole_axes: u32,
+    /// The window's sides past the scene's bounds (see
+    /// [`crate::cascade::Cascade::open_sides`]): no border there.
+    pub open_sides: u32,
 }
 
 /// One level of the cascade block (`glsl/ao.frag`): p_j = p_0 * s + t from level 0's window
@@ -391,7 +392,7 @@ impl CascadeLevelBlock {
             wrap: [
                 (level.storage_offset[0] / storage.x) as i32,
                 (level.storage_offset[1] / storage.y) as i32,
-                level.whole_axes as i32,
+                level.open_sides as i32,
                 0,
             ],
         }
