@@ -771,9 +771,10 @@ impl Cascade {
     }
 
     /// Width of the band, in voxels of each level, over which a level hands over to the next:
-    /// an eighth of the window's shortest side.
+    /// an eighth of the most slices a level has (12 voxels), or of the raster where that is
+    /// less. Along w a level of fewer slices holds the scene's whole extent, with no border.
     pub fn blend_band_voxels(&self) -> f32 {
-        (self.dims[0].min(self.dims[1]).min(self.dims[2]) / 8).max(2) as f32
+        (self.dims[0].min(self.dims[1]).min(MAX_CASCADE_SLICES) / 8).max(2) as f32
     }
 }
 
