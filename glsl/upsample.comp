@@ -43,6 +43,9 @@ layout(constant_id = 1) const int SCALE = 2;
 // 1: the samples march interleaved subsets of the cosine estimator's directions, which the
 // upsample resolves (always so at SCALE 1).
 layout(constant_id = 2) const int INTERLEAVED = 0;
+// The resolve's reach, in the samples' voxels (2R): a sample farther than this from the pixel's
+// point does not weigh, nearer ones weigh by how near they are.
+layout(constant_id = 3) const float RESOLVE_REACH = 8.0;
 
 #include "slicemap_ao_multi_bounce.glsl"
 #include "normals.glsl"
@@ -108,8 +111,11 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
 // directions (by their place in their 2x2 block, ao_cosine.glsl). At full resolution a pixel
 // takes the 3x3 samples around it with tent weights (1 2 1 x 1 2 1: every subset gets a
 // quarter of the weight), each times how close the pixel's point lies to the sample's plane
-// (as above) and how far the sample's normal faces the pixel's: over a flat neighbourhood the
-// average of all four subsets, the whole set. (At half resolution the upsample's four samples
+// (as above), how far the sample's normal faces the pixel's, and how near the sample's point
+// lies (1 - distance / 2R): over a flat neighbourhood of close pixels the average of all four
+// subsets, the whole set. Far away, and on surfaces seen edge-on, neighbouring pixels lie far
+// apart on one plane: without the distance weight a wall's foot darkened the wall a metre up
+// (on `builtin:city2km` from 60 up at 45 degrees, E 0.364 against 0.342 with it). (At half resolution the upsample's four samples
 // around a pixel are the four subsets: it weighs them alike instead of bilinearly, a 2x2 box;
 // measured 0.0205 mean MAE against ray-traced AO at 8 directions, where a 3x3 tent about the
 // pixel's block gave 0.0188 at four times the upsample's cost.)
@@ -134,26 +140,28 @@ void resolve_main() {
     }
     mat4 voxel_from_ndc = pc.voxel_from_ndc;
     float far_depth = pc.far_depth;
-    float ao[4][4], d[4][4];
-    vec3 nn[4][4];
+    // The samples and their pixels' depths and points (past the image: the edge pixel's,
+    // which never weighs, the sample's plane being NaN).
+    float ao[4][4], d[4][4], depth[4][4];
+    vec3 nn[4][4], pp[4][4];
+    vec2 ndc_step = 2.0 / vec2(size);
     [[unroll]] for (int j = 0; j < 4; ++j) {
         [[unroll]] for (int i = 0; i < 4; ++i) {
-            fetch_sample(first - 1 + ivec2(i, j), size, ao[j][i], d[j][i], nn[j][i]);
+            ivec2 at = first - 1 + ivec2(i, j);
+            fetch_sample(at, size, ao[j][i], d[j][i], nn[j][i]);
+            depth[j][i] = texelFetch(depth_image, clamp(at, ivec2(0), size - 1), 0).x;
+            vec4 h = voxel_from_ndc * vec4((vec2(at) + 0.5) * ndc_step - 1.0, depth[j][i], 1.0);
+            pp[j][i] = h.xyz * (1.0 / h.w);
         }
     }
-    vec4 g = textureGather(depth_image, vec2(first + 1) / vec2(size));
-    float depths[4] = float[4](g.w, g.z, g.x, g.y);
-    vec2 ndc_step = 2.0 / vec2(size);
     [[unroll]] for (int a = 0; a < 4; ++a) {
         ivec2 o = ivec2(a & 1, a >> 1);
         ivec2 px = first + o;
         if (any(greaterThanEqual(px, size))) {
             continue;
         }
-        vec2 ndc = (vec2(px) + 0.5) * ndc_step - 1.0;
-        vec4 h = voxel_from_ndc * vec4(ndc, depths[a], 1.0);
-        vec3 p = h.xyz * (1.0 / h.w);
         // The pixel's own sample sits at 1 + o in the window.
+        vec3 p = pp[1 + o.y][1 + o.x];
         vec3 n = nn[1 + o.y][1 + o.x];
         Blend r = blend_start();
         [[unroll]] for (int j = 0; j < 3; ++j) {
@@ -161,11 +169,12 @@ void resolve_main() {
                 ivec2 s = o + ivec2(i, j);
                 vec3 ns = nn[s.y][s.x];
                 float tent = float((2 - abs(i - 1)) * (2 - abs(j - 1)));
-                blend_add(r, tent * max(dot(ns, n), 0.0), abs(dot(ns, p) - d[s.y][s.x]),
+                float near = clamp(1.0 - distance(pp[s.y][s.x], p) / RESOLVE_REACH, 0.0, 1.0);
+                blend_add(r, tent * near * max(dot(ns, n), 0.0), abs(dot(ns, p) - d[s.y][s.x]),
                           ao[s.y][s.x]);
             }
         }
-        imageStore(target, px, vec4(blend_end(r, depths[a], far_depth)));
+        imageStore(target, px, vec4(blend_end(r, depth[1 + o.y][1 + o.x], far_depth)));
     }
 }
 

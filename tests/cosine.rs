@@ -65,9 +65,9 @@ fn stairs() -> Scene {
 }
 
 /// The resolve (`glsl/upsample.comp`) on the CPU: pixel i's AO from the 3x3 samples around
-/// it, tent weights times the plane and normal weights; `samples[j]`: (AO, point, normal) of
-/// pixel j, `None` where it has none.
-fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize) -> f32 {
+/// it, tent weights times the plane, normal and distance weights (`reach`: 2R in voxels);
+/// `samples[j]`: (AO, point, normal) of pixel j, `None` where it has none.
+fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize, reach: f32) -> f32 {
     let Some((_, p, n)) = samples[i] else {
         return 1.0;
     };
@@ -84,7 +84,8 @@ fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize) -> f32 {
             };
             let off_plane = (nj.dot(p) - nj.dot(pj)).abs();
             let tent = ((2 - dx.abs()) * (2 - dy.abs())) as f32;
-            let w = tent * (1.0 - off_plane).clamp(0.0, 1.0) * nj.dot(n).max(0.0);
+            let near = (1.0 - (pj - p).length() / reach).clamp(0.0, 1.0);
+            let w = tent * (1.0 - off_plane).clamp(0.0, 1.0) * nj.dot(n).max(0.0) * near;
             weight += w;
             occlusion += w * (1.0 - a);
             if off_plane < nearest {
@@ -145,7 +146,7 @@ fn model_gap(scene: &Scene, k: f64) -> (f64, f64, usize) {
         }
         let resolved_gap: f64 = (0..records.len())
             .filter(|&i| samples[i].is_some())
-            .map(|i| (ao[i] - resolve(&samples, size, i)).abs() as f64)
+            .map(|i| (ao[i] - resolve(&samples, size, i, 2.0 * k as f32)).abs() as f64)
             .sum();
         let pixels_f = pixels.max(1) as f64;
         (gap / pixels_f, resolved_gap / pixels_f, pixels)

@@ -727,6 +727,7 @@ impl Screen {
                 desc.output_format,
                 scale,
                 ao_desc.direction_phases() > 1,
+                ao_desc.voxels_per_radius,
                 desc.frames_in_flight,
                 desc.albedo,
                 cache,

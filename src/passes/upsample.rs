@@ -28,6 +28,8 @@ specialization_constants! {
         scale: i32 = 1,
         /// The samples march interleaved subsets of the cosine estimator's directions.
         interleaved: i32 = 2,
+        /// The resolve's reach in the samples' voxels (2R).
+        resolve_reach: f32 = 3,
     }
 }
 
@@ -51,9 +53,10 @@ pub struct UpsamplePass {
 impl UpsamplePass {
     /// The pass for full-resolution targets of `extent` and `format` (one of [`AO_FORMATS`])
     /// from samples at 1 / `scale` resolution (2: upsample; 1: resolve), resolving interleaved
-    /// direction subsets when `interleaved` (always at scale 1), recorded into `slots`
-    /// frame slots, applying the multi-bounce fit with `albedo` when given, its pipeline created
-    /// through `cache` (null for none).
+    /// direction subsets when `interleaved` (always at scale 1) over `voxels_per_radius` (of
+    /// the grid, or of cascade level 0), recorded into `slots` frame slots, applying the
+    /// multi-bounce fit with `albedo` when given, its pipeline created through `cache` (null
+    /// for none).
     ///
     /// # Errors
     /// [`Error::InvalidArgument`] for another format, a scale other than 1 or 2 or an albedo
@@ -67,6 +70,7 @@ impl UpsamplePass {
         format: vk::Format,
         scale: u32,
         interleaved: bool,
+        voxels_per_radius: f32,
         slots: usize,
         albedo: Option<f32>,
         cache: vk::PipelineCache,
@@ -107,6 +111,7 @@ impl UpsamplePass {
                 albedo: albedo.unwrap_or(-1.0),
                 scale: scale as i32,
                 interleaved: interleaved as i32,
+                resolve_reach: 2.0 * voxels_per_radius,
             }),
             cache,
         )?;
