@@ -115,10 +115,11 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
 // lies (1 - distance / 2R): over a flat neighbourhood of close pixels the average of all four
 // subsets, the whole set. Far away, and on surfaces seen edge-on, neighbouring pixels lie far
 // apart on one plane: without the distance weight a wall's foot darkened the wall a metre up
-// (on `builtin:city2km` from 60 up at 45 degrees, E 0.364 against 0.342 with it). (At half resolution the upsample's four samples
-// around a pixel are the four subsets: it weighs them alike instead of bilinearly, a 2x2 box;
-// measured 0.0205 mean MAE against ray-traced AO at 8 directions, where a 3x3 tent about the
-// pixel's block gave 0.0188 at four times the upsample's cost.)
+// (on `builtin:city2km` from 60 up at 45 degrees, E 0.364 against 0.342 with it). (At half
+// resolution the upsample's four samples around a pixel are the four subsets: it weighs them
+// alike instead of bilinearly, a 2x2 box; measured 0.0205 mean MAE against ray-traced AO at 8
+// directions, where a 3x3 tent about the pixel's block gave 0.0188 at four times the
+// upsample's cost.)
 
 // The sample at `at` of the sample image: past its edge, none (a NaN plane never weighs, nor
 // is nearest).

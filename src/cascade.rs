@@ -59,8 +59,8 @@ pub const HIGHER_UP_FACTOR: f64 = 8.0;
 const LOWEST_QUANTILE: f64 = 0.01;
 /// Slices a cascade level has at most. Fewer slices buy raster, so that the finer levels reach
 /// further across the ground, where the contact creases lie; what stands higher (walls, roofs)
-/// is mostly open surface that a coarser level shades alike. 128 (16 units of level 0 at R 0.5)
-/// measured better than 256 on the city's aerial views and no worse at street level
+/// is mostly open surface that a coarser level shades alike. 96 (12 units of level 0 at R 0.5)
+/// measured better than 256 and 128 on the city's aerial views and no worse at street level
 /// (docs/cascades.md).
 const MAX_CASCADE_SLICES: u32 = 96;
 /// The most level-0 voxels a cascaded scene may span along an axis: voxel coordinates stay
@@ -441,11 +441,17 @@ impl Cascade {
     ) -> f64 {
         let bins = self.bins(level);
         let size = 1i64 << bins.log2;
-        // A side past the scene's bounds needs no room: nothing lies beyond it.
-        let (first, last) = self.lattice_range(level, 2);
+        // A side past the scene's bounds needs no room: nothing lies beyond it (the w bits of
+        // `open_sides`; u and v do not matter here).
+        let open = self.open_sides(
+            level,
+            Placement {
+                start: [0, 0, start],
+            },
+        );
         let end = start + self.dims[2] as i64;
-        let lo = if start <= first { start } else { start + reach };
-        let hi = if end >= last { end } else { end - reach };
+        let lo = if open & 4 != 0 { start } else { start + reach };
+        let hi = if open & 32 != 0 { end } else { end - reach };
         let held = |i: usize| {
             let b = bins.base + i as i64 * size;
             lo <= b && b + size <= hi
