@@ -95,7 +95,8 @@ layout(constant_id = 18) const int STEPS = 16;
 layout(constant_id = 12) const int SCALE = 1;
 // The output is samples (1: AO and the tangent plane, as at half resolution) that a compute
 // pass turns into the target (upsample.comp): at half resolution, and for the cosine estimator,
-// whose 2x2 blocks march DIRECTION_PHASES interleaved subsets of its directions (4; else 1).
+// whose blocks of pixels march DIRECTION_PHASES interleaved subsets of its directions (16 over
+// 4x4 pixels at full resolution, 4 over 2x2 at half; else 1).
 layout(constant_id = 19) const int WRITES_SAMPLES = 0;
 layout(constant_id = 20) const int DIRECTION_PHASES = 1;
 // The bent normal's output encoding: 0 xyz (float formats), 2 octahedral (two channels).
@@ -534,7 +535,9 @@ void main() {
     uint loads = 0u;
 #if COSINE
     vec3 bent_sum;
-    float ao = cosine_ao(p, n, (px.x & 1) + 2 * (px.y & 1), size, loads, bent_sum);
+    int side = DIRECTION_PHASES == 16 ? 4 : 2;
+    int phase = (px.x & (side - 1)) + side * (px.y & (side - 1));
+    float ao = cosine_ao(p, n, phase, size, loads, bent_sum);
 #else
     ColumnSums sums = no_columns();
 #if BENT_NORMALS

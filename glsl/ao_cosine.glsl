@@ -4,11 +4,12 @@
 // Directions: fixed directions in the pixel's tangent frame, a spherical Fibonacci set of
 // N = DIRECTIONS x DIRECTION_PHASES mapped to the cosine-weighted hemisphere (direction k:
 // u = (k + 1/2) / N, radius sqrt(u) on the unit disk at the golden angle times k, lifted to the
-// hemisphere). A pixel of phase j (its place in its 2x2 block of the pass's output, full or
-// half resolution) marches directions DIRECTION_PHASES i + j, i < DIRECTIONS, each of weight
-// 1 / DIRECTIONS: the AO is the share of them that reach 2R unblocked, and the resolve
-// (upsample.comp), weighting each phase alike, averages a 2x2 block's subsets into the whole
-// set. The set is the same every frame: nothing to rotate, nothing for TAA to hide.
+// hemisphere). A pixel of phase j (its place in its block of the pass's output: 4x4 pixels, 16
+// phases, at full resolution; 2x2, 4 phases, at half) marches the directions
+// slicemap_ao_cosine_index(i, j), i < DIRECTIONS, one of each run of DIRECTION_PHASES, each of
+// weight 1 / DIRECTIONS: the AO is the share of them that reach 2R unblocked, and the resolve
+// or upsample (upsample.comp), weighting each phase alike, averages a block's subsets into the
+// whole set. The set is the same every frame: nothing to rotate, nothing for TAA to hide.
 //
 // March: STEPS point samples per direction, at t = 2R (s + 1) / STEPS (a voxel apart: half a
 // voxel apart measured worse, its extra samples catching more of the voxels' staircase
@@ -54,7 +55,7 @@ bool voxel_filled(ivec3 v, int layer_back, ivec3 size, inout int cached, inout u
 }
 
 // Cosine-weighted visibility within 2R of the point p (voxels) with unit normal n (grid
-// axes), over the directions of `phase` (0 to 3, see above), on a grid of `size` (bricks
+// axes), over the directions of `phase` (see above), on a grid of `size` (bricks
 // along u, v; window layers). `bent`: the sum of the unblocked directions (zero when none is).
 float cosine_ao(vec3 p, vec3 n, int phase, ivec3 size, inout uint loads, out vec3 bent) {
     vec3 t, b;
@@ -74,8 +75,8 @@ float cosine_ao(vec3 p, vec3 n, int phase, ivec3 size, inout uint loads, out vec
     }
     int visible = 0;
     for (int k = 0; k < DIRECTIONS; ++k) {
-        vec3 d = slicemap_ao_cosine_direction(k * DIRECTION_PHASES + phase % DIRECTION_PHASES,
-                                              DIRECTIONS * DIRECTION_PHASES, t, b, n);
+        int index = slicemap_ao_cosine_index(k, phase % DIRECTION_PHASES, DIRECTION_PHASES);
+        vec3 d = slicemap_ao_cosine_direction(index, DIRECTIONS * DIRECTION_PHASES, t, b, n);
         // Descending along w with overlapping windows: read each slice from the layer below.
         int layer_back = d.z < 0.0 ? LAYER_STEP - 1 : 0;
         vec3 step = d * STEP;

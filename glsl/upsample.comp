@@ -43,8 +43,9 @@ layout(constant_id = 1) const int SCALE = 2;
 // 1: the samples march interleaved subsets of the cosine estimator's directions, which the
 // upsample resolves (always so at SCALE 1).
 layout(constant_id = 2) const int INTERLEAVED = 0;
-// The resolve's reach, in the samples' voxels (2R): a sample farther than this from the pixel's
-// point does not weigh, nearer ones weigh by how near they are.
+// The resolve's reach, in the samples' voxels (2R): a sample of the inner 3x3 farther than
+// this from the pixel's point does not weigh, nearer ones weigh by how near they are (the outer
+// ring: half this).
 layout(constant_id = 3) const float RESOLVE_REACH = 8.0;
 
 #include "slicemap_ao_multi_bounce.glsl"
@@ -107,19 +108,23 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
     return blend_end(r, depth, far_depth);
 }
 
-// Resolve: the cosine estimator's pixels each march one of four interleaved subsets of its
-// directions (by their place in their 2x2 block, ao_cosine.glsl). At full resolution a pixel
-// takes the 3x3 samples around it with tent weights (1 2 1 x 1 2 1: every subset gets a
-// quarter of the weight), each times how close the pixel's point lies to the sample's plane
+// Resolve: the cosine estimator's full-resolution pixels each march one of sixteen interleaved
+// subsets of its directions (by their place in their 4x4 block, ao_cosine.glsl). A pixel takes
+// the 5x5 samples around it with weights 1 2 2 2 1 along each axis (every subset gets a
+// sixteenth of the weight), each times how close the pixel's point lies to the sample's plane
 // (as above), how far the sample's normal faces the pixel's, and how near the sample's point
-// lies (1 - distance / 2R): over a flat neighbourhood of close pixels the average of all four
-// subsets, the whole set. Far away, and on surfaces seen edge-on, neighbouring pixels lie far
-// apart on one plane: without the distance weight a wall's foot darkened the wall a metre up
-// (on `builtin:city2km` from 60 up at 45 degrees, E 0.364 against 0.342 with it). (At half
-// resolution the upsample's four samples around a pixel are the four subsets: it weighs them
-// alike instead of bilinearly, a 2x2 box; measured 0.0205 mean MAE against ray-traced AO at 8
-// directions, where a 3x3 tent about the pixel's block gave 0.0188 at four times the
-// upsample's cost.)
+// lies: 1 - distance / 2R over the inner 3x3, 1 - distance / R over the outer ring. Over a flat
+// neighbourhood of close pixels that is the average of all sixteen subsets, the whole set. Far
+// away, and on surfaces seen edge-on, neighbouring pixels lie far apart on one plane: the
+// distance weight keeps the average from carrying a wall's dark foot up the wall or a crease's
+// occlusion over open ground, and the outer ring, two pixels out, drops first. (On
+// `builtin:city2km`, cosine against ray-traced AO, E at street level 0.150 with four subsets
+// over 3x3 pixels, 0.136 with these; from 60 up at 45 degrees 0.342 and 0.305; with the outer
+// ring at reach 2R (and the directions unskewed, slicemap_ao_directions.glsl) 0.355 against
+// 0.312. docs/cosine-estimator.md.) (At half resolution the upsample's four
+// samples around a pixel are the 2x2 block's four subsets: it weighs them alike instead of
+// bilinearly, a 2x2 box; measured 0.0205 mean MAE against ray-traced AO at 8 directions, where
+// a 3x3 tent about the pixel's block gave 0.0188 at four times the upsample's cost.)
 
 // The sample at `at` of the sample image: past its edge, none (a NaN plane never weighs, nor
 // is nearest).
@@ -132,7 +137,7 @@ void fetch_sample(ivec2 at, ivec2 samples_size, out float ao, out float d, out v
 }
 
 // Full resolution: one invocation resolves the 2x2 pixels 2r .. 2r + 1 from the samples
-// 2r - 1 .. 2r + 2.
+// 2r - 2 .. 2r + 3.
 void resolve_main() {
     ivec2 size = imageSize(target);
     ivec2 first = 2 * ivec2(gl_GlobalInvocationID.xy);
@@ -143,39 +148,50 @@ void resolve_main() {
     float far_depth = pc.far_depth;
     // The samples and their pixels' depths and points (past the image: the edge pixel's,
     // which never weighs, the sample's plane being NaN).
-    float ao[4][4], d[4][4], depth[4][4];
-    vec3 nn[4][4], pp[4][4];
+    float ao[6][6], d[6][6], depth[6][6];
+    vec3 nn[6][6], pp[6][6];
     vec2 ndc_step = 2.0 / vec2(size);
-    [[unroll]] for (int j = 0; j < 4; ++j) {
-        [[unroll]] for (int i = 0; i < 4; ++i) {
-            ivec2 at = first - 1 + ivec2(i, j);
+    // The depths, four a gather (clamped to the edge as texelFetch clamps).
+    [[unroll]] for (int j = 0; j < 6; j += 2) {
+        [[unroll]] for (int i = 0; i < 6; i += 2) {
+            vec4 g = textureGather(depth_image, vec2(first - 1 + ivec2(i, j)) / vec2(size));
+            depth[j][i] = g.w;
+            depth[j][i + 1] = g.z;
+            depth[j + 1][i] = g.x;
+            depth[j + 1][i + 1] = g.y;
+        }
+    }
+    [[unroll]] for (int j = 0; j < 6; ++j) {
+        [[unroll]] for (int i = 0; i < 6; ++i) {
+            ivec2 at = first - 2 + ivec2(i, j);
             fetch_sample(at, size, ao[j][i], d[j][i], nn[j][i]);
-            depth[j][i] = texelFetch(depth_image, clamp(at, ivec2(0), size - 1), 0).x;
             vec4 h = voxel_from_ndc * vec4((vec2(at) + 0.5) * ndc_step - 1.0, depth[j][i], 1.0);
             pp[j][i] = h.xyz * (1.0 / h.w);
         }
     }
+    const float AXIS_WEIGHT[5] = float[5](1.0, 2.0, 2.0, 2.0, 1.0);
     [[unroll]] for (int a = 0; a < 4; ++a) {
         ivec2 o = ivec2(a & 1, a >> 1);
         ivec2 px = first + o;
         if (any(greaterThanEqual(px, size))) {
             continue;
         }
-        // The pixel's own sample sits at 1 + o in the window.
-        vec3 p = pp[1 + o.y][1 + o.x];
-        vec3 n = nn[1 + o.y][1 + o.x];
+        // The pixel's own sample sits at 2 + o in the window.
+        vec3 p = pp[2 + o.y][2 + o.x];
+        vec3 n = nn[2 + o.y][2 + o.x];
         Blend r = blend_start();
-        [[unroll]] for (int j = 0; j < 3; ++j) {
-            [[unroll]] for (int i = 0; i < 3; ++i) {
+        [[unroll]] for (int j = 0; j < 5; ++j) {
+            [[unroll]] for (int i = 0; i < 5; ++i) {
                 ivec2 s = o + ivec2(i, j);
                 vec3 ns = nn[s.y][s.x];
-                float tent = float((2 - abs(i - 1)) * (2 - abs(j - 1)));
-                float near = clamp(1.0 - distance(pp[s.y][s.x], p) / RESOLVE_REACH, 0.0, 1.0);
-                blend_add(r, tent * near * max(dot(ns, n), 0.0), abs(dot(ns, p) - d[s.y][s.x]),
-                          ao[s.y][s.x]);
+                bool outer = i == 0 || i == 4 || j == 0 || j == 4;
+                float reach = outer ? 0.5 * RESOLVE_REACH : RESOLVE_REACH;
+                float near = clamp(1.0 - distance(pp[s.y][s.x], p) / reach, 0.0, 1.0);
+                blend_add(r, AXIS_WEIGHT[i] * AXIS_WEIGHT[j] * near * max(dot(ns, n), 0.0),
+                          abs(dot(ns, p) - d[s.y][s.x]), ao[s.y][s.x]);
             }
         }
-        imageStore(target, px, vec4(blend_end(r, depth[1 + o.y][1 + o.x], far_depth)));
+        imageStore(target, px, vec4(blend_end(r, depth[2 + o.y][2 + o.x], far_depth)));
     }
 }
 

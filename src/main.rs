@@ -117,8 +117,9 @@ struct SceneArgs {
     /// bytes layout's only one).
     #[arg(long, value_enum, default_value_t = EstimatorArg::Cosine)]
     estimator: EstimatorArg,
-    /// Directions per pixel of the cosine estimator, 1 to 64 (each 2x2 block of pixels marches
-    /// four interleaved sets of this many, which the upsample pass averages).
+    /// Directions per pixel of the cosine estimator, 1 to 64 (each 4x4 block of pixels marches
+    /// sixteen interleaved sets of this many, which the upsample pass averages; 2x2 blocks and
+    /// four sets at half resolution).
     #[arg(long, default_value_t = Estimator::DEFAULT_DIRECTIONS, value_parser = clap::value_parser!(u32).range(1..=64))]
     directions: u32,
     /// Camera position, X,Y,Z (default: the scene's).

@@ -115,13 +115,13 @@ fn from_above_the_cosine_estimator_against_ray_traced_ao() {
         println!(
             "40 up, cosine against ray-traced: E {placed:.4} placed by the view, {centred:.4} centred on the eye"
         );
-        // Measured 0.279 and 0.652.
-        assert!(placed <= 0.32, "40 up, placed by the view: E {placed}");
+        // Measured 0.243 and 0.682.
+        assert!(placed <= 0.27, "40 up, placed by the view: E {placed}");
         assert!(
             placed < centred,
             "40 up: placed {placed}, centred {centred}"
         );
-        // 20 up, 45 degrees down: measured 0.298.
+        // 20 up, 45 degrees down: measured 0.191.
         let twenty = e_image_of(
             ctx,
             &camera(20.0, DVec3::new(0.0, 0.0, 28.0)),
@@ -130,7 +130,7 @@ fn from_above_the_cosine_estimator_against_ray_traced_ao() {
             cosine,
         );
         println!("20 up, cosine against ray-traced: E {twenty:.4}");
-        assert!(twenty <= 0.32, "20 up: E {twenty}");
+        assert!(twenty <= 0.22, "20 up: E {twenty}");
     });
 }
 

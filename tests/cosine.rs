@@ -64,8 +64,9 @@ fn stairs() -> Scene {
     s
 }
 
-/// The resolve (`glsl/upsample.comp`) on the CPU: pixel i's AO from the 3x3 samples around
-/// it, tent weights times the plane, normal and distance weights (`reach`: 2R in voxels);
+/// The resolve (`glsl/upsample.comp`) on the CPU: pixel i's AO from the 5x5 samples around
+/// it, weights 1 2 2 2 1 along each axis times the plane, normal and distance weights
+/// (`reach`: 2R in voxels over the inner 3x3, half that over the outer ring);
 /// `samples[j]`: (AO, point, normal) of pixel j, `None` where it has none.
 fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize, reach: f32) -> f32 {
     let Some((_, p, n)) = samples[i] else {
@@ -73,8 +74,9 @@ fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize, reach: f3
     };
     let (x, y) = ((i as u32 % size) as i64, (i as u32 / size) as i64);
     let (mut weight, mut occlusion, mut nearest, mut nearest_ao) = (0.0f32, 0.0f32, 1e30f32, 1.0);
-    for dy in -1..=1i64 {
-        for dx in -1..=1i64 {
+    const AXIS_WEIGHT: [f32; 5] = [1.0, 2.0, 2.0, 2.0, 1.0];
+    for dy in -2..=2i64 {
+        for dx in -2..=2i64 {
             let (sx, sy) = (x + dx, y + dy);
             if sx < 0 || sy < 0 || sx >= size as i64 || sy >= size as i64 {
                 continue;
@@ -83,9 +85,14 @@ fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize, reach: f3
                 continue;
             };
             let off_plane = (nj.dot(p) - nj.dot(pj)).abs();
-            let tent = ((2 - dx.abs()) * (2 - dy.abs())) as f32;
-            let near = (1.0 - (pj - p).length() / reach).clamp(0.0, 1.0);
-            let w = tent * (1.0 - off_plane).clamp(0.0, 1.0) * nj.dot(n).max(0.0) * near;
+            let axes = AXIS_WEIGHT[(dx + 2) as usize] * AXIS_WEIGHT[(dy + 2) as usize];
+            let ring_reach = if dx.abs() == 2 || dy.abs() == 2 {
+                0.5 * reach
+            } else {
+                reach
+            };
+            let near = (1.0 - (pj - p).length() / ring_reach).clamp(0.0, 1.0);
+            let w = axes * (1.0 - off_plane).clamp(0.0, 1.0) * nj.dot(n).max(0.0) * near;
             weight += w;
             occlusion += w * (1.0 - a);
             if off_plane < nearest {
@@ -135,9 +142,9 @@ fn model_gap(scene: &Scene, k: f64) -> (f64, f64, usize) {
                 "pixel {i}: the scene's faces are axis-aligned, normal {n}"
             );
             let p = Vec3::new(record[0], record[1], record[2]);
-            let phase = ((i as u32 % size) & 1) + 2 * ((i as u32 / size) & 1);
+            let phase = ((i as u32 % size) & 3) + 4 * ((i as u32 / size) & 3);
             let (model, _) =
-                cosine::cosine_ao(&bits, grid.slices(), p, n, k as f32, directions, phase, 4);
+                cosine::cosine_ao(&bits, grid.slices(), p, n, k as f32, directions, phase, 16);
             // The record holds 1 + the AO before the resolve.
             let raw = record[3] - 1.0;
             gap += (raw - model).abs() as f64;
@@ -200,13 +207,13 @@ fn ray_traced_mae(scene: &Scene, estimator: Estimator) -> f64 {
     s.ray_traced.stats.expect("scored pixels").mae
 }
 
-/// Against ray-traced AO at 128 x 128, K = 4 (measured: default 0.0132 cosine, 0.0639 sphere;
-/// room 0.0078 and 0.0508): the cosine estimator within its measured error and under half the
+/// Against ray-traced AO at 128 x 128, K = 4 (measured: default 0.0109 cosine, 0.0639 sphere;
+/// room 0.0062 and 0.0508): the cosine estimator within its measured error and under half the
 /// sphere's. (A march started a voxel's whole extent above the surface, every filled voxel
 /// blocking, read 0.0157 on default.)
 #[test]
 fn ray_traced_error_on_two_built_in_scenes() {
-    for (name, bound) in [("default", 0.0145), ("room", 0.0085)] {
+    for (name, bound) in [("default", 0.012), ("room", 0.007)] {
         let s = Scene::builtin(name).unwrap();
         let (cosine, sphere) = (
             ray_traced_mae(&s, COSINE),
@@ -328,12 +335,13 @@ fn wall_profile(directions: u32) -> (usize, (f64, f64), f64, f64) {
 /// AO against the distance to a wall follows the analytic ray-traced profile. Bounds: the grid
 /// knows the wall's face to half a voxel (R / 8) and the profile's slope is at most 1 / (pi R),
 /// which bounds that part by 0.04; the fixed directions count the disk's segment in steps (the
-/// resolve averages a 2x2 block's four subsets, 4 N directions, over a 3x3 footprint), which
-/// for 32 directions' projections onto this wall's normal leaves about 0.02 mean and 0.07 max.
-/// Measured: 8 directions a pixel max 0.095, mean 0.023; 64 directions max 0.056, mean 0.018.
+/// resolve averages a 4x4 block's sixteen subsets, 16 N directions, over a 5x5 footprint), which
+/// for 128 directions' projections onto this wall's normal leaves little. Measured: 8
+/// directions a pixel max 0.045, mean 0.015 (four subsets over a 3x3 footprint: 0.095 and
+/// 0.023); 64 directions max 0.040, mean 0.015.
 #[test]
 fn wall_profile_follows_the_ray_traced_value() {
-    for (directions, max_bound, mean_bound) in [(8, 0.12, 0.03), (64, 0.07, 0.025)] {
+    for (directions, max_bound, mean_bound) in [(8, 0.06, 0.02), (64, 0.05, 0.02)] {
         let (_, _, max, mean) = wall_profile(directions);
         assert!(max <= max_bound, "{directions} directions: max error {max}");
         assert!(
@@ -345,8 +353,10 @@ fn wall_profile_follows_the_ray_traced_value() {
 
 /// The cosine bent normal against the ray-traced one (the unit mean of the reference's
 /// unblocked rays) over the occluded pixels off silhouettes of `builtin:default`, 96 x 96,
-/// K = 4: the mean angle in degrees, measured 11.7 (the sphere's bent normal: 9.0). The bent
-/// normal is not resolved: each pixel's comes from its own subset of the directions (8).
+/// K = 4: the mean angle in degrees, measured 8.3 (the sphere's bent normal: 9.0; 14.4 when
+/// each pixel's directions were one spiral arm of the set, without the skew of
+/// `slicemap_ao_cosine_index`). The bent normal is not resolved: each pixel's comes from its
+/// own subset of the directions (8).
 #[test]
 fn bent_normals_follow_the_ray_traced_bent_normal() {
     let s = Scene::builtin("default").unwrap();
@@ -393,7 +403,7 @@ fn bent_normals_follow_the_ray_traced_bent_normal() {
     );
     assert!(pixels > 500, "only {pixels} occluded pixels");
     assert!(
-        angle_cosine <= 12.5,
+        angle_cosine <= 9.0,
         "cosine bent normal off by {angle_cosine} degrees"
     );
     assert!(

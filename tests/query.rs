@@ -178,31 +178,39 @@ fn the_cosine_query_equals_the_ao_pass_samples_and_their_mean_is_the_whole_set()
                 let mut r = renderer(ctx, &scene, radius, options);
                 let samples = r.render_samples(&camera).expect("samples");
                 let (_, points) = surface_queries(&mut r, &camera);
-                // Each pixel's own phase, as the AO pass marches it: (x & 1) + 2 (y & 1).
+                // Each pixel's own phase, as the AO pass marches it: (x & 3) + 4 (y & 3).
                 let phased: Vec<(usize, QueryPoint)> = points
                     .iter()
                     .map(|&(i, q)| {
                         let (x, y) = (i as u32 % SIZE, i as u32 / SIZE);
-                        let phase = ((x & 1) + 2 * (y & 1), 4);
+                        let phase = ((x & 3) + 4 * (y & 3), 16);
                         (i, QueryPoint { phase, ..q })
                     })
                     .collect();
                 let values = run(&mut r, &camera, &phased);
                 let phase_worst = worst(&phased, &values, |i| samples[i][0]);
-                // The four phases at one point average to the whole set.
+                // The sixteen phases at one point average to the whole set.
                 let all = run(&mut r, &camera, &points);
-                let quarters: Vec<Vec<QueryValue>> = (0..4)
+                let sixteenths: Vec<Vec<QueryValue>> = (0..16)
                     .map(|k| {
                         let list: Vec<(usize, QueryPoint)> = points
                             .iter()
-                            .map(|&(i, q)| (i, QueryPoint { phase: (k, 4), ..q }))
+                            .map(|&(i, q)| {
+                                (
+                                    i,
+                                    QueryPoint {
+                                        phase: (k, 16),
+                                        ..q
+                                    },
+                                )
+                            })
                             .collect();
                         run(&mut r, &camera, &list)
                     })
                     .collect();
                 let mean_worst = (0..points.len())
                     .map(|p| {
-                        let mean = quarters.iter().map(|q| q[p].ao).sum::<f32>() / 4.0;
+                        let mean = sixteenths.iter().map(|q| q[p].ao).sum::<f32>() / 16.0;
                         (mean - all[p].ao).abs()
                     })
                     .fold(0.0, f32::max);
@@ -429,7 +437,7 @@ fn the_point_query_is_one_in_free_space_zero_inside_solids_and_the_cpu_ball_betw
                     .iter()
                     .zip(vb)
                     .filter(|(c, q)| {
-                        (q.ao - cpu_march(&bits, slices, **c, radius as f32, 4 * directions)).abs()
+                        (q.ao - cpu_march(&bits, slices, **c, radius as f32, 16 * directions)).abs()
                             > 1.0e-3
                     })
                     .count();

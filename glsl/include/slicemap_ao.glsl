@@ -12,10 +12,12 @@
 //       estimator (tangent sphere or cosine), its cascade level choice and blending, and its
 //       multi-bounce fit when the module applies one.
 //   float slicemap_ao_directions(vec3 world_pos, vec3 world_normal, int phase, int phases)
-//       The same over the cosine estimator's directions k with k % phases == phase (phases 1,
-//       2 or 4): the AO pass's pixels march phase (x & 1) + 2 (y & 1) of 4 and its resolve
-//       averages 2x2 blocks; a host may do the same for a quarter of the cost. The sphere
-//       estimator ignores phase and phases.
+//       The same over the cosine estimator's direction slots k with k % phases == phase (slot
+//       k: the (k / P)-th direction that the AO pass's pixels of phase k % P march; phases 1
+//       to 16): the AO pass's full-resolution pixels march phase
+//       (x & 3) + 4 (y & 3) of 16 and its resolve averages 5x5 pixels (at half resolution, (x
+//       & 1) + 2 (y & 1) of 4 over 2x2); a host may march one of 4 phases for a quarter of the
+//       cost. The sphere estimator ignores phase and phases.
 //   float slicemap_ao_point(vec3 world_pos)
 //       For points with no surface (particles, fog, hair): the sphere estimator's empty
 //       fraction of the ball of radius R about the point; the cosine estimator's share of a
@@ -219,8 +221,8 @@ float slicemap_ao_sphere(int level, vec3 c, float radius, out vec3 moment, out f
 }
 
 // The cosine estimator on `level` at p (level voxels) with unit n (grid axes): the share of
-// directions k = phase, phase + phases, ... of the AO pass's set that reach 2R unblocked, and
-// their sum. `point`: from p itself over a uniform set on the whole sphere (no normal).
+// the AO pass's directions in slots k = phase, phase + phases, ... that reach 2R unblocked, and
+// their sum (slot k: the (k / P)-th direction of the pass's phase k % P, of P). `point`: from p itself over a uniform set on the whole sphere (no normal).
 float slicemap_ao_cosine(int level, vec3 p, vec3 n, float radius, int phase, int phases,
                          bool point, out vec3 bent) {
     SlicemapAoLevel lv = slicemap_ao_query.level[level];
@@ -241,7 +243,9 @@ float slicemap_ao_cosine(int level, vec3 p, vec3 n, float radius, int phase, int
         bent = n;
         return 1.0;
     }
-    phases = clamp(phases, 1, 4);
+    phases = clamp(phases, 1, 16);
+    // The set's own runs (the AO pass's phases); the caller's phase picks slots k of them.
+    int runs = clamp(slicemap_ao_query.config.z, 1, 16);
     int visible = 0, marched = 0;
     SlicemapAoReader reader = slicemap_ao_reader(level);
     for (int k = clamp(phase, 0, phases - 1); k < count; k += phases) {
@@ -253,7 +257,8 @@ float slicemap_ao_cosine(int level, vec3 p, vec3 n, float radius, int phase, int
             float phi = 2.39996322972865332 * float(k);
             d = vec3(r * cos(phi), r * sin(phi), z);
         } else {
-            d = slicemap_ao_cosine_direction(k, count, t, b, n);
+            int index = slicemap_ao_cosine_index(k / runs, k % runs, runs);
+            d = slicemap_ao_cosine_direction(index, count, t, b, n);
         }
         // Descending along w with overlapping windows: each slice from the layer below, as
         // the AO pass reads it.

@@ -11,8 +11,9 @@ pub enum Estimator {
     /// What ray-traced AO computes: the cosine-weighted fraction of the hemisphere around the
     /// normal whose segments of length 2R meet no filled voxel, over `directions` fixed
     /// directions (1 to [`Estimator::MAX_DIRECTIONS`]) in each pixel's tangent frame, each
-    /// 2x2 block of pixels marching four interleaved sets that the upsample pass averages (see
-    /// `glsl/ao_cosine.glsl`). Brick layouts only.
+    /// 4x4 block of pixels marching sixteen interleaved sets that the upsample pass averages
+    /// (2x2 blocks and four sets at half resolution; see `glsl/ao_cosine.glsl`). Brick layouts
+    /// only.
     Cosine {
         /// Directions per pixel.
         directions: u32,

@@ -337,11 +337,12 @@ impl AoPassDesc {
         self.scale == 2 || self.direction_phases() > 1
     }
 
-    /// How many interleaved subsets of the cosine estimator's directions a 2x2 block of pixels
-    /// (of the pass's output) marches, one each: 4 for the cosine estimator (4 N directions, N
-    /// per pixel), else 1.
+    /// How many interleaved subsets of the cosine estimator's directions a block of pixels (of
+    /// the pass's output) marches, one a pixel (N directions each, phases x N in all): 16 over
+    /// 4x4 blocks at full resolution, 4 over 2x2 blocks at half resolution; 1 for the sphere.
     pub fn direction_phases(&self) -> u32 {
         match self.estimator {
+            Estimator::Cosine { .. } if self.scale == 1 => 16,
             Estimator::Cosine { .. } => 4,
             Estimator::Sphere => 1,
         }

@@ -24,7 +24,7 @@ pub struct QueryPoint {
     pub position: DVec3,
     /// World space, any length but zero.
     pub normal: Option<DVec3>,
-    /// With a normal: the cosine estimator's directions of phase `.0` of `.1` (1, 2 or 4;
+    /// With a normal: the cosine estimator's directions of phase `.0` of `.1` (1 to 16;
     /// `(0, 1)`: all, `slicemap_ao`), as `slicemap_ao_directions` takes them.
     pub phase: (u32, u32),
 }
@@ -126,9 +126,9 @@ impl QueryProbe {
         let mut data: Vec<f32> = Vec::with_capacity(points.len() * 8);
         for (i, p) in points.iter().enumerate() {
             let finite = p.position.is_finite() && p.normal.is_none_or(|n| n.is_finite());
-            if !finite || !matches!(p.phase.1, 1 | 2 | 4) || p.phase.0 >= p.phase.1 {
+            if !finite || !(1..=16).contains(&p.phase.1) || p.phase.0 >= p.phase.1 {
                 return Err(Error::InvalidArgument(format!(
-                    "query point {i}: coordinates must be finite, the phase one of 1, 2 or 4"
+                    "query point {i}: coordinates must be finite, the phases 1 to 16"
                 )));
             }
             let n = p.normal.unwrap_or(DVec3::ZERO).as_vec3();

@@ -30,6 +30,13 @@ fn cosine_direction(k: u32, count: u32, t: Vec3, b: Vec3, n: Vec3) -> Vec3 {
     t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u).sqrt()
 }
 
+/// The set index of the i-th direction of `phase` (of `phases`), as
+/// `slicemap_ao_cosine_index` (glsl/include/slicemap_ao_directions.glsl) gives it.
+fn cosine_index(i: u32, phase: u32, phases: u32) -> u32 {
+    let skew = if phases == 16 { 7 } else { 0 };
+    phases * i + (phase + skew * i) % phases
+}
+
 /// Whether voxel (i, j, k) of the read-back slicemap is filled; voxels outside the grid are
 /// empty, as the shader reads them.
 fn filled(bits: &SlicemapBits, slices: u32, v: [i64; 3]) -> bool {
@@ -45,7 +52,8 @@ fn filled(bits: &SlicemapBits, slices: u32, v: [i64; 3]) -> bool {
 
 /// The cosine estimator at point `p` (voxels, grid axes) with unit normal `n` (grid axes), for
 /// R of `radius` voxels, over a grid of `slices` slices, before the resolve: the `directions`
-/// of `phase` (of `phases` interleaved subsets: 4, as the AO pass marches them), their AO
+/// of `phase` (of `phases` interleaved subsets: 16, as the AO pass marches them at full
+/// resolution), their AO
 /// and the sum of the unblocked ones (the bent normal before normalization).
 #[allow(clippy::too_many_arguments)]
 pub fn cosine_ao(
@@ -69,7 +77,13 @@ pub fn cosine_ao(
     let mut visible = 0;
     let mut bent = Vec3::ZERO;
     for k in 0..directions {
-        let d = cosine_direction(k * phases + phase % phases, directions * phases, t, b, n);
+        let d = cosine_direction(
+            cosine_index(k, phase % phases, phases),
+            directions * phases,
+            t,
+            b,
+            n,
+        );
         let step = d * step_length;
         let mut q = o;
         let blocked = (0..steps).any(|_| {
