@@ -176,3 +176,54 @@ fn a_rising_camera_voxelizes_little_and_does_not_flicker() {
         );
     });
 }
+
+/// From 50 up over tall buildings, 30 degrees down (512 x 512 at 60 degrees: cosine E 0.319,
+/// 0.380 when placement across w counted every pixel): level 0's slices hold the ground, and
+/// across w it counts only the pixels within its slices, so it holds the ground seen ahead
+/// rather than the roofs 35 up below the eye. The nearest ground seen lies 50 / tan(60 degrees)
+/// = 28.9 ahead, at z = 19.1; counting every pixel, level 0 reached back to z = 56.5.
+#[test]
+fn over_tall_buildings_a_level_on_the_ground_holds_the_ground_ahead() {
+    validated(|ctx| {
+        let scene = Scene::builtin("city2km").unwrap();
+        let camera = Camera {
+            eye: DVec3::new(-81.0, 50.0, 48.0),
+            target: DVec3::new(-81.0, 0.0, 48.0 - 50.0 / 30f64.to_radians().tan()),
+            up: DVec3::Y,
+            fovy_degrees: 60.0,
+            ortho_height: None,
+        };
+        let settings = Settings {
+            radius: 0.5,
+            voxels_per_radius: 4.0,
+            width: 256,
+            height: 256,
+        };
+        let rows = open_world::evaluate(
+            ctx,
+            &scene,
+            &camera,
+            settings,
+            &[Method::Volumetric],
+            options(true, Estimator::default()),
+            1,
+            &OpenWorldReference::for_estimator(
+                Estimator::default(),
+                SparseOptions::default(),
+                open_world::RAY_TRACED_RAYS,
+            ),
+        )
+        .unwrap();
+        let level0 = &rows[0].levels[0];
+        assert_eq!(level0.depth_axis, 1, "the city's depth axis is up");
+        let bottom = level0.origin[1];
+        let top = bottom + level0.slices() as f64 * level0.voxel;
+        // Along u = z (the axis after w), the window's far side from the eye.
+        let (along_z, _) = level0.raster();
+        let back = level0.origin[2] + along_z as f64 * level0.voxel;
+        println!("level 0: slices {bottom:.2} to {top:.2}, z up to {back:.1}");
+        assert!(bottom <= 0.0 && top > 0.15, "level 0 holds the ground");
+        // Measured 25.5 (the window's step and the blend band behind the nearest ground).
+        assert!(back <= 30.0, "level 0 reaches back to z = {back}");
+    });
+}

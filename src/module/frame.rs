@@ -735,18 +735,22 @@ impl AoModule {
             );
             timestamps.begin(cmd, Pass::ViewRange as u32);
             let eye = inputs.view.inverse().transform_point3(glam::DVec3::ZERO);
+            let dims = cascade.dims();
             let levels: Vec<LevelColumns> = (0..cascade.levels())
                 .zip(&self.live.levels)
                 .map(|(l, t)| {
-                    let p = t.placement[source].unwrap_or(Placement { start: [0; 3] });
+                    let placed = t.placement[source];
+                    let p = placed.unwrap_or(Placement { start: [0; 3] });
                     LevelColumns {
                         start: [p.start[0], p.start[1]],
                         bins: cascade.bins(l),
                         cells: cascade.cells(l, eye),
+                        slices: placed.map_or([i64::MIN, i64::MAX], |p| {
+                            [p.start[2], p.start[2] + dims[2] as i64]
+                        }),
                     }
                 })
                 .collect();
-            let dims = cascade.dims();
             let extent = vk::Extent2D {
                 width: self.desc.width,
                 height: self.desc.height,

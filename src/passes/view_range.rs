@@ -3,7 +3,10 @@
 //! host's depth is unprojected to the cascade's lattice and counted at every level: in its cell
 //! of a [`CELLS`] x [`CELLS`] grid around the eye ([`CELLS_PER_WINDOW`] cells to a window's
 //! side), and, within the level's columns, in its bin along w (8 voxels a bin, or more for a
-//! level taller than [`MAX_BINS`] bins). A compute pass into a host-visible buffer per frame
+//! level taller than [`MAX_BINS`] bins). The cells are counted twice: for every point, and for
+//! the points within the level's slices along w, the ones it can shade; placement across w
+//! reads the second where it holds any pixel (a level over roofs then follows the roofs, one
+//! over the ground the ground, not the roofs nearer the eye above it). A compute pass into a host-visible buffer per frame
 //! slot, read once the slot's frame completed: placement follows the view a frame or more
 //! late.
 
@@ -31,8 +34,8 @@ pub const CELLS: u32 = 48;
 pub const CELLS_PER_WINDOW: u32 = 16;
 /// Invocations of a workgroup along x and y (`glsl/view_range.comp`).
 const GROUP: u32 = 8;
-/// Counts a level has: its bins along w, then its cells.
-const LEVEL_COUNTS: usize = (MAX_BINS + CELLS * CELLS) as usize;
+/// Counts a level has: its bins along w, then its cells, then its cells within its slices.
+const LEVEL_COUNTS: usize = (MAX_BINS + 2 * CELLS * CELLS) as usize;
 
 specialization_constants! {
     /// `glsl/view_range.comp`'s specialization constants.
@@ -55,8 +58,9 @@ struct Header {
     /// The coarser levels' lattice from level 0's, in level 0's voxels (u, v, w).
     coarse_offset: [f32; 4],
     /// Per level: the window's first column (u, v), the w index of bin 0, log2 of a bin's
-    /// voxels, the first column of cell (0, 0), a cell's columns.
-    levels: [[i32; 8]; MAX_LEVELS as usize],
+    /// voxels, the first column of cell (0, 0), a cell's columns, the window's slices [first,
+    /// end) along w.
+    levels: [[i32; 10]; MAX_LEVELS as usize],
 }
 
 /// Where one level's bins lie along its w, in its lattice.
@@ -86,10 +90,13 @@ pub struct LevelColumns {
     pub bins: LevelBins,
     /// Its cells across w.
     pub cells: LevelCells,
+    /// The w indices [first, end) of its slices (`[i64::MIN, i64::MAX]` before it has any).
+    pub slices: [i64; 2],
 }
 
 /// What a frame saw at one level: pixels (one in [`STRIDE`] x [`STRIDE`]) per bin along w,
-/// within the level's columns, and per cell across w.
+/// within the level's columns, and per cell across w, within the level's slices along w where
+/// any pixel lay there, else of every point.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LevelSeen {
     /// Per bin along w.
@@ -199,9 +206,18 @@ impl ViewRangePass {
             .map(|(l, at)| {
                 let base = l * LEVEL_COUNTS;
                 let bins = MAX_BINS as usize;
+                let cells = (CELLS * CELLS) as usize;
+                let every: Vec<u32> = (base + bins..base + bins + cells).map(count).collect();
+                let within: Vec<u32> = (base + bins + cells..base + LEVEL_COUNTS)
+                    .map(count)
+                    .collect();
                 LevelSeen {
                     bins: (base..base + bins).map(count).collect(),
-                    cells: (base + bins..base + LEVEL_COUNTS).map(count).collect(),
+                    cells: if within.iter().any(|c| *c > 0) {
+                        within
+                    } else {
+                        every
+                    },
                     at: *at,
                 }
             })
@@ -248,7 +264,7 @@ impl ViewRangePass {
             ],
             depth_model: [inputs.far_depth(), 0.0, 0.0, 0.0],
             coarse_offset: coarse_offset.as_vec3().extend(0.0).to_array(),
-            levels: [[0; 8]; MAX_LEVELS as usize],
+            levels: [[0; 10]; MAX_LEVELS as usize],
         };
         for (out, l) in header.levels.iter_mut().zip(levels) {
             let narrow = |x: i64| x.clamp(i32::MIN as i64, i32::MAX as i64) as i32;
@@ -261,6 +277,8 @@ impl ViewRangePass {
                 narrow(l.cells.origin[1]),
                 narrow(l.cells.size[0].max(1)),
                 narrow(l.cells.size[1].max(1)),
+                narrow(l.slices[0]),
+                narrow(l.slices[1]),
             ];
         }
         self.cells[slot] = levels.iter().map(|l| l.cells).collect();
