@@ -53,6 +53,19 @@ fn e_image_of(
     follow_view: bool,
     estimator: Estimator,
 ) -> f64 {
+    volumetric_row(ctx, camera, radius, follow_view, estimator)
+        .error
+        .e_image
+}
+
+/// The volumetric method's row of `open_world::evaluate` at 256 x 256, K = 4.
+fn volumetric_row(
+    ctx: &Arc<Context>,
+    camera: &Camera,
+    radius: f64,
+    follow_view: bool,
+    estimator: Estimator,
+) -> open_world::OpenWorldRow {
     let scene = Scene::builtin("city2km").unwrap();
     let settings = Settings {
         radius,
@@ -75,7 +88,7 @@ fn e_image_of(
         ),
     )
     .unwrap();
-    rows[0].error.e_image
+    rows.into_iter().next().unwrap()
 }
 
 #[test]
@@ -185,7 +198,6 @@ fn a_rising_camera_voxelizes_little_and_does_not_flicker() {
 #[test]
 fn over_tall_buildings_a_level_on_the_ground_holds_the_ground_ahead() {
     validated(|ctx| {
-        let scene = Scene::builtin("city2km").unwrap();
         let camera = Camera {
             eye: DVec3::new(-81.0, 50.0, 48.0),
             target: DVec3::new(-81.0, 0.0, 48.0 - 50.0 / 30f64.to_radians().tan()),
@@ -193,28 +205,8 @@ fn over_tall_buildings_a_level_on_the_ground_holds_the_ground_ahead() {
             fovy_degrees: 60.0,
             ortho_height: None,
         };
-        let settings = Settings {
-            radius: 0.5,
-            voxels_per_radius: 4.0,
-            width: 256,
-            height: 256,
-        };
-        let rows = open_world::evaluate(
-            ctx,
-            &scene,
-            &camera,
-            settings,
-            &[Method::Volumetric],
-            options(true, Estimator::default()),
-            1,
-            &OpenWorldReference::for_estimator(
-                Estimator::default(),
-                SparseOptions::default(),
-                open_world::RAY_TRACED_RAYS,
-            ),
-        )
-        .unwrap();
-        let level0 = &rows[0].levels[0];
+        let row = volumetric_row(ctx, &camera, 0.5, true, Estimator::default());
+        let level0 = &row.levels[0];
         assert_eq!(level0.depth_axis, 1, "the city's depth axis is up");
         let bottom = level0.origin[1];
         let top = bottom + level0.slices() as f64 * level0.voxel;
