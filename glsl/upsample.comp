@@ -110,18 +110,21 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
 
 // Resolve: the cosine estimator's full-resolution pixels each march one of sixteen interleaved
 // subsets of its directions (by their place in their 4x4 block, ao_cosine.glsl). A pixel takes
-// the 5x5 samples around it with weights 1 2 2 2 1 along each axis (every subset gets a
-// sixteenth of the weight), each times how close the pixel's point lies to the sample's plane
-// (as above), how far the sample's normal faces the pixel's, and how near the sample's point
-// lies: 1 - distance / 2R over the inner 3x3, 1 - distance / R over the outer ring. Over a flat
-// neighbourhood of close pixels that is the average of all sixteen subsets, the whole set. Far
+// the 5x5 samples around it with weights 1 2 3 2 1 along each axis (each subset gets 4, 6 or,
+// the pixel's own, 9 of 81 parts of the weight), each times how close the pixel's point lies
+// to the sample's plane (as above), how far the sample's normal faces the pixel's, and how near
+// the sample's point lies: 1 - distance / 2R over the inner 3x3, 1 - distance / R over the
+// outer ring. Over a flat neighbourhood of close pixels that is a weighted average of all
+// sixteen subsets, the whole set. Far
 // away, and on surfaces seen edge-on, neighbouring pixels lie far apart on one plane: the
 // distance weight keeps the average from carrying a wall's dark foot up the wall or a crease's
 // occlusion over open ground, and the outer ring, two pixels out, drops first. (On
 // `builtin:city2km`, cosine against ray-traced AO, E at street level 0.150 with four subsets
 // over 3x3 pixels, 0.136 with these; from 60 up at 45 degrees 0.342 and 0.305; with the outer
 // ring at reach 2R (and the directions unskewed, slicemap_ao_directions.glsl) 0.355 against
-// 0.312. docs/cosine-estimator.md.) (At half resolution the upsample's four
+// 0.312. Weights 1 2 2 2 1 weigh every subset alike, but where the distance weight drops
+// the outer ring they leave a 3x3 box rather than a tent: from 60 up at 20 degrees 0.352
+// against 0.335. docs/cosine-estimator.md.) (At half resolution the upsample's four
 // samples around a pixel are the 2x2 block's four subsets: it weighs them alike instead of
 // bilinearly, a 2x2 box; measured 0.0205 mean MAE against ray-traced AO at 8 directions, where
 // a 3x3 tent about the pixel's block gave 0.0188 at four times the upsample's cost.)
@@ -169,7 +172,7 @@ void resolve_main() {
             pp[j][i] = h.xyz * (1.0 / h.w);
         }
     }
-    const float AXIS_WEIGHT[5] = float[5](1.0, 2.0, 2.0, 2.0, 1.0);
+    const float AXIS_WEIGHT[5] = float[5](1.0, 2.0, 3.0, 2.0, 1.0);
     [[unroll]] for (int a = 0; a < 4; ++a) {
         ivec2 o = ivec2(a & 1, a >> 1);
         ivec2 px = first + o;

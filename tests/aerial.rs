@@ -128,13 +128,13 @@ fn from_above_the_cosine_estimator_against_ray_traced_ao() {
         println!(
             "40 up, cosine against ray-traced: E {placed:.4} placed by the view, {centred:.4} centred on the eye"
         );
-        // Measured 0.243 and 0.682.
+        // Measured 0.239 and 0.682.
         assert!(placed <= 0.27, "40 up, placed by the view: E {placed}");
         assert!(
             placed < centred,
             "40 up: placed {placed}, centred {centred}"
         );
-        // 20 up, 45 degrees down: measured 0.191.
+        // 20 up, 45 degrees down: measured 0.198.
         let twenty = e_image_of(
             ctx,
             &camera(20.0, DVec3::new(0.0, 0.0, 28.0)),
