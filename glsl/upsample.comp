@@ -115,10 +115,10 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
 // to the sample's plane (as above), how far the sample's normal faces the pixel's, and how near
 // the sample's point lies: 1 - distance / 2R over the inner 3x3, 1 - distance / R over the
 // outer ring. Over a flat neighbourhood of close pixels that is a weighted average of all
-// sixteen subsets, the whole set. Far
-// away, and on surfaces seen edge-on, neighbouring pixels lie far apart on one plane: the
-// distance weight keeps the average from carrying a wall's dark foot up the wall or a crease's
-// occlusion over open ground, and the outer ring, two pixels out, drops first. (On
+// sixteen subsets, the whole set. Far away, and on surfaces seen edge-on, neighbouring pixels
+// lie far apart on one plane: the distance weight keeps the average from carrying a wall's
+// dark foot up the wall or a crease's occlusion over open ground, and the outer ring, two
+// pixels out, drops first. (On
 // `builtin:city2km`, cosine against ray-traced AO, E at street level 0.150 with four subsets
 // over 3x3 pixels, 0.136 with these; from 60 up at 45 degrees 0.342 and 0.305; with the outer
 // ring at reach 2R (and the directions unskewed, slicemap_ao_directions.glsl) 0.355 against

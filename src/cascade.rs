@@ -450,8 +450,16 @@ impl Cascade {
             },
         );
         let end = start + self.dims[2] as i64;
-        let lo = if open & 4 != 0 { start } else { start + reach };
-        let hi = if open & 32 != 0 { end } else { end - reach };
+        let lo = if open & (1 << 2) != 0 {
+            start
+        } else {
+            start + reach
+        };
+        let hi = if open & (8 << 2) != 0 {
+            end
+        } else {
+            end - reach
+        };
         let held = |i: usize| {
             let b = bins.base + i as i64 * size;
             lo <= b && b + size <= hi

@@ -14,10 +14,10 @@
 //   float slicemap_ao_directions(vec3 world_pos, vec3 world_normal, int phase, int phases)
 //       The same over the cosine estimator's direction slots k with k % phases == phase (slot
 //       k: the (k / P)-th direction that the AO pass's pixels of phase k % P march; phases 1
-//       to 16): the AO pass's full-resolution pixels march phase
-//       (x & 3) + 4 (y & 3) of 16 and its resolve averages 5x5 pixels (at half resolution, (x
-//       & 1) + 2 (y & 1) of 4 over 2x2); a host may march one of 4 phases for a quarter of the
-//       cost. The sphere estimator ignores phase and phases.
+//       to 16): the AO pass's full-resolution pixels march phase (x & 3) + 4 (y & 3) of 16 and
+//       its resolve averages 5x5 pixels (at half resolution, (x & 1) + 2 (y & 1) of 4 over
+//       2x2); a host may march one of 4 phases for a quarter of the cost. The sphere estimator
+//       ignores phase and phases.
 //   float slicemap_ao_point(vec3 world_pos)
 //       For points with no surface (particles, fog, hair): the sphere estimator's empty
 //       fraction of the ball of radius R about the point; the cosine estimator's share of a
@@ -222,7 +222,8 @@ float slicemap_ao_sphere(int level, vec3 c, float radius, out vec3 moment, out f
 
 // The cosine estimator on `level` at p (level voxels) with unit n (grid axes): the share of
 // the AO pass's directions in slots k = phase, phase + phases, ... that reach 2R unblocked, and
-// their sum (slot k: the (k / P)-th direction of the pass's phase k % P, of P). `point`: from p itself over a uniform set on the whole sphere (no normal).
+// their sum (slot k: the (k / P)-th direction of the pass's phase k % P, of P). `point`: from
+// p itself over a uniform set on the whole sphere (no normal).
 float slicemap_ao_cosine(int level, vec3 p, vec3 n, float radius, int phase, int phases,
                          bool point, out vec3 bent) {
     SlicemapAoLevel lv = slicemap_ao_query.level[level];

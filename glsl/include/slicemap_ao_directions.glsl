@@ -32,10 +32,10 @@ vec3 slicemap_ao_cosine_direction(int k, int count, vec3 t, vec3 b, vec3 n) {
 // skew, a pixel's successive directions would turn by 16 golden angles, 40 degrees: a spiral
 // arm on one side of the disk, whose bent normal (the pixel's own directions, not resolved)
 // reads 14.4 degrees off the ray-traced one on `builtin:default` (tests/cosine.rs). A skew of 7
-// turns them by 23 golden angles (283 degrees; 7, 243, where it wraps): 8.3 degrees. Skews 4, 12 and 15
-// spread the directions as well (8.0 and 8.1 degrees with 12 and 15) but read up to 0.08 worse
-// on `builtin:city2km` from 50 and 60 up (docs/cosine-estimator.md). With 4 phases, 4 golden
-// angles turn 190 degrees already.
+// turns them by 23 golden angles (283 degrees; 7, 243, where it wraps): 8.3 degrees. Skews 4,
+// 12 and 15 spread the directions as well (8.0 and 8.1 degrees with 12 and 15) but read up to
+// 0.08 worse on `builtin:city2km` from 50 and 60 up (docs/cosine-estimator.md). With 4 phases,
+// 4 golden angles turn 190 degrees already.
 int slicemap_ao_cosine_index(int i, int phase, int phases) {
     int skew = phases == 16 ? 7 : 0;
     return phases * i + (phase + skew * i) % phases;

@@ -6,9 +6,9 @@
 //! level taller than [`MAX_BINS`] bins). The cells are counted twice: for every point, and for
 //! the points within the level's slices along w, the ones it can shade; placement across w
 //! reads the second where it holds any pixel (a level over roofs then follows the roofs, one
-//! over the ground the ground, not the roofs nearer the eye above it). A compute pass into a host-visible buffer per frame
-//! slot, read once the slot's frame completed: placement follows the view a frame or more
-//! late.
+//! over the ground the ground, not the roofs nearer the eye above it). A compute pass into a
+//! host-visible buffer per frame slot, read once the slot's frame completed: placement follows
+//! the view a frame or more late.
 
 use crate::desc::{AoInputs, MAX_LEVELS};
 use crate::error::{Error, Result};
@@ -207,17 +207,16 @@ impl ViewRangePass {
                 let base = l * LEVEL_COUNTS;
                 let bins = MAX_BINS as usize;
                 let cells = (CELLS * CELLS) as usize;
-                let every: Vec<u32> = (base + bins..base + bins + cells).map(count).collect();
-                let within: Vec<u32> = (base + bins + cells..base + LEVEL_COUNTS)
-                    .map(count)
-                    .collect();
+                let every = base + bins..base + bins + cells;
+                let within = base + bins + cells..base + LEVEL_COUNTS;
+                let read = if within.clone().any(|i| count(i) > 0) {
+                    within
+                } else {
+                    every
+                };
                 LevelSeen {
                     bins: (base..base + bins).map(count).collect(),
-                    cells: if within.iter().any(|c| *c > 0) {
-                        within
-                    } else {
-                        every
-                    },
+                    cells: read.map(count).collect(),
                     at: *at,
                 }
             })

@@ -53,8 +53,8 @@ fn filled(bits: &SlicemapBits, slices: u32, v: [i64; 3]) -> bool {
 /// The cosine estimator at point `p` (voxels, grid axes) with unit normal `n` (grid axes), for
 /// R of `radius` voxels, over a grid of `slices` slices, before the resolve: the `directions`
 /// of `phase` (of `phases` interleaved subsets: 16, as the AO pass marches them at full
-/// resolution), their AO
-/// and the sum of the unblocked ones (the bent normal before normalization).
+/// resolution), their AO and the sum of the unblocked ones (the bent normal before
+/// normalization).
 #[allow(clippy::too_many_arguments)]
 pub fn cosine_ao(
     bits: &SlicemapBits,
