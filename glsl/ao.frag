@@ -70,7 +70,8 @@ layout(push_constant) uniform Push {
 
 // The normal image's encoding: 0 xyz signed, 1 xyz unorm (n * 0.5 + 0.5), 2 octahedral.
 layout(constant_id = 0) const uint ENCODING = 0u;
-// R in voxels, and the extra lift of the sphere's centre along the normal, in voxels.
+// R in voxels, and the extra lift of the sphere's centre along the normal, in voxels (this
+// draw's level's: src/passes/ao.rs, sphere_lift_voxels).
 layout(constant_id = 1) const float RADIUS = 4.0;
 layout(constant_id = 2) const float OFFSET = 0.50390625;
 // The brick layout.
@@ -120,7 +121,8 @@ struct CascadeLevel {
     vec4 from_level0; // level j's window voxels from level 0's: p_j = p_0 * w + xyz
     vec4 extent_band; // the window's voxels along u, v, w; the band, in its voxels
     ivec4 wrap;       // xy: storage brick of the window's first brick; z: the window's sides
-                      // past the scene's bounds (slicemap_ao_level_share)
+                      // past the scene's bounds (slicemap_ao_level_share); w: the sphere's
+                      // lift there, in 1/256 of its voxels (OFFSET of its own draw)
 };
 layout(set = 0, binding = 4, std430) readonly buffer Cascade {
     CascadeLevel level[6];
@@ -510,7 +512,7 @@ void main() {
             float rj = R * scale;
             // What the estimator reads: the sphere, or the cosine march's ball of 2R (and
             // its lift, under two voxels) about p.
-            vec3 cj = COSINE == 1 ? pj : pj + (rj + OFFSET) * n;
+            vec3 cj = COSINE == 1 ? pj : pj + (rj + float(lj.wrap.w) / 256.0) * n;
             float reach = COSINE == 1 ? 2.0 * rj + 2.0 : rj;
             float a = slicemap_ao_level_share(cj, reach, lj.extent_band, lj.wrap.z);
             if (j < CASCADE_LEVEL) {

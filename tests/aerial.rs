@@ -159,34 +159,37 @@ fn a_rising_camera_voxelizes_little_and_does_not_flicker() {
         };
         // From 2 to 60 up, 0.5 a frame, looking 30 degrees down.
         let start = camera(2.0, DVec3::new(0.0, 2.0 - 5.0, 48.0 - 8.66));
-        let desc = AnimationDesc {
-            frames: 116,
-            moving: 0,
-            dynamic_share: None,
-            churn: 0,
-            churn_dynamic: false,
-            path_radius: 0.0,
-            uncached_frames: 4,
-            camera_step: Some(DVec3::new(0.0, 0.5, 0.0)),
-            camera_turn_degrees: None,
-            options: options(true, Estimator::Sphere),
-        };
-        let report = animation::run(ctx, &scene, &start, settings, &desc).unwrap();
-        let median = report.voxelize_cached;
-        let full = report.full_voxelize_ms.unwrap();
-        let worst_flicker = report.flicker.iter().copied().fold(0.0, f64::max);
-        println!(
-            "rising: voxelize median {median:.3} ms against {full:.3} ms from scratch; flicker \
-             mean {:.5}, worst frame {worst_flicker:.5}",
-            report.mean_flicker()
-        );
-        // Measured on lavapipe: a median of 0.011 ms against 69.8 from scratch; flicker 0.00007
-        // mean, 0.0013 in the worst frame.
-        assert!(median <= 0.25 * full, "median {median} ms, full {full} ms");
-        assert!(
-            worst_flicker < 0.01,
-            "worst frame's flicker {worst_flicker}"
-        );
+        for estimator in [Estimator::Sphere, Estimator::default()] {
+            let desc = AnimationDesc {
+                frames: 116,
+                moving: 0,
+                dynamic_share: None,
+                churn: 0,
+                churn_dynamic: false,
+                path_radius: 0.0,
+                uncached_frames: 4,
+                camera_step: Some(DVec3::new(0.0, 0.5, 0.0)),
+                camera_turn_degrees: None,
+                options: options(true, estimator),
+            };
+            let report = animation::run(ctx, &scene, &start, settings, &desc).unwrap();
+            let median = report.voxelize_cached;
+            let full = report.full_voxelize_ms.unwrap();
+            let worst_flicker = report.flicker.iter().copied().fold(0.0, f64::max);
+            println!(
+                "rising, {estimator:?}: voxelize median {median:.3} ms against {full:.3} ms from \
+                 scratch; flicker mean {:.5}, worst frame {worst_flicker:.5}",
+                report.mean_flicker()
+            );
+            // Measured on lavapipe: a median of 0.009 to 0.011 ms against 57 to 70 from
+            // scratch; flicker, sphere 0.00007 mean and 0.0013 in the worst frame, cosine
+            // 0.0006 and 0.0077 (at 256 x 256, 0.0008 and 0.0051).
+            assert!(median <= 0.25 * full, "median {median} ms, full {full} ms");
+            assert!(
+                worst_flicker < 0.01,
+                "{estimator:?}: worst frame's flicker {worst_flicker}"
+            );
+        }
     });
 }
 

@@ -10,6 +10,7 @@ use ash::vk;
 use common::validated;
 use glam::DVec3;
 use slicemap_ao::tooling::host::HostOptions;
+use slicemap_ao::tooling::scene::cuboid;
 use slicemap_ao::tooling::{Camera, QueryPoint, QueryValue, Scene, Settings, SlicemapAo};
 use slicemap_ao::{CascadeDesc, Estimator, Motion};
 
@@ -533,4 +534,77 @@ fn query_bindings_needs_the_open_frame_and_follows_the_latest_slicemap() {
             "the layout outlives set_radius"
         );
     });
+}
+
+/// Plates thinner than cascade level 1's voxel but not level 0's: level 1 draws them as their
+/// jittered mid-surface, whose voxels reach up to a whole voxel past the top face, where a
+/// solid's reach half a voxel. The sphere, lifted there by a whole voxel of that level, reads
+/// their tops as the open plane they are: 1. (Lifted by half a voxel, the plates whose top lies
+/// less than half a voxel below a voxel centre read down to 0.988.)
+#[test]
+fn the_sphere_reads_one_on_plates_thinner_than_a_coarse_voxel() {
+    let mut objects = vec![cuboid(
+        "ground",
+        DVec3::new(-30.0, -1.0, -30.0),
+        DVec3::new(30.0, 0.0, 30.0),
+    )];
+    // Level 0's voxel is 0.125, level 1's 0.25: plates 0.15 thick above the ground, their tops
+    // an eighth of level 1's voxel apart, at every phase across it.
+    let plates = 8;
+    let top = |k: usize| 0.2 + 0.25 * k as f64 / plates as f64;
+    let plate_z = |k: usize| -10.5 + 2.6 * k as f64;
+    for k in 0..plates {
+        objects.push(cuboid(
+            &format!("plate {k}"),
+            DVec3::new(6.0, top(k) - 0.15, plate_z(k)),
+            DVec3::new(8.0, top(k), plate_z(k) + 2.0),
+        ));
+    }
+    let scene = common::scene(objects, 0.5);
+    let camera = Camera {
+        eye: DVec3::new(-6.0, 3.0, 0.0),
+        target: DVec3::new(8.0, 0.0, 0.0),
+        up: DVec3::Y,
+        fovy_degrees: 60.0,
+        ortho_height: None,
+    };
+    // On each top, 6 x 6 points at steps of 0.26 (across level 1's voxels at many phases), the
+    // nearest 0.35 from its edges.
+    let points: Vec<(usize, QueryPoint)> = (0..plates)
+        .flat_map(|k| {
+            (0..36).map(move |i| {
+                let p = DVec3::new(
+                    6.35 + 0.26 * (i % 6) as f64,
+                    top(k),
+                    plate_z(k) + 0.35 + 0.26 * (i / 6) as f64,
+                );
+                (i, QueryPoint::surface(p, DVec3::Y))
+            })
+        })
+        .collect();
+    let (darkest, outside) = validated(|ctx| {
+        let options = HostOptions {
+            estimator: Estimator::Sphere,
+            cascade: small_cascade(),
+            ..HostOptions::default()
+        };
+        let mut r = renderer(ctx, &scene, 0.5, options);
+        assert!(r.module().cascade().scrolls(), "cascaded");
+        let values = run(&mut r, &camera, &points);
+        let darkest = values.iter().map(|v| v.ao).fold(1.0, f32::min);
+        // Level 1's window holds every point with its sphere.
+        let level1 = r.module().level_grids()[1];
+        let voxel_from_world = level1.voxel_from_world();
+        let (u, v) = level1.raster();
+        let extent = DVec3::new(u as f64, v as f64, level1.slices() as f64);
+        let held = points.iter().all(|(_, q)| {
+            let p = voxel_from_world.transform_point3(q.position);
+            p.cmpgt(DVec3::splat(4.0)).all() && p.cmplt(extent - 4.0).all()
+        });
+        assert!(held, "level 1's window holds the plates");
+        (darkest, outside_level0(&r, &points))
+    });
+    eprintln!("plates: darkest {darkest}, {outside} points off level 0");
+    assert!(outside > 250, "level 1 reads the plates ({outside} points)");
+    assert!(darkest >= 1.0 - 1e-6, "a plate's top reads {darkest}");
 }

@@ -46,7 +46,8 @@ struct SlicemapAoLevel {
     vec4 from_level0; // p_j = p_0 * w + xyz: this level's voxels from level 0's
     vec4 extent_band; // the window's voxels along u, v, w; the blend band, in its voxels
     ivec4 wrap;       // xy: storage brick of the window's first brick; z: the window's sides
-                      // past the scene's bounds (slicemap_ao_level_share)
+                      // past the scene's bounds (slicemap_ao_level_share); w: the sphere's
+                      // lift beyond R there, in 1/256 of its voxels
     ivec4 size;       // bricks along u, v; window layers; the cosine march's steps
 };
 
@@ -55,7 +56,7 @@ layout(std140, set = SLICEMAP_AO_SET, binding = 0) uniform SlicemapAoQuery {
     mat4 grid_from_world;   // world directions to (u, v, w) (a permutation; xyz only)
     ivec4 brick;            // brick columns along u, v; window bits; window stride
     ivec4 config;           // levels; cosine directions a pixel (0: the sphere); phases; w axis
-    vec4 shading;           // R in level 0's voxels; the sphere's lift; albedo (< 0: none);
+    vec4 shading;           // R in level 0's voxels; unused; albedo (< 0: none);
                             // 1 when the AO pass blends the levels before the multi-bounce fit
     SlicemapAoLevel level[6];
 } slicemap_ao_query;
@@ -312,7 +313,7 @@ float slicemap_ao_blend(vec3 world_pos, vec3 world_normal, int mode, int phase, 
     bool cosine = slicemap_ao_query.config.y > 0;
     bool bounce = slicemap_ao_query.shading.z >= 0.0 && mode == SLICEMAP_AO_SURFACE;
     bool bounce_after = slicemap_ao_query.shading.w > 0.0;
-    float R0 = slicemap_ao_query.shading.x, lift = slicemap_ao_query.shading.y;
+    float R0 = slicemap_ao_query.shading.x;
     int levels = clamp(slicemap_ao_query.config.x, 1, 6);
     float ao = 0.0, outside = 1.0;
     vec3 bent_sum = vec3(0.0);
@@ -323,7 +324,7 @@ float slicemap_ao_blend(vec3 world_pos, vec3 world_normal, int mode, int phase, 
     for (int l = 0; l < levels && outside > 0.0; ++l) {
         SlicemapAoLevel lv = slicemap_ao_query.level[l];
         vec3 p = p0 * lv.from_level0.w + lv.from_level0.xyz;
-        float R = R0 * lv.from_level0.w;
+        float R = R0 * lv.from_level0.w, lift = float(lv.wrap.w) / 256.0;
         // What the estimator reads: the lifted sphere, the ball of R, or the cosine march's
         // ball of 2R (and its lift, under two voxels).
         vec3 c = cosine || mode == SLICEMAP_AO_POINT ? p : p + (R + lift) * n;

@@ -6,7 +6,7 @@ use super::frame::level_views;
 use super::AoModule;
 use crate::desc::{Estimator, SlicemapLayout, MAX_LEVELS};
 use crate::error::{Error, Result};
-use crate::passes::ao::{AoPassDesc, CascadeLevelBlock, CascadeLevelView, SURFACE_OFFSET_VOXELS};
+use crate::passes::ao::{AoPassDesc, CascadeLevelBlock, CascadeLevelView};
 use crate::vk::barrier::{self, Access};
 use crate::vk::pipeline::DescriptorSet;
 use crate::vk::resources::Buffer;
@@ -160,17 +160,17 @@ fn query_block(levels: &[CascadeLevelView], ao: &AoPassDesc, band: f32) -> Query
         ],
         shading: [
             ao.voxels_per_radius,
-            SURFACE_OFFSET_VOXELS,
+            0.0,
             ao.albedo.unwrap_or(-1.0),
             if ao.writes_samples() { 1.0 } else { 0.0 },
         ],
         levels: [bytemuck::Zeroable::zeroed(); MAX_LEVELS as usize],
     };
     for (l, view) in levels.iter().enumerate() {
-        let mut cascade = CascadeLevelBlock::new(grid0, view, band, ao.layout);
+        let mut cascade = CascadeLevelBlock::new(grid0, l as u32, view, band, ao.layout);
         if !cascaded {
             // A single grid holds the whole scene: every side open, no wrap.
-            cascade.wrap = [0, 0, 0o77, 0];
+            cascade.wrap[..3].copy_from_slice(&[0, 0, 0o77]);
         }
         let (u, v, layers) = ao.layout.extent(&view.grid);
         let radius = ao.voxels_per_radius / (1u32 << l) as f32;

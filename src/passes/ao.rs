@@ -79,10 +79,27 @@ pub fn multi_bounce(x: f32, albedo: f32) -> f32 {
 /// tangent plane n . p and octahedral n, in voxels).
 pub const SAMPLE_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 
-/// Lift of the tangent sphere's centre beyond R, in voxels: half a voxel keeps the filled
-/// voxels of the shaded surface itself out of the sphere; 1/256 more absorbs depth
-/// reconstruction error.
+/// Lift of the tangent sphere's centre beyond R, in voxels, on a single grid and cascade
+/// level 0: half a voxel keeps the voxels a solid's centre rule fills below the shaded surface
+/// out of the sphere; 1/256 more absorbs depth reconstruction error.
 pub const SURFACE_OFFSET_VOXELS: f32 = 0.5 + 1.0 / 256.0;
+
+/// The same lift on cascade levels 1 and up, in their voxels: a whole voxel. There the
+/// voxelizer draws solids thinner than the level's voxel (a sidewalk, a kerb, rubble) as their
+/// jittered mid-surface, whose set voxels reach up to a whole voxel past the face
+/// (`Voxelization::ThinSolid`), as a surface's do; half a voxel lets the shaded surface's own
+/// voxels into the sphere. Level 0 keeps half a voxel: its creases are the ones resolved, and
+/// a whole voxel there loses them (docs/cascades.md).
+pub const COARSE_LEVEL_OFFSET_VOXELS: f32 = 1.0 + 1.0 / 256.0;
+
+/// The sphere's lift at cascade level `level` (0 for a single grid), in that level's voxels.
+pub fn sphere_lift_voxels(level: u32) -> f32 {
+    if level == 0 {
+        SURFACE_OFFSET_VOXELS
+    } else {
+        COARSE_LEVEL_OFFSET_VOXELS
+    }
+}
 
 /// The push block of the AO and upsample passes: how to get a pixel's point and normal in
 /// voxel coordinates from the host's depth and normal images.
@@ -127,7 +144,7 @@ specialization_constants! {
         encoding: u32 = 0,
         /// R in voxels.
         radius: f32 = 1,
-        /// [`SURFACE_OFFSET_VOXELS`].
+        /// The sphere's lift at the draw's level ([`sphere_lift_voxels`]).
         offset: f32 = 2,
         brick_x: i32 = 3,
         brick_y: i32 = 4,
@@ -365,7 +382,8 @@ pub struct CascadeLevelView {
 }
 
 /// One level of the cascade block (`glsl/ao.frag`): p_j = p_0 * s + t from level 0's window
-/// voxels; the window's size and the blend band, in its voxels; its first brick in storage.
+/// voxels; the window's size and the blend band, in its voxels; its first brick in storage,
+/// its open sides and the sphere's lift there ([`sphere_lift_voxels`], in 1/256 voxel).
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub(crate) struct CascadeLevelBlock {
@@ -375,10 +393,11 @@ pub(crate) struct CascadeLevelBlock {
 }
 
 impl CascadeLevelBlock {
-    /// Level `level`'s block, level 0's window being `level0`, with a blend band of `band`
-    /// voxels, over `layout`'s storage.
+    /// Level `index`'s block, `level`, level 0's window being `level0`, with a blend band of
+    /// `band` voxels, over `layout`'s storage.
     pub(crate) fn new(
         level0: &SliceGrid,
+        index: u32,
         level: &CascadeLevelView,
         band: f32,
         layout: SlicemapLayout,
@@ -394,7 +413,7 @@ impl CascadeLevelBlock {
                 (level.storage_offset[0] / storage.x) as i32,
                 (level.storage_offset[1] / storage.y) as i32,
                 level.open_sides as i32,
-                0,
+                (sphere_lift_voxels(index) * 256.0) as i32,
             ],
         }
     }
@@ -680,7 +699,7 @@ impl AoPass {
         let constants = Specialization::of(&AoConstants {
             encoding: encoding.constant(),
             radius,
-            offset: SURFACE_OFFSET_VOXELS,
+            offset: sphere_lift_voxels(level),
             brick_x: storage.x as i32,
             brick_y: storage.y as i32,
             window_bits: storage.bits as i32,
@@ -1004,7 +1023,8 @@ impl AoPass {
         }
         let blocks: Vec<CascadeLevelBlock> = levels
             .iter()
-            .map(|l| CascadeLevelBlock::new(&levels[0].grid, l, band, self.desc.layout))
+            .zip(0..)
+            .map(|(l, i)| CascadeLevelBlock::new(&levels[0].grid, i, l, band, self.desc.layout))
             .collect();
         // The slot's previous frame has completed (the module's begin_frame contract): the
         // block is free to write; every record of a frame writes the same levels. The submit
