@@ -100,8 +100,8 @@ fn aerial_views_hold_what_they_see() {
         let placed = e_image(ctx, &forty, 0.5, true);
         let centred = e_image(ctx, &forty, 0.5, false);
         println!("40 up: E {placed:.4} placed by the view, {centred:.4} centred on the eye");
-        // Measured 0.247 and 1.753.
-        assert!(placed <= 0.28, "40 up, placed by the view: E {placed}");
+        // Measured 0.246 and 2.196.
+        assert!(placed <= 0.27, "40 up, placed by the view: E {placed}");
         assert!(centred > 0.5, "40 up, centred on the eye: E {centred}");
         // 20 up, 45 degrees down: measured 0.320.
         let twenty = e_image(ctx, &camera(20.0, DVec3::new(0.0, 0.0, 28.0)), 0.5, true);
