@@ -767,6 +767,9 @@ impl Cascade {
         ]
     }
 
+    /// Every side open (see [`Self::open_sides`]): a single grid, which holds the whole scene.
+    pub const ALL_SIDES_OPEN: u32 = 0o77;
+
     /// The sides of `level`'s window at `placement` that lie past the scene's box padded by R
     /// (bit i: the low side along axis i, u v w; bit 3 + i: the high side): nothing lies
     /// beyond them, so the AO pass blends in no coarser level there.

@@ -4,6 +4,7 @@
 
 use super::frame::level_views;
 use super::AoModule;
+use crate::cascade::Cascade;
 use crate::desc::{Estimator, SlicemapLayout, MAX_LEVELS};
 use crate::error::{Error, Result};
 use crate::passes::ao::{AoPassDesc, CascadeLevelBlock, CascadeLevelView};
@@ -170,7 +171,7 @@ fn query_block(levels: &[CascadeLevelView], ao: &AoPassDesc, band: f32) -> Query
         let mut cascade = CascadeLevelBlock::new(grid0, l as u32, view, band, ao.layout);
         if !cascaded {
             // A single grid holds the whole scene: every side open, no wrap.
-            cascade.wrap[..3].copy_from_slice(&[0, 0, 0o77]);
+            cascade.wrap[..3].copy_from_slice(&[0, 0, Cascade::ALL_SIDES_OPEN as i32]);
         }
         let (u, v, layers) = ao.layout.extent(&view.grid);
         let radius = ao.voxels_per_radius / (1u32 << l) as f32;
