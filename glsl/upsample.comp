@@ -139,11 +139,17 @@ void fetch_sample(ivec2 at, ivec2 samples_size, out float ao, out float d, out v
     n = normalize(octahedral_decode(s.zw));
 }
 
-// Full resolution: one invocation resolves the 2x2 pixels 2r .. 2r + 1 from the samples
-// 2r - 2 .. 2r + 3.
+// Full resolution: one invocation resolves the B x B pixels B r .. B r + B - 1 from the
+// samples B r - 2 .. B r + B + 1 (B = RESOLVE_BLOCK, RESOLVE_BLOCK in src/passes/upsample.rs):
+// (B + 4)^2 samples read, decoded and unprojected for B^2 pixels. On lavapipe, at 512 x 512,
+// B = 2 resolves in 7.3 to 8.3 ms, 4 in 5.6 to 6.8, 8 in 4.8 to 5.4 (docs/performance-notes.md).
+// At 8 an invocation holds 144 samples, more than a GPU keeps in registers: 4 is the middle
+// (not measured on a GPU).
+const int RESOLVE_BLOCK = 4;
+const int RESOLVE_SPAN = RESOLVE_BLOCK + 4;
 void resolve_main() {
     ivec2 size = imageSize(target);
-    ivec2 first = 2 * ivec2(gl_GlobalInvocationID.xy);
+    ivec2 first = RESOLVE_BLOCK * ivec2(gl_GlobalInvocationID.xy);
     if (any(greaterThanEqual(first, size))) {
         return;
     }
@@ -151,12 +157,13 @@ void resolve_main() {
     float far_depth = pc.far_depth;
     // The samples and their pixels' depths and points (past the image: the edge pixel's,
     // which never weighs, the sample's plane being NaN).
-    float ao[6][6], d[6][6], depth[6][6];
-    vec3 nn[6][6], pp[6][6];
+    float ao[RESOLVE_SPAN][RESOLVE_SPAN], d[RESOLVE_SPAN][RESOLVE_SPAN];
+    float depth[RESOLVE_SPAN][RESOLVE_SPAN];
+    vec3 nn[RESOLVE_SPAN][RESOLVE_SPAN], pp[RESOLVE_SPAN][RESOLVE_SPAN];
     vec2 ndc_step = 2.0 / vec2(size);
     // The depths, four a gather (clamped to the edge as texelFetch clamps).
-    [[unroll]] for (int j = 0; j < 6; j += 2) {
-        [[unroll]] for (int i = 0; i < 6; i += 2) {
+    [[unroll]] for (int j = 0; j < RESOLVE_SPAN; j += 2) {
+        [[unroll]] for (int i = 0; i < RESOLVE_SPAN; i += 2) {
             vec4 g = textureGather(depth_image, vec2(first - 1 + ivec2(i, j)) / vec2(size));
             depth[j][i] = g.w;
             depth[j][i + 1] = g.z;
@@ -164,8 +171,8 @@ void resolve_main() {
             depth[j + 1][i + 1] = g.y;
         }
     }
-    [[unroll]] for (int j = 0; j < 6; ++j) {
-        [[unroll]] for (int i = 0; i < 6; ++i) {
+    [[unroll]] for (int j = 0; j < RESOLVE_SPAN; ++j) {
+        [[unroll]] for (int i = 0; i < RESOLVE_SPAN; ++i) {
             ivec2 at = first - 2 + ivec2(i, j);
             fetch_sample(at, size, ao[j][i], d[j][i], nn[j][i]);
             vec4 h = voxel_from_ndc * vec4((vec2(at) + 0.5) * ndc_step - 1.0, depth[j][i], 1.0);
@@ -173,8 +180,8 @@ void resolve_main() {
         }
     }
     const float AXIS_WEIGHT[5] = float[5](1.0, 2.0, 3.0, 2.0, 1.0);
-    [[unroll]] for (int a = 0; a < 4; ++a) {
-        ivec2 o = ivec2(a & 1, a >> 1);
+    [[unroll]] for (int a = 0; a < RESOLVE_BLOCK * RESOLVE_BLOCK; ++a) {
+        ivec2 o = ivec2(a % RESOLVE_BLOCK, a / RESOLVE_BLOCK);
         ivec2 px = first + o;
         if (any(greaterThanEqual(px, size))) {
             continue;

@@ -4,8 +4,8 @@
 //! silhouettes (see `glsl/upsample.comp`). At scale 2 it upsamples half-resolution AO (the four
 //! samples around each pixel, weighted bilinearly, or alike for the cosine estimator's
 //! interleaved directions; one invocation per 4x4 pixels); at scale 1 it resolves the cosine
-//! estimator's interleaved directions (the 3x3 samples around each pixel, one invocation per
-//! 2x2 pixels). A compute pass: it writes its target as a storage image.
+//! estimator's interleaved directions (the 5x5 samples around each pixel, one invocation per
+//! 4x4 pixels). A compute pass: it writes its target as a storage image.
 
 use super::ao::{SurfacePush, AO_FORMATS};
 use crate::desc::AoInputs;
@@ -35,6 +35,10 @@ specialization_constants! {
 
 /// Invocations of a workgroup along x and y (`glsl/upsample.comp`).
 const GROUP: u32 = 8;
+
+/// Pixels along each axis that one resolve invocation writes. Must match `RESOLVE_BLOCK` in
+/// `glsl/upsample.comp`.
+const RESOLVE_BLOCK: u32 = 4;
 
 /// The upsample pass: one dispatch per frame over the full-resolution target, its descriptors
 /// pushed with each dispatch.
@@ -166,11 +170,11 @@ impl UpsamplePass {
         pipeline.push_descriptors(cmd, &descriptors);
         pipeline.push(cmd, &push);
         // Upsample: invocation r writes pixels 4r - 1 .. 4r + 2, r = 0 .. full size / 4.
-        // Resolve: pixels 2r .. 2r + 1.
+        // Resolve: pixels B r .. B r + B - 1 (B = RESOLVE_BLOCK).
         let scale = self.scale;
         let groups = move |full: u32| match scale {
             2 => (full / 4 + 1).div_ceil(GROUP),
-            _ => full.div_ceil(2).div_ceil(GROUP),
+            _ => full.div_ceil(RESOLVE_BLOCK).div_ceil(GROUP),
         };
         unsafe {
             self.ctx.device.cmd_dispatch(
