@@ -71,15 +71,24 @@ Blend blend_start() {
 // weight `base` times its plane weight (1 on the plane, 0 a voxel or more off it). A point at
 // infinity, or a sample with a NaN plane (a NaN or zero normal): distances NaN or infinite,
 // weight 0, never the nearest; a pixel with none reads 1.
-void blend_add(inout Blend r, float base, float off_plane, float ao) {
+float blend_weight(float base, float off_plane) {
     float w = base * clamp(1.0 - off_plane / PLANE_TOLERANCE, 0.0, 1.0);
-    w = w > 0.0 ? w : 0.0;
-    r.weight += w;
-    r.occlusion += w * (1.0 - ao);
+    return w > 0.0 ? w : 0.0;
+}
+
+// Keeps the sample whose plane lies nearest (the fallback).
+void blend_nearest(inout Blend r, float off_plane, float ao) {
     if (off_plane < r.nearest) {
         r.nearest = off_plane;
         r.nearest_ao = ao;
     }
+}
+
+void blend_add(inout Blend r, float base, float off_plane, float ao) {
+    float w = blend_weight(base, off_plane);
+    r.weight += w;
+    r.occlusion += w * (1.0 - ao);
+    blend_nearest(r, off_plane, ao);
 }
 
 // The blended AO, 1 - (weighted occlusion) (exactly 1 where every sample is 1), with
@@ -110,24 +119,24 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
 
 // Resolve: the cosine estimator's full-resolution pixels each march one of sixteen interleaved
 // subsets of its directions (by their place in their 4x4 block, ao_cosine.glsl). A pixel takes
-// the 5x5 samples around it with weights 1 2 3 2 1 along each axis (each subset gets 4, 6 or,
-// the pixel's own, 9 of 81 parts of the weight), each times how close the pixel's point lies
-// to the sample's plane (as above), how far the sample's normal faces the pixel's, and how near
-// the sample's point lies: 1 - distance / 2R over the inner 3x3, 1 - distance / R over the
-// outer ring. Over a flat neighbourhood of close pixels that is a weighted average of all
-// sixteen subsets, the whole set. Far away, and on surfaces seen edge-on, neighbouring pixels
-// lie far apart on one plane: the distance weight keeps the average from carrying a wall's
-// dark foot up the wall or a crease's occlusion over open ground, and the outer ring, two
-// pixels out, drops first. (On
-// `builtin:city2km`, cosine against ray-traced AO, E at street level 0.150 with four subsets
-// over 3x3 pixels, 0.136 with these; from 60 up at 45 degrees 0.342 and 0.305; with the outer
-// ring at reach 2R (and the directions unskewed, slicemap_ao_directions.glsl) 0.355 against
-// 0.312. Weights 1 2 2 2 1 weigh every subset alike, but where the distance weight drops
-// the outer ring they leave a 3x3 box rather than a tent: from 60 up at 20 degrees 0.352
-// against 0.335. docs/cosine-estimator.md.) (At half resolution the upsample's four
-// samples around a pixel are the 2x2 block's four subsets: it weighs them alike instead of
-// bilinearly, a 2x2 box; measured 0.0205 mean MAE against ray-traced AO at 8 directions, where
-// a 3x3 tent about the pixel's block gave 0.0188 at four times the upsample's cost.)
+// the 5x5 samples around it, each weighted by how close the pixel's point lies to the sample's
+// plane (as above), how far the sample's normal faces the pixel's, and how near the sample's
+// point lies: 1 - distance / 2R over the inner 3x3, 1 - distance / R over the outer ring; and
+// along each axis by 1 2 2 + t 2 1, t one less the outer ring's mean distance weight.
+// - Near, where the ring weighs in full, t = 0: 1 2 2 2 1 gives every subset the same weight,
+//   so over a flat neighbourhood the resolve is the mean of all sixteen, the whole set, and a
+//   surface point that moves across pixels (a moving camera) keeps its value.
+// - Far away, and on surfaces seen edge-on, neighbouring pixels lie far apart on one plane: the
+//   distance weight keeps the average from carrying a wall's dark foot up the wall or a
+//   crease's occlusion over open ground, and the outer ring, two pixels out, drops first. What
+//   is left is then a tent, 2 3 2, where 2 2 2 would be a box.
+// (On `builtin:city2km`, cosine against ray-traced AO, E from 60 up at 20 degrees: 0.352 with
+// 1 2 2 2 1 everywhere, 0.335 with 1 2 3 2 1 everywhere, 0.336 with this; street level 0.136,
+// 0.137, 0.136; flicker walking the street 0.00159, 0.00233, 0.00161. docs/cosine-estimator.md.)
+// (At half resolution the upsample's four samples around a pixel are the 2x2 block's four
+// subsets: it weighs them alike instead of bilinearly, a 2x2 box; measured 0.0205 mean MAE
+// against ray-traced AO at 8 directions, where a 3x3 tent about the pixel's block gave 0.0188
+// at four times the upsample's cost.)
 
 // The sample at `at` of the sample image: past its edge, none (a NaN plane never weighs, nor
 // is nearest).
@@ -179,7 +188,9 @@ void resolve_main() {
             pp[j][i] = h.xyz * (1.0 / h.w);
         }
     }
-    const float AXIS_WEIGHT[5] = float[5](1.0, 2.0, 3.0, 2.0, 1.0);
+    // Axis weights 1 2 2 + t 2 1, so a sample's weight is b_i b_j + t c_ij + t^2 [i = j = 2]
+    // with b = 1 2 2 2 1 and c_ij = b_i [j = 2] + b_j [i = 2]: three sums, t known at the end.
+    const float B[5] = float[5](1.0, 2.0, 2.0, 2.0, 1.0);
     [[unroll]] for (int a = 0; a < RESOLVE_BLOCK * RESOLVE_BLOCK; ++a) {
         ivec2 o = ivec2(a % RESOLVE_BLOCK, a / RESOLVE_BLOCK);
         ivec2 px = first + o;
@@ -190,6 +201,9 @@ void resolve_main() {
         vec3 p = pp[2 + o.y][2 + o.x];
         vec3 n = nn[2 + o.y][2 + o.x];
         Blend r = blend_start();
+        // (weight, weighted occlusion) over b_i b_j, c_ij and the own sample.
+        vec2 box = vec2(0.0), cross = vec2(0.0), own = vec2(0.0);
+        float ring = 0.0;
         [[unroll]] for (int j = 0; j < 5; ++j) {
             [[unroll]] for (int i = 0; i < 5; ++i) {
                 ivec2 s = o + ivec2(i, j);
@@ -197,10 +211,27 @@ void resolve_main() {
                 bool outer = i == 0 || i == 4 || j == 0 || j == 4;
                 float reach = outer ? 0.5 * RESOLVE_REACH : RESOLVE_REACH;
                 float near = clamp(1.0 - distance(pp[s.y][s.x], p) / reach, 0.0, 1.0);
-                blend_add(r, AXIS_WEIGHT[i] * AXIS_WEIGHT[j] * near * max(dot(ns, n), 0.0),
-                          abs(dot(ns, p) - d[s.y][s.x]), ao[s.y][s.x]);
+                // A sample past the image or without a plane holds nothing near.
+                ring += outer && !isnan(d[s.y][s.x]) ? near : 0.0;
+                float off_plane = abs(dot(ns, p) - d[s.y][s.x]);
+                float w = blend_weight(near * max(dot(ns, n), 0.0), off_plane);
+                vec2 sample_sums = w * vec2(1.0, 1.0 - ao[s.y][s.x]);
+                box += B[i] * B[j] * sample_sums;
+                if (i == 2 || j == 2) {
+                    cross += ((j == 2 ? B[i] : 0.0) + (i == 2 ? B[j] : 0.0)) * sample_sums;
+                }
+                if (i == 2 && j == 2) {
+                    own = sample_sums;
+                }
+                blend_nearest(r, off_plane, ao[s.y][s.x]);
             }
         }
+        // t: 0 where the outer ring's samples all lie near (every phase then weighs alike:
+        // 1 2 2 2 1), 1 where none does (a tent, 1 2 3 2 1, over what is left).
+        float t = 1.0 - ring / 16.0;
+        vec2 sums = box + t * cross + t * t * own;
+        r.weight = sums.x;
+        r.occlusion = sums.y;
         imageStore(target, px, vec4(blend_end(r, depth[2 + o.y][2 + o.x], far_depth)));
     }
 }

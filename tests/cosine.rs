@@ -65,16 +65,19 @@ fn stairs() -> Scene {
 }
 
 /// The resolve (`glsl/upsample.comp`) on the CPU: pixel i's AO from the 5x5 samples around
-/// it, weights 1 2 3 2 1 along each axis times the plane, normal and distance weights
-/// (`reach`: 2R in voxels over the inner 3x3, half that over the outer ring);
+/// it, weights 1 2 2 + t 2 1 along each axis times the plane, normal and distance weights
+/// (`reach`: 2R in voxels over the inner 3x3, half that over the outer ring), t one less the
+/// outer ring's mean distance weight (a sample past the image or without a plane: 0);
 /// `samples[j]`: (AO, point, normal) of pixel j, `None` where it has none.
 fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize, reach: f32) -> f32 {
     let Some((_, p, n)) = samples[i] else {
         return 1.0;
     };
     let (x, y) = ((i as u32 % size) as i64, (i as u32 / size) as i64);
-    let (mut weight, mut occlusion, mut nearest, mut nearest_ao) = (0.0f32, 0.0f32, 1e30f32, 1.0);
-    const AXIS_WEIGHT: [f32; 5] = [1.0, 2.0, 3.0, 2.0, 1.0];
+    let (mut nearest, mut nearest_ao) = (1e30f32, 1.0);
+    // (weight, weighted occlusion, near) of each of the 5x5 samples that has one.
+    let mut taken = Vec::new();
+    let mut ring = 0.0f32;
     for dy in -2..=2i64 {
         for dx in -2..=2i64 {
             let (sx, sy) = (x + dx, y + dy);
@@ -85,20 +88,30 @@ fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize, reach: f3
                 continue;
             };
             let off_plane = (nj.dot(p) - nj.dot(pj)).abs();
-            let axes = AXIS_WEIGHT[(dx + 2) as usize] * AXIS_WEIGHT[(dy + 2) as usize];
-            let ring_reach = if dx.abs() == 2 || dy.abs() == 2 {
-                0.5 * reach
-            } else {
-                reach
-            };
+            let outer = dx.abs() == 2 || dy.abs() == 2;
+            let ring_reach = if outer { 0.5 * reach } else { reach };
             let near = (1.0 - (pj - p).length() / ring_reach).clamp(0.0, 1.0);
-            let w = axes * (1.0 - off_plane).clamp(0.0, 1.0) * nj.dot(n).max(0.0) * near;
-            weight += w;
-            occlusion += w * (1.0 - a);
+            if outer {
+                ring += near;
+            }
+            let w = (1.0 - off_plane).clamp(0.0, 1.0) * nj.dot(n).max(0.0) * near;
+            taken.push((dx, dy, w, a));
             if off_plane < nearest {
                 (nearest, nearest_ao) = (off_plane, a);
             }
         }
+    }
+    let t = 1.0 - ring / 16.0;
+    let axis = |d: i64| match d.abs() {
+        2 => 1.0,
+        1 => 2.0,
+        _ => 2.0 + t,
+    };
+    let (mut weight, mut occlusion) = (0.0f32, 0.0f32);
+    for (dx, dy, w, a) in taken {
+        let w = axis(dx) * axis(dy) * w;
+        weight += w;
+        occlusion += w * (1.0 - a);
     }
     if weight > 1e-3 {
         1.0 - occlusion / weight
