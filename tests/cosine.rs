@@ -220,8 +220,8 @@ fn ray_traced_mae(scene: &Scene, estimator: Estimator) -> f64 {
     s.ray_traced.stats.expect("scored pixels").mae
 }
 
-/// Against ray-traced AO at 128 x 128, K = 4 (measured: default 0.0111 cosine, 0.0639 sphere;
-/// room 0.0064 and 0.0508): the cosine estimator within its measured error and under half the
+/// Against ray-traced AO at 128 x 128, K = 4 (measured: default 0.0109 cosine, 0.0639 sphere;
+/// room 0.0062 and 0.0508): the cosine estimator within its measured error and under half the
 /// sphere's. (A march started a voxel's whole extent above the surface, every filled voxel
 /// blocking, read 0.0157 on default.)
 #[test]
@@ -350,8 +350,8 @@ fn wall_profile(directions: u32) -> (usize, (f64, f64), f64, f64) {
 /// which bounds that part by 0.04; the fixed directions count the disk's segment in steps (the
 /// resolve averages a 4x4 block's sixteen subsets, 16 N directions, over a 5x5 footprint), which
 /// for 128 directions' projections onto this wall's normal leaves little. Measured: 8
-/// directions a pixel max 0.047, mean 0.016 (four subsets over a 3x3 footprint: 0.095 and
-/// 0.023); 64 directions max 0.044, mean 0.015.
+/// directions a pixel max 0.045, mean 0.015 (four subsets over a 3x3 footprint: 0.095 and
+/// 0.023); 64 directions max 0.041, mean 0.015.
 #[test]
 fn wall_profile_follows_the_ray_traced_value() {
     for (directions, max_bound, mean_bound) in [(8, 0.06, 0.02), (64, 0.05, 0.02)] {
