@@ -211,8 +211,9 @@ void resolve_main() {
                 bool outer = i == 0 || i == 4 || j == 0 || j == 4;
                 float reach = outer ? 0.5 * RESOLVE_REACH : RESOLVE_REACH;
                 float near = clamp(1.0 - distance(pp[s.y][s.x], p) / reach, 0.0, 1.0);
-                // A sample past the image or without a plane holds nothing near.
-                ring += outer && !isnan(d[s.y][s.x]) ? near : 0.0;
+                // A sample past the image or without a plane holds nothing near (nor does a
+                // NaN distance, between two points at infinity).
+                ring += outer && near > 0.0 && !isnan(d[s.y][s.x]) ? near : 0.0;
                 float off_plane = abs(dot(ns, p) - d[s.y][s.x]);
                 float w = blend_weight(near * max(dot(ns, n), 0.0), off_plane);
                 vec2 sample_sums = w * vec2(1.0, 1.0 - ao[s.y][s.x]);
