@@ -151,7 +151,8 @@ void fetch_sample(ivec2 at, ivec2 samples_size, out float ao, out float d, out v
 // Full resolution: one invocation resolves the B x B pixels B r .. B r + B - 1 from the
 // samples B r - 2 .. B r + B + 1 (B = RESOLVE_BLOCK, RESOLVE_BLOCK in src/passes/upsample.rs):
 // (B + 4)^2 samples read, decoded and unprojected for B^2 pixels. On lavapipe, at 512 x 512,
-// B = 2 resolves in 7.3 to 8.3 ms, 4 in 5.6 to 6.8, 8 in 4.8 to 5.4 (docs/performance-notes.md).
+// B = 2 resolves in 7.3 to 8.3 ms, 4 in 5.6 to 6.8, 8 in 4.8 to 5.4 (with the axis weights
+// fixed; docs/performance-notes.md).
 // At 8 an invocation holds 144 samples, more than a GPU keeps in registers: 4 is the middle
 // (not measured on a GPU).
 const int RESOLVE_BLOCK = 4;
