@@ -85,19 +85,28 @@ fn worst(
         .fold(0.0, f32::max)
 }
 
+/// How far each point lies inside level `level`'s window, in its voxels: the least distance to
+/// any side (negative outside).
+fn depth_in_level(r: &SlicemapAo, level: usize, points: &[(usize, QueryPoint)]) -> Vec<f64> {
+    let grid = r.module().level_grids()[level];
+    let voxel_from_world = grid.voxel_from_world();
+    let (u, v) = grid.raster();
+    let extent = DVec3::new(u as f64, v as f64, grid.slices() as f64);
+    points
+        .iter()
+        .map(|(_, q)| {
+            let p = voxel_from_world.transform_point3(q.position);
+            p.min(extent - p).min_element()
+        })
+        .collect()
+}
+
 /// How many surface points lie outside level 0's window (read from coarser levels or the
 /// blend between them).
 fn outside_level0(r: &SlicemapAo, points: &[(usize, QueryPoint)]) -> usize {
-    let level0 = r.module().level_grids()[0];
-    let voxel_from_world = level0.voxel_from_world();
-    let (u, v) = level0.raster();
-    let extent = DVec3::new(u as f64, v as f64, level0.slices() as f64);
-    points
-        .iter()
-        .filter(|(_, q)| {
-            let p = voxel_from_world.transform_point3(q.position);
-            p.cmplt(DVec3::splat(4.0)).any() || p.cmpgt(extent - 4.0).any()
-        })
+    depth_in_level(r, 0, points)
+        .into_iter()
+        .filter(|d| *d < 4.0)
         .count()
 }
 
@@ -593,14 +602,7 @@ fn the_sphere_reads_one_on_plates_thinner_than_a_coarse_voxel() {
         let values = run(&mut r, &camera, &points);
         let darkest = values.iter().map(|v| v.ao).fold(1.0, f32::min);
         // Level 1's window holds every point with its sphere.
-        let level1 = r.module().level_grids()[1];
-        let voxel_from_world = level1.voxel_from_world();
-        let (u, v) = level1.raster();
-        let extent = DVec3::new(u as f64, v as f64, level1.slices() as f64);
-        let held = points.iter().all(|(_, q)| {
-            let p = voxel_from_world.transform_point3(q.position);
-            p.cmpgt(DVec3::splat(4.0)).all() && p.cmplt(extent - 4.0).all()
-        });
+        let held = depth_in_level(&r, 1, &points).into_iter().all(|d| d > 4.0);
         assert!(held, "level 1's window holds the plates");
         (darkest, outside_level0(&r, &points))
     });
