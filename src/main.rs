@@ -7,7 +7,7 @@ use slicemap_ao::tooling::animation::{self, AnimationDesc};
 use slicemap_ao::tooling::baselines::gtao::GtaoParams;
 use slicemap_ao::tooling::baselines::ssao::SsaoParams;
 use slicemap_ao::tooling::compare;
-use slicemap_ao::tooling::host::HostOptions;
+use slicemap_ao::tooling::host::{floor_on_a_face_by_default, HostOptions};
 use slicemap_ao::tooling::open_world::{self, OpenWorldReference};
 use slicemap_ao::tooling::reference::sparse::SparseOptions;
 use slicemap_ao::tooling::report::{self, ReportPlan, Score};
@@ -169,9 +169,10 @@ struct SceneArgs {
     cascade_placement: String,
     /// Where the finest voxels' faces lie along the depth axis: "centred" (the grid centred on
     /// the scene's box) or "floor" (a face on the scene's plane of most area across it, among
-    /// its closed solids: the floor, voxelized at its exact height).
-    #[arg(long, default_value = "centred", value_parser = ["centred", "floor"])]
-    lattice_planes: String,
+    /// its closed solids: the floor, voxelized at its exact height). Default: floor for the
+    /// sphere estimator, centred for the cosine estimator.
+    #[arg(long, value_parser = ["centred", "floor"])]
+    lattice_planes: Option<String>,
     /// Run under VK_LAYER_KHRONOS_validation with synchronization validation; any message
     /// fails the run (exit code 3).
     #[arg(long)]
@@ -447,7 +448,7 @@ impl SceneArgs {
                 follow_view: self.cascade_placement == "view",
             },
             estimator: self.estimator(),
-            lattice_planes: self.lattice_planes == "floor",
+            lattice_planes: self.floor_on_a_face(),
             ..HostOptions::default()
         })
     }
@@ -470,12 +471,27 @@ impl SceneArgs {
         }
     }
 
-    /// The `"estimator"` and `"directions"` keys of `--json` (directions null for the
-    /// sphere).
+    /// Whether the finest voxels put a face on the floor: `--lattice-planes`, or the
+    /// estimator's default.
+    fn floor_on_a_face(&self) -> bool {
+        match self.lattice_planes.as_deref() {
+            Some(planes) => planes == "floor",
+            None => floor_on_a_face_by_default(self.estimator()),
+        }
+    }
+
+    /// The `"estimator"`, `"directions"` and `"lattice_planes"` keys of `--json` (directions
+    /// null for the sphere; the lattice planes as chosen, "floor" or "centred").
     fn estimator_json(&self, json: &mut serde_json::Value) {
         let e = self.estimator();
         json["estimator"] = e.name().into();
         json["directions"] = e.directions().into();
+        json["lattice_planes"] = if self.floor_on_a_face() {
+            "floor"
+        } else {
+            "centred"
+        }
+        .into();
     }
 
     /// The `--thin-rule` value, as typed.

@@ -775,7 +775,7 @@ fn thin_rules_render_and_score_against_the_exact_reference() {
     );
 }
 
-/// `--estimator` and `--directions` on render, animate and compare: `--json` names them
+/// `--estimator`, `--directions` and `--lattice-planes` on render, animate and compare: `--json` names them
 /// (directions null for the sphere), and a direction count out of 1 to 64 is a one-line error.
 #[test]
 fn every_scene_command_takes_and_reports_the_estimator() {
@@ -800,11 +800,25 @@ fn every_scene_command_takes_and_reports_the_estimator() {
             );
             let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
             assert_eq!(v["estimator"], estimator, "{args:?}");
+            // The floor on a voxel face is the sphere's default, a centred grid the cosine's.
             if estimator == "cosine" {
                 assert_eq!(v["directions"], 7, "{args:?}");
+                assert_eq!(v["lattice_planes"], "centred", "{args:?}");
             } else {
                 assert!(v["directions"].is_null(), "{args:?}");
+                assert_eq!(v["lattice_planes"], "floor", "{args:?}");
             }
+            // Told, either estimator takes either.
+            let other = if estimator == "cosine" {
+                "floor"
+            } else {
+                "centred"
+            };
+            args.extend(["--lattice-planes", other]);
+            let o = run(&args);
+            assert!(o.status.success(), "{args:?}");
+            let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+            assert_eq!(v["lattice_planes"], other, "{args:?}");
         }
         for bad in ["0", "65"] {
             let mut args = command.to_vec();

@@ -10,7 +10,9 @@ use crate::tooling::baselines::gtao::GtaoParams;
 use crate::tooling::baselines::ssao::SsaoParams;
 use crate::tooling::baselines::Method;
 use crate::tooling::camera::Camera;
-use crate::tooling::host::{HostOptions, Settings, SlicemapAo, WARM_UP_FRAMES};
+use crate::tooling::host::{
+    floor_on_a_face_by_default, HostOptions, Settings, SlicemapAo, WARM_UP_FRAMES,
+};
 use crate::tooling::open_world::OpenWorldRow;
 use crate::tooling::reference::ao::{exact_lattice, references, ReferenceOptions, References};
 use crate::tooling::reference::sparse::SparseOptions;
@@ -598,8 +600,7 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
             let options = HostOptions {
                 layout: variant.layout,
                 ao_scale: variant.ao_scale,
-                estimator: variant.estimator,
-                ..HostOptions::default()
+                ..options_for(variant.estimator)
             };
             let mut renderer =
                 SlicemapAo::with_method_and_options(ctx, &scene, settings, *method, options)?;
@@ -659,6 +660,15 @@ pub fn run(ctx: &Arc<Context>, plan: &ReportPlan, progress: bool) -> Result<Repo
     })
 }
 
+/// The tooling's options for `estimator`, with the lattice planes the command line picks for it.
+fn options_for(estimator: Estimator) -> HostOptions {
+    HostOptions {
+        estimator,
+        lattice_planes: floor_on_a_face_by_default(estimator),
+        ..HostOptions::default()
+    }
+}
+
 /// What the open-world table is scored against: the default estimator's quantity.
 fn open_world_reference(progress: bool) -> crate::tooling::open_world::OpenWorldReference {
     crate::tooling::open_world::OpenWorldReference::for_estimator(
@@ -703,7 +713,7 @@ fn open_world_rows(
             &view.camera(),
             settings,
             &methods,
-            HostOptions::default(),
+            options_for(HostOptions::default().estimator),
             frames,
             &open_world_reference(progress),
         )?;
@@ -729,11 +739,12 @@ fn bent_normal_row(
     };
     let with = HostOptions {
         bent_normal_format: Some(ash::vk::Format::R16G16B16A16_SFLOAT),
-        ..HostOptions::default()
+        ..options_for(HostOptions::default().estimator)
     };
     let motion = |_| crate::module::Motion::Dynamic;
     let mut bent = SlicemapAo::with_options(ctx, scene, settings, motion, with)?;
-    let mut plain = SlicemapAo::with_options(ctx, scene, settings, motion, HostOptions::default())?;
+    let plain_options = options_for(HostOptions::default().estimator);
+    let mut plain = SlicemapAo::with_options(ctx, scene, settings, motion, plain_options)?;
     let (mut with_ms, mut without_ms) = (Vec::new(), Vec::new());
     for frame in 0..WARM_UP_FRAMES + frames.max(1) {
         let a = bent.render(camera)?.1.ms(Pass::Ao);

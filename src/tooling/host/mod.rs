@@ -100,6 +100,13 @@ impl Default for HostOptions {
     }
 }
 
+/// Whether the command line and the report put the floor on a voxel face
+/// ([`HostOptions::lattice_planes`]) for `estimator` when not told: the sphere estimator gains
+/// on every scene with a floor, the cosine estimator not everywhere (docs/accuracy.md).
+pub fn floor_on_a_face_by_default(estimator: Estimator) -> bool {
+    matches!(estimator, Estimator::Sphere)
+}
+
 /// A standalone renderer for one scene: one frame slot, an R16_UNORM (or, with [`HostOptions`],
 /// R8_UNORM) AO image, and a submit that waits after every frame. For the CLI, tests and measurements; engines use [`AoModule`].
 pub struct SlicemapAo {
