@@ -64,7 +64,8 @@ pub struct ReportPlan {
     /// How the CPU references are computed (their progress flag is set by [`run`]).
     pub references: ReferenceOptions,
     /// Square size of the open-world rows: `builtin:city2km` from the street and
-    /// from 40 up, every method scored against the sparse exact reference; `None`: none.
+    /// from 40 up, the default estimator and the screen-space methods scored against the
+    /// reference of its quantity (ray-traced AO); `None`: none.
     pub open_world_size: Option<u32>,
 }
 
@@ -672,7 +673,7 @@ fn options_for(estimator: Estimator) -> HostOptions {
 /// What the open-world table is scored against: the default estimator's quantity.
 fn open_world_reference(progress: bool) -> crate::tooling::open_world::OpenWorldReference {
     crate::tooling::open_world::OpenWorldReference::for_estimator(
-        HostOptions::default().estimator,
+        Estimator::default(),
         SparseOptions {
             progress,
             ..SparseOptions::default()
@@ -713,7 +714,7 @@ fn open_world_rows(
             &view.camera(),
             settings,
             &methods,
-            options_for(HostOptions::default().estimator),
+            options_for(Estimator::default()),
             frames,
             &open_world_reference(progress),
         )?;
@@ -722,8 +723,9 @@ fn open_world_rows(
     Ok(out)
 }
 
-/// Renders `refs`' view with the volumetric method at K = 4, with bent normals (RGBA16F) and
-/// without, alternating frame by frame, and scores the bent normals and the plain normals.
+/// Renders `refs`' view with the sphere estimator at K = 4 (whose bent normal the exact
+/// reference computes), with bent normals (RGBA16F) and without, alternating frame by frame,
+/// and scores the bent normals and the plain normals.
 fn bent_normal_row(
     ctx: &Arc<Context>,
     scene: &Scene,
@@ -739,11 +741,11 @@ fn bent_normal_row(
     };
     let with = HostOptions {
         bent_normal_format: Some(ash::vk::Format::R16G16B16A16_SFLOAT),
-        ..options_for(HostOptions::default().estimator)
+        ..options_for(Estimator::Sphere)
     };
     let motion = |_| crate::module::Motion::Dynamic;
     let mut bent = SlicemapAo::with_options(ctx, scene, settings, motion, with)?;
-    let plain_options = options_for(HostOptions::default().estimator);
+    let plain_options = options_for(Estimator::Sphere);
     let mut plain = SlicemapAo::with_options(ctx, scene, settings, motion, plain_options)?;
     let (mut with_ms, mut without_ms) = (Vec::new(), Vec::new());
     for frame in 0..WARM_UP_FRAMES + frames.max(1) {
