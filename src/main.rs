@@ -973,6 +973,7 @@ fn open_world(args: &OpenWorldArgs) -> Result<i32> {
                     "e_image": e.e_image,
                     "e_near": e.e_near,
                     "far_darkening": e.far_darkening,
+                    "reference_occlusion": e.reference_occlusion,
                     "pixels": e.pixels,
                     "near_pixels": e.near_pixels,
                     "far_unoccluded_pixels": e.far_unoccluded_pixels,
@@ -1031,8 +1032,8 @@ fn open_world(args: &OpenWorldArgs) -> Result<i32> {
         if let Some(r) = rows.first() {
             let e = &r.error;
             println!(
-                "  pixels: {} scored, {} within 20 R, {} beyond 200 R and unoccluded",
-                e.pixels, e.near_pixels, e.far_unoccluded_pixels
+                "  pixels: {} scored, {} within 20 R, {} beyond 200 R and unoccluded; the reference's occlusion, sum (1 - ref): {:.4}",
+                e.pixels, e.near_pixels, e.far_unoccluded_pixels, e.reference_occlusion
             );
             // Where each level's slices sit along the depth axis, against what the view saw
             // within the level's columns.

@@ -854,6 +854,15 @@ fn open_world_scores_each_estimator_against_its_own_quantity() {
     for v in [&cosine, &sphere] {
         let e = v["rows"][0]["e_image"].as_f64().expect("e_image");
         assert!(e.is_finite() && e >= 0.0, "{v}");
+        // E's denominator, the same for every method of the view.
+        let occlusion = v["rows"][0]["reference_occlusion"]
+            .as_f64()
+            .expect("occlusion");
+        assert!(occlusion > 0.0 && occlusion.is_finite(), "{v}");
+        assert_eq!(
+            v["rows"][1]["reference_occlusion"],
+            v["rows"][0]["reference_occlusion"]
+        );
     }
     // Against a reference of another quantity the same view scores differently.
     assert_ne!(cosine["rows"][0]["e_image"], sphere["rows"][0]["e_image"]);

@@ -292,6 +292,9 @@ pub struct OpenWorldError {
     /// Mean (1 - AO) over those farther than 200 R from the eye whose reference is 1 (within
     /// 1e-9): darkening the method adds where nothing occludes, far away.
     pub far_darkening: f64,
+    /// sum (1 - ref) over every pixel outside the silhouette mask: E's denominator, the
+    /// occlusion there is to get right. Where it is a few units, E is a ratio of small sums.
+    pub reference_occlusion: f64,
     /// Pixels outside the silhouette mask.
     pub pixels: usize,
     /// Of those, the ones within 20 R of the eye.
@@ -431,6 +434,7 @@ pub fn open_world_error_against(
         } else {
             f64::NAN
         },
+        reference_occlusion: occlusion,
         pixels,
         near_pixels,
         far_unoccluded_pixels,
@@ -494,6 +498,7 @@ mod tests {
         // Errors 0.1 + 0.1 + 0.03 + 1e-12 + 0.49 over occlusion 0.4 + 0.2 + 1e-12 + 0.01.
         let tolerance = 1e-6; // The AO values are f32.
         assert!((e.e_image - 0.72 / 0.61).abs() < tolerance, "{e:?}");
+        assert!((e.reference_occlusion - 0.61).abs() < 1e-9, "{e:?}");
         assert!((e.e_near - 0.2 / 0.4).abs() < tolerance, "{e:?}");
         assert!((e.far_darkening - 0.03 / 2.0).abs() < tolerance, "{e:?}");
     }
@@ -505,6 +510,7 @@ mod tests {
         let pixels = [Some((2.0, 1.0, false)), Some((40.0, 1.0, false)), None];
         let e = open_world_error(&[0.9, 1.0, 1.0], &reference(&pixels), DVec3::ZERO, R);
         assert!(e.e_image.is_nan() && e.e_near.is_nan() && e.far_darkening.is_nan());
+        assert_eq!(e.reference_occlusion, 0.0);
         assert_eq!(
             (e.pixels, e.near_pixels, e.far_unoccluded_pixels),
             (2, 1, 0)
