@@ -43,10 +43,9 @@ layout(constant_id = 1) const int SCALE = 2;
 // 1: the samples march interleaved subsets of the cosine estimator's directions, which the
 // upsample resolves (always so at SCALE 1).
 layout(constant_id = 2) const int INTERLEAVED = 0;
-// The resolve's reach, in the samples' voxels (2R): a sample of the inner 3x3 farther than
-// this from the pixel's point does not weigh, nearer ones weigh by how near they are (the outer
-// ring: half this).
-layout(constant_id = 3) const float RESOLVE_REACH = 8.0;
+// The resolve's reach, in the samples' voxels (R): a sample farther than this from the pixel's
+// point does not weigh, nearer ones weigh by how near they are.
+layout(constant_id = 3) const float RESOLVE_REACH = 4.0;
 
 #include "slicemap_ao_multi_bounce.glsl"
 #include "normals.glsl"
@@ -121,8 +120,8 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
 // subsets of its directions (by their place in their 4x4 block, ao_cosine.glsl). A pixel takes
 // the 5x5 samples around it, each weighted by how close the pixel's point lies to the sample's
 // plane (as above), how far the sample's normal faces the pixel's, and how near the sample's
-// point lies: 1 - distance / 2R over the inner 3x3, 1 - distance / R over the outer ring; and
-// along each axis by 1 2 2 + t 2 1, t one less the outer ring's mean distance weight.
+// point lies, 1 - distance / R; and along each axis by 1 2 2 + t 2 1, t one less the outer
+// ring's mean distance weight.
 // - Near, where the ring weighs in full, t = 0: 1 2 2 2 1 gives every subset the same weight,
 //   so over a flat neighbourhood the resolve is the mean of all sixteen, the whole set, and a
 //   surface point that moves across pixels (a moving camera) keeps its value.
@@ -130,9 +129,11 @@ float upsampled(float depth, vec4 h_xy, vec4 voxel_from_depth, vec4 ao, vec4 d, 
 //   distance weight keeps the average from carrying a wall's dark foot up the wall or a
 //   crease's occlusion over open ground, and the outer ring, two pixels out, drops first. What
 //   is left is then a tent, 2 3 2, where 2 2 2 would be a box.
-// (On `builtin:city2km`, cosine against ray-traced AO, E from 60 up at 20 degrees: 0.352 with
-// 1 2 2 2 1 everywhere, 0.335 with 1 2 3 2 1 everywhere, 0.336 with this; street level 0.136,
-// 0.137, 0.136; flicker walking the street 0.00159, 0.00233, 0.00161. docs/cosine-estimator.md.)
+// (On `builtin:city2km`, cosine against ray-traced AO, with the inner 3x3 reaching 2R and the
+// ring R, E from 60 up at 20 degrees: 0.352 with 1 2 2 2 1 everywhere, 0.335 with 1 2 3 2 1
+// everywhere, 0.336 with this; street level 0.136, 0.137, 0.136; flicker walking the street
+// 0.00159, 0.00233, 0.00161. One reach of R for all 25 reads 0.327 there and 0.136 at street
+// level, and where pixels span 2R of road, 1.30 against 1.85. docs/cosine-estimator.md.)
 // (At half resolution the upsample's four samples around a pixel are the 2x2 block's four
 // subsets: it weighs them alike instead of bilinearly, a 2x2 box; measured 0.0205 mean MAE
 // against ray-traced AO at 8 directions, where a 3x3 tent about the pixel's block gave 0.0188
@@ -210,8 +211,7 @@ void resolve_main() {
                 ivec2 s = o + ivec2(i, j);
                 vec3 ns = nn[s.y][s.x];
                 bool outer = i == 0 || i == 4 || j == 0 || j == 4;
-                float reach = outer ? 0.5 * RESOLVE_REACH : RESOLVE_REACH;
-                float near = clamp(1.0 - distance(pp[s.y][s.x], p) / reach, 0.0, 1.0);
+                float near = clamp(1.0 - distance(pp[s.y][s.x], p) / RESOLVE_REACH, 0.0, 1.0);
                 // A sample past the image or without a plane holds nothing near (nor does a
                 // NaN distance, between two points at infinity).
                 ring += outer && near > 0.0 && !isnan(d[s.y][s.x]) ? near : 0.0;

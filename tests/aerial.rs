@@ -128,13 +128,13 @@ fn from_above_the_cosine_estimator_against_ray_traced_ao() {
         println!(
             "40 up, cosine against ray-traced: E {placed:.4} placed by the view, {centred:.4} centred on the eye"
         );
-        // Measured 0.239 and 0.682.
+        // Measured 0.244 and 0.686.
         assert!(placed <= 0.27, "40 up, placed by the view: E {placed}");
         assert!(
             placed < centred,
             "40 up: placed {placed}, centred {centred}"
         );
-        // 20 up, 45 degrees down: measured 0.193.
+        // 20 up, 45 degrees down: measured 0.192.
         let twenty = e_image_of(
             ctx,
             &camera(20.0, DVec3::new(0.0, 0.0, 28.0)),
@@ -183,7 +183,7 @@ fn a_rising_camera_voxelizes_little_and_does_not_flicker() {
             );
             // Measured on lavapipe: a median of 0.009 to 0.011 ms against 57 to 70 from
             // scratch; flicker, sphere 0.00007 mean and 0.0013 in the worst frame, cosine
-            // 0.0006 and 0.0072.
+            // 0.00055 and 0.0071.
             assert!(median <= 0.25 * full, "median {median} ms, full {full} ms");
             assert!(
                 worst_flicker < 0.01,

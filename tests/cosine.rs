@@ -66,7 +66,7 @@ fn stairs() -> Scene {
 
 /// The resolve (`glsl/upsample.comp`) on the CPU: pixel i's AO from the 5x5 samples around
 /// it, weights 1 2 2 + t 2 1 along each axis times the plane, normal and distance weights
-/// (`reach`: 2R in voxels over the inner 3x3, half that over the outer ring), t one less the
+/// (`reach`: R in voxels), t one less the
 /// outer ring's mean distance weight (a sample past the image or without a plane: 0);
 /// `samples[j]`: (AO, point, normal) of pixel j, `None` where it has none.
 fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize, reach: f32) -> f32 {
@@ -89,8 +89,7 @@ fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize, reach: f3
             };
             let off_plane = (nj.dot(p) - nj.dot(pj)).abs();
             let outer = dx.abs() == 2 || dy.abs() == 2;
-            let ring_reach = if outer { 0.5 * reach } else { reach };
-            let near = (1.0 - (pj - p).length() / ring_reach).clamp(0.0, 1.0);
+            let near = (1.0 - (pj - p).length() / reach).clamp(0.0, 1.0);
             if outer {
                 ring += near;
             }
@@ -166,7 +165,7 @@ fn model_gap(scene: &Scene, k: f64) -> (f64, f64, usize) {
         }
         let resolved_gap: f64 = (0..records.len())
             .filter(|&i| samples[i].is_some())
-            .map(|i| (ao[i] - resolve(&samples, size, i, 2.0 * k as f32)).abs() as f64)
+            .map(|i| (ao[i] - resolve(&samples, size, i, k as f32)).abs() as f64)
             .sum();
         let pixels_f = pixels.max(1) as f64;
         (gap / pixels_f, resolved_gap / pixels_f, pixels)

@@ -28,7 +28,7 @@ specialization_constants! {
         scale: i32 = 1,
         /// The samples march interleaved subsets of the cosine estimator's directions.
         interleaved: i32 = 2,
-        /// The resolve's reach in the samples' voxels (2R).
+        /// The resolve's reach in the samples' voxels (R).
         resolve_reach: f32 = 3,
     }
 }
@@ -115,7 +115,7 @@ impl UpsamplePass {
                 albedo: albedo.unwrap_or(-1.0),
                 scale: scale as i32,
                 interleaved: interleaved as i32,
-                resolve_reach: 2.0 * voxels_per_radius,
+                resolve_reach: voxels_per_radius,
             }),
             cache,
         )?;
