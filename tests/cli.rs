@@ -775,8 +775,9 @@ fn thin_rules_render_and_score_against_the_exact_reference() {
     );
 }
 
-/// `--estimator`, `--directions` and `--lattice-planes` on render, animate and compare: `--json` names them
-/// (directions null for the sphere), and a direction count out of 1 to 64 is a one-line error.
+/// `--estimator`, `--directions` and `--lattice-planes` on render, animate and compare: `--json`
+/// names them (directions null for the sphere; the lattice planes by the estimator unless
+/// given), and a direction count out of 1 to 64 is a one-line error.
 #[test]
 fn every_scene_command_takes_and_reports_the_estimator() {
     let out = tmp("estimator.png");

@@ -66,8 +66,8 @@ fn stairs() -> Scene {
 
 /// The resolve (`glsl/upsample.comp`) on the CPU: pixel i's AO from the 5x5 samples around
 /// it, weights 1 2 2 + t 2 1 along each axis times the plane, normal and distance weights
-/// (`reach`: R in voxels), t one less the
-/// outer ring's mean distance weight (a sample past the image or without a plane: 0);
+/// (`reach`: R in voxels), t one less the outer ring's mean distance weight (a sample past the
+/// image or without a plane: 0);
 /// `samples[j]`: (AO, point, normal) of pixel j, `None` where it has none.
 fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize, reach: f32) -> f32 {
     let Some((_, p, n)) = samples[i] else {
@@ -75,7 +75,7 @@ fn resolve(samples: &[Option<(f32, Vec3, Vec3)>], size: u32, i: usize, reach: f3
     };
     let (x, y) = ((i as u32 % size) as i64, (i as u32 / size) as i64);
     let (mut nearest, mut nearest_ao) = (1e30f32, 1.0);
-    // (weight, weighted occlusion, near) of each of the 5x5 samples that has one.
+    // (dx, dy, weight before the axis weights, AO) of each of the 5x5 samples that has one.
     let mut taken = Vec::new();
     let mut ring = 0.0f32;
     for dy in -2..=2i64 {

@@ -739,14 +739,14 @@ fn bent_normal_row(
         width: refs.width,
         height: refs.height,
     };
+    let without = options_for(Estimator::Sphere);
     let with = HostOptions {
         bent_normal_format: Some(ash::vk::Format::R16G16B16A16_SFLOAT),
-        ..options_for(Estimator::Sphere)
+        ..without
     };
     let motion = |_| crate::module::Motion::Dynamic;
     let mut bent = SlicemapAo::with_options(ctx, scene, settings, motion, with)?;
-    let plain_options = options_for(Estimator::Sphere);
-    let mut plain = SlicemapAo::with_options(ctx, scene, settings, motion, plain_options)?;
+    let mut plain = SlicemapAo::with_options(ctx, scene, settings, motion, without)?;
     let (mut with_ms, mut without_ms) = (Vec::new(), Vec::new());
     for frame in 0..WARM_UP_FRAMES + frames.max(1) {
         let a = bent.render(camera)?.1.ms(Pass::Ao);
